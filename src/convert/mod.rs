@@ -1,0 +1,1 @@
+//! model.json to .tflite: parsing, scaler folding, quantization and the FlatBuffer writer.

@@ -1,0 +1,1 @@
+//! The authors' data grid, the standardiser and the seeded train/test split.

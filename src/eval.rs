@@ -1,0 +1,1 @@
+//! Evaluation of a model.json or .tflite against kinematics data.

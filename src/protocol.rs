@@ -1,0 +1,1 @@
+//! The UART line protocol of the firmware: parse a target line, format the answer.

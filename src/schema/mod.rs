@@ -1,0 +1,1 @@
+//! The TensorFlow Lite schema subset, generated from schema/tflite.fbs.
