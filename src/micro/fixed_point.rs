@@ -1,0 +1,150 @@
+//! TFLite's reference integer arithmetic: quantized multipliers, the rounding doubling high
+//! multiply, the rounding right shift and round-half-away-from-zero.
+//!
+//! These are the public rules of TensorFlow Lite's reference kernels (double rounding, the
+//! default build); matching them bit for bit is what makes int8 outputs identical.
+
+/// Rounds half away from zero, like C's `roundf` (TFLite's `TfLiteRound` on floats).
+pub fn round_half_away_f32(x: f32) -> f32 {
+    libm::roundf(x)
+}
+
+/// Rounds half away from zero, like C's `round` on doubles.
+pub fn round_half_away_f64(x: f64) -> f64 {
+    libm::round(x)
+}
+
+/// Splits a positive real multiplier into a Q31 mantissa and a power-of-two exponent
+/// (`M ≈ multiplier · 2^(shift − 31)`), as TFLite's `QuantizeMultiplier` does.
+/// A positive shift is a left shift. Zero, and multipliers below 2^-32, give `(0, 0)`.
+pub fn quantize_multiplier(real: f64) -> (i32, i32) {
+    if real == 0.0 || !real.is_finite() {
+        return (0, 0);
+    }
+    let (q, mut shift) = libm::frexp(real);
+    let mut q_fixed = round_half_away_f64(q * (1u64 << 31) as f64) as i64;
+    if q_fixed == 1i64 << 31 {
+        q_fixed /= 2;
+        shift += 1;
+    }
+    if shift < -31 {
+        shift = 0;
+        q_fixed = 0;
+    }
+    (q_fixed as i32, shift)
+}
+
+/// `(a · b · 2) >> 32` with rounding to nearest, saturating the one overflowing case
+/// (`a = b = i32::MIN`); gemmlowp's `SaturatingRoundingDoublingHighMul`.
+pub fn saturating_rounding_doubling_high_mul(a: i32, b: i32) -> i32 {
+    if a == i32::MIN && b == i32::MIN {
+        return i32::MAX;
+    }
+    let ab = a as i64 * b as i64;
+    let nudge = if ab >= 0 {
+        1i64 << 30
+    } else {
+        1 - (1i64 << 30)
+    };
+    // Rust's `/` truncates toward zero, as C's does.
+    ((ab + nudge) / (1i64 << 31)) as i32
+}
+
+/// `x / 2^exponent` rounded to nearest, ties away from zero; gemmlowp's `RoundingDivideByPOT`.
+/// `exponent` must lie in 0..=31.
+pub fn rounding_divide_by_pot(x: i32, exponent: i32) -> i32 {
+    let mask = ((1i64 << exponent) - 1) as i32;
+    let remainder = x & mask;
+    let threshold = (mask >> 1) + i32::from(x < 0);
+    (x >> exponent) + i32::from(remainder > threshold)
+}
+
+/// `x · M` for a quantized multiplier from [`quantize_multiplier`]: TFLite's
+/// `MultiplyByQuantizedMultiplier` (double-rounding form).
+pub fn multiply_by_quantized_multiplier(x: i32, multiplier: i32, shift: i32) -> i32 {
+    let left = if shift > 0 { shift } else { 0 };
+    let right = if shift > 0 { 0 } else { -shift };
+    rounding_divide_by_pot(
+        saturating_rounding_doubling_high_mul(x.wrapping_mul(1i32 << left), multiplier),
+        right,
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn multiplier_of_powers_of_two_and_halves() {
+        // 0.5 = 0.5 · 2^0 → mantissa 2^30, shift 0.
+        assert_eq!(quantize_multiplier(0.5), (1 << 30, 0));
+        // 1.0 = 0.5 · 2^1.
+        assert_eq!(quantize_multiplier(1.0), (1 << 30, 1));
+        // 0.75 = 0.75 · 2^0 → 0.75 · 2^31 = 1610612736.
+        assert_eq!(quantize_multiplier(0.75), (1_610_612_736, 0));
+        // 0.1 = 0.8 · 2^-3 → round(0.8 · 2^31) = 1717986918.4 → 1717986918.
+        assert_eq!(quantize_multiplier(0.1), (1_717_986_918, -3));
+        assert_eq!(quantize_multiplier(0.0), (0, 0));
+        // Below 2^-32 the multiplier flushes to zero.
+        assert_eq!(quantize_multiplier(1e-12), (0, 0));
+    }
+
+    #[test]
+    fn mantissa_rounding_up_to_one_renormalises() {
+        // 1 - 2^-40: frexp gives q just under 1; q · 2^31 rounds to 2^31 → halve, shift + 1.
+        let m = 1.0 - 2f64.powi(-40);
+        assert_eq!(quantize_multiplier(m), (1 << 30, 1));
+    }
+
+    #[test]
+    fn srdhm_rounds_and_saturates() {
+        assert_eq!(
+            saturating_rounding_doubling_high_mul(i32::MIN, i32::MIN),
+            i32::MAX
+        );
+        // 2^30 · 2^30 · 2 / 2^32 = 2^29.
+        assert_eq!(
+            saturating_rounding_doubling_high_mul(1 << 30, 1 << 30),
+            1 << 29
+        );
+        // 3 · 2^30 · 2 / 2^32 = 1.5 → 2 (nudge + truncation).
+        assert_eq!(saturating_rounding_doubling_high_mul(3, 1 << 30), 2);
+        // -3 · 2^30: p = -3·2^30, (p + 1 - 2^30) / 2^31 = (-4·2^30 + 1)/2^31 → -1.99.. → -1.
+        assert_eq!(saturating_rounding_doubling_high_mul(-3, 1 << 30), -1);
+        assert_eq!(saturating_rounding_doubling_high_mul(1, 1 << 30), 1);
+        assert_eq!(saturating_rounding_doubling_high_mul(-1, 1 << 30), 0);
+    }
+
+    #[test]
+    fn rdbpot_ties_away_from_zero() {
+        assert_eq!(rounding_divide_by_pot(5, 1), 3); // 2.5 → 3
+        assert_eq!(rounding_divide_by_pot(-5, 1), -3); // -2.5 → -3
+        assert_eq!(rounding_divide_by_pot(7, 2), 2); // 1.75 → 2
+        assert_eq!(rounding_divide_by_pot(-7, 2), -2);
+        assert_eq!(rounding_divide_by_pot(6, 2), 2); // 1.5 → 2
+        assert_eq!(rounding_divide_by_pot(-6, 2), -2); // -1.5 → -2
+        assert_eq!(rounding_divide_by_pot(5, 2), 1); // 1.25 → 1
+        assert_eq!(rounding_divide_by_pot(123, 0), 123);
+        assert_eq!(rounding_divide_by_pot(i32::MAX, 31), 1);
+    }
+
+    #[test]
+    fn mbqm_applies_real_multiplier() {
+        let (m, s) = quantize_multiplier(0.1);
+        // 1000 · 0.1 = 100.
+        assert_eq!(multiply_by_quantized_multiplier(1000, m, s), 100);
+        // 15 · 0.1 = 1.5 → 2; -15 · 0.1 → -2.
+        assert_eq!(multiply_by_quantized_multiplier(15, m, s), 2);
+        assert_eq!(multiply_by_quantized_multiplier(-15, m, s), -2);
+        let (m, s) = quantize_multiplier(3.0);
+        assert_eq!(multiply_by_quantized_multiplier(7, m, s), 21);
+    }
+
+    #[test]
+    fn round_half_away() {
+        assert_eq!(round_half_away_f32(2.5), 3.0);
+        assert_eq!(round_half_away_f32(-2.5), -3.0);
+        assert_eq!(round_half_away_f32(0.49999997), 0.0);
+        assert_eq!(round_half_away_f64(-0.5), -1.0);
+    }
+}

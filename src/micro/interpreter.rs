@@ -1,0 +1,484 @@
+//! The interpreter: a model, an arena, and a straight loop over the planned kernels.
+
+use core::ops::Range;
+
+use super::fixed_point::quantize_multiplier;
+use super::kernels::{self, FloatData, Requantize, WeightScales};
+use super::model::{Kernel, Location, Model, Requant, ARENA_ALIGN};
+use super::types::{ElementType, InterpreterError};
+
+/// Runs a validated [`Model`] in a caller-provided arena; allocates nothing.
+///
+/// The arena holds the planned activations, the scratch of hybrid kernels and the
+/// per-channel multipliers; its start is aligned internally, so any `&mut [u8]` of at least
+/// [`Model::arena_size`] bytes works. Graph inputs keep their values across `invoke`.
+#[derive(Debug)]
+pub struct Interpreter<'m, 'a> {
+    model: &'m Model<'m>,
+    arena: &'a mut [u8],
+}
+
+/// Splits `arena` into disjoint mutable regions, one per range (empty ranges give empty
+/// slices); `None` if two non-empty ranges overlap or one runs past the end.
+fn carve<'x, const N: usize>(
+    arena: &'x mut [u8],
+    ranges: [Range<usize>; N],
+) -> Option<[&'x mut [u8]; N]> {
+    let mut order = [0usize; N];
+    for (i, o) in order.iter_mut().enumerate() {
+        *o = i;
+    }
+    order.sort_unstable_by_key(|&i| ranges[i].start);
+    let mut slots: [Option<&'x mut [u8]>; N] = core::array::from_fn(|_| None);
+    let mut rest: &'x mut [u8] = arena;
+    let mut pos = 0usize;
+    for &i in order.iter() {
+        let r = &ranges[i];
+        if r.is_empty() {
+            continue;
+        }
+        if r.start < pos {
+            return None;
+        }
+        let tail = core::mem::take(&mut rest);
+        let skip = r.start - pos;
+        if skip > tail.len() {
+            return None;
+        }
+        let (_, after) = tail.split_at_mut(skip);
+        if r.len() > after.len() {
+            return None;
+        }
+        let (mine, after) = after.split_at_mut(r.len());
+        slots[i] = Some(mine);
+        rest = after;
+        pos = r.end;
+    }
+    Some(slots.map(|s| s.unwrap_or_default()))
+}
+
+fn f32s(op: usize, b: &[u8]) -> Result<&[f32], InterpreterError> {
+    bytemuck::try_cast_slice(b).map_err(|_| InterpreterError::Internal { op })
+}
+
+fn f32s_mut(op: usize, b: &mut [u8]) -> Result<&mut [f32], InterpreterError> {
+    bytemuck::try_cast_slice_mut(b).map_err(|_| InterpreterError::Internal { op })
+}
+
+impl<'m, 'a> Interpreter<'m, 'a> {
+    /// Prepares `model` to run in `arena`. Fails with
+    /// [`ArenaTooSmall`](InterpreterError::ArenaTooSmall) if the arena (after aligning its
+    /// start) cannot hold the plan; computes the per-channel multipliers into the arena.
+    pub fn new(model: &'m Model<'m>, arena: &'a mut [u8]) -> Result<Self, InterpreterError> {
+        let plan = model.plan_bytes;
+        let given = arena.len();
+        let pad = arena.as_ptr().align_offset(ARENA_ALIGN);
+        let needed = pad.saturating_add(plan);
+        if pad >= ARENA_ALIGN || given < needed {
+            return Err(InterpreterError::ArenaTooSmall {
+                needed: if pad >= ARENA_ALIGN {
+                    model.arena_size()
+                } else {
+                    needed
+                },
+                given,
+            });
+        }
+        let arena = &mut arena[pad..pad + plan];
+        arena.fill(0);
+        for (i, op) in model.ops.iter().enumerate() {
+            if let Kernel::FcI8 {
+                fc,
+                requant:
+                    Requant::PerChannel {
+                        multipliers_at,
+                        shifts_at,
+                    },
+                ..
+            } = op.kernel
+            {
+                let n = fc.out_dim as usize;
+                let (s_x, s_y) = (
+                    f64::from(model.tensors[fc.input as usize].quant.scale),
+                    f64::from(model.tensors[fc.output as usize].quant.scale),
+                );
+                let w = model
+                    .tensor(fc.weights as usize)
+                    .and_then(|t| t.quantization())
+                    .ok_or(InterpreterError::Internal { op: i })?;
+                for c in 0..n {
+                    let s_w = f64::from(w.channel_scale(c).unwrap_or(0.0));
+                    let (m, s) = quantize_multiplier(s_x * s_w / s_y);
+                    let at = multipliers_at as usize + 4 * c;
+                    arena
+                        .get_mut(at..at + 4)
+                        .ok_or(InterpreterError::Internal { op: i })?
+                        .copy_from_slice(&m.to_ne_bytes());
+                    *arena
+                        .get_mut(shifts_at as usize + c)
+                        .ok_or(InterpreterError::Internal { op: i })? = s as i8 as u8;
+                }
+            }
+        }
+        Ok(Interpreter { model, arena })
+    }
+
+    /// The model this interpreter runs.
+    pub fn model(&self) -> &'m Model<'m> {
+        self.model
+    }
+
+    fn range(&self, t: usize) -> Range<usize> {
+        let meta = &self.model.tensors[t];
+        match meta.location {
+            Location::Arena { offset } => offset as usize..offset as usize + meta.bytes as usize,
+            _ => 0..0,
+        }
+    }
+
+    fn io_tensor(
+        &self,
+        i: usize,
+        output: bool,
+        ty: ElementType,
+    ) -> Result<Range<usize>, InterpreterError> {
+        let list = if output {
+            &self.model.outputs
+        } else {
+            &self.model.inputs
+        };
+        let t = *list.get(i).ok_or(if output {
+            InterpreterError::NoSuchOutput {
+                index: i,
+                count: list.len(),
+            }
+        } else {
+            InterpreterError::NoSuchInput {
+                index: i,
+                count: list.len(),
+            }
+        })? as usize;
+        let found = self.model.tensors[t].ty;
+        if found != ty {
+            return Err(InterpreterError::WrongType {
+                tensor: t,
+                expected: ty,
+                found,
+            });
+        }
+        Ok(self.range(t))
+    }
+
+    /// Input `i` as f32 values, to fill before [`invoke`](Self::invoke).
+    pub fn input_f32_mut(&mut self, i: usize) -> Result<&mut [f32], InterpreterError> {
+        let r = self.io_tensor(i, false, ElementType::F32)?;
+        f32s_mut(0, &mut self.arena[r])
+    }
+
+    /// Input `i` as int8 values (quantize with [`quant::quantize_i8`](super::quant::quantize_i8)).
+    pub fn input_i8_mut(&mut self, i: usize) -> Result<&mut [i8], InterpreterError> {
+        let r = self.io_tensor(i, false, ElementType::I8)?;
+        Ok(bytemuck::cast_slice_mut(&mut self.arena[r]))
+    }
+
+    /// Output `i` as f32 values.
+    pub fn output_f32(&self, i: usize) -> Result<&[f32], InterpreterError> {
+        let r = self.io_tensor(i, true, ElementType::F32)?;
+        f32s(0, &self.arena[r])
+    }
+
+    /// Output `i` as int8 values.
+    pub fn output_i8(&self, i: usize) -> Result<&[i8], InterpreterError> {
+        let r = self.io_tensor(i, true, ElementType::I8)?;
+        Ok(bytemuck::cast_slice(&self.arena[r]))
+    }
+
+    /// Input `i` as raw bytes (any element type; native byte order).
+    pub fn input_bytes_mut(&mut self, i: usize) -> Result<&mut [u8], InterpreterError> {
+        let t = *self
+            .model
+            .inputs
+            .get(i)
+            .ok_or(InterpreterError::NoSuchInput {
+                index: i,
+                count: self.model.inputs.len(),
+            })? as usize;
+        let r = self.range(t);
+        Ok(&mut self.arena[r])
+    }
+
+    /// Output `i` as raw bytes.
+    pub fn output_bytes(&self, i: usize) -> Result<&[u8], InterpreterError> {
+        let t = *self
+            .model
+            .outputs
+            .get(i)
+            .ok_or(InterpreterError::NoSuchOutput {
+                index: i,
+                count: self.model.outputs.len(),
+            })? as usize;
+        Ok(&self.arena[self.range(t)])
+    }
+
+    /// Runs every operator once, in order. Everything was checked at load time, so this
+    /// only computes.
+    pub fn invoke(&mut self) -> Result<(), InterpreterError> {
+        let model = self.model;
+        for (i, op) in model.ops.iter().enumerate() {
+            self.run_op(i, &op.kernel)?;
+        }
+        Ok(())
+    }
+
+    fn constant(&self, t: usize) -> &'m [u8] {
+        Self::view(self.model).constant(t)
+    }
+
+    fn run_op(&mut self, i: usize, kernel: &Kernel) -> Result<(), InterpreterError> {
+        let internal = InterpreterError::Internal { op: i };
+        let model = self.model;
+        match *kernel {
+            Kernel::Folded => Ok(()),
+            Kernel::FcF32 { fc, activation } => {
+                let bias_t = fc.bias.map(usize::from);
+                let ranges = [
+                    self.range(fc.input as usize),
+                    self.range(fc.weights as usize),
+                    bias_t.map_or(0..0, |b| self.range(b)),
+                    self.range(fc.output as usize),
+                ];
+                let [x, w, b, y] = carve(&mut *self.arena, ranges).ok_or(internal)?;
+                let (x, w, b) = (&*x, &*w, &*b);
+                let this = Interpreter::<'m, '_>::view(model);
+                let weights = this.float_data(fc.weights as usize, w, i)?;
+                let bias = match bias_t {
+                    Some(t) => Some(this.float_data(t, b, i)?),
+                    None => None,
+                };
+                kernels::fully_connected_f32(
+                    f32s(i, x)?,
+                    weights,
+                    bias,
+                    f32s_mut(i, y)?,
+                    fc.in_dim as usize,
+                    fc.out_dim as usize,
+                    activation,
+                );
+                Ok(())
+            }
+            Kernel::FcHybrid {
+                fc,
+                activation,
+                mode,
+                per_channel,
+                scratch,
+            } => {
+                let bias_t = fc.bias.map(usize::from);
+                let ranges = [
+                    self.range(fc.input as usize),
+                    bias_t.map_or(0..0, |b| self.range(b)),
+                    self.range(fc.output as usize),
+                    scratch as usize..scratch as usize + fc.in_dim as usize,
+                ];
+                let [x, b, y, s] = carve(&mut *self.arena, ranges).ok_or(internal)?;
+                let this = Interpreter::<'m, '_>::view(model);
+                let bias = match bias_t {
+                    Some(t) => Some(this.float_data(t, b, i)?),
+                    None => None,
+                };
+                let w = &model.tensors[fc.weights as usize];
+                let scales = if per_channel {
+                    let at = w.quant.scales_at as usize;
+                    WeightScales::PerChannel(&model.bytes()[at..at + 4 * w.quant.channels as usize])
+                } else {
+                    WeightScales::PerTensor(w.quant.scale)
+                };
+                kernels::fully_connected_hybrid(
+                    f32s(i, x)?,
+                    bytemuck::cast_slice(this.constant(fc.weights as usize)),
+                    scales,
+                    bias,
+                    f32s_mut(i, y)?,
+                    bytemuck::cast_slice_mut(s),
+                    fc.in_dim as usize,
+                    fc.out_dim as usize,
+                    mode,
+                    activation,
+                );
+                Ok(())
+            }
+            Kernel::FcI8 {
+                fc,
+                params,
+                requant,
+            } => {
+                let n = fc.out_dim as usize;
+                let (mr, sr) = match requant {
+                    Requant::PerChannel {
+                        multipliers_at,
+                        shifts_at,
+                    } => (
+                        multipliers_at as usize..multipliers_at as usize + 4 * n,
+                        shifts_at as usize..shifts_at as usize + n,
+                    ),
+                    Requant::PerTensor { .. } => (0..0, 0..0),
+                };
+                let ranges = [
+                    self.range(fc.input as usize),
+                    self.range(fc.output as usize),
+                    mr,
+                    sr,
+                ];
+                let [x, y, m, s] = carve(&mut *self.arena, ranges).ok_or(internal)?;
+                let requantize = match requant {
+                    Requant::PerTensor { multiplier, shift } => {
+                        Requantize::PerTensor { multiplier, shift }
+                    }
+                    Requant::PerChannel { .. } => Requantize::PerChannel {
+                        multipliers: bytemuck::try_cast_slice(&*m).map_err(|_| internal)?,
+                        shifts: bytemuck::cast_slice(&*s),
+                    },
+                };
+                let this = Interpreter::<'m, '_>::view(model);
+                kernels::fully_connected_i8(
+                    bytemuck::cast_slice(&*x),
+                    bytemuck::cast_slice(this.constant(fc.weights as usize)),
+                    fc.bias.map_or(&[][..], |b| this.constant(b as usize)),
+                    bytemuck::cast_slice_mut(y),
+                    fc.in_dim as usize,
+                    n,
+                    params,
+                    requantize,
+                );
+                Ok(())
+            }
+            Kernel::UnaryF32 {
+                input,
+                output,
+                func,
+            } => {
+                let [x, y] = self.pair(input, output).ok_or(internal)?;
+                kernels::activation_f32(f32s(i, x)?, f32s_mut(i, y)?, func);
+                Ok(())
+            }
+            Kernel::ClampI8 {
+                input,
+                output,
+                params,
+            } => {
+                let [x, y] = self.pair(input, output).ok_or(internal)?;
+                kernels::activation_i8(
+                    bytemuck::cast_slice(&*x),
+                    bytemuck::cast_slice_mut(y),
+                    params,
+                );
+                Ok(())
+            }
+            Kernel::Quantize {
+                input,
+                output,
+                scale,
+                zero_point,
+            } => {
+                let [x, y] = self.pair(input, output).ok_or(internal)?;
+                kernels::quantize_f32_to_i8(
+                    f32s(i, x)?,
+                    bytemuck::cast_slice_mut(y),
+                    scale,
+                    zero_point,
+                );
+                Ok(())
+            }
+            Kernel::DequantizeI8 {
+                input,
+                output,
+                scale,
+                zero_point,
+            } => {
+                let constant = self.constant(input as usize);
+                let [x, y] = self.pair(input, output).ok_or(internal)?;
+                let x: &[u8] = if x.is_empty() { constant } else { x };
+                kernels::dequantize_i8_to_f32(
+                    bytemuck::cast_slice(x),
+                    f32s_mut(i, y)?,
+                    scale,
+                    zero_point,
+                );
+                Ok(())
+            }
+            Kernel::DequantizeF16 { input, output } => {
+                let constant = self.constant(input as usize);
+                let [x, y] = self.pair(input, output).ok_or(internal)?;
+                let x: &[u8] = if x.is_empty() { constant } else { x };
+                kernels::dequantize_f16_to_f32(FloatData::Half(x), f32s_mut(i, y)?);
+                Ok(())
+            }
+            Kernel::Reshape { input, output } => {
+                let constant = self.constant(input as usize);
+                let [x, y] = self.pair(input, output).ok_or(internal)?;
+                let x: &[u8] = if x.is_empty() { constant } else { x };
+                if x.len() != y.len() {
+                    return Err(internal);
+                }
+                y.copy_from_slice(x);
+                Ok(())
+            }
+        }
+    }
+
+    fn pair(&mut self, input: u16, output: u16) -> Option<[&mut [u8]; 2]> {
+        let ranges = [self.range(input as usize), self.range(output as usize)];
+        carve(&mut *self.arena, ranges)
+    }
+
+    /// A read-only view used to resolve constants while the arena is mutably split.
+    fn view(model: &'m Model<'m>) -> ModelView<'m> {
+        ModelView { model }
+    }
+}
+
+/// Resolves tensor data from the model alone (constants, folded float16), or from an
+/// already split arena slot.
+struct ModelView<'m> {
+    model: &'m Model<'m>,
+}
+
+impl<'m> ModelView<'m> {
+    fn float_data<'x>(
+        &self,
+        t: usize,
+        slot: &'x [u8],
+        op: usize,
+    ) -> Result<FloatData<'x>, InterpreterError>
+    where
+        'm: 'x,
+    {
+        let m = self.model;
+        Ok(match m.tensors[t].location {
+            Location::Arena { .. } => FloatData::Native(f32s(op, slot)?),
+            Location::Constant { start, len } => {
+                let b = &m.bytes()[start as usize..(start + len) as usize];
+                match m.tensors[t].ty {
+                    ElementType::F16 => FloatData::Half(b),
+                    _ => FloatData::LittleEndian(b),
+                }
+            }
+            Location::FoldedHalf { source } => match m.tensors[source as usize].location {
+                Location::Constant { start, len } => {
+                    FloatData::Half(&m.bytes()[start as usize..(start + len) as usize])
+                }
+                _ => return Err(InterpreterError::Internal { op }),
+            },
+            Location::Unused => return Err(InterpreterError::Internal { op }),
+        })
+    }
+
+    fn constant(&self, t: usize) -> &'m [u8] {
+        match self.model.tensors[t].location {
+            Location::Constant { start, len } => {
+                &self.model.bytes()[start as usize..(start + len) as usize]
+            }
+            _ => &[],
+        }
+    }
+}

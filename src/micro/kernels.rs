@@ -1,0 +1,640 @@
+//! Kernels: small pure functions over slices, one per (operator, type combination).
+//!
+//! They follow TensorFlow Lite's reference kernels: float sums run in ascending input
+//! order; int8 uses the fixed-point rules of [`fixed_point`](super::fixed_point); the hybrid
+//! kernel quantizes each input row exactly as TFLite's `EvalHybridDense` does.
+
+use super::fixed_point::{multiply_by_quantized_multiplier, round_half_away_f32};
+
+/// Float values read from wherever a tensor lives: the arena (native f32), the model bytes
+/// (little-endian f32, any alignment) or float16 constants (exact widening to f32).
+#[derive(Clone, Copy, Debug)]
+pub enum FloatData<'a> {
+    /// Native f32 slice (arena tensors).
+    Native(&'a [f32]),
+    /// Little-endian f32 bytes, read in place from the model.
+    LittleEndian(&'a [u8]),
+    /// Little-endian IEEE float16 bytes, widened on the fly.
+    Half(&'a [u8]),
+}
+
+impl FloatData<'_> {
+    /// Number of values.
+    pub fn len(&self) -> usize {
+        match self {
+            FloatData::Native(s) => s.len(),
+            FloatData::LittleEndian(b) => b.len() / 4,
+            FloatData::Half(b) => b.len() / 2,
+        }
+    }
+
+    /// True when there are no values.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Value `i` (0.0 past the end; callers validate lengths at load time).
+    pub fn get(&self, i: usize) -> f32 {
+        match self {
+            FloatData::Native(s) => s.get(i).copied().unwrap_or(0.0),
+            FloatData::LittleEndian(b) => match b.get(4 * i..4 * i + 4) {
+                Some(c) => f32::from_le_bytes([c[0], c[1], c[2], c[3]]),
+                None => 0.0,
+            },
+            FloatData::Half(b) => match b.get(2 * i..2 * i + 2) {
+                Some(c) => half::f16::from_le_bytes([c[0], c[1]]).to_f32(),
+                None => 0.0,
+            },
+        }
+    }
+
+    /// `Σ_d self[start + d] · x[d]`, summed in ascending `d` from 0.0 (no fused multiply-add).
+    fn dot(&self, start: usize, x: &[f32]) -> f32 {
+        let n = x.len();
+        let mut total = 0.0f32;
+        match self {
+            FloatData::Native(s) => {
+                for (w, v) in s[start..start + n].iter().zip(x) {
+                    total += v * w;
+                }
+            }
+            FloatData::LittleEndian(b) => {
+                for (c, v) in b[4 * start..4 * (start + n)].chunks_exact(4).zip(x) {
+                    total += v * f32::from_le_bytes([c[0], c[1], c[2], c[3]]);
+                }
+            }
+            FloatData::Half(b) => {
+                for (c, v) in b[2 * start..2 * (start + n)].chunks_exact(2).zip(x) {
+                    total += v * half::f16::from_le_bytes([c[0], c[1]]).to_f32();
+                }
+            }
+        }
+        total
+    }
+}
+
+/// A fused or standalone clamp-style activation, applied to floats.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FloatActivation {
+    /// No activation.
+    None,
+    /// max(0, x).
+    Relu,
+    /// clamp(x, -1, 1).
+    ReluN1To1,
+    /// clamp(x, 0, 6).
+    Relu6,
+}
+
+impl FloatActivation {
+    /// Applies the activation; NaN passes through, as in TFLite's min/max clamp.
+    #[inline]
+    pub fn apply(self, x: f32) -> f32 {
+        let (lo, hi) = match self {
+            FloatActivation::None => return x,
+            FloatActivation::Relu => (0.0, f32::INFINITY),
+            FloatActivation::ReluN1To1 => (-1.0, 1.0),
+            FloatActivation::Relu6 => (0.0, 6.0),
+        };
+        if x < lo {
+            lo
+        } else if x > hi {
+            hi
+        } else {
+            x
+        }
+    }
+}
+
+/// Float FULLY_CONNECTED: `out[b, c] = act(Σ_d in[b, d] · W[c, d] + bias[c])`, W row-major
+/// `[out_dim, in_dim]`. `input.len()` must be `batches · in_dim`, `output.len()` `batches · out_dim`.
+pub fn fully_connected_f32(
+    input: &[f32],
+    weights: FloatData<'_>,
+    bias: Option<FloatData<'_>>,
+    output: &mut [f32],
+    in_dim: usize,
+    out_dim: usize,
+    activation: FloatActivation,
+) {
+    if in_dim == 0 || out_dim == 0 {
+        return;
+    }
+    for (x, y) in input
+        .chunks_exact(in_dim)
+        .zip(output.chunks_exact_mut(out_dim))
+    {
+        for (c, out) in y.iter_mut().enumerate() {
+            let total = weights.dot(c * in_dim, x);
+            let b = bias.map_or(0.0, |b| b.get(c));
+            *out = activation.apply(total + b);
+        }
+    }
+}
+
+/// How the hybrid kernel quantizes each input row (`FullyConnectedOptions.asymmetric_quantize_inputs`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum InputQuantization {
+    /// Symmetric: scale = max|x| / 127, values in [-127, 127], no zero point.
+    Symmetric,
+    /// Asymmetric: the range [min(0, min x), max(0, max x)] onto [-128, 127] with a zero point.
+    Asymmetric,
+}
+
+/// Quantizes one float row into `q` as TFLite's `SymmetricQuantizeFloats` /
+/// `AsymmetricQuantizeFloats`; returns (scaling factor, zero point).
+pub fn quantize_row(x: &[f32], q: &mut [i8], mode: InputQuantization) -> (f32, i32) {
+    let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+    for &v in x {
+        // std::minmax_element semantics: comparisons with NaN are false.
+        if v < lo {
+            lo = v;
+        }
+        if v > hi {
+            hi = v;
+        }
+    }
+    if x.is_empty() {
+        lo = 0.0;
+        hi = 0.0;
+    }
+    match mode {
+        InputQuantization::Symmetric => {
+            let range = libm::fabsf(lo).max(libm::fabsf(hi));
+            if range == 0.0 {
+                q.iter_mut().for_each(|v| *v = 0);
+                return (1.0, 0);
+            }
+            let inv = 127.0f32 / range;
+            for (v, o) in x.iter().zip(q.iter_mut()) {
+                let r = round_half_away_f32(v * inv) as i32;
+                *o = r.clamp(-127, 127) as i8;
+            }
+            (range / 127.0, 0)
+        }
+        InputQuantization::Asymmetric => {
+            let rmin = lo.min(0.0) as f64;
+            let rmax = hi.max(0.0) as f64;
+            if rmin == rmax {
+                q.iter_mut().for_each(|v| *v = 0);
+                return (1.0, 0);
+            }
+            let (qmin, qmax) = (-128.0f64, 127.0f64);
+            let scale = (rmax - rmin) / (qmax - qmin);
+            let zp_from_min = qmin - rmin / scale;
+            let zp_from_max = qmax - rmax / scale;
+            let err_min = libm::fabs(qmin) + libm::fabs(rmin / scale);
+            let err_max = libm::fabs(qmax) + libm::fabs(rmax / scale);
+            let zp_real = if err_min < err_max {
+                zp_from_min
+            } else {
+                zp_from_max
+            };
+            let zp = if zp_real <= qmin {
+                -128
+            } else if zp_real >= qmax {
+                127
+            } else {
+                libm::round(zp_real) as i32
+            };
+            let sf = scale as f32;
+            let inv = 1.0f32 / sf;
+            for (v, o) in x.iter().zip(q.iter_mut()) {
+                let r = round_half_away_f32(zp as f32 + v * inv) as i32;
+                *o = r.clamp(-128, 127) as i8;
+            }
+            (sf, zp)
+        }
+    }
+}
+
+/// Weight scales of an int8 weight tensor: one for the tensor or one per output channel.
+#[derive(Clone, Copy, Debug)]
+pub enum WeightScales<'a> {
+    /// One scale.
+    PerTensor(f32),
+    /// One scale per output row, little-endian f32 bytes read in place from the model.
+    PerChannel(&'a [u8]),
+}
+
+impl WeightScales<'_> {
+    fn channel(&self, c: usize) -> f32 {
+        match self {
+            WeightScales::PerTensor(s) => *s,
+            WeightScales::PerChannel(_) => FloatData::LittleEndian(self.bytes()).get(c),
+        }
+    }
+
+    fn bytes(&self) -> &[u8] {
+        match self {
+            WeightScales::PerTensor(_) => &[],
+            WeightScales::PerChannel(b) => b,
+        }
+    }
+}
+
+/// Hybrid FULLY_CONNECTED (float activations, int8 weights), TFLite's `EvalHybridDense`:
+/// each input row is quantized to int8 (`scratch`, `in_dim` bytes), multiplied in integers
+/// by the weights, and scaled back: `out = bias + (f32)(Σ W·q − rowsum·zp) · (sf · s_w)`,
+/// then the activation. An input that is zero everywhere gives `act(bias)`.
+#[allow(clippy::too_many_arguments)]
+pub fn fully_connected_hybrid(
+    input: &[f32],
+    weights: &[i8],
+    scales: WeightScales<'_>,
+    bias: Option<FloatData<'_>>,
+    output: &mut [f32],
+    scratch: &mut [i8],
+    in_dim: usize,
+    out_dim: usize,
+    mode: InputQuantization,
+    activation: FloatActivation,
+) {
+    if in_dim == 0 || out_dim == 0 || scratch.len() < in_dim {
+        return;
+    }
+    for (c, out) in output.iter_mut().enumerate() {
+        *out = bias.map_or(0.0, |b| b.get(c % out_dim));
+    }
+    if input.iter().all(|&v| v == 0.0) {
+        output.iter_mut().for_each(|y| *y = activation.apply(*y));
+        return;
+    }
+    let q = &mut scratch[..in_dim];
+    for (x, y) in input
+        .chunks_exact(in_dim)
+        .zip(output.chunks_exact_mut(out_dim))
+    {
+        let (sf, zp) = quantize_row(x, q, mode);
+        for (c, out) in y.iter_mut().enumerate() {
+            let row = &weights[c * in_dim..(c + 1) * in_dim];
+            let mut dot: i32 = 0;
+            let mut row_sum: i32 = 0;
+            for (&w, &v) in row.iter().zip(q.iter()) {
+                dot = dot.wrapping_add(i32::from(w) * i32::from(v));
+                row_sum = row_sum.wrapping_add(i32::from(w));
+            }
+            if mode == InputQuantization::Asymmetric {
+                dot = dot.wrapping_sub(row_sum.wrapping_mul(zp));
+            }
+            let scale = match scales {
+                WeightScales::PerTensor(s) => sf * s,
+                WeightScales::PerChannel(_) => sf * scales.channel(c),
+            };
+            *out += dot as f32 * scale;
+        }
+    }
+    output.iter_mut().for_each(|y| *y = activation.apply(*y));
+}
+
+/// Requantization of an int8 FULLY_CONNECTED accumulator.
+#[derive(Clone, Copy, Debug)]
+pub enum Requantize<'a> {
+    /// One multiplier and shift for all channels.
+    PerTensor {
+        /// Q31 multiplier.
+        multiplier: i32,
+        /// Power-of-two exponent (positive = left).
+        shift: i32,
+    },
+    /// One multiplier and shift per output channel (precomputed in the arena).
+    PerChannel {
+        /// Q31 multipliers.
+        multipliers: &'a [i32],
+        /// Exponents.
+        shifts: &'a [i8],
+    },
+}
+
+/// Zero points and output clamp of an int8 FULLY_CONNECTED.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Int8FcParams {
+    /// `-zp_input`.
+    pub input_offset: i32,
+    /// `zp_output`.
+    pub output_offset: i32,
+    /// Lower clamp (fused activation folded in).
+    pub act_min: i32,
+    /// Upper clamp.
+    pub act_max: i32,
+}
+
+/// Int8 FULLY_CONNECTED, TFLite's reference integer kernel:
+/// `acc = Σ_d W[c, d] · (x[b, d] + input_offset) + bias[c]`,
+/// `y = clamp(MBQM(acc, M_c, shift_c) + output_offset, act_min, act_max)`.
+/// `bias` is little-endian i32 bytes (or empty for none).
+#[allow(clippy::too_many_arguments)]
+pub fn fully_connected_i8(
+    input: &[i8],
+    weights: &[i8],
+    bias: &[u8],
+    output: &mut [i8],
+    in_dim: usize,
+    out_dim: usize,
+    params: Int8FcParams,
+    requantize: Requantize<'_>,
+) {
+    if in_dim == 0 || out_dim == 0 {
+        return;
+    }
+    for (x, y) in input
+        .chunks_exact(in_dim)
+        .zip(output.chunks_exact_mut(out_dim))
+    {
+        for (c, out) in y.iter_mut().enumerate() {
+            let row = &weights[c * in_dim..(c + 1) * in_dim];
+            let mut acc: i32 = 0;
+            for (&w, &v) in row.iter().zip(x) {
+                acc = acc.wrapping_add(i32::from(w) * (i32::from(v) + params.input_offset));
+            }
+            if let Some(b) = bias.get(4 * c..4 * c + 4) {
+                acc = acc.wrapping_add(i32::from_le_bytes([b[0], b[1], b[2], b[3]]));
+            }
+            let (m, s) = match requantize {
+                Requantize::PerTensor { multiplier, shift } => (multiplier, shift),
+                Requantize::PerChannel {
+                    multipliers,
+                    shifts,
+                } => (
+                    multipliers.get(c).copied().unwrap_or(0),
+                    i32::from(shifts.get(c).copied().unwrap_or(0)),
+                ),
+            };
+            let v = multiply_by_quantized_multiplier(acc, m, s).wrapping_add(params.output_offset);
+            *out = v.clamp(params.act_min, params.act_max) as i8;
+        }
+    }
+}
+
+/// Standalone float activations.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FloatUnary {
+    /// A clamp activation (RELU, RELU6, RELU_N1_TO_1).
+    Clamp(FloatActivation),
+    /// LOGISTIC, 1 / (1 + e^-x).
+    Logistic,
+    /// TANH.
+    Tanh,
+}
+
+/// Applies a standalone float activation element-wise.
+pub fn activation_f32(input: &[f32], output: &mut [f32], func: FloatUnary) {
+    for (x, y) in input.iter().zip(output.iter_mut()) {
+        *y = match func {
+            FloatUnary::Clamp(a) => a.apply(*x),
+            FloatUnary::Logistic => logistic(*x),
+            FloatUnary::Tanh => libm::tanhf(*x),
+        };
+    }
+}
+
+/// TFLite's float logistic: saturates beyond the points where f32 can no longer tell.
+fn logistic(x: f32) -> f32 {
+    const CUTOFF_UPPER: f32 = 16.619_047;
+    const CUTOFF_LOWER: f32 = -9.0;
+    if x > CUTOFF_UPPER {
+        1.0
+    } else if x < CUTOFF_LOWER {
+        libm::expf(x)
+    } else {
+        1.0 / (1.0 + libm::expf(-x))
+    }
+}
+
+/// Parameters of an int8 clamp activation (RELU family) with requantization.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Int8ClampParams {
+    /// Input zero point.
+    pub input_zero_point: i32,
+    /// Output zero point.
+    pub output_zero_point: i32,
+    /// Q31 multiplier of s_in / s_out.
+    pub multiplier: i32,
+    /// Its exponent.
+    pub shift: i32,
+    /// Lower clamp.
+    pub min: i32,
+    /// Upper clamp.
+    pub max: i32,
+}
+
+/// Int8 RELU / RELU6 / RELU_N1_TO_1: `clamp(zp_out + MBQM(x − zp_in, M, shift), min, max)`.
+pub fn activation_i8(input: &[i8], output: &mut [i8], p: Int8ClampParams) {
+    for (x, y) in input.iter().zip(output.iter_mut()) {
+        let v = p
+            .output_zero_point
+            .wrapping_add(multiply_by_quantized_multiplier(
+                i32::from(*x) - p.input_zero_point,
+                p.multiplier,
+                p.shift,
+            ));
+        *y = v.clamp(p.min, p.max) as i8;
+    }
+}
+
+/// QUANTIZE float → int8: `clamp(round(x / scale) + zp, -128, 127)`, division in f32.
+pub fn quantize_f32_to_i8(input: &[f32], output: &mut [i8], scale: f32, zero_point: i32) {
+    for (x, y) in input.iter().zip(output.iter_mut()) {
+        *y = super::quant::quantize_i8(*x, scale, zero_point);
+    }
+}
+
+/// DEQUANTIZE int8 → float: `scale · (q − zp)`.
+pub fn dequantize_i8_to_f32(input: &[i8], output: &mut [f32], scale: f32, zero_point: i32) {
+    for (q, y) in input.iter().zip(output.iter_mut()) {
+        *y = super::quant::dequantize_i8(*q, scale, zero_point);
+    }
+}
+
+/// DEQUANTIZE float16 → float32 (exact).
+pub fn dequantize_f16_to_f32(input: FloatData<'_>, output: &mut [f32]) {
+    for (i, y) in output.iter_mut().enumerate() {
+        *y = input.get(i);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn float_fc_by_hand() {
+        // W = [[1, 2, 3], [-1, 0, 1]], x = [1, 1, 2], bias = [0.5, -4].
+        // y0 = 1 + 2 + 6 + 0.5 = 9.5; y1 = -1 + 0 + 2 - 4 = -3 → ReLU 0.
+        let w = [1.0f32, 2.0, 3.0, -1.0, 0.0, 1.0];
+        let b = [0.5f32, -4.0];
+        let mut y = [0.0f32; 2];
+        fully_connected_f32(
+            &[1.0, 1.0, 2.0],
+            FloatData::Native(&w),
+            Some(FloatData::Native(&b)),
+            &mut y,
+            3,
+            2,
+            FloatActivation::Relu,
+        );
+        assert_eq!(y, [9.5, 0.0]);
+        // Same weights as little-endian bytes and as float16 give the same result.
+        let mut wb = [0u8; 24];
+        for (c, v) in wb.chunks_exact_mut(4).zip(w) {
+            c.copy_from_slice(&v.to_le_bytes());
+        }
+        let mut hb = [0u8; 12];
+        for (c, v) in hb.chunks_exact_mut(2).zip(w) {
+            c.copy_from_slice(&half::f16::from_f32(v).to_le_bytes());
+        }
+        for data in [FloatData::LittleEndian(&wb), FloatData::Half(&hb)] {
+            let mut y2 = [0.0f32; 2];
+            let x = [1.0, 1.0, 2.0];
+            fully_connected_f32(&x, data, None, &mut y2, 3, 2, FloatActivation::None);
+            assert_eq!(y2, [9.0, 1.0]);
+        }
+    }
+
+    #[test]
+    fn symmetric_row_quantization_by_hand() {
+        // max |x| = 2 → inv = 63.5; 1.0 → 63.5 → 64; -2 → -127; 0.3 → 19.05 → 19.
+        let mut q = [0i8; 3];
+        let (sf, zp) = quantize_row(&[1.0, -2.0, 0.3], &mut q, InputQuantization::Symmetric);
+        assert_eq!(q, [64, -127, 19]);
+        assert_eq!((sf, zp), (2.0 / 127.0, 0));
+        let (sf, _) = quantize_row(&[0.0, 0.0], &mut q[..2], InputQuantization::Symmetric);
+        assert_eq!(sf, 1.0);
+    }
+
+    #[test]
+    fn asymmetric_row_quantization_by_hand() {
+        // x = [0, 2.55]: rmin 0, rmax 2.55, scale 0.01; zp from min = -128 (error 128),
+        // from max = 127 - 255 = -128 (error 127 + 255) → -128. q = round(-128 + x·100).
+        let mut q = [0i8; 2];
+        let (sf, zp) = quantize_row(&[0.0, 2.55], &mut q, InputQuantization::Asymmetric);
+        assert_eq!(zp, -128);
+        assert!((sf - 0.01).abs() < 1e-9);
+        assert_eq!(q, [-128, 127]);
+        // x = [-1, 1]: scale = 2/255, zp_min = -128 + 127.5 = -0.5, error 128 + 127.5;
+        // zp_max = 127 - 127.5 = -0.5, error 127 + 127.5 (smaller) → round(-0.5) = -1.
+        let (_, zp) = quantize_row(&[-1.0, 1.0], &mut q, InputQuantization::Asymmetric);
+        assert_eq!(zp, -1);
+        assert_eq!(q, [-128, 127]);
+    }
+
+    #[test]
+    fn hybrid_fc_by_hand() {
+        // x = [1, -2] → symmetric: sf = 2/127, q = [64, -127] (63.5 rounds away to 64).
+        // W = [[1, 2], [3, -1]] s_w = 0.5: dot0 = 64 - 254 = -190, dot1 = 192 + 127 = 319.
+        // y = bias + dot · sf · s_w.
+        let w = [1i8, 2, 3, -1];
+        let bias = [1.0f32, 0.0];
+        let mut y = [0.0f32; 2];
+        let mut scratch = [0i8; 2];
+        fully_connected_hybrid(
+            &[1.0, -2.0],
+            &w,
+            WeightScales::PerTensor(0.5),
+            Some(FloatData::Native(&bias)),
+            &mut y,
+            &mut scratch,
+            2,
+            2,
+            InputQuantization::Symmetric,
+            FloatActivation::None,
+        );
+        let s = (2.0f32 / 127.0) * 0.5;
+        assert_eq!(y, [1.0 + (-190.0f32) * s, 319.0 * s]);
+        // All-zero input gives the bias through the activation.
+        fully_connected_hybrid(
+            &[0.0, 0.0],
+            &w,
+            WeightScales::PerTensor(0.5),
+            Some(FloatData::Native(&[-1.0, 2.0])),
+            &mut y,
+            &mut scratch,
+            2,
+            2,
+            InputQuantization::Symmetric,
+            FloatActivation::Relu,
+        );
+        assert_eq!(y, [0.0, 2.0]);
+    }
+
+    #[test]
+    fn int8_fc_by_hand() {
+        // x = [10, -5] zp_x = -3 → offset 3: (13, -2). W = [[2, 1], [-1, 4]].
+        // acc0 = 26 - 2 + 100 = 124, acc1 = -13 - 8 + 0 = -21.
+        // M = 0.25 → y0 = 31 + 5 = 36; y1 = round(-5.25) = -5 + 5 = 0.
+        let (m, s) = crate::micro::fixed_point::quantize_multiplier(0.25);
+        let mut bias = [0u8; 8];
+        bias[..4].copy_from_slice(&100i32.to_le_bytes());
+        let mut y = [0i8; 2];
+        let p = Int8FcParams {
+            input_offset: 3,
+            output_offset: 5,
+            act_min: -128,
+            act_max: 127,
+        };
+        fully_connected_i8(
+            &[10, -5],
+            &[2, 1, -1, 4],
+            &bias,
+            &mut y,
+            2,
+            2,
+            p,
+            Requantize::PerTensor {
+                multiplier: m,
+                shift: s,
+            },
+        );
+        assert_eq!(y, [36, 0]);
+        // Per channel: M = [0.5, 1.0]: y0 = 62 + 5 = 67, y1 = -21 + 5 = -16; then ReLU at zp 5.
+        let (m0, s0) = crate::micro::fixed_point::quantize_multiplier(0.5);
+        let (m1, s1) = crate::micro::fixed_point::quantize_multiplier(1.0);
+        fully_connected_i8(
+            &[10, -5],
+            &[2, 1, -1, 4],
+            &bias,
+            &mut y,
+            2,
+            2,
+            Int8FcParams { act_min: 5, ..p },
+            Requantize::PerChannel {
+                multipliers: &[m0, m1],
+                shifts: &[s0 as i8, s1 as i8],
+            },
+        );
+        assert_eq!(y, [67, 5]);
+    }
+
+    #[test]
+    fn float_activations_by_hand() {
+        let x = [-7.0f32, -0.5, 0.0, 0.5, 7.0, 20.0];
+        let mut y = [0.0f32; 6];
+        activation_f32(&x, &mut y, FloatUnary::Clamp(FloatActivation::Relu6));
+        assert_eq!(y, [0.0, 0.0, 0.0, 0.5, 6.0, 6.0]);
+        activation_f32(&x, &mut y, FloatUnary::Clamp(FloatActivation::ReluN1To1));
+        assert_eq!(y, [-1.0, -0.5, 0.0, 0.5, 1.0, 1.0]);
+        activation_f32(&x, &mut y, FloatUnary::Logistic);
+        assert_eq!(y[2], 0.5);
+        assert_eq!(y[5], 1.0);
+        assert!((y[3] - 0.622_459_3).abs() < 1e-6);
+        activation_f32(&x, &mut y, FloatUnary::Tanh);
+        assert!((y[3] - 0.462_117_16).abs() < 1e-6);
+    }
+
+    #[test]
+    fn int8_relu_by_hand() {
+        // Same scale in and out (M = 1), zp_in = zp_out = -10: ReLU clamps below -10.
+        let (m, s) = crate::micro::fixed_point::quantize_multiplier(1.0);
+        let mut y = [0i8; 3];
+        let p = Int8ClampParams {
+            input_zero_point: -10,
+            output_zero_point: -10,
+            multiplier: m,
+            shift: s,
+            min: -10,
+            max: 127,
+        };
+        activation_i8(&[-128, -10, 50], &mut y, p);
+        assert_eq!(y, [-10, -10, 50]);
+    }
+}

@@ -1,0 +1,1505 @@
+//! The validated model view: `bytes → Model`, with every index, range, shape and type
+//! checked once, a kernel chosen for every operator and the arena planned.
+
+use heapless::Vec;
+
+use super::fixed_point::{quantize_multiplier, round_half_away_f32};
+use super::flatbuf::{FbError, Table, Vector};
+use super::kernels::{
+    FloatActivation, FloatUnary, InputQuantization, Int8ClampParams, Int8FcParams,
+};
+use super::planner::{self, Request};
+use super::types::*;
+
+/// Alignment the interpreter gives the start of its arena (f32 and i32 tensors live there).
+pub const ARENA_ALIGN: usize = 4;
+
+// Vtable slots (declaration order in schema.fbs; a union takes two).
+const MODEL_VERSION: usize = 0;
+const MODEL_OPERATOR_CODES: usize = 1;
+const MODEL_SUBGRAPHS: usize = 2;
+const MODEL_DESCRIPTION: usize = 3;
+const MODEL_BUFFERS: usize = 4;
+const SUBGRAPH_TENSORS: usize = 0;
+const SUBGRAPH_INPUTS: usize = 1;
+const SUBGRAPH_OUTPUTS: usize = 2;
+const SUBGRAPH_OPERATORS: usize = 3;
+const TENSOR_SHAPE: usize = 0;
+const TENSOR_TYPE: usize = 1;
+const TENSOR_BUFFER: usize = 2;
+const TENSOR_NAME: usize = 3;
+const TENSOR_QUANTIZATION: usize = 4;
+const TENSOR_IS_VARIABLE: usize = 5;
+const TENSOR_SPARSITY: usize = 6;
+const QUANT_SCALE: usize = 2;
+const QUANT_ZERO_POINT: usize = 3;
+const QUANT_DETAILS_TYPE: usize = 4;
+const QUANT_DIMENSION: usize = 6;
+const BUFFER_DATA: usize = 0;
+const BUFFER_OFFSET: usize = 1;
+const OPCODE_DEPRECATED_BUILTIN: usize = 0;
+const OPCODE_CUSTOM_CODE: usize = 1;
+const OPCODE_VERSION: usize = 2;
+const OPCODE_BUILTIN: usize = 3;
+const OPERATOR_OPCODE_INDEX: usize = 0;
+const OPERATOR_INPUTS: usize = 1;
+const OPERATOR_OUTPUTS: usize = 2;
+const OPERATOR_OPTIONS_TYPE: usize = 3;
+const OPERATOR_OPTIONS: usize = 4;
+const FC_OPTIONS_TAG: u8 = 8;
+const FC_FUSED_ACTIVATION: usize = 0;
+const FC_WEIGHTS_FORMAT: usize = 1;
+const FC_ASYMMETRIC_INPUTS: usize = 3;
+
+/// Most inputs an operator may list.
+pub const MAX_OP_INPUTS: usize = 4;
+
+/// Where a tensor's data lives at run time.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Location {
+    /// In the model bytes, read in place: byte range of its buffer.
+    Constant { start: u32, len: u32 },
+    /// In the arena at this offset.
+    Arena { offset: u32 },
+    /// The float32 output of a DEQUANTIZE of a float16 constant, which consumers read
+    /// straight from that constant (the DEQUANTIZE does not run).
+    FoldedHalf { source: u16 },
+    /// Nothing reads or writes it.
+    Unused,
+}
+
+/// Quantization parameters as stored (first scale and zero point plus where the vectors are).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub(crate) struct QuantMeta {
+    pub scale: f32,
+    pub zero_point: i64,
+    /// Number of scales (0: not quantized).
+    pub channels: u32,
+    pub scales_at: u32,
+    pub zero_points: u32,
+    pub zero_points_at: u32,
+    pub dimension: u32,
+    pub has_details: bool,
+}
+
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct TensorMeta<'a> {
+    pub name: &'a str,
+    pub ty: ElementType,
+    pub rank: u8,
+    pub dims: [u32; MAX_RANK],
+    pub elements: u32,
+    pub bytes: u32,
+    pub buffer: u32,
+    pub quant: QuantMeta,
+    pub location: Location,
+}
+
+/// A fully connected operator's tensors and sizes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) struct Fc {
+    pub input: u16,
+    pub weights: u16,
+    pub bias: Option<u16>,
+    pub output: u16,
+    pub in_dim: u32,
+    pub out_dim: u32,
+}
+
+/// How an int8 FC requantizes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Requant {
+    PerTensor {
+        multiplier: i32,
+        shift: i32,
+    },
+    /// Per-channel multipliers (i32) and shifts (i8) at these arena offsets.
+    PerChannel {
+        multipliers_at: u32,
+        shifts_at: u32,
+    },
+}
+
+/// The kernel chosen for an operator at load time.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) enum Kernel {
+    FcF32 {
+        fc: Fc,
+        activation: FloatActivation,
+    },
+    FcHybrid {
+        fc: Fc,
+        activation: FloatActivation,
+        mode: InputQuantization,
+        per_channel: bool,
+        scratch: u32,
+    },
+    FcI8 {
+        fc: Fc,
+        params: Int8FcParams,
+        requant: Requant,
+    },
+    UnaryF32 {
+        input: u16,
+        output: u16,
+        func: FloatUnary,
+    },
+    ClampI8 {
+        input: u16,
+        output: u16,
+        params: Int8ClampParams,
+    },
+    Quantize {
+        input: u16,
+        output: u16,
+        scale: f32,
+        zero_point: i32,
+    },
+    DequantizeI8 {
+        input: u16,
+        output: u16,
+        scale: f32,
+        zero_point: i32,
+    },
+    DequantizeF16 {
+        input: u16,
+        output: u16,
+    },
+    Reshape {
+        input: u16,
+        output: u16,
+    },
+    /// A DEQUANTIZE of a float16 constant folded into its consumers.
+    Folded,
+}
+
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct OpPlan {
+    pub code: i32,
+    pub version: i32,
+    pub inputs: [i32; MAX_OP_INPUTS],
+    pub input_count: u8,
+    pub output: i32,
+    pub kernel: Kernel,
+}
+
+/// A validated, zero-copy view of a `.tflite` model with its arena plan.
+///
+/// ```no_run
+/// use tflite_rs::micro::{Interpreter, Model};
+/// # fn demo(bytes: &[u8]) -> Result<(), Box<dyn std::error::Error>> {
+/// let model = Model::from_bytes(bytes)?;
+/// let mut arena = [0u8; 4096];
+/// let mut interp = Interpreter::new(&model, &mut arena)?;
+/// interp.input_f32_mut(0)?.copy_from_slice(&[0.1, 0.2, 0.3, 0.4, 0.5, 0.6]);
+/// interp.invoke()?;
+/// let theta = interp.output_f32(0)?;
+/// # let _ = theta; Ok(()) }
+/// ```
+#[derive(Debug)]
+pub struct Model<'a> {
+    bytes: &'a [u8],
+    description: Option<&'a str>,
+    pub(crate) tensors: Vec<TensorMeta<'a>, MAX_TENSORS>,
+    pub(crate) ops: Vec<OpPlan, MAX_OPERATORS>,
+    pub(crate) inputs: Vec<u16, MAX_GRAPH_IO>,
+    pub(crate) outputs: Vec<u16, MAX_GRAPH_IO>,
+    planned_bytes: usize,
+    pub(crate) plan_bytes: usize,
+}
+
+/// How the arena of a model divides up.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ArenaLayout {
+    /// Bytes of the planned region: activations and scratch, reused as tensors die.
+    pub planned: usize,
+    /// Bytes of per-operator data kept for the interpreter's lifetime (per-channel
+    /// multipliers), with the padding that aligns them.
+    pub persistent: usize,
+    /// Worst-case padding to align an arbitrary arena slice.
+    pub alignment_slack: usize,
+}
+
+fn fb(field: &'static str) -> impl Fn(FbError) -> ModelError {
+    move |e| ModelError::Malformed {
+        offset: e.offset,
+        what: e.what,
+        field,
+    }
+}
+
+/// The element type of a tensor, and its quantization, as seen by `inspect` and callers.
+#[derive(Debug, Clone, Copy)]
+pub struct TensorInfo<'a> {
+    index: usize,
+    meta: TensorMeta<'a>,
+    bytes: &'a [u8],
+}
+
+impl<'a> TensorInfo<'a> {
+    /// Index of the tensor in the subgraph.
+    pub fn index(&self) -> usize {
+        self.index
+    }
+    /// The tensor's name ("" when it has none).
+    pub fn name(&self) -> &'a str {
+        self.meta.name
+    }
+    /// Its shape.
+    pub fn shape(&self) -> &[u32] {
+        &self.meta.dims[..self.meta.rank as usize]
+    }
+    /// Its element type.
+    pub fn element_type(&self) -> ElementType {
+        self.meta.ty
+    }
+    /// Number of elements.
+    pub fn element_count(&self) -> usize {
+        self.meta.elements as usize
+    }
+    /// Size in bytes.
+    pub fn byte_size(&self) -> usize {
+        self.meta.bytes as usize
+    }
+    /// Index of its buffer.
+    pub fn buffer(&self) -> usize {
+        self.meta.buffer as usize
+    }
+    /// True when the tensor's data is in the model (weights, biases).
+    pub fn is_constant(&self) -> bool {
+        matches!(self.meta.location, Location::Constant { .. })
+    }
+    /// The constant data, read in place from the model bytes.
+    pub fn constant_data(&self) -> Option<&'a [u8]> {
+        match self.meta.location {
+            Location::Constant { start, len } => self
+                .bytes
+                .get(start as usize..start as usize + len as usize),
+            _ => None,
+        }
+    }
+    /// Offset of the tensor in the arena, for tensors the planner placed.
+    pub fn arena_offset(&self) -> Option<usize> {
+        match self.meta.location {
+            Location::Arena { offset } => Some(offset as usize),
+            _ => None,
+        }
+    }
+    /// Quantization parameters, when the tensor has a scale.
+    pub fn quantization(&self) -> Option<Quantization<'a>> {
+        if self.meta.quant.channels == 0 {
+            return None;
+        }
+        Some(Quantization {
+            meta: self.meta.quant,
+            bytes: self.bytes,
+        })
+    }
+}
+
+/// A tensor's affine quantization: `real = scale · (q − zero_point)`, per tensor or per channel.
+#[derive(Debug, Clone, Copy)]
+pub struct Quantization<'a> {
+    meta: QuantMeta,
+    bytes: &'a [u8],
+}
+
+impl Quantization<'_> {
+    /// The (first) scale.
+    pub fn scale(&self) -> f32 {
+        self.meta.scale
+    }
+    /// The (first) zero point (0 when the file lists none).
+    pub fn zero_point(&self) -> i32 {
+        self.meta.zero_point as i32
+    }
+    /// Number of scales: 1 for per-tensor, the channel count for per-channel.
+    pub fn channel_count(&self) -> usize {
+        self.meta.channels as usize
+    }
+    /// The dimension the channels run along.
+    pub fn quantized_dimension(&self) -> usize {
+        self.meta.dimension as usize
+    }
+    /// Scale of channel `c`.
+    pub fn channel_scale(&self, c: usize) -> Option<f32> {
+        if c >= self.meta.channels as usize {
+            return None;
+        }
+        let at = self.meta.scales_at as usize + 4 * c;
+        let b = self.bytes.get(at..at + 4)?;
+        Some(f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+    }
+    /// Zero point of channel `c`.
+    pub fn channel_zero_point(&self, c: usize) -> Option<i64> {
+        if c >= self.meta.zero_points as usize {
+            return None;
+        }
+        let at = self.meta.zero_points_at as usize + 8 * c;
+        let b = self.bytes.get(at..at + 8)?;
+        Some(i64::from_le_bytes([
+            b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7],
+        ]))
+    }
+}
+
+/// One operator as loaded: its code, tensors and the kernel chosen for it.
+#[derive(Debug, Clone, Copy)]
+pub struct OperatorInfo {
+    plan: OpPlan,
+}
+
+impl OperatorInfo {
+    /// Builtin code, `max(deprecated_builtin_code, builtin_code)`.
+    pub fn builtin_code(&self) -> i32 {
+        self.plan.code
+    }
+    /// The builtin operator's schema name (`FULLY_CONNECTED`, ...).
+    pub fn name(&self) -> &'static str {
+        builtin_name(self.plan.code)
+    }
+    /// The operator code's version field.
+    pub fn version(&self) -> i32 {
+        self.plan.version
+    }
+    /// Input tensor indices (-1 for an absent optional input).
+    pub fn inputs(&self) -> &[i32] {
+        &self.plan.inputs[..self.plan.input_count as usize]
+    }
+    /// Output tensor index.
+    pub fn output(&self) -> usize {
+        self.plan.output as usize
+    }
+    /// The kernel chosen at load time (`FcF32`, `FcF32/f16 weights`, `FcHybridI8`, `FcI8`, ...).
+    pub fn kernel(&self) -> &'static str {
+        match self.plan.kernel {
+            Kernel::FcF32 { .. } => "FcF32",
+            Kernel::FcHybrid {
+                per_channel: false,
+                mode: InputQuantization::Symmetric,
+                ..
+            } => "FcHybridI8 (per-tensor, symmetric inputs)",
+            Kernel::FcHybrid {
+                per_channel: false, ..
+            } => "FcHybridI8 (per-tensor, asymmetric inputs)",
+            Kernel::FcHybrid {
+                mode: InputQuantization::Symmetric,
+                ..
+            } => "FcHybridI8 (per-channel, symmetric inputs)",
+            Kernel::FcHybrid { .. } => "FcHybridI8 (per-channel, asymmetric inputs)",
+            Kernel::FcI8 {
+                requant: Requant::PerTensor { .. },
+                ..
+            } => "FcI8 (per-tensor)",
+            Kernel::FcI8 { .. } => "FcI8 (per-channel)",
+            Kernel::UnaryF32 { .. } => "UnaryF32",
+            Kernel::ClampI8 { .. } => "ClampI8",
+            Kernel::Quantize { .. } => "QuantizeF32ToI8",
+            Kernel::DequantizeI8 { .. } => "DequantizeI8ToF32",
+            Kernel::DequantizeF16 { .. } => "DequantizeF16ToF32",
+            Kernel::Reshape { .. } => "Reshape (copy)",
+            Kernel::Folded => "folded (consumers read the float16 constant)",
+        }
+    }
+}
+
+struct Parsed<'a> {
+    bytes: &'a [u8],
+    tensors: Vec<TensorMeta<'a>, MAX_TENSORS>,
+}
+
+impl<'a> Model<'a> {
+    /// Validates `bytes` as a TFLite model and plans it. Nothing is copied: tensors and
+    /// weights are read in place later. Any problem is an error naming where it is.
+    pub fn from_bytes(bytes: &'a [u8]) -> Result<Model<'a>, ModelError> {
+        if bytes.len() < 8 {
+            return Err(ModelError::TooShort { len: bytes.len() });
+        }
+        if &bytes[4..8] != b"TFL3" {
+            return Err(ModelError::BadIdentifier {
+                found: [bytes[4], bytes[5], bytes[6], bytes[7]],
+            });
+        }
+        let root = Table::root(bytes).map_err(fb("Model"))?;
+        let version = root.u32(MODEL_VERSION, 0).map_err(fb("Model.version"))?;
+        if version != 3 {
+            return Err(ModelError::UnsupportedVersion { found: version });
+        }
+        let description = root
+            .str(MODEL_DESCRIPTION)
+            .map_err(fb("Model.description"))?;
+        let codes = root
+            .vector(MODEL_OPERATOR_CODES, 4)
+            .map_err(fb("Model.operator_codes"))?;
+        let subgraphs = root
+            .vector(MODEL_SUBGRAPHS, 4)
+            .map_err(fb("Model.subgraphs"))?
+            .ok_or(ModelError::Missing {
+                field: "Model.subgraphs",
+            })?;
+        if subgraphs.len() == 0 {
+            return Err(ModelError::Missing {
+                field: "Model.subgraphs[0]",
+            });
+        }
+        let sg = subgraphs.table(0).map_err(fb("Model.subgraphs[0]"))?;
+        let buffers = root.vector(MODEL_BUFFERS, 4).map_err(fb("Model.buffers"))?;
+
+        let mut parsed = Parsed {
+            bytes,
+            tensors: Vec::new(),
+        };
+        if let Some(tv) = sg
+            .vector(SUBGRAPH_TENSORS, 4)
+            .map_err(fb("SubGraph.tensors"))?
+        {
+            if tv.len() > MAX_TENSORS {
+                return Err(ModelError::TooMany {
+                    what: "tensors",
+                    count: tv.len(),
+                    max: MAX_TENSORS,
+                });
+            }
+            for i in 0..tv.len() {
+                let t = tv.table(i).map_err(fb("SubGraph.tensors[]"))?;
+                let meta = parse_tensor(i, &t, buffers.as_ref())?;
+                let _ = parsed.tensors.push(meta);
+            }
+        }
+        let n_tensors = parsed.tensors.len();
+
+        let inputs = graph_io(&sg, SUBGRAPH_INPUTS, "SubGraph.inputs", n_tensors)?;
+        let outputs = graph_io(&sg, SUBGRAPH_OUTPUTS, "SubGraph.outputs", n_tensors)?;
+        for &t in inputs.iter() {
+            if parsed.is_constant(t as usize) {
+                return Err(ModelError::Dataflow {
+                    op: 0,
+                    tensor: t as usize,
+                    reason: "a graph input is a constant tensor",
+                });
+            }
+        }
+
+        // Operators: codes and tensor lists first, kernels once the data flow is known.
+        let ops_v = sg
+            .vector(SUBGRAPH_OPERATORS, 4)
+            .map_err(fb("SubGraph.operators"))?;
+        let n_ops = ops_v.map_or(0, |v| v.len());
+        if n_ops > MAX_OPERATORS {
+            return Err(ModelError::TooMany {
+                what: "operators",
+                count: n_ops,
+                max: MAX_OPERATORS,
+            });
+        }
+        let mut raw: Vec<RawOp<'a>, MAX_OPERATORS> = Vec::new();
+        if let Some(ops_v) = ops_v {
+            for i in 0..n_ops {
+                let t = ops_v.table(i).map_err(fb("SubGraph.operators[]"))?;
+                let _ = raw.push(parse_operator(i, &t, codes.as_ref(), n_tensors)?);
+            }
+        }
+
+        // Data flow: every read after its write, one write per tensor.
+        let mut producer: [Option<u16>; MAX_TENSORS] = [None; MAX_TENSORS];
+        let mut last_use: [Option<u16>; MAX_TENSORS] = [None; MAX_TENSORS];
+        for (i, op) in raw.iter().enumerate() {
+            for &t in op.inputs() {
+                if t < 0 {
+                    continue;
+                }
+                let t = t as usize;
+                let ok =
+                    parsed.is_constant(t) || inputs.contains(&(t as u16)) || producer[t].is_some();
+                if !ok {
+                    return Err(ModelError::Dataflow {
+                        op: i,
+                        tensor: t,
+                        reason: "read before any operator writes it",
+                    });
+                }
+                last_use[t] = Some(i as u16);
+            }
+            let t = op.output as usize;
+            let reason = if parsed.is_constant(t) {
+                Some("an operator writes a constant tensor")
+            } else if inputs.contains(&(t as u16)) {
+                Some("an operator writes a graph input")
+            } else if producer[t].is_some() {
+                Some("written by two operators")
+            } else if op.inputs().contains(&(t as i32)) {
+                Some("an operator reads its own output")
+            } else {
+                None
+            };
+            if let Some(reason) = reason {
+                return Err(ModelError::Dataflow {
+                    op: i,
+                    tensor: t,
+                    reason,
+                });
+            }
+            producer[t] = Some(i as u16);
+        }
+        for &t in outputs.iter() {
+            let t = t as usize;
+            if producer[t].is_none() && !inputs.contains(&(t as u16)) {
+                return Err(ModelError::Dataflow {
+                    op: n_ops,
+                    tensor: t,
+                    reason: "a graph output is never written",
+                });
+            }
+        }
+
+        // DEQUANTIZE of a float16 constant whose every reader is a float FC's weights or
+        // bias: the FC reads the float16 data directly and the float32 copy never exists.
+        let mut folded = [false; MAX_OPERATORS];
+        for (d, op) in raw.iter().enumerate() {
+            if op.code != op::DEQUANTIZE || op.inputs().len() != 1 || op.inputs()[0] < 0 {
+                continue;
+            }
+            let (src, dst) = (op.inputs()[0] as usize, op.output as usize);
+            if !parsed.is_constant(src)
+                || parsed.tensors[src].ty != ElementType::F16
+                || parsed.tensors[dst].ty != ElementType::F32
+                || outputs.contains(&(dst as u16))
+                || parsed.tensors[src].elements != parsed.tensors[dst].elements
+            {
+                continue;
+            }
+            let mut readers = 0;
+            let mut foldable = true;
+            for c in raw.iter() {
+                for (slot, &t) in c.inputs().iter().enumerate() {
+                    if t as usize != dst || t < 0 {
+                        continue;
+                    }
+                    readers += 1;
+                    let x = c.inputs()[0];
+                    let fc_float = c.code == op::FULLY_CONNECTED
+                        && (slot == 1 || slot == 2)
+                        && x >= 0
+                        && x as usize != dst
+                        && parsed.tensors[x as usize].ty == ElementType::F32;
+                    foldable &= fc_float;
+                }
+            }
+            if foldable && readers > 0 {
+                folded[d] = true;
+                parsed.tensors[dst].location = Location::FoldedHalf { source: src as u16 };
+            }
+        }
+
+        // Arena tensors: graph inputs and everything an operator writes.
+        for t in 0..n_tensors {
+            let used = inputs.contains(&(t as u16)) || producer[t].is_some();
+            let meta = &mut parsed.tensors[t];
+            if matches!(meta.location, Location::Unused) && used {
+                meta.location = Location::Arena { offset: 0 };
+            }
+        }
+
+        // Kernels.
+        let mut ops: Vec<OpPlan, MAX_OPERATORS> = Vec::new();
+        let mut scratch_sizes = [0usize; MAX_OPERATORS];
+        let mut per_channel = [0usize; MAX_OPERATORS];
+        for (i, op) in raw.iter().enumerate() {
+            let kernel = if folded[i] {
+                Kernel::Folded
+            } else {
+                select_kernel(&parsed, i, op)?
+            };
+            match kernel {
+                Kernel::FcHybrid { fc, .. } => scratch_sizes[i] = fc.in_dim as usize,
+                Kernel::FcI8 {
+                    fc,
+                    requant: Requant::PerChannel { .. },
+                    ..
+                } => per_channel[i] = fc.out_dim as usize,
+                _ => {}
+            }
+            let _ = ops.push(OpPlan {
+                code: op.code,
+                version: op.version,
+                inputs: op.inputs,
+                input_count: op.input_count,
+                output: op.output,
+                kernel,
+            });
+        }
+
+        // Lifetimes and the plan.
+        const MAX_REQUESTS: usize = MAX_TENSORS + MAX_OPERATORS;
+        let mut requests: Vec<Request, MAX_REQUESTS> = Vec::new();
+        let mut owners: Vec<(bool, usize), MAX_REQUESTS> = Vec::new();
+        for t in 0..n_tensors {
+            if !matches!(parsed.tensors[t].location, Location::Arena { .. }) {
+                continue;
+            }
+            let is_io = inputs.contains(&(t as u16)) || outputs.contains(&(t as u16));
+            let first = producer[t].map_or(0, usize::from);
+            let last = if is_io {
+                n_ops
+            } else {
+                last_use[t].map_or(first, usize::from).max(first)
+            };
+            let _ = requests.push(Request {
+                size: parsed.tensors[t].bytes as usize,
+                first,
+                last,
+            });
+            let _ = owners.push((true, t));
+        }
+        for (i, &size) in scratch_sizes.iter().enumerate().take(n_ops) {
+            if size > 0 {
+                let _ = requests.push(Request {
+                    size,
+                    first: i,
+                    last: i,
+                });
+                let _ = owners.push((false, i));
+            }
+        }
+        let mut offsets = [0usize; MAX_REQUESTS];
+        let planned = planner::plan::<MAX_REQUESTS>(&requests, &mut offsets);
+        for (k, &(is_tensor, idx)) in owners.iter().enumerate() {
+            let offset = offsets[k] as u32;
+            if is_tensor {
+                parsed.tensors[idx].location = Location::Arena { offset };
+            } else if let Kernel::FcHybrid { scratch, .. } = &mut ops[idx].kernel {
+                *scratch = offset;
+            }
+        }
+        // Persistent data after the planned region.
+        let mut cursor = planned.div_ceil(ARENA_ALIGN) * ARENA_ALIGN;
+        for (i, &n) in per_channel.iter().enumerate().take(n_ops) {
+            if n == 0 {
+                continue;
+            }
+            if let Kernel::FcI8 { requant, .. } = &mut ops[i].kernel {
+                let multipliers_at = cursor as u32;
+                let shifts_at = (cursor + 4 * n) as u32;
+                *requant = Requant::PerChannel {
+                    multipliers_at,
+                    shifts_at,
+                };
+                cursor = (cursor + 5 * n).div_ceil(ARENA_ALIGN) * ARENA_ALIGN;
+            }
+        }
+
+        Ok(Model {
+            bytes,
+            description,
+            tensors: parsed.tensors,
+            ops,
+            inputs,
+            outputs,
+            planned_bytes: planned,
+            plan_bytes: cursor,
+        })
+    }
+
+    /// Bytes an arena must have for [`Interpreter::new`](super::Interpreter::new), including
+    /// the worst-case padding for a slice that does not start aligned.
+    pub fn arena_size(&self) -> usize {
+        self.plan_bytes + ARENA_ALIGN - 1
+    }
+
+    /// How [`arena_size`](Self::arena_size) divides into planned, persistent and slack bytes.
+    pub fn arena_layout(&self) -> ArenaLayout {
+        ArenaLayout {
+            planned: self.planned_bytes,
+            persistent: self.plan_bytes - self.planned_bytes,
+            alignment_slack: ARENA_ALIGN - 1,
+        }
+    }
+
+    /// The model bytes this view borrows.
+    pub fn bytes(&self) -> &'a [u8] {
+        self.bytes
+    }
+
+    /// `Model.description`, if the file has one.
+    pub fn description(&self) -> Option<&'a str> {
+        self.description
+    }
+
+    /// Number of graph inputs.
+    pub fn input_count(&self) -> usize {
+        self.inputs.len()
+    }
+
+    /// Number of graph outputs.
+    pub fn output_count(&self) -> usize {
+        self.outputs.len()
+    }
+
+    /// Graph input `i`.
+    pub fn input(&self, i: usize) -> Option<TensorInfo<'a>> {
+        self.inputs.get(i).and_then(|&t| self.tensor(t as usize))
+    }
+
+    /// Graph output `i`.
+    pub fn output(&self, i: usize) -> Option<TensorInfo<'a>> {
+        self.outputs.get(i).and_then(|&t| self.tensor(t as usize))
+    }
+
+    /// Number of tensors in the subgraph.
+    pub fn tensor_count(&self) -> usize {
+        self.tensors.len()
+    }
+
+    /// Tensor `i` of the subgraph.
+    pub fn tensor(&self, i: usize) -> Option<TensorInfo<'a>> {
+        self.tensors.get(i).map(|&meta| TensorInfo {
+            index: i,
+            meta,
+            bytes: self.bytes,
+        })
+    }
+
+    /// Number of operators.
+    pub fn operator_count(&self) -> usize {
+        self.ops.len()
+    }
+
+    /// Operator `i`, with the kernel chosen for it.
+    pub fn operator(&self, i: usize) -> Option<OperatorInfo> {
+        self.ops.get(i).map(|&plan| OperatorInfo { plan })
+    }
+}
+
+impl Parsed<'_> {
+    fn is_constant(&self, t: usize) -> bool {
+        matches!(self.tensors[t].location, Location::Constant { .. })
+    }
+}
+
+fn parse_tensor<'a>(
+    index: usize,
+    t: &Table<'a>,
+    buffers: Option<&Vector<'a>>,
+) -> Result<TensorMeta<'a>, ModelError> {
+    let code = t.i8(TENSOR_TYPE, 0).map_err(fb("Tensor.type"))?;
+    let ty = ElementType::from_code(code).ok_or(ModelError::UnsupportedTensorType {
+        tensor: index,
+        type_code: code,
+    })?;
+    if t.bool(TENSOR_IS_VARIABLE)
+        .map_err(fb("Tensor.is_variable"))?
+    {
+        return Err(ModelError::UnsupportedTensor {
+            tensor: index,
+            reason: "variable tensors are",
+        });
+    }
+    if t.table(TENSOR_SPARSITY)
+        .map_err(fb("Tensor.sparsity"))?
+        .is_some()
+    {
+        return Err(ModelError::UnsupportedTensor {
+            tensor: index,
+            reason: "sparse tensors are",
+        });
+    }
+    let mut dims = [0u32; MAX_RANK];
+    let mut rank = 0;
+    let mut elements: u64 = 1;
+    if let Some(shape) = t.vector(TENSOR_SHAPE, 4).map_err(fb("Tensor.shape"))? {
+        if shape.len() > MAX_RANK {
+            return Err(ModelError::BadShape {
+                tensor: index,
+                reason: "rank is above the limit of 6",
+            });
+        }
+        rank = shape.len();
+        for (d, dim) in dims.iter_mut().enumerate().take(rank) {
+            let v = shape.i32(d).map_err(fb("Tensor.shape"))?;
+            if v < 1 {
+                return Err(ModelError::BadShape {
+                    tensor: index,
+                    reason: "a dimension is zero or negative (dynamic shapes are not supported)",
+                });
+            }
+            *dim = v as u32;
+            elements = elements.saturating_mul(v as u64);
+        }
+    }
+    let size = elements.saturating_mul(ty.size() as u64);
+    if size > MAX_TENSOR_BYTES as u64 {
+        return Err(ModelError::TensorTooLarge {
+            tensor: index,
+            bytes: size,
+            max: MAX_TENSOR_BYTES,
+        });
+    }
+    let buffer = t.u32(TENSOR_BUFFER, 0).map_err(fb("Tensor.buffer"))?;
+    let n_buffers = buffers.map_or(0, |b| b.len());
+    let mut location = Location::Unused;
+    if (buffer as usize) < n_buffers {
+        if let Some(bv) = buffers {
+            let b = bv.table(buffer as usize).map_err(fb("Model.buffers[]"))?;
+            if b.u64(BUFFER_OFFSET, 0).map_err(fb("Buffer.offset"))? > 1 {
+                return Err(ModelError::ExternalBuffer {
+                    buffer: buffer as usize,
+                });
+            }
+            if let Some(data) = b.vector(BUFFER_DATA, 1).map_err(fb("Buffer.data"))? {
+                if data.len() > 0 {
+                    if data.len() as u64 != size {
+                        return Err(ModelError::BufferSize {
+                            tensor: index,
+                            buffer: buffer as usize,
+                            expected: size as usize,
+                            found: data.len(),
+                        });
+                    }
+                    location = Location::Constant {
+                        start: data.start() as u32,
+                        len: data.len() as u32,
+                    };
+                }
+            }
+        }
+    } else if buffer != 0 {
+        return Err(ModelError::IndexOutOfRange {
+            field: "Tensor.buffer",
+            owner: index,
+            index: buffer as i64,
+            len: n_buffers,
+        });
+    }
+    let name = t.str(TENSOR_NAME).map_err(fb("Tensor.name"))?.unwrap_or("");
+    let mut quant = QuantMeta::default();
+    if let Some(q) = t
+        .table(TENSOR_QUANTIZATION)
+        .map_err(fb("Tensor.quantization"))?
+    {
+        let scales = q
+            .vector(QUANT_SCALE, 4)
+            .map_err(fb("QuantizationParameters.scale"))?;
+        let zps = q
+            .vector(QUANT_ZERO_POINT, 8)
+            .map_err(fb("QuantizationParameters.zero_point"))?;
+        quant.has_details = q
+            .u8(QUANT_DETAILS_TYPE, 0)
+            .map_err(fb("QuantizationParameters.details_type"))?
+            != 0;
+        let dimension = q
+            .i32(QUANT_DIMENSION, 0)
+            .map_err(fb("QuantizationParameters.quantized_dimension"))?;
+        if let Some(s) = scales.filter(|s| s.len() > 0) {
+            let n = s.len();
+            let nz = zps.map_or(0, |z| z.len());
+            if nz != 0 && nz != n {
+                return Err(ModelError::BadQuantization {
+                    tensor: index,
+                    reason: "lists a different number of zero points than scales",
+                });
+            }
+            if dimension < 0 || (n > 1 && (dimension as usize >= rank)) {
+                return Err(ModelError::BadQuantization {
+                    tensor: index,
+                    reason: "quantized_dimension is outside the shape",
+                });
+            }
+            if n > 1 && dims[dimension as usize] as usize != n {
+                return Err(ModelError::BadQuantization {
+                    tensor: index,
+                    reason: "scale count differs from the size of the quantized dimension",
+                });
+            }
+            quant.channels = n as u32;
+            quant.scale = s.f32(0).map_err(fb("QuantizationParameters.scale"))?;
+            quant.scales_at = s.start() as u32;
+            quant.dimension = dimension as u32;
+            if let Some(z) = zps.filter(|z| z.len() > 0) {
+                quant.zero_point = z.i64(0).map_err(fb("QuantizationParameters.zero_point"))?;
+                quant.zero_points = z.len() as u32;
+                quant.zero_points_at = z.start() as u32;
+            }
+        }
+    }
+    Ok(TensorMeta {
+        name,
+        ty,
+        rank: rank as u8,
+        dims,
+        elements: elements as u32,
+        bytes: size as u32,
+        buffer,
+        quant,
+        location,
+    })
+}
+
+fn graph_io(
+    sg: &Table<'_>,
+    slot: usize,
+    field: &'static str,
+    n_tensors: usize,
+) -> Result<Vec<u16, MAX_GRAPH_IO>, ModelError> {
+    let mut out = Vec::new();
+    if let Some(v) = sg.vector(slot, 4).map_err(fb(field))? {
+        if v.len() > MAX_GRAPH_IO {
+            return Err(ModelError::TooMany {
+                what: field,
+                count: v.len(),
+                max: MAX_GRAPH_IO,
+            });
+        }
+        for i in 0..v.len() {
+            let t = v.i32(i).map_err(fb(field))?;
+            if t < 0 || t as usize >= n_tensors {
+                return Err(ModelError::IndexOutOfRange {
+                    field,
+                    owner: i,
+                    index: t as i64,
+                    len: n_tensors,
+                });
+            }
+            let _ = out.push(t as u16);
+        }
+    }
+    Ok(out)
+}
+
+struct RawOp<'a> {
+    code: i32,
+    version: i32,
+    inputs: [i32; MAX_OP_INPUTS],
+    input_count: u8,
+    output: i32,
+    options_type: u8,
+    options: Option<Table<'a>>,
+}
+
+impl RawOp<'_> {
+    fn inputs(&self) -> &[i32] {
+        &self.inputs[..self.input_count as usize]
+    }
+}
+
+fn parse_operator<'a>(
+    i: usize,
+    t: &Table<'a>,
+    codes: Option<&Vector<'a>>,
+    n_tensors: usize,
+) -> Result<RawOp<'a>, ModelError> {
+    let idx = t
+        .u32(OPERATOR_OPCODE_INDEX, 0)
+        .map_err(fb("Operator.opcode_index"))? as usize;
+    let n_codes = codes.map_or(0, |c| c.len());
+    let code_table = match codes {
+        Some(c) if idx < n_codes => c.table(idx).map_err(fb("Model.operator_codes[]"))?,
+        _ => {
+            return Err(ModelError::IndexOutOfRange {
+                field: "Operator.opcode_index",
+                owner: i,
+                index: idx as i64,
+                len: n_codes,
+            })
+        }
+    };
+    let deprecated = code_table
+        .i8(OPCODE_DEPRECATED_BUILTIN, 0)
+        .map_err(fb("OperatorCode.deprecated_builtin_code"))? as i32;
+    let builtin = code_table
+        .i32(OPCODE_BUILTIN, 0)
+        .map_err(fb("OperatorCode.builtin_code"))?;
+    let code = deprecated.max(builtin);
+    let version = code_table
+        .i32(OPCODE_VERSION, 1)
+        .map_err(fb("OperatorCode.version"))?;
+    let custom = code_table
+        .str(OPCODE_CUSTOM_CODE)
+        .map_err(fb("OperatorCode.custom_code"))?;
+    if code == op::CUSTOM || custom.is_some() {
+        return Err(ModelError::UnsupportedOperator { op: i, code });
+    }
+    let mut inputs = [-1i32; MAX_OP_INPUTS];
+    let mut input_count = 0;
+    if let Some(v) = t
+        .vector(OPERATOR_INPUTS, 4)
+        .map_err(fb("Operator.inputs"))?
+    {
+        if v.len() > MAX_OP_INPUTS {
+            return Err(ModelError::BadOperator {
+                op: i,
+                code,
+                reason: "lists more than 4 inputs",
+            });
+        }
+        for (k, slot) in inputs.iter_mut().enumerate().take(v.len()) {
+            let x = v.i32(k).map_err(fb("Operator.inputs"))?;
+            if x < -1 || x >= n_tensors as i32 {
+                return Err(ModelError::IndexOutOfRange {
+                    field: "Operator.inputs",
+                    owner: i,
+                    index: x as i64,
+                    len: n_tensors,
+                });
+            }
+            *slot = x;
+        }
+        input_count = v.len() as u8;
+    }
+    let outs = t
+        .vector(OPERATOR_OUTPUTS, 4)
+        .map_err(fb("Operator.outputs"))?;
+    let output = match outs {
+        Some(v) if v.len() == 1 => v.i32(0).map_err(fb("Operator.outputs"))?,
+        _ => {
+            return Err(ModelError::BadOperator {
+                op: i,
+                code,
+                reason: "must have exactly one output",
+            })
+        }
+    };
+    if output < 0 || output as usize >= n_tensors {
+        return Err(ModelError::IndexOutOfRange {
+            field: "Operator.outputs",
+            owner: i,
+            index: output as i64,
+            len: n_tensors,
+        });
+    }
+    let options_type = t
+        .u8(OPERATOR_OPTIONS_TYPE, 0)
+        .map_err(fb("Operator.builtin_options_type"))?;
+    let options = t
+        .table(OPERATOR_OPTIONS)
+        .map_err(fb("Operator.builtin_options"))?;
+    Ok(RawOp {
+        code,
+        version,
+        inputs,
+        input_count,
+        output,
+        options_type,
+        options,
+    })
+}
+
+fn select_kernel(p: &Parsed<'_>, i: usize, op: &RawOp<'_>) -> Result<Kernel, ModelError> {
+    let code = op.code;
+    let bad = |reason: &'static str| ModelError::BadOperator {
+        op: i,
+        code,
+        reason,
+    };
+    let ty = |t: i32| -> Option<ElementType> {
+        if t < 0 {
+            None
+        } else {
+            Some(p.tensors[t as usize].ty)
+        }
+    };
+    let types_err = || {
+        let ins = op.inputs();
+        ModelError::UnsupportedTypes {
+            op: i,
+            code,
+            inputs: [
+                ins.first().and_then(|&t| ty(t)),
+                ins.get(1).and_then(|&t| ty(t)),
+                ins.get(2).and_then(|&t| ty(t)),
+            ],
+            output: ty(op.output),
+        }
+    };
+    let out = op.output as usize;
+    let ins = op.inputs();
+    let first_input = || -> Result<usize, ModelError> {
+        match ins.first() {
+            Some(&t) if t >= 0 => Ok(t as usize),
+            _ => Err(bad("input 0 is missing")),
+        }
+    };
+    let activation_input = |t: usize| -> Result<(), ModelError> {
+        if p.is_constant(t) {
+            Err(bad(
+                "input 0 is a constant tensor; constant folding is not supported",
+            ))
+        } else {
+            Ok(())
+        }
+    };
+    let same_count = |a: usize, b: usize| -> Result<(), ModelError> {
+        if p.tensors[a].elements != p.tensors[b].elements {
+            Err(bad("input and output have different element counts"))
+        } else {
+            Ok(())
+        }
+    };
+    match code {
+        op::FULLY_CONNECTED => select_fc(p, i, op),
+        op::RELU | op::RELU6 | op::RELU_N1_TO_1 | op::LOGISTIC | op::TANH => {
+            if ins.len() != 1 {
+                return Err(bad("must have exactly one input"));
+            }
+            let x = first_input()?;
+            activation_input(x)?;
+            same_count(x, out)?;
+            let clamp = match code {
+                op::RELU => Some(FloatActivation::Relu),
+                op::RELU6 => Some(FloatActivation::Relu6),
+                op::RELU_N1_TO_1 => Some(FloatActivation::ReluN1To1),
+                _ => None,
+            };
+            match (p.tensors[x].ty, p.tensors[out].ty, clamp) {
+                (ElementType::F32, ElementType::F32, _) => Ok(Kernel::UnaryF32 {
+                    input: x as u16,
+                    output: out as u16,
+                    func: match (code, clamp) {
+                        (_, Some(a)) => FloatUnary::Clamp(a),
+                        (op::LOGISTIC, _) => FloatUnary::Logistic,
+                        _ => FloatUnary::Tanh,
+                    },
+                }),
+                (ElementType::I8, ElementType::I8, Some(a)) => {
+                    let (s_in, zp_in) = per_tensor_int8(p, i, code, x)?;
+                    let (s_out, zp_out) = per_tensor_int8(p, i, code, out)?;
+                    // TFLite divides the two float scales in float, then widens.
+                    let (multiplier, shift) = quantize_multiplier(f64::from(s_in / s_out));
+                    let (min, max) = int8_activation_range(a, s_out, zp_out);
+                    Ok(Kernel::ClampI8 {
+                        input: x as u16,
+                        output: out as u16,
+                        params: Int8ClampParams {
+                            input_zero_point: zp_in,
+                            output_zero_point: zp_out,
+                            multiplier,
+                            shift,
+                            min,
+                            max,
+                        },
+                    })
+                }
+                _ => Err(types_err()),
+            }
+        }
+        op::QUANTIZE => {
+            if ins.len() != 1 {
+                return Err(bad("must have exactly one input"));
+            }
+            let x = first_input()?;
+            activation_input(x)?;
+            same_count(x, out)?;
+            match (p.tensors[x].ty, p.tensors[out].ty) {
+                (ElementType::F32, ElementType::I8) => {
+                    let (scale, zero_point) = per_tensor_int8(p, i, code, out)?;
+                    Ok(Kernel::Quantize {
+                        input: x as u16,
+                        output: out as u16,
+                        scale,
+                        zero_point,
+                    })
+                }
+                _ => Err(types_err()),
+            }
+        }
+        op::DEQUANTIZE => {
+            if ins.len() != 1 {
+                return Err(bad("must have exactly one input"));
+            }
+            let x = first_input()?;
+            same_count(x, out)?;
+            match (p.tensors[x].ty, p.tensors[out].ty) {
+                (ElementType::I8, ElementType::F32) => {
+                    let (scale, zero_point) = per_tensor_int8(p, i, code, x)?;
+                    Ok(Kernel::DequantizeI8 {
+                        input: x as u16,
+                        output: out as u16,
+                        scale,
+                        zero_point,
+                    })
+                }
+                (ElementType::F16, ElementType::F32) => Ok(Kernel::DequantizeF16 {
+                    input: x as u16,
+                    output: out as u16,
+                }),
+                _ => Err(types_err()),
+            }
+        }
+        op::RESHAPE => {
+            if ins.is_empty() || ins.len() > 2 {
+                return Err(bad("must have one or two inputs"));
+            }
+            let x = first_input()?;
+            same_count(x, out)?;
+            if p.tensors[x].ty != p.tensors[out].ty {
+                return Err(types_err());
+            }
+            if let Location::FoldedHalf { .. } = p.tensors[x].location {
+                return Err(bad("input 0 is folded"));
+            }
+            Ok(Kernel::Reshape {
+                input: x as u16,
+                output: out as u16,
+            })
+        }
+        _ => Err(ModelError::UnsupportedOperator { op: i, code }),
+    }
+}
+
+/// Per-tensor scale and zero point of an int8 activation tensor, validated.
+fn per_tensor_int8(
+    p: &Parsed<'_>,
+    op: usize,
+    code: i32,
+    t: usize,
+) -> Result<(f32, i32), ModelError> {
+    let q = &p.tensors[t].quant;
+    let _ = code;
+    if q.channels != 1 {
+        return Err(ModelError::BadQuantization {
+            tensor: t,
+            reason: if q.channels == 0 {
+                "is missing: an int8 activation needs a scale"
+            } else {
+                "is per-channel where one scale is needed"
+            },
+        });
+    }
+    check_scale(t, q.scale)?;
+    if !(-128..=127).contains(&q.zero_point) {
+        return Err(ModelError::BadQuantization {
+            tensor: t,
+            reason: "zero point is outside the int8 range",
+        });
+    }
+    let _ = op;
+    Ok((q.scale, q.zero_point as i32))
+}
+
+fn check_scale(t: usize, s: f32) -> Result<(), ModelError> {
+    if !(s.is_finite() && s > 0.0) {
+        return Err(ModelError::BadQuantization {
+            tensor: t,
+            reason: "scale is not a positive finite number",
+        });
+    }
+    Ok(())
+}
+
+/// Clamp bounds of a fused activation on an int8 output: `zp + round(f / scale)`.
+fn int8_activation_range(a: FloatActivation, scale: f32, zp: i32) -> (i32, i32) {
+    let q = |f: f32| zp.saturating_add(round_half_away_f32(f / scale) as i32);
+    match a {
+        FloatActivation::None => (-128, 127),
+        FloatActivation::Relu => ((-128).max(q(0.0)), 127),
+        FloatActivation::Relu6 => ((-128).max(q(0.0)), 127.min(q(6.0))),
+        FloatActivation::ReluN1To1 => ((-128).max(q(-1.0)), 127.min(q(1.0))),
+    }
+}
+
+fn select_fc(p: &Parsed<'_>, i: usize, op: &RawOp<'_>) -> Result<Kernel, ModelError> {
+    let code = op.code;
+    let bad = |reason: &'static str| ModelError::BadOperator {
+        op: i,
+        code,
+        reason,
+    };
+    let ins = op.inputs();
+    if ins.len() < 2 || ins.len() > 3 {
+        return Err(bad("needs 2 or 3 inputs (input, weights, optional bias)"));
+    }
+    if ins[0] < 0 || ins[1] < 0 {
+        return Err(bad("input or weights tensor is missing"));
+    }
+    let (x, w, out) = (ins[0] as usize, ins[1] as usize, op.output as usize);
+    let bias = ins.get(2).copied().filter(|&b| b >= 0).map(|b| b as usize);
+    if p.is_constant(x) {
+        return Err(bad(
+            "input 0 is a constant tensor; constant folding is not supported",
+        ));
+    }
+    if x == w || Some(x) == bias || Some(w) == bias {
+        return Err(bad("input, weights and bias must be distinct tensors"));
+    }
+    let (mut fused, mut weights_format, mut asymmetric) = (0i8, 0i8, false);
+    match (op.options_type, op.options) {
+        (0, _) => {}
+        (FC_OPTIONS_TAG, Some(o)) => {
+            fused = o
+                .i8(FC_FUSED_ACTIVATION, 0)
+                .map_err(fb("FullyConnectedOptions.fused_activation_function"))?;
+            weights_format = o
+                .i8(FC_WEIGHTS_FORMAT, 0)
+                .map_err(fb("FullyConnectedOptions.weights_format"))?;
+            asymmetric = o
+                .bool(FC_ASYMMETRIC_INPUTS)
+                .map_err(fb("FullyConnectedOptions.asymmetric_quantize_inputs"))?;
+        }
+        (FC_OPTIONS_TAG, None) => {}
+        _ => return Err(bad("builtin_options is not FullyConnectedOptions")),
+    }
+    if weights_format != 0 {
+        return Err(bad("weights_format SHUFFLED4x16INT8 is not supported"));
+    }
+    let activation = match fused {
+        0 => FloatActivation::None,
+        1 => FloatActivation::Relu,
+        2 => FloatActivation::ReluN1To1,
+        3 => FloatActivation::Relu6,
+        _ => {
+            return Err(bad(
+                "fused activation is not NONE, RELU, RELU_N1_TO_1 or RELU6",
+            ))
+        }
+    };
+    let wt = &p.tensors[w];
+    if wt.rank != 2 {
+        return Err(bad("weights are not a 2-D [units, inputs] tensor"));
+    }
+    let (out_dim, in_dim) = (wt.dims[0], wt.dims[1]);
+    let xe = p.tensors[x].elements;
+    if xe % in_dim != 0 {
+        return Err(bad(
+            "input size is not a multiple of the weights' input dimension",
+        ));
+    }
+    let batches = xe / in_dim;
+    if p.tensors[out].elements as u64 != batches as u64 * out_dim as u64 {
+        return Err(bad("output size is not batches × units"));
+    }
+    if let Some(b) = bias {
+        if p.tensors[b].elements != out_dim {
+            return Err(bad("bias length differs from the number of units"));
+        }
+    }
+    let fc = Fc {
+        input: x as u16,
+        weights: w as u16,
+        bias: bias.map(|b| b as u16),
+        output: out as u16,
+        in_dim,
+        out_dim,
+    };
+    let float_data = |t: usize| match p.tensors[t].location {
+        Location::FoldedHalf { .. } => Some(ElementType::F32),
+        _ => Some(p.tensors[t].ty),
+    };
+    let bias_ty = bias.and_then(float_data);
+    let types = (p.tensors[x].ty, float_data(w), bias_ty, p.tensors[out].ty);
+    let types_err = ModelError::UnsupportedTypes {
+        op: i,
+        code,
+        inputs: [Some(types.0), Some(wt.ty), bias.map(|b| p.tensors[b].ty)],
+        output: Some(types.3),
+    };
+    use ElementType::{F32, I32, I8};
+    match types {
+        (F32, Some(F32), None | Some(F32), F32) => Ok(Kernel::FcF32 { fc, activation }),
+        (F32, Some(I8), None | Some(F32), F32) => {
+            if !p.is_constant(w) {
+                return Err(bad("int8 weights must be constant"));
+            }
+            let per_channel = weight_scales(p, w, out_dim)?;
+            Ok(Kernel::FcHybrid {
+                fc,
+                activation,
+                mode: if asymmetric {
+                    InputQuantization::Asymmetric
+                } else {
+                    InputQuantization::Symmetric
+                },
+                per_channel,
+                scratch: 0,
+            })
+        }
+        (I8, Some(I8), None | Some(I32), I8) => {
+            if !p.is_constant(w) {
+                return Err(bad("int8 weights must be constant"));
+            }
+            if let Some(b) = bias {
+                if !p.is_constant(b) {
+                    return Err(bad("int32 bias must be constant"));
+                }
+            }
+            let (s_x, zp_x) = per_tensor_int8(p, i, code, x)?;
+            let (s_y, zp_y) = per_tensor_int8(p, i, code, out)?;
+            let per_channel = weight_scales(p, w, out_dim)?;
+            let s_w = wt.quant.scale;
+            let requant = if per_channel {
+                // Offsets are filled in once the arena is planned.
+                Requant::PerChannel {
+                    multipliers_at: 0,
+                    shifts_at: 0,
+                }
+            } else {
+                let product = f64::from(s_x) * f64::from(s_w);
+                if let Some(b) = bias {
+                    let bq = &p.tensors[b].quant;
+                    if bq.channels >= 1 {
+                        let diff = libm::fabs(product - f64::from(bq.scale));
+                        if diff / f64::from(s_y) > 0.02 {
+                            return Err(bad("bias scale differs from input scale × weight scale"));
+                        }
+                    }
+                }
+                let (multiplier, shift) = quantize_multiplier(product / f64::from(s_y));
+                Requant::PerTensor { multiplier, shift }
+            };
+            let (act_min, act_max) = int8_activation_range(activation, s_y, zp_y);
+            Ok(Kernel::FcI8 {
+                fc,
+                params: Int8FcParams {
+                    input_offset: -zp_x,
+                    output_offset: zp_y,
+                    act_min,
+                    act_max,
+                },
+                requant,
+            })
+        }
+        _ => Err(types_err),
+    }
+}
+
+/// Validates an int8 weight tensor's scales; true when they are per channel.
+fn weight_scales(p: &Parsed<'_>, w: usize, out_dim: u32) -> Result<bool, ModelError> {
+    let q = &p.tensors[w].quant;
+    if q.channels == 0 {
+        return Err(ModelError::BadQuantization {
+            tensor: w,
+            reason: "is missing: int8 weights need a scale",
+        });
+    }
+    if q.has_details {
+        return Err(ModelError::BadQuantization {
+            tensor: w,
+            reason: "uses custom quantization details",
+        });
+    }
+    let per_channel = q.channels > 1;
+    if per_channel && (q.dimension != 0 || q.channels != out_dim) {
+        return Err(ModelError::BadQuantization {
+            tensor: w,
+            reason: "per-channel scales must run along dimension 0 (one per unit)",
+        });
+    }
+    let bytes_scales = |c: usize| -> f32 {
+        let at = q.scales_at as usize + 4 * c;
+        let b = &p.bytes[at..at + 4];
+        f32::from_le_bytes([b[0], b[1], b[2], b[3]])
+    };
+    let bytes_zp = |c: usize| -> i64 {
+        let at = q.zero_points_at as usize + 8 * c;
+        let b = &p.bytes[at..at + 8];
+        i64::from_le_bytes([b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]])
+    };
+    for c in 0..q.channels as usize {
+        check_scale(w, bytes_scales(c))?;
+        if (c as u32) < q.zero_points && bytes_zp(c) != 0 {
+            return Err(ModelError::BadQuantization {
+                tensor: w,
+                reason: "int8 weights must be symmetric (zero point 0)",
+            });
+        }
+    }
+    Ok(per_channel)
+}

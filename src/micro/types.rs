@@ -1,0 +1,452 @@
+//! Element types, tensor descriptions and the errors of loading a model.
+
+use core::fmt;
+
+/// Most tensors a model may have (a resource limit: the model view has fixed capacity).
+pub const MAX_TENSORS: usize = 64;
+/// Most operators a model may have.
+pub const MAX_OPERATORS: usize = 32;
+/// Most graph inputs, and separately most graph outputs.
+pub const MAX_GRAPH_IO: usize = 8;
+/// Highest tensor rank accepted.
+pub const MAX_RANK: usize = 6;
+/// Largest tensor accepted, in bytes.
+pub const MAX_TENSOR_BYTES: usize = 1 << 24;
+
+/// A tensor element type (the schema's `TensorType`, those the interpreter can size).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ElementType {
+    /// 32-bit IEEE float (`FLOAT32` = 0).
+    F32,
+    /// 16-bit IEEE float (`FLOAT16` = 1).
+    F16,
+    /// 32-bit signed integer (`INT32` = 2).
+    I32,
+    /// 8-bit unsigned integer (`UINT8` = 3).
+    U8,
+    /// 64-bit signed integer (`INT64` = 4).
+    I64,
+    /// Boolean, one byte (`BOOL` = 6).
+    Bool,
+    /// 16-bit signed integer (`INT16` = 7).
+    I16,
+    /// 8-bit signed integer (`INT8` = 9).
+    I8,
+    /// 64-bit IEEE float (`FLOAT64` = 10).
+    F64,
+}
+
+impl ElementType {
+    /// The type for a schema `TensorType` code, if it has a fixed element size.
+    pub fn from_code(code: i8) -> Option<ElementType> {
+        Some(match code {
+            0 => ElementType::F32,
+            1 => ElementType::F16,
+            2 => ElementType::I32,
+            3 => ElementType::U8,
+            4 => ElementType::I64,
+            6 => ElementType::Bool,
+            7 => ElementType::I16,
+            9 => ElementType::I8,
+            10 => ElementType::F64,
+            _ => return None,
+        })
+    }
+
+    /// Bytes per element.
+    pub fn size(self) -> usize {
+        match self {
+            ElementType::U8 | ElementType::I8 | ElementType::Bool => 1,
+            ElementType::F16 | ElementType::I16 => 2,
+            ElementType::F32 | ElementType::I32 => 4,
+            ElementType::I64 | ElementType::F64 => 8,
+        }
+    }
+
+    /// The schema's name (`FLOAT32`, `INT8`, ...).
+    pub fn name(self) -> &'static str {
+        match self {
+            ElementType::F32 => "FLOAT32",
+            ElementType::F16 => "FLOAT16",
+            ElementType::I32 => "INT32",
+            ElementType::U8 => "UINT8",
+            ElementType::I64 => "INT64",
+            ElementType::Bool => "BOOL",
+            ElementType::I16 => "INT16",
+            ElementType::I8 => "INT8",
+            ElementType::F64 => "FLOAT64",
+        }
+    }
+}
+
+impl fmt::Display for ElementType {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// The schema name of a builtin operator code, for messages and `inspect`.
+pub fn builtin_name(code: i32) -> &'static str {
+    match code {
+        0 => "ADD",
+        1 => "AVERAGE_POOL_2D",
+        2 => "CONCATENATION",
+        3 => "CONV_2D",
+        4 => "DEPTHWISE_CONV_2D",
+        6 => "DEQUANTIZE",
+        9 => "FULLY_CONNECTED",
+        14 => "LOGISTIC",
+        18 => "MUL",
+        19 => "RELU",
+        20 => "RELU_N1_TO_1",
+        21 => "RELU6",
+        22 => "RESHAPE",
+        25 => "SOFTMAX",
+        28 => "TANH",
+        32 => "CUSTOM",
+        41 => "SUB",
+        114 => "QUANTIZE",
+        _ => "UNKNOWN",
+    }
+}
+
+/// Builtin codes the interpreter runs.
+pub(crate) mod op {
+    pub const DEQUANTIZE: i32 = 6;
+    pub const FULLY_CONNECTED: i32 = 9;
+    pub const LOGISTIC: i32 = 14;
+    pub const RELU: i32 = 19;
+    pub const RELU_N1_TO_1: i32 = 20;
+    pub const RELU6: i32 = 21;
+    pub const RESHAPE: i32 = 22;
+    pub const TANH: i32 = 28;
+    pub const CUSTOM: i32 = 32;
+    pub const QUANTIZE: i32 = 114;
+}
+
+/// Why a model was rejected by [`Model::from_bytes`](super::Model::from_bytes).
+#[derive(Debug, Clone, PartialEq)]
+pub enum ModelError {
+    /// The file is shorter than a FlatBuffer header.
+    TooShort {
+        /// Its length in bytes.
+        len: usize,
+    },
+    /// Bytes 4..8 are not the TFLite file identifier `TFL3`.
+    BadIdentifier {
+        /// The four bytes found.
+        found: [u8; 4],
+    },
+    /// `Model.version` is not the schema version 3.
+    UnsupportedVersion {
+        /// The version found.
+        found: u32,
+    },
+    /// A FlatBuffer structure is broken (an offset or length points outside the file).
+    Malformed {
+        /// Byte offset of the bad value.
+        offset: usize,
+        /// What was wrong.
+        what: &'static str,
+        /// The schema field being read.
+        field: &'static str,
+    },
+    /// A field the interpreter needs is absent.
+    Missing {
+        /// The schema field.
+        field: &'static str,
+    },
+    /// More of something than the fixed-capacity model view holds.
+    TooMany {
+        /// What was counted.
+        what: &'static str,
+        /// How many the model has.
+        count: usize,
+        /// The limit.
+        max: usize,
+    },
+    /// An index in the model points past the end of the vector it indexes.
+    IndexOutOfRange {
+        /// The field holding the index.
+        field: &'static str,
+        /// Index of the table (operator, tensor) that holds the field.
+        owner: usize,
+        /// The index found.
+        index: i64,
+        /// Length of the vector it indexes.
+        len: usize,
+    },
+    /// A tensor's element type is not one the interpreter can size.
+    UnsupportedTensorType {
+        /// Tensor index.
+        tensor: usize,
+        /// The schema `TensorType` code.
+        type_code: i8,
+    },
+    /// A tensor's shape is unusable.
+    BadShape {
+        /// Tensor index.
+        tensor: usize,
+        /// What is wrong with it.
+        reason: &'static str,
+    },
+    /// A tensor uses a feature the interpreter does not implement (variable, sparse, ...).
+    UnsupportedTensor {
+        /// Tensor index.
+        tensor: usize,
+        /// The feature.
+        reason: &'static str,
+    },
+    /// A tensor is bigger than [`MAX_TENSOR_BYTES`].
+    TensorTooLarge {
+        /// Tensor index.
+        tensor: usize,
+        /// Its size in bytes (saturated).
+        bytes: u64,
+        /// The limit.
+        max: usize,
+    },
+    /// A constant tensor's buffer does not hold exactly shape × element size bytes.
+    BufferSize {
+        /// Tensor index.
+        tensor: usize,
+        /// Buffer index.
+        buffer: usize,
+        /// Bytes the shape and type need.
+        expected: usize,
+        /// Bytes the buffer has.
+        found: usize,
+    },
+    /// A buffer keeps its data outside the FlatBuffer (`Buffer.offset/size`, files over 2 GB).
+    ExternalBuffer {
+        /// Buffer index.
+        buffer: usize,
+    },
+    /// A tensor's quantization parameters are unusable.
+    BadQuantization {
+        /// Tensor index.
+        tensor: usize,
+        /// What is wrong with them.
+        reason: &'static str,
+    },
+    /// An operator the interpreter does not implement.
+    UnsupportedOperator {
+        /// Operator index in the subgraph.
+        op: usize,
+        /// Its builtin code, `max(deprecated_builtin_code, builtin_code)`.
+        code: i32,
+    },
+    /// A supported operator with a combination of tensor types it does not implement.
+    UnsupportedTypes {
+        /// Operator index.
+        op: usize,
+        /// Builtin code.
+        code: i32,
+        /// Types of inputs 0, 1, 2 (`None` when absent).
+        inputs: [Option<ElementType>; 3],
+        /// Type of output 0.
+        output: Option<ElementType>,
+    },
+    /// An operator whose inputs, outputs, shapes or options do not fit together.
+    BadOperator {
+        /// Operator index.
+        op: usize,
+        /// Builtin code.
+        code: i32,
+        /// What does not fit.
+        reason: &'static str,
+    },
+    /// The data flow is broken: a tensor read before it is written, written twice, ...
+    Dataflow {
+        /// Operator index (the operator count for graph outputs).
+        op: usize,
+        /// Tensor index.
+        tensor: usize,
+        /// What is wrong.
+        reason: &'static str,
+    },
+}
+
+impl fmt::Display for ModelError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            ModelError::TooShort { len } => {
+                write!(f, "file is {len} bytes, too short for a TFLite FlatBuffer")
+            }
+            ModelError::BadIdentifier { found } => write!(
+                f,
+                "file identifier at bytes 4..8 is {:?}, expected \"TFL3\" (not a .tflite file)",
+                EscapedBytes(found)
+            ),
+            ModelError::UnsupportedVersion { found } => {
+                write!(f, "Model.version is {found}, expected schema version 3")
+            }
+            ModelError::Malformed {
+                offset,
+                what,
+                field,
+            } => write!(f, "malformed FlatBuffer at byte {offset} ({field}): {what}"),
+            ModelError::Missing { field } => write!(f, "required field {field} is missing"),
+            ModelError::TooMany { what, count, max } => write!(
+                f,
+                "model has {count} {what}, the interpreter's limit is {max}"
+            ),
+            ModelError::IndexOutOfRange {
+                field,
+                owner,
+                index,
+                len,
+            } => write!(
+                f,
+                "{field} of entry {owner} is {index}, out of range (0..{len})"
+            ),
+            ModelError::UnsupportedTensorType { tensor, type_code } => write!(
+                f,
+                "tensor {tensor}: TensorType code {type_code} is not supported"
+            ),
+            ModelError::BadShape { tensor, reason } => write!(f, "tensor {tensor}: {reason}"),
+            ModelError::UnsupportedTensor { tensor, reason } => {
+                write!(f, "tensor {tensor}: {reason} not supported")
+            }
+            ModelError::TensorTooLarge { tensor, bytes, max } => write!(
+                f,
+                "tensor {tensor}: {bytes} bytes exceeds the limit of {max} bytes"
+            ),
+            ModelError::BufferSize {
+                tensor,
+                buffer,
+                expected,
+                found,
+            } => write!(
+                f,
+                "tensor {tensor}: buffer {buffer} holds {found} bytes, shape and type need {expected}"
+            ),
+            ModelError::ExternalBuffer { buffer } => write!(
+                f,
+                "buffer {buffer} stores its data outside the FlatBuffer (offset/size), not supported"
+            ),
+            ModelError::BadQuantization { tensor, reason } => {
+                write!(f, "tensor {tensor}: quantization {reason}")
+            }
+            ModelError::UnsupportedOperator { op, code } => write!(
+                f,
+                "op {op} ({} = {code}): operator not supported",
+                builtin_name(*code)
+            ),
+            ModelError::UnsupportedTypes {
+                op,
+                code,
+                inputs,
+                output,
+            } => {
+                write!(f, "op {op} ({} = {code}): type combination inputs (", builtin_name(*code))?;
+                for (i, t) in inputs.iter().enumerate() {
+                    if i > 0 {
+                        f.write_str(", ")?;
+                    }
+                    match t {
+                        Some(t) => write!(f, "{t}")?,
+                        None => f.write_str("-")?,
+                    }
+                }
+                f.write_str(") → ")?;
+                match output {
+                    Some(t) => write!(f, "{t}")?,
+                    None => f.write_str("-")?,
+                }
+                f.write_str(" not supported")
+            }
+            ModelError::BadOperator { op, code, reason } => {
+                write!(f, "op {op} ({} = {code}): {reason}", builtin_name(*code))
+            }
+            ModelError::Dataflow { op, tensor, reason } => {
+                write!(f, "op {op}, tensor {tensor}: {reason}")
+            }
+        }
+    }
+}
+
+struct EscapedBytes<'a>(&'a [u8; 4]);
+
+impl fmt::Debug for EscapedBytes<'_> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str("\"")?;
+        for &b in self.0 {
+            for c in core::ascii::escape_default(b) {
+                write!(f, "{}", c as char)?;
+            }
+        }
+        f.write_str("\"")
+    }
+}
+
+#[cfg(feature = "std")]
+impl std::error::Error for ModelError {}
+
+/// Why an [`Interpreter`](super::Interpreter) call failed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum InterpreterError {
+    /// The arena is smaller than the plan needs (after aligning its start).
+    ArenaTooSmall {
+        /// Bytes needed for this slice (plan plus the padding its address requires).
+        needed: usize,
+        /// Bytes given.
+        given: usize,
+    },
+    /// No graph input with that index.
+    NoSuchInput {
+        /// Index asked for.
+        index: usize,
+        /// Number of inputs.
+        count: usize,
+    },
+    /// No graph output with that index.
+    NoSuchOutput {
+        /// Index asked for.
+        index: usize,
+        /// Number of outputs.
+        count: usize,
+    },
+    /// The tensor has another element type than the accessor's.
+    WrongType {
+        /// Tensor index.
+        tensor: usize,
+        /// Type of the accessor.
+        expected: ElementType,
+        /// Type of the tensor.
+        found: ElementType,
+    },
+    /// The arena plan is inconsistent (a bug: a validated model never gives it).
+    Internal {
+        /// Operator index.
+        op: usize,
+    },
+}
+
+impl fmt::Display for InterpreterError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            InterpreterError::ArenaTooSmall { needed, given } => write!(
+                f,
+                "arena too small: the model needs {needed} bytes, {given} given"
+            ),
+            InterpreterError::NoSuchInput { index, count } => {
+                write!(f, "input {index} does not exist (the model has {count})")
+            }
+            InterpreterError::NoSuchOutput { index, count } => {
+                write!(f, "output {index} does not exist (the model has {count})")
+            }
+            InterpreterError::WrongType {
+                tensor,
+                expected,
+                found,
+            } => write!(f, "tensor {tensor} is {found}, not {expected}"),
+            InterpreterError::Internal { op } => {
+                write!(f, "op {op}: arena plan inconsistent (interpreter bug)")
+            }
+        }
+    }
+}
+
+#[cfg(feature = "std")]
+impl std::error::Error for InterpreterError {}
