@@ -1,8 +1,287 @@
 //! model.json to .tflite: parsing, scaler folding, quantization and the FlatBuffer writer.
+//!
+//! Data flows one way: [`MlpModel`] (validated) → `fold` (scalers folded, TFLite layout) →
+//! `graph` (tensors, buffers, operators for one [`Quantize`] mode) → `writer` (bytes).
+//!
+//! ```
+//! use tflite_rs::convert::{convert, ConvertOptions, MlpModel};
+//! let m = MlpModel::from_json_str(r#"{"format": "tflite-rs/mlp@1",
+//!   "inputs": ["x"], "outputs": ["y"],
+//!   "layers": [{"type": "dense", "units": 1, "activation": "linear",
+//!               "kernel": [[2.0]], "bias": [0.5]}]}"#).unwrap();
+//! let bytes = convert(&m, &ConvertOptions::default()).unwrap();
+//! assert_eq!(&bytes[4..8], b"TFL3");
+//! ```
 
+use std::fmt;
+
+mod fold;
+mod graph;
 mod json;
 pub mod model_json;
+mod quant;
+mod writer;
 
+pub use fold::{fold, FoldedLayer, FoldedNet};
 pub use model_json::{
     Activation, DenseLayer, MlpModel, ModelJsonError, PredictError, Scaler, FORMAT,
 };
+pub use quant::{
+    activation_quant, quantize_bias, quantize_symmetric, quantize_value, ActivationQuant,
+    SymmetricWeights,
+};
+pub use writer::PAYLOAD_ALIGN;
+
+/// Metadata name under which an unfolded input scaler is kept (JSON `{"mean":…,"scale":…}`).
+pub const INPUT_SCALER_METADATA: &str = "tflite-rs/input_scaler";
+/// Metadata name under which an unfolded output scaler is kept.
+pub const OUTPUT_SCALER_METADATA: &str = "tflite-rs/output_scaler";
+
+/// How weights and activations are stored.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Quantize {
+    /// float32 everywhere.
+    #[default]
+    None,
+    /// int8 symmetric weights, float activations: the hybrid FULLY_CONNECTED (TF's
+    /// "dynamic range" quantization), with asymmetric input quantization at run time.
+    Int8Weights,
+    /// float16 weights and biases, each dequantized to float32 by a DEQUANTIZE op.
+    Float16,
+    /// Full integer: int8 activations and weights, int32 biases, calibrated ranges.
+    Int8,
+}
+
+impl Quantize {
+    /// The name used on the command line and in fixture file names.
+    pub fn name(self) -> &'static str {
+        match self {
+            Quantize::None => "none",
+            Quantize::Int8Weights => "int8-weights",
+            Quantize::Float16 => "float16",
+            Quantize::Int8 => "int8",
+        }
+    }
+}
+
+/// The type of the model's input and output tensors in `Int8` mode.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum IoType {
+    /// float32 I/O: QUANTIZE at the input, DEQUANTIZE at the output.
+    #[default]
+    Float,
+    /// int8 I/O: the caller quantizes with the input tensor's scale and zero point.
+    Int8,
+}
+
+/// Conversion options; the default is float32, per-channel, scalers folded, float I/O.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct ConvertOptions {
+    /// The quantization mode.
+    pub quantize: Quantize,
+    /// One weight scale per tensor instead of per output channel (int8 modes).
+    pub per_tensor: bool,
+    /// Fold the scalers into the first and last layers (default). `false` keeps
+    /// standardised units; the scalers are then stored as metadata, not lost.
+    pub fold_scalers: bool,
+    /// I/O type in `Int8` mode.
+    pub io: IoType,
+    /// Calibration input rows for `Int8`, in the model's input units (before its input
+    /// scaler): the ranges of every activation come from running them through the network.
+    pub calibration: Option<Vec<Vec<f32>>>,
+}
+
+impl ConvertOptions {
+    /// Options for one mode, otherwise the defaults (scalers folded).
+    pub fn new(quantize: Quantize) -> ConvertOptions {
+        ConvertOptions {
+            quantize,
+            fold_scalers: true,
+            ..Default::default()
+        }
+    }
+}
+
+/// Why a conversion failed.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ConvertError {
+    /// An option that does not apply to the chosen mode.
+    InvalidOptions {
+        /// The option, as on the command line.
+        option: &'static str,
+        /// Why.
+        message: String,
+    },
+    /// `Int8` needs calibration rows.
+    MissingCalibration,
+    /// A calibration row is unusable.
+    Calibration {
+        /// 0-based row index.
+        row: usize,
+        /// What is wrong.
+        message: String,
+    },
+    /// A dimension does not fit the format's int32 fields.
+    TooLarge {
+        /// What.
+        what: String,
+    },
+    /// The FlatBuffer writer could not produce a valid, aligned file (a bug).
+    Writer {
+        /// What went wrong.
+        message: String,
+    },
+}
+
+impl fmt::Display for ConvertError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            ConvertError::InvalidOptions { option, message } => write!(f, "{option}: {message}"),
+            ConvertError::MissingCalibration => {
+                write!(
+                    f,
+                    "--quantize int8 needs calibration rows (--calibration FILE.csv)"
+                )
+            }
+            ConvertError::Calibration { row, message } => {
+                write!(f, "calibration row {row}: {message}")
+            }
+            ConvertError::TooLarge { what } => write!(f, "too large for TFLite: {what}"),
+            ConvertError::Writer { message } => write!(f, "internal writer error: {message}"),
+        }
+    }
+}
+
+impl std::error::Error for ConvertError {}
+
+fn check_options(model: &MlpModel, opts: &ConvertOptions) -> Result<(), ConvertError> {
+    if opts.per_tensor && !matches!(opts.quantize, Quantize::Int8Weights | Quantize::Int8) {
+        return Err(ConvertError::InvalidOptions {
+            option: "--per-tensor",
+            message: format!(
+                "applies to --quantize int8-weights and int8, not {}",
+                opts.quantize.name()
+            ),
+        });
+    }
+    if opts.io == IoType::Int8 && opts.quantize != Quantize::Int8 {
+        return Err(ConvertError::InvalidOptions {
+            option: "--io int8",
+            message: format!(
+                "int8 inputs and outputs need --quantize int8, not {}",
+                opts.quantize.name()
+            ),
+        });
+    }
+    if opts.quantize != Quantize::Int8 && opts.calibration.is_some() {
+        return Err(ConvertError::InvalidOptions {
+            option: "--calibration",
+            message: format!(
+                "only --quantize int8 is calibrated, not {}",
+                opts.quantize.name()
+            ),
+        });
+    }
+    if let Some(rows) = &opts.calibration {
+        if rows.is_empty() {
+            return Err(ConvertError::Calibration {
+                row: 0,
+                message: "no rows".into(),
+            });
+        }
+        for (r, row) in rows.iter().enumerate() {
+            if row.len() != model.inputs.len() {
+                return Err(ConvertError::Calibration {
+                    row: r,
+                    message: format!(
+                        "{} values, the model takes {}",
+                        row.len(),
+                        model.inputs.len()
+                    ),
+                });
+            }
+            if let Some(c) = row.iter().position(|v| !v.is_finite()) {
+                return Err(ConvertError::Calibration {
+                    row: r,
+                    message: format!("{} ({}) is not finite", row[c], model.inputs[c]),
+                });
+            }
+        }
+    }
+    Ok(())
+}
+
+fn scaler_json(s: &Scaler) -> Vec<u8> {
+    let list = |v: &[f64]| {
+        v.iter()
+            .map(|x| format!("{x:?}"))
+            .collect::<Vec<_>>()
+            .join(",")
+    };
+    format!(
+        "{{\"mean\":[{}],\"scale\":[{}]}}",
+        list(&s.mean),
+        list(&s.scale)
+    )
+    .into_bytes()
+}
+
+/// Converts a model to a TFLite FlatBuffer. The same model and options always give the
+/// same bytes.
+pub fn convert(model: &MlpModel, opts: &ConvertOptions) -> Result<Vec<u8>, ConvertError> {
+    check_options(model, opts)?;
+    let net = fold::fold(model, opts.fold_scalers);
+    let calibration: Vec<Vec<f64>> = match (&opts.calibration, opts.quantize) {
+        (Some(rows), Quantize::Int8) => rows
+            .iter()
+            .map(|r| {
+                let mut x: Vec<f64> = r.iter().map(|&v| f64::from(v)).collect();
+                if let (false, Some(sc)) = (opts.fold_scalers, &model.input_scaler) {
+                    for (v, (m, s)) in x.iter_mut().zip(sc.mean.iter().zip(&sc.scale)) {
+                        *v = (*v - m) / s;
+                    }
+                }
+                x
+            })
+            .collect(),
+        (None, Quantize::Int8) => return Err(ConvertError::MissingCalibration),
+        _ => Vec::new(),
+    };
+    let mut g = graph::lower(
+        &net,
+        &graph::LowerOptions {
+            quantize: opts.quantize,
+            per_tensor: opts.per_tensor,
+            io: opts.io,
+            calibration: &calibration,
+        },
+    )?;
+    let widths: Vec<String> = std::iter::once(net.input_width())
+        .chain(net.layers.iter().map(|l| l.units))
+        .map(|w| w.to_string())
+        .collect();
+    let mut description = format!(
+        "tflite-rs {}: dense {}, {}{}",
+        env!("CARGO_PKG_VERSION"),
+        widths.join("-"),
+        opts.quantize.name(),
+        if opts.per_tensor { " per-tensor" } else { "" }
+    );
+    if opts.quantize == Quantize::Int8 && opts.io == IoType::Int8 {
+        description.push_str(", int8 I/O");
+    }
+    if !opts.fold_scalers {
+        if let Some(sc) = &model.input_scaler {
+            description.push_str(", standardised inputs");
+            g.metadata
+                .push((INPUT_SCALER_METADATA.into(), scaler_json(sc)));
+        }
+        if let Some(sc) = &model.output_scaler {
+            description.push_str(", standardised outputs");
+            g.metadata
+                .push((OUTPUT_SCALER_METADATA.into(), scaler_json(sc)));
+        }
+    }
+    g.description = description;
+    writer::write(&g)
+}

@@ -1,0 +1,544 @@
+//! The lowered graph: tensors, buffers and operators as they will appear in the file, built
+//! from a [`FoldedNet`] for one quantization mode. The writer only serialises this.
+
+use half::f16;
+
+use super::fold::FoldedNet;
+use super::model_json::Activation;
+use super::quant::{self, ActivationQuant};
+use super::{ConvertError, IoType, Quantize};
+use crate::schema::{ActivationFunctionType, BuiltinOperator, TensorType};
+
+/// Quantization of one tensor as stored in the file.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct TensorQuant {
+    pub scale: Vec<f32>,
+    pub zero_point: Vec<i64>,
+    pub quantized_dimension: i32,
+    /// Calibrated range, recorded for activations (as the official converter does).
+    pub min_max: Option<(f32, f32)>,
+}
+
+/// One tensor.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct TensorDef {
+    pub name: String,
+    pub shape: Vec<i32>,
+    pub ty: TensorType,
+    /// Index into `Graph::buffers` (0 = no data).
+    pub buffer: u32,
+    pub quant: Option<TensorQuant>,
+}
+
+/// Builtin options of an operator.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) enum OpOptions {
+    None,
+    FullyConnected {
+        activation: ActivationFunctionType,
+        asymmetric_quantize_inputs: bool,
+    },
+    Quantize,
+    Dequantize,
+}
+
+/// One operator.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct OpDef {
+    pub code: BuiltinOperator,
+    pub version: i32,
+    pub inputs: Vec<i32>,
+    pub outputs: Vec<i32>,
+    pub options: OpOptions,
+}
+
+/// A whole single-subgraph model.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct Graph {
+    pub tensors: Vec<TensorDef>,
+    /// `buffers[0]` is the empty sentinel.
+    pub buffers: Vec<Vec<u8>>,
+    pub ops: Vec<OpDef>,
+    pub inputs: Vec<i32>,
+    pub outputs: Vec<i32>,
+    pub description: String,
+    /// (name, payload) pairs; each payload gets its own buffer.
+    pub metadata: Vec<(String, Vec<u8>)>,
+}
+
+impl Graph {
+    fn new() -> Graph {
+        Graph {
+            tensors: Vec::new(),
+            buffers: vec![Vec::new()],
+            ops: Vec::new(),
+            inputs: Vec::new(),
+            outputs: Vec::new(),
+            description: String::new(),
+            metadata: Vec::new(),
+        }
+    }
+
+    fn tensor(
+        &mut self,
+        name: String,
+        shape: Vec<i32>,
+        ty: TensorType,
+        data: Option<Vec<u8>>,
+        quant: Option<TensorQuant>,
+    ) -> i32 {
+        let buffer = match data {
+            Some(d) => {
+                self.buffers.push(d);
+                (self.buffers.len() - 1) as u32
+            }
+            None => 0,
+        };
+        self.tensors.push(TensorDef {
+            name,
+            shape,
+            ty,
+            buffer,
+            quant,
+        });
+        (self.tensors.len() - 1) as i32
+    }
+
+    fn op(
+        &mut self,
+        code: BuiltinOperator,
+        version: i32,
+        inputs: Vec<i32>,
+        outputs: Vec<i32>,
+        options: OpOptions,
+    ) {
+        self.ops.push(OpDef {
+            code,
+            version,
+            inputs,
+            outputs,
+            options,
+        });
+    }
+}
+
+fn f32_bytes(v: &[f32]) -> Vec<u8> {
+    v.iter().flat_map(|x| x.to_le_bytes()).collect()
+}
+
+fn f16_bytes(v: &[f32]) -> Vec<u8> {
+    v.iter()
+        .flat_map(|&x| f16::from_f32(x).to_le_bytes())
+        .collect()
+}
+
+fn i8_bytes(v: &[i8]) -> Vec<u8> {
+    v.iter().map(|&x| x as u8).collect()
+}
+
+fn i32_bytes(v: &[i32]) -> Vec<u8> {
+    v.iter().flat_map(|x| x.to_le_bytes()).collect()
+}
+
+fn dim(n: usize, what: &str) -> Result<i32, ConvertError> {
+    i32::try_from(n).map_err(|_| ConvertError::TooLarge {
+        what: format!("{what} has {n} elements"),
+    })
+}
+
+fn act_quant(q: &ActivationQuant) -> TensorQuant {
+    TensorQuant {
+        scale: vec![q.scale],
+        zero_point: vec![i64::from(q.zero_point)],
+        quantized_dimension: 0,
+        min_max: Some((q.min, q.max)),
+    }
+}
+
+/// TFLite's fixed output quantization of int8 TANH (1/128, 0) and LOGISTIC (1/256, −128).
+fn fixed_output_quant(act: Activation) -> ActivationQuant {
+    match act {
+        Activation::Tanh => ActivationQuant {
+            scale: 1.0 / 128.0,
+            zero_point: 0,
+            min: -1.0,
+            max: 127.0 / 128.0,
+        },
+        _ => ActivationQuant {
+            scale: 1.0 / 256.0,
+            zero_point: -128,
+            min: 0.0,
+            max: 255.0 / 256.0,
+        },
+    }
+}
+
+/// How an activation is expressed: fused into the FC, or as a separate op.
+fn split_activation(act: Activation) -> (ActivationFunctionType, Option<BuiltinOperator>) {
+    match act {
+        Activation::Linear => (ActivationFunctionType::None, None),
+        Activation::Relu => (ActivationFunctionType::Relu, None),
+        Activation::Relu6 => (ActivationFunctionType::Relu6, None),
+        Activation::Tanh => (ActivationFunctionType::None, Some(BuiltinOperator::Tanh)),
+        Activation::Sigmoid => (
+            ActivationFunctionType::None,
+            Some(BuiltinOperator::Logistic),
+        ),
+    }
+}
+
+/// Calibration ranges: per layer, the FC output (pre separate activation) and the layer
+/// output; plus the input.
+struct Ranges {
+    input: (f64, f64),
+    fc_out: Vec<(f64, f64)>,
+}
+
+fn calibrate(net: &FoldedNet, rows: &[Vec<f64>]) -> Ranges {
+    let n = net.layers.len();
+    let mut input = (f64::INFINITY, f64::NEG_INFINITY);
+    let mut fc_out = vec![(f64::INFINITY, f64::NEG_INFINITY); n];
+    let widen = |r: &mut (f64, f64), v: &[f64]| {
+        for &x in v {
+            r.0 = r.0.min(x);
+            r.1 = r.1.max(x);
+        }
+    };
+    for row in rows {
+        widen(&mut input, row);
+        let mut x = row.clone();
+        for (k, l) in net.layers.iter().enumerate() {
+            // The FC's own output: ReLU/ReLU6 are fused into it, tanh/sigmoid follow it.
+            let pre: Vec<f64> = l
+                .affine(&x)
+                .into_iter()
+                .map(|v| match l.activation {
+                    Activation::Relu | Activation::Relu6 => l.activation.apply(v),
+                    _ => v,
+                })
+                .collect();
+            widen(&mut fc_out[k], &pre);
+            x = match l.activation {
+                Activation::Tanh | Activation::Sigmoid => {
+                    pre.iter().map(|&v| l.activation.apply(v)).collect()
+                }
+                _ => pre,
+            };
+        }
+    }
+    Ranges { input, fc_out }
+}
+
+/// Options the lowering needs (already validated by `convert`).
+pub(crate) struct LowerOptions<'a> {
+    pub quantize: Quantize,
+    pub per_tensor: bool,
+    pub io: IoType,
+    /// Calibration rows in the deployed network's input units (int8 only).
+    pub calibration: &'a [Vec<f64>],
+}
+
+/// Lowers the network to a graph for the given mode.
+pub(crate) fn lower(net: &FoldedNet, opts: &LowerOptions<'_>) -> Result<Graph, ConvertError> {
+    let mut g = Graph::new();
+    let n_in = dim(net.input_width(), "the input")?;
+    let int8 = opts.quantize == Quantize::Int8;
+    let ranges = if int8 {
+        Some(calibrate(net, opts.calibration))
+    } else {
+        None
+    };
+    let input_q = ranges
+        .as_ref()
+        .map(|r| quant::activation_quant(r.input.0, r.input.1));
+
+    // The graph input.
+    let int8_io = int8 && opts.io == IoType::Int8;
+    let input = g.tensor(
+        "input".into(),
+        vec![1, n_in],
+        if int8_io {
+            TensorType::Int8
+        } else {
+            TensorType::Float32
+        },
+        None,
+        if int8_io {
+            input_q.as_ref().map(act_quant)
+        } else {
+            None
+        },
+    );
+    g.inputs.push(input);
+    let mut x = input;
+    if let (true, false, Some(q)) = (int8, int8_io, &input_q) {
+        let xq = g.tensor(
+            "input/int8".into(),
+            vec![1, n_in],
+            TensorType::Int8,
+            None,
+            Some(act_quant(q)),
+        );
+        g.op(
+            BuiltinOperator::Quantize,
+            1,
+            vec![x],
+            vec![xq],
+            OpOptions::Quantize,
+        );
+        x = xq;
+    }
+    let mut x_q = input_q;
+
+    let last = net.layers.len() - 1;
+    for (k, l) in net.layers.iter().enumerate() {
+        let units = dim(l.units, "a layer")?;
+        let fan_in = dim(l.fan_in, "a layer")?;
+        dim(l.weights.len(), "a weight matrix")?;
+        let (fused, separate) = split_activation(l.activation);
+        let name = |s: &str| format!("dense_{k}/{s}");
+        let out_name = if k == last && separate.is_none() && !int8 {
+            "output".to_string()
+        } else {
+            name("out")
+        };
+        match opts.quantize {
+            Quantize::None | Quantize::Float16 => {
+                let (w, b) = if opts.quantize == Quantize::None {
+                    let w = g.tensor(
+                        name("weights"),
+                        vec![units, fan_in],
+                        TensorType::Float32,
+                        Some(f32_bytes(&l.weights)),
+                        None,
+                    );
+                    let b = g.tensor(
+                        name("bias"),
+                        vec![units],
+                        TensorType::Float32,
+                        Some(f32_bytes(&l.bias)),
+                        None,
+                    );
+                    (w, b)
+                } else {
+                    let w16 = g.tensor(
+                        name("weights/f16"),
+                        vec![units, fan_in],
+                        TensorType::Float16,
+                        Some(f16_bytes(&l.weights)),
+                        None,
+                    );
+                    let b16 = g.tensor(
+                        name("bias/f16"),
+                        vec![units],
+                        TensorType::Float16,
+                        Some(f16_bytes(&l.bias)),
+                        None,
+                    );
+                    let w = g.tensor(
+                        name("weights"),
+                        vec![units, fan_in],
+                        TensorType::Float32,
+                        None,
+                        None,
+                    );
+                    let b = g.tensor(name("bias"), vec![units], TensorType::Float32, None, None);
+                    g.op(
+                        BuiltinOperator::Dequantize,
+                        3,
+                        vec![w16],
+                        vec![w],
+                        OpOptions::Dequantize,
+                    );
+                    g.op(
+                        BuiltinOperator::Dequantize,
+                        3,
+                        vec![b16],
+                        vec![b],
+                        OpOptions::Dequantize,
+                    );
+                    (w, b)
+                };
+                let y = g.tensor(out_name, vec![1, units], TensorType::Float32, None, None);
+                g.op(
+                    BuiltinOperator::FullyConnected,
+                    1,
+                    vec![x, w, b],
+                    vec![y],
+                    OpOptions::FullyConnected {
+                        activation: fused,
+                        asymmetric_quantize_inputs: false,
+                    },
+                );
+                x = y;
+            }
+            Quantize::Int8Weights => {
+                let q = quant::quantize_symmetric(&l.weights, l.units, !opts.per_tensor);
+                let wq = TensorQuant {
+                    zero_point: vec![0; q.scales.len()],
+                    scale: q.scales,
+                    quantized_dimension: 0,
+                    min_max: None,
+                };
+                let w = g.tensor(
+                    name("weights"),
+                    vec![units, fan_in],
+                    TensorType::Int8,
+                    Some(i8_bytes(&q.values)),
+                    Some(wq),
+                );
+                let b = g.tensor(
+                    name("bias"),
+                    vec![units],
+                    TensorType::Float32,
+                    Some(f32_bytes(&l.bias)),
+                    None,
+                );
+                let y = g.tensor(out_name, vec![1, units], TensorType::Float32, None, None);
+                // Versions as TF assigns them: hybrid asymmetric per-tensor 9, per-channel 12.
+                let version = if opts.per_tensor { 9 } else { 12 };
+                g.op(
+                    BuiltinOperator::FullyConnected,
+                    version,
+                    vec![x, w, b],
+                    vec![y],
+                    OpOptions::FullyConnected {
+                        activation: fused,
+                        asymmetric_quantize_inputs: true,
+                    },
+                );
+                x = y;
+            }
+            Quantize::Int8 => {
+                let ranges = ranges.as_ref().ok_or(ConvertError::MissingCalibration)?;
+                let in_q = x_q.ok_or(ConvertError::MissingCalibration)?;
+                let q = quant::quantize_symmetric(&l.weights, l.units, !opts.per_tensor);
+                let (bq, bscales) = quant::quantize_bias(&l.bias, in_q.scale, &q.scales);
+                let nz = q.scales.len();
+                let w = g.tensor(
+                    name("weights"),
+                    vec![units, fan_in],
+                    TensorType::Int8,
+                    Some(i8_bytes(&q.values)),
+                    Some(TensorQuant {
+                        zero_point: vec![0; nz],
+                        scale: q.scales,
+                        quantized_dimension: 0,
+                        min_max: None,
+                    }),
+                );
+                let b = g.tensor(
+                    name("bias"),
+                    vec![units],
+                    TensorType::Int32,
+                    Some(i32_bytes(&bq)),
+                    Some(TensorQuant {
+                        zero_point: vec![0; bscales.len()],
+                        scale: bscales,
+                        quantized_dimension: 0,
+                        min_max: None,
+                    }),
+                );
+                let (lo, hi) = ranges.fc_out[k];
+                let out_q = quant::activation_quant(lo, hi);
+                let y = g.tensor(
+                    name("out"),
+                    vec![1, units],
+                    TensorType::Int8,
+                    None,
+                    Some(act_quant(&out_q)),
+                );
+                g.op(
+                    BuiltinOperator::FullyConnected,
+                    4,
+                    vec![x, w, b],
+                    vec![y],
+                    OpOptions::FullyConnected {
+                        activation: fused,
+                        asymmetric_quantize_inputs: false,
+                    },
+                );
+                x = y;
+                x_q = Some(out_q);
+            }
+        }
+        if let Some(op) = separate {
+            let tag = if op == BuiltinOperator::Tanh {
+                "tanh"
+            } else {
+                "sigmoid"
+            };
+            if int8 {
+                let q = fixed_output_quant(l.activation);
+                let y = g.tensor(
+                    name(tag),
+                    vec![1, units],
+                    TensorType::Int8,
+                    None,
+                    Some(act_quant(&q)),
+                );
+                g.op(op, 2, vec![x], vec![y], OpOptions::None);
+                x = y;
+                x_q = Some(q);
+            } else {
+                let nm = if k == last {
+                    "output".to_string()
+                } else {
+                    name(tag)
+                };
+                let y = g.tensor(nm, vec![1, units], TensorType::Float32, None, None);
+                g.op(op, 1, vec![x], vec![y], OpOptions::None);
+                x = y;
+            }
+        }
+    }
+    if int8 {
+        if int8_io {
+            g.tensors[x as usize].name = "output".into();
+        } else {
+            let n_out = dim(net.output_width(), "the output")?;
+            let y = g.tensor(
+                "output".into(),
+                vec![1, n_out],
+                TensorType::Float32,
+                None,
+                None,
+            );
+            g.op(
+                BuiltinOperator::Dequantize,
+                2,
+                vec![x],
+                vec![y],
+                OpOptions::Dequantize,
+            );
+            x = y;
+        }
+    }
+    g.outputs.push(x);
+    g.metadata
+        .push(("min_runtime_version".into(), min_runtime_version(&g.ops)));
+    Ok(g)
+}
+
+/// The TensorFlow release that first runs every (op, version) used, as a 16-byte NUL-padded
+/// string, like TF's exporter writes it (values from TF's runtime-version table, for the
+/// pairs this converter emits).
+fn min_runtime_version(ops: &[OpDef]) -> Vec<u8> {
+    let needed = |op: &OpDef| -> [u32; 3] {
+        match (op.code, op.version) {
+            (BuiltinOperator::FullyConnected, 1) => [1, 5, 0],
+            (BuiltinOperator::FullyConnected, 4) => [1, 14, 0],
+            (BuiltinOperator::FullyConnected, 9) => [2, 3, 0],
+            (BuiltinOperator::FullyConnected, 12) => [2, 17, 0],
+            (BuiltinOperator::Dequantize, 2) => [1, 14, 0],
+            (BuiltinOperator::Dequantize, 3) => [1, 15, 0],
+            (BuiltinOperator::Quantize, 1) => [1, 14, 0],
+            (BuiltinOperator::Tanh | BuiltinOperator::Logistic, 1 | 2) => [1, 14, 0],
+            _ => [1, 5, 0],
+        }
+    };
+    let v = ops.iter().map(needed).max().unwrap_or([1, 5, 0]);
+    let mut s = format!("{}.{}.{}", v[0], v[1], v[2]).into_bytes();
+    s.resize(16, 0);
+    s
+}

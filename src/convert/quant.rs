@@ -1,0 +1,161 @@
+//! Quantization parameters as the TFLite converter chooses them: symmetric int8 weights
+//! (per channel or per tensor, zero point 0, range ±127), asymmetric int8 activations from a
+//! calibrated range that always contains 0, and int32 biases at scale `s_x · s_w[c]`.
+
+/// Round half away from zero, in f64 (C's `round`).
+fn round_away(x: f64) -> f64 {
+    x.round()
+}
+
+/// Symmetric int8 weights for a row-major `[rows][cols]` matrix: one scale per row
+/// (`per_channel`, TFLite's quantized_dimension 0) or one for the whole tensor.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SymmetricWeights {
+    /// The quantized values, same layout as the input.
+    pub values: Vec<i8>,
+    /// One scale per row, or a single scale.
+    pub scales: Vec<f32>,
+}
+
+/// Quantizes weights symmetrically: `s = max|w| / 127`, `q = round(w / s)` clamped to ±127.
+/// An all-zero row (or tensor) gets scale 1 so that no scale is zero.
+pub fn quantize_symmetric(weights: &[f32], rows: usize, per_channel: bool) -> SymmetricWeights {
+    let cols = weights.len().checked_div(rows).unwrap_or(0);
+    let scale_of = |vals: &[f32]| -> f32 {
+        let max = vals.iter().fold(0.0f64, |m, &v| m.max(f64::from(v).abs()));
+        if max == 0.0 {
+            1.0
+        } else {
+            (max / 127.0) as f32
+        }
+    };
+    let scales: Vec<f32> = if per_channel {
+        weights.chunks(cols.max(1)).map(scale_of).collect()
+    } else {
+        vec![scale_of(weights)]
+    };
+    let values = weights
+        .iter()
+        .enumerate()
+        .map(|(k, &w)| {
+            let s = if per_channel {
+                scales[k / cols.max(1)]
+            } else {
+                scales[0]
+            };
+            round_away(f64::from(w) / f64::from(s)).clamp(-127.0, 127.0) as i8
+        })
+        .collect();
+    SymmetricWeights { values, scales }
+}
+
+/// Asymmetric int8 parameters for an activation tensor.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ActivationQuant {
+    /// Scale.
+    pub scale: f32,
+    /// Zero point in [−128, 127].
+    pub zero_point: i32,
+    /// The calibrated minimum (after including 0).
+    pub min: f32,
+    /// The calibrated maximum (after including 0).
+    pub max: f32,
+}
+
+/// Chooses scale and zero point for a calibrated range the way TFLite's converter does:
+/// the range is widened to contain 0, `scale = (max − min) / 255`, and the zero point
+/// `−128 − min/scale` is clamped to [−128, 127] and rounded.
+pub fn activation_quant(min: f64, max: f64) -> ActivationQuant {
+    let mut lo = min.min(0.0);
+    let mut hi = max.max(0.0);
+    if hi - lo <= f64::from(f32::MIN_POSITIVE) * 255.0 {
+        // A tensor that is always 0 (a dead layer): any scale represents it exactly.
+        lo = 0.0;
+        hi = 1.0;
+    }
+    let scale = ((hi - lo) / 255.0) as f32;
+    let zp = -128.0 - lo / f64::from(scale);
+    let zero_point = if zp < -128.0 {
+        -128
+    } else if zp > 127.0 {
+        127
+    } else {
+        round_away(zp) as i32
+    };
+    ActivationQuant {
+        scale,
+        zero_point,
+        min: lo as f32,
+        max: hi as f32,
+    }
+}
+
+/// int32 biases: `q[c] = round(b[c] / (s_x · s_w[c]))`, saturated. Returns the values and
+/// their scales as stored in the file (one per channel, or one for per-tensor weights).
+pub fn quantize_bias(
+    bias: &[f32],
+    input_scale: f32,
+    weight_scales: &[f32],
+) -> (Vec<i32>, Vec<f32>) {
+    // Per-tensor weights give one bias scale, per-channel weights one per channel.
+    let scales: Vec<f32> = weight_scales.iter().map(|&sw| input_scale * sw).collect();
+    let values = bias
+        .iter()
+        .enumerate()
+        .map(|(c, &b)| {
+            let s = scales[if scales.len() == 1 { 0 } else { c }];
+            round_away(f64::from(b) / f64::from(s)).clamp(f64::from(i32::MIN), f64::from(i32::MAX))
+                as i32
+        })
+        .collect();
+    (values, scales)
+}
+
+/// Quantizes one value with an activation's parameters (round half away, saturate).
+pub fn quantize_value(x: f64, q: &ActivationQuant) -> i8 {
+    (round_away(x / f64::from(q.scale)) + f64::from(q.zero_point)).clamp(-128.0, 127.0) as i8
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn symmetric_weights_use_127_and_one_scale_per_row() {
+        let w = [1.27, -0.635, 0.0, 0.0, 2.54, 1.0];
+        let q = quantize_symmetric(&w, 3, true);
+        assert_eq!(q.scales, vec![0.01, 1.0, 0.02]);
+        assert_eq!(q.values, vec![127, -64, 0, 0, 127, 50]);
+        let t = quantize_symmetric(&w, 3, false);
+        assert_eq!(t.scales, vec![0.02]);
+        assert_eq!(t.values, vec![64, -32, 0, 0, 127, 50]);
+    }
+
+    #[test]
+    fn activation_range_contains_zero_and_maps_min_to_minus_128() {
+        let q = activation_quant(0.0, 6.5);
+        assert_eq!(q.zero_point, -128);
+        assert_eq!(q.scale, (6.5f64 / 255.0) as f32);
+        let q = activation_quant(1.0, 2.0);
+        assert_eq!((q.min, q.zero_point), (0.0, -128));
+        // −128 − (−1)/(2/255) = −0.5 rounds half away from zero, like C's round.
+        let q = activation_quant(-1.0, 1.0);
+        assert_eq!(q.zero_point, -1);
+        assert_eq!(quantize_value(-1.0, &q), -128);
+        let back = (i32::from(quantize_value(1.0, &q)) - q.zero_point) as f32 * q.scale;
+        assert!((back - 1.0).abs() <= q.scale, "{back}");
+        let q = activation_quant(-2.0, -1.0);
+        assert_eq!(q.zero_point, 127);
+        let dead = activation_quant(0.0, 0.0);
+        assert!(dead.scale > 0.0);
+    }
+
+    #[test]
+    fn bias_scale_is_input_times_weight_scale() {
+        let (v, s) = quantize_bias(&[0.5, -0.25], 0.5, &[0.01, 0.1]);
+        assert_eq!(s, vec![0.005, 0.05]);
+        assert_eq!(v, vec![100, -5]);
+        let (v, _) = quantize_bias(&[1e30], 1e-3, &[1e-3]);
+        assert_eq!(v, vec![i32::MAX]);
+    }
+}

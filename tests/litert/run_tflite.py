@@ -1,0 +1,53 @@
+#!/usr/bin/env python3
+"""Runs a .tflite file in the official runtime (ai-edge-litert) with the reference kernels.
+
+Usage: run_tflite.py MODEL.tflite < rows.json
+  stdin:  a JSON array of input rows (each row flattened, raw tensor values: floats for a
+          float32 input, integers for an int8 input), one inference per row.
+  stdout: {"input_dtype", "output_dtype", "input_shape", "output_shape", "outputs": [[...], ...]}
+          with output values printed with repr() precision (float32 values round-trip).
+The reference op resolver (OpResolverType.BUILTIN_REF) is used so that results do not
+depend on XNNPACK or optimised kernels. Errors go to stderr with exit status 1.
+"""
+import json
+import sys
+
+import numpy as np
+from ai_edge_litert.interpreter import Interpreter, OpResolverType
+
+
+def main() -> int:
+    if len(sys.argv) != 2:
+        print(__doc__, file=sys.stderr)
+        return 2
+    rows = json.load(sys.stdin)
+    interp = Interpreter(
+        model_path=sys.argv[1],
+        experimental_op_resolver_type=OpResolverType.BUILTIN_REF,
+    )
+    interp.allocate_tensors()
+    (inp,) = interp.get_input_details()
+    (out,) = interp.get_output_details()
+    outputs = []
+    for row in rows:
+        x = np.asarray(row, dtype=inp["dtype"]).reshape(inp["shape"])
+        interp.set_tensor(inp["index"], x)
+        interp.invoke()
+        y = interp.get_tensor(out["index"]).reshape(-1)
+        outputs.append([v.item() for v in y])
+    json.dump(
+        {
+            "input_dtype": np.dtype(inp["dtype"]).name,
+            "output_dtype": np.dtype(out["dtype"]).name,
+            "input_shape": [int(d) for d in inp["shape"]],
+            "output_shape": [int(d) for d in out["shape"]],
+            "outputs": outputs,
+        },
+        sys.stdout,
+    )
+    print()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
