@@ -43,13 +43,17 @@ use core::fmt;
 /// 0.010, but only 0.008 was used).
 pub const PAPER_DRUM_RADIUS: f64 = 0.008;
 
-/// How far, relative to the frame's largest dimension, the fourth cable may miss the point
-/// where the other three meet before [`Robot::forward`] says the cables cannot meet
-/// (`1e-9` of a 6.5 m frame is 6.5 nm: far below anything a drum can do, far above rounding).
+/// How far, relative to the frame's largest dimension, a position computed by
+/// [`Robot::forward`] may fall outside the reach before it is an error, and how badly the
+/// fourth cable may miss the point where the other three meet (`1e-9` of a 6.5 m frame is
+/// 6.5 nm: far below anything a drum can do, far above rounding). The fourth cable is compared
+/// on squares, `|L4² − ℓ²| ≤ 2·ε·Lmax` (ℓ the length it needs, Lmax the longest cable any
+/// reachable position needs): a length error of `ε·2Lmax/(L4 + ℓ)`, at least `ε`, larger near a
+/// pulley, where the height is only known to about `√ε` anyway.
 pub const MEET_TOLERANCE: f64 = 1e-9;
 
-/// Rounding slack, relative to the squares involved, below which a negative `(H − z)²` in the
-/// forward kinematics is taken as 0 (the robot is at pulley height) rather than an error.
+/// Rounding slack, relative to the squared longest cable, below which a negative `(H − z)²` in
+/// the forward kinematics is taken as 0 (the robot is at pulley height) rather than an error.
 const HEIGHT_ROUNDING: f64 = 1e-12;
 
 /// A Cartesian axis, used to say where an error is.
@@ -638,8 +642,9 @@ impl Robot {
         let x = (s2 - s3 + b * b) / (2.0 * b);
         let y = (s1 - s2 + d * d) / (2.0 * d);
         let height_squared = s1 - x * x - y * y;
-        // Rounding in the squares may leave a tiny negative number at pulley height.
-        let slack = HEIGHT_ROUNDING * (s1 + x * x + y * y);
+        // Rounding in the squares (each at most the longest cable squared) may leave a tiny
+        // negative number at pulley height.
+        let slack = HEIGHT_ROUNDING * self.max_length * self.max_length;
         (x, y, height_squared, slack)
     }
 
@@ -683,9 +688,13 @@ impl Robot {
         let z_out = check_reach(Axis::Z, z, reach_z, tolerance)?;
         let position = Position::new(x_out, y_out, z_out);
         let b = self.reduced.breadth;
-        let expected = libm::sqrt((b - x) * (b - x) + y * y + height_squared.max(0.0));
+        let expected_squared = (b - x) * (b - x) + y * y + height_squared.max(0.0);
         let length = lengths.0[3];
-        if (length - expected).abs() > tolerance {
+        // Compared as squares: next to a pulley both lengths are square roots of rounding
+        // noise, and the squares are what the cables' geometry actually fixes.
+        let miss = length * length - expected_squared;
+        if miss.abs() > 2.0 * tolerance * self.max_length {
+            let expected = libm::sqrt(expected_squared);
             return Err(KinematicsError::InconsistentCable {
                 cable: 3,
                 length,
