@@ -1,8 +1,12 @@
 //! TFLite's reference integer arithmetic: quantized multipliers, the rounding doubling high
 //! multiply, the rounding right shift and round-half-away-from-zero.
 //!
-//! These are the public rules of TensorFlow Lite's reference kernels (double rounding, the
-//! default build); matching them bit for bit is what makes int8 outputs identical.
+//! These are the public rules of TensorFlow Lite's reference kernels; matching them bit for
+//! bit is what makes int8 outputs identical. The official runtime (LiteRT 2.3, checked
+//! against its BUILTIN_REF kernels on the fixtures) is built with `TFLITE_SINGLE_ROUNDING`:
+//! the accumulator is multiplied and shifted once, with one rounding. The older
+//! double-rounding form (SRDHM then RDBPOT) is kept beside it, because it rounds ties
+//! differently (see the tests) and other builds use it.
 
 /// Rounds half away from zero, like C's `roundf` (TFLite's `TfLiteRound` on floats).
 pub fn round_half_away_f32(x: f32) -> f32 {
@@ -30,6 +34,11 @@ pub fn quantize_multiplier(real: f64) -> (i32, i32) {
     if shift < -31 {
         shift = 0;
         q_fixed = 0;
+    }
+    // The single-rounding multiply supports left shifts up to 30.
+    if shift > 30 {
+        shift = 30;
+        q_fixed = (1i64 << 31) - 1;
     }
     (q_fixed as i32, shift)
 }
@@ -60,8 +69,21 @@ pub fn rounding_divide_by_pot(x: i32, exponent: i32) -> i32 {
 }
 
 /// `x · M` for a quantized multiplier from [`quantize_multiplier`]: TFLite's
-/// `MultiplyByQuantizedMultiplier` (double-rounding form).
+/// `MultiplyByQuantizedMultiplier` as LiteRT builds it (single rounding):
+/// `(x · multiplier + 2^(30 − shift)) >> (31 − shift)` in 64 bits.
 pub fn multiply_by_quantized_multiplier(x: i32, multiplier: i32, shift: i32) -> i32 {
+    let total_shift = (31 - shift).clamp(1, 62);
+    let round = 1i64 << (total_shift - 1);
+    ((x as i64 * multiplier as i64 + round) >> total_shift) as i32
+}
+
+/// `x · M`, double-rounding form (`RDBPOT(SRDHM(x · 2^left, M), right)`), the build of
+/// TFLite without `TFLITE_SINGLE_ROUNDING`.
+pub fn multiply_by_quantized_multiplier_double_rounding(
+    x: i32,
+    multiplier: i32,
+    shift: i32,
+) -> i32 {
     let left = if shift > 0 { shift } else { 0 };
     let right = if shift > 0 { 0 } else { -shift };
     rounding_divide_by_pot(
@@ -131,13 +153,43 @@ mod tests {
     #[test]
     fn mbqm_applies_real_multiplier() {
         let (m, s) = quantize_multiplier(0.1);
+        let double = multiply_by_quantized_multiplier_double_rounding;
         // 1000 · 0.1 = 100.
+        assert_eq!(double(1000, m, s), 100);
         assert_eq!(multiply_by_quantized_multiplier(1000, m, s), 100);
-        // 15 · 0.1 = 1.5 → 2; -15 · 0.1 → -2.
-        assert_eq!(multiply_by_quantized_multiplier(15, m, s), 2);
-        assert_eq!(multiply_by_quantized_multiplier(-15, m, s), -2);
+        // 15 · 0.1 = 1.5 (just below: the mantissa rounds 0.8 down) → double rounding 2,
+        // single rounding 1; -15 · 0.1 → -2 and -1.
+        assert_eq!(double(15, m, s), 2);
+        assert_eq!(double(-15, m, s), -2);
+        assert_eq!(multiply_by_quantized_multiplier(15, m, s), 1);
+        assert_eq!(multiply_by_quantized_multiplier(-15, m, s), -1);
         let (m, s) = quantize_multiplier(3.0);
+        assert_eq!(double(7, m, s), 21);
         assert_eq!(multiply_by_quantized_multiplier(7, m, s), 21);
+    }
+
+    #[test]
+    fn single_and_double_rounding_differ_on_a_near_tie() {
+        // 1933 · 1457483484 · 2^-37 = 20.4987: single rounding gives 20. Double rounding
+        // first rounds 1933 · 1457483484 · 2^-31 = 1311.97 to 1312, then 1312 / 64 = 20.5
+        // rounds away to 21. (A real case from the official per-tensor int8 fixture.)
+        assert_eq!(
+            multiply_by_quantized_multiplier(1933, 1_457_483_484, -6),
+            20
+        );
+        assert_eq!(
+            multiply_by_quantized_multiplier_double_rounding(1933, 1_457_483_484, -6),
+            21
+        );
+        // Negative values round half up (toward +inf) in the single form: -1.5 → -1.
+        let (m, s) = quantize_multiplier(0.5);
+        assert_eq!(multiply_by_quantized_multiplier(-3, m, s), -1);
+        assert_eq!(multiply_by_quantized_multiplier(3, m, s), 2);
+    }
+
+    #[test]
+    fn large_multipliers_clamp_the_shift() {
+        assert_eq!(quantize_multiplier(2f64.powi(40)), (i32::MAX, 30));
     }
 
     #[test]

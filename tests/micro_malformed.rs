@@ -1,0 +1,318 @@
+//! Hostile models: every fixture truncated at every offset and with every byte flipped, and
+//! targeted corruptions (huge shapes, indices out of range, short buffers, wrong types) made
+//! by editing a real model through the planus object API. All must give errors (or, for a
+//! flipped weight byte, a model that still runs), never a panic or an out-of-bounds read.
+
+use std::path::{Path, PathBuf};
+
+use planus::ReadAsRoot;
+use tflite_rs::micro::{ElementType, Interpreter, Model, ModelError};
+use tflite_rs::schema;
+
+fn fixtures() -> Vec<PathBuf> {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/models");
+    let mut out = Vec::new();
+    for sub in ["official", "reference", "ours"] {
+        if let Ok(rd) = std::fs::read_dir(root.join(sub)) {
+            for e in rd.flatten() {
+                if e.path().extension().is_some_and(|x| x == "tflite") {
+                    out.push(e.path());
+                }
+            }
+        }
+    }
+    out.sort();
+    assert!(!out.is_empty(), "no fixtures under {}", root.display());
+    out
+}
+
+/// Loads and, if it loads, runs the model once; any panic fails the test.
+fn load_and_run(bytes: &[u8]) -> Result<(), ModelError> {
+    let model = Model::from_bytes(bytes)?;
+    let mut arena = vec![0u8; model.arena_size()];
+    let mut interp = Interpreter::new(&model, &mut arena).expect("arena_size() is enough");
+    for i in 0..model.input_count() {
+        match model.input(i).unwrap().element_type() {
+            ElementType::F32 => interp.input_f32_mut(i).unwrap().fill(0.25),
+            ElementType::I8 => interp.input_i8_mut(i).unwrap().fill(-7),
+            _ => {}
+        }
+    }
+    interp.invoke().expect("a validated model invokes");
+    Ok(())
+}
+
+/// Output bytes of output 0 for a fixed input, if the model loads.
+fn outputs_of(bytes: &[u8]) -> Result<Vec<u8>, ModelError> {
+    let model = Model::from_bytes(bytes)?;
+    let mut arena = vec![0u8; model.arena_size()];
+    let mut interp = Interpreter::new(&model, &mut arena).expect("arena_size() is enough");
+    match model.input(0).unwrap().element_type() {
+        ElementType::F32 => interp.input_f32_mut(0).unwrap().fill(0.25),
+        ElementType::I8 => interp.input_i8_mut(0).unwrap().fill(-7),
+        _ => {}
+    }
+    interp.invoke().unwrap();
+    Ok(interp.output_bytes(0).unwrap().to_vec())
+}
+
+#[test]
+fn every_truncation_is_an_error() {
+    for path in fixtures() {
+        let bytes = std::fs::read(&path).unwrap();
+        let Ok(full) = outputs_of(&bytes) else {
+            continue;
+        };
+        let mut loaded = 0;
+        for len in 0..bytes.len() {
+            // A copy, so that reading past `len` would be a real out-of-bounds access.
+            let cut = bytes[..len].to_vec();
+            if let Ok(out) = outputs_of(&cut) {
+                // Only trailing padding nothing points into may go: the model is unchanged.
+                assert_eq!(
+                    out,
+                    full,
+                    "{} cut to {len} bytes runs differently",
+                    path.display()
+                );
+                loaded += 1;
+            }
+        }
+        assert!(
+            loaded <= 16,
+            "{}: {loaded} truncations loaded",
+            path.display()
+        );
+    }
+}
+
+#[test]
+fn every_flipped_byte_errors_or_runs() {
+    let mut errors = 0usize;
+    let mut runs = 0usize;
+    for path in fixtures() {
+        let bytes = std::fs::read(&path).unwrap();
+        let mut b = bytes.clone();
+        for i in 0..b.len() {
+            for mask in [0xFFu8, 0x80] {
+                b[i] ^= mask;
+                match load_and_run(&b) {
+                    Ok(()) => runs += 1,
+                    Err(e) => {
+                        // Every error renders a message.
+                        assert!(!e.to_string().is_empty());
+                        errors += 1;
+                    }
+                }
+                b[i] ^= mask;
+            }
+        }
+    }
+    assert!(errors > 0 && runs > 0, "errors {errors}, runs {runs}");
+}
+
+fn read_owned(bytes: &[u8]) -> schema::Model {
+    schema::Model::try_from(schema::ModelRef::read_as_root(bytes).unwrap()).unwrap()
+}
+
+fn write_owned(model: &schema::Model) -> Vec<u8> {
+    let mut b = planus::Builder::new();
+    let mut bytes = b.finish(model, Some(schema::FILE_IDENTIFIER)).to_vec();
+    // planus 1.3 writes [identifier][root offset]; TFLite wants them the other way round.
+    let off = u32::from_le_bytes([bytes[4], bytes[5], bytes[6], bytes[7]]) + 4;
+    bytes[0..4].copy_from_slice(&off.to_le_bytes());
+    bytes[4..8].copy_from_slice(&schema::FILE_IDENTIFIER);
+    bytes
+}
+
+fn base() -> schema::Model {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("fixtures/models/official/kinematics_float32.tflite");
+    read_owned(&std::fs::read(path).unwrap())
+}
+
+fn edited(f: impl FnOnce(&mut schema::Model)) -> Result<(), ModelError> {
+    let mut m = base();
+    f(&mut m);
+    load_and_run(&write_owned(&m))
+}
+
+fn sg(m: &mut schema::Model) -> &mut schema::SubGraph {
+    &mut m.subgraphs.as_mut().unwrap()[0]
+}
+
+/// Index of the first FULLY_CONNECTED's weights tensor.
+fn weights_tensor(m: &mut schema::Model) -> usize {
+    sg(m).operators.as_ref().unwrap()[0]
+        .inputs
+        .as_ref()
+        .unwrap()[1] as usize
+}
+
+#[test]
+fn round_trip_of_the_base_model_runs() {
+    assert_eq!(edited(|_| {}), Ok(()));
+}
+
+#[test]
+fn huge_shape_is_rejected() {
+    let r = edited(|m| {
+        let w = weights_tensor(m);
+        sg(m).tensors.as_mut().unwrap()[w].shape = Some(vec![1 << 30, 1 << 30]);
+    });
+    assert!(matches!(r, Err(ModelError::TensorTooLarge { .. })), "{r:?}");
+    let r = edited(|m| {
+        sg(m).tensors.as_mut().unwrap()[0].shape = Some(vec![1, -1]);
+    });
+    assert!(
+        matches!(r, Err(ModelError::BadShape { tensor: 0, .. })),
+        "{r:?}"
+    );
+    let r = edited(|m| {
+        sg(m).tensors.as_mut().unwrap()[0].shape = Some(vec![1; 9]);
+    });
+    assert!(
+        matches!(r, Err(ModelError::BadShape { tensor: 0, .. })),
+        "{r:?}"
+    );
+}
+
+#[test]
+fn indices_out_of_range_are_rejected() {
+    let r = edited(|m| {
+        sg(m).operators.as_mut().unwrap()[1]
+            .inputs
+            .as_mut()
+            .unwrap()[0] = 9999
+    });
+    assert!(
+        matches!(
+            r,
+            Err(ModelError::IndexOutOfRange {
+                field: "Operator.inputs",
+                owner: 1,
+                index: 9999,
+                ..
+            })
+        ),
+        "{r:?}"
+    );
+    let r = edited(|m| sg(m).operators.as_mut().unwrap()[0].outputs = Some(vec![-5]));
+    assert!(
+        matches!(
+            r,
+            Err(ModelError::IndexOutOfRange {
+                field: "Operator.outputs",
+                ..
+            })
+        ),
+        "{r:?}"
+    );
+    let r = edited(|m| sg(m).operators.as_mut().unwrap()[0].opcode_index = 77);
+    assert!(
+        matches!(
+            r,
+            Err(ModelError::IndexOutOfRange {
+                field: "Operator.opcode_index",
+                ..
+            })
+        ),
+        "{r:?}"
+    );
+    let r = edited(|m| sg(m).tensors.as_mut().unwrap()[0].buffer = 12345);
+    assert!(
+        matches!(
+            r,
+            Err(ModelError::IndexOutOfRange {
+                field: "Tensor.buffer",
+                owner: 0,
+                ..
+            })
+        ),
+        "{r:?}"
+    );
+    let r = edited(|m| sg(m).inputs = Some(vec![400]));
+    assert!(
+        matches!(
+            r,
+            Err(ModelError::IndexOutOfRange {
+                field: "SubGraph.inputs",
+                ..
+            })
+        ),
+        "{r:?}"
+    );
+}
+
+#[test]
+fn short_buffer_is_rejected() {
+    let r = edited(|m| {
+        let w = weights_tensor(m);
+        let b = sg(m).tensors.as_ref().unwrap()[w].buffer as usize;
+        let data = m.buffers.as_mut().unwrap()[b].data.as_mut().unwrap();
+        data.truncate(data.len() - 4);
+    });
+    match r {
+        Err(ModelError::BufferSize {
+            expected, found, ..
+        }) => assert_eq!(found + 4, expected),
+        other => panic!("{other:?}"),
+    }
+}
+
+#[test]
+fn wrong_version_identifier_and_types_are_named() {
+    assert_eq!(
+        edited(|m| m.version = 2),
+        Err(ModelError::UnsupportedVersion { found: 2 })
+    );
+    let mut bytes = write_owned(&base());
+    bytes[4..8].copy_from_slice(b"TFL2");
+    assert!(
+        matches!(Model::from_bytes(&bytes), Err(ModelError::BadIdentifier { found }) if &found == b"TFL2")
+    );
+    // Weights as INT16 (sizes adjusted): the message names the op, its code and the types.
+    let r = edited(|m| {
+        let w = weights_tensor(m);
+        let t = &mut sg(m).tensors.as_mut().unwrap()[w];
+        t.type_ = schema::TensorType::Int16;
+        let b = t.buffer as usize;
+        let data = m.buffers.as_mut().unwrap()[b].data.as_mut().unwrap();
+        data.truncate(data.len() / 2);
+    });
+    let e = r.unwrap_err();
+    assert!(
+        matches!(e, ModelError::UnsupportedTypes { op: 0, code: 9, .. }),
+        "{e:?}"
+    );
+    assert_eq!(
+        e.to_string(),
+        "op 0 (FULLY_CONNECTED = 9): type combination inputs (FLOAT32, INT16, FLOAT32) → FLOAT32 not supported"
+    );
+    // An operator we do not implement.
+    let r = edited(|m| {
+        let codes = m.operator_codes.as_mut().unwrap();
+        codes[0].builtin_code = 25;
+        codes[0].deprecated_builtin_code = 25;
+    });
+    let e = r.unwrap_err();
+    assert!(
+        matches!(e, ModelError::UnsupportedOperator { op: 0, code: 25 }),
+        "{e:?}"
+    );
+    assert_eq!(e.to_string(), "op 0 (SOFTMAX = 25): operator not supported");
+}
+
+#[test]
+fn dataflow_errors_are_named() {
+    // Op 1 reads op 2's output before op 2 runs.
+    let r = edited(|m| {
+        let ops = sg(m).operators.as_mut().unwrap();
+        let later = ops[2].outputs.as_ref().unwrap()[0];
+        ops[1].inputs.as_mut().unwrap()[0] = later;
+    });
+    assert!(
+        matches!(r, Err(ModelError::Dataflow { op: 1, .. })),
+        "{r:?}"
+    );
+}
