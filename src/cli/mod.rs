@@ -6,6 +6,7 @@ use clap::{Parser, Subcommand};
 mod convert;
 mod dataset;
 mod eval;
+mod import;
 mod inspect;
 mod pipeline;
 mod run;
@@ -29,6 +30,8 @@ enum Command {
     Train(train::Args),
     /// Convert a model.json to a .tflite FlatBuffer.
     Convert(convert::Args),
+    /// Import a Keras model (.keras or .h5) as model.json.
+    Import(import::Args),
     /// Describe a .tflite file: ops, tensors, sizes and the arena it needs.
     Inspect(inspect::Args),
     /// Run a .tflite file through the micro-interpreter on CSV rows.
@@ -46,6 +49,7 @@ pub fn main() -> i32 {
         Command::Dataset(a) => dataset::run(a),
         Command::Train(a) => train::run(a),
         Command::Convert(a) => convert::run(a),
+        Command::Import(a) => import::run(a),
         Command::Inspect(a) => inspect::run(a),
         Command::Run(a) => run::run(a),
         Command::Eval(a) => eval::run(a),
