@@ -64,7 +64,7 @@ impl<'a> Table<'a> {
 
     /// The table that starts at `pos`.
     pub fn at(buf: &'a [u8], pos: usize) -> Result<Table<'a>> {
-        if pos % 4 != 0 {
+        if !pos.is_multiple_of(4) {
             return err(pos, "table is not 4-byte aligned");
         }
         let soff = u32_at(buf, pos)? as i32 as i64;
@@ -75,7 +75,7 @@ impl<'a> Table<'a> {
         let vtable = vtable as usize;
         let vtable_len = u16_at(buf, vtable)? as usize;
         let table_len = u16_at(buf, vtable + 2)? as usize;
-        if vtable_len < 4 || vtable_len % 2 != 0 {
+        if vtable_len < 4 || !vtable_len.is_multiple_of(2) {
             return err(vtable, "vtable has a bad size");
         }
         bytes_at(buf, vtable, vtable_len)?;
@@ -193,7 +193,7 @@ pub struct Vector<'a> {
 
 impl<'a> Vector<'a> {
     fn at(buf: &'a [u8], pos: usize, elem_size: usize) -> Result<Vector<'a>> {
-        if pos % 4 != 0 {
+        if !pos.is_multiple_of(4) {
             return err(pos, "vector is not 4-byte aligned");
         }
         let len = u32_at(buf, pos)? as usize;

@@ -592,9 +592,8 @@ impl<'a> Model<'a> {
         }
 
         // Arena tensors: graph inputs and everything an operator writes.
-        for t in 0..n_tensors {
+        for (t, meta) in parsed.tensors.iter_mut().enumerate() {
             let used = inputs.contains(&(t as u16)) || producer[t].is_some();
-            let meta = &mut parsed.tensors[t];
             if matches!(meta.location, Location::Unused) && used {
                 meta.location = Location::Arena { offset: 0 };
             }
@@ -1357,7 +1356,7 @@ fn select_fc(p: &Parsed<'_>, i: usize, op: &RawOp<'_>) -> Result<Kernel, ModelEr
     }
     let (out_dim, in_dim) = (wt.dims[0], wt.dims[1]);
     let xe = p.tensors[x].elements;
-    if xe % in_dim != 0 {
+    if !xe.is_multiple_of(in_dim) {
         return Err(bad(
             "input size is not a multiple of the weights' input dimension",
         ));
