@@ -1,12 +1,138 @@
-//! `tflite-rs convert` (placeholder until its issue lands: it refuses to run).
+//! `tflite-rs convert`: model.json → .tflite in one of four quantization modes.
+
+use std::path::PathBuf;
+
+use tflite_rs::convert::{
+    self, calibration, ConvertOptions, IoType, MlpModel, Quantize, INPUT_SCALER_METADATA,
+    OUTPUT_SCALER_METADATA,
+};
 
 use super::CliResult;
 
+/// `--quantize` values.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum QuantizeArg {
+    /// float32 weights and activations.
+    None,
+    /// int8 symmetric weights, float activations (hybrid FULLY_CONNECTED, TF's dynamic range).
+    Int8Weights,
+    /// float16 weights and biases with DEQUANTIZE ops.
+    Float16,
+    /// Full integer: int8 activations and weights, int32 biases (calibrated).
+    Int8,
+}
+
+/// `--io` values.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum IoArg {
+    /// float32 input and output (QUANTIZE/DEQUANTIZE at the edges).
+    Float,
+    /// int8 input and output tensors.
+    Int8,
+}
+
 /// Arguments of `tflite-rs convert`.
 #[derive(clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// The model.json to convert.
+    #[arg(value_name = "MODEL.json")]
+    model: PathBuf,
+    /// The .tflite file to write (atomically: complete or not at all).
+    #[arg(short, long, value_name = "OUT.tflite")]
+    output: PathBuf,
+    /// How to store weights and activations.
+    #[arg(long, value_enum, default_value = "none")]
+    quantize: QuantizeArg,
+    /// One weight scale per tensor instead of per output channel (int8-weights, int8).
+    #[arg(long)]
+    per_tensor: bool,
+    /// Keep standardised units: do not fold the input/output scalers into the first/last
+    /// layer. The scalers are then recorded in the file's metadata.
+    #[arg(long)]
+    no_fold_scalers: bool,
+    /// Calibration rows for --quantize int8: a CSV with a header naming the model's inputs
+    /// (other columns are ignored). Default: the kinematics grid, for kinematics models.
+    #[arg(long, value_name = "FILE.csv")]
+    calibration: Option<PathBuf>,
+    /// Input/output tensor type for --quantize int8.
+    #[arg(long, value_enum, default_value = "float")]
+    io: IoArg,
+}
 
 /// Runs `tflite-rs convert`.
-pub fn run(_args: Args) -> CliResult {
-    Err("`convert` is not implemented yet".into())
+pub fn run(args: Args) -> CliResult {
+    let model = MlpModel::from_file(&args.model)?;
+    let quantize = match args.quantize {
+        QuantizeArg::None => Quantize::None,
+        QuantizeArg::Int8Weights => Quantize::Int8Weights,
+        QuantizeArg::Float16 => Quantize::Float16,
+        QuantizeArg::Int8 => Quantize::Int8,
+    };
+    let mut opts = ConvertOptions::new(quantize);
+    opts.per_tensor = args.per_tensor;
+    opts.fold_scalers = !args.no_fold_scalers;
+    opts.io = match args.io {
+        IoArg::Float => IoType::Float,
+        IoArg::Int8 => IoType::Int8,
+    };
+    let mut calibration_source = None;
+    match (&args.calibration, quantize) {
+        (Some(path), Quantize::Int8) => {
+            opts.calibration = Some(calibration::read_calibration_csv(path, &model.inputs)?);
+            calibration_source = Some(path.display().to_string());
+        }
+        (Some(_), _) => {
+            return Err(format!(
+                "--calibration: only --quantize int8 is calibrated, not {}",
+                quantize.name()
+            )
+            .into())
+        }
+        (None, Quantize::Int8) => match calibration::kinematics_grid_rows(&model.inputs) {
+            Some(rows) => {
+                calibration_source = Some(format!("the kinematics grid ({} rows)", rows.len()));
+                opts.calibration = Some(rows);
+            }
+            None => {
+                return Err(format!(
+                    "--quantize int8 needs --calibration FILE.csv: the model's inputs ({}) are not the kinematics features, so the default grid does not apply",
+                    model.inputs.join(", ")
+                )
+                .into())
+            }
+        },
+        (None, _) => {}
+    }
+    let bytes = convert::convert(&model, &opts)
+        .map_err(|e| format!("converting {}: {e}", args.model.display()))?;
+    tflite_rs::io::write_atomic(&args.output, &bytes)
+        .map_err(|e| format!("writing {}: {e}", args.output.display()))?;
+    eprintln!(
+        "wrote {} ({} bytes, --quantize {}{}{})",
+        args.output.display(),
+        bytes.len(),
+        quantize.name(),
+        if opts.per_tensor { " --per-tensor" } else { "" },
+        if quantize == Quantize::Int8 && opts.io == IoType::Int8 {
+            " --io int8"
+        } else {
+            ""
+        }
+    );
+    if let Some(src) = calibration_source {
+        eprintln!("calibrated on {src}");
+    }
+    if !opts.fold_scalers {
+        if model.input_scaler.is_some() {
+            eprintln!(
+                "note: the model takes standardised inputs, (x - mean) / scale; the scaler is in metadata {INPUT_SCALER_METADATA:?} (see `tflite-rs inspect`)"
+            );
+        }
+        if model.output_scaler.is_some() {
+            eprintln!(
+                "note: the model returns standardised outputs; recover y = y' * scale + mean with metadata {OUTPUT_SCALER_METADATA:?}"
+            );
+        }
+    }
+    Ok(())
 }

@@ -15,13 +15,16 @@
 
 use std::fmt;
 
+pub mod calibration;
 mod fold;
 mod graph;
+pub mod inspect;
 mod json;
 pub mod model_json;
 mod quant;
 mod writer;
 
+pub use calibration::{kinematics_grid_rows, read_calibration_csv, CalibrationError};
 pub use fold::{fold, FoldedLayer, FoldedNet};
 pub use model_json::{
     Activation, DenseLayer, MlpModel, ModelJsonError, PredictError, Scaler, FORMAT,
@@ -58,6 +61,17 @@ impl Quantize {
         match self {
             Quantize::None => "none",
             Quantize::Int8Weights => "int8-weights",
+            Quantize::Float16 => "float16",
+            Quantize::Int8 => "int8",
+        }
+    }
+
+    /// The mode as fixture file names and descriptions spell it (`float32`,
+    /// `int8_weights`, `float16`, `int8`).
+    pub fn mode_name(self) -> &'static str {
+        match self {
+            Quantize::None => "float32",
+            Quantize::Int8Weights => "int8_weights",
             Quantize::Float16 => "float16",
             Quantize::Int8 => "int8",
         }
@@ -264,7 +278,7 @@ pub fn convert(model: &MlpModel, opts: &ConvertOptions) -> Result<Vec<u8>, Conve
         "tflite-rs {}: dense {}, {}{}",
         env!("CARGO_PKG_VERSION"),
         widths.join("-"),
-        opts.quantize.name(),
+        opts.quantize.mode_name(),
         if opts.per_tensor { " per-tensor" } else { "" }
     );
     if opts.quantize == Quantize::Int8 && opts.io == IoType::Int8 {
