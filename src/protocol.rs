@@ -1,1 +1,775 @@
-//! The UART line protocol of the firmware: parse a target line, format the answer.
+//! The UART line protocol of the firmware: parse a target line, run the model, format the answer.
+//!
+//! This is the whole application the boards run; a board only moves bytes and supplies an
+//! instruction counter, a stack probe and a memory report ([`Platform`]). Everything here is
+//! `no_std`, allocation-free and total: any byte sequence gives a response or nothing, never a
+//! panic, so it can be fuzzed on the host as the pure function [`serve_bytes`].
+//!
+//! Requests, one per line, each ended by `;` or `\n` (a `\r` before it and surrounding blanks are
+//! ignored; an empty line gets no answer):
+//!
+//! | request | answer |
+//! |---|---|
+//! | `x,y,z,B,D,H` (metres: target, then frame breadth, depth, height) | `t0,t1,t2,t3` drum rotations in radians, shortest round-trip `f32` |
+//! | `info` | `info board=… model_bytes=… ops=… input=… output=… arena=… flash=… ram=… stack_peak=…` |
+//! | `bench N` | `bench n=N instructions_per_inference=V` (the embedded model, N runs) |
+//! | `bench ik N` | `bench ik n=N instructions_per_call=V` (the analytic IK, the floor) |
+//!
+//! A bad line gets `error: <reason>` and the service goes on with the next line.
+
+use core::fmt::{self, Write};
+use core::hint::black_box;
+
+use crate::kinematics::{Frame, KinematicsError, Position, Robot, PAPER_DRUM_RADIUS};
+use crate::micro::{quant, ElementType, Interpreter, InterpreterError, TensorInfo};
+
+/// Longest line accepted, in bytes, terminator excluded. A target line with six shortest
+/// round-trip `f32` values in plain notation is at most about 80 bytes.
+pub const MAX_LINE: usize = 128;
+
+/// The fields of a target line, in order: the target x, y, z and the frame B, D, H (metres).
+pub const FIELD_NAMES: [&str; 6] = ["x", "y", "z", "B", "D", "H"];
+
+/// Largest `N` accepted by `bench N` (keeps one measurement well inside a 32-bit timer).
+pub const MAX_BENCH_RUNS: u32 = 100_000;
+
+/// The inputs `bench` cycles through: targets inside frames of the authors' grid, so the
+/// model sees realistic, non-zero activations (the hybrid kernels shortcut all-zero rows).
+pub const BENCH_TARGETS: [[f32; 6]; 4] = [
+    [1.0, 1.0, 1.0, 3.0, 3.0, 3.0],
+    [0.5, 2.0, 0.5, 1.5, 4.0, 2.0],
+    [2.0, 0.5, 1.0, 6.5, 1.0, 2.5],
+    [0.25, 1.0, 3.0, 1.0, 2.0, 6.5],
+];
+
+/// One complete line out of a [`LineBuffer`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Line<'a> {
+    /// The bytes before the terminator (at most [`MAX_LINE`]).
+    Text(&'a [u8]),
+    /// The line had `length` bytes, more than [`MAX_LINE`]; its bytes were dropped.
+    TooLong {
+        /// How many bytes the line had (saturating).
+        length: usize,
+    },
+}
+
+/// Accumulates received bytes into a fixed buffer until a `;` or `\n` ends the line.
+#[derive(Debug, Clone)]
+pub struct LineBuffer {
+    bytes: [u8; MAX_LINE],
+    len: usize,
+    dropped: usize,
+}
+
+impl Default for LineBuffer {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl LineBuffer {
+    /// An empty buffer.
+    pub const fn new() -> Self {
+        LineBuffer {
+            bytes: [0; MAX_LINE],
+            len: 0,
+            dropped: 0,
+        }
+    }
+
+    /// Adds one received byte; returns the line it completes, if it is a terminator.
+    pub fn push(&mut self, byte: u8) -> Option<Line<'_>> {
+        if byte == b';' || byte == b'\n' {
+            let len = self.len;
+            let dropped = self.dropped;
+            self.len = 0;
+            self.dropped = 0;
+            return Some(if dropped > 0 {
+                Line::TooLong {
+                    length: len.saturating_add(dropped),
+                }
+            } else {
+                Line::Text(&self.bytes[..len])
+            });
+        }
+        match self.bytes.get_mut(self.len) {
+            Some(slot) => {
+                *slot = byte;
+                self.len += 1;
+            }
+            None => self.dropped = self.dropped.saturating_add(1),
+        }
+        None
+    }
+}
+
+/// A parsed target line: the model's six inputs, already checked against the kinematics.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Target {
+    /// x, y, z, B, D, H as the model receives them (`f32`, metres).
+    pub features: [f32; 6],
+}
+
+impl Target {
+    /// The target position (the `f32` inputs widened exactly to `f64`).
+    pub fn position(&self) -> Position {
+        let f = self.features;
+        Position {
+            x: f64::from(f[0]),
+            y: f64::from(f[1]),
+            z: f64::from(f[2]),
+        }
+    }
+}
+
+/// One request line.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Request {
+    /// `x,y,z,B,D,H`: solve the inverse kinematics with the model.
+    Solve(Target),
+    /// `info`: describe the model, the arena and the memory use.
+    Info,
+    /// `bench N`: run the model N times under the instruction counter.
+    Bench {
+        /// N.
+        runs: u32,
+    },
+    /// `bench ik N`: run the analytic inverse kinematics N times under the instruction counter.
+    BenchIk {
+        /// N.
+        runs: u32,
+    },
+}
+
+/// Why a line was refused, or why it could not be answered.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ProtocolError {
+    /// The line had more than `max` bytes.
+    LineTooLong {
+        /// Its length in bytes.
+        length: usize,
+        /// [`MAX_LINE`].
+        max: usize,
+    },
+    /// A byte that is not printable ASCII (or tab / carriage return), at a 1-based column.
+    NotText {
+        /// 1-based column.
+        column: usize,
+        /// The byte.
+        byte: u8,
+    },
+    /// A word that is not a command (`info`, `bench N`, `bench ik N`).
+    UnknownCommand,
+    /// `info` followed by something.
+    InfoArguments,
+    /// A target line without exactly six comma-separated fields.
+    FieldCount {
+        /// How many fields the line had.
+        found: usize,
+    },
+    /// A field that does not parse as a number.
+    NotANumber {
+        /// 0-based field index (see [`FIELD_NAMES`]).
+        field: usize,
+    },
+    /// A field that parses to infinity or NaN (as `f32`).
+    NonFinite {
+        /// 0-based field index (see [`FIELD_NAMES`]).
+        field: usize,
+    },
+    /// B, D, H do not make a frame.
+    Frame(KinematicsError),
+    /// The target is not inside the frame.
+    Target(KinematicsError),
+    /// `bench` without a valid count.
+    BenchRuns,
+    /// The board cannot count instructions.
+    NoInstructionCounter,
+    /// The model could not be run or gave an unusable answer.
+    Solve(SolveError),
+}
+
+impl fmt::Display for ProtocolError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            ProtocolError::LineTooLong { length, max } => {
+                write!(f, "line too long: {length} bytes, at most {max}")
+            }
+            ProtocolError::NotText { column, byte } => {
+                write!(
+                    f,
+                    "byte 0x{byte:02x} at column {column} is not printable ASCII"
+                )
+            }
+            ProtocolError::UnknownCommand => f.write_str(
+                "unknown command (expected x,y,z,B,D,H or info or bench N or bench ik N)",
+            ),
+            ProtocolError::InfoArguments => f.write_str("info takes no arguments"),
+            ProtocolError::FieldCount { found } => write!(
+                f,
+                "expected 6 comma-separated fields x,y,z,B,D,H, found {found}"
+            ),
+            ProtocolError::NotANumber { field } => {
+                write!(
+                    f,
+                    "field {} ({}) is not a number",
+                    field + 1,
+                    field_name(*field)
+                )
+            }
+            ProtocolError::NonFinite { field } => write!(
+                f,
+                "field {} ({}) is not a finite f32",
+                field + 1,
+                field_name(*field)
+            ),
+            ProtocolError::Frame(e) => write!(f, "frame B,D,H: {e}"),
+            ProtocolError::Target(e) => write!(f, "target x,y,z: {e}"),
+            ProtocolError::BenchRuns => write!(
+                f,
+                "bench needs a run count: bench N or bench ik N, N in 1..={MAX_BENCH_RUNS}"
+            ),
+            ProtocolError::NoInstructionCounter => {
+                f.write_str("bench: this board has no instruction counter")
+            }
+            ProtocolError::Solve(e) => write!(f, "model: {e}"),
+        }
+    }
+}
+
+fn field_name(field: usize) -> &'static str {
+    FIELD_NAMES.get(field).copied().unwrap_or("?")
+}
+
+/// Parses one line (terminator already removed). `Ok(None)` for a blank line.
+pub fn parse_request(line: &[u8]) -> Result<Option<Request>, ProtocolError> {
+    if let Some(column) = line
+        .iter()
+        .position(|&b| !(b == b'\t' || b == b'\r' || (0x20..0x7f).contains(&b)))
+    {
+        return Err(ProtocolError::NotText {
+            column: column + 1,
+            byte: line[column],
+        });
+    }
+    // Printable ASCII is UTF-8; the error arm is unreachable but costs nothing.
+    let text = core::str::from_utf8(line)
+        .map_err(|e| ProtocolError::NotText {
+            column: e.valid_up_to() + 1,
+            byte: line.get(e.valid_up_to()).copied().unwrap_or(0),
+        })?
+        .trim();
+    if text.is_empty() {
+        return Ok(None);
+    }
+    let starts_with_letter = text.as_bytes()[0].is_ascii_alphabetic();
+    if starts_with_letter && !text.contains(',') {
+        return parse_command(text).map(Some);
+    }
+    parse_target(text).map(|t| Some(Request::Solve(t)))
+}
+
+fn parse_command(text: &str) -> Result<Request, ProtocolError> {
+    let mut words = text.split_ascii_whitespace();
+    let request = match words.next() {
+        Some("info") => Request::Info,
+        Some("bench") => {
+            let mut word = words.next();
+            let ik = word == Some("ik");
+            if ik {
+                word = words.next();
+            }
+            let runs = word
+                .and_then(|w| w.parse::<u32>().ok())
+                .filter(|n| (1..=MAX_BENCH_RUNS).contains(n))
+                .ok_or(ProtocolError::BenchRuns)?;
+            if ik {
+                Request::BenchIk { runs }
+            } else {
+                Request::Bench { runs }
+            }
+        }
+        _ => return Err(ProtocolError::UnknownCommand),
+    };
+    if words.next().is_some() {
+        return Err(match request {
+            Request::Info => ProtocolError::InfoArguments,
+            _ => ProtocolError::BenchRuns,
+        });
+    }
+    Ok(request)
+}
+
+/// Parses and checks `x,y,z,B,D,H`: six finite numbers, a valid frame, a target inside it.
+pub fn parse_target(text: &str) -> Result<Target, ProtocolError> {
+    let found = text.split(',').count();
+    if found != 6 {
+        return Err(ProtocolError::FieldCount { found });
+    }
+    let mut features = [0f32; 6];
+    for (field, (slot, word)) in features.iter_mut().zip(text.split(',')).enumerate() {
+        let value: f32 = word
+            .trim()
+            .parse()
+            .map_err(|_| ProtocolError::NotANumber { field })?;
+        if !value.is_finite() {
+            return Err(ProtocolError::NonFinite { field });
+        }
+        *slot = value;
+    }
+    let target = Target { features };
+    check_target(&target)?;
+    Ok(target)
+}
+
+/// The analytic robot for a target line's frame (point robot, the paper's drum radius).
+fn robot_for(target: &Target) -> Result<Robot, ProtocolError> {
+    let f = target.features;
+    let frame = Frame::new(f64::from(f[3]), f64::from(f[4]), f64::from(f[5]))
+        .map_err(ProtocolError::Frame)?;
+    Robot::point(frame, PAPER_DRUM_RADIUS).map_err(ProtocolError::Frame)
+}
+
+fn check_target(target: &Target) -> Result<(), ProtocolError> {
+    robot_for(target)?
+        .inverse(target.position())
+        .map(|_| ())
+        .map_err(ProtocolError::Target)
+}
+
+/// Why the model could not answer.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SolveError {
+    /// The interpreter failed (its error, rendered by the solver).
+    Interpreter,
+    /// The model's output `index` is infinite or NaN.
+    NonFiniteOutput {
+        /// 0-based output element.
+        index: usize,
+    },
+}
+
+impl fmt::Display for SolveError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            SolveError::Interpreter => f.write_str("the interpreter failed"),
+            SolveError::NonFiniteOutput { index } => {
+                write!(f, "output t{index} is not finite")
+            }
+        }
+    }
+}
+
+/// The model behind the protocol: six inputs in, four drum rotations out.
+pub trait Solver {
+    /// Runs one inference.
+    fn solve(&mut self, features: &[f32; 6]) -> Result<[f32; 4], SolveError>;
+    /// Writes the model part of the `info` answer (`key=value` pairs separated by spaces).
+    fn describe(&self, out: &mut dyn Write) -> fmt::Result;
+}
+
+/// Memory figures a board reports for `info`, in bytes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct MemoryReport {
+    /// Flash used: vector table, code, read-only data and the initial values of `.data`.
+    pub flash: u32,
+    /// Statically allocated RAM: `.data` + `.bss` + `.uninit` (the arena included).
+    pub ram_static: u32,
+    /// Deepest stack use since boot (stack painting).
+    pub stack_peak: u32,
+}
+
+/// What the application needs from the board it runs on.
+pub trait Platform {
+    /// A short board name for `info`.
+    fn name(&self) -> &'static str;
+    /// Runs `work` once and returns the calibrated number of instructions it executed
+    /// (timer ticks × instructions per tick); `None` where the board has no instruction counter.
+    fn count_instructions(&mut self, work: &mut dyn FnMut()) -> Option<u64>;
+    /// Runs `work` once and returns the bytes of stack it used below the caller's frame;
+    /// `None` where the board cannot paint its stack.
+    fn stack_use(&mut self, work: &mut dyn FnMut()) -> Option<u32>;
+    /// Flash, static RAM and the stack high-water mark so far.
+    fn memory(&mut self) -> MemoryReport;
+}
+
+/// The protocol state: the line buffer and the last measured per-inference stack use.
+pub struct Service<S: Solver> {
+    solver: S,
+    lines: LineBuffer,
+    inference_stack: Option<u32>,
+}
+
+impl<S: Solver> Service<S> {
+    /// A service around a model.
+    pub fn new(solver: S) -> Self {
+        Service {
+            solver,
+            lines: LineBuffer::new(),
+            inference_stack: None,
+        }
+    }
+
+    /// The model.
+    pub fn solver(&mut self) -> &mut S {
+        &mut self.solver
+    }
+
+    /// Feeds one received byte; when it ends a line, writes that line's answer to `out`.
+    pub fn feed<W: Write + ?Sized>(
+        &mut self,
+        byte: u8,
+        platform: &mut dyn Platform,
+        out: &mut W,
+    ) -> fmt::Result {
+        let request = match self.lines.push(byte) {
+            None => return Ok(()),
+            Some(Line::TooLong { length }) => Err(ProtocolError::LineTooLong {
+                length,
+                max: MAX_LINE,
+            }),
+            Some(Line::Text(text)) => parse_request(text),
+        };
+        match request {
+            Ok(None) => Ok(()),
+            Ok(Some(request)) => self.answer(request, platform, out),
+            Err(e) => writeln!(out, "error: {e}"),
+        }
+    }
+
+    /// Answers one parsed request.
+    pub fn answer<W: Write + ?Sized>(
+        &mut self,
+        request: Request,
+        platform: &mut dyn Platform,
+        out: &mut W,
+    ) -> fmt::Result {
+        let result = match request {
+            Request::Solve(target) => match self.solve_checked(&target.features) {
+                Ok(t) => return writeln!(out, "{},{},{},{}", t[0], t[1], t[2], t[3]),
+                Err(e) => Err(ProtocolError::Solve(e)),
+            },
+            Request::Info => return self.info(platform, out),
+            Request::Bench { runs } => self
+                .bench_model(runs, platform)
+                .map(|per| writeln!(out, "bench n={runs} instructions_per_inference={per}")),
+            Request::BenchIk { runs } => bench_ik(runs, platform)
+                .map(|per| writeln!(out, "bench ik n={runs} instructions_per_call={per}")),
+        };
+        match result {
+            Ok(written) => written,
+            Err(e) => writeln!(out, "error: {e}"),
+        }
+    }
+
+    fn solve_checked(&mut self, features: &[f32; 6]) -> Result<[f32; 4], SolveError> {
+        let t = self.solver.solve(features)?;
+        match t.iter().position(|v| !v.is_finite()) {
+            Some(index) => Err(SolveError::NonFiniteOutput { index }),
+            None => Ok(t),
+        }
+    }
+
+    fn info<W: Write + ?Sized>(&mut self, platform: &mut dyn Platform, out: &mut W) -> fmt::Result {
+        let memory = platform.memory();
+        write!(out, "info board={} ", platform.name())?;
+        self.solver.describe(&mut Adapter(out))?;
+        write!(
+            out,
+            " flash={} ram_static={} stack_peak={} ram={}",
+            memory.flash,
+            memory.ram_static,
+            memory.stack_peak,
+            memory.ram_static.saturating_add(memory.stack_peak)
+        )?;
+        match self.inference_stack {
+            Some(bytes) => writeln!(out, " inference_stack={bytes}"),
+            None => writeln!(out, " inference_stack=unmeasured(run bench)"),
+        }
+    }
+
+    fn bench_model(
+        &mut self,
+        runs: u32,
+        platform: &mut dyn Platform,
+    ) -> Result<u64, ProtocolError> {
+        // One inference outside the counter: it must succeed, and it gives the stack probe.
+        let mut first = Ok([0f32; 4]);
+        let solver = &mut self.solver;
+        let stack = platform.stack_use(&mut || first = solver.solve(black_box(&BENCH_TARGETS[0])));
+        first.map_err(ProtocolError::Solve)?;
+        if stack.is_some() {
+            self.inference_stack = stack;
+        }
+        let solver = &mut self.solver;
+        let per = per_call(runs, platform, &mut |i| {
+            let r = solver.solve(black_box(&BENCH_TARGETS[i as usize % BENCH_TARGETS.len()]));
+            black_box(r).is_ok()
+        })?;
+        Ok(per)
+    }
+}
+
+/// Instructions per call of `work`, with the cost of the loop itself (timed with a `work`
+/// that only touches the same input) subtracted.
+fn per_call(
+    runs: u32,
+    platform: &mut dyn Platform,
+    work: &mut dyn FnMut(u32) -> bool,
+) -> Result<u64, ProtocolError> {
+    let mut loop_only =
+        |i: u32| black_box(&BENCH_TARGETS[i as usize % BENCH_TARGETS.len()])[0] > 0.0;
+    let time = |f: &mut dyn FnMut(u32) -> bool, platform: &mut dyn Platform| {
+        platform.count_instructions(&mut || {
+            for i in 0..runs {
+                black_box(f(black_box(i)));
+            }
+        })
+    };
+    let total = time(work, platform).ok_or(ProtocolError::NoInstructionCounter)?;
+    let overhead = time(&mut loop_only, platform).ok_or(ProtocolError::NoInstructionCounter)?;
+    let runs = u64::from(runs);
+    Ok((total.saturating_sub(overhead) + runs / 2) / runs)
+}
+
+fn bench_ik(runs: u32, platform: &mut dyn Platform) -> Result<u64, ProtocolError> {
+    let mut robots = [None; BENCH_TARGETS.len()];
+    for (slot, features) in robots.iter_mut().zip(BENCH_TARGETS.iter()) {
+        *slot = Some((
+            robot_for(&Target {
+                features: *features,
+            })?,
+            *features,
+        ));
+    }
+    per_call(
+        runs,
+        platform,
+        &mut |i| match black_box(&robots[i as usize % robots.len()]) {
+            Some((robot, f)) => robot
+                .inverse(Position {
+                    x: f64::from(f[0]),
+                    y: f64::from(f[1]),
+                    z: f64::from(f[2]),
+                })
+                .is_ok(),
+            None => false,
+        },
+    )
+}
+
+/// `&mut W` as a `dyn Write` for `W: ?Sized`.
+struct Adapter<'w, W: Write + ?Sized>(&'w mut W);
+
+impl<W: Write + ?Sized> Write for Adapter<'_, W> {
+    fn write_str(&mut self, s: &str) -> fmt::Result {
+        self.0.write_str(s)
+    }
+}
+
+/// Feeds every byte of `input` to `service` and writes all answers to `out`: the protocol as a
+/// pure function from bytes to response text (the fuzzing entry point).
+pub fn serve_bytes<S: Solver, W: Write + ?Sized>(
+    service: &mut Service<S>,
+    input: &[u8],
+    platform: &mut dyn Platform,
+    out: &mut W,
+) -> fmt::Result {
+    for &byte in input {
+        service.feed(byte, platform, out)?;
+    }
+    Ok(())
+}
+
+/// How the solver moves values in and out of one model tensor.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Io {
+    /// `f32` elements, copied.
+    F32,
+    /// `i8` elements: quantized on the way in, dequantized on the way out.
+    I8 { scale: f32, zero_point: i32 },
+}
+
+/// Why a model cannot serve the protocol.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SetupError {
+    /// The model does not have exactly one input and one output.
+    GraphIo {
+        /// Its inputs.
+        inputs: usize,
+        /// Its outputs.
+        outputs: usize,
+    },
+    /// The input or output has the wrong number of elements (6 in, 4 out).
+    Elements {
+        /// `"input"` or `"output"`.
+        which: &'static str,
+        /// How many it needs.
+        expected: usize,
+        /// How many the model has.
+        found: usize,
+    },
+    /// The input or output is neither FLOAT32 nor quantized INT8.
+    ElementType {
+        /// `"input"` or `"output"`.
+        which: &'static str,
+        /// The model's type.
+        found: ElementType,
+    },
+}
+
+impl fmt::Display for SetupError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            SetupError::GraphIo { inputs, outputs } => write!(
+                f,
+                "the protocol needs 1 input and 1 output, the model has {inputs} and {outputs}"
+            ),
+            SetupError::Elements {
+                which,
+                expected,
+                found,
+            } => write!(
+                f,
+                "the {which} must have {expected} elements, the model's has {found}"
+            ),
+            SetupError::ElementType { which, found } => write!(
+                f,
+                "the {which} must be FLOAT32 or quantized INT8, the model's is {found}"
+            ),
+        }
+    }
+}
+
+fn io_of(tensor: &TensorInfo<'_>, which: &'static str, expected: usize) -> Result<Io, SetupError> {
+    if tensor.element_count() != expected {
+        return Err(SetupError::Elements {
+            which,
+            expected,
+            found: tensor.element_count(),
+        });
+    }
+    match (tensor.element_type(), tensor.quantization()) {
+        (ElementType::F32, _) => Ok(Io::F32),
+        (ElementType::I8, Some(q)) if q.channel_count() == 1 => Ok(Io::I8 {
+            scale: q.scale(),
+            zero_point: q.zero_point(),
+        }),
+        (found, _) => Err(SetupError::ElementType { which, found }),
+    }
+}
+
+/// The protocol's [`Solver`] on the micro-interpreter: any model with one input of 6 values
+/// (x, y, z, B, D, H in metres) and one output of 4 (radians), FLOAT32 or INT8 at either end.
+pub struct MicroSolver<'m, 'a> {
+    interpreter: Interpreter<'m, 'a>,
+    input: Io,
+    output: Io,
+    name: &'static str,
+}
+
+impl<'m, 'a> MicroSolver<'m, 'a> {
+    /// Wraps an interpreter; `name` identifies the model in `info`.
+    pub fn new(interpreter: Interpreter<'m, 'a>, name: &'static str) -> Result<Self, SetupError> {
+        let model = interpreter.model();
+        let (inputs, outputs) = (model.input_count(), model.output_count());
+        let (Some(input), Some(output), 1, 1) = (model.input(0), model.output(0), inputs, outputs)
+        else {
+            return Err(SetupError::GraphIo { inputs, outputs });
+        };
+        Ok(MicroSolver {
+            input: io_of(&input, "input", 6)?,
+            output: io_of(&output, "output", 4)?,
+            interpreter,
+            name,
+        })
+    }
+
+    fn run(&mut self, features: &[f32; 6]) -> Result<[f32; 4], InterpreterError> {
+        match self.input {
+            Io::F32 => self.interpreter.input_f32_mut(0)?.copy_from_slice(features),
+            Io::I8 { scale, zero_point } => {
+                for (q, &x) in self.interpreter.input_i8_mut(0)?.iter_mut().zip(features) {
+                    *q = quant::quantize_i8(x, scale, zero_point);
+                }
+            }
+        }
+        self.interpreter.invoke()?;
+        let mut out = [0f32; 4];
+        match self.output {
+            Io::F32 => out.copy_from_slice(self.interpreter.output_f32(0)?),
+            Io::I8 { scale, zero_point } => {
+                for (y, &q) in out.iter_mut().zip(self.interpreter.output_i8(0)?) {
+                    *y = quant::dequantize_i8(q, scale, zero_point);
+                }
+            }
+        }
+        Ok(out)
+    }
+}
+
+impl Solver for MicroSolver<'_, '_> {
+    fn solve(&mut self, features: &[f32; 6]) -> Result<[f32; 4], SolveError> {
+        // Element counts were checked in `new`, so the slices above have the right lengths;
+        // any interpreter error is reported, not unwrapped.
+        self.run(features).map_err(|_| SolveError::Interpreter)
+    }
+
+    fn describe(&self, out: &mut dyn Write) -> fmt::Result {
+        let model = self.interpreter.model();
+        write!(
+            out,
+            "model={} model_bytes={} ops=",
+            self.name,
+            model.bytes().len()
+        )?;
+        // Runs of the same operator are grouped: FULLY_CONNECTED*4.
+        let mut run: Option<(&'static str, usize)> = None;
+        let mut first = true;
+        let ops = (0..model.operator_count()).filter_map(|i| model.operator(i));
+        for name in ops.map(|op| op.name()).chain(core::iter::once("")) {
+            match run {
+                Some((current, n)) if current == name => run = Some((current, n + 1)),
+                _ => {
+                    if let Some((current, n)) = run {
+                        if !first {
+                            out.write_char(',')?;
+                        }
+                        first = false;
+                        out.write_str(current)?;
+                        if n > 1 {
+                            write!(out, "*{n}")?;
+                        }
+                    }
+                    run = Some((name, 1));
+                }
+            }
+        }
+        if first {
+            out.write_str("none")?;
+        }
+        for (which, tensor) in [("input", model.input(0)), ("output", model.output(0))] {
+            if let Some(t) = tensor {
+                write!(out, " {which}={}", t.element_type())?;
+                let mut sep = '[';
+                for d in t.shape() {
+                    write!(out, "{sep}{d}")?;
+                    sep = ',';
+                }
+                out.write_str(if sep == '[' { "[]" } else { "]" })?;
+                if let (ElementType::I8, Some(q)) = (t.element_type(), t.quantization()) {
+                    write!(out, "(scale={},zero_point={})", q.scale(), q.zero_point())?;
+                }
+            }
+        }
+        let layout = model.arena_layout();
+        write!(
+            out,
+            " arena={} arena_planned={} arena_persistent={}",
+            model.arena_size(),
+            layout.planned,
+            layout.persistent
+        )
+    }
+}

@@ -1,0 +1,182 @@
+//! Chooses the board's memory map, embeds the model and sizes the interpreter's arena from it.
+//!
+//! The model is `FIRMWARE_MODEL` (a path) or, by default, the paper's network in int8-weights
+//! mode made by our converter. It is validated here with the same `tflite_rs::micro` code the
+//! firmware runs, so a model the firmware could not load fails the build, and the arena is a
+//! static of exactly `Model::arena_size()` bytes. The build also fails when the arena and the
+//! stack reserve do not fit the board's RAM; the linker checks the final layout again.
+
+use std::env;
+use std::fmt::Write as _;
+use std::fs;
+use std::path::{Path, PathBuf};
+
+use tflite_rs::micro::Model;
+
+/// The model the firmware embeds unless `FIRMWARE_MODEL` names another.
+const DEFAULT_MODEL: &str = "../fixtures/models/ours/kinematics_int8_weights.tflite";
+
+/// RAM kept free for the stack. The firmware's measured peak is far below this (see the README);
+/// the margin covers other models with deeper kernels and the formatting of long answers.
+const STACK_RESERVE: u64 = 8 * 1024;
+
+/// Bytes of `.data`/`.bss` besides the arena (line buffer, board state, calibration), rounded up.
+const OTHER_STATICS: u64 = 1024;
+
+struct Board {
+    name: &'static str,
+    memory_x: &'static str,
+}
+
+fn main() {
+    if let Err(message) = run() {
+        // A build script reports a failure by exiting non-zero; the message is what cargo shows.
+        eprintln!("error: firmware build: {message}");
+        std::process::exit(1);
+    }
+}
+
+fn run() -> Result<(), String> {
+    let manifest_dir = PathBuf::from(env::var("CARGO_MANIFEST_DIR").map_err(|e| e.to_string())?);
+    let out_dir = PathBuf::from(env::var("OUT_DIR").map_err(|e| e.to_string())?);
+    let board = board()?;
+
+    let memory_x_path = manifest_dir.join(board.memory_x);
+    println!("cargo:rerun-if-changed={}", memory_x_path.display());
+    let memory_x = fs::read_to_string(&memory_x_path)
+        .map_err(|e| format!("{}: {e}", memory_x_path.display()))?;
+    let ram = region_length(&memory_x, "RAM")
+        .ok_or_else(|| format!("{}: no RAM region with a LENGTH", memory_x_path.display()))?;
+
+    println!("cargo:rerun-if-env-changed=FIRMWARE_MODEL");
+    let model_path = match env::var_os("FIRMWARE_MODEL") {
+        Some(path) if !path.is_empty() => PathBuf::from(path),
+        _ => manifest_dir.join(DEFAULT_MODEL),
+    };
+    println!("cargo:rerun-if-changed={}", model_path.display());
+    let model_path = model_path.canonicalize().map_err(|e| {
+        format!(
+            "model {}: {e} (set FIRMWARE_MODEL=/path/model.tflite, or make the default with \
+             `tflite-rs convert fixtures/models/kinematics_authors.json --quantize int8-weights`)",
+            model_path.display()
+        )
+    })?;
+    let bytes = fs::read(&model_path).map_err(|e| format!("{}: {e}", model_path.display()))?;
+    let model = Model::from_bytes(&bytes).map_err(|e| {
+        format!(
+            "{}: not a model this firmware can run: {e}",
+            model_path.display()
+        )
+    })?;
+    check_io(&model).map_err(|e| format!("{}: {e}", model_path.display()))?;
+    let arena = model.arena_size() as u64;
+
+    let needed = arena + STACK_RESERVE + OTHER_STATICS;
+    if needed > ram {
+        return Err(format!(
+            "{} does not fit the {} board: its arena needs {arena} B, plus {STACK_RESERVE} B of \
+             stack and {OTHER_STATICS} B of other statics = {needed} B, but the board has {ram} B \
+             of RAM",
+            model_path.display(),
+            board.name
+        ));
+    }
+
+    // memory.x as cortex-m-rt's link.x includes it, plus a check of the final layout: after
+    // .data, .bss (the arena) and .uninit, the stack reserve must still be free.
+    let mut linker = memory_x.clone();
+    let _ = write!(
+        linker,
+        "\n/* Added by build.rs: the stack reserve must fit after the statics. */\n\
+         ASSERT(_stack_start - __euninit >= {STACK_RESERVE}, \"firmware: the statics leave less \
+         than {STACK_RESERVE} bytes of RAM for the stack\");\n"
+    );
+    write_if_changed(&out_dir.join("memory.x"), &linker)?;
+    println!("cargo:rustc-link-search={}", out_dir.display());
+
+    let name = model_path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let generated = format!(
+        "/// Bytes of arena the embedded model needs (`Model::arena_size()`, computed by build.rs).\n\
+         pub const ARENA_SIZE: usize = {arena};\n\
+         /// The embedded model's file name.\n\
+         pub const MODEL_NAME: &str = {name:?};\n\
+         /// The embedded model, 16-byte aligned.\n\
+         pub static MODEL: &Aligned<[u8]> = &Aligned(*include_bytes!({path:?}));\n",
+        path = model_path.display().to_string(),
+    );
+    write_if_changed(&out_dir.join("model.rs"), &generated)?;
+    println!("cargo:rustc-env=FIRMWARE_BOARD={}", board.name);
+    Ok(())
+}
+
+fn board() -> Result<Board, String> {
+    let qemu = env::var_os("CARGO_FEATURE_QEMU").is_some();
+    let apollo3 = env::var_os("CARGO_FEATURE_APOLLO3").is_some();
+    match (qemu, apollo3) {
+        (true, false) => Ok(Board {
+            name: "qemu",
+            memory_x: "memory/qemu.x",
+        }),
+        (false, true) => Ok(Board {
+            name: "apollo3",
+            memory_x: "memory/apollo3.x",
+        }),
+        _ => Err("choose exactly one board: --features qemu or --features apollo3".into()),
+    }
+}
+
+/// The kinematics protocol needs one input of 6 values and one output of 4.
+fn check_io(model: &Model<'_>) -> Result<(), String> {
+    if model.input_count() != 1 || model.output_count() != 1 {
+        return Err(format!(
+            "the protocol needs 1 input and 1 output, the model has {} and {}",
+            model.input_count(),
+            model.output_count()
+        ));
+    }
+    let input = model.input(0).ok_or("input 0 missing")?.element_count();
+    let output = model.output(0).ok_or("output 0 missing")?.element_count();
+    if input != 6 || output != 4 {
+        return Err(format!(
+            "the protocol needs 6 input values (x,y,z,B,D,H) and 4 outputs (t0..t3), the model \
+             has {input} and {output}"
+        ));
+    }
+    Ok(())
+}
+
+/// The LENGTH of a MEMORY region (`NAME : ORIGIN = …, LENGTH = 384K`), in bytes.
+fn region_length(memory_x: &str, region: &str) -> Option<u64> {
+    let line = memory_x.lines().find(|l| {
+        let l = l.trim_start();
+        l.strip_prefix(region)
+            .is_some_and(|rest| rest.trim_start().starts_with(':'))
+    })?;
+    let value = line
+        .split("LENGTH")
+        .nth(1)?
+        .trim_start()
+        .strip_prefix('=')?
+        .trim();
+    let value = value.trim_end_matches(|c: char| c == ',' || c.is_whitespace());
+    let (digits, unit) = match value.as_bytes().last()? {
+        b'K' => (&value[..value.len() - 1], 1024),
+        b'M' => (&value[..value.len() - 1], 1024 * 1024),
+        _ => (value, 1),
+    };
+    let n = match digits.strip_prefix("0x") {
+        Some(hex) => u64::from_str_radix(hex, 16).ok()?,
+        None => digits.parse().ok()?,
+    };
+    Some(n * unit)
+}
+
+fn write_if_changed(path: &Path, text: &str) -> Result<(), String> {
+    if fs::read_to_string(path).ok().as_deref() == Some(text) {
+        return Ok(());
+    }
+    fs::write(path, text).map_err(|e| format!("{}: {e}", path.display()))
+}

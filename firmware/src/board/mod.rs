@@ -1,0 +1,15 @@
+//! The board, chosen by feature. Each board module provides the same few items:
+//! `init() -> (Uart, Board)`, a `Uart` (`read_byte` + `core::fmt::Write`), a `Board` that
+//! implements `tflite_rs::protocol::Platform`, `Calibration` (a `Display` of the instruction
+//! counter's calibration for the start-up banner), `fail` (report and stop) and the panic
+//! handler.
+
+#[cfg(feature = "apollo3")]
+mod apollo3;
+#[cfg(feature = "apollo3")]
+pub use apollo3::{fail, init, Calibration};
+
+#[cfg(feature = "qemu")]
+mod qemu;
+#[cfg(feature = "qemu")]
+pub use qemu::{fail, init, Calibration};

@@ -1,0 +1,66 @@
+//! tflite-rs firmware: the kinematics model served over a UART line protocol.
+//!
+//! The application (line protocol, inference) is `tflite_rs::protocol` with
+//! `tflite_rs::micro`; this crate only adds a board (chosen by feature, one module each in
+//! `board/`), the embedded model and its arena, and the runtime pieces every board shares:
+//! stack measurement, the memory report, an allocator that refuses every request and the panic
+//! handler.
+#![no_std]
+#![no_main]
+
+#[cfg(all(feature = "qemu", feature = "apollo3"))]
+compile_error!("choose one board: --features qemu or --features apollo3, not both");
+#[cfg(not(any(feature = "qemu", feature = "apollo3")))]
+compile_error!("choose a board: --features qemu or --features apollo3");
+
+mod board;
+mod memory;
+mod noheap;
+
+use core::fmt::Write;
+
+use cortex_m_rt::entry;
+use tflite_rs::micro::{Interpreter, Model};
+use tflite_rs::protocol::{MicroSolver, Service};
+
+/// Bytes with the alignment the interpreter wants for the model and the arena.
+#[repr(C, align(16))]
+pub struct Aligned<T: ?Sized>(pub T);
+
+// ARENA_SIZE, MODEL_NAME and MODEL, written by build.rs from the model file.
+include!(concat!(env!("OUT_DIR"), "/model.rs"));
+
+static mut ARENA: Aligned<[u8; ARENA_SIZE]> = Aligned([0; ARENA_SIZE]);
+
+#[entry]
+fn main() -> ! {
+    let (mut uart, mut platform) = board::init();
+    // SAFETY: `main` runs once and never returns, so this is the only reference to ARENA ever made.
+    let arena: &'static mut [u8] = unsafe { &mut (*core::ptr::addr_of_mut!(ARENA)).0 };
+
+    let model = match Model::from_bytes(&MODEL.0) {
+        Ok(model) => model,
+        Err(e) => board::fail(&mut uart, format_args!("embedded model {MODEL_NAME}: {e}")),
+    };
+    let interpreter = match Interpreter::new(&model, arena) {
+        Ok(interpreter) => interpreter,
+        Err(e) => board::fail(&mut uart, format_args!("interpreter: {e}")),
+    };
+    let solver = match MicroSolver::new(interpreter, MODEL_NAME) {
+        Ok(solver) => solver,
+        Err(e) => board::fail(&mut uart, format_args!("model {MODEL_NAME}: {e}")),
+    };
+    let mut service = Service::new(solver);
+
+    let _ = writeln!(
+        uart,
+        "ready board={} model={MODEL_NAME} {}",
+        env!("FIRMWARE_BOARD"),
+        board::Calibration(&platform)
+    );
+    loop {
+        let byte = uart.read_byte();
+        // A failed UART write has nowhere to be reported; the next line starts afresh.
+        let _ = service.feed(byte, &mut platform, &mut uart);
+    }
+}

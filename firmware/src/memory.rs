@@ -1,0 +1,97 @@
+//! Flash and RAM use from the linker's symbols, and stack use by painting (any Cortex-M board).
+//!
+//! cortex-m-rt's `paint-stack` feature fills the whole stack (`_stack_end` up to `_stack_start`)
+//! with [`PAINT`] before `main`. The deepest word no longer holding it is the high-water mark.
+//! [`stack_use`] repaints the free stack below its caller and measures one piece of work.
+
+use core::ptr::{addr_of, read_volatile, write_volatile};
+
+use tflite_rs::protocol::MemoryReport;
+
+/// cortex-m-rt's `STACK_PAINT_VALUE`.
+const PAINT: u32 = cortex_m_rt::STACK_PAINT_VALUE;
+
+extern "C" {
+    static __sdata: u32;
+    static __edata: u32;
+    static __sidata: u32;
+    static __euninit: u32;
+    static _stack_end: u32;
+    static _stack_start: u32;
+    static __vector_table: u32;
+}
+
+fn addr(symbol: *const u32) -> usize {
+    symbol as usize
+}
+
+/// Deepest stack address seen so far by [`stack_use`] before it repainted.
+static mut DEEPEST: usize = usize::MAX;
+
+/// The lowest stack word that no longer holds the paint (or the stack top if none).
+fn lowest_used() -> usize {
+    // Taking the address of an extern static is safe; nothing reads the symbols themselves.
+    let (bottom, top) = (addr(addr_of!(_stack_end)), addr(addr_of!(_stack_start)));
+    let mut p = bottom;
+    while p < top {
+        // SAFETY: [bottom, top) is the stack region inside RAM, word aligned (cortex-m-rt asserts it).
+        if unsafe { read_volatile(p as *const u32) } != PAINT {
+            return p;
+        }
+        p += 4;
+    }
+    top
+}
+
+fn deepest() -> usize {
+    let now = lowest_used();
+    // SAFETY: single-threaded, no interrupts touch DEEPEST.
+    let before = unsafe { *addr_of!(DEEPEST) };
+    now.min(before)
+}
+
+fn stack_pointer() -> usize {
+    let sp: usize;
+    // SAFETY: reads the stack pointer register only.
+    unsafe {
+        core::arch::asm!("mov {}, sp", out(reg) sp, options(nomem, nostack, preserves_flags))
+    };
+    sp
+}
+
+/// Repaints the free stack below the caller, runs `work` and returns the bytes it used.
+#[inline(never)]
+pub fn stack_use(work: &mut dyn FnMut()) -> u32 {
+    let keep = deepest();
+    // SAFETY: single-threaded, no interrupts touch DEEPEST.
+    unsafe { *core::ptr::addr_of_mut!(DEEPEST) = keep };
+    let bottom = addr(addr_of!(_stack_end));
+    let sp = stack_pointer();
+    let mut p = bottom;
+    while p < sp {
+        // SAFETY: [bottom, sp) is stack memory below the live frames (nothing uses it now);
+        // volatile word stores cannot be turned into a memset call that would itself use it.
+        unsafe { write_volatile(p as *mut u32, PAINT) };
+        p += 4;
+    }
+    work();
+    (sp - lowest_used().min(sp)) as u32
+}
+
+/// Flash, static RAM and the stack high-water mark since reset.
+pub fn report() -> MemoryReport {
+    let (flash_start, sdata, edata, sidata, euninit, stack_top) = (
+        addr(addr_of!(__vector_table)),
+        addr(addr_of!(__sdata)),
+        addr(addr_of!(__edata)),
+        addr(addr_of!(__sidata)),
+        addr(addr_of!(__euninit)),
+        addr(addr_of!(_stack_start)),
+    );
+    let flash_end = sidata + (edata - sdata);
+    MemoryReport {
+        flash: (flash_end - flash_start) as u32,
+        ram_static: (euninit - sdata) as u32,
+        stack_peak: (stack_top - deepest()) as u32,
+    }
+}

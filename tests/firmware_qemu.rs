@@ -1,0 +1,313 @@
+//! The QEMU firmware (`qemu-system-arm -M mps2-an386`, Cortex-M4F) over its UART.
+//!
+//! Builds firmware/ for the `qemu` board with the default model, boots it, and sends the
+//! golden kinematics rows (fixtures/kinematics/golden.csv, computed with numpy), targets
+//! between grid points and bad lines. Every answer must equal, byte for byte, what the same
+//! protocol and interpreter give on the host for the same model; target answers must also be
+//! as close to the analytic IK as the float network itself is (fixtures/models/
+//! kinematics_authors.json, evaluated by the converter's float reference) plus a quantization
+//! allowance; bad lines get `error: …` and the firmware keeps serving.
+
+mod firmware_support;
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use firmware_support::{build_firmware, default_model, field, root, Qemu};
+use tflite_rs::convert::MlpModel;
+use tflite_rs::kinematics::{Frame, Position, Robot, PAPER_DRUM_RADIUS};
+use tflite_rs::micro::{Interpreter, Model};
+use tflite_rs::protocol::{serve_bytes, MemoryReport, MicroSolver, Platform, Service, Solver};
+
+/// How far the quantized model may be from the float network, in standard deviations of each
+/// rotation over the authors' grid (the output scaler's scale): int8 weights per channel move
+/// the answers by well under 1 %, so 3 % is a safe bound that still catches a broken kernel.
+const QUANTIZATION_ALLOWANCE_SIGMA: f64 = 0.03;
+
+/// The host: no instruction counter, no stack painting, no memory figures.
+struct Host;
+
+impl Platform for Host {
+    fn name(&self) -> &'static str {
+        "host"
+    }
+    fn count_instructions(&mut self, _: &mut dyn FnMut()) -> Option<u64> {
+        None
+    }
+    fn stack_use(&mut self, work: &mut dyn FnMut()) -> Option<u32> {
+        work();
+        None
+    }
+    fn memory(&mut self) -> MemoryReport {
+        MemoryReport {
+            flash: 0,
+            ram_static: 0,
+            stack_peak: 0,
+        }
+    }
+}
+
+fn host_answer<S: Solver>(service: &mut Service<S>, line: &str) -> String {
+    let mut out = String::new();
+    serve_bytes(service, format!("{line}\n").as_bytes(), &mut Host, &mut out).unwrap();
+    out.trim_end_matches('\n').to_string()
+}
+
+/// One target: the request text and the analytic rotations.
+struct Case {
+    text: String,
+    features: [f32; 6],
+    theta: [f64; 4],
+}
+
+/// Point-robot rows of the golden file, as written there (so the firmware parses the very
+/// text numpy printed).
+fn golden_cases() -> Vec<Case> {
+    let path = root().join("fixtures/kinematics/golden.csv");
+    let text = std::fs::read_to_string(&path)
+        .unwrap_or_else(|e| panic!("{}: {e} (the foundation fixtures)", path.display()));
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().expect("header").split(',').collect();
+    let col = |name: &str| {
+        header
+            .iter()
+            .position(|h| *h == name)
+            .unwrap_or_else(|| panic!("golden.csv has no column {name}"))
+    };
+    let inputs = ["x", "y", "z", "b", "d", "h"].map(col);
+    let thetas = ["theta0", "theta1", "theta2", "theta3"].map(col);
+    let (r, bb, bd, bh) = (col("r"), col("bb"), col("bd"), col("bh"));
+    let mut cases = Vec::new();
+    for line in lines {
+        let f: Vec<&str> = line.split(',').collect();
+        let num = |i: usize| f[i].parse::<f64>().unwrap();
+        // The protocol serves the point robot with the paper's drum.
+        if num(r) != PAPER_DRUM_RADIUS || num(bb) != 0.0 || num(bd) != 0.0 || num(bh) != 0.0 {
+            continue;
+        }
+        cases.push(Case {
+            text: inputs.map(|i| f[i]).join(","),
+            features: inputs.map(|i| f[i].parse::<f32>().unwrap()),
+            theta: thetas.map(num),
+        });
+    }
+    assert!(
+        cases.len() >= 100,
+        "only {} golden point-robot rows",
+        cases.len()
+    );
+    cases
+}
+
+/// Targets between grid points in frames between grid sizes, with the analytic IK as truth.
+fn off_grid_cases(n: usize) -> Vec<Case> {
+    let mut state = 0x9e37_79b9_7f4a_7c15u64;
+    let mut uniform = move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        (state >> 11) as f64 / (1u64 << 53) as f64
+    };
+    (0..n)
+        .map(|_| {
+            let (b, d, h) = (
+                1.0 + 5.5 * uniform(),
+                1.0 + 5.5 * uniform(),
+                1.0 + 5.5 * uniform(),
+            );
+            // Inside the span the authors' grid covers (x < B, …), as f32 text.
+            let f = [
+                (b - 1e-3) * uniform(),
+                (d - 1e-3) * uniform(),
+                (h - 1e-3) * uniform(),
+                b,
+                d,
+                h,
+            ]
+            .map(|v| v as f32);
+            let v = f.map(f64::from);
+            let robot =
+                Robot::point(Frame::new(v[3], v[4], v[5]).unwrap(), PAPER_DRUM_RADIUS).unwrap();
+            let theta = robot
+                .inverse(Position {
+                    x: v[0],
+                    y: v[1],
+                    z: v[2],
+                })
+                .unwrap()
+                .0;
+            let mut text = String::new();
+            for (i, x) in f.iter().enumerate() {
+                let _ = write!(text, "{}{x}", if i > 0 { "," } else { "" });
+            }
+            Case {
+                text,
+                features: f,
+                theta,
+            }
+        })
+        .collect()
+}
+
+fn parse_answer(line: &str) -> [f64; 4] {
+    let v: Vec<f64> = line
+        .split(',')
+        .map(|t| {
+            t.parse::<f32>()
+                .unwrap_or_else(|e| panic!("{line:?}: {e}"))
+                .into()
+        })
+        .collect();
+    assert_eq!(v.len(), 4, "{line}");
+    [v[0], v[1], v[2], v[3]]
+}
+
+#[test]
+fn qemu_firmware_serves_the_kinematics_model_like_the_host() {
+    let model_path = default_model();
+    check(&model_path);
+}
+
+fn check(model_path: &Path) {
+    let elf = build_firmware("qemu", model_path);
+    let bytes = std::fs::read(model_path).unwrap();
+    let model = Model::from_bytes(&bytes).unwrap();
+    let mut arena = vec![0u8; model.arena_size()];
+    let interpreter = Interpreter::new(&model, &mut arena).unwrap();
+    let name = "kinematics_int8_weights.tflite";
+    let mut host = Service::new(MicroSolver::new(interpreter, name).unwrap());
+    let network = MlpModel::from_file(&root().join("fixtures/models/kinematics_authors.json"))
+        .expect("the authors' network as model.json");
+    let sigma: Vec<f64> = network
+        .output_scaler
+        .as_ref()
+        .expect("output scaler")
+        .scale
+        .clone();
+
+    let mut qemu = Qemu::boot(&elf);
+    println!("{}", qemu.banner);
+    assert!(
+        qemu.banner.contains("instructions_per_tick=40.000"),
+        "calibration under -icount shift=0 must be 40 instructions per tick: {}",
+        qemu.banner
+    );
+
+    let mut cases = golden_cases();
+    cases.extend(off_grid_cases(60));
+    let terminators = [";", "\n", ";\n", "\r\n"];
+    let (mut sq_device, mut sq_float) = ([0f64; 4], [0f64; 4]);
+    for (i, case) in cases.iter().enumerate() {
+        let terminator = terminators[i % terminators.len()];
+        let got = qemu.ask(&case.text, terminator);
+        let expected = host_answer(&mut host, &case.text);
+        assert_eq!(got, expected, "request {:?}", case.text);
+        let device = parse_answer(&got);
+        let float = network.predict(&case.features);
+        for k in 0..4 {
+            let err_device = (device[k] - case.theta[k]).abs();
+            let err_float = (f64::from(float[k]) - case.theta[k]).abs();
+            let bound = err_float + QUANTIZATION_ALLOWANCE_SIGMA * sigma[k];
+            assert!(
+                err_device <= bound,
+                "{:?}: theta{k} = {} on the device, {} analytic: error {err_device} exceeds the \
+                 float network's {err_float} + allowance = {bound}",
+                case.text,
+                device[k],
+                case.theta[k]
+            );
+            sq_device[k] += err_device * err_device;
+            sq_float[k] += err_float * err_float;
+        }
+    }
+    let n = cases.len() as f64;
+    for k in 0..4 {
+        let (rms_device, rms_float) = ((sq_device[k] / n).sqrt(), (sq_float[k] / n).sqrt());
+        println!("theta{k}: RMS error vs analytic IK {rms_device:.3} rad on the device, {rms_float:.3} rad for the float network ({} cases)", cases.len());
+        assert!(
+            rms_device <= rms_float + 0.01 * sigma[k],
+            "theta{k}: quantization costs too much accuracy: RMS {rms_device} vs {rms_float}"
+        );
+    }
+
+    // Bad lines: each gets an error, the same as on the host, and the firmware keeps serving.
+    let long = "9".repeat(300);
+    let bad = [
+        "1,2,3",
+        "1,2,3,4,5,6,7",
+        "1,1,abc,3,3,3",
+        "1,,1,3,3,3",
+        "nan,1,1,3,3,3",
+        "1,1,inf,3,3,3",
+        "1,1,1e39,3,3,3",
+        "3.5,1,1,3,3,3",
+        "1,-0.5,1,3,3,3",
+        "1,1,1,0,3,3",
+        "1,1,1,3,-3,3",
+        "hello",
+        "bench",
+        "bench 0",
+        "bench 100001",
+        "info please",
+        &long,
+        "1,1,\u{7f}1,3,3,3",
+    ];
+    for line in bad {
+        let got = qemu.ask(line, "\n");
+        let expected = host_answer(&mut host, line);
+        assert!(got.starts_with("error: "), "{line:?} → {got:?}");
+        assert_eq!(got, expected, "{line:?}");
+    }
+    let again = &cases[0];
+    assert_eq!(
+        qemu.ask(&again.text, ";"),
+        host_answer(&mut host, &again.text),
+        "the firmware stopped serving after the bad lines"
+    );
+
+    // bench: deterministic under -icount, and a real count.
+    let first = qemu.ask("bench 200", "\n");
+    let second = qemu.ask("bench 200", "\n");
+    println!("{first}");
+    assert_eq!(
+        first, second,
+        "instruction counts under -icount are deterministic"
+    );
+    let per: u64 = first
+        .strip_prefix("bench n=200 instructions_per_inference=")
+        .and_then(|v| v.parse().ok())
+        .unwrap_or_else(|| panic!("bench answer: {first:?}"));
+    // 5,870 multiply-accumulates cannot take fewer instructions than that.
+    assert!(per > 5_870, "{first}");
+    let ik = qemu.ask("bench ik 200", "\n");
+    println!("{ik}");
+    assert!(
+        ik.starts_with("bench ik n=200 instructions_per_call="),
+        "{ik}"
+    );
+
+    // info: the model and arena the firmware embedded are this model's.
+    let info = qemu.ask("info", "\n");
+    println!("{info}");
+    assert_eq!(
+        field(&info, "model_bytes"),
+        Some(bytes.len().to_string().as_str())
+    );
+    assert_eq!(
+        field(&info, "arena"),
+        Some(model.arena_size().to_string().as_str())
+    );
+    let flash: u64 = field(&info, "flash").unwrap().parse().unwrap();
+    let (elf_flash, elf_ram) = firmware_support::flash_and_ram(&elf);
+    assert_eq!(
+        flash, elf_flash,
+        "info's flash figure vs arm-none-eabi-size"
+    );
+    let ram_static: u64 = field(&info, "ram_static").unwrap().parse().unwrap();
+    assert_eq!(
+        ram_static, elf_ram,
+        "info's static RAM vs arm-none-eabi-size"
+    );
+    let inference_stack: u64 = field(&info, "inference_stack").unwrap().parse().unwrap();
+    assert!(inference_stack > 0, "{info}");
+}

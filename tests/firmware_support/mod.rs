@@ -1,0 +1,196 @@
+//! Shared by the firmware tests: building the firmware crate for a board, booting the QEMU
+//! build with its UART on pipes, and the section sizes of an ELF.
+#![allow(dead_code)] // each test binary uses a different part
+
+use std::io::{BufRead, BufReader, Write};
+use std::path::{Path, PathBuf};
+use std::process::{Child, ChildStdin, Command, Stdio};
+use std::sync::mpsc::{self, Receiver, RecvTimeoutError};
+use std::time::Duration;
+
+/// The repository root.
+pub fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// The model the firmware embeds by default (see firmware/build.rs), or `FIRMWARE_MODEL`
+/// (which must then also be a conversion of fixtures/models/kinematics_authors.json, the
+/// network the accuracy check compares with).
+pub fn default_model() -> PathBuf {
+    match std::env::var_os("FIRMWARE_MODEL") {
+        Some(path) if !path.is_empty() => PathBuf::from(path),
+        _ => root().join("fixtures/models/ours/kinematics_int8_weights.tflite"),
+    }
+}
+
+/// Fails with the fix when a tool CI installs is missing.
+pub fn require_tool(tool: &str) {
+    let found = Command::new(tool)
+        .arg("--version")
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .status()
+        .is_ok();
+    assert!(
+        found,
+        "`{tool}` is not installed; run `bash .ci/setup` (it installs qemu-system-arm, \
+         binutils-arm-none-eabi and the thumbv7em-none-eabihf target)"
+    );
+}
+
+/// Builds the firmware for `board` with `model` embedded; returns the ELF's path.
+///
+/// Each board gets its own target directory under firmware/target so that two tests (or a
+/// test and a developer) never overwrite each other's ELF between build and use.
+pub fn build_firmware(board: &str, model: &Path) -> PathBuf {
+    let firmware = root().join("firmware");
+    let target_dir = firmware.join("target").join(format!("test-{board}"));
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let output = Command::new(cargo)
+        .current_dir(&firmware)
+        .args(["build", "--release", "--locked", "--features", board])
+        .env("CARGO_TARGET_DIR", &target_dir)
+        .env("FIRMWARE_MODEL", model)
+        // The outer `cargo test` may carry flags for the host; the firmware has its own.
+        .env_remove("RUSTFLAGS")
+        .env_remove("CARGO_ENCODED_RUSTFLAGS")
+        .env_remove("CARGO_BUILD_TARGET")
+        .env_remove("CARGO_BUILD_RUSTFLAGS")
+        .output()
+        .expect("run cargo for the firmware");
+    assert!(
+        output.status.success(),
+        "firmware build for {board} with {} failed:\n{}",
+        model.display(),
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let elf = target_dir.join("thumbv7em-none-eabihf/release/firmware");
+    assert!(elf.is_file(), "no ELF at {}", elf.display());
+    elf
+}
+
+/// Section sizes from `arm-none-eabi-size -A`.
+pub fn section_sizes(elf: &Path) -> Vec<(String, u64)> {
+    require_tool("arm-none-eabi-size");
+    let out = Command::new("arm-none-eabi-size")
+        .arg("-A")
+        .arg(elf)
+        .output()
+        .expect("run arm-none-eabi-size");
+    assert!(out.status.success(), "arm-none-eabi-size failed");
+    String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .filter_map(|l| {
+            let mut f = l.split_whitespace();
+            let name = f.next()?;
+            let size = f.next()?.parse().ok()?;
+            name.starts_with('.').then(|| (name.to_string(), size))
+        })
+        .collect()
+}
+
+/// Flash (.vector_table + .text + .rodata + .data) and static RAM (.data + .bss + .uninit).
+pub fn flash_and_ram(elf: &Path) -> (u64, u64) {
+    let sizes = section_sizes(elf);
+    let get = |n: &str| sizes.iter().find(|(s, _)| s == n).map_or(0, |(_, v)| *v);
+    (
+        get(".vector_table") + get(".text") + get(".rodata") + get(".data"),
+        get(".data") + get(".bss") + get(".uninit"),
+    )
+}
+
+/// The QEMU board, booted, with its UART on pipes. Killed when dropped.
+pub struct Qemu {
+    child: Child,
+    stdin: ChildStdin,
+    lines: Receiver<String>,
+    /// The start-up banner (`ready board=…`).
+    pub banner: String,
+}
+
+/// How long one answer may take (a `bench 1000` of the float model is ~50 M instructions).
+const ANSWER_TIMEOUT: Duration = Duration::from_secs(60);
+
+impl Qemu {
+    /// Boots `elf` under `qemu-system-arm -M mps2-an386 -icount shift=0` and waits for the banner.
+    pub fn boot(elf: &Path) -> Qemu {
+        require_tool("qemu-system-arm");
+        let mut child = Command::new("qemu-system-arm")
+            .args(["-M", "mps2-an386", "-cpu", "cortex-m4", "-nographic"])
+            .args(["-icount", "shift=0"])
+            .args(["-semihosting-config", "enable=on,target=native"])
+            .arg("-kernel")
+            .arg(elf)
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit())
+            .spawn()
+            .expect("start qemu-system-arm");
+        let stdin = child.stdin.take().expect("qemu stdin");
+        let stdout = child.stdout.take().expect("qemu stdout");
+        let (tx, lines) = mpsc::channel();
+        std::thread::spawn(move || {
+            for line in BufReader::new(stdout).lines() {
+                let Ok(line) = line else { break };
+                if tx.send(line).is_err() {
+                    break;
+                }
+            }
+        });
+        let mut qemu = Qemu {
+            child,
+            stdin,
+            lines,
+            banner: String::new(),
+        };
+        let banner = qemu.next_line("the start-up banner");
+        assert!(banner.starts_with("ready "), "unexpected banner: {banner}");
+        qemu.banner = banner;
+        qemu
+    }
+
+    fn next_line(&mut self, what: &str) -> String {
+        match self.lines.recv_timeout(ANSWER_TIMEOUT) {
+            Ok(line) => line.trim_end_matches('\r').to_string(),
+            Err(RecvTimeoutError::Timeout) => {
+                panic!("qemu gave no answer for {what} within {ANSWER_TIMEOUT:?}")
+            }
+            Err(RecvTimeoutError::Disconnected) => {
+                let status = self.child.try_wait().ok().flatten();
+                panic!("qemu closed its UART before answering {what} (exit: {status:?})")
+            }
+        }
+    }
+
+    /// Sends `request` (the terminator is added) and returns the one-line answer.
+    pub fn ask(&mut self, request: &str, terminator: &str) -> String {
+        self.send(request, terminator);
+        self.next_line(request)
+    }
+
+    /// Sends raw bytes without waiting for an answer.
+    pub fn send(&mut self, request: &str, terminator: &str) {
+        self.stdin
+            .write_all(format!("{request}{terminator}").as_bytes())
+            .and_then(|_| self.stdin.flush())
+            .expect("write to qemu");
+    }
+
+    /// Reads the next answer line.
+    pub fn answer(&mut self, what: &str) -> String {
+        self.next_line(what)
+    }
+}
+
+impl Drop for Qemu {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+/// A `key=value` field of an `info` line.
+pub fn field<'a>(line: &'a str, key: &str) -> Option<&'a str> {
+    line.split_whitespace()
+        .find_map(|w| w.strip_prefix(key).and_then(|r| r.strip_prefix('=')))
+}

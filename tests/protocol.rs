@@ -1,0 +1,369 @@
+//! The UART line protocol on the host: parsing, answers, errors, `info`/`bench`, and hostile
+//! byte streams (no panic, every line answered once, the service keeps serving).
+//!
+//! The solver here is the analytic inverse kinematics (an independent truth for what the
+//! protocol should print); `tests/firmware_qemu.rs` runs the same protocol with the model.
+
+use std::fmt::{self, Write};
+
+use tflite_rs::kinematics::{Frame, Position, Robot, PAPER_DRUM_RADIUS};
+use tflite_rs::protocol::{
+    parse_request, serve_bytes, Line, LineBuffer, MemoryReport, Platform, ProtocolError, Request,
+    Service, SolveError, Solver, MAX_BENCH_RUNS, MAX_LINE,
+};
+
+/// The analytic IK, rounded to f32, as a protocol solver.
+struct Analytic {
+    calls: u64,
+}
+
+impl Solver for Analytic {
+    fn solve(&mut self, f: &[f32; 6]) -> Result<[f32; 4], SolveError> {
+        self.calls += 1;
+        let frame = Frame::new(f[3].into(), f[4].into(), f[5].into())
+            .map_err(|_| SolveError::Interpreter)?;
+        let robot = Robot::point(frame, PAPER_DRUM_RADIUS).map_err(|_| SolveError::Interpreter)?;
+        let t = robot
+            .inverse(Position {
+                x: f[0].into(),
+                y: f[1].into(),
+                z: f[2].into(),
+            })
+            .map_err(|_| SolveError::Interpreter)?;
+        Ok(t.0.map(|v| v as f32))
+    }
+
+    fn describe(&self, out: &mut dyn Write) -> fmt::Result {
+        out.write_str("model=analytic")
+    }
+}
+
+/// A solver whose output is NaN: the protocol must refuse to print it.
+struct Broken;
+
+impl Solver for Broken {
+    fn solve(&mut self, _: &[f32; 6]) -> Result<[f32; 4], SolveError> {
+        Ok([1.0, f32::NAN, 0.0, 0.0])
+    }
+    fn describe(&self, out: &mut dyn Write) -> fmt::Result {
+        out.write_str("model=broken")
+    }
+}
+
+/// A board whose "instruction counter" counts calls of the work closure's inner loop body
+/// through the solver: it charges `per_run` for every solver call made during the measurement.
+struct FakeBoard {
+    counter: bool,
+    stack_probes: u32,
+}
+
+impl Platform for FakeBoard {
+    fn name(&self) -> &'static str {
+        "host-test"
+    }
+    fn count_instructions(&mut self, work: &mut dyn FnMut()) -> Option<u64> {
+        if !self.counter {
+            return None;
+        }
+        // Time by solver calls: the loop-only closure makes none, so the per-inference figure
+        // must come out as exactly COST_PER_CALL.
+        let before = CALLS.with(|c| c.get());
+        work();
+        let after = CALLS.with(|c| c.get());
+        Some((after - before) * COST_PER_CALL + 17)
+    }
+    fn stack_use(&mut self, work: &mut dyn FnMut()) -> Option<u32> {
+        self.stack_probes += 1;
+        work();
+        Some(640)
+    }
+    fn memory(&mut self) -> MemoryReport {
+        MemoryReport {
+            flash: 30_000,
+            ram_static: 4_000,
+            stack_peak: 1_200,
+        }
+    }
+}
+
+const COST_PER_CALL: u64 = 1234;
+
+thread_local! {
+    static CALLS: std::cell::Cell<u64> = const { std::cell::Cell::new(0) };
+}
+
+/// The analytic solver, counting its calls for `FakeBoard`.
+struct Counted(Analytic);
+
+impl Solver for Counted {
+    fn solve(&mut self, f: &[f32; 6]) -> Result<[f32; 4], SolveError> {
+        CALLS.with(|c| c.set(c.get() + 1));
+        self.0.solve(f)
+    }
+    fn describe(&self, out: &mut dyn Write) -> fmt::Result {
+        self.0.describe(out)
+    }
+}
+
+fn run(input: &str) -> String {
+    let mut service = Service::new(Counted(Analytic { calls: 0 }));
+    let mut board = FakeBoard {
+        counter: true,
+        stack_probes: 0,
+    };
+    let mut out = String::new();
+    serve_bytes(&mut service, input.as_bytes(), &mut board, &mut out).unwrap();
+    out
+}
+
+#[test]
+fn target_lines_give_the_analytic_rotations_as_shortest_round_trip_f32() {
+    let out = run("1,1,1,3,3,3;\n0.5,2,0.5,1.5,4,2\n");
+    let lines: Vec<&str> = out.lines().collect();
+    assert_eq!(lines.len(), 2, "{out}");
+    for (line, target) in lines.iter().zip([
+        [1.0f64, 1.0, 1.0, 3.0, 3.0, 3.0],
+        [0.5, 2.0, 0.5, 1.5, 4.0, 2.0],
+    ]) {
+        let robot = Robot::point(
+            Frame::new(target[3], target[4], target[5]).unwrap(),
+            PAPER_DRUM_RADIUS,
+        )
+        .unwrap();
+        let expected = robot
+            .inverse(Position {
+                x: target[0],
+                y: target[1],
+                z: target[2],
+            })
+            .unwrap();
+        let got: Vec<f32> = line.split(',').map(|v| v.parse().unwrap()).collect();
+        assert_eq!(got.len(), 4);
+        for (g, e) in got.iter().zip(expected.0) {
+            // Shortest round trip: the printed text parses back to exactly the f32.
+            assert_eq!(*g, e as f32, "{line}");
+        }
+        assert_eq!(
+            *line,
+            format!(
+                "{},{},{},{}",
+                expected.0[0] as f32,
+                expected.0[1] as f32,
+                expected.0[2] as f32,
+                expected.0[3] as f32
+            )
+        );
+    }
+}
+
+#[test]
+fn terminators_blanks_and_carriage_returns() {
+    // `;` then `\n` makes an empty second line, which gets no answer; CRLF works; blanks around
+    // fields are ignored.
+    let a = run("1,1,1,3,3,3;\n");
+    let b = run(" 1 , 1,1 ,3,3,3 \r\n");
+    let c = run("1,1,1,3,3,3\n\n\n;;");
+    assert_eq!(a.lines().count(), 1);
+    assert_eq!(a, b);
+    assert_eq!(a, c);
+}
+
+#[test]
+fn bad_lines_get_errors_and_the_service_keeps_serving() {
+    let long = "1".repeat(MAX_LINE + 1);
+    let input = format!(
+        "1,2,3\n1,2,z,4,5,6\n1,2,3,4,5,6,7\nnan,1,1,3,3,3\n1,1,1e39,3,3,3\n4,1,1,3,3,3\n\
+         1,1,1,0,3,3\n1,1,1,-3,3,3\n{long}\nhello\nbench\nbench 0\nbench {}\nbench x\ninfo extra\n\
+         1,1,1,3,3,3\n",
+        MAX_BENCH_RUNS + 1
+    );
+    let out = run(&input);
+    let lines: Vec<&str> = out.lines().collect();
+    assert_eq!(lines.len(), 16, "{out}");
+    for line in &lines[..15] {
+        assert!(line.starts_with("error: "), "{line}");
+    }
+    assert!(
+        !lines[15].starts_with("error"),
+        "the service stopped serving: {out}"
+    );
+    insta::assert_snapshot!("bad_lines", out);
+}
+
+#[test]
+fn non_ascii_bytes_are_refused_with_their_column() {
+    let mut service = Service::new(Analytic { calls: 0 });
+    let mut board = FakeBoard {
+        counter: false,
+        stack_probes: 0,
+    };
+    let mut out = String::new();
+    serve_bytes(
+        &mut service,
+        b"1,1,\xff,3,3,3\n\x00\n",
+        &mut board,
+        &mut out,
+    )
+    .unwrap();
+    assert_eq!(
+        out,
+        "error: byte 0xff at column 5 is not printable ASCII\n\
+         error: byte 0x00 at column 1 is not printable ASCII\n"
+    );
+}
+
+#[test]
+fn over_long_lines_are_dropped_whole() {
+    let mut lines = LineBuffer::new();
+    for _ in 0..MAX_LINE {
+        assert_eq!(lines.push(b'1'), None);
+    }
+    assert_eq!(lines.push(b'\n'), Some(Line::Text(&[b'1'; MAX_LINE][..])));
+    for _ in 0..MAX_LINE + 5 {
+        assert_eq!(lines.push(b'2'), None);
+    }
+    assert_eq!(
+        lines.push(b';'),
+        Some(Line::TooLong {
+            length: MAX_LINE + 5
+        })
+    );
+    // The buffer is clean afterwards.
+    for &b in b"info" {
+        lines.push(b);
+    }
+    assert_eq!(lines.push(b'\n'), Some(Line::Text(b"info")));
+}
+
+#[test]
+fn requests_parse() {
+    assert_eq!(parse_request(b"  info "), Ok(Some(Request::Info)));
+    assert_eq!(
+        parse_request(b"bench 1000"),
+        Ok(Some(Request::Bench { runs: 1000 }))
+    );
+    assert_eq!(
+        parse_request(b"bench ik 7"),
+        Ok(Some(Request::BenchIk { runs: 7 }))
+    );
+    assert_eq!(parse_request(b"   \r"), Ok(None));
+    assert_eq!(
+        parse_request(b"1,2"),
+        Err(ProtocolError::FieldCount { found: 2 })
+    );
+    assert_eq!(
+        parse_request(b"1,1,1,3,3,"),
+        Err(ProtocolError::NotANumber { field: 5 })
+    );
+    assert_eq!(
+        parse_request(b"1,1,inf,3,3,3"),
+        Err(ProtocolError::NonFinite { field: 2 })
+    );
+    match parse_request(b"1,1,1,3,3,3") {
+        Ok(Some(Request::Solve(t))) => assert_eq!(t.features, [1.0, 1.0, 1.0, 3.0, 3.0, 3.0]),
+        other => panic!("{other:?}"),
+    }
+    // The frame's edges are reachable (the data set has x = 0).
+    assert!(matches!(
+        parse_request(b"0,0,0,1,1,1"),
+        Ok(Some(Request::Solve(_)))
+    ));
+    assert!(matches!(
+        parse_request(b"1.5,0,0,1,1,1"),
+        Err(ProtocolError::Target(_))
+    ));
+}
+
+#[test]
+fn info_and_bench() {
+    let out = run("info\nbench 10\nbench ik 10\ninfo\n");
+    insta::assert_snapshot!("info_and_bench", out);
+    let lines: Vec<&str> = out.lines().collect();
+    // The fake counter charges COST_PER_CALL per solver call plus a constant per measurement,
+    // which the loop-overhead subtraction must cancel exactly.
+    assert_eq!(
+        lines[1],
+        format!("bench n=10 instructions_per_inference={COST_PER_CALL}")
+    );
+}
+
+#[test]
+fn a_board_without_instruction_counter_says_so() {
+    let mut service = Service::new(Analytic { calls: 0 });
+    let mut board = FakeBoard {
+        counter: false,
+        stack_probes: 0,
+    };
+    let mut out = String::new();
+    serve_bytes(&mut service, b"bench 5\nbench ik 5\n", &mut board, &mut out).unwrap();
+    assert_eq!(
+        out,
+        "error: bench: this board has no instruction counter\n\
+         error: bench: this board has no instruction counter\n"
+    );
+    // The stack was still measured on one inference.
+    assert_eq!(board.stack_probes, 1);
+}
+
+#[test]
+fn a_non_finite_model_output_is_an_error_not_a_number() {
+    let mut service = Service::new(Broken);
+    let mut board = FakeBoard {
+        counter: false,
+        stack_probes: 0,
+    };
+    let mut out = String::new();
+    serve_bytes(&mut service, b"1,1,1,3,3,3\n", &mut board, &mut out).unwrap();
+    assert_eq!(out, "error: model: output t1 is not finite\n");
+}
+
+/// xorshift64*: a seeded, dependency-free byte source for the fuzz loop below.
+struct Rng(u64);
+
+impl Rng {
+    fn next(&mut self) -> u64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        self.0.wrapping_mul(0x2545_F491_4F6C_DD1D)
+    }
+}
+
+#[test]
+fn hostile_byte_streams_never_panic_and_every_line_is_answered_at_most_once() {
+    let alphabet = b"0123456789.,;\n-+eEinfaNbh \r\t\xff\x00";
+    let mut rng = Rng(0x5eed_1234_dead_beef);
+    let mut board = FakeBoard {
+        counter: true,
+        stack_probes: 0,
+    };
+    for round in 0..3000 {
+        let len = (rng.next() % 400) as usize;
+        let bytes: Vec<u8> = (0..len)
+            .map(|_| {
+                let r = rng.next();
+                if r % 7 == 0 {
+                    (r >> 8) as u8
+                } else {
+                    alphabet[(r >> 8) as usize % alphabet.len()]
+                }
+            })
+            .collect();
+        let mut service = Service::new(Analytic { calls: 0 });
+        let mut out = String::new();
+        serve_bytes(&mut service, &bytes, &mut board, &mut out).unwrap();
+        let terminators = bytes.iter().filter(|&&b| b == b';' || b == b'\n').count();
+        assert!(
+            out.lines().count() <= terminators,
+            "round {round}: more answers than lines"
+        );
+        // Then a good line still gets a good answer.
+        let mut tail = String::new();
+        serve_bytes(&mut service, b"\n1,1,1,3,3,3\n", &mut board, &mut tail).unwrap();
+        assert_eq!(
+            tail.lines().last(),
+            run("1,1,1,3,3,3\n").lines().last(),
+            "round {round}: {bytes:?}"
+        );
+    }
+}
