@@ -173,14 +173,19 @@ pub fn quantize_row(x: &[f32], q: &mut [i8], mode: InputQuantization) -> (f32, i
             (range / 127.0, 0)
         }
         InputQuantization::Asymmetric => {
-            let rmin = lo.min(0.0) as f64;
-            let rmax = hi.max(0.0) as f64;
+            // Checked against LiteRT 2.3 (its hybrid kernel's quantized input tensors, over
+            // thousands of random rows): the scaling factor is computed in f32, the zero
+            // point from the range in f64 (the one of `−128 − rmin/s`, `127 − rmax/s` with
+            // the smaller error, rounded half away), and each value is `zp + round(x / s)`.
+            let (rmin, rmax) = (lo.min(0.0), hi.max(0.0));
             if rmin == rmax {
                 q.iter_mut().for_each(|v| *v = 0);
                 return (1.0, 0);
             }
+            let sf = (rmax - rmin) / 255.0f32;
             let (qmin, qmax) = (-128.0f64, 127.0f64);
-            let scale = (rmax - rmin) / (qmax - qmin);
+            let scale = (f64::from(rmax) - f64::from(rmin)) / (qmax - qmin);
+            let (rmin, rmax) = (f64::from(rmin), f64::from(rmax));
             let zp_from_min = qmin - rmin / scale;
             let zp_from_max = qmax - rmax / scale;
             let err_min = libm::fabs(qmin) + libm::fabs(rmin / scale);
@@ -197,10 +202,9 @@ pub fn quantize_row(x: &[f32], q: &mut [i8], mode: InputQuantization) -> (f32, i
             } else {
                 libm::round(zp_real) as i32
             };
-            let sf = scale as f32;
             let inv = 1.0f32 / sf;
             for (v, o) in x.iter().zip(q.iter_mut()) {
-                let r = round_half_away_f32(zp as f32 + v * inv) as i32;
+                let r = zp + round_half_away_f32(v * inv) as i32;
                 *o = r.clamp(-128, 127) as i8;
             }
             (sf, zp)
@@ -505,7 +509,7 @@ mod tests {
     #[test]
     fn asymmetric_row_quantization_by_hand() {
         // x = [0, 2.55]: rmin 0, rmax 2.55, scale 0.01; zp from min = -128 (error 128),
-        // from max = 127 - 255 = -128 (error 127 + 255) → -128. q = round(-128 + x·100).
+        // from max = 127 - 255 = -128 (error 127 + 255) → -128. q = -128 + round(x·100).
         let mut q = [0i8; 2];
         let (sf, zp) = quantize_row(&[0.0, 2.55], &mut q, InputQuantization::Asymmetric);
         assert_eq!(zp, -128);
@@ -513,11 +517,17 @@ mod tests {
         assert_eq!(q, [-128, 127]);
         // x = [-1, 1]: scale = 2/255, zp_min = -128 + 127.5 = -0.5, error 128 + 127.5;
         // zp_max = 127 - 127.5 = -0.5, error 127 + 127.5 (smaller) → round(-0.5) = -1.
-        // In f32, 1 / (2/255) is 127.49999, so 1.0 maps to round(-1 + 127.49999) = 126.
+        // In f32, 1 / (2/255) is 127.49999, so 1.0 maps to -1 + round(127.49999) = 126 and
+        // -1.0 to -1 - 127 = -128.
         let (_, zp) = quantize_row(&[-1.0, 1.0], &mut q, InputQuantization::Asymmetric);
         assert_eq!(zp, -1);
-        assert_eq!(1.0f32 / (2.0f64 / 255.0) as f32, 127.499_99);
+        assert_eq!(1.0f32 / (2.0f32 / 255.0), 127.499_99);
         assert_eq!(q, [-128, 126]);
+        // The zero point is added after rounding: x = [1, 3, 6] → s = 6/255, 1/s = 42.5;
+        // 1 → -128 + round(42.5) = -85 (not round(-85.5) = -86), 3 → -128 + 128 = 0.
+        let mut q = [0i8; 3];
+        quantize_row(&[1.0, 3.0, 6.0], &mut q, InputQuantization::Asymmetric);
+        assert_eq!(q, [-85, 0, 127]);
     }
 
     #[test]
