@@ -34,7 +34,7 @@ pub enum IoArg {
 /// Arguments of `tflite-rs convert`.
 #[derive(clap::Args)]
 pub struct Args {
-    /// The model.json to convert.
+    /// The model.json to convert (or a Keras .keras/.h5 file, imported as by `import`).
     #[arg(value_name = "MODEL.json")]
     model: PathBuf,
     /// The .tflite file to write (atomically: complete or not at all).
@@ -61,7 +61,11 @@ pub struct Args {
 
 /// Runs `tflite-rs convert`.
 pub fn run(args: Args) -> CliResult {
-    let model = MlpModel::from_file(&args.model)?;
+    let model = if tflite_rs::keras::is_keras_path(&args.model) {
+        tflite_rs::keras::load(&args.model)?
+    } else {
+        MlpModel::from_file(&args.model)?
+    };
     let quantize = match args.quantize {
         QuantizeArg::None => Quantize::None,
         QuantizeArg::Int8Weights => Quantize::Int8Weights,

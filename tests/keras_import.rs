@@ -1,0 +1,451 @@
+//! Keras import against Keras itself: the fixtures in fixtures/keras/ (written by
+//! fixtures/make_keras.py with Keras 3.16 and the authors' own Keras 2 files) carry Keras's
+//! predictions; the imported model, and every .tflite converted from it and run through our
+//! micro-interpreter, must reproduce them.
+
+use std::path::{Path, PathBuf};
+
+use serde_json::Value;
+use tflite_rs::convert::{self, Activation, ConvertOptions, MlpModel, Quantize};
+use tflite_rs::keras::{self, KerasError, KerasFormat};
+use tflite_rs::micro::{Interpreter, Model};
+
+fn fixture_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/keras")
+}
+
+struct Fixture {
+    name: String,
+    files: Vec<String>,
+    supported: bool,
+    inputs: Vec<Vec<f32>>,
+    outputs: Vec<Vec<f32>>,
+    expect_error: Option<Value>,
+}
+
+fn json_rows(v: &Value) -> Vec<Vec<f32>> {
+    v.as_array()
+        .map(|a| {
+            a.iter()
+                .map(|r| {
+                    r.as_array()
+                        .expect("a row")
+                        .iter()
+                        .map(|x| x.as_f64().expect("a number") as f32)
+                        .collect()
+                })
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+fn fixtures() -> Vec<Fixture> {
+    let mut out = Vec::new();
+    let mut paths: Vec<PathBuf> = std::fs::read_dir(fixture_dir())
+        .expect("fixtures/keras exists (fixtures/make_keras.py)")
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.to_string_lossy().ends_with(".predictions.json"))
+        .collect();
+    paths.sort();
+    for p in paths {
+        let v: Value = serde_json::from_str(&std::fs::read_to_string(&p).unwrap()).unwrap();
+        out.push(Fixture {
+            name: v["model"].as_str().unwrap().to_string(),
+            files: v["files"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|f| f.as_str().unwrap().to_string())
+                .collect(),
+            supported: v["supported"].as_bool().unwrap(),
+            inputs: json_rows(&v["inputs"]),
+            outputs: json_rows(&v["outputs"]),
+            expect_error: v.get("expect_error").cloned(),
+        });
+    }
+    assert!(
+        out.iter().filter(|f| f.supported).count() >= 6 && out.iter().any(|f| !f.supported),
+        "fixtures/keras is missing cases: run fixtures/make_keras.py"
+    );
+    out
+}
+
+fn import(file: &str) -> keras::Imported {
+    keras::import_file(&fixture_dir().join(file)).unwrap_or_else(|e| panic!("{file}: {e}"))
+}
+
+/// The float agreement the issue asks for: 1e-5 relative, with values below 1 in magnitude
+/// held to 1e-5 absolute (the fixtures' outputs are O(1), so a value near 0 comes from
+/// cancelling O(1) terms, where float32 summation order alone moves it by ~1e-7 per term).
+fn float_close(got: f32, want: f32) -> bool {
+    (got - want).abs() <= 1e-5 * want.abs().max(1.0)
+}
+
+#[test]
+fn every_supported_fixture_predicts_what_keras_predicts() {
+    let mut checked = 0;
+    for fx in fixtures().iter().filter(|f| f.supported) {
+        assert!(!fx.inputs.is_empty(), "{}: no inputs", fx.name);
+        for file in &fx.files {
+            let imported = import(file);
+            let want_format = if file.ends_with(".keras") {
+                KerasFormat::Keras3Archive
+            } else {
+                KerasFormat::LegacyHdf5
+            };
+            assert_eq!(imported.format, want_format, "{file}");
+            let m = &imported.model;
+            assert!(m.input_scaler.is_none() && m.output_scaler.is_none());
+            for (x, want) in fx.inputs.iter().zip(&fx.outputs) {
+                let got = m.try_predict(x).unwrap_or_else(|e| panic!("{file}: {e}"));
+                assert_eq!(got.len(), want.len(), "{file}");
+                for (g, w) in got.iter().zip(want) {
+                    assert!(float_close(*g, *w), "{file}: predicted {g}, Keras {w}");
+                }
+                checked += 1;
+            }
+        }
+    }
+    assert!(checked >= 80, "only {checked} rows checked");
+}
+
+#[test]
+fn keras_archive_and_legacy_h5_of_one_model_import_to_the_same_model() {
+    for fx in fixtures()
+        .iter()
+        .filter(|f| f.supported && f.files.len() == 2)
+    {
+        let a = import(&fx.files[0]);
+        let b = import(&fx.files[1]);
+        assert_eq!(a.model, b.model, "{}", fx.name);
+        assert_eq!(a.notes, b.notes, "{}", fx.name);
+    }
+}
+
+/// fixtures/models/kinematics_authors.json was written by the fixtures engineer with h5py from
+/// the same file: the layers must be identical, value for value.
+#[test]
+fn authors_keras2_file_gives_exactly_the_layers_of_kinematics_authors_json() {
+    let reference = MlpModel::from_file(
+        &Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/models/kinematics_authors.json"),
+    )
+    .unwrap();
+    // fixtures/keras/authors_keras2.h5 is shared/reference/authors_ver2.1_keras2.h5, copied
+    // unchanged; where the shared original is at hand, read it too.
+    let mut files = vec![fixture_dir().join("authors_keras2.h5")];
+    let shared =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/reference/authors_ver2.1_keras2.h5");
+    if shared.exists() {
+        files.push(shared);
+    }
+    for f in files {
+        let imported = keras::import_file(&f).unwrap();
+        assert_eq!(imported.keras_version.as_deref(), Some("2.1.6"));
+        assert_eq!(imported.model.layers, reference.layers, "{}", f.display());
+        assert!(imported.notes.is_empty(), "{:?}", imported.notes);
+    }
+    // The Colab file is the same architecture with other weights (Keras 2.2.5 config layout).
+    let colab = import("authors_keras2_colab.h5");
+    assert_eq!(colab.keras_version.as_deref(), Some("2.2.5"));
+    let shape: Vec<(usize, Activation)> = colab
+        .model
+        .layers
+        .iter()
+        .map(|l| (l.units, l.activation))
+        .collect();
+    let want: Vec<(usize, Activation)> = reference
+        .layers
+        .iter()
+        .map(|l| (l.units, l.activation))
+        .collect();
+    assert_eq!(shape, want);
+    assert_ne!(colab.model.layers, reference.layers);
+}
+
+#[test]
+fn unsupported_layers_are_named_with_their_class_and_why() {
+    let mut messages = String::new();
+    for fx in fixtures().iter().filter(|f| !f.supported) {
+        let expect = fx
+            .expect_error
+            .as_ref()
+            .expect("negative fixture says what to expect");
+        let mut names = vec![expect["layer"].as_str().unwrap().to_string()];
+        if let Some(a) = expect.get("also_acceptable").and_then(Value::as_array) {
+            names.extend(a.iter().map(|v| v.as_str().unwrap().to_string()));
+        }
+        for file in &fx.files {
+            let err = keras::import_file(&fixture_dir().join(file))
+                .err()
+                .unwrap_or_else(|| {
+                    panic!("{file} imported, but Keras layer {names:?} is not a Dense chain")
+                });
+            match err.innermost() {
+                KerasError::Unsupported { layer, class, .. } => {
+                    assert!(
+                        names.contains(layer),
+                        "{file}: blamed {layer:?}, expected {names:?}"
+                    );
+                    assert_eq!(class, expect["class"].as_str().unwrap(), "{file}");
+                }
+                other => panic!("{file}: expected Unsupported, got {other:?}"),
+            }
+            messages.push_str(&format!("{file}: {}\n", err.innermost()));
+        }
+    }
+    insta::assert_snapshot!(messages);
+}
+
+// ---------------------------------------------------------------------------------------------
+// Import → convert (every mode) → our micro-interpreter, against Keras's predictions.
+
+fn python() -> PathBuf {
+    let p = std::env::var_os("TFLITE_RS_PYTHON")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join(".venv/bin/python"));
+    assert!(
+        p.exists(),
+        "{} not found: run `bash .ci/setup` to install the official TFLite runtime",
+        p.display()
+    );
+    p
+}
+
+/// Runs float rows through a .tflite in LiteRT (tests/litert/run_tflite.py, reference kernels).
+fn run_litert(tflite: &[u8], rows: &[Vec<f32>]) -> Vec<Vec<f32>> {
+    use std::io::Write;
+    use std::process::{Command, Stdio};
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("m.tflite");
+    std::fs::write(&path, tflite).unwrap();
+    let mut child = Command::new(python())
+        .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/litert/run_tflite.py"))
+        .arg(&path)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let input = serde_json::to_string(rows).unwrap();
+    child
+        .stdin
+        .take()
+        .unwrap()
+        .write_all(input.as_bytes())
+        .unwrap();
+    let out = child.wait_with_output().unwrap();
+    assert!(
+        out.status.success(),
+        "LiteRT: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+    json_rows(&v["outputs"])
+}
+
+/// Runs float rows through a .tflite with our micro-interpreter, or, where it refuses the
+/// int8 TANH/LOGISTIC of a full-int8 file (which it does not implement yet), through LiteRT;
+/// says which ran. Any other refusal fails the test.
+fn run_tflite(
+    tflite: &[u8],
+    rows: &[Vec<f32>],
+    int8_tanh_or_sigmoid: bool,
+) -> (Vec<Vec<f32>>, &'static str) {
+    let m = match Model::from_bytes(tflite) {
+        Ok(m) => m,
+        Err(tflite_rs::micro::ModelError::UnsupportedTypes { .. }) if int8_tanh_or_sigmoid => {
+            return (
+                run_litert(tflite, rows),
+                "LiteRT: micro lacks int8 TANH/LOGISTIC",
+            );
+        }
+        Err(e) => panic!("our converter's file does not load in micro: {e:?}"),
+    };
+    let mut arena = vec![0u8; m.arena_size()];
+    let mut it = Interpreter::new(&m, &mut arena).expect("arena of arena_size() is enough");
+    let out = rows
+        .iter()
+        .map(|x| {
+            it.input_f32_mut(0).unwrap().copy_from_slice(x);
+            it.invoke().expect("invoke");
+            it.output_f32(0).unwrap().to_vec()
+        })
+        .collect();
+    (out, "micro")
+}
+
+/// Per-layer quantization steps read from the converted file, for the error bound.
+struct LayerSteps {
+    /// Weight scale per output unit (int8 modes).
+    weight: Vec<f64>,
+    /// Scale of the FC's int8 input and output tensors (full int8).
+    input: f64,
+    output: f64,
+    /// Output scale of the separate TANH/LOGISTIC op (full int8), if any.
+    activation: Option<f64>,
+}
+
+/// Reads the steps with the converter's `inspect` (not the interpreter: the check must not
+/// depend on what it runs).
+fn steps(tflite: &[u8]) -> Vec<LayerSteps> {
+    let r = convert::inspect::inspect(tflite).expect("our converter's file inspects");
+    let scales = |t: i32| -> Vec<f64> {
+        r.tensors[t as usize]
+            .quantization
+            .as_ref()
+            .map_or(Vec::new(), |q| {
+                q.scale.iter().map(|&s| f64::from(s)).collect()
+            })
+    };
+    let scale = |t: i32| scales(t).first().copied().unwrap_or(0.0);
+    let mut out = Vec::new();
+    for op in r.operators.iter().filter(|o| o.op == "FULLY_CONNECTED") {
+        let units = r.tensors[op.inputs[1] as usize].shape[0] as usize;
+        let w = scales(op.inputs[1]);
+        let weight = match w.len() {
+            0 => vec![0.0; units],
+            1 => vec![w[0]; units],
+            n => {
+                assert_eq!(n, units, "one weight scale per unit");
+                w
+            }
+        };
+        let fc_out = op.outputs[0];
+        let activation = r
+            .operators
+            .iter()
+            .find(|o| matches!(o.op.as_str(), "TANH" | "LOGISTIC") && o.inputs[0] == fc_out)
+            .map(|o| scale(o.outputs[0]));
+        out.push(LayerSteps {
+            weight,
+            input: scale(op.inputs[0]),
+            output: scale(fc_out),
+            activation,
+        });
+    }
+    out
+}
+
+/// A worst-case bound on |quantized − float| per output, propagated layer by layer from the
+/// quantization steps: a weight is off by at most half its step (exactly its float16
+/// rounding in float16 mode), an int8 activation by half its step where it is quantized and
+/// one step where it is requantized (two roundings), the int32 bias by half of
+/// s_in·s_w; TFLite's int8 TANH/LOGISTIC are allowed two output steps; errors pass through
+/// |W| and the activation's Lipschitz constant (1, or 1/4 for the sigmoid).
+fn error_bound(model: &MlpModel, mode: Quantize, steps: &[LayerSteps], x: &[f32]) -> Vec<f64> {
+    assert_eq!(
+        steps.len(),
+        model.layers.len(),
+        "one FULLY_CONNECTED per layer"
+    );
+    let mut x: Vec<f64> = x.iter().map(|&v| f64::from(v)).collect();
+    let mut e: Vec<f64> = match mode {
+        Quantize::Int8 => vec![steps[0].input / 2.0; x.len()],
+        _ => vec![0.0; x.len()],
+    };
+    for (layer, st) in model.layers.iter().zip(steps) {
+        // The hybrid kernel quantizes its input row at run time: symmetric (max|x|/127) or
+        // asymmetric (range/255); the symmetric step is the larger, so bound with it.
+        if mode == Quantize::Int8Weights {
+            let max = x
+                .iter()
+                .zip(&e)
+                .map(|(v, d)| v.abs() + d)
+                .fold(0.0, f64::max);
+            e.iter_mut().for_each(|d| *d += max / 127.0 / 2.0);
+        }
+        let mut y_err = vec![0.0; layer.units];
+        let mut pre = vec![0.0; layer.units];
+        for (j, (yj, pj)) in y_err.iter_mut().zip(pre.iter_mut()).enumerate() {
+            let mut acc = f64::from(layer.bias[j]);
+            let mut err = 0.0;
+            for (i, row) in layer.kernel.iter().enumerate() {
+                let w = f64::from(row[j]);
+                let dw = match mode {
+                    Quantize::Float16 => (w - f64::from(half::f16::from_f32(row[j]))).abs(),
+                    Quantize::Int8Weights | Quantize::Int8 => st.weight[j] / 2.0,
+                    Quantize::None => 0.0,
+                };
+                acc += w * x[i];
+                err += w.abs() * e[i] + dw * (x[i].abs() + e[i]);
+            }
+            err += match mode {
+                Quantize::Float16 => {
+                    let b = layer.bias[j];
+                    f64::from((b - half::f16::from_f32(b).to_f32()).abs())
+                }
+                Quantize::Int8 => st.input * st.weight[j] / 2.0 + st.output,
+                _ => 0.0,
+            };
+            *pj = acc;
+            *yj = err;
+        }
+        let lipschitz = if layer.activation == Activation::Sigmoid {
+            0.25
+        } else {
+            1.0
+        };
+        let act_step = match (mode, st.activation) {
+            (Quantize::Int8, Some(s)) => 2.0 * s,
+            _ => 0.0,
+        };
+        e = y_err.iter().map(|d| lipschitz * d + act_step).collect();
+        x = pre.iter().map(|&v| layer.activation.apply(v)).collect();
+    }
+    e
+}
+
+#[test]
+fn import_convert_every_mode_and_run_in_micro_matches_keras() {
+    let mut report = String::new();
+    for fx in fixtures().iter().filter(|f| f.supported) {
+        for file in &fx.files {
+            let model = import(file).model;
+            for mode in [
+                Quantize::None,
+                Quantize::Float16,
+                Quantize::Int8Weights,
+                Quantize::Int8,
+            ] {
+                let mut opts = ConvertOptions::new(mode);
+                if mode == Quantize::Int8 {
+                    opts.calibration = Some(fx.inputs.clone());
+                }
+                let tflite = convert::convert(&model, &opts)
+                    .unwrap_or_else(|e| panic!("{file} {}: {e}", mode.name()));
+                let st = steps(&tflite);
+                let (mut worst, mut worst_bound) = (0.0f64, 0.0f64);
+                let int8_tanh_or_sigmoid = mode == Quantize::Int8
+                    && model
+                        .layers
+                        .iter()
+                        .any(|l| matches!(l.activation, Activation::Tanh | Activation::Sigmoid));
+                let (outputs, runtime) = run_tflite(&tflite, &fx.inputs, int8_tanh_or_sigmoid);
+                for ((x, want), got) in fx.inputs.iter().zip(&fx.outputs).zip(&outputs) {
+                    assert_eq!(got.len(), want.len());
+                    let bound = error_bound(&model, mode, &st, x);
+                    for ((g, w), b) in got.iter().zip(want).zip(&bound) {
+                        let err = f64::from((g - w).abs());
+                        let float = 1e-5 * f64::from(w.abs().max(1.0));
+                        assert!(
+                            err <= b + float,
+                            "{file} {} ({runtime}): got {g}, Keras {w}: error {err:.3e} over \
+                             the bound {b:.3e} (+{float:.0e} float)",
+                            mode.name()
+                        );
+                        worst = worst.max(err);
+                        worst_bound = worst_bound.max(*b);
+                    }
+                }
+                if mode == Quantize::None {
+                    assert_eq!(worst_bound, 0.0);
+                }
+                report.push_str(&format!(
+                    "{file:32} {:13} worst error {worst:.2e}, bound {worst_bound:.2e} ({runtime})\n",
+                    mode.name()
+                ));
+            }
+        }
+    }
+    println!("{report}");
+}
