@@ -28,7 +28,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use crate::kinematics::{
-    DrumRotations, Frame, KinematicsError, Position, Robot, PAPER_DRUM_RADIUS,
+    DrumRotations, Frame, KinematicsError, Position, Robot, Shown, PAPER_DRUM_RADIUS,
 };
 
 /// The network's inputs, in CSV column order: target x, y, z and the frame's B, D, H (the
@@ -140,17 +140,62 @@ impl std::error::Error for DatasetError {
 /// the first `start`, the second `start + step`, then `start + i·δ` with
 /// `δ = (start + step) − start` (numpy fills from the first two elements, so δ is the step as
 /// rounded at `start`, not `step` itself).
+///
+/// This collects [`Arange`]; iterate that instead for a range too long to hold.
 pub fn arange(start: f64, stop: f64, step: f64) -> Vec<f64> {
-    let n = arange_len(start, stop, step);
-    let delta = (start + step) - start;
-    (0..n)
-        .map(|i| match i {
-            0 => start,
-            1 => start + step,
-            _ => start + i as f64 * delta,
-        })
-        .collect()
+    Arange::new(start, stop, step).collect()
 }
+
+/// The values of `numpy.arange(start, stop, step)`, lazily (see [`arange`] for the exact
+/// rule). Cheap to clone; computes each value from its index, so no error accumulates.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Arange {
+    start: f64,
+    step: f64,
+    delta: f64,
+    next: usize,
+    len: usize,
+}
+
+impl Arange {
+    /// The range `numpy.arange(start, stop, step)`.
+    pub fn new(start: f64, stop: f64, step: f64) -> Arange {
+        Arange {
+            start,
+            step,
+            delta: (start + step) - start,
+            next: 0,
+            len: arange_len(start, stop, step),
+        }
+    }
+
+    /// The `i`-th value (whether or not `i` is within the range).
+    pub fn value(&self, i: usize) -> f64 {
+        match i {
+            0 => self.start,
+            1 => self.start + self.step,
+            _ => self.start + i as f64 * self.delta,
+        }
+    }
+}
+
+impl Iterator for Arange {
+    type Item = f64;
+
+    fn next(&mut self) -> Option<f64> {
+        (self.next < self.len).then(|| {
+            self.next += 1;
+            self.value(self.next - 1)
+        })
+    }
+
+    fn size_hint(&self) -> (usize, Option<usize>) {
+        let left = self.len - self.next;
+        (left, Some(left))
+    }
+}
+
+impl ExactSizeIterator for Arange {}
 
 /// The number of values `numpy.arange(start, stop, step)` has (0 for an empty, reversed or
 /// non-finite range).
@@ -163,6 +208,10 @@ pub fn arange_len(start: f64, stop: f64, step: f64) -> usize {
         0
     }
 }
+
+/// The most sizes a [`SizeRange`] may give: B, D and H each take every size, so even this
+/// many is 10¹² frames.
+pub const MAX_SIZES: usize = 10_000;
 
 /// A `FROM:TO:STEP` range of frame sizes, meaning `numpy.arange(FROM, TO, STEP)`.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -211,16 +260,25 @@ impl std::str::FromStr for SizeRange {
         }
         let [from, to, step] = values;
         if step <= 0.0 {
-            return Err(err(format!("STEP must be positive, got {step}")));
+            return Err(err(format!("STEP must be positive, got {}", Shown(step))));
         }
         if from <= 0.0 {
             return Err(err(format!(
-                "FROM must be positive (frame sizes are lengths in metres), got {from}"
+                "FROM must be positive (frame sizes are lengths in metres), got {}",
+                Shown(from)
             )));
         }
         if to <= from {
             return Err(err(format!(
-                "TO ({to}) must be greater than FROM ({from}): the range is empty (TO is exclusive)"
+                "TO ({}) must be greater than FROM ({}): the range is empty (TO is exclusive)",
+                Shown(to),
+                Shown(from)
+            )));
+        }
+        let count = ((to - from) / step).ceil();
+        if count > MAX_SIZES as f64 {
+            return Err(err(format!(
+                "gives {count:.2e} sizes, more than {MAX_SIZES} (the grid has sizes³ frames)"
             )));
         }
         Ok(SizeRange { from, to, step })
@@ -258,7 +316,7 @@ impl GridSpec {
                 "step",
                 format!(
                     "must be a positive, finite length in metres, got {}",
-                    self.step
+                    Shown(self.step)
                 ),
             );
         }
@@ -277,8 +335,9 @@ impl GridSpec {
                 return invalid(
                     field,
                     format!(
-                        "{what} #{} must be a positive, finite length in metres, got {v}",
-                        i + 1
+                        "{what} #{} must be a positive, finite length in metres, got {}",
+                        i + 1,
+                        Shown(*v)
                     ),
                 );
             }
@@ -324,22 +383,18 @@ impl GridSpec {
                 })
             })
         });
+        // Lazy all the way down: a grid too large to hold can still be streamed.
         let targets = frames.flat_map(move |(frame, r)| {
             let robot = Robot::point(frame, r);
-            let (xs, ys, zs) = (
-                arange(0.0, frame.breadth, step),
-                arange(0.0, frame.depth, step),
-                arange(0.0, frame.height, step),
-            );
-            let mut points = Vec::with_capacity(xs.len() * ys.len() * zs.len());
-            for &x in &xs {
-                for &y in &ys {
-                    for &z in &zs {
-                        points.push(Position::new(x, y, z));
-                    }
-                }
-            }
-            points.into_iter().map(move |p| (robot, frame, r, p))
+            let zs = Arange::new(0.0, frame.height, step);
+            let ys = Arange::new(0.0, frame.depth, step);
+            Arange::new(0.0, frame.breadth, step).flat_map(move |x| {
+                let zs = zs.clone();
+                ys.clone().flat_map(move |y| {
+                    zs.clone()
+                        .map(move |z| (robot, frame, r, Position::new(x, y, z)))
+                })
+            })
         });
         Ok(targets
             .enumerate()
@@ -547,7 +602,7 @@ pub fn read_csv_from<R: BufRead>(reader: R, path: &Path) -> Result<Vec<Sample>, 
             return Err(csv_err(
                 number,
                 Some(c),
-                format!("must be positive (a length in metres), got {v}"),
+                format!("must be positive (a length in metres), got {}", Shown(v)),
             ));
         }
         samples.push(Sample::from_fields(fields));

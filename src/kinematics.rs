@@ -56,6 +56,23 @@ pub const MEET_TOLERANCE: f64 = 1e-9;
 /// the forward kinematics is taken as 0 (the robot is at pulley height) rather than an error.
 const HEIGHT_ROUNDING: f64 = 1e-12;
 
+/// Shows a number the way `{}` does (shortest round trip: `0.5`, `-2`, `NaN`), but in
+/// scientific notation when it is huge or tiny, so a hostile `1e200` does not become a
+/// 200-digit message.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Shown(pub(crate) f64);
+
+impl fmt::Display for Shown {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let magnitude = self.0.abs();
+        if magnitude != 0.0 && magnitude.is_finite() && !(1e-5..1e16).contains(&magnitude) {
+            write!(f, "{:e}", self.0)
+        } else {
+            write!(f, "{}", self.0)
+        }
+    }
+}
+
 /// A Cartesian axis, used to say where an error is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Axis {
@@ -205,22 +222,26 @@ pub enum KinematicsError {
 
 impl fmt::Display for KinematicsError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        use KinematicsError::*;
         match *self {
-            KinematicsError::InvalidFrame { axis, value } => write!(
+            InvalidFrame { axis, value } => write!(
                 f,
-                "frame {} must be a positive, finite length in metres, got {value}",
-                axis.frame_dimension()
+                "frame {} must be a positive, finite length in metres, got {}",
+                axis.frame_dimension(),
+                Shown(value)
             ),
-            KinematicsError::InvalidDrumRadius { value } => write!(
+            InvalidDrumRadius { value } => write!(
                 f,
-                "drum radius r must be a positive, finite length in metres, got {value}"
+                "drum radius r must be a positive, finite length in metres, got {}",
+                Shown(value)
             ),
-            KinematicsError::InvalidBody { axis, value } => write!(
+            InvalidBody { axis, value } => write!(
                 f,
-                "box {} must be a non-negative, finite length in metres, got {value}",
-                axis.body_dimension()
+                "box {} must be a non-negative, finite length in metres, got {}",
+                axis.body_dimension(),
+                Shown(value)
             ),
-            KinematicsError::BodyLargerThanFrame { axis, body, frame } => {
+            BodyLargerThanFrame { axis, body, frame } => {
                 let (what, limit) = match axis {
                     Axis::X => ("2b", "breadth B"),
                     Axis::Y => ("2d", "depth D"),
@@ -228,59 +249,73 @@ impl fmt::Display for KinematicsError {
                 };
                 write!(
                     f,
-                    "box does not fit in the frame along {axis}: {what} = {body} m is not less than the {limit} = {frame} m"
+                    "box does not fit in the frame along {axis}: {what} = {} m is not less than the {limit} = {} m",
+                    Shown(body),
+                    Shown(frame)
                 )
             }
-            KinematicsError::NonFiniteTarget { axis, value } => {
+            NonFiniteTarget { axis, value } => {
                 write!(f, "target {axis} must be a finite number, got {value}")
             }
-            KinematicsError::TargetOutsideFrame {
+            TargetOutsideFrame {
                 axis,
                 value,
                 min,
                 max,
             } => write!(
                 f,
-                "target {axis} = {value} m is outside the reachable range [{min}, {max}] m"
+                "target {axis} = {} m is outside the reachable range [{}, {}] m",
+                Shown(value),
+                Shown(min),
+                Shown(max)
             ),
-            KinematicsError::NonFiniteRotation { cable, value } => write!(
+            NonFiniteRotation { cable, value } => write!(
                 f,
                 "rotation of drum {} (theta{cable}) must be a finite number, got {value}",
                 cable + 1
             ),
-            KinematicsError::NegativeCableLength { cable, length } => write!(
+            NegativeCableLength { cable, length } => write!(
                 f,
-                "rotation of drum {} (theta{cable}) unwinds cable L{} to a negative length ({length} m)",
+                "rotation of drum {} (theta{cable}) unwinds cable L{} to a negative length ({} m)",
                 cable + 1,
-                cable + 1
+                cable + 1,
+                Shown(length)
             ),
-            KinematicsError::CableTooLong { cable, length, max } => write!(
+            CableTooLong { cable, length, max } => write!(
                 f,
-                "rotation of drum {} (theta{cable}) pays cable L{} out to {length} m, longer than the {max} m any reachable position needs",
+                "rotation of drum {} (theta{cable}) pays cable L{} out to {} m, longer than the {} m any reachable position needs",
                 cable + 1,
-                cable + 1
+                cable + 1,
+                Shown(length),
+                Shown(max)
             ),
-            KinematicsError::PositionOutsideFrame {
+            PositionOutsideFrame {
                 axis,
                 value,
                 min,
                 max,
             } => write!(
                 f,
-                "the cables meet at {axis} = {value} m, outside the reachable range [{min}, {max}] m"
+                "the cables meet at {axis} = {} m, outside the reachable range [{}, {}] m",
+                Shown(value),
+                Shown(min),
+                Shown(max)
             ),
-            KinematicsError::CablesCannotMeet { height_squared } => write!(
+            CablesCannotMeet { height_squared } => write!(
                 f,
-                "cables L1, L2, L3 cannot meet below the pulleys: (H - z)^2 would be {height_squared} m^2"
+                "cables L1, L2, L3 cannot meet below the pulleys: (H - z)^2 would be {} m^2",
+                Shown(height_squared)
             ),
-            KinematicsError::InconsistentCable {
+            InconsistentCable {
                 cable,
                 length,
                 expected,
             } => write!(
                 f,
-                "cable L{} is {length} m long but the point where the other cables meet is {expected} m from its pulley",
-                cable + 1
+                "cable L{} is {} m long but the point where the other cables meet is {} m from its pulley",
+                cable + 1,
+                Shown(length),
+                Shown(expected)
             ),
         }
     }

@@ -6,8 +6,8 @@ use std::path::Path;
 use std::process::{Command, Stdio};
 
 use tflite_rs::dataset::{
-    generate, read_csv, read_csv_from, split, try_split, write_csv, DatasetError, GridSpec,
-    SizeRange, Standardiser, StandardiserError, COLUMNS, FEATURES, HEADER, TARGETS,
+    arange, generate, read_csv, read_csv_from, split, try_split, write_csv, Arange, DatasetError,
+    GridSpec, SizeRange, Standardiser, StandardiserError, COLUMNS, FEATURES, HEADER, TARGETS,
 };
 use tflite_rs::kinematics::{Position, Robot, PAPER_DRUM_RADIUS};
 
@@ -315,6 +315,42 @@ fn bad_grid_specs_are_errors() {
     assert!(huge.row_count().unwrap() > 1u128 << 64);
     let e = generate(&huge).unwrap_err();
     assert!(matches!(e, DatasetError::TooLarge { .. }), "{e}");
+    // ...but it can still be streamed lazily, without allocating it
+    let mut lazy = huge.samples().unwrap();
+    let first = lazy.next().unwrap().unwrap();
+    let second = lazy.next().unwrap().unwrap();
+    assert_eq!(first.position, Position::new(0.0, 0.0, 0.0));
+    assert_eq!(second.position, Position::new(0.0, 0.0, 1e-6));
+
+    // a frame whose squares overflow is refused by the kinematics, with the row
+    let vast = GridSpec {
+        sizes: vec![1e200],
+        radii: vec![0.008],
+        step: 1e200,
+    };
+    assert_eq!(vast.row_count().unwrap(), 1);
+    let e = generate(&vast).unwrap_err();
+    assert!(
+        matches!(e, DatasetError::Kinematics { row: 0, .. }),
+        "{e:?}"
+    );
+    assert_eq!(
+        e.to_string(),
+        "grid row 0: frame breadth B must be a positive, finite length in metres, got 1e200"
+    );
+}
+
+#[test]
+fn arange_iterator_is_exact_sized_and_matches_the_vec() {
+    let mut it = Arange::new(0.5, 7.1, 0.3);
+    assert_eq!(it.len(), 22);
+    assert_eq!(it.clone().collect::<Vec<_>>(), arange(0.5, 7.1, 0.3));
+    it.next();
+    assert_eq!(it.size_hint(), (21, Some(21)));
+    assert_eq!(Arange::new(1.0, 1.0, 0.5).len(), 0);
+    assert_eq!(Arange::new(0.0, 1.0, f64::NAN).len(), 0);
+    assert_eq!(Arange::new(0.0, f64::INFINITY, 1.0).len(), 0);
+    assert_eq!(Arange::new(0.0, 1e30, 1e-10).len(), usize::MAX);
 }
 
 #[test]
@@ -329,6 +365,7 @@ fn bad_size_ranges_are_errors() {
         ("1:7:-0.5", "range '1:7:-0.5' (FROM:TO:STEP): STEP must be positive, got -0.5"),
         ("0:7:0.5", "range '0:7:0.5' (FROM:TO:STEP): FROM must be positive (frame sizes are lengths in metres), got 0"),
         ("7:1:0.5", "range '7:1:0.5' (FROM:TO:STEP): TO (1) must be greater than FROM (7): the range is empty (TO is exclusive)"),
+        ("1:7:1e-300", "range '1:7:1e-300' (FROM:TO:STEP): gives 6.00e300 sizes, more than 10000 (the grid has sizes³ frames)"),
     ];
     for (text, want) in cases {
         assert_eq!(text.parse::<SizeRange>().unwrap_err().to_string(), want);
@@ -530,7 +567,7 @@ fn cli_out_writes_the_file_atomically() {
 
 #[test]
 fn cli_bad_options_are_clear_errors() {
-    let cases: [(&[&str], &str); 6] = [
+    let cases: [(&[&str], &str); 10] = [
         (
             &["--sizes", "7:1:0.5"],
             "TO (1) must be greater than FROM (7)",
@@ -549,6 +586,19 @@ fn cli_bad_options_are_clear_errors() {
             &["--radii", "0.008,-1"],
             "must be a positive, finite length in metres, got -1",
         ),
+        (
+            &["--step", "1e-4"],
+            "the grid would have about 9.11e16 rows",
+        ),
+        (&["--sizes", "1:1e9:0.5"], "more than 10000"),
+        (
+            &["--step", "-1e300"],
+            "must be a positive, finite length in metres, got -1e300",
+        ),
+        (
+            &["--radii", "-0.008"],
+            "must be a positive, finite length in metres, got -0.008",
+        ),
     ];
     for (args, want) in cases {
         let mut all = vec!["dataset"];
@@ -558,10 +608,12 @@ fn cli_bad_options_are_clear_errors() {
         assert!(out.stdout.is_empty(), "{args:?} wrote data");
         let err = String::from_utf8(out.stderr).unwrap();
         assert!(err.contains(want), "{args:?}: {err}");
-        assert!(
-            err.contains(args[0]),
-            "{args:?}: the message must name the option: {err}"
-        );
+        if !err.contains("the grid would have") {
+            assert!(
+                err.contains(args[0]),
+                "{args:?}: the message must name the option: {err}"
+            );
+        }
         assert!(!err.contains("panicked"), "{err}");
     }
 }

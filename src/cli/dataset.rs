@@ -14,10 +14,10 @@ pub struct Args {
     #[arg(long, value_name = "FILE")]
     out: Option<PathBuf>,
     /// Spacing of the targets x, y, z in metres (the authors' grid: 1).
-    #[arg(long, value_name = "M", value_parser = parse_positive)]
+    #[arg(long, value_name = "M", allow_negative_numbers = true, value_parser = parse_positive)]
     step: Option<f64>,
     /// Drum radii in metres, comma-separated (the authors' grid: 0.008).
-    #[arg(long, value_name = "R,...", value_delimiter = ',', value_parser = parse_positive)]
+    #[arg(long, value_name = "R,...", value_delimiter = ',', allow_negative_numbers = true, value_parser = parse_positive)]
     radii: Option<Vec<f64>>,
     /// Frame sizes B, D, H as numpy.arange(FROM, TO, STEP), TO exclusive (the authors' grid:
     /// 1:7:0.5).
@@ -25,11 +25,19 @@ pub struct Args {
     sizes: Option<SizeRange>,
 }
 
+/// A grid beyond this is a typo (≈1 TB of CSV), not a data set.
+const MAX_ROWS: u128 = 10_000_000_000;
+
+/// Roughly what one row of the authors' grid takes in CSV.
+const BYTES_PER_ROW: f64 = 95.0;
+
 fn parse_positive(text: &str) -> Result<f64, String> {
     match text.trim().parse::<f64>() {
         Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
-        Ok(v) => Err(format!(
-            "must be a positive, finite length in metres, got {v}"
+        // Echo the user's text: `{v}` would spell out 1e300 in 301 digits.
+        Ok(_) => Err(format!(
+            "must be a positive, finite length in metres, got {}",
+            text.trim()
         )),
         Err(_) => Err(format!("'{text}' is not a number")),
     }
@@ -51,7 +59,16 @@ pub fn run(args: Args) -> CliResult {
     if let Some(sizes) = args.sizes {
         spec.sizes = sizes.values();
     }
-    spec.validate()?;
+    let rows = spec.row_count()?;
+    if rows > MAX_ROWS {
+        // (row_count saturates; an f64 says "about" honestly for any size)
+        return Err(format!(
+            "the grid would have about {:.2e} rows ({:.1e} bytes of CSV), more than {MAX_ROWS:.0e}: use a larger --step or fewer --sizes",
+            rows as f64,
+            rows as f64 * BYTES_PER_ROW
+        )
+        .into());
+    }
     match args.out {
         Some(path) => {
             tflite_rs::io::write_atomic_with(&path, |w| write_grid(&spec, w))
