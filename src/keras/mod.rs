@@ -212,16 +212,20 @@ impl fmt::Display for KerasError {
         match self {
             KerasError::Io { path, source } => write!(f, "{}: {source}", path.display()),
             KerasError::UnknownContainer { head, len } => {
-                write!(
-                    f,
-                    "not a Keras file: neither a zip archive (.keras) nor an HDF5 file (.h5); \
-                     {len} bytes starting with"
+                f.write_str(
+                    "not a Keras file: neither a zip archive (.keras) nor an HDF5 file (.h5)",
                 )?;
-                if head.is_empty() {
-                    f.write_str(" nothing")?;
+                if *len == 0 {
+                    return f.write_str(": the file is empty");
                 }
+                write!(f, "; {len} bytes starting with")?;
                 for b in head {
                     write!(f, " {b:02x}")?;
+                }
+                if head.get(4..8) == Some(b"TFL3") {
+                    f.write_str(" (a .tflite file)")?;
+                } else if head.first() == Some(&b'{') {
+                    f.write_str(" (JSON: a model.json goes to `convert` as it is)")?;
                 }
                 Ok(())
             }
