@@ -2,10 +2,13 @@
 """Runs a .tflite file in the official runtime (ai-edge-litert) with the reference kernels.
 
 Usage: run_tflite.py MODEL.tflite < rows.json
+       run_tflite.py --batch < jobs.json
   stdin:  a JSON array of input rows (each row flattened, raw tensor values: floats for a
           float32 input, integers for an int8 input), one inference per row.
   stdout: {"input_dtype", "output_dtype", "input_shape", "output_shape", "outputs": [[...], ...]}
           with output values printed with repr() precision (float32 values round-trip).
+With --batch, stdin is a JSON array of {"model": PATH, "rows": [...]} and stdout a JSON array
+of the results above, one per job (one interpreter start-up for many models).
 The reference op resolver (OpResolverType.BUILTIN_REF) is used so that results do not
 depend on XNNPACK or optimised kernels. Errors go to stderr with exit status 1.
 """
@@ -16,13 +19,9 @@ import numpy as np
 from ai_edge_litert.interpreter import Interpreter, OpResolverType
 
 
-def main() -> int:
-    if len(sys.argv) != 2:
-        print(__doc__, file=sys.stderr)
-        return 2
-    rows = json.load(sys.stdin)
+def run(model_path, rows):
     interp = Interpreter(
-        model_path=sys.argv[1],
+        model_path=model_path,
         experimental_op_resolver_type=OpResolverType.BUILTIN_REF,
     )
     interp.allocate_tensors()
@@ -35,16 +34,25 @@ def main() -> int:
         interp.invoke()
         y = interp.get_tensor(out["index"]).reshape(-1)
         outputs.append([v.item() for v in y])
-    json.dump(
-        {
-            "input_dtype": np.dtype(inp["dtype"]).name,
-            "output_dtype": np.dtype(out["dtype"]).name,
-            "input_shape": [int(d) for d in inp["shape"]],
-            "output_shape": [int(d) for d in out["shape"]],
-            "outputs": outputs,
-        },
-        sys.stdout,
-    )
+    return {
+        "input_dtype": np.dtype(inp["dtype"]).name,
+        "output_dtype": np.dtype(out["dtype"]).name,
+        "input_shape": [int(d) for d in inp["shape"]],
+        "output_shape": [int(d) for d in out["shape"]],
+        "outputs": outputs,
+    }
+
+
+def main() -> int:
+    if len(sys.argv) != 2:
+        print(__doc__, file=sys.stderr)
+        return 2
+    if sys.argv[1] == "--batch":
+        jobs = json.load(sys.stdin)
+        result = [run(j["model"], j["rows"]) for j in jobs]
+    else:
+        result = run(sys.argv[1], json.load(sys.stdin))
+    json.dump(result, sys.stdout)
     print()
     return 0
 

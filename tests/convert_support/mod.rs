@@ -1,0 +1,281 @@
+//! Shared by the converter tests: the deterministic fixture models, LiteRT and micro runners.
+#![allow(dead_code)]
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+
+use tflite_rs::convert::{Activation, DenseLayer, MlpModel, Scaler};
+
+/// The repository root.
+pub fn root() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// splitmix64: a tiny seeded generator, so the fixtures need no dependency and never change.
+pub struct Rng(u64);
+
+impl Rng {
+    pub fn new(seed: u64) -> Rng {
+        Rng(seed)
+    }
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+    /// Uniform in [lo, hi).
+    pub fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * ((self.next_u64() >> 11) as f64 / (1u64 << 53) as f64)
+    }
+}
+
+fn dense(rng: &mut Rng, fan_in: usize, units: usize, activation: Activation) -> DenseLayer {
+    let limit = (6.0 / (fan_in + units) as f64).sqrt();
+    DenseLayer {
+        units,
+        activation,
+        kernel: (0..fan_in)
+            .map(|_| {
+                (0..units)
+                    .map(|_| rng.uniform(-limit, limit) as f32)
+                    .collect()
+            })
+            .collect(),
+        bias: (0..units).map(|_| rng.uniform(-0.1, 0.1) as f32).collect(),
+    }
+}
+
+fn names(prefix: &str, n: usize) -> Vec<String> {
+    (0..n).map(|i| format!("{prefix}{i}")).collect()
+}
+
+fn scaler(rng: &mut Rng, n: usize) -> Scaler {
+    Scaler {
+        mean: (0..n).map(|_| rng.uniform(-2.0, 3.0)).collect(),
+        scale: (0..n).map(|_| rng.uniform(0.5, 4.0)).collect(),
+    }
+}
+
+/// The fixture models of fixtures/models/json/, by file stem. Together they use every
+/// activation, with and without scalers, and a non-linear last layer under an output scaler.
+pub fn fixture_models() -> Vec<(&'static str, MlpModel)> {
+    let mut out = Vec::new();
+    let mut rng = Rng::new(1);
+    out.push((
+        "linear_2x3",
+        MlpModel {
+            inputs: names("x", 3),
+            outputs: names("y", 2),
+            layers: vec![dense(&mut rng, 3, 2, Activation::Linear)],
+            input_scaler: None,
+            output_scaler: None,
+        },
+    ));
+    let mut rng = Rng::new(2);
+    out.push((
+        "all_activations",
+        MlpModel {
+            inputs: names("x", 4),
+            outputs: names("y", 3),
+            layers: vec![
+                dense(&mut rng, 4, 12, Activation::Relu),
+                dense(&mut rng, 12, 10, Activation::Relu6),
+                dense(&mut rng, 10, 8, Activation::Tanh),
+                dense(&mut rng, 8, 6, Activation::Sigmoid),
+                dense(&mut rng, 6, 3, Activation::Linear),
+            ],
+            input_scaler: Some(scaler(&mut rng, 4)),
+            output_scaler: Some(scaler(&mut rng, 3)),
+        },
+    ));
+    let mut rng = Rng::new(3);
+    out.push((
+        "tanh_output_scaled",
+        MlpModel {
+            inputs: names("x", 5),
+            outputs: names("y", 2),
+            layers: vec![
+                dense(&mut rng, 5, 16, Activation::Relu),
+                dense(&mut rng, 16, 2, Activation::Tanh),
+            ],
+            input_scaler: Some(scaler(&mut rng, 5)),
+            output_scaler: Some(scaler(&mut rng, 2)),
+        },
+    ));
+    let mut rng = Rng::new(4);
+    out.push((
+        "sigmoid_relu6",
+        MlpModel {
+            inputs: names("x", 6),
+            outputs: names("y", 4),
+            layers: vec![
+                dense(&mut rng, 6, 24, Activation::Sigmoid),
+                dense(&mut rng, 24, 20, Activation::Relu6),
+                dense(&mut rng, 20, 4, Activation::Linear),
+            ],
+            input_scaler: None,
+            output_scaler: Some(scaler(&mut rng, 4)),
+        },
+    ));
+    let mut rng = Rng::new(5);
+    out.push((
+        "kinematics_small",
+        MlpModel {
+            inputs: ["x", "y", "z", "b", "d", "h"].map(String::from).to_vec(),
+            outputs: ["theta0", "theta1", "theta2", "theta3"]
+                .map(String::from)
+                .to_vec(),
+            layers: vec![
+                dense(&mut rng, 6, 32, Activation::Relu),
+                dense(&mut rng, 32, 16, Activation::Relu),
+                dense(&mut rng, 16, 4, Activation::Linear),
+            ],
+            input_scaler: Some(Scaler {
+                mean: vec![2.0, 2.0, 1.5, 4.0, 4.0, 3.5],
+                scale: vec![1.5, 1.5, 1.2, 1.7, 1.7, 1.5],
+            }),
+            output_scaler: Some(Scaler {
+                mean: vec![134.6, 178.6, 219.6, 178.6],
+                scale: vec![200.8, 199.5, 198.4, 199.5],
+            }),
+        },
+    ));
+    out
+}
+
+/// Input rows for a model: uniform in a box around its input scaler (or [−2, 2]).
+pub fn input_rows(model: &MlpModel, n: usize, seed: u64) -> Vec<Vec<f32>> {
+    let mut rng = Rng::new(seed);
+    (0..n)
+        .map(|_| {
+            (0..model.inputs.len())
+                .map(|i| match &model.input_scaler {
+                    Some(sc) => (sc.mean[i] + sc.scale[i] * rng.uniform(-1.7, 1.7)) as f32,
+                    None => rng.uniform(-2.0, 2.0) as f32,
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// The Python with ai-edge-litert: $TFLITE_RS_PYTHON or .venv/bin/python. Fails (never
+/// skips) when it is missing.
+pub fn python() -> PathBuf {
+    let p = std::env::var_os("TFLITE_RS_PYTHON")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| root().join(".venv/bin/python"));
+    assert!(
+        p.exists(),
+        "{} not found: the interop tests need the official TFLite runtime; run `bash .ci/setup` (or set TFLITE_RS_PYTHON)",
+        p.display()
+    );
+    p
+}
+
+/// What LiteRT reports for one model and a batch of rows.
+pub struct LiteRtRun {
+    pub input_dtype: String,
+    pub output_dtype: String,
+    pub outputs: Vec<Vec<f64>>,
+}
+
+/// Runs `bytes` in LiteRT with the reference kernels (tests/litert/run_tflite.py).
+pub fn litert(bytes: &[u8], rows: &[Vec<f64>]) -> LiteRtRun {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("model.tflite");
+    std::fs::write(&path, bytes).unwrap();
+    let mut child = Command::new(python())
+        .arg(root().join("tests/litert/run_tflite.py"))
+        .arg(&path)
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("starting the LiteRT runner");
+    let input = serde_json::to_string(rows).unwrap();
+    child
+        .stdin
+        .take()
+        .unwrap()
+        .write_all(input.as_bytes())
+        .unwrap();
+    let out = child.wait_with_output().unwrap();
+    assert!(
+        out.status.success(),
+        "LiteRT failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    LiteRtRun {
+        input_dtype: v["input_dtype"].as_str().unwrap().to_string(),
+        output_dtype: v["output_dtype"].as_str().unwrap().to_string(),
+        outputs: v["outputs"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|r| {
+                r.as_array()
+                    .unwrap()
+                    .iter()
+                    .map(|x| x.as_f64().unwrap())
+                    .collect()
+            })
+            .collect(),
+    }
+}
+
+/// Runs many models in one LiteRT process (`run_tflite.py --batch`).
+pub fn litert_batch(jobs: &[(Vec<u8>, Vec<Vec<f64>>)]) -> Vec<LiteRtRun> {
+    let dir = tempfile::tempdir().unwrap();
+    let mut spec = Vec::new();
+    for (k, (bytes, rows)) in jobs.iter().enumerate() {
+        let path = dir.path().join(format!("m{k}.tflite"));
+        std::fs::write(&path, bytes).unwrap();
+        spec.push(serde_json::json!({"model": path, "rows": rows}));
+    }
+    let mut child = Command::new(python())
+        .arg(root().join("tests/litert/run_tflite.py"))
+        .arg("--batch")
+        .stdin(Stdio::piped())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("starting the LiteRT runner");
+    let input = serde_json::to_string(&spec).unwrap();
+    child
+        .stdin
+        .take()
+        .unwrap()
+        .write_all(input.as_bytes())
+        .unwrap();
+    let out = child.wait_with_output().unwrap();
+    assert!(
+        out.status.success(),
+        "LiteRT failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|r| LiteRtRun {
+            input_dtype: r["input_dtype"].as_str().unwrap().to_string(),
+            output_dtype: r["output_dtype"].as_str().unwrap().to_string(),
+            outputs: r["outputs"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|row| {
+                    row.as_array()
+                        .unwrap()
+                        .iter()
+                        .map(|x| x.as_f64().unwrap())
+                        .collect()
+                })
+                .collect(),
+        })
+        .collect()
+}

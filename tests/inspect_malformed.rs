@@ -1,0 +1,73 @@
+//! Hostile bytes: every truncation and many corruptions of real files give a report or an
+//! error naming what and where, never a panic; the classic failures have specific errors.
+
+use std::path::Path;
+
+use tflite_rs::convert::inspect::{inspect, InspectError};
+use tflite_rs::convert::{convert, ConvertOptions, MlpModel, Quantize};
+
+fn file(rel: &str) -> Vec<u8> {
+    std::fs::read(Path::new(env!("CARGO_MANIFEST_DIR")).join(rel)).unwrap()
+}
+
+fn small_model() -> Vec<u8> {
+    let m = MlpModel::from_file(
+        &Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/models/json/all_activations.json"),
+    )
+    .unwrap();
+    let mut o = ConvertOptions::new(Quantize::Int8);
+    o.calibration = Some(vec![vec![0.5, -1.0, 2.0, 0.0], vec![-0.5, 1.0, -2.0, 1.0]]);
+    convert(&m, &o).unwrap()
+}
+
+#[test]
+fn every_truncation_is_an_error_not_a_panic() {
+    for bytes in [
+        small_model(),
+        file("fixtures/models/reference/authors_2019_v1.tflite"),
+    ] {
+        for n in 0..bytes.len() {
+            let r = std::panic::catch_unwind(|| inspect(&bytes[..n]));
+            let r = r.unwrap_or_else(|_| panic!("panic at truncation {n}"));
+            // A prefix may still be a valid FlatBuffer only if nothing it references is cut.
+            if let Err(e) = r {
+                assert!(!e.to_string().is_empty());
+            }
+        }
+    }
+}
+
+#[test]
+fn corrupted_bytes_never_panic() {
+    let bytes = small_model();
+    // Deterministic corruption: every position, a few values.
+    for pos in 0..bytes.len() {
+        for v in [0x00u8, 0xFF, 0x7F, 0x80] {
+            let mut b = bytes.clone();
+            b[pos] = v;
+            let r = std::panic::catch_unwind(|| inspect(&b).map(|r| r.to_text()));
+            assert!(r.is_ok(), "panic with byte {pos} = {v:#x}");
+        }
+    }
+}
+
+#[test]
+fn classic_failures_have_specific_errors() {
+    let good = small_model();
+    assert_eq!(inspect(&good[..5]), Err(InspectError::Truncated { len: 5 }));
+    let mut bad = good.clone();
+    bad[4..8].copy_from_slice(b"TFL2");
+    assert_eq!(
+        inspect(&bad).unwrap_err().to_string(),
+        "bytes 4..8: file identifier \"TFL2\" is not \"TFL3\" (not a TFLite file)"
+    );
+    // Root offset pointing past the end.
+    let mut bad = good.clone();
+    bad[0..4].copy_from_slice(&(good.len() as u32 + 64).to_le_bytes());
+    let e = inspect(&bad).unwrap_err();
+    assert!(matches!(e, InspectError::Malformed { .. }), "{e}");
+    assert!(e.to_string().starts_with("Model (root): "), "{e}");
+    // Cut in the middle of the weights: the error names a table or field.
+    let e = inspect(&good[..good.len() / 2]).unwrap_err();
+    assert!(e.to_string().contains(':'), "{e}");
+}
