@@ -56,7 +56,11 @@ pub(crate) fn parse_json(text: &str, source: ConfigSource) -> Result<Value, Kera
         source,
         line: e.line(),
         column: e.column(),
-        message: e.to_string(),
+        message: {
+            let m = e.to_string();
+            let suffix = format!(" at line {} column {}", e.line(), e.column());
+            m.strip_suffix(&suffix).map_or(m.clone(), str::to_string)
+        },
     })
 }
 

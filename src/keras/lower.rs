@@ -405,7 +405,7 @@ pub(crate) fn lower(t: &Topology, store: &Store) -> Result<(MlpModel, Vec<String
                                 layer,
                                 format!(
                                     "it applies {act} after Dense {prev_name:?} already applies \
-                                     {}: two activations in a row are not one of \
+                                     {}, and the two do not compose into one of \
                                      {SUPPORTED_ACTIVATIONS}",
                                     prev.activation
                                 ),

@@ -1,0 +1,421 @@
+//! Legacy Keras `.h5` files written here with hdf5-pure's writer, in the exact layout Keras 2
+//! uses (`model_config` JSON attribute; `/model_weights/<layer>/<layer>/kernel:0` listed by
+//! fixed-length `weight_names`): the dialects and the cases the Keras fixtures do not cover
+//! (Keras 2 functional node lists, ReLU layers, chained activations, weights that do not fit
+//! their config), each checked against values worked out by hand.
+
+use hdf5_pure::{AttrValue, FileBuilder};
+use serde_json::{json, Value};
+use tflite_rs::convert::Activation;
+use tflite_rs::keras::{self, KerasError};
+
+/// One Dense layer's stored weights: kernel [inputs][units] and an optional bias.
+struct W<'a> {
+    layer: &'a str,
+    kernel: Vec<Vec<f32>>,
+    bias: Option<Vec<f32>>,
+}
+
+/// A Keras 2.x whole-model HDF5 file: `model_config`, `/model_weights` with `layer_names`,
+/// each layer group listing its `weight_names` as fixed-length strings.
+fn legacy_h5(config: &Value, layer_names: &[&str], weights: &[W]) -> Vec<u8> {
+    let mut fb = FileBuilder::new();
+    fb.set_attr("model_config", AttrValue::AsciiString(config.to_string()));
+    fb.set_attr("keras_version", AttrValue::AsciiString("2.2.4".into()));
+    fb.set_attr("backend", AttrValue::AsciiString("tensorflow".into()));
+    let mut mw = fb.create_group("model_weights");
+    mw.set_attr(
+        "layer_names",
+        AttrValue::AsciiStringArray(layer_names.iter().map(|s| s.to_string()).collect()),
+    );
+    for name in layer_names {
+        let mut g = mw.create_group(name);
+        let w = weights.iter().find(|w| w.layer == *name);
+        let mut names = Vec::new();
+        if let Some(w) = w {
+            let mut inner = g.create_group(name);
+            let rows = w.kernel.len();
+            let cols = w.kernel.first().map_or(0, Vec::len);
+            let flat: Vec<f32> = w.kernel.iter().flatten().copied().collect();
+            inner
+                .create_dataset("kernel:0")
+                .with_f32_data(&flat)
+                .with_shape(&[rows as u64, cols as u64]);
+            names.push(format!("{name}/kernel:0"));
+            if let Some(b) = &w.bias {
+                inner.create_dataset("bias:0").with_f32_data(b);
+                names.push(format!("{name}/bias:0"));
+            }
+            g.add_group(inner.finish());
+        }
+        if names.is_empty() {
+            g.set_attr("weight_names", AttrValue::F64Array(Vec::new()));
+        } else {
+            g.set_attr("weight_names", AttrValue::AsciiStringArray(names));
+        }
+        mw.add_group(g.finish());
+    }
+    fb.add_group(mw.finish());
+    fb.finish().unwrap()
+}
+
+fn dense(name: &str, units: usize, activation: &str) -> Value {
+    json!({"class_name": "Dense", "config": {"name": name, "units": units,
+           "activation": activation, "use_bias": true}})
+}
+
+fn sequential(layers: Vec<Value>) -> Value {
+    json!({"class_name": "Sequential", "config": {"name": "sequential_1", "layers": layers}})
+}
+
+/// Keras 2 functional config: each layer called once on the previous one.
+fn functional(layers: Vec<(Value, Option<&str>)>, input: &str, output: &str) -> Value {
+    let layers: Vec<Value> = layers
+        .into_iter()
+        .map(|(mut l, src)| {
+            let name = l["config"]["name"].clone();
+            l["name"] = name;
+            l["inbound_nodes"] = match src {
+                Some(s) => json!([[[s, 0, 0, {}]]]),
+                None => json!([]),
+            };
+            l
+        })
+        .collect();
+    json!({"class_name": "Model", "config": {"name": "model_1", "layers": layers,
+           "input_layers": [[input, 0, 0]], "output_layers": [[output, 0, 0]]}})
+}
+
+fn input_layer(name: &str, shape: &[Option<usize>]) -> Value {
+    let mut batch = vec![Value::Null];
+    batch.extend(shape.iter().map(|d| json!(d)));
+    json!({"class_name": "InputLayer", "config": {"name": name, "batch_input_shape": batch,
+           "dtype": "float32", "sparse": false}})
+}
+
+fn w2x2() -> Vec<Vec<f32>> {
+    vec![vec![1.0, -2.0], vec![0.5, 4.0]]
+}
+
+fn error_of(bytes: Vec<u8>) -> KerasError {
+    match keras::import_bytes(bytes) {
+        Ok(m) => panic!("imported: {:?}", m.model),
+        Err(e) => e,
+    }
+}
+
+#[test]
+fn keras2_functional_with_relu_layers_imports_and_computes_by_hand() {
+    // x (2) → d1 linear → ReLU(max_value 6) → drop → d2 linear → ReLU() : out (2)
+    let config = functional(
+        vec![
+            (input_layer("input_1", &[Some(2)]), None),
+            (dense("d1", 2, "linear"), Some("input_1")),
+            (
+                json!({"class_name": "ReLU", "config": {"name": "re_lu_1", "max_value": 6.0,
+                       "negative_slope": 0.0, "threshold": 0.0}}),
+                Some("d1"),
+            ),
+            (
+                json!({"class_name": "Dropout", "config": {"name": "drop", "rate": 0.5}}),
+                Some("re_lu_1"),
+            ),
+            (dense("d2", 2, "linear"), Some("drop")),
+            (
+                json!({"class_name": "ReLU", "config": {"name": "re_lu_2", "max_value": null}}),
+                Some("d2"),
+            ),
+        ],
+        "input_1",
+        "re_lu_2",
+    );
+    let bytes = legacy_h5(
+        &config,
+        &["input_1", "d1", "re_lu_1", "drop", "d2", "re_lu_2"],
+        &[
+            W {
+                layer: "d1",
+                kernel: w2x2(),
+                bias: Some(vec![0.25, 0.0]),
+            },
+            W {
+                layer: "d2",
+                kernel: vec![vec![1.0, 0.0], vec![-1.0, 1.0]],
+                bias: Some(vec![0.0, -10.0]),
+            },
+        ],
+    );
+    let imported = keras::import_bytes(bytes).unwrap();
+    let m = &imported.model;
+    assert_eq!(imported.keras_version.as_deref(), Some("2.2.4"));
+    assert_eq!(
+        m.layers.iter().map(|l| l.activation).collect::<Vec<_>>(),
+        [Activation::Relu6, Activation::Relu]
+    );
+    // x = (2, 1): d1 = (2·1 + 1·0.5 + 0.25, 2·-2 + 1·4) = (2.75, 0) → relu6 (2.75, 0)
+    // d2 = (2.75 - 0, 0 - 10) = (2.75, -10) → relu (2.75, 0)
+    assert_eq!(m.predict(&[2.0, 1.0]), vec![2.75, 0.0]);
+    // x = (10, 0): d1 = (10.25, -20) → relu6 (6, 0); d2 = (6, -10) → relu (6, 0)
+    assert_eq!(m.predict(&[10.0, 0.0]), vec![6.0, 0.0]);
+    insta::assert_snapshot!(imported.notes.join("\n"), @r#"
+    ReLU "re_lu_1" (relu6) fused into Dense "d1", which now applies relu6
+    Dropout "drop" dropped: the identity at inference
+    ReLU "re_lu_2" (relu) fused into Dense "d2", which now applies relu
+    "#);
+}
+
+#[test]
+fn keras2_sequential_config_as_a_bare_list_imports() {
+    // Keras 2.0–2.2.0 wrote Sequential's config as the layer list itself.
+    let mut first = dense("dense_1", 2, "tanh");
+    first["config"]["batch_input_shape"] = json!([null, 2]);
+    let config =
+        json!({"class_name": "Sequential", "config": [first, dense("dense_2", 1, "sigmoid")]});
+    let bytes = legacy_h5(
+        &config,
+        &["dense_1", "dense_2"],
+        &[
+            W {
+                layer: "dense_1",
+                kernel: w2x2(),
+                bias: Some(vec![0.0, 0.0]),
+            },
+            W {
+                layer: "dense_2",
+                kernel: vec![vec![1.0], vec![1.0]],
+                bias: Some(vec![0.0]),
+            },
+        ],
+    );
+    let m = keras::import_bytes(bytes).unwrap().model;
+    let x = [0.3f32, -0.2];
+    let h = [
+        (0.3f64 * 1.0 + -0.2 * 0.5).tanh(),
+        (0.3f64 * -2.0 + -0.2 * 4.0).tanh(),
+    ];
+    let want = 1.0 / (1.0 + (-(h[0] + h[1])).exp());
+    assert!((f64::from(m.predict(&x)[0]) - want).abs() < 1e-7);
+}
+
+/// Each case: a file that must be refused, what the error must be, and its message.
+#[test]
+fn models_that_cannot_be_a_dense_chain_are_refused_with_the_layer_and_why() {
+    let ok_weights = || {
+        vec![
+            W {
+                layer: "d1",
+                kernel: w2x2(),
+                bias: Some(vec![0.0, 0.0]),
+            },
+            W {
+                layer: "d2",
+                kernel: w2x2(),
+                bias: Some(vec![0.0, 0.0]),
+            },
+        ]
+    };
+    let seq = |layers: Vec<Value>| {
+        let mut l = vec![input_layer("in", &[Some(2)])];
+        l.extend(layers);
+        sequential(l)
+    };
+    let mut cases: Vec<(&str, Vec<u8>)> = Vec::new();
+    cases.push((
+        "two activations in a row",
+        legacy_h5(
+            &seq(vec![
+                dense("d1", 2, "sigmoid"),
+                json!({"class_name": "Activation", "config": {"name": "act", "activation": "tanh"}}),
+                dense("d2", 2, "linear"),
+            ]),
+            &["d1", "act", "d2"],
+            &ok_weights(),
+        ),
+    ));
+    cases.push((
+        "leaky ReLU layer",
+        legacy_h5(
+            &seq(vec![
+                dense("d1", 2, "linear"),
+                json!({"class_name": "ReLU", "config": {"name": "leaky", "negative_slope": 0.1}}),
+                dense("d2", 2, "linear"),
+            ]),
+            &["d1", "leaky", "d2"],
+            &ok_weights(),
+        ),
+    ));
+    cases.push((
+        "activation before any Dense",
+        legacy_h5(
+            &seq(vec![
+                json!({"class_name": "Activation", "config": {"name": "pre", "activation": "relu"}}),
+                dense("d1", 2, "linear"),
+            ]),
+            &["pre", "d1"],
+            &ok_weights(),
+        ),
+    ));
+    cases.push((
+        "Dense on a matrix input",
+        legacy_h5(
+            &sequential(vec![
+                input_layer("in", &[Some(3), Some(2)]),
+                dense("d1", 2, "linear"),
+            ]),
+            &["d1"],
+            &ok_weights(),
+        ),
+    ));
+    cases.push((
+        "kernel of the wrong size",
+        legacy_h5(&seq(vec![dense("d1", 3, "linear")]), &["d1"], &ok_weights()),
+    ));
+    cases.push((
+        "non-finite weight",
+        legacy_h5(
+            &seq(vec![dense("d1", 2, "linear")]),
+            &["d1"],
+            &[W {
+                layer: "d1",
+                kernel: vec![vec![1.0, f32::NAN], vec![0.0, 0.0]],
+                bias: Some(vec![0.0, 0.0]),
+            }],
+        ),
+    ));
+    cases.push((
+        "bias missing",
+        legacy_h5(
+            &seq(vec![dense("d1", 2, "linear")]),
+            &["d1"],
+            &[W {
+                layer: "d1",
+                kernel: w2x2(),
+                bias: None,
+            }],
+        ),
+    ));
+    cases.push((
+        "weight group missing",
+        legacy_h5(&seq(vec![dense("d1", 2, "linear")]), &[], &[]),
+    ));
+    cases.push((
+        "two inputs",
+        legacy_h5(
+            &json!({"class_name": "Model", "config": {"name": "two_in", "layers": [],
+                    "input_layers": [["a", 0, 0], ["b", 0, 0]], "output_layers": [["c", 0, 0]]}}),
+            &[],
+            &[],
+        ),
+    ));
+    cases.push((
+        "shared layer",
+        legacy_h5(
+            &json!({"class_name": "Model", "config": {"name": "shared",
+                "layers": [
+                    {"class_name": "InputLayer", "name": "in", "inbound_nodes": [],
+                     "config": {"name": "in", "batch_input_shape": [null, 2]}},
+                    {"class_name": "Dense", "name": "d1",
+                     "config": {"name": "d1", "units": 2, "activation": "linear"},
+                     "inbound_nodes": [[["in", 0, 0, {}]], [["d1", 0, 0, {}]]]}],
+                "input_layers": [["in", 0, 0]], "output_layers": [["d1", 1, 0]]}}),
+            &["in", "d1"],
+            &ok_weights(),
+        ),
+    ));
+    cases.push((
+        "nested model",
+        legacy_h5(
+            &seq(vec![json!({"class_name": "Sequential",
+                             "config": {"name": "inner", "layers": []}})]),
+            &["inner"],
+            &[],
+        ),
+    ));
+    cases.push((
+        "custom layer (Keras 3 config)",
+        legacy_h5(
+            &seq(vec![
+                json!({"module": "my_project.layers", "class_name": "Scale",
+                             "registered_name": "my_project>Scale",
+                             "config": {"name": "scale", "factor": 2.0}}),
+            ]),
+            &["scale"],
+            &[],
+        ),
+    ));
+    cases.push((
+        "custom activation function (Keras 3 config)",
+        legacy_h5(
+            &seq(vec![
+                json!({"class_name": "Dense", "config": {"name": "d1", "units": 2,
+                "activation": {"module": "builtins", "class_name": "function",
+                               "config": "swishish", "registered_name": "function"}}}),
+            ]),
+            &["d1"],
+            &ok_weights(),
+        ),
+    ));
+    cases.push((
+        "subclassed model",
+        legacy_h5(
+            &json!({"class_name": "MyModel", "config": {"name": "mine"}}),
+            &[],
+            &[],
+        ),
+    ));
+    cases.push((
+        "no Dense at all",
+        legacy_h5(
+            &seq(vec![
+                json!({"class_name": "Flatten", "config": {"name": "flat"}}),
+            ]),
+            &["flat"],
+            &[],
+        ),
+    ));
+
+    let mut out = String::new();
+    for (what, bytes) in cases {
+        let e = error_of(bytes);
+        assert!(
+            matches!(
+                e,
+                KerasError::Unsupported { .. } | KerasError::Weights { .. }
+            ),
+            "{what}: {e:?}"
+        );
+        out.push_str(&format!("{what}: {e}\n"));
+    }
+    insta::assert_snapshot!(out);
+}
+
+#[test]
+fn broken_configs_and_weights_only_files_say_what_and_where() {
+    let mut out = String::new();
+    // Not JSON: the position is reported.
+    let mut fb = FileBuilder::new();
+    fb.set_attr(
+        "model_config",
+        AttrValue::AsciiString("{\"class_name\": \"Sequential\",\n \"config\": [}".into()),
+    );
+    let e = error_of(fb.finish().unwrap());
+    assert!(
+        matches!(e, KerasError::ConfigSyntax { line: 2, .. }),
+        "{e:?}"
+    );
+    out.push_str(&format!("{e}\n"));
+    // A field of the wrong type: the JSON path is reported.
+    let bad = sequential(vec![json!({"class_name": "Dense",
+        "config": {"name": "d1", "units": "ten", "activation": "relu"}})]);
+    let e = error_of(legacy_h5(&bad, &["d1"], &[]));
+    assert!(matches!(e, KerasError::Config { .. }), "{e:?}");
+    out.push_str(&format!("{e}\n"));
+    // save_weights output: weights, no architecture.
+    let mut fb = FileBuilder::new();
+    fb.set_attr("backend", AttrValue::AsciiString("tensorflow".into()));
+    fb.set_attr("keras_version", AttrValue::AsciiString("2.2.4".into()));
+    let e = error_of(fb.finish().unwrap());
+    assert!(matches!(e, KerasError::NoModelConfig { .. }), "{e:?}");
+    out.push_str(&format!("{e}\n"));
+    insta::assert_snapshot!(out);
+}
