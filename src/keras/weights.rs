@@ -389,3 +389,57 @@ fn read_float(
     }
     Ok((values, dims))
 }
+
+#[cfg(test)]
+mod tests {
+    use std::io::Read;
+
+    use super::Store;
+    use crate::keras::config::{parse_json, Topology};
+    use crate::keras::ConfigSource;
+
+    /// Keras 3.16 records each layer's name on its `vars` group; where an older Keras 3 does
+    /// not, the importer falls back to the auto path. Both must name the same group for every
+    /// layer of every fixture archive.
+    #[test]
+    fn auto_paths_agree_with_the_names_keras_recorded() {
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/keras");
+        let mut checked = 0;
+        for entry in std::fs::read_dir(dir).unwrap() {
+            let path = entry.unwrap().path();
+            if path.extension().and_then(|e| e.to_str()) != Some("keras") {
+                continue;
+            }
+            let mut zip = zip::ZipArchive::new(std::fs::File::open(&path).unwrap()).unwrap();
+            let mut config = String::new();
+            zip.by_name("config.json")
+                .unwrap()
+                .read_to_string(&mut config)
+                .unwrap();
+            let mut weights = Vec::new();
+            zip.by_name("model.weights.h5")
+                .unwrap()
+                .read_to_end(&mut weights)
+                .unwrap();
+            let root = parse_json(&config, ConfigSource::ArchiveConfig).unwrap();
+            let Ok(t) = Topology::from_json(&root, ConfigSource::ArchiveConfig) else {
+                continue; // a refused topology (a merge) has no chain to check
+            };
+            let store = Store::keras3(hdf5_pure::File::from_bytes(weights).unwrap()).unwrap();
+            let Store::Keras3 { by_name, .. } = &store else {
+                unreachable!()
+            };
+            for layer in t.chain.iter().filter(|l| !l.keras3_path.is_empty()) {
+                assert_eq!(
+                    by_name.get(&layer.name),
+                    Some(&layer.keras3_path),
+                    "{}: layer {:?}",
+                    path.display(),
+                    layer.name
+                );
+                checked += 1;
+            }
+        }
+        assert!(checked >= 30, "only {checked} layers checked");
+    }
+}
