@@ -82,14 +82,16 @@ impl Activation {
         Activation::ALL.into_iter().find(|a| a.name() == name)
     }
 
-    /// Applies the activation in f64.
+    /// Applies the activation in f64. `tanh` and `exp` come from `libm` (pure Rust), not
+    /// the platform's C library, so calibration ranges, and with them the converter's
+    /// output bytes, are the same on every platform.
     pub fn apply(self, x: f64) -> f64 {
         match self {
             Activation::Linear => x,
             Activation::Relu => x.max(0.0),
             Activation::Relu6 => x.clamp(0.0, 6.0),
-            Activation::Tanh => x.tanh(),
-            Activation::Sigmoid => 1.0 / (1.0 + (-x).exp()),
+            Activation::Tanh => libm::tanh(x),
+            Activation::Sigmoid => 1.0 / (1.0 + libm::exp(-x)),
         }
     }
 }
