@@ -89,7 +89,7 @@ pub enum IoType {
 }
 
 /// Conversion options; the default is float32, per-channel, scalers folded, float I/O.
-#[derive(Debug, Clone, PartialEq, Default)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct ConvertOptions {
     /// The quantization mode.
     pub quantize: Quantize,
@@ -105,12 +105,24 @@ pub struct ConvertOptions {
     pub calibration: Option<Vec<Vec<f32>>>,
 }
 
+impl Default for ConvertOptions {
+    /// float32, per-channel, scalers folded, float I/O, no calibration rows.
+    fn default() -> ConvertOptions {
+        ConvertOptions {
+            quantize: Quantize::None,
+            per_tensor: false,
+            fold_scalers: true,
+            io: IoType::Float,
+            calibration: None,
+        }
+    }
+}
+
 impl ConvertOptions {
     /// Options for one mode, otherwise the defaults (scalers folded).
     pub fn new(quantize: Quantize) -> ConvertOptions {
         ConvertOptions {
             quantize,
-            fold_scalers: true,
             ..Default::default()
         }
     }
@@ -298,4 +310,20 @@ pub fn convert(model: &MlpModel, opts: &ConvertOptions) -> Result<Vec<u8>, Conve
     }
     g.description = description;
     writer::write(&g)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_options_fold_the_scalers() {
+        let d = ConvertOptions::default();
+        assert!(d.fold_scalers && !d.per_tensor);
+        assert_eq!(
+            (d.quantize, d.io, d.calibration),
+            (Quantize::None, IoType::Float, None)
+        );
+        assert!(ConvertOptions::new(Quantize::Int8).fold_scalers);
+    }
 }
