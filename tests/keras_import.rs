@@ -395,6 +395,67 @@ fn error_bound(model: &MlpModel, mode: Quantize, steps: &[LayerSteps], x: &[f32]
     e
 }
 
+/// The typical size of the same error: each rounding treated as independent and uniform over
+/// its step (variance step²/12), propagated through W² and the activation's slope at the
+/// reference point (1 near a ReLU kink, where the side is uncertain). A sum of many such
+/// errors is close to normal, so six of these σ bound what a correct file shows; the
+/// worst-case bound above is rigorous but, for 100-wide layers, loose.
+fn typical_error(model: &MlpModel, mode: Quantize, steps: &[LayerSteps], x: &[f32]) -> Vec<f64> {
+    let mut x: Vec<f64> = x.iter().map(|&v| f64::from(v)).collect();
+    let mut var: Vec<f64> = match mode {
+        Quantize::Int8 => vec![steps[0].input.powi(2) / 12.0; x.len()],
+        _ => vec![0.0; x.len()],
+    };
+    for (layer, st) in model.layers.iter().zip(steps) {
+        if mode == Quantize::Int8Weights {
+            let max = x.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            var.iter_mut()
+                .for_each(|v| *v += (max / 127.0).powi(2) / 12.0);
+        }
+        let mut out_var = vec![0.0; layer.units];
+        let mut pre = vec![0.0; layer.units];
+        for j in 0..layer.units {
+            let mut acc = f64::from(layer.bias[j]);
+            let mut v = 0.0;
+            for (i, row) in layer.kernel.iter().enumerate() {
+                let w = f64::from(row[j]);
+                let dw2 = match mode {
+                    Quantize::Float16 => (w - f64::from(half::f16::from_f32(row[j]))).powi(2),
+                    Quantize::Int8Weights | Quantize::Int8 => st.weight[j].powi(2) / 12.0,
+                    Quantize::None => 0.0,
+                };
+                acc += w * x[i];
+                v += w * w * var[i] + dw2 * x[i] * x[i];
+            }
+            if mode == Quantize::Int8 {
+                v += (st.input * st.weight[j]).powi(2) / 12.0 + 2.0 * st.output.powi(2) / 12.0;
+            }
+            let sd = v.sqrt();
+            let slope = match layer.activation {
+                Activation::Linear => 1.0,
+                Activation::Relu if acc.abs() < 3.0 * sd => 1.0,
+                Activation::Relu => f64::from(u8::from(acc > 0.0)),
+                Activation::Relu6 if acc.abs() < 3.0 * sd || (acc - 6.0).abs() < 3.0 * sd => 1.0,
+                Activation::Relu6 => f64::from(u8::from(acc > 0.0 && acc < 6.0)),
+                Activation::Tanh => 1.0 - acc.tanh().powi(2),
+                Activation::Sigmoid => {
+                    let s = Activation::Sigmoid.apply(acc);
+                    s * (1.0 - s)
+                }
+            };
+            out_var[j] = slope * slope * v
+                + match (mode, st.activation) {
+                    (Quantize::Int8, Some(s)) => 4.0 * s * s / 12.0,
+                    _ => 0.0,
+                };
+            pre[j] = acc;
+        }
+        var = out_var;
+        x = pre.iter().map(|&v| layer.activation.apply(v)).collect();
+    }
+    var.into_iter().map(f64::sqrt).collect()
+}
+
 #[test]
 fn import_convert_every_mode_and_run_in_micro_matches_keras() {
     let mut report = String::new();
@@ -414,7 +475,7 @@ fn import_convert_every_mode_and_run_in_micro_matches_keras() {
                 let tflite = convert::convert(&model, &opts)
                     .unwrap_or_else(|e| panic!("{file} {}: {e}", mode.name()));
                 let st = steps(&tflite);
-                let (mut worst, mut worst_bound) = (0.0f64, 0.0f64);
+                let (mut worst, mut worst_bound, mut worst_sigmas) = (0.0f64, 0.0f64, 0.0f64);
                 let int8_tanh_or_sigmoid = mode == Quantize::Int8
                     && model
                         .layers
@@ -424,7 +485,8 @@ fn import_convert_every_mode_and_run_in_micro_matches_keras() {
                 for ((x, want), got) in fx.inputs.iter().zip(&fx.outputs).zip(&outputs) {
                     assert_eq!(got.len(), want.len());
                     let bound = error_bound(&model, mode, &st, x);
-                    for ((g, w), b) in got.iter().zip(want).zip(&bound) {
+                    let sigma = typical_error(&model, mode, &st, x);
+                    for (((g, w), b), sd) in got.iter().zip(want).zip(&bound).zip(&sigma) {
                         let err = f64::from((g - w).abs());
                         let float = 1e-5 * f64::from(w.abs().max(1.0));
                         assert!(
@@ -433,16 +495,34 @@ fn import_convert_every_mode_and_run_in_micro_matches_keras() {
                              the bound {b:.3e} (+{float:.0e} float)",
                             mode.name()
                         );
+                        // float16 rounding is not spread over a step but fixed per weight,
+                        // so only the int8 modes get the statistical check.
+                        let statistical = matches!(mode, Quantize::Int8Weights | Quantize::Int8);
+                        assert!(
+                            !statistical || err <= 6.0 * sd + float,
+                            "{file} {} ({runtime}): got {g}, Keras {w}: error {err:.3e} over \
+                             6σ = {:.3e} (+{float:.0e} float)",
+                            mode.name(),
+                            6.0 * sd
+                        );
                         worst = worst.max(err);
                         worst_bound = worst_bound.max(*b);
+                        if statistical && *sd > 0.0 {
+                            worst_sigmas = worst_sigmas.max(err / sd);
+                        }
                     }
                 }
                 if mode == Quantize::None {
                     assert_eq!(worst_bound, 0.0);
                 }
                 report.push_str(&format!(
-                    "{file:32} {:13} worst error {worst:.2e}, bound {worst_bound:.2e} ({runtime})\n",
-                    mode.name()
+                    "{file:32} {:13} worst error {worst:.2e}{}, bound {worst_bound:.2e} ({runtime})\n",
+                    mode.name(),
+                    if worst_sigmas > 0.0 {
+                        format!(" = {worst_sigmas:.1}σ")
+                    } else {
+                        String::new()
+                    }
                 ));
             }
         }
