@@ -96,14 +96,14 @@ impl Recipe {
     }
 
     /// The most accurate network we found within the firmware's budget
-    /// ([`FIRMWARE_WEIGHT_BUDGET`] int8 weights), trained with the default recipe. Tanh
-    /// interpolates between the grid's points far better than ReLU's piecewise-linear fit.
+    /// ([`FIRMWARE_WEIGHT_BUDGET`] int8 weights): 6→64→64→64→4 tanh (8,832 kernel weights),
+    /// trained with the default recipe. Tanh interpolates between the grid's points far
+    /// better than ReLU's piecewise-linear fit (the README has the measurements).
     pub fn accurate() -> Recipe {
         Recipe {
             name: "accurate".into(),
-            hidden: vec![100, 50, 5],
+            hidden: vec![64, 64, 64],
             activation: Hidden::Tanh,
-            init: Init::GlorotUniform,
             ..Recipe::default_recipe()
         }
     }

@@ -1,0 +1,104 @@
+//! The one-command pipeline on a small grid: every artefact is written, the table has every
+//! row, and the .tflite files it wrote score like the model.json they came from.
+
+use std::process::Command;
+
+use tflite_rs::dataset;
+use tflite_rs::eval::{self, Evaluable};
+
+#[test]
+fn pipeline_writes_every_artefact_and_a_consistent_report() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let run = Command::new(env!("CARGO_BIN_EXE_tflite-rs"))
+        .args([
+            "pipeline",
+            "--quiet",
+            "--no-firmware",
+            "--sizes",
+            "2:4:1",
+            "--epochs",
+            "3",
+            "--hidden",
+            "16,8",
+            "--off-grid",
+            "300",
+            "--out",
+        ])
+        .arg(&out)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    for f in [
+        "data.csv",
+        "model.json",
+        "model_float32.tflite",
+        "model_int8_weights.tflite",
+        "model_float16.tflite",
+        "model_int8.tflite",
+        "firmware_model.tflite",
+        "report.md",
+        "plots/model-error-histogram.png",
+        "plots/model_int8_weights-off-grid-error-vs-theta.png",
+    ] {
+        assert!(out.join(f).is_file(), "missing {f}");
+    }
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    for row in [
+        "analytic IK (exact reference)",
+        "NN float (model.json",
+        "NN int8 weights",
+        "NN float16",
+        "NN full int8",
+        "paper: NN weight-quantized (MCU)",
+    ] {
+        assert!(report.contains(row), "report lacks {row}");
+        assert!(
+            stdout.contains(row) || row.starts_with("paper"),
+            "table lacks {row}"
+        );
+    }
+    assert!(report.contains("skipped (--no-firmware)"));
+    // The firmware's model is the int8-weights file, byte for byte.
+    assert_eq!(
+        std::fs::read(out.join("firmware_model.tflite")).unwrap(),
+        std::fs::read(out.join("model_int8_weights.tflite")).unwrap()
+    );
+    // The float32 .tflite through our interpreter agrees with the model.json reference.
+    let samples = dataset::read_csv(&out.join("data.csv")).unwrap();
+    let json = Evaluable::load(&out.join("model.json"))
+        .unwrap()
+        .predict(&samples)
+        .unwrap();
+    let tfl = Evaluable::load(&out.join("model_float32.tflite"))
+        .unwrap()
+        .predict(&samples)
+        .unwrap();
+    let rj = eval::evaluate(&samples, &json).unwrap();
+    let rt = eval::evaluate(&samples, &tfl).unwrap();
+    for c in 0..4 {
+        assert!(
+            (rj.r2[c] - rt.r2[c]).abs() < 1e-4,
+            "{:?} vs {:?}",
+            rj.r2,
+            rt.r2
+        );
+    }
+}
+
+#[test]
+fn pipeline_rejects_a_bad_grid() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = Command::new(env!("CARGO_BIN_EXE_tflite-rs"))
+        .args(["pipeline", "--quiet", "--sizes", "4:2:1", "--out"])
+        .arg(dir.path().join("o"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&run.stderr);
+    assert!(!run.status.success() && err.contains("4:2:1"), "{err}");
+}
