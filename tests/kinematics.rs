@@ -743,3 +743,158 @@ fn arange_matches_numpy() {
         numpy
     );
 }
+
+mod properties {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// Any f64 at all, biased towards the values that break code: NaN, ±inf, ±0, huge, tiny.
+    fn hostile() -> impl Strategy<Value = f64> {
+        prop_oneof![
+            Just(f64::NAN),
+            Just(f64::INFINITY),
+            Just(f64::NEG_INFINITY),
+            Just(0.0),
+            Just(-0.0),
+            Just(f64::MAX),
+            Just(f64::MIN_POSITIVE),
+            Just(1e-300),
+            -10.0..20.0f64,
+            any::<f64>(),
+        ]
+    }
+
+    fn valid_robot() -> impl Strategy<Value = Robot> {
+        (
+            0.05..30.0f64,
+            0.05..30.0f64,
+            0.05..30.0f64,
+            1e-3..0.5f64,
+            0.0..0.49f64,
+            0.0..0.49f64,
+            0.0..0.98f64,
+            any::<bool>(),
+        )
+            .prop_map(|(b, d, h, r, fb, fd, fh, boxed)| {
+                let frame = Frame::new(b, d, h).unwrap();
+                let body = if boxed {
+                    BoxBody {
+                        half_breadth: fb * b,
+                        half_depth: fd * d,
+                        height: fh * h,
+                    }
+                } else {
+                    BoxBody::POINT
+                };
+                Robot::with_box(frame, r, body).unwrap()
+            })
+    }
+
+    fn target_in(robot: &Robot, u: f64, v: f64, w: f64) -> Position {
+        let [(x0, x1), (y0, y1), (z0, z1)] = robot.reach();
+        Position::new(
+            (x0 + u * (x1 - x0)).min(x1),
+            (y0 + v * (y1 - y0)).min(y1),
+            (z0 + w * (z1 - z0)).min(z1),
+        )
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(2000))]
+
+        #[test]
+        fn inverse_then_forward_returns_the_target(
+            robot in valid_robot(), u in 0.0..=1.0f64, v in 0.0..=1.0f64, w in 0.0..=1.0f64,
+        ) {
+            let p = target_in(&robot, u, v, w);
+            let theta = robot.inverse(p).unwrap();
+            prop_assert!(theta.0.iter().all(|t| t.is_finite()));
+            let back = robot.forward(theta).unwrap();
+            let f = robot.frame();
+            let scale = f.breadth.max(f.depth).max(f.height);
+            // ill-conditioned only right under the pulleys
+            let gap = robot.reach()[2].1 - p.z;
+            let limit = if gap < 1e-3 * scale { 1e-6 * scale } else { 1e-9 * scale };
+            prop_assert!(back.distance(&p) < limit, "{:?} -> {:?}", p, back);
+            prop_assert!(robot.inverse(back).is_ok());
+        }
+
+        #[test]
+        fn central_reflection_swaps_opposite_drums(
+            robot in valid_robot(), u in 0.0..=1.0f64, v in 0.0..=1.0f64, w in 0.0..=1.0f64,
+        ) {
+            let p = target_in(&robot, u, v, w);
+            let q = target_in(&robot, 1.0 - u, 1.0 - v, w);
+            let a = robot.inverse(p).unwrap().0;
+            let b = robot.inverse(q).unwrap().0;
+            let tolerance = 1e-9 * robot.home_cable_length().max(1.0) / robot.drum_radius();
+            for (i, j) in [(0, 2), (1, 3), (2, 0), (3, 1)] {
+                prop_assert!((a[i] - b[j]).abs() <= tolerance, "theta{} {} vs theta{} {}", i, a[i], j, b[j]);
+            }
+        }
+
+        #[test]
+        fn hostile_geometry_is_an_error_or_a_working_robot(
+            b in hostile(), d in hostile(), h in hostile(), r in hostile(),
+            bb in hostile(), bd in hostile(), bh in hostile(),
+        ) {
+            let frame = Frame { breadth: b, depth: d, height: h };
+            let body = BoxBody { half_breadth: bb, half_depth: bd, height: bh };
+            if let Ok(robot) = Robot::with_box(frame, r, body) {
+                prop_assert!(robot.home_cable_length().is_finite());
+                let theta = robot.inverse(robot.home()).unwrap();
+                prop_assert!(theta.0.iter().all(|t| t.is_finite()));
+            }
+        }
+
+        #[test]
+        fn hostile_targets_never_give_nan(
+            robot in valid_robot(), x in hostile(), y in hostile(), z in hostile(),
+        ) {
+            match robot.inverse(Position::new(x, y, z)) {
+                Ok(theta) => prop_assert!(theta.0.iter().all(|t| t.is_finite())),
+                Err(e) => prop_assert!(!e.to_string().is_empty()),
+            }
+        }
+
+        #[test]
+        fn hostile_rotations_give_an_error_or_a_reachable_position(
+            robot in valid_robot(),
+            t0 in hostile(), t1 in hostile(), t2 in hostile(), t3 in hostile(),
+        ) {
+            if let Ok(p) = robot.forward(DrumRotations([t0, t1, t2, t3])) {
+                let [(x0, x1), (y0, y1), (z0, z1)] = robot.reach();
+                prop_assert!((x0..=x1).contains(&p.x) && (y0..=y1).contains(&p.y) && (z0..=z1).contains(&p.z), "{:?}", p);
+                prop_assert!(robot.inverse(p).is_ok());
+            }
+            // the clamped variant never panics either
+            let _ = robot.forward_clamped(DrumRotations([t0, t1, t2, t3]));
+        }
+
+        #[test]
+        fn near_rotations_round_trip(
+            robot in valid_robot(), u in 0.0..=1.0f64, v in 0.0..=1.0f64, w in 0.0..0.999f64,
+            noise in -1e-6..1e-6f64,
+        ) {
+            // rotations a hair off (as a quantized network gives): forward_clamped lands close
+            let p = target_in(&robot, u, v, w);
+            let mut theta = robot.inverse(p).unwrap();
+            theta.0[0] += noise;
+            let (q, _) = robot.forward_clamped(theta);
+            let gap = robot.reach()[2].1 - p.z;
+            prop_assume!(gap > 1e-3);
+            // Changing L1 by δ = r·noise moves y by L1·δ/D' (D' the reduced depth; x needs
+            // only L2, L3) and z by (L1·δ + y'·L1·δ/D')/(H' − z): first-order, doubled.
+            let [(_, _), (y0, y1), (_, _)] = robot.reach();
+            let depth = y1 - y0;
+            let l1 = robot.cable_lengths(p).unwrap().0[0];
+            let delta = robot.drum_radius() * noise.abs();
+            let dy = l1 * delta / depth;
+            let dz = (l1 * delta + (p.y - y0) * dy) / gap;
+            let f = robot.frame();
+            let scale = f.breadth.max(f.depth).max(f.height);
+            let bound = 2.0 * (dy + dz) + 1e-9 * scale;
+            prop_assert!(q.distance(&p) <= bound, "{:?} vs {:?} (bound {})", q, p, bound);
+        }
+    }
+}
