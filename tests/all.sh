@@ -1,11 +1,24 @@
 #!/usr/bin/env bash
 # All tests: formatting, lints, the library without std for the Cortex-M4F, the test suite
-# (unit, integration, insta snapshots, LiteRT interop, firmware in QEMU).
-set -euo pipefail
+# (unit, integration, insta snapshots, LiteRT interop, firmware in QEMU). Every step runs even
+# when an earlier one fails, so one run shows every problem; the exit status is non-zero if any
+# step failed.
+set -uo pipefail
 cd "$(dirname "$0")/.."
-bash .ci/setup
-echo "== cargo fmt --check"; cargo fmt --all -- --check
-echo "== cargo clippy"; cargo clippy --locked --all-targets -- -D warnings
-echo "== no_std library for thumbv7em-none-eabihf"
-cargo build --locked --lib --no-default-features --target thumbv7em-none-eabihf
-echo "== cargo test"; cargo test --locked
+bash .ci/setup || exit 1
+failed=()
+step() {
+  local name=$1; shift
+  echo "== $name"
+  if ! "$@"; then failed+=("$name"); echo "!! step failed: $name"; fi
+}
+step "cargo fmt --check" cargo fmt --all -- --check
+step "cargo clippy" cargo clippy --locked --all-targets -- -D warnings
+step "no_std library for thumbv7em-none-eabihf" \
+  cargo build --locked --lib --no-default-features --target thumbv7em-none-eabihf
+step "cargo test" cargo test --locked
+if [ ${#failed[@]} -gt 0 ]; then
+  echo "FAILED steps: ${failed[*]}"
+  exit 1
+fi
+echo "all steps passed"

@@ -16,7 +16,11 @@ mod train;
 pub type CliResult = Result<(), Box<dyn std::error::Error>>;
 
 #[derive(Parser)]
-#[command(name = "tflite-rs", version, about = "From training to a microcontroller: kinematics data, MLP training, TFLite conversion and a micro-interpreter")]
+#[command(
+    name = "tflite-rs",
+    version,
+    about = "From training to a microcontroller: kinematics data, MLP training, TFLite conversion and a micro-interpreter"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
