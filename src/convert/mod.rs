@@ -147,6 +147,20 @@ pub enum ConvertError {
         /// What is wrong.
         message: String,
     },
+    /// A weight or bias that is not representable in the chosen storage: infinite after
+    /// folding a scaler (a tiny `scale`), or beyond float16's range.
+    Unrepresentable {
+        /// Which deployed layer (0-based; scaler folding may add one at the end).
+        layer: usize,
+        /// "weight" or "bias".
+        what: &'static str,
+        /// The index within the layer's weights (row-major `[unit][input]`) or biases.
+        index: usize,
+        /// The value (f32; may be infinite).
+        value: f32,
+        /// Why it cannot be stored.
+        reason: &'static str,
+    },
     /// A dimension does not fit the format's int32 fields.
     TooLarge {
         /// What.
@@ -172,6 +186,16 @@ impl fmt::Display for ConvertError {
             ConvertError::Calibration { row, message } => {
                 write!(f, "calibration row {row}: {message}")
             }
+            ConvertError::Unrepresentable {
+                layer,
+                what,
+                index,
+                value,
+                reason,
+            } => write!(
+                f,
+                "deployed layer {layer}, {what} {index} = {value}: {reason}"
+            ),
             ConvertError::TooLarge { what } => write!(f, "too large for TFLite: {what}"),
             ConvertError::Writer { message } => write!(f, "internal writer error: {message}"),
         }
@@ -252,11 +276,37 @@ fn scaler_json(s: &Scaler) -> Vec<u8> {
     .into_bytes()
 }
 
+fn check_representable(net: &FoldedNet, quantize: Quantize) -> Result<(), ConvertError> {
+    let f16_max = f32::from(half::f16::MAX);
+    for (layer, l) in net.layers.iter().enumerate() {
+        for (what, values) in [("weight", &l.weights), ("bias", &l.bias)] {
+            for (index, &value) in values.iter().enumerate() {
+                let reason = if !value.is_finite() {
+                    "not finite after folding the scalers (is a scale tiny?); use --no-fold-scalers"
+                } else if quantize == Quantize::Float16 && value.abs() > f16_max {
+                    "beyond float16's range (±65504); use --quantize none or int8-weights"
+                } else {
+                    continue;
+                };
+                return Err(ConvertError::Unrepresentable {
+                    layer,
+                    what,
+                    index,
+                    value,
+                    reason,
+                });
+            }
+        }
+    }
+    Ok(())
+}
+
 /// Converts a model to a TFLite FlatBuffer. The same model and options always give the
 /// same bytes.
 pub fn convert(model: &MlpModel, opts: &ConvertOptions) -> Result<Vec<u8>, ConvertError> {
     check_options(model, opts)?;
     let net = fold::fold(model, opts.fold_scalers);
+    check_representable(&net, opts.quantize)?;
     let calibration: Vec<Vec<f64>> = match (&opts.calibration, opts.quantize) {
         (Some(rows), Quantize::Int8) => rows
             .iter()
@@ -325,5 +375,37 @@ mod tests {
             (Quantize::None, IoType::Float, None)
         );
         assert!(ConvertOptions::new(Quantize::Int8).fold_scalers);
+    }
+
+    fn one_layer(w: f32, scale: f64) -> MlpModel {
+        MlpModel {
+            inputs: vec!["x".into()],
+            outputs: vec!["y".into()],
+            layers: vec![DenseLayer {
+                units: 1,
+                activation: Activation::Linear,
+                kernel: vec![vec![w]],
+                bias: vec![0.0],
+            }],
+            input_scaler: Some(Scaler {
+                mean: vec![0.0],
+                scale: vec![scale],
+            }),
+            output_scaler: None,
+        }
+    }
+
+    #[test]
+    fn unrepresentable_weights_are_errors() {
+        let e = convert(&one_layer(1.0, 1e-40), &ConvertOptions::default()).unwrap_err();
+        assert!(
+            e.to_string()
+                .starts_with("deployed layer 0, weight 0 = inf: not finite"),
+            "{e}"
+        );
+        let mut o = ConvertOptions::new(Quantize::Float16);
+        assert!(convert(&one_layer(7e4, 1.0), &o).is_err());
+        o.fold_scalers = false;
+        assert!(convert(&one_layer(1.0, 1e-40), &o).is_ok());
     }
 }
