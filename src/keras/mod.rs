@@ -412,9 +412,9 @@ fn read_entry(
             limit,
         });
     }
-    // The declared size only bounds the allocation; `take` bounds what a lying header can
-    // make us inflate.
-    let mut out = Vec::with_capacity(entry.size() as usize);
+    // A header can lie about the size: reserve at most 16 MiB up front, and let `take` bound
+    // what it can make us inflate.
+    let mut out = Vec::with_capacity(entry.size().min(16 << 20) as usize);
     (&mut entry)
         .take(limit + 1)
         .read_to_end(&mut out)
