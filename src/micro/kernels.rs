@@ -6,6 +6,23 @@
 
 use super::fixed_point::{multiply_by_quantized_multiplier, round_half_away_f32};
 
+/// IEEE float16 bits to f32, exactly (normals, subnormals, infinities, NaN payloads).
+///
+/// Branch-light so that float16 weights can be widened inside the dot product: the
+/// magnitude bits are placed in an f32 and rescaled by 2^112 (exact, subnormals included);
+/// only infinities and NaN take the other arm.
+#[inline]
+pub fn f16_bits_to_f32(h: u16) -> f32 {
+    let h = u32::from(h);
+    let mag = (h & 0x7fff) << 13;
+    let v = if h & 0x7c00 == 0x7c00 {
+        f32::from_bits(mag | 0x7f80_0000)
+    } else {
+        f32::from_bits(mag) * f32::from_bits(0x7780_0000)
+    };
+    f32::from_bits(v.to_bits() | ((h & 0x8000) << 16))
+}
+
 /// Float values read from wherever a tensor lives: the arena (native f32), the model bytes
 /// (little-endian f32, any alignment) or float16 constants (exact widening to f32).
 #[derive(Clone, Copy, Debug)]
@@ -42,7 +59,7 @@ impl FloatData<'_> {
                 None => 0.0,
             },
             FloatData::Half(b) => match b.get(2 * i..2 * i + 2) {
-                Some(c) => half::f16::from_le_bytes([c[0], c[1]]).to_f32(),
+                Some(c) => f16_bits_to_f32(u16::from_le_bytes([c[0], c[1]])),
                 None => 0.0,
             },
         }
@@ -65,7 +82,7 @@ impl FloatData<'_> {
             }
             FloatData::Half(b) => {
                 for (c, v) in b[2 * start..2 * (start + n)].chunks_exact(2).zip(x) {
-                    total += v * half::f16::from_le_bytes([c[0], c[1]]).to_f32();
+                    total += v * f16_bits_to_f32(u16::from_le_bytes([c[0], c[1]]));
                 }
             }
         }
@@ -493,6 +510,21 @@ mod tests {
             fully_connected_f32(&x, data, None, &mut y2, 3, 2, FloatActivation::None);
             assert_eq!(y2, [9.0, 1.0]);
         }
+    }
+
+    #[test]
+    fn f16_widening_matches_the_half_crate_for_every_bit_pattern() {
+        for bits in 0..=u16::MAX {
+            let want = half::f16::from_bits(bits).to_f32();
+            let got = f16_bits_to_f32(bits);
+            assert!(
+                got.to_bits() == want.to_bits() || (got.is_nan() && want.is_nan()),
+                "{bits:#06x}: {got} vs {want}"
+            );
+        }
+        assert_eq!(f16_bits_to_f32(0x3c00), 1.0);
+        assert_eq!(f16_bits_to_f32(0x0001), 2f32.powi(-24));
+        assert_eq!(f16_bits_to_f32(0xfc00), f32::NEG_INFINITY);
     }
 
     #[test]
