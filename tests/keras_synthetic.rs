@@ -419,3 +419,68 @@ fn broken_configs_and_weights_only_files_say_what_and_where() {
     out.push_str(&format!("{e}\n"));
     insta::assert_snapshot!(out);
 }
+
+/// A `.keras` archive as an older Keras 3 writes it (no `name` attribute on the `vars` groups,
+/// so the auto paths alone must find the weights), with its members deflated.
+#[test]
+fn keras3_archive_without_recorded_names_and_deflated_imports_the_same() {
+    use std::io::{Read, Write};
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/keras");
+    for name in ["seq_activations.keras", "func_dense.keras"] {
+        let original = keras::import_file(&path.join(name)).unwrap();
+        let mut zip = zip::ZipArchive::new(std::fs::File::open(path.join(name)).unwrap()).unwrap();
+        let mut config = Vec::new();
+        zip.by_name("config.json")
+            .unwrap()
+            .read_to_end(&mut config)
+            .unwrap();
+        let mut weights = Vec::new();
+        zip.by_name("model.weights.h5")
+            .unwrap()
+            .read_to_end(&mut weights)
+            .unwrap();
+        // Copy /layers/<g>/vars/<i> into a fresh file, leaving every attribute out.
+        let src = hdf5_pure::File::from_bytes(weights).unwrap();
+        let layers = src.group("layers").unwrap();
+        let mut fb = FileBuilder::new();
+        let mut top = fb.create_group("layers");
+        for g in layers.groups().unwrap() {
+            let mut lg = top.create_group(&g);
+            let mut vg = lg.create_group("vars");
+            let vars = layers.group(&format!("{g}/vars")).unwrap();
+            for d in vars.datasets().unwrap() {
+                let ds = vars.dataset(&d).unwrap();
+                let shape = ds.shape().unwrap();
+                vg.create_dataset(&d)
+                    .with_f32_data(&ds.read_f32().unwrap())
+                    .with_shape(&shape);
+            }
+            lg.add_group(vg.finish());
+            top.add_group(lg.finish());
+        }
+        fb.add_group(top.finish());
+        let stripped = fb.finish().unwrap();
+        let check = hdf5_pure::File::from_bytes(stripped.clone()).unwrap();
+        assert!(check
+            .group("layers/dense/vars")
+            .unwrap()
+            .attrs()
+            .unwrap()
+            .is_empty());
+
+        let mut out = Vec::new();
+        {
+            let mut z = zip::ZipWriter::new(std::io::Cursor::new(&mut out));
+            let opts = zip::write::SimpleFileOptions::default()
+                .compression_method(zip::CompressionMethod::Deflated);
+            z.start_file("config.json", opts).unwrap();
+            z.write_all(&config).unwrap();
+            z.start_file("model.weights.h5", opts).unwrap();
+            z.write_all(&stripped).unwrap();
+            z.finish().unwrap();
+        }
+        let again = keras::import_bytes(out).unwrap();
+        assert_eq!(again.model, original.model, "{name}");
+        assert_eq!(again.keras_version, None, "no metadata.json");
+    }
+}
