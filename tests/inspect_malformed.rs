@@ -71,3 +71,80 @@ fn classic_failures_have_specific_errors() {
     let e = inspect(&good[..good.len() / 2]).unwrap_err();
     assert!(e.to_string().contains(':'), "{e}");
 }
+
+/// Re-serialises a file after editing its object tree (planus owned API), for files whose
+/// structure is valid but whose references are not.
+fn edited(bytes: &[u8], edit: impl FnOnce(&mut tflite_rs::schema::Model)) -> Vec<u8> {
+    use planus::ReadAsRoot;
+    let mut m: tflite_rs::schema::Model = tflite_rs::schema::ModelRef::read_as_root(bytes)
+        .unwrap()
+        .try_into()
+        .unwrap();
+    edit(&mut m);
+    let mut b = planus::Builder::new();
+    let out = b.finish(&m, None).to_vec();
+    // Re-insert the identifier: [root offset + 4]["TFL3"][rest].
+    let off = u32::from_le_bytes([out[0], out[1], out[2], out[3]]) + 4;
+    let mut v = off.to_le_bytes().to_vec();
+    v.extend_from_slice(b"TFL3");
+    v.extend_from_slice(&out[4..]);
+    v
+}
+
+#[test]
+fn bad_references_are_named_by_table_and_field() {
+    let good = small_model();
+    let e = inspect(&edited(&good, |m| {
+        m.subgraphs.as_mut().unwrap()[0].operators.as_mut().unwrap()[1].opcode_index = 40;
+    }))
+    .unwrap_err();
+    assert!(
+        e.to_string()
+            .starts_with("subgraphs[0].operators[1].opcode_index: 40 out of range"),
+        "{e}"
+    );
+    let e = inspect(&edited(&good, |m| {
+        m.subgraphs.as_mut().unwrap()[0].operators.as_mut().unwrap()[0].inputs = Some(vec![99]);
+    }))
+    .unwrap_err();
+    assert!(
+        e.to_string()
+            .starts_with("subgraphs[0].operators[0].inputs[0]: tensor 99 out of range"),
+        "{e}"
+    );
+    let e = inspect(&edited(&good, |m| {
+        m.subgraphs.as_mut().unwrap()[0].tensors.as_mut().unwrap()[2].buffer = 1000;
+    }))
+    .unwrap_err();
+    assert!(
+        e.to_string()
+            .starts_with("subgraphs[0].tensors[2].buffer: 1000 out of range"),
+        "{e}"
+    );
+    // A weight tensor whose buffer is shorter than its shape: a wrong vector length.
+    let e = inspect(&edited(&good, |m| {
+        let t = &m.subgraphs.as_ref().unwrap()[0].tensors.as_ref().unwrap()[2];
+        let buf = t.buffer as usize;
+        let data = m.buffers.as_mut().unwrap()[buf].data.as_mut().unwrap();
+        data.pop();
+    }))
+    .unwrap_err();
+    assert!(
+        e.to_string()
+            .contains("subgraphs[0].tensors[2].buffer: buffer ")
+            && e.to_string().contains(" needs "),
+        "{e}"
+    );
+    // An operator this schema subset does not name is described, not refused.
+    let r = inspect(&edited(&good, |m| {
+        let c = &mut m.operator_codes.as_mut().unwrap()[0];
+        c.builtin_code = 300;
+        c.deprecated_builtin_code = 127;
+    }))
+    .unwrap();
+    assert_eq!(r.operators[0].op, "BUILTIN_300");
+    assert!(matches!(
+        r.arena,
+        tflite_rs::convert::inspect::Arena::Unsupported(_)
+    ));
+}
