@@ -409,7 +409,7 @@ pub fn off_grid(n: usize, seed: u64, spec: &OffGridSpec) -> Vec<Sample> {
 /// the four), cable RMSE (mm, mean), end-effector median / p99 / max (mm), FK clamped rows.
 pub fn markdown_row(name: &str, r: &Report) -> String {
     format!(
-        "| {name} | {:.4} | {:.4} | {:.4} | {:.4} | {:.5} | {:.3} | {:.1} | {:.1} | {:.1} | {:.0} | {} |",
+        "| {name} | {:.5} | {:.5} | {:.5} | {:.5} | {:.5} | {:.3} | {:.1} | {:.1} | {:.1} | {:.0} | {} |",
         r.r2[0],
         r.r2[1],
         r.r2[2],

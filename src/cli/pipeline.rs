@@ -275,7 +275,7 @@ pub fn run(args: Args) -> CliResult {
     for r in &rows {
         let _ = writeln!(
             md,
-            "| {} | {:.4} | {:.4} | {:.4} | {:.4} | {} | {} |",
+            "| {} | {:.5} | {:.5} | {:.5} | {:.5} | {} | {} |",
             r.name,
             r.test.r2[0],
             r.test.r2[1],
