@@ -173,6 +173,11 @@ pub enum ProtocolError {
         /// 0-based field index (see [`FIELD_NAMES`]).
         field: usize,
     },
+    /// A field with more than [`MAX_SIGNIFICANT_DIGITS`] significant digits.
+    TooManyDigits {
+        /// 0-based field index (see [`FIELD_NAMES`]).
+        field: usize,
+    },
     /// A field that parses to infinity or NaN (as `f32`).
     NonFinite {
         /// 0-based field index (see [`FIELD_NAMES`]).
@@ -218,6 +223,12 @@ impl fmt::Display for ProtocolError {
                     field_name(*field)
                 )
             }
+            ProtocolError::TooManyDigits { field } => write!(
+                f,
+                "field {} ({}) has more than {MAX_SIGNIFICANT_DIGITS} significant digits",
+                field + 1,
+                field_name(*field)
+            ),
             ProtocolError::NonFinite { field } => write!(
                 f,
                 "field {} ({}) is not a finite f32",
@@ -309,10 +320,10 @@ pub fn parse_target(text: &str) -> Result<Target, ProtocolError> {
     }
     let mut features = [0f32; 6];
     for (field, (slot, word)) in features.iter_mut().zip(text.split(',')).enumerate() {
-        let value: f32 = word
-            .trim()
-            .parse()
-            .map_err(|_| ProtocolError::NotANumber { field })?;
+        let value = parse_f32(word.trim()).map_err(|e| match e {
+            NumberError::Syntax => ProtocolError::NotANumber { field },
+            NumberError::TooManyDigits => ProtocolError::TooManyDigits { field },
+        })?;
         if !value.is_finite() {
             return Err(ProtocolError::NonFinite { field });
         }
@@ -376,8 +387,10 @@ pub struct MemoryReport {
     pub flash: u32,
     /// Statically allocated RAM: `.data` + `.bss` + `.uninit` (the arena included).
     pub ram_static: u32,
-    /// Deepest stack use since boot (stack painting).
+    /// Deepest stack use since reset (stack painting), start-up (model validation) included.
     pub stack_peak: u32,
+    /// Deepest stack use since start-up finished: what serving requests needs.
+    pub stack_serving: u32,
 }
 
 /// What the application needs from the board it runs on.
@@ -477,10 +490,11 @@ impl<S: Solver> Service<S> {
         self.solver.describe(&mut Adapter(out))?;
         write!(
             out,
-            " flash={} ram_static={} stack_peak={} ram={}",
+            " flash={} ram_static={} stack_peak={} stack_serving={} ram={}",
             memory.flash,
             memory.ram_static,
             memory.stack_peak,
+            memory.stack_serving,
             memory.ram_static.saturating_add(memory.stack_peak)
         )?;
         match self.inference_stack {
@@ -771,5 +785,257 @@ impl Solver for MicroSolver<'_, '_> {
             layout.planned,
             layout.persistent
         )
+    }
+}
+
+/// Most significant digits a number on the wire may have (leading and trailing zeros do not
+/// count). Every shortest round-trip `f32` (≤ 9 digits) and `f64` (≤ 17) fits.
+pub const MAX_SIGNIFICANT_DIGITS: u32 = 19;
+
+/// Why a field is not a number [`parse_f32`] accepts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum NumberError {
+    /// Not `[+-]digits[.digits][(e|E)[+-]digits]` (nor `inf`/`infinity`/`nan`).
+    Syntax,
+    /// More than [`MAX_SIGNIFICANT_DIGITS`] significant digits.
+    TooManyDigits,
+}
+
+/// Parses a decimal number to the nearest `f32` (ties to even), exactly as `str::parse::<f32>`
+/// does for the numbers it accepts, without core's 10 KB table of powers of five: the value
+/// `m · 10^e` (`m` < 10^19) is computed exactly with integers and rounded once.
+///
+/// Overflow gives ±infinity and `inf`/`nan` words give those values (callers reject
+/// non-finite input with their own message); underflow gives ±0 or a subnormal.
+///
+/// ```
+/// use tflite_rs::protocol::parse_f32;
+/// assert_eq!(parse_f32("0.1"), Ok(0.1f32));
+/// assert_eq!(parse_f32("-2.5e-3"), Ok(-2.5e-3f32));
+/// assert_eq!(parse_f32("16777217"), Ok(16777216.0)); // a tie, to even
+/// assert!(parse_f32("1.2.3").is_err());
+/// ```
+pub fn parse_f32(text: &str) -> Result<f32, NumberError> {
+    let bytes = text.as_bytes();
+    let (negative, rest) = match bytes.first() {
+        Some(b'-') => (true, &bytes[1..]),
+        Some(b'+') => (false, &bytes[1..]),
+        _ => (false, bytes),
+    };
+    let signed = |v: f32| if negative { -v } else { v };
+    if rest.eq_ignore_ascii_case(b"inf") || rest.eq_ignore_ascii_case(b"infinity") {
+        return Ok(signed(f32::INFINITY));
+    }
+    if rest.eq_ignore_ascii_case(b"nan") {
+        return Ok(f32::NAN);
+    }
+
+    // value = mantissa · 10^exponent, with trailing zeros kept out of the mantissa.
+    let mut mantissa: u64 = 0;
+    let mut significant: u32 = 0;
+    let mut pending_zeros: u32 = 0;
+    let mut exponent: i64 = 0;
+    let mut digits = 0usize;
+    let mut i = 0;
+    let mut seen_point = false;
+    while let Some(&b) = rest.get(i) {
+        match b {
+            b'0'..=b'9' => {
+                digits += 1;
+                let d = u64::from(b - b'0');
+                if seen_point {
+                    exponent -= 1;
+                }
+                if d == 0 {
+                    if mantissa != 0 {
+                        pending_zeros += 1;
+                    }
+                } else {
+                    let needed = significant + pending_zeros + 1;
+                    if needed > MAX_SIGNIFICANT_DIGITS {
+                        return Err(NumberError::TooManyDigits);
+                    }
+                    mantissa = mantissa * 10u64.pow(pending_zeros + 1) + d;
+                    significant = needed;
+                    pending_zeros = 0;
+                }
+            }
+            b'.' if !seen_point => seen_point = true,
+            _ => break,
+        }
+        i += 1;
+    }
+    if digits == 0 {
+        return Err(NumberError::Syntax);
+    }
+    exponent += i64::from(pending_zeros);
+    if let Some(&(b'e' | b'E')) = rest.get(i) {
+        let mut j = i + 1;
+        let negative_exponent = match rest.get(j) {
+            Some(b'-') => {
+                j += 1;
+                true
+            }
+            Some(b'+') => {
+                j += 1;
+                false
+            }
+            _ => false,
+        };
+        let start = j;
+        let mut e: i64 = 0;
+        while let Some(&b @ b'0'..=b'9') = rest.get(j) {
+            // Saturate: any exponent beyond ±10^6 already means infinity or zero.
+            e = (e * 10 + i64::from(b - b'0')).min(1_000_000);
+            j += 1;
+        }
+        if j == start {
+            return Err(NumberError::Syntax);
+        }
+        exponent += if negative_exponent { -e } else { e };
+        i = j;
+    }
+    if i != rest.len() {
+        return Err(NumberError::Syntax);
+    }
+    if mantissa == 0 {
+        return Ok(signed(0.0));
+    }
+    Ok(signed(decimal_to_f32(mantissa, significant, exponent)))
+}
+
+/// `mantissa · 10^exponent` (`mantissa` ≠ 0 with `significant` digits), correctly rounded.
+fn decimal_to_f32(mantissa: u64, significant: u32, exponent: i64) -> f32 {
+    if exponent >= 0 {
+        if exponent > 38 {
+            return f32::INFINITY;
+        }
+        return match u128::from(mantissa).checked_mul(10u128.pow(exponent as u32)) {
+            Some(n) => round_to_f32(n, 0, false),
+            None => f32::INFINITY,
+        };
+    }
+    let k = -exponent;
+    // value < 10^(significant − k) ≤ 10^−46 < 2^−150, half the smallest subnormal.
+    if k - i64::from(significant) >= 46 {
+        return 0.0;
+    }
+    // value = mantissa / 5^k · 2^−k; k ≤ 64, so 5^k < 2^149 fits three words.
+    let k = k as u32;
+    let mut divisor = Wide::from(1);
+    for _ in 0..k {
+        divisor = divisor.times5();
+    }
+    // Binary long division: the integer part, then fraction bits until 65 significant bits.
+    let (mut quotient, mut remainder) = match divisor.as_u64() {
+        Some(d) => (u128::from(mantissa / d), Wide::from(mantissa % d)),
+        None => (0, Wide::from(mantissa)),
+    };
+    let mut exp2 = -(k as i32);
+    while quotient >> 64 == 0 && exp2 > -400 {
+        remainder = remainder.shl1();
+        quotient <<= 1;
+        if !remainder.lt(&divisor) {
+            remainder = remainder.sub(&divisor);
+            quotient |= 1;
+        }
+        exp2 -= 1;
+    }
+    round_to_f32(quotient, exp2, !remainder.is_zero())
+}
+
+/// The f32 nearest to `n · 2^exp2` (plus a little more when `sticky`), ties to even.
+fn round_to_f32(n: u128, exp2: i32, sticky: bool) -> f32 {
+    if n == 0 {
+        return 0.0;
+    }
+    let msb = 127 - n.leading_zeros() as i32;
+    let e = msb + exp2; // the value lies in [2^e, 2^(e+1))
+    if e > 127 {
+        return f32::INFINITY;
+    }
+    let quantum = (e - 23).max(-149);
+    let drop = quantum - exp2;
+    let mut mantissa: u128 = if drop <= 0 {
+        // Exactly representable; a sticky excess is below half a quantum.
+        n << (-drop) as u32
+    } else if drop > 128 {
+        0
+    } else {
+        let kept = if drop == 128 { 0 } else { n >> drop as u32 };
+        let rest = if drop == 128 {
+            n
+        } else {
+            n & ((1u128 << drop as u32) - 1)
+        };
+        let half = 1u128 << (drop - 1) as u32;
+        let up = rest > half || (rest == half && (sticky || kept & 1 == 1));
+        kept + u128::from(up)
+    };
+    if quantum == -149 && mantissa < 1 << 23 {
+        // Subnormal (or zero): the exponent field is 0.
+        return f32::from_bits(mantissa as u32);
+    }
+    let mut e = if quantum == -149 { -126 } else { e };
+    if mantissa >= 1 << 24 {
+        mantissa >>= 1;
+        e += 1;
+    }
+    if e > 127 {
+        return f32::INFINITY;
+    }
+    f32::from_bits((((e + 127) as u32) << 23) | (mantissa as u32 & 0x7F_FFFF))
+}
+
+/// A 192-bit unsigned integer, little-endian words: just enough for 5^64 and the remainders.
+#[derive(Clone, Copy)]
+struct Wide([u64; 3]);
+
+impl Wide {
+    fn from(v: u64) -> Wide {
+        Wide([v, 0, 0])
+    }
+    fn as_u64(&self) -> Option<u64> {
+        (self.0[1] == 0 && self.0[2] == 0).then_some(self.0[0])
+    }
+    fn is_zero(&self) -> bool {
+        self.0 == [0; 3]
+    }
+    fn times5(self) -> Wide {
+        let mut out = [0u64; 3];
+        let mut carry = 0u128;
+        for (o, &w) in out.iter_mut().zip(&self.0) {
+            let p = u128::from(w) * 5 + carry;
+            *o = p as u64;
+            carry = p >> 64;
+        }
+        Wide(out)
+    }
+    fn shl1(self) -> Wide {
+        let w = self.0;
+        Wide([
+            w[0] << 1,
+            (w[1] << 1) | (w[0] >> 63),
+            (w[2] << 1) | (w[1] >> 63),
+        ])
+    }
+    fn lt(&self, other: &Wide) -> bool {
+        for i in (0..3).rev() {
+            if self.0[i] != other.0[i] {
+                return self.0[i] < other.0[i];
+            }
+        }
+        false
+    }
+    fn sub(self, other: &Wide) -> Wide {
+        let mut out = [0u64; 3];
+        let mut borrow = false;
+        for (i, o) in out.iter_mut().enumerate() {
+            let (d1, b1) = self.0[i].overflowing_sub(other.0[i]);
+            let (d2, b2) = d1.overflowing_sub(u64::from(borrow));
+            *o = d2;
+            borrow = b1 || b2;
+        }
+        Wide(out)
     }
 }

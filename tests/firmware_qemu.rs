@@ -20,9 +20,11 @@ use tflite_rs::micro::{Interpreter, Model};
 use tflite_rs::protocol::{serve_bytes, MemoryReport, MicroSolver, Platform, Service, Solver};
 
 /// How far the quantized model may be from the float network, in standard deviations of each
-/// rotation over the authors' grid (the output scaler's scale): int8 weights per channel move
-/// the answers by well under 1 %, so 3 % is a safe bound that still catches a broken kernel.
-const QUANTIZATION_ALLOWANCE_SIGMA: f64 = 0.03;
+/// rotation over the authors' grid (the output scaler's scale). The official runtime (LiteRT,
+/// reference kernels) running the same int8-weights file differs from the float network by up
+/// to 0.038 σ on these rows (per-channel int8 weights, inputs quantized per row); 0.05 σ
+/// (about 10 rad of a ±400 rad range) still catches a broken kernel, which is off by far more.
+const QUANTIZATION_ALLOWANCE_SIGMA: f64 = 0.05;
 
 /// The host: no instruction counter, no stack painting, no memory figures.
 struct Host;
@@ -43,6 +45,7 @@ impl Platform for Host {
             flash: 0,
             ram_static: 0,
             stack_peak: 0,
+            stack_serving: 0,
         }
     }
 }

@@ -82,6 +82,7 @@ impl Platform for FakeBoard {
             flash: 30_000,
             ram_static: 4_000,
             stack_peak: 1_200,
+            stack_serving: 900,
         }
     }
 }
@@ -365,5 +366,116 @@ fn hostile_byte_streams_never_panic_and_every_line_is_answered_at_most_once() {
             run("1,1,1,3,3,3\n").lines().last(),
             "round {round}: {bytes:?}"
         );
+    }
+}
+
+fn same(a: f32, b: f32) -> bool {
+    a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan())
+}
+
+#[test]
+fn parse_f32_matches_core_bit_for_bit() {
+    use tflite_rs::protocol::{parse_f32, NumberError};
+    let fixed = [
+        "0",
+        "-0",
+        "+0.0",
+        "1",
+        "0.1",
+        ".5",
+        "5.",
+        "1e10",
+        "1E-10",
+        "3.4028235e38",
+        "3.4028236e38",
+        "3.5e38",
+        "1e39",
+        "1.1754944e-38",
+        "1.17549435e-38",
+        "1e-45",
+        "1.4e-45",
+        "7e-46",
+        "7.1e-46",
+        "1e-46",
+        "2.8e-45",
+        "16777217",
+        "16777219",
+        "33554433",
+        "0.000000000000001",
+        "123456789012345678",
+        "1234567890123456789",
+        "9999999999999999999e-20",
+        "1e-60",
+        "00000.000001",
+        "4.2e+1",
+        "inf",
+        "-Infinity",
+        "NaN",
+        "340282356779733661637539395458142568447",
+        "1e38",
+        "5e-324",
+    ];
+    for s in fixed {
+        let ours = parse_f32(s);
+        let core: f32 = s.parse().unwrap();
+        match ours {
+            Ok(v) => assert!(same(v, core), "{s}: {v:e} vs core {core:e}"),
+            Err(NumberError::TooManyDigits) => assert!(s.len() > 19, "{s}"),
+            Err(e) => panic!("{s}: {e:?}"),
+        }
+    }
+    for bad in [
+        "", "-", ".", "e5", "1e", "1e+", "1.2.3", "1,2", "0x10", "1 2", "++1", "1e5.0",
+    ] {
+        assert_eq!(parse_f32(bad), Err(NumberError::Syntax), "{bad:?}");
+        assert!(bad.parse::<f32>().is_err() || bad.is_empty(), "{bad:?}");
+    }
+    assert_eq!(
+        parse_f32("12345678901234567891"),
+        Err(NumberError::TooManyDigits)
+    );
+    // Trailing and leading zeros do not count.
+    assert!(parse_f32("0.000000000000000000000000012345000000000000000000000").is_ok());
+
+    let mut rng = Rng(0x0dd_ba11_cafe_f00d);
+    for _ in 0..200_000 {
+        let r = rng.next();
+        let s = match r % 4 {
+            // Random f32 values, printed shortest (round trip) and in exponent form.
+            0 => {
+                let v = f32::from_bits(rng.next() as u32);
+                if !v.is_finite() {
+                    continue;
+                }
+                if r & 16 == 0 {
+                    format!("{v}")
+                } else {
+                    format!("{v:e}")
+                }
+            }
+            // Random f64 values: 17-digit decimals near f32 rounding boundaries.
+            1 => {
+                let v = f64::from_bits(rng.next() >> 2) * if r & 8 == 0 { 1.0 } else { 1e-300 };
+                if !v.is_finite() || v.abs() > 1e40 || format!("{v:e}").len() > 26 {
+                    continue;
+                }
+                format!("{v:e}")
+            }
+            // Random digit strings with a random point and exponent.
+            _ => {
+                let n = 1 + (rng.next() % 19) as usize;
+                let mut digits: Vec<u8> = (0..n).map(|_| b'0' + (rng.next() % 10) as u8).collect();
+                let point = (rng.next() % (n as u64 + 1)) as usize;
+                digits.insert(point, b'.');
+                let e = (rng.next() % 120) as i64 - 60;
+                format!("{}e{e}", String::from_utf8(digits).unwrap())
+            }
+        };
+        let core: f32 = s.parse().unwrap();
+        match parse_f32(&s) {
+            Ok(v) => assert!(same(v, core), "{s}: {v:e} vs core {core:e}"),
+            Err(NumberError::TooManyDigits) => {}
+            Err(e) => panic!("{s}: {e:?}"),
+        }
     }
 }

@@ -18,6 +18,8 @@ mod memory;
 mod noheap;
 
 use core::fmt::Write;
+use core::mem::MaybeUninit;
+use core::ptr::addr_of_mut;
 
 use cortex_m_rt::entry;
 use tflite_rs::micro::{Interpreter, Model};
@@ -32,17 +34,28 @@ include!(concat!(env!("OUT_DIR"), "/model.rs"));
 
 static mut ARENA: Aligned<[u8; ARENA_SIZE]> = Aligned([0; ARENA_SIZE]);
 
+/// The validated model view. It lives in `.bss`, not in `main`'s frame, so the stack holds
+/// it only while `Model::from_bytes` builds it.
+static mut MODEL_VIEW: MaybeUninit<Model<'static>> = MaybeUninit::uninit();
+
+/// Validates the embedded model (build.rs already did, with the same code) into `MODEL_VIEW`.
+#[inline(never)]
+fn load_model(uart: &mut board::Uart) -> &'static Model<'static> {
+    match Model::from_bytes(&MODEL.0) {
+        // SAFETY: called once, from `main`, before any other use of MODEL_VIEW.
+        Ok(model) => unsafe { (*addr_of_mut!(MODEL_VIEW)).write(model) },
+        Err(e) => board::fail(uart, format_args!("embedded model {MODEL_NAME}: {e}")),
+    }
+}
+
 #[entry]
 fn main() -> ! {
     let (mut uart, mut platform) = board::init();
     // SAFETY: `main` runs once and never returns, so this is the only reference to ARENA ever made.
-    let arena: &'static mut [u8] = unsafe { &mut (*core::ptr::addr_of_mut!(ARENA)).0 };
+    let arena: &'static mut [u8] = unsafe { &mut (*addr_of_mut!(ARENA)).0 };
 
-    let model = match Model::from_bytes(&MODEL.0) {
-        Ok(model) => model,
-        Err(e) => board::fail(&mut uart, format_args!("embedded model {MODEL_NAME}: {e}")),
-    };
-    let interpreter = match Interpreter::new(&model, arena) {
+    let model = load_model(&mut uart);
+    let interpreter = match Interpreter::new(model, arena) {
         Ok(interpreter) => interpreter,
         Err(e) => board::fail(&mut uart, format_args!("interpreter: {e}")),
     };
@@ -51,6 +64,7 @@ fn main() -> ! {
         Err(e) => board::fail(&mut uart, format_args!("model {MODEL_NAME}: {e}")),
     };
     let mut service = Service::new(solver);
+    memory::start_up_done();
 
     let _ = writeln!(
         uart,

@@ -27,6 +27,8 @@ fn addr(symbol: *const u32) -> usize {
 
 /// Deepest stack address seen so far by [`stack_use`] before it repainted.
 static mut DEEPEST: usize = usize::MAX;
+/// Deepest stack address reached during start-up (set by [`start_up_done`]).
+static mut DEEPEST_START_UP: usize = usize::MAX;
 
 /// The lowest stack word that no longer holds the paint (or the stack top if none).
 fn lowest_used() -> usize {
@@ -59,21 +61,34 @@ fn stack_pointer() -> usize {
     sp
 }
 
+/// Records the stack high-water mark of start-up and repaints the free stack, so that
+/// [`report`] can tell start-up (model validation) and serving apart.
+#[inline(never)]
+pub fn start_up_done() {
+    let deepest = lowest_used();
+    // SAFETY: single-threaded, no interrupts touch DEEPEST_START_UP.
+    unsafe { *core::ptr::addr_of_mut!(DEEPEST_START_UP) = deepest };
+    repaint_below(stack_pointer());
+}
+
+fn repaint_below(sp: usize) {
+    let mut p = addr(addr_of!(_stack_end));
+    while p < sp {
+        // SAFETY: [_stack_end, sp) is stack memory below the live frames (nothing uses it now);
+        // volatile word stores cannot be turned into a memset call that would itself use it.
+        unsafe { write_volatile(p as *mut u32, PAINT) };
+        p += 4;
+    }
+}
+
 /// Repaints the free stack below the caller, runs `work` and returns the bytes it used.
 #[inline(never)]
 pub fn stack_use(work: &mut dyn FnMut()) -> u32 {
     let keep = deepest();
     // SAFETY: single-threaded, no interrupts touch DEEPEST.
     unsafe { *core::ptr::addr_of_mut!(DEEPEST) = keep };
-    let bottom = addr(addr_of!(_stack_end));
     let sp = stack_pointer();
-    let mut p = bottom;
-    while p < sp {
-        // SAFETY: [bottom, sp) is stack memory below the live frames (nothing uses it now);
-        // volatile word stores cannot be turned into a memset call that would itself use it.
-        unsafe { write_volatile(p as *mut u32, PAINT) };
-        p += 4;
-    }
+    repaint_below(sp);
     work();
     (sp - lowest_used().min(sp)) as u32
 }
@@ -89,9 +104,13 @@ pub fn report() -> MemoryReport {
         addr(addr_of!(_stack_start)),
     );
     let flash_end = sidata + (edata - sdata);
+    let serving = deepest();
+    // SAFETY: single-threaded, no interrupts touch DEEPEST_START_UP.
+    let start_up = unsafe { *addr_of!(DEEPEST_START_UP) };
     MemoryReport {
         flash: (flash_end - flash_start) as u32,
         ram_static: (euninit - sdata) as u32,
-        stack_peak: (stack_top - deepest()) as u32,
+        stack_peak: (stack_top - serving.min(start_up)) as u32,
+        stack_serving: (stack_top - serving) as u32,
     }
 }

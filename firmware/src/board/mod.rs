@@ -7,9 +7,9 @@
 #[cfg(feature = "apollo3")]
 mod apollo3;
 #[cfg(feature = "apollo3")]
-pub use apollo3::{fail, init, Calibration};
+pub use apollo3::{fail, init, Calibration, Uart};
 
 #[cfg(feature = "qemu")]
 mod qemu;
 #[cfg(feature = "qemu")]
-pub use qemu::{fail, init, Calibration};
+pub use qemu::{fail, init, Calibration, Uart};
