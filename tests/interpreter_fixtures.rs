@@ -112,25 +112,6 @@ fn run_case(case: &Case) -> Result<usize, String> {
     Ok(case.inputs.len())
 }
 
-/// int8 LOGISTIC and TANH (gemmlowp fixed-point in TFLite's reference kernels) are not
-/// implemented: a model using them must be refused at load, naming the op and its types.
-fn is_known_gap(bytes: &[u8]) -> bool {
-    use tflite_rs::micro::ModelError;
-    match Model::from_bytes(bytes) {
-        Err(e @ ModelError::UnsupportedTypes { code: 14 | 28, .. }) => {
-            let ModelError::UnsupportedTypes { inputs, output, .. } = &e else {
-                unreachable!()
-            };
-            let msg = e.to_string();
-            inputs[0] == Some(ElementType::I8)
-                && *output == Some(ElementType::I8)
-                && (msg.contains("(LOGISTIC = 14)") || msg.contains("(TANH = 28)"))
-                && msg.contains("INT8")
-        }
-        _ => false,
-    }
-}
-
 #[test]
 fn every_fixture_matches_litert() {
     let files = expected_files();
@@ -140,14 +121,9 @@ fn every_fixture_matches_litert() {
         files.len()
     );
     let mut failures = Vec::new();
-    let mut gaps = Vec::new();
     let mut rows = 0;
     for f in &files {
         let case = load_case(f);
-        if is_known_gap(&std::fs::read(&case.model).unwrap()) {
-            gaps.push(case.model.display().to_string());
-            continue;
-        }
         match run_case(&case) {
             Ok(n) => rows += n,
             Err(e) => failures.push(format!("{}: {e}", case.model.display())),
@@ -160,12 +136,7 @@ fn every_fixture_matches_litert() {
         files.len(),
         failures.join("\n")
     );
-    eprintln!(
-        "{} fixtures match LiteRT ({rows} rows); refused at load (int8 LOGISTIC/TANH): {gaps:?}",
-        files.len() - gaps.len()
-    );
-    // The gap stays small: everything else in the fixture set runs.
-    assert!(gaps.len() * 3 <= files.len(), "{gaps:?}");
+    eprintln!("{} fixtures match LiteRT ({rows} rows)", files.len());
 }
 
 #[test]

@@ -4,7 +4,7 @@ use core::ops::Range;
 
 use super::fixed_point::quantize_multiplier;
 use super::kernels::{self, FloatData, Requantize, WeightScales};
-use super::model::{Kernel, Location, Model, Requant, ARENA_ALIGN};
+use super::model::{Kernel, Location, LutFunction, Model, Requant, ARENA_ALIGN};
 use super::types::{ElementType, InterpreterError};
 
 /// Runs a validated [`Model`] in a caller-provided arena; allocates nothing.
@@ -87,6 +87,34 @@ impl<'m, 'a> Interpreter<'m, 'a> {
         let arena = &mut arena[pad..pad + plan];
         arena.fill(0);
         for (i, op) in model.ops.iter().enumerate() {
+            if let Kernel::LutI8 {
+                input,
+                output,
+                func,
+                table_at,
+            } = op.kernel
+            {
+                let (qi, qo) = (
+                    model.tensors[input as usize].quant,
+                    model.tensors[output as usize].quant,
+                );
+                let f = match func {
+                    LutFunction::Logistic => kernels::logistic_plain,
+                    LutFunction::Tanh => libm::tanhf,
+                };
+                let at = table_at as usize;
+                let table = arena
+                    .get_mut(at..at + 256)
+                    .ok_or(InterpreterError::Internal { op: i })?;
+                kernels::build_int8_table(
+                    table,
+                    f,
+                    qi.scale,
+                    qi.zero_point as i32,
+                    qo.scale,
+                    qo.zero_point as i32,
+                );
+            }
             if let Kernel::FcI8 {
                 fc,
                 requant:
@@ -371,6 +399,26 @@ impl<'m, 'a> Interpreter<'m, 'a> {
                     bytemuck::cast_slice(&*x),
                     bytemuck::cast_slice_mut(y),
                     params,
+                );
+                Ok(())
+            }
+            Kernel::LutI8 {
+                input,
+                output,
+                table_at,
+                ..
+            } => {
+                let t = table_at as usize;
+                let ranges = [
+                    self.range(input as usize),
+                    self.range(output as usize),
+                    t..t + 256,
+                ];
+                let [x, y, table] = carve(&mut *self.arena, ranges).ok_or(internal)?;
+                kernels::lookup_i8(
+                    bytemuck::cast_slice(&*x),
+                    bytemuck::cast_slice_mut(y),
+                    table,
                 );
                 Ok(())
             }

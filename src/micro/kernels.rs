@@ -453,6 +453,40 @@ pub fn activation_i8(input: &[i8], output: &mut [i8], p: Int8ClampParams) {
     }
 }
 
+/// The int8 → int8 table of a float function, as TFLite's int8 LOGISTIC and TANH build it:
+/// `table[q + 128] = clamp(round(f(s_in · (q − zp_in)) / s_out) + zp_out)`, in f32.
+pub fn build_int8_table(
+    table: &mut [u8],
+    f: impl Fn(f32) -> f32,
+    in_scale: f32,
+    in_zero_point: i32,
+    out_scale: f32,
+    out_zero_point: i32,
+) {
+    let inverse = 1.0f32 / out_scale;
+    for (k, slot) in table.iter_mut().enumerate().take(256) {
+        let q = k as i32 - 128;
+        let real = in_scale * (q - in_zero_point) as f32;
+        let r = round_half_away_f32(f(real) * inverse) as i32;
+        *slot = (r.saturating_add(out_zero_point)).clamp(-128, 127) as i8 as u8;
+    }
+}
+
+/// int8 element-wise lookup through a table from [`build_int8_table`].
+pub fn lookup_i8(input: &[i8], output: &mut [i8], table: &[u8]) {
+    if table.len() < 256 {
+        return;
+    }
+    for (x, y) in input.iter().zip(output.iter_mut()) {
+        *y = table[(i32::from(*x) + 128) as usize] as i8;
+    }
+}
+
+/// The logistic function as the int8 table uses it (no saturation shortcuts).
+pub fn logistic_plain(x: f32) -> f32 {
+    1.0 / (1.0 + libm::expf(-x))
+}
+
 /// QUANTIZE float → int8: `clamp(round(x / scale) + zp, -128, 127)`, division in f32.
 pub fn quantize_f32_to_i8(input: &[f32], output: &mut [i8], scale: f32, zero_point: i32) {
     for (x, y) in input.iter().zip(output.iter_mut()) {
@@ -663,6 +697,22 @@ mod tests {
         assert!((y[3] - 0.622_459_3).abs() < 1e-6);
         activation_f32(&x, &mut y, FloatUnary::Tanh);
         assert!((y[3] - 0.462_117_16).abs() < 1e-6);
+    }
+
+    #[test]
+    fn int8_table_by_hand() {
+        // s_in = 0.5, zp_in = 0: q = 2 → x = 1; tanh(1) = 0.7616 / (1/128) = 97.48 → 97.
+        // q = -128 → tanh(-64) = -1 → -128; q = 0 → 0 (+ zp_out 0).
+        let mut table = [0u8; 256];
+        build_int8_table(&mut table, libm::tanhf, 0.5, 0, 1.0 / 128.0, 0);
+        let mut y = [0i8; 3];
+        lookup_i8(&[2, -128, 0], &mut y, &table);
+        assert_eq!(y, [97, -128, 0]);
+        // Logistic onto [0, 1) with s_out = 1/256, zp_out = -128: x = 0 → 0.5 · 256 − 128 = 0.
+        build_int8_table(&mut table, logistic_plain, 0.1, 10, 1.0 / 256.0, -128);
+        lookup_i8(&[10, 127, -128], &mut y, &table);
+        // 127 → x = 11.7 → 0.99999 · 256 = 255.998 → 256 − 128 = 128 → clamped 127.
+        assert_eq!(y, [0, 127, -128]);
     }
 
     #[test]

@@ -120,6 +120,13 @@ pub(crate) enum Requant {
     },
 }
 
+/// The function an int8 lookup table holds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum LutFunction {
+    Logistic,
+    Tanh,
+}
+
 /// The kernel chosen for an operator at load time.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) enum Kernel {
@@ -168,6 +175,13 @@ pub(crate) enum Kernel {
     Reshape {
         input: u16,
         output: u16,
+    },
+    /// int8 LOGISTIC / TANH through a 256-entry table built at `Interpreter::new`.
+    LutI8 {
+        input: u16,
+        output: u16,
+        func: LutFunction,
+        table_at: u32,
     },
     /// A DEQUANTIZE of a float16 constant folded into its consumers.
     Folded,
@@ -394,6 +408,7 @@ impl OperatorInfo {
             Kernel::FcI8 { .. } => "FcI8 (per-channel)",
             Kernel::UnaryF32 { .. } => "UnaryF32",
             Kernel::ClampI8 { .. } => "ClampI8",
+            Kernel::LutI8 { .. } => "LutI8 (256-entry table)",
             Kernel::Quantize { .. } => "QuantizeF32ToI8",
             Kernel::DequantizeI8 { .. } => "DequantizeI8ToF32",
             Kernel::DequantizeF16 { .. } => "DequantizeF16ToF32",
@@ -672,6 +687,12 @@ impl<'a> Model<'a> {
         }
         // Persistent data after the planned region.
         let mut cursor = planned.div_ceil(ARENA_ALIGN) * ARENA_ALIGN;
+        for op in ops.iter_mut() {
+            if let Kernel::LutI8 { table_at, .. } = &mut op.kernel {
+                *table_at = cursor as u32;
+                cursor += 256;
+            }
+        }
         for (i, &n) in per_channel.iter().enumerate().take(n_ops) {
             if n == 0 {
                 continue;
@@ -1158,6 +1179,20 @@ fn select_kernel(p: &Parsed<'_>, i: usize, op: &RawOp<'_>) -> Result<Kernel, Mod
                         _ => FloatUnary::Tanh,
                     },
                 }),
+                (ElementType::I8, ElementType::I8, None) => {
+                    per_tensor_int8(p, i, code, x)?;
+                    per_tensor_int8(p, i, code, out)?;
+                    Ok(Kernel::LutI8 {
+                        input: x as u16,
+                        output: out as u16,
+                        func: if code == op::LOGISTIC {
+                            LutFunction::Logistic
+                        } else {
+                            LutFunction::Tanh
+                        },
+                        table_at: 0,
+                    })
+                }
                 (ElementType::I8, ElementType::I8, Some(a)) => {
                     let (s_in, zp_in) = per_tensor_int8(p, i, code, x)?;
                     let (s_out, zp_out) = per_tensor_int8(p, i, code, out)?;
