@@ -108,6 +108,8 @@ pub fn parse_calibration_csv(
     path: &Path,
     inputs: &[String],
 ) -> Result<Vec<Vec<f32>>, CalibrationError> {
+    // Spreadsheet exports often start with a byte-order mark and quote the header names.
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     let mut lines = text
         .lines()
         .enumerate()
@@ -115,7 +117,10 @@ pub fn parse_calibration_csv(
     let (_, header) = lines.next().ok_or_else(|| CalibrationError::Empty {
         path: path.to_path_buf(),
     })?;
-    let header: Vec<String> = header.split(',').map(|h| h.trim().to_string()).collect();
+    let header: Vec<String> = header
+        .split(',')
+        .map(|h| h.trim().trim_matches('"').to_string())
+        .collect();
     let columns: Vec<usize> = inputs
         .iter()
         .map(|name| {
@@ -201,6 +206,13 @@ mod tests {
         )
         .unwrap();
         assert_eq!(rows, vec![vec![1.0, 2.0], vec![3.0, 4.0]]);
+        let rows = parse_calibration_csv(
+            "\u{feff}\"a\",\"b\"\r\n1,2\r\n",
+            Path::new("c.csv"),
+            &names(&["b", "a"]),
+        )
+        .unwrap();
+        assert_eq!(rows, vec![vec![2.0, 1.0]]);
     }
 
     #[test]
