@@ -110,9 +110,9 @@ impl<'m, 'a> Interpreter<'m, 'a> {
                     table,
                     f,
                     qi.scale,
-                    qi.zero_point as i32,
+                    qi.zero_point,
                     qo.scale,
-                    qo.zero_point as i32,
+                    qo.zero_point,
                 );
             }
             if let Kernel::FcI8 {

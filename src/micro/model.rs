@@ -72,7 +72,7 @@ pub(crate) enum Location {
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub(crate) struct QuantMeta {
     pub scale: f32,
-    pub zero_point: i64,
+    pub zero_point: i32,
     /// Number of scales (0: not quantized).
     pub channels: u32,
     pub scales_at: u32,
@@ -325,7 +325,7 @@ impl Quantization<'_> {
     }
     /// The (first) zero point (0 when the file lists none).
     pub fn zero_point(&self) -> i32 {
-        self.meta.zero_point as i32
+        self.meta.zero_point
     }
     /// Number of scales: 1 for per-tensor, the channel count for per-channel.
     pub fn channel_count(&self) -> usize {
@@ -935,7 +935,10 @@ fn parse_tensor<'a>(
             quant.scales_at = s.start() as u32;
             quant.dimension = dimension as u32;
             if let Some(z) = zps.filter(|z| z.len() > 0) {
-                quant.zero_point = z.i64(0).map_err(fb("QuantizationParameters.zero_point"))?;
+                quant.zero_point =
+                    z.i64(0)
+                        .map_err(fb("QuantizationParameters.zero_point"))?
+                        .clamp(i32::MIN.into(), i32::MAX.into()) as i32;
                 quant.zero_points = z.len() as u32;
                 quant.zero_points_at = z.start() as u32;
             }
@@ -1306,7 +1309,7 @@ fn per_tensor_int8(
         });
     }
     let _ = op;
-    Ok((q.scale, q.zero_point as i32))
+    Ok((q.scale, q.zero_point))
 }
 
 fn check_scale(t: usize, s: f32) -> Result<(), ModelError> {
