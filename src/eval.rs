@@ -3,6 +3,7 @@
 //! the end effector through forward kinematics (mm), plus an off-grid test set made with the
 //! analytic kinematics.
 
+pub mod baselines;
 pub mod plot;
 
 use std::fmt;

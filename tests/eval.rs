@@ -251,3 +251,50 @@ fn cli_eval_reports_and_plots_and_names_bad_files() {
         "{err}"
     );
 }
+
+#[test]
+fn cli_baselines_are_fitted_and_scored() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data.csv");
+    let grid = dataset::generate(&GridSpec {
+        sizes: vec![2.0, 2.5, 3.0, 3.5],
+        radii: vec![0.008],
+        step: 1.0,
+    })
+    .unwrap();
+    dataset::write_csv(&grid, std::fs::File::create(&data).unwrap()).unwrap();
+    let model = dir.path().join("lin.json");
+    std::fs::write(&model, linear_model().to_json_string()).unwrap();
+    let out = cli()
+        .arg("eval")
+        .arg(&model)
+        .arg("--data")
+        .arg(&data)
+        .arg("--baselines")
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for b in [
+        "baseline linear regression",
+        "baseline decision tree",
+        "baseline gradient boosting",
+    ] {
+        assert!(stdout.contains(b), "{b} missing: {stdout}");
+    }
+    let out = cli()
+        .arg("eval")
+        .arg(&model)
+        .arg("--baselines")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && err.contains("--baselines needs --data"),
+        "{err}"
+    );
+}

@@ -25,6 +25,11 @@ pub struct Args {
     /// Draw the paper's figures (θ distribution, error vs θ, error histogram) as PNG into DIR.
     #[arg(long, value_name = "DIR")]
     pub plot: Option<PathBuf>,
+    /// Also fit and score the paper's classical baselines (linear regression, decision tree,
+    /// gradient boosting)
+    /// on a seeded 70 % of --data, scored on the other 30 % and on the off-grid targets.
+    #[arg(long)]
+    pub baselines: bool,
 }
 
 /// Runs `tflite-rs eval`.
@@ -63,6 +68,48 @@ pub fn run(args: Args) -> CliResult {
             for p in eval::plot::figures(dir, &stem, &stem, samples, &pred)? {
                 eprintln!("wrote {}", p.display());
             }
+        }
+    }
+    if args.baselines {
+        run_baselines(&args, &sets)?;
+    }
+    Ok(())
+}
+
+fn run_baselines(args: &Args, sets: &[(String, Vec<Sample>)]) -> CliResult {
+    use tflite_rs::eval::baselines::{Baseline, Boosted, Linear, Tree};
+    let data = args
+        .data
+        .as_ref()
+        .ok_or("--baselines needs --data to fit on")?;
+    let all = &sets[0].1;
+    let split = dataset::split(all.len(), tflite_rs::train::TEST_FRACTION, args.seed);
+    let train: Vec<Sample> = split.train.iter().map(|&i| all[i]).collect();
+    let test: Vec<Sample> = split.test.iter().map(|&i| all[i]).collect();
+    let mut fitted: Vec<(&str, Box<dyn Baseline>)> = Vec::new();
+    match Linear::fit(&train) {
+        Some(l) => fitted.push(("linear regression", Box::new(l))),
+        None => eprintln!("linear regression: singular normal equations (a constant feature?)"),
+    }
+    fitted.push((
+        "decision tree (depth 20)",
+        Box::new(Tree::fit(&train, 20, 1)),
+    ));
+    fitted.push((
+        "gradient boosting (100 trees of depth 5, rate 0.1)",
+        Box::new(Boosted::fit(&train, 100, 5, 0.1)),
+    ));
+    let off: Vec<&(String, Vec<Sample>)> = sets.iter().skip(1).collect();
+    for (name, b) in &fitted {
+        for (what, samples) in std::iter::once((format!("30 % of {}", data.display()), &test))
+            .chain(off.iter().map(|(w, s)| (w.clone(), s)))
+        {
+            let pred: Vec<[f64; 4]> = samples.iter().map(|s| b.predict(&s.features())).collect();
+            let report = eval::evaluate(samples, &pred)?;
+            println!(
+                "{}",
+                eval::describe(&format!("baseline {name} on {what}"), &report)
+            );
         }
     }
     Ok(())
