@@ -199,79 +199,19 @@ fn unsupported_layers_are_named_with_their_class_and_why() {
 // ---------------------------------------------------------------------------------------------
 // Import → convert (every mode) → our micro-interpreter, against Keras's predictions.
 
-fn python() -> PathBuf {
-    let p = std::env::var_os("TFLITE_RS_PYTHON")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| Path::new(env!("CARGO_MANIFEST_DIR")).join(".venv/bin/python"));
-    assert!(
-        p.exists(),
-        "{} not found: run `bash .ci/setup` to install the official TFLite runtime",
-        p.display()
-    );
-    p
-}
-
-/// Runs float rows through a .tflite in LiteRT (tests/litert/run_tflite.py, reference kernels).
-fn run_litert(tflite: &[u8], rows: &[Vec<f32>]) -> Vec<Vec<f32>> {
-    use std::io::Write;
-    use std::process::{Command, Stdio};
-    let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("m.tflite");
-    std::fs::write(&path, tflite).unwrap();
-    let mut child = Command::new(python())
-        .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/litert/run_tflite.py"))
-        .arg(&path)
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let input = serde_json::to_string(rows).unwrap();
-    child
-        .stdin
-        .take()
-        .unwrap()
-        .write_all(input.as_bytes())
-        .unwrap();
-    let out = child.wait_with_output().unwrap();
-    assert!(
-        out.status.success(),
-        "LiteRT: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
-    json_rows(&v["outputs"])
-}
-
-/// Runs float rows through a .tflite with our micro-interpreter, or, where it refuses the
-/// int8 TANH/LOGISTIC of a full-int8 file (which it does not implement yet), through LiteRT;
-/// says which ran. Any other refusal fails the test.
-fn run_tflite(
-    tflite: &[u8],
-    rows: &[Vec<f32>],
-    int8_tanh_or_sigmoid: bool,
-) -> (Vec<Vec<f32>>, &'static str) {
-    let m = match Model::from_bytes(tflite) {
-        Ok(m) => m,
-        Err(tflite_rs::micro::ModelError::UnsupportedTypes { .. }) if int8_tanh_or_sigmoid => {
-            return (
-                run_litert(tflite, rows),
-                "LiteRT: micro lacks int8 TANH/LOGISTIC",
-            );
-        }
-        Err(e) => panic!("our converter's file does not load in micro: {e:?}"),
-    };
+/// Runs float rows through a .tflite with our micro-interpreter.
+fn run_micro(tflite: &[u8], rows: &[Vec<f32>]) -> Vec<Vec<f32>> {
+    let m = Model::from_bytes(tflite)
+        .unwrap_or_else(|e| panic!("our converter's file does not load in micro: {e:?}"));
     let mut arena = vec![0u8; m.arena_size()];
     let mut it = Interpreter::new(&m, &mut arena).expect("arena of arena_size() is enough");
-    let out = rows
-        .iter()
+    rows.iter()
         .map(|x| {
             it.input_f32_mut(0).unwrap().copy_from_slice(x);
             it.invoke().expect("invoke");
             it.output_f32(0).unwrap().to_vec()
         })
-        .collect();
-    (out, "micro")
+        .collect()
 }
 
 /// Per-layer quantization steps read from the converted file, for the error bound.
@@ -476,12 +416,7 @@ fn import_convert_every_mode_and_run_in_micro_matches_keras() {
                     .unwrap_or_else(|e| panic!("{file} {}: {e}", mode.name()));
                 let st = steps(&tflite);
                 let (mut worst, mut worst_bound, mut worst_sigmas) = (0.0f64, 0.0f64, 0.0f64);
-                let int8_tanh_or_sigmoid = mode == Quantize::Int8
-                    && model
-                        .layers
-                        .iter()
-                        .any(|l| matches!(l.activation, Activation::Tanh | Activation::Sigmoid));
-                let (outputs, runtime) = run_tflite(&tflite, &fx.inputs, int8_tanh_or_sigmoid);
+                let outputs = run_micro(&tflite, &fx.inputs);
                 for ((x, want), got) in fx.inputs.iter().zip(&fx.outputs).zip(&outputs) {
                     assert_eq!(got.len(), want.len());
                     let bound = error_bound(&model, mode, &st, x);
@@ -491,7 +426,7 @@ fn import_convert_every_mode_and_run_in_micro_matches_keras() {
                         let float = 1e-5 * f64::from(w.abs().max(1.0));
                         assert!(
                             err <= b + float,
-                            "{file} {} ({runtime}): got {g}, Keras {w}: error {err:.3e} over \
+                            "{file} {}: got {g}, Keras {w}: error {err:.3e} over \
                              the bound {b:.3e} (+{float:.0e} float)",
                             mode.name()
                         );
@@ -500,7 +435,7 @@ fn import_convert_every_mode_and_run_in_micro_matches_keras() {
                         let statistical = matches!(mode, Quantize::Int8Weights | Quantize::Int8);
                         assert!(
                             !statistical || err <= 6.0 * sd + float,
-                            "{file} {} ({runtime}): got {g}, Keras {w}: error {err:.3e} over \
+                            "{file} {}: got {g}, Keras {w}: error {err:.3e} over \
                              6σ = {:.3e} (+{float:.0e} float)",
                             mode.name(),
                             6.0 * sd
@@ -516,7 +451,7 @@ fn import_convert_every_mode_and_run_in_micro_matches_keras() {
                     assert_eq!(worst_bound, 0.0);
                 }
                 report.push_str(&format!(
-                    "{file:32} {:13} worst error {worst:.2e}{}, bound {worst_bound:.2e} ({runtime})\n",
+                    "{file:32} {:13} worst error {worst:.2e}{}, bound {worst_bound:.2e}\n",
                     mode.name(),
                     if worst_sigmas > 0.0 {
                         format!(" = {worst_sigmas:.1}σ")

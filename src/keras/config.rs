@@ -303,7 +303,7 @@ fn layer_spec(cx: &Cx, entry: &Value, path: &str) -> Result<LayerSpec, KerasErro
     let custom = o
         .get("module")
         .and_then(Value::as_str)
-        .is_some_and(|m| !m.starts_with("keras"))
+        .is_some_and(|m| !(m.starts_with("keras") || m.starts_with("tf_keras")))
         || o.get("registered_name").is_some_and(Value::is_string);
     Ok(LayerSpec {
         name,

@@ -114,7 +114,7 @@ fn activation_of(t: &Topology, layer: &LayerSpec, key: &str) -> Result<Activatio
         Some(Value::Object(o)) => {
             let name = o.get("config").and_then(Value::as_str).unwrap_or("?");
             let module = o.get("module").and_then(Value::as_str).unwrap_or("");
-            if !module.starts_with("keras") {
+            if !(module.starts_with("keras") || module.starts_with("tf_keras")) {
                 return Err(unsupported(
                     layer,
                     format!(
