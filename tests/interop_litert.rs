@@ -395,28 +395,14 @@ fn every_fixture_in_every_mode_runs_in_litert_like_the_same_math_in_rust() {
                     if int8_io { "int8" } else { "float32" },
                     "{what}"
                 );
-                match &ours {
-                    // Compared as f32: both runtimes produce float32 (or int8) values; the
-                    // JSON round trip through f64 text may differ in the last f64 digit.
-                    Ok(ours) => assert_eq!(
-                        as_f32(&run.outputs),
-                        as_f32(ours),
-                        "{what}: LiteRT and tflite_rs::micro differ"
-                    ),
-                    // The interpreter does not implement int8 TANH/LOGISTIC (yet); any other
-                    // rejection of our file is a failure. LiteRT is still checked below.
-                    Err(e) => {
-                        let ops = tflite_rs::convert::inspect::inspect(&c.bytes)
-                            .unwrap()
-                            .operators;
-                        let uses = |op: &str| ops.iter().any(|o| o.op == op);
-                        assert!(
-                            e.contains("UnsupportedTypes") && (uses("TANH") || uses("LOGISTIC")),
-                            "{what}: micro rejects our file: {e}"
-                        );
-                        eprintln!("note: {what}: micro has no int8 TANH/LOGISTIC, exact comparison not run ({e})");
-                    }
-                }
+                // Compared as f32: both runtimes produce float32 (or int8) values; the
+                // JSON round trip through f64 text may differ in the last f64 digit.
+                let ours = ours.unwrap_or_else(|e| panic!("{what}: micro rejects our file: {e}"));
+                assert_eq!(
+                    as_f32(&run.outputs),
+                    as_f32(&ours),
+                    "{what}: LiteRT and tflite_rs::micro differ"
+                );
                 // Dequantize and compare with the float model: quantization error only.
                 let deq: Vec<Vec<f64>> = if int8_io {
                     let (s, zp) = io_quant(&c.bytes, true);
