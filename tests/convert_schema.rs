@@ -46,13 +46,9 @@ fn planus() -> Option<std::path::PathBuf> {
 
 #[test]
 fn regenerating_with_planus_reproduces_the_committed_code() {
-    let Some(planus) = planus() else {
-        // The header check above is the CI guarantee; this deeper check needs the tool.
-        eprintln!(
-            "planus-cli not found: regeneration diff not run (header SHA-256 check still applies)"
-        );
-        return;
-    };
+    let planus = planus().expect(
+        "planus-cli 1.3.0 not found (PLANUS, PATH, ~/.cargo/bin): run `bash .ci/setup`, which installs it",
+    );
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("gen.rs");
     let status = std::process::Command::new(&planus)
