@@ -69,8 +69,8 @@ impl Recipe {
         }
     }
 
-    /// Our default recipe on the paper's network: standardised inputs, He-uniform weights
-    /// with a small positive hidden bias, Adam peaking at 0.003 after a 2-epoch warm-up and
+    /// Our default recipe on the paper's network: standardised inputs, Glorot-uniform weights
+    /// (as Keras), Adam peaking at 0.003 after a 2-epoch warm-up and
     /// decaying on a cosine to 0 over 60 epochs, batches of 128, dead ReLU units re-drawn after
     /// each epoch. (The README's "Training and evaluation" section says what each change bought.)
     pub fn default_recipe() -> Recipe {
@@ -78,7 +78,7 @@ impl Recipe {
             name: "default".into(),
             hidden: vec![100, 50, 5],
             activation: Hidden::Relu,
-            init: Init::HeUniform { bias: 0.1 },
+            init: Init::GlorotUniform,
             scale_inputs: true,
             fit: FitOptions {
                 epochs: 60,
@@ -104,6 +104,7 @@ impl Recipe {
             name: "accurate".into(),
             hidden: vec![64, 64, 64],
             activation: Hidden::Tanh,
+            init: Init::HeUniform { bias: 0.1 },
             ..Recipe::default_recipe()
         }
     }

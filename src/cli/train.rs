@@ -15,7 +15,7 @@ use super::CliResult;
 pub enum RecipeName {
     /// The paper's Keras recipe: Adam 0.01, batch 100, 10 epochs, no input scaling.
     Paper,
-    /// Ours: input scaling, He init, warm-up + cosine schedule, 60 epochs, dead-unit revival.
+    /// Ours: input scaling, warm-up + cosine schedule, 60 epochs, dead-unit revival.
     Default,
 }
 
