@@ -1,0 +1,154 @@
+//! Arbitrary bytes as the UART stream of the firmware: `protocol::serve_bytes` with the real
+//! `MicroSolver` on a fixture model and a host `Platform`.
+//!
+//! The first byte picks the model (float32 / int8 weights / int8 in and out) and how the
+//! platform behaves (instruction counter absent, present, or present without running the
+//! work); the rest is the stream. Besides "no panic", the answers are checked against an
+//! independent split of the stream into lines: exactly one answer line per non-blank line,
+//! `error: ...` exactly for the lines `parse_request` refuses or that are too long, and a
+//! solve answer is four finite `f32` values.
+#![no_main]
+
+use std::fmt::Write;
+use std::sync::OnceLock;
+
+use libfuzzer_sys::fuzz_target;
+use tflite_rs::micro::{Interpreter, Model};
+use tflite_rs::protocol::{
+    parse_request, serve_bytes, MemoryReport, MicroSolver, Platform, Request, Service, MAX_LINE,
+};
+
+static MODELS: [&[u8]; 3] = [
+    include_bytes!("../../fixtures/models/official/kinematics_float32.tflite"),
+    include_bytes!("../../fixtures/models/official/kinematics_int8_weights.tflite"),
+    include_bytes!("../../fixtures/models/official/kinematics_int8_io.tflite"),
+];
+
+fn models() -> &'static [Model<'static>] {
+    static LOADED: OnceLock<Vec<Model<'static>>> = OnceLock::new();
+    LOADED.get_or_init(|| {
+        MODELS
+            .iter()
+            .map(|b| Model::from_bytes(b).expect("fixture model loads"))
+            .collect()
+    })
+}
+
+/// How the host platform answers the instruction counter.
+#[derive(Clone, Copy, PartialEq)]
+enum Counter {
+    Absent,
+    Runs,
+    Skips,
+}
+
+struct Host {
+    counter: Counter,
+}
+
+impl Platform for Host {
+    fn name(&self) -> &'static str {
+        "fuzz"
+    }
+    fn count_instructions(&mut self, work: &mut dyn FnMut()) -> Option<u64> {
+        match self.counter {
+            Counter::Absent => None,
+            Counter::Runs => {
+                work();
+                Some(1_000)
+            }
+            Counter::Skips => Some(u64::MAX),
+        }
+    }
+    fn stack_use(&mut self, work: &mut dyn FnMut()) -> Option<u32> {
+        work();
+        (self.counter != Counter::Absent).then_some(512)
+    }
+    fn memory(&mut self) -> MemoryReport {
+        MemoryReport {
+            flash: 1,
+            ram_static: u32::MAX,
+            stack_peak: u32::MAX,
+        }
+    }
+}
+
+fuzz_target!(|data: &[u8]| {
+    let Some((&mode, stream)) = data.split_first() else {
+        return;
+    };
+    let model = &models()[usize::from(mode & 3) % MODELS.len()];
+    let counter = match (mode >> 2) % 3 {
+        0 => Counter::Absent,
+        1 => Counter::Runs,
+        _ => Counter::Skips,
+    };
+    let mut arena = vec![0u8; model.arena_size()];
+    let interp = Interpreter::new(model, &mut arena).expect("arena_size() suffices");
+    let solver = MicroSolver::new(interp, "fuzz").expect("a 6-in 4-out fixture");
+    let mut service = Service::new(solver);
+    let mut out = String::new();
+    serve_bytes(&mut service, stream, &mut Host { counter }, &mut out).expect("String never fails");
+
+    // The independent view of the stream: lines end at ';' or '\n'; a trailing partial line
+    // is still buffered and gets no answer.
+    let mut expected: Vec<Option<Request>> = Vec::new(); // None: an error answer is due
+    let mut segments: Vec<&[u8]> = stream.split(|&b| b == b';' || b == b'\n').collect();
+    segments.pop();
+    for seg in segments {
+        if seg.len() > MAX_LINE {
+            expected.push(None);
+            continue;
+        }
+        match parse_request(seg) {
+            Ok(None) => {}
+            Ok(Some(r)) => expected.push(Some(r)),
+            Err(_) => expected.push(None),
+        }
+    }
+    assert!(
+        out.is_empty() || out.ends_with('\n'),
+        "unterminated answer {out:?}"
+    );
+    let answers: Vec<&str> = out.lines().collect();
+    assert_eq!(
+        answers.len(),
+        expected.len(),
+        "one answer per line: {out:?}"
+    );
+    for (answer, request) in answers.iter().zip(&expected) {
+        match request {
+            None => assert!(answer.starts_with("error: "), "{answer:?}"),
+            Some(Request::Solve(_)) => {
+                if answer.starts_with("error: model") {
+                    continue;
+                }
+                let v: Vec<f32> = answer
+                    .split(',')
+                    .map(|w| w.parse().expect("a solve answer is numbers"))
+                    .collect();
+                assert_eq!(v.len(), 4, "{answer:?}");
+                assert!(v.iter().all(|x| x.is_finite()), "{answer:?}");
+            }
+            Some(Request::Info) => assert!(answer.starts_with("info board=fuzz "), "{answer:?}"),
+            Some(Request::Bench { runs }) => {
+                let mut want = String::new();
+                let _ = write!(want, "bench n={runs} ");
+                assert!(
+                    answer.starts_with(&want) || answer.starts_with("error: "),
+                    "{answer:?}"
+                );
+                assert_eq!(answer.starts_with("error: "), counter == Counter::Absent);
+            }
+            Some(Request::BenchIk { runs }) => {
+                let mut want = String::new();
+                let _ = write!(want, "bench ik n={runs} ");
+                assert!(
+                    answer.starts_with(&want) || answer.starts_with("error: "),
+                    "{answer:?}"
+                );
+                assert_eq!(answer.starts_with("error: "), counter == Counter::Absent);
+            }
+        }
+    }
+});

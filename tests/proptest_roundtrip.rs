@@ -1,0 +1,304 @@
+//! Property test of the whole path for random valid networks: `MlpModel` → `convert` (every
+//! quantization mode, per-channel and per-tensor, scalers folded or kept) → bytes →
+//! `Model::from_bytes` → `Interpreter::invoke`, against the float reference
+//! `MlpModel::predict` (f64 arithmetic, scalers applied).
+//!
+//! The tolerance is not a constant: it is an error bound propagated layer by layer through
+//! the deployed network (every activation is 1-Lipschitz): the weight rounding of the mode
+//! (f32 ulp, f16 ulp, or half an int8 step of the row's scale), half an input quantization
+//! step for the hybrid and full-int8 kernels, half an output step after every int8
+//! requantization, plus f32 accumulation. A kernel or converter bug shows up as an error
+//! far outside it; the bound itself needs no trust in the code under test beyond the
+//! folded weights (whose own correctness the comparison with `predict` checks).
+
+use proptest::prelude::*;
+use tflite_rs::convert::{
+    convert, fold, Activation, ConvertOptions, DenseLayer, FoldedNet, IoType, MlpModel, Quantize,
+    Scaler,
+};
+use tflite_rs::micro::{quant, ElementType, Interpreter, Model};
+
+#[derive(Debug, Clone)]
+struct Case {
+    model: MlpModel,
+    rows: Vec<Vec<f32>>,
+    opts: ConvertOptions,
+}
+
+fn activation() -> impl Strategy<Value = Activation> {
+    prop::sample::select(Activation::ALL.to_vec())
+}
+
+fn layer(fan_in: usize, units: usize) -> impl Strategy<Value = DenseLayer> {
+    (
+        prop::collection::vec(prop::collection::vec(-1.0f32..1.0, units), fan_in),
+        prop::collection::vec(-0.5f32..0.5, units),
+        activation(),
+    )
+        .prop_map(move |(kernel, bias, activation)| DenseLayer {
+            units,
+            activation,
+            kernel,
+            bias,
+        })
+}
+
+fn scaler(n: usize) -> impl Strategy<Value = Option<Scaler>> {
+    prop::option::of(
+        (
+            prop::collection::vec(-2.0f64..2.0, n),
+            prop::collection::vec(0.25f64..3.0, n),
+        )
+            .prop_map(|(mean, scale)| Scaler { mean, scale }),
+    )
+}
+
+fn network() -> impl Strategy<Value = MlpModel> {
+    (1usize..=6, prop::collection::vec(1usize..=10, 1..=4)).prop_flat_map(|(n_in, widths)| {
+        let mut fan_ins = vec![n_in];
+        fan_ins.extend(widths.iter().copied());
+        let layers: Vec<_> = widths
+            .iter()
+            .zip(&fan_ins)
+            .map(|(&u, &f)| layer(f, u))
+            .collect();
+        let n_out = *widths.last().unwrap();
+        (layers, scaler(n_in), scaler(n_out)).prop_map(
+            move |(layers, input_scaler, output_scaler)| MlpModel {
+                inputs: (0..n_in).map(|i| format!("in{i}")).collect(),
+                outputs: (0..n_out).map(|i| format!("out{i}")).collect(),
+                layers,
+                input_scaler,
+                output_scaler,
+            },
+        )
+    })
+}
+
+fn options() -> impl Strategy<Value = ConvertOptions> {
+    (0usize..4, any::<bool>(), any::<bool>(), any::<bool>()).prop_map(
+        |(m, per_tensor, fold, io8)| {
+            let quantize = [
+                Quantize::None,
+                Quantize::Int8Weights,
+                Quantize::Float16,
+                Quantize::Int8,
+            ][m];
+            let int8_weights = matches!(quantize, Quantize::Int8Weights | Quantize::Int8);
+            ConvertOptions {
+                quantize,
+                per_tensor: per_tensor && int8_weights,
+                fold_scalers: fold,
+                io: if io8 && quantize == Quantize::Int8 {
+                    IoType::Int8
+                } else {
+                    IoType::Float
+                },
+                calibration: None,
+            }
+        },
+    )
+}
+
+fn case() -> impl Strategy<Value = Case> {
+    (network(), options()).prop_flat_map(|(model, opts)| {
+        let n = model.inputs.len();
+        prop::collection::vec(prop::collection::vec(-2.0f32..2.0, n), 1..=6).prop_map(move |rows| {
+            let mut opts = opts.clone();
+            if opts.quantize == Quantize::Int8 {
+                // Calibrated on the rows it is tested on: no activation leaves its range.
+                opts.calibration = Some(rows.clone());
+            }
+            Case {
+                model: model.clone(),
+                rows,
+                opts,
+            }
+        })
+    })
+}
+
+/// Rounding error of one stored weight in this mode.
+fn weight_error(opts: &ConvertOptions, w: f32, group_max: f32) -> f64 {
+    match opts.quantize {
+        Quantize::None => f64::from(w.abs()) * f64::from(f32::EPSILON),
+        // f16: relative 2^-11, and an absolute 2^-25 for the subnormals.
+        Quantize::Float16 => f64::from(w.abs()) * 2f64.powi(-11) + 2f64.powi(-25),
+        Quantize::Int8Weights | Quantize::Int8 => f64::from(group_max) / 127.0 / 2.0,
+    }
+}
+
+fn max_abs(v: &[f64]) -> f64 {
+    v.iter().fold(0.0f64, |m, a| m.max(a.abs()))
+}
+
+/// The largest magnitude of every activation tensor (the input, then each layer's output
+/// before and after its activation) over the calibration rows: a calibrated int8 step is at
+/// most 2·max|v|/255, since a range always includes 0.
+fn calibrated_magnitudes(net: &FoldedNet, rows: &[Vec<f64>]) -> Vec<f64> {
+    let mut mags = vec![0.0; net.layers.len() + 1];
+    for x in rows {
+        let mut v = x.clone();
+        mags[0] = max_abs(&v).max(mags[0]);
+        for (li, l) in net.layers.iter().enumerate() {
+            let pre = l.affine(&v);
+            v = l.forward(&v);
+            mags[li + 1] = max_abs(&pre).max(max_abs(&v)).max(mags[li + 1]);
+        }
+    }
+    mags
+}
+
+/// The error bound on each output of the deployed network for one input row `x` (in the
+/// deployed network's units), and the deployed network's f64 output.
+fn bound(net: &FoldedNet, opts: &ConvertOptions, x: &[f64], calibrated: &[f64]) -> Vec<f64> {
+    let int8 = opts.quantize == Quantize::Int8;
+    let hybrid = opts.quantize == Quantize::Int8Weights;
+    let step = |v: &[f64]| 2.0 * max_abs(v) / 255.0;
+    let mut truth = x.to_vec();
+    let mut err: Vec<f64> = if int8 {
+        vec![2.0 * calibrated[0] / 255.0 / 2.0; truth.len()]
+    } else {
+        vec![0.0; truth.len()]
+    };
+    for (li, l) in net.layers.iter().enumerate() {
+        let mag: Vec<f64> = truth.iter().zip(&err).map(|(t, e)| t.abs() + e).collect();
+        let x_step = if hybrid { step(&mag) } else { 0.0 };
+        let tensor_max = l.weights.iter().fold(0f32, |m, w| m.max(w.abs()));
+        let next_truth = l.forward(&truth);
+        let out_step = if int8 {
+            2.0 * calibrated[li + 1] / 255.0
+        } else {
+            0.0
+        };
+        let mut next_err = Vec::with_capacity(l.units);
+        for u in 0..l.units {
+            let row = &l.weights[u * l.fan_in..(u + 1) * l.fan_in];
+            let row_max = row.iter().fold(0f32, |m, w| m.max(w.abs()));
+            let group = if opts.per_tensor { tensor_max } else { row_max };
+            let mut e = 0.0;
+            let mut acc_mag = f64::from(l.bias[u].abs());
+            for (i, &w) in row.iter().enumerate() {
+                let dw = weight_error(opts, w, group);
+                e += f64::from(w.abs()) * err[i] + dw * mag[i];
+                e += (f64::from(w.abs()) + dw) * x_step / 2.0;
+                acc_mag += (f64::from(w.abs()) + dw) * mag[i];
+            }
+            if int8 {
+                // int32 bias at scale s_x·s_w: half a step; requantized output: one step
+                // (half for rounding, half for the fused clamp's own rounding).
+                e += out_step * 1.0 + 1e-6;
+            }
+            if matches!(opts.quantize, Quantize::Float16) {
+                e += f64::from(l.bias[u].abs()) * 2f64.powi(-11);
+            }
+            e += acc_mag * 8.0 * f64::from(f32::EPSILON);
+            if int8 && matches!(l.activation, Activation::Tanh | Activation::Sigmoid) {
+                // Fixed output grids of int8 TANH (1/128) and LOGISTIC (1/256), ±1 step.
+                e += 2.0 / 128.0;
+            }
+            next_err.push(e);
+        }
+        truth = next_truth;
+        err = next_err;
+    }
+    err
+}
+
+fn run(bytes: &[u8], rows: &[Vec<f32>]) -> Result<Vec<Vec<f32>>, String> {
+    let m = Model::from_bytes(bytes).map_err(|e| format!("reader refused: {e:?}"))?;
+    let mut arena = vec![0u8; m.arena_size()];
+    let mut it = Interpreter::new(&m, &mut arena).map_err(|e| format!("{e:?}"))?;
+    let (inp, out) = (m.input(0).unwrap(), m.output(0).unwrap());
+    let mut all = Vec::new();
+    for row in rows {
+        match inp.element_type() {
+            ElementType::F32 => it.input_f32_mut(0).unwrap().copy_from_slice(row),
+            ElementType::I8 => {
+                let q = inp.quantization().unwrap();
+                for (d, &v) in it.input_i8_mut(0).unwrap().iter_mut().zip(row) {
+                    *d = quant::quantize_i8(v, q.scale(), q.zero_point());
+                }
+            }
+            t => return Err(format!("input type {t}")),
+        }
+        it.invoke().map_err(|e| format!("invoke: {e:?}"))?;
+        all.push(match out.element_type() {
+            ElementType::F32 => it.output_f32(0).unwrap().to_vec(),
+            ElementType::I8 => {
+                let q = out.quantization().unwrap();
+                it.output_i8(0)
+                    .unwrap()
+                    .iter()
+                    .map(|&v| quant::dequantize_i8(v, q.scale(), q.zero_point()))
+                    .collect()
+            }
+            t => return Err(format!("output type {t}")),
+        });
+    }
+    Ok(all)
+}
+
+fn check(c: &Case) -> Result<(), TestCaseError> {
+    let bytes =
+        convert(&c.model, &c.opts).map_err(|e| TestCaseError::fail(format!("convert: {e}")))?;
+    let net = fold(&c.model, c.opts.fold_scalers);
+    // Without folding the file takes and returns standardised units.
+    let standardise = |row: &[f32]| -> Vec<f64> {
+        let mut x: Vec<f64> = row.iter().map(|&v| f64::from(v)).collect();
+        if let (false, Some(sc)) = (c.opts.fold_scalers, &c.model.input_scaler) {
+            for (v, (m, s)) in x.iter_mut().zip(sc.mean.iter().zip(&sc.scale)) {
+                *v = (*v - m) / s;
+            }
+        }
+        x
+    };
+    let fed: Vec<Vec<f32>> = c
+        .rows
+        .iter()
+        .map(|r| standardise(r).into_iter().map(|v| v as f32).collect())
+        .collect();
+    let got = run(&bytes, &fed).map_err(TestCaseError::fail)?;
+    let standardised: Vec<Vec<f64>> = c.rows.iter().map(|r| standardise(r)).collect();
+    let calibrated = calibrated_magnitudes(&net, &standardised);
+    for ((row, y), x) in c.rows.iter().zip(&got).zip(&standardised) {
+        let reference = c.model.predict(row);
+        let mut y: Vec<f64> = y.iter().map(|&v| f64::from(v)).collect();
+        let mut tol = bound(&net, &c.opts, x, &calibrated);
+        if let (false, Some(sc)) = (c.opts.fold_scalers, &c.model.output_scaler) {
+            for ((v, t), (m, s)) in y
+                .iter_mut()
+                .zip(&mut tol)
+                .zip(sc.mean.iter().zip(&sc.scale))
+            {
+                *v = *v * s + m;
+                *t *= s;
+            }
+        }
+        prop_assert_eq!(y.len(), reference.len());
+        for (k, (&v, &r)) in y.iter().zip(&reference).enumerate() {
+            prop_assert!(v.is_finite(), "output {} is {}", k, v);
+            let allowed = tol[k] * 1.25 + 1e-6 * (1.0 + f64::from(r.abs()));
+            prop_assert!(
+                (v - f64::from(r)).abs() <= allowed,
+                "{:?}: output {} = {} vs reference {} (|diff| {} > bound {})",
+                c.opts.quantize,
+                k,
+                v,
+                r,
+                (v - f64::from(r)).abs(),
+                allowed
+            );
+        }
+    }
+    Ok(())
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 256, ..ProptestConfig::default() })]
+
+    #[test]
+    fn random_networks_round_trip_through_converter_and_interpreter(c in case()) {
+        check(&c)?;
+    }
+}

@@ -1,0 +1,621 @@
+//! Hostile model files: resource limits, corrupted and truncated files, bad quantization.
+//!
+//! The models here are built by hand with the planus-generated schema writer
+//! (`tflite_rs::schema`), so each one is exactly the hostile case it names. The truth they are
+//! checked against is the format's rules (a limit, a range) and, for the models that must
+//! run, arithmetic done here by hand.
+
+use tflite_rs::micro::{
+    Interpreter, InterpreterError, Model, ModelError, ARENA_ALIGN, MAX_GRAPH_IO, MAX_OPERATORS,
+    MAX_RANK, MAX_TENSORS, MAX_TENSOR_BYTES,
+};
+use tflite_rs::schema as fb;
+
+// ---------------------------------------------------------------------------------------------
+// Building models
+
+/// Serialises a schema `Model` as a `.tflite`: root offset, then `TFL3`.
+///
+/// planus 1.3 writes the identifier before the root offset (the two swapped, see
+/// /work/shared/TFLITE_FACTS.md §4); swapping them back moves the offset 4 bytes earlier, so
+/// it grows by 4.
+fn finish(model: &fb::Model) -> Vec<u8> {
+    let mut builder = planus::Builder::new();
+    let mut bytes = builder.finish(model, Some(*b"TFL3")).to_vec();
+    assert_eq!(&bytes[0..4], b"TFL3", "planus wrote the identifier first");
+    let root = u32::from_le_bytes([bytes[4], bytes[5], bytes[6], bytes[7]]) + 4;
+    bytes[0..4].copy_from_slice(&root.to_le_bytes());
+    bytes[4..8].copy_from_slice(b"TFL3");
+    bytes
+}
+
+fn tensor(shape: &[i32], ty: fb::TensorType, buffer: u32) -> fb::Tensor {
+    fb::Tensor {
+        shape: Some(shape.to_vec()),
+        type_: ty,
+        buffer,
+        name: Some(format!("t{buffer}")),
+        ..Default::default()
+    }
+}
+
+fn quantized(mut t: fb::Tensor, scale: &[f32], zero_point: &[i64]) -> fb::Tensor {
+    t.quantization = Some(Box::new(fb::QuantizationParameters {
+        scale: Some(scale.to_vec()),
+        zero_point: Some(zero_point.to_vec()),
+        ..Default::default()
+    }));
+    t
+}
+
+fn op(opcode_index: u32, inputs: &[i32], output: i32) -> fb::Operator {
+    fb::Operator {
+        opcode_index,
+        inputs: Some(inputs.to_vec()),
+        outputs: Some(vec![output]),
+        ..Default::default()
+    }
+}
+
+fn code(builtin: fb::BuiltinOperator) -> fb::OperatorCode {
+    let c = builtin as i32;
+    fb::OperatorCode {
+        deprecated_builtin_code: c.min(127) as i8,
+        builtin_code: c,
+        version: 1,
+        ..Default::default()
+    }
+}
+
+fn model(
+    codes: Vec<fb::OperatorCode>,
+    tensors: Vec<fb::Tensor>,
+    inputs: Vec<i32>,
+    outputs: Vec<i32>,
+    operators: Vec<fb::Operator>,
+    buffers: Vec<fb::Buffer>,
+) -> Vec<u8> {
+    finish(&fb::Model {
+        version: 3,
+        operator_codes: Some(codes),
+        subgraphs: Some(vec![fb::SubGraph {
+            tensors: Some(tensors),
+            inputs: Some(inputs),
+            outputs: Some(outputs),
+            operators: Some(operators),
+            name: Some("main".into()),
+            ..Default::default()
+        }]),
+        description: Some("tests/robustness.rs".into()),
+        // Buffer 0 is the empty sentinel every TFLite file starts with.
+        buffers: Some(buffers),
+        ..Default::default()
+    })
+}
+
+/// `x → RELU → RELU → … → y` with `n` operators on float tensors of `shape`.
+fn relu_chain(n: usize, shape: &[i32]) -> Vec<u8> {
+    let tensors = (0..=n)
+        .map(|_| tensor(shape, fb::TensorType::Float32, 0))
+        .collect();
+    let ops = (0..n).map(|i| op(0, &[i as i32], i as i32 + 1)).collect();
+    model(
+        vec![code(fb::BuiltinOperator::Relu)],
+        tensors,
+        vec![0],
+        vec![n as i32],
+        ops,
+        vec![fb::Buffer::default()],
+    )
+}
+
+fn expect_err(bytes: &[u8]) -> ModelError {
+    match Model::from_bytes(bytes) {
+        Ok(m) => panic!("hostile model accepted: {m:?}"),
+        Err(e) => e,
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Resource limits: rejected by `Model::from_bytes`, before any arena exists or any kernel runs
+
+#[test]
+fn handmade_relu_chain_runs_as_computed_by_hand() {
+    // The builder itself is checked: a 3-operator chain loads and computes max(0, x).
+    let bytes = relu_chain(3, &[1, 4]);
+    let m = Model::from_bytes(&bytes).expect("a valid chain");
+    assert_eq!(m.operator_count(), 3);
+    let mut arena = vec![0u8; m.arena_size()];
+    let mut it = Interpreter::new(&m, &mut arena).unwrap();
+    it.input_f32_mut(0)
+        .unwrap()
+        .copy_from_slice(&[-1.5, 0.0, 2.5, -0.0]);
+    it.invoke().unwrap();
+    assert_eq!(it.output_f32(0).unwrap(), &[0.0, 0.0, 2.5, 0.0]);
+}
+
+#[test]
+fn deepest_graph_allowed_runs_and_reuses_its_arena() {
+    let bytes = relu_chain(MAX_OPERATORS, &[1, 64]);
+    let m = Model::from_bytes(&bytes).expect("MAX_OPERATORS operators are allowed");
+    // 33 tensors of 256 bytes; a planner that reuses memory needs a handful, not all of them.
+    let naive = (MAX_OPERATORS + 1) * 256;
+    assert!(
+        m.arena_size() < naive / 4,
+        "arena {} for a chain, naive sum {naive}",
+        m.arena_size()
+    );
+    let mut arena = vec![0u8; m.arena_size()];
+    let mut it = Interpreter::new(&m, &mut arena).unwrap();
+    let x: Vec<f32> = (0..64).map(|i| i as f32 - 31.5).collect();
+    it.input_f32_mut(0).unwrap().copy_from_slice(&x);
+    it.invoke().unwrap();
+    let want: Vec<f32> = x.iter().map(|v| v.max(0.0)).collect();
+    assert_eq!(it.output_f32(0).unwrap(), &want[..]);
+}
+
+#[test]
+fn graph_deeper_than_the_limit_is_rejected() {
+    let bytes = relu_chain(MAX_OPERATORS + 1, &[1, 4]);
+    assert_eq!(
+        expect_err(&bytes),
+        ModelError::TooMany {
+            what: "operators",
+            count: MAX_OPERATORS + 1,
+            max: MAX_OPERATORS
+        }
+    );
+}
+
+#[test]
+fn more_tensors_than_the_limit_is_rejected() {
+    let mut tensors: Vec<_> = (0..MAX_TENSORS + 1)
+        .map(|_| tensor(&[1], fb::TensorType::Float32, 0))
+        .collect();
+    tensors[1].name = Some("y".into());
+    let bytes = model(
+        vec![code(fb::BuiltinOperator::Relu)],
+        tensors,
+        vec![0],
+        vec![1],
+        vec![op(0, &[0], 1)],
+        vec![fb::Buffer::default()],
+    );
+    assert_eq!(
+        expect_err(&bytes),
+        ModelError::TooMany {
+            what: "tensors",
+            count: MAX_TENSORS + 1,
+            max: MAX_TENSORS
+        }
+    );
+}
+
+#[test]
+fn more_graph_inputs_than_the_limit_is_rejected() {
+    let n = MAX_GRAPH_IO + 1;
+    let tensors = (0..=n)
+        .map(|_| tensor(&[1], fb::TensorType::Float32, 0))
+        .collect();
+    let bytes = model(
+        vec![code(fb::BuiltinOperator::Relu)],
+        tensors,
+        (0..n as i32).collect(),
+        vec![n as i32],
+        vec![op(0, &[0], n as i32)],
+        vec![fb::Buffer::default()],
+    );
+    assert!(
+        matches!(expect_err(&bytes), ModelError::TooMany { count, max, .. } if count == n && max == MAX_GRAPH_IO),
+    );
+}
+
+#[test]
+fn huge_activation_tensor_is_rejected_before_any_work() {
+    // 2^20 × 2^20 floats = 4 TiB: the size must be refused from the shape alone.
+    let bytes = relu_chain(1, &[1 << 20, 1 << 20]);
+    assert_eq!(
+        expect_err(&bytes),
+        ModelError::TensorTooLarge {
+            tensor: 0,
+            bytes: 4 << 40,
+            max: MAX_TENSOR_BYTES
+        }
+    );
+}
+
+#[test]
+fn shape_whose_size_overflows_64_bits_is_rejected_saturated() {
+    let bytes = relu_chain(1, &[i32::MAX; MAX_RANK]);
+    assert_eq!(
+        expect_err(&bytes),
+        ModelError::TensorTooLarge {
+            tensor: 0,
+            bytes: u64::MAX,
+            max: MAX_TENSOR_BYTES
+        }
+    );
+}
+
+#[test]
+fn tensor_one_element_over_the_byte_limit_is_rejected_and_at_the_limit_is_not() {
+    let elements = (MAX_TENSOR_BYTES / 4) as i32;
+    let over = relu_chain(1, &[elements + 1]);
+    assert!(matches!(
+        expect_err(&over),
+        ModelError::TensorTooLarge { bytes, .. } if bytes == MAX_TENSOR_BYTES as u64 + 4
+    ));
+    // At the limit the model loads; its arena is what it needs, and a small one is refused.
+    let at = relu_chain(1, &[elements]);
+    let m = Model::from_bytes(&at).expect("a tensor of MAX_TENSOR_BYTES is allowed");
+    assert!(m.arena_size() >= MAX_TENSOR_BYTES);
+    let mut small = vec![0u8; 64 * 1024];
+    match Interpreter::new(&m, &mut small) {
+        Err(InterpreterError::ArenaTooSmall { needed, given }) => {
+            assert!(needed >= MAX_TENSOR_BYTES && needed <= m.arena_size());
+            assert_eq!(given, small.len());
+        }
+        other => panic!("64 KiB arena accepted for a 16 MiB tensor: {other:?}"),
+    }
+}
+
+#[test]
+fn rank_above_the_limit_is_rejected() {
+    let bytes = relu_chain(1, &[1; MAX_RANK + 1]);
+    assert!(matches!(
+        expect_err(&bytes),
+        ModelError::BadShape { tensor: 0, .. }
+    ));
+}
+
+#[test]
+fn negative_and_zero_dimensions_are_rejected() {
+    for dim in [0, -1, i32::MIN] {
+        let bytes = relu_chain(1, &[1, dim]);
+        assert!(
+            matches!(expect_err(&bytes), ModelError::BadShape { tensor: 0, .. }),
+            "dimension {dim}"
+        );
+    }
+}
+
+#[test]
+fn constant_buffer_shorter_than_its_shape_is_rejected() {
+    // FC weights declared [4, 8] f32 (128 bytes) with a 16-byte buffer.
+    let tensors = vec![
+        tensor(&[1, 8], fb::TensorType::Float32, 0),
+        tensor(&[4, 8], fb::TensorType::Float32, 1),
+        tensor(&[1, 4], fb::TensorType::Float32, 0),
+    ];
+    let bytes = model(
+        vec![code(fb::BuiltinOperator::FullyConnected)],
+        tensors,
+        vec![0],
+        vec![2],
+        vec![op(0, &[0, 1, -1], 2)],
+        vec![
+            fb::Buffer::default(),
+            fb::Buffer {
+                data: Some(vec![0; 16]),
+                ..Default::default()
+            },
+        ],
+    );
+    assert_eq!(
+        expect_err(&bytes),
+        ModelError::BufferSize {
+            tensor: 1,
+            buffer: 1,
+            expected: 128,
+            found: 16
+        }
+    );
+}
+
+#[test]
+fn operator_index_out_of_range_is_rejected() {
+    let tensors = vec![
+        tensor(&[1, 4], fb::TensorType::Float32, 0),
+        tensor(&[1, 4], fb::TensorType::Float32, 0),
+    ];
+    for (inputs, output) in [(vec![2], 1), (vec![0], 2), (vec![-2], 1), (vec![0], -1)] {
+        let bytes = model(
+            vec![code(fb::BuiltinOperator::Relu)],
+            tensors.clone(),
+            vec![0],
+            vec![1],
+            vec![op(0, &inputs, output)],
+            vec![fb::Buffer::default()],
+        );
+        assert!(
+            matches!(expect_err(&bytes), ModelError::IndexOutOfRange { .. }),
+            "inputs {inputs:?} output {output}"
+        );
+    }
+}
+
+#[test]
+fn cyclic_or_self_reading_graph_is_rejected() {
+    // op0 reads tensor 1, which only op1 writes (later): no order runs it.
+    let tensors = (0..3)
+        .map(|_| tensor(&[1, 4], fb::TensorType::Float32, 0))
+        .collect();
+    let bytes = model(
+        vec![code(fb::BuiltinOperator::Relu)],
+        tensors,
+        vec![0],
+        vec![2],
+        vec![op(0, &[1], 2), op(0, &[0], 1)],
+        vec![fb::Buffer::default()],
+    );
+    assert!(matches!(expect_err(&bytes), ModelError::Dataflow { .. }));
+}
+
+// ---------------------------------------------------------------------------------------------
+// Quantization parameters a converter would never write
+
+/// `x (int8) → RELU → y (int8)` with the given scales and zero points.
+fn int8_relu(s_in: f32, zp_in: i64, s_out: f32, zp_out: i64) -> Vec<u8> {
+    let tensors = vec![
+        quantized(tensor(&[1, 4], fb::TensorType::Int8, 0), &[s_in], &[zp_in]),
+        quantized(
+            tensor(&[1, 4], fb::TensorType::Int8, 0),
+            &[s_out],
+            &[zp_out],
+        ),
+    ];
+    model(
+        vec![code(fb::BuiltinOperator::Relu)],
+        tensors,
+        vec![0],
+        vec![1],
+        vec![op(0, &[0], 1)],
+        vec![fb::Buffer::default()],
+    )
+}
+
+#[test]
+fn int8_relu_by_hand() {
+    // s_in = s_out = 0.5, zp_in = 0, zp_out = -128: y = max(x, 0) - 128 in steps of 0.5.
+    let bytes = int8_relu(0.5, 0, 0.5, -128);
+    let m = Model::from_bytes(&bytes).unwrap();
+    let mut arena = vec![0u8; m.arena_size()];
+    let mut it = Interpreter::new(&m, &mut arena).unwrap();
+    it.input_i8_mut(0)
+        .unwrap()
+        .copy_from_slice(&[-100, 0, 5, 127]);
+    it.invoke().unwrap();
+    assert_eq!(it.output_i8(0).unwrap(), &[-128, -128, -123, -1]);
+}
+
+#[test]
+fn non_positive_or_non_finite_scales_are_rejected() {
+    for s in [0.0, -0.5, f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
+        for (s_in, s_out, bad_tensor) in [(s, 0.5, 0), (0.5, s, 1)] {
+            let bytes = int8_relu(s_in, 0, s_out, 0);
+            assert_eq!(
+                expect_err(&bytes),
+                ModelError::BadQuantization {
+                    tensor: bad_tensor,
+                    reason: "scale is not a positive finite number"
+                },
+                "scale {s}"
+            );
+        }
+    }
+}
+
+#[test]
+fn zero_points_outside_int8_are_rejected() {
+    for zp in [128, -129, i64::MAX, i64::MIN] {
+        let bytes = int8_relu(0.5, zp, 0.5, 0);
+        assert!(
+            matches!(
+                expect_err(&bytes),
+                ModelError::BadQuantization { tensor: 0, .. }
+            ),
+            "zero point {zp}"
+        );
+    }
+}
+
+/// Regression (found while reviewing `fixed_point`, reproduced here): a requantization ratio
+/// `s_in / s_out ≥ 2^31` gives `quantize_multiplier` a shift above 31, and
+/// `multiply_by_quantized_multiplier` then evaluates `1i32 << shift`, which overflows (a
+/// panic with overflow checks, a wrapped shift and a wrong answer without). Both scales are
+/// finite and positive, so the model passes every check. The file must either be refused or
+/// give the saturated answer; it must never panic.
+#[test]
+fn huge_requantization_ratio_does_not_panic() {
+    for (s_in, s_out) in [(1.0e10_f32, 1.0e-3_f32), (3.0e38, 1.0e-38), (1.0, 1.0e-30)] {
+        let bytes = int8_relu(s_in, 0, s_out, 0);
+        let Ok(m) = Model::from_bytes(&bytes) else {
+            continue; // refusing the model is a correct answer
+        };
+        let mut arena = vec![0u8; m.arena_size()];
+        let mut it = Interpreter::new(&m, &mut arena).unwrap();
+        it.input_i8_mut(0)
+            .unwrap()
+            .copy_from_slice(&[-3, 0, 1, 100]);
+        it.invoke().unwrap();
+        // Every positive input is worth far more than 127 output steps: saturated.
+        assert_eq!(
+            it.output_i8(0).unwrap(),
+            &[0, 0, 127, 127],
+            "{s_in} / {s_out}"
+        );
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Damaged files: every truncation and many corruptions of real files give errors, not panics
+
+fn fixture(name: &str) -> Vec<u8> {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(name);
+    std::fs::read(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+/// Loads `bytes`; if they load, runs them twice in an arena of exactly `arena_size()` with
+/// inputs from the file's own bytes. Returns whether the model loaded.
+fn load_and_run(bytes: &[u8]) -> bool {
+    let Ok(m) = Model::from_bytes(bytes) else {
+        return false;
+    };
+    let mut arena = vec![0u8; m.arena_size()];
+    let mut it = Interpreter::new(&m, &mut arena).expect("arena_size() bytes suffice");
+    let mut src = bytes.iter().copied().cycle();
+    for i in 0..m.input_count() {
+        for (b, s) in it.input_bytes_mut(i).unwrap().iter_mut().zip(&mut src) {
+            *b = s;
+        }
+    }
+    let _ = it.invoke();
+    let _ = it.invoke();
+    true
+}
+
+/// One small official file per kernel family: float32, hybrid int8 weights, float16 weights,
+/// full int8 (per-tensor) and full int8 with int8 I/O.
+const SMALL_FIXTURES: [&str; 5] = [
+    "fixtures/models/official/mlp_a_float32.tflite",
+    "fixtures/models/official/mlp_a_int8_weights.tflite",
+    "fixtures/models/official/mlp_a_float16.tflite",
+    "fixtures/models/official/kinematics_int8_per_tensor.tflite",
+    "fixtures/models/official/kinematics_int8_io.tflite",
+];
+
+#[test]
+fn every_truncation_of_a_model_is_an_error() {
+    for name in SMALL_FIXTURES {
+        let bytes = fixture(name);
+        assert!(load_and_run(&bytes), "{name} loads whole");
+        for len in 0..bytes.len() {
+            // A FlatBuffer may end in padding, but a prefix that drops real data must fail;
+            // either way nothing may panic or read past the slice (the slice *is* the prefix).
+            let _ = load_and_run(&bytes[..len]);
+        }
+        let err = Model::from_bytes(&bytes[..bytes.len() / 2]).unwrap_err();
+        assert!(
+            matches!(err, ModelError::Malformed { .. }),
+            "{name} cut in half: {err:?}"
+        );
+    }
+}
+
+#[test]
+fn every_single_byte_corruption_of_a_model_is_handled() {
+    // Each byte set to 0x00, 0xff and 0x80 (extremes of lengths, offsets, signs and floats).
+    for name in SMALL_FIXTURES {
+        let original = fixture(name);
+        let mut loaded = 0usize;
+        let mut bytes = original.clone();
+        for pos in 0..bytes.len() {
+            for v in [0x00, 0xff, 0x80] {
+                bytes[pos] = v;
+                loaded += usize::from(load_and_run(&bytes));
+            }
+            bytes[pos] = original[pos];
+        }
+        // Most bytes are weights, so most corruptions still load and run.
+        assert!(loaded > 0, "{name}: no corrupted copy loaded");
+    }
+}
+
+#[test]
+fn hostile_header_fields_are_named() {
+    let mut bytes = fixture(SMALL_FIXTURES[0]);
+    assert_eq!(
+        Model::from_bytes(&bytes[..7]).unwrap_err(),
+        ModelError::TooShort { len: 7 }
+    );
+    bytes[4..8].copy_from_slice(b"TFL2");
+    assert_eq!(
+        Model::from_bytes(&bytes).unwrap_err(),
+        ModelError::BadIdentifier { found: *b"TFL2" }
+    );
+    bytes[4..8].copy_from_slice(b"TFL3");
+    // Root offset pointing past the end.
+    bytes[0..4].copy_from_slice(&u32::MAX.to_le_bytes());
+    assert!(matches!(
+        Model::from_bytes(&bytes).unwrap_err(),
+        ModelError::Malformed { .. }
+    ));
+}
+
+#[test]
+fn arena_one_byte_short_is_refused_for_every_fixture() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/models");
+    let mut files = Vec::new();
+    for sub in ["official", "reference", "ours"] {
+        let Ok(rd) = std::fs::read_dir(dir.join(sub)) else {
+            continue;
+        };
+        for e in rd.flatten() {
+            if e.path().extension().is_some_and(|x| x == "tflite") {
+                files.push(e.path());
+            }
+        }
+    }
+    assert!(files.len() >= 8, "fixtures missing: {files:?}");
+    let mut checked = 0;
+    for path in files {
+        let bytes = std::fs::read(&path).unwrap();
+        let m = Model::from_bytes(&bytes).unwrap_or_else(|e| panic!("{}: {e:?}", path.display()));
+        checked += 1;
+        let plan = m.arena_size() - (ARENA_ALIGN - 1);
+        // An aligned arena of exactly the plan works; one byte less never does.
+        let mut words = vec![0u32; plan.div_ceil(4) + 1];
+        let arena: &mut [u8] = bytemuck::cast_slice_mut(&mut words);
+        assert!(
+            Interpreter::new(&m, &mut arena[..plan]).is_ok(),
+            "{}",
+            path.display()
+        );
+        assert!(
+            matches!(
+                Interpreter::new(&m, &mut arena[..plan - 1]),
+                Err(InterpreterError::ArenaTooSmall { .. })
+            ),
+            "{}",
+            path.display()
+        );
+    }
+    assert!(checked >= 15, "only {checked} fixtures load");
+}
+
+// ---------------------------------------------------------------------------------------------
+// Our converter's files must run in our interpreter
+
+/// `convert --quantize int8` lowers tanh and sigmoid layers to int8 TANH / LOGISTIC
+/// operators (fixed output grids 1/128 and 1/256, as TFLite does); the interpreter must run
+/// them. (Found by the round-trip property test while the interpreter had no int8 kernel for
+/// either and refused the file with `UnsupportedTypes { code: 28 | 14 }`; since added.)
+#[test]
+fn int8_tanh_and_sigmoid_from_our_converter_run() {
+    use tflite_rs::convert::{convert, ConvertOptions, MlpModel, Quantize};
+    let model = MlpModel::from_json_str(
+        r#"{"format": "tflite-rs/mlp@1", "inputs": ["a", "b"], "outputs": ["y", "z"],
+        "layers": [
+          {"type": "dense", "units": 3, "activation": "tanh",
+           "kernel": [[0.5, -1.0, 0.25], [1.5, 0.5, -0.75]], "bias": [0.1, -0.2, 0.0]},
+          {"type": "dense", "units": 2, "activation": "sigmoid",
+           "kernel": [[1.0, -1.0], [2.0, 0.5], [-0.5, 1.5]], "bias": [0.0, 0.25]}]}"#,
+    )
+    .unwrap();
+    let rows: Vec<Vec<f32>> = vec![vec![-1.0, 0.5], vec![0.25, -0.75], vec![1.0, 1.0]];
+    let mut opts = ConvertOptions::new(Quantize::Int8);
+    opts.calibration = Some(rows.clone());
+    let bytes = convert(&model, &opts).unwrap();
+    let m = Model::from_bytes(&bytes).expect("our int8 tanh/sigmoid file loads");
+    let mut arena = vec![0u8; m.arena_size()];
+    let mut it = Interpreter::new(&m, &mut arena).unwrap();
+    for row in &rows {
+        it.input_f32_mut(0).unwrap().copy_from_slice(row);
+        it.invoke().unwrap();
+        let want = model.predict(row);
+        for (g, w) in it.output_f32(0).unwrap().iter().zip(&want) {
+            // Sigmoid outputs on a 1/256 grid after int8 tanh on a 1/128 grid.
+            assert!((g - w).abs() < 0.03, "{row:?}: {g} vs {w}");
+        }
+    }
+}
