@@ -27,7 +27,11 @@ fn variants(ablation: bool) -> Vec<Recipe> {
     if !ablation {
         return vec![Recipe::default_recipe(), Recipe::accurate()];
     }
-    let base = Recipe::default_recipe();
+    // The first version of the default (He-uniform, hidden bias 0.1): the README's ablation
+    // varies one thing at a time from it; "default with Glorot init, zero bias" is the
+    // default as it ships.
+    let mut base = Recipe::default_recipe();
+    base.init = Init::HeUniform { bias: 0.1 };
     let mut out = vec![Recipe::paper()];
     let mut v = base.clone();
     v.name = "default without revival".into();
