@@ -69,6 +69,7 @@ impl Platform for Host {
             flash: 1,
             ram_static: u32::MAX,
             stack_peak: u32::MAX,
+            stack_serving: u32::MAX,
         }
     }
 }
