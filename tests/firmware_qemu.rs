@@ -307,9 +307,11 @@ fn check(model_path: &Path) {
         "info's flash figure vs arm-none-eabi-size"
     );
     let ram_static: u64 = field(&info, "ram_static").unwrap().parse().unwrap();
-    assert_eq!(
-        ram_static, elf_ram,
-        "info's static RAM vs arm-none-eabi-size"
+    // The firmware measures the RAM span from .data's start to .uninit's end, which also holds
+    // the alignment padding between the sections (less than one 16-byte alignment each).
+    assert!(
+        ram_static >= elf_ram && ram_static - elf_ram < 32,
+        "info's static RAM {ram_static} vs arm-none-eabi-size's {elf_ram}"
     );
     let inference_stack: u64 = field(&info, "inference_stack").unwrap().parse().unwrap();
     assert!(inference_stack > 0, "{info}");
