@@ -343,7 +343,7 @@ fn hostile_byte_streams_never_panic_and_every_line_is_answered_at_most_once() {
         let bytes: Vec<u8> = (0..len)
             .map(|_| {
                 let r = rng.next();
-                if r % 7 == 0 {
+                if r.is_multiple_of(7) {
                     (r >> 8) as u8
                 } else {
                     alphabet[(r >> 8) as usize % alphabet.len()]
