@@ -12,9 +12,12 @@ use std::time::{Duration, Instant};
 use tflite_rs::convert::{self, Activation, ConvertOptions, MlpModel, Quantize};
 use tflite_rs::micro::{quant, ElementType, Interpreter, Model};
 
+/// One dense layer for the naive loop: inputs, units, Keras-layout weights, bias, activation.
+type NaiveLayer = (usize, usize, Vec<f32>, Vec<f32>, Activation);
+
 /// The plainest correct forward pass: Keras layout weights, f32, no tricks.
 struct Naive {
-    layers: Vec<(usize, usize, Vec<f32>, Vec<f32>, Activation)>,
+    layers: Vec<NaiveLayer>,
     out_scale: Vec<f32>,
     out_mean: Vec<f32>,
 }
