@@ -16,7 +16,7 @@ step "cargo fmt --check" cargo fmt --all -- --check
 step "cargo clippy" cargo clippy --locked --all-targets -- -D warnings
 step "no_std library for thumbv7em-none-eabihf" \
   cargo build --locked --lib --no-default-features --target thumbv7em-none-eabihf
-step "cargo test" cargo test --locked
+step "cargo test" cargo test --locked --no-fail-fast
 if [ ${#failed[@]} -gt 0 ]; then
   echo "FAILED steps: ${failed[*]}"
   exit 1
