@@ -71,10 +71,15 @@ pub fn rounding_divide_by_pot(x: i32, exponent: i32) -> i32 {
 /// `x · M` for a quantized multiplier from [`quantize_multiplier`]: TFLite's
 /// `MultiplyByQuantizedMultiplier` as LiteRT builds it (single rounding):
 /// `(x · multiplier + 2^(30 − shift)) >> (31 − shift)` in 64 bits.
+///
+/// TFLite only debug-asserts that the result fits an i32; a model whose scale ratio is near
+/// 2^31 (valid scales, absurd ratio) would wrap there. Saturating instead keeps such a model
+/// monotonic: every out-of-range value clamps at the output's int8 bounds afterwards.
 pub fn multiply_by_quantized_multiplier(x: i32, multiplier: i32, shift: i32) -> i32 {
     let total_shift = (31 - shift).clamp(1, 62);
     let round = 1i64 << (total_shift - 1);
-    ((x as i64 * multiplier as i64 + round) >> total_shift) as i32
+    ((x as i64 * multiplier as i64 + round) >> total_shift).clamp(i32::MIN as i64, i32::MAX as i64)
+        as i32
 }
 
 /// `x · M`, double-rounding form (`RDBPOT(SRDHM(x · 2^left, M), right)`), the build of

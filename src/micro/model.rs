@@ -459,6 +459,14 @@ impl<'a> Model<'a> {
         }
         let sg = subgraphs.table(0).map_err(fb("Model.subgraphs[0]"))?;
         let buffers = root.vector(MODEL_BUFFERS, 4).map_err(fb("Model.buffers"))?;
+        // Every buffer must lie inside the file, also those no tensor uses (metadata): a
+        // truncated or damaged file is refused as a whole, as a FlatBuffers verifier would.
+        if let Some(bv) = &buffers {
+            for i in 0..bv.len() {
+                let b = bv.table(i).map_err(fb("Model.buffers[]"))?;
+                b.vector(BUFFER_DATA, 1).map_err(fb("Buffer.data"))?;
+            }
+        }
 
         let mut parsed = Parsed {
             bytes,
@@ -1199,8 +1207,16 @@ fn select_kernel(p: &Parsed<'_>, i: usize, op: &RawOp<'_>) -> Result<Kernel, Mod
                 (ElementType::I8, ElementType::I8, Some(a)) => {
                     let (s_in, zp_in) = per_tensor_int8(p, i, code, x)?;
                     let (s_out, zp_out) = per_tensor_int8(p, i, code, out)?;
-                    // TFLite divides the two float scales in float, then widens.
-                    let (multiplier, shift) = quantize_multiplier(f64::from(s_in / s_out));
+                    // TFLite divides the two float scales in float, then widens. Where that
+                    // overflows f32 (valid scales, absurd ratio) divide in f64 instead, so the
+                    // multiplier saturates rather than collapsing to zero.
+                    let ratio = s_in / s_out;
+                    let ratio = if ratio.is_finite() {
+                        f64::from(ratio)
+                    } else {
+                        f64::from(s_in) / f64::from(s_out)
+                    };
+                    let (multiplier, shift) = quantize_multiplier(ratio);
                     let (min, max) = int8_activation_range(a, s_out, zp_out);
                     Ok(Kernel::ClampI8 {
                         input: x as u16,
