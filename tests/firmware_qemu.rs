@@ -302,9 +302,12 @@ fn check(model_path: &Path) {
     );
     let flash: u64 = field(&info, "flash").unwrap().parse().unwrap();
     let (elf_flash, elf_ram) = firmware_support::flash_and_ram(&elf);
-    assert_eq!(
-        flash, elf_flash,
-        "info's flash figure vs arm-none-eabi-size"
+    // The firmware reports the span of flash it occupies (vector table start to the end of
+    // .data's load image), which includes the alignment padding between output sections;
+    // arm-none-eabi-size sums the sections alone. The two may differ by that padding only.
+    assert!(
+        flash >= elf_flash && flash - elf_flash < 64,
+        "info's flash figure {flash} vs arm-none-eabi-size {elf_flash}: more than section padding apart"
     );
     let ram_static: u64 = field(&info, "ram_static").unwrap().parse().unwrap();
     // The firmware measures the RAM span from .data's start to .uninit's end, which also holds
