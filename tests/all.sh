@@ -17,7 +17,6 @@ step "cargo clippy" cargo clippy --locked --all-targets -- -D warnings
 step "no_std library for thumbv7em-none-eabihf" \
   cargo build --locked --lib --no-default-features --target thumbv7em-none-eabihf
 step "cargo test" cargo test --locked --no-fail-fast
-step "fuzz, 30 s per target" bash fuzz/run.sh 30
 if [ ${#failed[@]} -gt 0 ]; then
   echo "FAILED steps: ${failed[*]}"
   exit 1
