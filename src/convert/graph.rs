@@ -229,6 +229,37 @@ fn calibrate(net: &FoldedNet, rows: &[Vec<f64>]) -> Ranges {
     Ranges { input, fc_out }
 }
 
+/// The per-tensor check every TFLite runtime makes before it runs an int8 FULLY_CONNECTED
+/// (ours in `micro::model`, LiteRT's `GetQuantizedConvolutionMultipler`):
+/// `|s_x·s_w − s_b| / s_y ≤ 0.02`, in f64. The bias scale is the float32 rounding of the
+/// product, so the check fails only when `s_x·s_w / s_y` is so large that float32's
+/// rounding error alone exceeds 2 % of an output step. Per-channel weights are not checked
+/// by the runtimes, so not here either.
+fn check_bias_scale(
+    layer: usize,
+    input_scale: f32,
+    weight_scales: &[f32],
+    bias_scales: &[f32],
+    output_scale: f32,
+) -> Result<(), ConvertError> {
+    let (&[s_w], &[s_b]) = (weight_scales, bias_scales) else {
+        return Ok(());
+    };
+    let product = f64::from(input_scale) * f64::from(s_w);
+    let diff = (product - f64::from(s_b)).abs();
+    // Written so that a NaN ratio fails too.
+    if diff / f64::from(output_scale) <= 0.02 {
+        Ok(())
+    } else {
+        Err(ConvertError::BiasScaleMismatch {
+            layer,
+            product,
+            bias_scale: s_b,
+            output_scale,
+        })
+    }
+}
+
 /// Options the lowering needs (already validated by `convert`).
 pub(crate) struct LowerOptions<'a> {
     pub quantize: Quantize,
@@ -414,6 +445,9 @@ pub(crate) fn lower(net: &FoldedNet, opts: &LowerOptions<'_>) -> Result<Graph, C
                 let in_q = x_q.ok_or(ConvertError::MissingCalibration)?;
                 let q = quant::quantize_symmetric(&l.weights, l.units, !opts.per_tensor);
                 let (bq, bscales) = quant::quantize_bias(&l.bias, in_q.scale, &q.scales);
+                let (lo, hi) = ranges.fc_out[k];
+                let out_q = quant::activation_quant(lo, hi);
+                check_bias_scale(k, in_q.scale, &q.scales, &bscales, out_q.scale)?;
                 let nz = q.scales.len();
                 let w = g.tensor(
                     name("weights"),
@@ -439,8 +473,6 @@ pub(crate) fn lower(net: &FoldedNet, opts: &LowerOptions<'_>) -> Result<Graph, C
                         min_max: None,
                     }),
                 );
-                let (lo, hi) = ranges.fc_out[k];
-                let out_q = quant::activation_quant(lo, hi);
                 let y = g.tensor(
                     name("out"),
                     vec![1, units],

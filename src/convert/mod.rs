@@ -161,6 +161,21 @@ pub enum ConvertError {
         /// Why it cannot be stored.
         reason: &'static str,
     },
+    /// A per-tensor int8 layer whose int32 bias scale, stored as float32, cannot match
+    /// input scale × weight scale within the tolerance TFLite's runtime enforces
+    /// (2 % of the output scale). It happens when `input × weight / output` is huge (about
+    /// 3·10⁵ or more): a weight far larger than the layer's calibrated output range. The
+    /// file would be refused by every TFLite runtime, ours included, so none is written.
+    BiasScaleMismatch {
+        /// Which deployed layer (0-based).
+        layer: usize,
+        /// `input_scale × weight_scale`, in f64 as the runtimes compute it.
+        product: f64,
+        /// The bias scale as float32 can store it.
+        bias_scale: f32,
+        /// The layer's output scale.
+        output_scale: f32,
+    },
     /// A dimension does not fit the format's int32 fields.
     TooLarge {
         /// What.
@@ -195,6 +210,20 @@ impl fmt::Display for ConvertError {
             } => write!(
                 f,
                 "deployed layer {layer}, {what} {index} = {value}: {reason}"
+            ),
+            ConvertError::BiasScaleMismatch {
+                layer,
+                product,
+                bias_scale,
+                output_scale,
+            } => write!(
+                f,
+                "deployed layer {layer}: per-tensor int8 cannot represent it: input scale × \
+                 weight scale = {product:e}, but the float32 bias scale {bias_scale:e} differs \
+                 from it by {:.3} output scales ({output_scale:e}) and TFLite allows 0.02 \
+                 (a weight is far beyond the layer's output range); use per-channel weights \
+                 (drop --per-tensor) or --quantize int8-weights",
+                (product - f64::from(*bias_scale)).abs() / f64::from(*output_scale)
             ),
             ConvertError::TooLarge { what } => write!(f, "too large for TFLite: {what}"),
             ConvertError::Writer { message } => write!(f, "internal writer error: {message}"),

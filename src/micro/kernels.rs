@@ -381,7 +381,10 @@ pub fn fully_connected_i8(
                     i32::from(shifts.get(c).copied().unwrap_or(0)),
                 ),
             };
-            let v = multiply_by_quantized_multiplier(acc, m, s).wrapping_add(params.output_offset);
+            // Saturating: a requantization that already saturated at i32::MIN must not wrap
+            // to a large positive value when the zero point is added.
+            let v =
+                multiply_by_quantized_multiplier(acc, m, s).saturating_add(params.output_offset);
             *out = v.clamp(params.act_min, params.act_max) as i8;
         }
     }
@@ -444,7 +447,7 @@ pub fn activation_i8(input: &[i8], output: &mut [i8], p: Int8ClampParams) {
     for (x, y) in input.iter().zip(output.iter_mut()) {
         let v = p
             .output_zero_point
-            .wrapping_add(multiply_by_quantized_multiplier(
+            .saturating_add(multiply_by_quantized_multiplier(
                 i32::from(*x) - p.input_zero_point,
                 p.multiplier,
                 p.shift,

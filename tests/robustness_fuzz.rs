@@ -1,0 +1,236 @@
+//! Inputs the cargo-fuzz targets found, each replayed through the same path as its target
+//! (fuzz/fuzz_targets/*.rs) and checked for the specific answer it must now give.
+//!
+//! The inputs live in fuzz/seeds/<target>/ so that every later fuzz run starts from them too.
+
+use std::path::Path;
+
+use tflite_rs::convert::{convert, ConvertError, ConvertOptions, IoType, MlpModel, Quantize};
+use tflite_rs::micro::{Interpreter, Model};
+
+fn seed(target: &str, name: &str) -> String {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("fuzz/seeds")
+        .join(target)
+        .join(name);
+    std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+/// Every mode and option combination the CLI offers, as the `model_json` target builds it.
+fn all_options(calibration: &[Vec<f32>]) -> Vec<ConvertOptions> {
+    let mut all = Vec::new();
+    for quantize in [
+        Quantize::None,
+        Quantize::Int8Weights,
+        Quantize::Float16,
+        Quantize::Int8,
+    ] {
+        for per_tensor in [false, true] {
+            for fold_scalers in [true, false] {
+                for io in [IoType::Float, IoType::Int8] {
+                    let int8 = quantize == Quantize::Int8;
+                    let quantized_weights =
+                        matches!(quantize, Quantize::Int8Weights | Quantize::Int8);
+                    if (per_tensor && !quantized_weights) || (io == IoType::Int8 && !int8) {
+                        continue;
+                    }
+                    all.push(ConvertOptions {
+                        quantize,
+                        per_tensor,
+                        fold_scalers,
+                        io,
+                        calibration: int8.then(|| calibration.to_vec()),
+                    });
+                }
+            }
+        }
+    }
+    all
+}
+
+/// The `model_json` target's input row and calibration rows for a model of this width.
+fn target_rows(width: usize) -> (Vec<f32>, Vec<Vec<f32>>) {
+    let x = (0..width).map(|i| i as f32 * 0.25 - 0.5).collect();
+    let calibration = (0..4)
+        .map(|r| {
+            (0..width)
+                .map(|i| ((r * 7 + i * 3) % 11) as f32 - 5.0)
+                .collect()
+        })
+        .collect();
+    (x, calibration)
+}
+
+/// Loads converted bytes with our reader and runs them once on `x` (float input) or on
+/// zeros (int8 input). Returns the float output, or `None` for int8 output.
+fn load_and_run(bytes: &[u8], x: &[f32], what: &str) -> Option<Vec<f32>> {
+    let m = Model::from_bytes(bytes).unwrap_or_else(|e| panic!("{what}: reader refuses: {e:?}"));
+    let mut arena = vec![0u8; m.arena_size()];
+    let mut it = Interpreter::new(&m, &mut arena).expect("arena_size() suffices");
+    if let Ok(input) = it.input_f32_mut(0) {
+        input.copy_from_slice(x);
+    }
+    it.invoke()
+        .unwrap_or_else(|e| panic!("{what}: invoke: {e:?}"));
+    it.output_f32(0).ok().map(<[f32]>::to_vec)
+}
+
+/// Found by a 30 s CI-style run of `model_json` (13,377 executions): a 4-12-10-8-6-3 network
+/// whose relu6 layer 1 has one weight of −2.7·10³⁵. With per-tensor int8 weights that layer's
+/// `input scale × weight scale` is ~10³¹ while its output scale is 6/255, and float32 cannot
+/// store the int32 bias scale closer to the product than 2 % of an output step, the tolerance
+/// every TFLite runtime checks at load. The converter used to write the file anyway and our
+/// reader (like LiteRT) refused it ("bias scale differs from input scale × weight scale").
+/// Now the converter refuses with `BiasScaleMismatch` naming the layer; every other mode
+/// still converts to a file that loads and runs.
+#[test]
+fn per_tensor_int8_with_a_huge_weight_is_refused_by_the_converter() {
+    let text = seed("model_json", "crash-392aa5cc-per-tensor-bias-scale.json");
+    let model = MlpModel::from_json_str(&text).unwrap();
+    assert_eq!(
+        MlpModel::from_json_str(&model.to_json_string()).unwrap(),
+        model
+    );
+    assert_eq!(model.layers[1].kernel[9][1], -0.27073e36);
+    let (x, calibration) = target_rows(model.input_width());
+    let reference = model.try_predict(&x).unwrap();
+    assert!(reference.iter().all(|v| v.is_finite()));
+    // Without folding, the file takes standardised inputs and gives standardised outputs.
+    let (sx, sy) = (
+        model.input_scaler.as_ref().unwrap(),
+        model.output_scaler.as_ref().unwrap(),
+    );
+    let x_standardised: Vec<f32> = x
+        .iter()
+        .enumerate()
+        .map(|(i, &v)| ((f64::from(v) - sx.mean[i]) / sx.scale[i]) as f32)
+        .collect();
+
+    let mut refused = 0;
+    let mut ran = 0;
+    for opts in all_options(&calibration) {
+        let what = format!("{opts:?}");
+        match (convert(&model, &opts), opts.quantize, opts.per_tensor) {
+            (
+                Err(ConvertError::BiasScaleMismatch {
+                    layer,
+                    product,
+                    bias_scale,
+                    output_scale,
+                }),
+                Quantize::Int8,
+                true,
+            ) => {
+                assert_eq!(layer, 1, "{what}");
+                let off = (product - f64::from(bias_scale)).abs() / f64::from(output_scale);
+                assert!(off > 0.02, "{what}: {off}");
+                assert!(product / f64::from(output_scale) > 1e20, "{what}");
+                let msg = convert(&model, &opts).unwrap_err().to_string();
+                assert!(
+                    msg.starts_with("deployed layer 1: per-tensor int8 cannot represent it")
+                        && msg.contains("drop --per-tensor"),
+                    "{msg}"
+                );
+                refused += 1;
+            }
+            // float16 cannot hold −2.7e35: the converter's own clear error (not new).
+            (
+                Err(ConvertError::Unrepresentable {
+                    layer: 1,
+                    what: "weight",
+                    value,
+                    ..
+                }),
+                Quantize::Float16,
+                _,
+            ) => assert_eq!(value, -0.27073e36, "{what}"),
+            (Ok(bytes), _, per_tensor) => {
+                assert!(
+                    !(opts.quantize == Quantize::Int8 && per_tensor),
+                    "{what}: must be refused"
+                );
+                let input = if opts.fold_scalers {
+                    &x
+                } else {
+                    &x_standardised
+                };
+                let y = load_and_run(&bytes, input, &what);
+                if let (Some(y), Quantize::None) = (&y, opts.quantize) {
+                    // float32: the interpreter agrees with the float reference.
+                    let y: Vec<f32> = if opts.fold_scalers {
+                        y.clone()
+                    } else {
+                        y.iter()
+                            .enumerate()
+                            .map(|(i, &v)| (f64::from(v) * sy.scale[i] + sy.mean[i]) as f32)
+                            .collect()
+                    };
+                    for (a, b) in y.iter().zip(&reference) {
+                        assert!((a - b).abs() <= 1e-4 * (1.0 + b.abs()), "{what}: {y:?}");
+                    }
+                }
+                if let Some(y) = y {
+                    assert!(y.iter().all(|v| v.is_finite()), "{what}: {y:?}");
+                }
+                ran += 1;
+            }
+            (other, _, _) => panic!("{what}: unexpected {other:?}"),
+        }
+    }
+    // per-tensor int8: {fold, no fold} × {float, int8 I/O}.
+    assert_eq!(refused, 4);
+    // float32 ×2, int8 weights ×4, per-channel int8 ×4.
+    assert_eq!(ran, 10);
+}
+
+/// The same limit on a network small enough to follow by hand: x ∈ [−0.01, 0.01] → linear
+/// identity → relu6 with weights `[w, 100]`. The output range is [0, 6], so `s_x·s_w/s_y`
+/// is about `w · 0.02/6 / 127`: w = 1000 converts and runs; w = 10³⁵ is refused per tensor
+/// but converts per channel (two channels: a single-channel "per-channel" tensor is per
+/// tensor to the runtimes), since the runtimes check the bias scale only per tensor.
+///
+/// The negative input of the per-channel file found a second bug: the requantized
+/// accumulator saturates at `i32::MIN`, and adding the output zero point (−128) wrapped it
+/// to a large positive value, so relu6 of −5·10³² gave 6 instead of 0. The int8 kernels now
+/// add zero points saturating (LiteRT's reference kernel wraps here and also answers 6; the
+/// real answer, and ours, is 0).
+#[test]
+fn bias_scale_limit_on_a_two_layer_network() {
+    let json = |w: f32| {
+        format!(
+            r#"{{"format": "tflite-rs/mlp@1", "inputs": ["x"], "outputs": ["y", "z"],
+            "layers": [
+              {{"type": "dense", "units": 1, "activation": "linear", "kernel": [[1.0]], "bias": [0.0]}},
+              {{"type": "dense", "units": 2, "activation": "relu6", "kernel": [[{w:?}, 100.0]], "bias": [0.0, 0.0]}}]}}"#
+        )
+    };
+    let calibration: Vec<Vec<f32>> = (-5..=5).map(|v| vec![v as f32 * 0.002]).collect();
+    let opts = |per_tensor| ConvertOptions {
+        quantize: Quantize::Int8,
+        per_tensor,
+        calibration: Some(calibration.clone()),
+        ..Default::default()
+    };
+
+    let small = MlpModel::from_json_str(&json(1000.0)).unwrap();
+    let bytes = convert(&small, &opts(true)).unwrap();
+    // 0.004 · 1000 = 4, well inside relu6: the int8 answer (input step 0.02/255, output
+    // step 6/255) is within a step or two of it.
+    let y = load_and_run(&bytes, &[0.004], "w = 1000").unwrap();
+    assert!((y[0] - 4.0).abs() < 0.1, "{y:?}");
+    assert!((y[1] - 0.4).abs() < 0.1, "{y:?}");
+
+    let huge = MlpModel::from_json_str(&json(1e35)).unwrap();
+    match convert(&huge, &opts(true)) {
+        Err(ConvertError::BiasScaleMismatch { layer: 1, .. }) => {}
+        other => panic!("per-tensor w = 1e35: {other:?}"),
+    }
+    let bytes = convert(&huge, &opts(false)).unwrap();
+    // Any positive input saturates at 6, anything ≤ 0 gives 0; the ordinary channel is
+    // unaffected (0.005 · 100 = 0.5).
+    let y = load_and_run(&bytes, &[0.005], "per-channel w = 1e35").unwrap();
+    assert!((y[0] - 6.0).abs() < 0.05, "{y:?}");
+    assert!((y[1] - 0.5).abs() < 0.05, "{y:?}");
+    let y = load_and_run(&bytes, &[-0.005], "per-channel w = 1e35").unwrap();
+    assert!(y[0].abs() < 0.05 && y[1].abs() < 0.05, "{y:?}");
+}
