@@ -101,11 +101,16 @@ fn run() -> Result<(), String> {
     let generated = format!(
         "/// Bytes of arena the embedded model needs (`Model::arena_size()`, computed by build.rs).\n\
          pub const ARENA_SIZE: usize = {arena};\n\
+         /// Tensors and operators of the embedded model: the capacity of the model view.\n\
+         pub const MODEL_TENSORS: usize = {tensors};\n\
+         pub const MODEL_OPERATORS: usize = {operators};\n\
          /// The embedded model's file name.\n\
          pub const MODEL_NAME: &str = {name:?};\n\
          /// The embedded model, 16-byte aligned.\n\
          pub static MODEL: &Aligned<[u8]> = &Aligned(*include_bytes!({path:?}));\n",
         path = model_path.display().to_string(),
+        tensors = model.tensor_count(),
+        operators = model.operator_count(),
     );
     write_if_changed(&out_dir.join("model.rs"), &generated)?;
     println!("cargo:rustc-env=FIRMWARE_BOARD={}", board.name);

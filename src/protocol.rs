@@ -21,7 +21,9 @@ use core::fmt::{self, Write};
 use core::hint::black_box;
 
 use crate::kinematics::{Frame, KinematicsError, Position, Robot, PAPER_DRUM_RADIUS};
-use crate::micro::{quant, ElementType, Interpreter, InterpreterError, TensorInfo};
+use crate::micro::{
+    quant, ElementType, Interpreter, InterpreterError, TensorInfo, MAX_OPERATORS, MAX_TENSORS,
+};
 
 /// Longest line accepted, in bytes, terminator excluded. A target line with six shortest
 /// round-trip `f32` values in plain notation is at most about 80 bytes.
@@ -235,8 +237,8 @@ impl fmt::Display for ProtocolError {
                 field + 1,
                 field_name(*field)
             ),
-            ProtocolError::Frame(e) => write!(f, "frame B,D,H: {e}"),
-            ProtocolError::Target(e) => write!(f, "target x,y,z: {e}"),
+            ProtocolError::Frame(e) => write!(f, "frame B,D,H: {}", KinematicsMessage(e)),
+            ProtocolError::Target(e) => write!(f, "target x,y,z: {}", KinematicsMessage(e)),
             ProtocolError::BenchRuns => write!(
                 f,
                 "bench needs a run count: bench N or bench ik N, N in 1..={MAX_BENCH_RUNS}"
@@ -245,6 +247,47 @@ impl fmt::Display for ProtocolError {
                 f.write_str("bench: this board has no instruction counter")
             }
             ProtocolError::Solve(e) => write!(f, "model: {e}"),
+        }
+    }
+}
+
+/// The kinematics errors a target line can cause, worded as `KinematicsError` words them but
+/// with the values as the `f32`s they came from (they are widened line fields, 0 or B), so the
+/// firmware needs no `f64` formatting.
+struct KinematicsMessage<'e>(&'e KinematicsError);
+
+impl fmt::Display for KinematicsMessage<'_> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let v = |x: f64| ShortestF32(x as f32);
+        match *self.0 {
+            KinematicsError::InvalidFrame { axis, value } => write!(
+                f,
+                "frame {} must be a positive, finite length in metres, got {}",
+                axis.frame_dimension(),
+                v(value)
+            ),
+            KinematicsError::InvalidDrumRadius { value } => write!(
+                f,
+                "drum radius r must be a positive, finite length in metres, got {}",
+                v(value)
+            ),
+            KinematicsError::NonFiniteTarget { axis, value } => {
+                write!(f, "target {axis} must be a finite number, got {}", v(value))
+            }
+            KinematicsError::TargetOutsideFrame {
+                axis,
+                value,
+                min,
+                max,
+            } => write!(
+                f,
+                "target {axis} = {} m is outside the reachable range [{}, {}] m",
+                v(value),
+                v(min),
+                v(max)
+            ),
+            // Forward kinematics and box bodies: not reachable from a target line.
+            _ => f.write_str("the analytic kinematics refused it"),
         }
     }
 }
@@ -264,35 +307,31 @@ pub fn parse_request(line: &[u8]) -> Result<Option<Request>, ProtocolError> {
             byte: line[column],
         });
     }
-    // Printable ASCII is UTF-8; the error arm is unreachable but costs nothing.
-    let text = core::str::from_utf8(line)
-        .map_err(|e| ProtocolError::NotText {
-            column: e.valid_up_to() + 1,
-            byte: line.get(e.valid_up_to()).copied().unwrap_or(0),
-        })?
-        .trim();
-    if text.is_empty() {
+    // Printable ASCII only from here on, so ASCII trimming is all the trimming there is.
+    let text = line.trim_ascii();
+    let Some(&first) = text.first() else {
         return Ok(None);
-    }
-    let starts_with_letter = text.as_bytes()[0].is_ascii_alphabetic();
-    if starts_with_letter && !text.contains(',') {
+    };
+    if first.is_ascii_alphabetic() && !text.contains(&b',') {
         return parse_command(text).map(Some);
     }
-    parse_target(text).map(|t| Some(Request::Solve(t)))
+    parse_fields(text).map(|t| Some(Request::Solve(t)))
 }
 
-fn parse_command(text: &str) -> Result<Request, ProtocolError> {
-    let mut words = text.split_ascii_whitespace();
+fn parse_command(text: &[u8]) -> Result<Request, ProtocolError> {
+    let mut words = text
+        .split(|b| b.is_ascii_whitespace())
+        .filter(|w| !w.is_empty());
     let request = match words.next() {
-        Some("info") => Request::Info,
-        Some("bench") => {
+        Some(b"info") => Request::Info,
+        Some(b"bench") => {
             let mut word = words.next();
-            let ik = word == Some("ik");
+            let ik = word == Some(b"ik");
             if ik {
                 word = words.next();
             }
             let runs = word
-                .and_then(|w| w.parse::<u32>().ok())
+                .and_then(parse_u32)
                 .filter(|n| (1..=MAX_BENCH_RUNS).contains(n))
                 .ok_or(ProtocolError::BenchRuns)?;
             if ik {
@@ -312,15 +351,38 @@ fn parse_command(text: &str) -> Result<Request, ProtocolError> {
     Ok(request)
 }
 
+/// `[+]digits` as `str::parse::<u32>` reads it; `None` on anything else or on overflow.
+fn parse_u32(word: &[u8]) -> Option<u32> {
+    let digits = word.strip_prefix(b"+").unwrap_or(word);
+    if digits.is_empty() {
+        return None;
+    }
+    digits.iter().try_fold(0u32, |n, &b| {
+        let d = b.wrapping_sub(b'0');
+        if d > 9 {
+            return None;
+        }
+        n.checked_mul(10)?.checked_add(u32::from(d))
+    })
+}
+
 /// Parses and checks `x,y,z,B,D,H`: six finite numbers, a valid frame, a target inside it.
 pub fn parse_target(text: &str) -> Result<Target, ProtocolError> {
-    let found = text.split(',').count();
+    parse_fields(text.trim().as_bytes())
+}
+
+fn parse_fields(text: &[u8]) -> Result<Target, ProtocolError> {
+    let found = text.split(|&b| b == b',').count();
     if found != 6 {
         return Err(ProtocolError::FieldCount { found });
     }
     let mut features = [0f32; 6];
-    for (field, (slot, word)) in features.iter_mut().zip(text.split(',')).enumerate() {
-        let value = parse_f32(word.trim()).map_err(|e| match e {
+    for (field, (slot, word)) in features
+        .iter_mut()
+        .zip(text.split(|&b| b == b','))
+        .enumerate()
+    {
+        let value = parse_f32_bytes(word.trim_ascii()).map_err(|e| match e {
             NumberError::Syntax => ProtocolError::NotANumber { field },
             NumberError::TooManyDigits => ProtocolError::TooManyDigits { field },
         })?;
@@ -460,7 +522,10 @@ impl<S: Solver> Service<S> {
     ) -> fmt::Result {
         let result = match request {
             Request::Solve(target) => match self.solve_checked(&target.features) {
-                Ok(t) => return writeln!(out, "{},{},{},{}", t[0], t[1], t[2], t[3]),
+                Ok(t) => {
+                    let [a, b, c, d] = t.map(ShortestF32);
+                    return writeln!(out, "{a},{b},{c},{d}");
+                }
                 Err(e) => Err(ProtocolError::Solve(e)),
             },
             Request::Info => return self.info(platform, out),
@@ -676,16 +741,21 @@ fn io_of(tensor: &TensorInfo<'_>, which: &'static str, expected: usize) -> Resul
 
 /// The protocol's [`Solver`] on the micro-interpreter: any model with one input of 6 values
 /// (x, y, z, B, D, H in metres) and one output of 4 (radians), FLOAT32 or INT8 at either end.
-pub struct MicroSolver<'m, 'a> {
-    interpreter: Interpreter<'m, 'a>,
+///
+/// `T` and `O` are the model view's capacity (see [`Model`](crate::micro::Model)).
+pub struct MicroSolver<'m, 'a, const T: usize = MAX_TENSORS, const O: usize = MAX_OPERATORS> {
+    interpreter: Interpreter<'m, 'a, T, O>,
     input: Io,
     output: Io,
     name: &'static str,
 }
 
-impl<'m, 'a> MicroSolver<'m, 'a> {
+impl<'m, 'a, const T: usize, const O: usize> MicroSolver<'m, 'a, T, O> {
     /// Wraps an interpreter; `name` identifies the model in `info`.
-    pub fn new(interpreter: Interpreter<'m, 'a>, name: &'static str) -> Result<Self, SetupError> {
+    pub fn new(
+        interpreter: Interpreter<'m, 'a, T, O>,
+        name: &'static str,
+    ) -> Result<Self, SetupError> {
         let model = interpreter.model();
         let (inputs, outputs) = (model.input_count(), model.output_count());
         let (Some(input), Some(output), 1, 1) = (model.input(0), model.output(0), inputs, outputs)
@@ -723,7 +793,7 @@ impl<'m, 'a> MicroSolver<'m, 'a> {
     }
 }
 
-impl Solver for MicroSolver<'_, '_> {
+impl<const T: usize, const O: usize> Solver for MicroSolver<'_, '_, T, O> {
     fn solve(&mut self, features: &[f32; 6]) -> Result<[f32; 4], SolveError> {
         // Element counts were checked in `new`, so the slices above have the right lengths;
         // any interpreter error is reported, not unwrapped.
@@ -773,7 +843,12 @@ impl Solver for MicroSolver<'_, '_> {
                 }
                 out.write_str(if sep == '[' { "[]" } else { "]" })?;
                 if let (ElementType::I8, Some(q)) = (t.element_type(), t.quantization()) {
-                    write!(out, "(scale={},zero_point={})", q.scale(), q.zero_point())?;
+                    write!(
+                        out,
+                        "(scale={},zero_point={})",
+                        ShortestF32(q.scale()),
+                        q.zero_point()
+                    )?;
                 }
             }
         }
@@ -816,7 +891,11 @@ pub enum NumberError {
 /// assert!(parse_f32("1.2.3").is_err());
 /// ```
 pub fn parse_f32(text: &str) -> Result<f32, NumberError> {
-    let bytes = text.as_bytes();
+    parse_f32_bytes(text.as_bytes())
+}
+
+/// [`parse_f32`] on bytes.
+fn parse_f32_bytes(bytes: &[u8]) -> Result<f32, NumberError> {
     let (negative, rest) = match bytes.first() {
         Some(b'-') => (true, &bytes[1..]),
         Some(b'+') => (false, &bytes[1..]),
@@ -1037,5 +1116,215 @@ impl Wide {
             borrow = b1 || b2;
         }
         Wide(out)
+    }
+}
+
+/// An `f32` shown exactly as `core`'s `{}` shows it (shortest digits that parse back to the
+/// same value, plain notation, `-0`, `inf`, `NaN`), without core's float formatting machinery
+/// (Grisu and Dragon for `f32` and `f64`, exact and shortest, about 20 KB on a Cortex-M4).
+///
+/// The digits come from Steele & White's free-format algorithm on exact big integers, the
+/// rules Dragon4 in `core` follows: the shortest digit string inside the rounding interval of
+/// the value (its bounds included when the significand is even), and of those the one
+/// nearest the value, ties rounded up. Width, precision and other flags are ignored.
+///
+/// ```
+/// use tflite_rs::protocol::ShortestF32;
+/// for v in [0.1f32, -2.5e-3, 1e-45, 3.4028235e38, 16777216.0, -0.0] {
+///     assert_eq!(ShortestF32(v).to_string(), v.to_string());
+/// }
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ShortestF32(pub f32);
+
+impl fmt::Display for ShortestF32 {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write_f32(f, self.0)
+    }
+}
+
+/// Writes `v` as [`ShortestF32`] does.
+pub fn write_f32<W: Write + ?Sized>(out: &mut W, v: f32) -> fmt::Result {
+    if v.is_nan() {
+        return out.write_str("NaN");
+    }
+    if v.is_sign_negative() {
+        out.write_char('-')?;
+    }
+    if v.is_infinite() {
+        return out.write_str("inf");
+    }
+    let mut digits = [0u8; 9];
+    let (len, k) = shortest_digits(v.abs(), &mut digits);
+    // value = 0.d1 d2 … dlen × 10^k
+    let zeros = |out: &mut W, n: i32| -> fmt::Result {
+        for _ in 0..n {
+            out.write_char('0')?;
+        }
+        Ok(())
+    };
+    let digit = |d: u8| char::from(b'0' + d);
+    if k <= 0 {
+        out.write_str("0.")?;
+        zeros(out, -k)?;
+        for &d in &digits[..len] {
+            out.write_char(digit(d))?;
+        }
+    } else {
+        for (i, &d) in digits[..len].iter().enumerate() {
+            if i as i32 == k {
+                out.write_char('.')?;
+            }
+            out.write_char(digit(d))?;
+        }
+        zeros(out, k - len as i32)?;
+    }
+    Ok(())
+}
+
+/// The shortest round-trip digits of a finite `v ≥ 0` into `digits`: returns how many and the
+/// decimal exponent `k`, value ≈ 0.d1 d2 … × 10^k. Zero gives the one digit 0 and `k` = 1.
+fn shortest_digits(v: f32, digits: &mut [u8; 9]) -> (usize, i32) {
+    let bits = v.to_bits();
+    let (biased, fraction) = ((bits >> 23) & 0xff, bits & 0x7f_ffff);
+    if biased == 0 && fraction == 0 {
+        digits[0] = 0;
+        return (1, 1);
+    }
+    let (m, e) = if biased == 0 {
+        (fraction, -149)
+    } else {
+        (fraction | 1 << 23, biased as i32 - 150)
+    };
+    // Round to nearest, ties to even: an even significand owns the bounds of its interval.
+    let inclusive = m & 1 == 0;
+    // value = r / s; the interval reaches up to (r + up) / s and down to (r − down) / s. At a
+    // power of two (not the smallest normal) the gap below is half the gap above.
+    let closer_below = fraction == 0 && biased > 1;
+    let shift = u32::from(closer_below);
+    let (e_pos, e_neg) = (e.max(0) as u32, (-e).max(0) as u32);
+    let mut r = Big::from(m).shl(e_pos + 1 + shift);
+    let mut s = Big::from(1).shl(e_neg + 1 + shift);
+    let mut up = Big::from(1).shl(e_pos + shift);
+    let mut down = Big::from(1).shl(e_pos);
+    // `a` reaches `b` (or passes it, for exclusive bounds).
+    let reaches = |a: &Big, b: &Big| match a.cmp(b) {
+        core::cmp::Ordering::Greater => true,
+        core::cmp::Ordering::Equal => inclusive,
+        core::cmp::Ordering::Less => false,
+    };
+    // k: the smallest power of ten the interval's top does not reach.
+    let mut k = 0i32;
+    while reaches(&r.add(&up), &s) {
+        s = s.mul_small(10);
+        k += 1;
+    }
+    while !reaches(&r.add(&up).mul_small(10), &s) {
+        r = r.mul_small(10);
+        up = up.mul_small(10);
+        down = down.mul_small(10);
+        k -= 1;
+    }
+    let mut len = 0;
+    loop {
+        r = r.mul_small(10);
+        up = up.mul_small(10);
+        down = down.mul_small(10);
+        let mut d = 0u8;
+        while r.cmp(&s) != core::cmp::Ordering::Less {
+            r = r.sub(&s);
+            d += 1;
+        }
+        let low = reaches(&down, &r);
+        let high = reaches(&r.add(&up), &s);
+        if low || high || len + 1 == digits.len() {
+            let round_up = high && (!low || r.shl(1).cmp(&s) != core::cmp::Ordering::Less);
+            digits[len] = d;
+            len += 1;
+            if round_up {
+                // Carry through trailing nines: 0.999 → 1.000 is 0.1 × 10^(k+1).
+                let mut i = len;
+                while i > 0 && digits[i - 1] == 9 {
+                    i -= 1;
+                }
+                if i == 0 {
+                    digits[0] = 1;
+                    len = 1;
+                    k += 1;
+                } else {
+                    digits[i - 1] += 1;
+                    len = i;
+                }
+            }
+            return (len, k);
+        }
+        digits[len] = d;
+        len += 1;
+    }
+}
+
+/// An unsigned integer of 224 bits, little-endian 32-bit words: the exact scaled values of
+/// [`shortest_digits`] stay below 2^180 (the smallest subnormal times 10^45 and a digit).
+#[derive(Clone, Copy)]
+struct Big([u32; 7]);
+
+impl Big {
+    fn from(v: u32) -> Big {
+        let mut w = [0; 7];
+        w[0] = v;
+        Big(w)
+    }
+    fn shl(self, n: u32) -> Big {
+        let (words, bits) = ((n / 32) as usize, n % 32);
+        let mut out = [0u32; 7];
+        for i in (0..7usize).rev() {
+            let lo = i.checked_sub(words).map_or(0, |j| self.0[j]);
+            let below = i.checked_sub(words + 1).map_or(0, |j| self.0[j]);
+            out[i] = if bits == 0 {
+                lo
+            } else {
+                (lo << bits) | (below >> (32 - bits))
+            };
+        }
+        Big(out)
+    }
+    fn mul_small(self, k: u32) -> Big {
+        let mut out = [0u32; 7];
+        let mut carry = 0u64;
+        for (o, &w) in out.iter_mut().zip(&self.0) {
+            let p = u64::from(w) * u64::from(k) + carry;
+            *o = p as u32;
+            carry = p >> 32;
+        }
+        Big(out)
+    }
+    fn add(&self, other: &Big) -> Big {
+        let mut out = [0u32; 7];
+        let mut carry = 0u64;
+        for (i, o) in out.iter_mut().enumerate() {
+            let p = u64::from(self.0[i]) + u64::from(other.0[i]) + carry;
+            *o = p as u32;
+            carry = p >> 32;
+        }
+        Big(out)
+    }
+    fn sub(&self, other: &Big) -> Big {
+        let mut out = [0u32; 7];
+        let mut borrow = 0u32;
+        for (i, o) in out.iter_mut().enumerate() {
+            let (d1, b1) = self.0[i].overflowing_sub(other.0[i]);
+            let (d2, b2) = d1.overflowing_sub(borrow);
+            *o = d2;
+            borrow = u32::from(b1 || b2);
+        }
+        Big(out)
+    }
+    fn cmp(&self, other: &Big) -> core::cmp::Ordering {
+        for i in (0..7).rev() {
+            if self.0[i] != other.0[i] {
+                return self.0[i].cmp(&other.0[i]);
+            }
+        }
+        core::cmp::Ordering::Equal
     }
 }

@@ -479,3 +479,55 @@ fn parse_f32_matches_core_bit_for_bit() {
         }
     }
 }
+
+/// `ShortestF32` against core's `{}` on every kind of `f32`: each binade's first and last
+/// thousands of significands (powers of two, where the interval is lopsided, and their
+/// neighbours), all subnormals near the bottom, integers around 2^24, decimal-looking values
+/// and a million random bit patterns. The firmware's answers are these strings, so they must be
+/// core's byte for byte.
+#[test]
+fn shortest_f32_matches_core_display() {
+    use tflite_rs::protocol::ShortestF32;
+    let check = |v: f32| {
+        let (ours, core) = (ShortestF32(v).to_string(), v.to_string());
+        assert_eq!(ours, core, "bits {:#010x}", v.to_bits());
+    };
+    for v in [
+        0.0f32,
+        -0.0,
+        f32::NAN,
+        f32::INFINITY,
+        f32::NEG_INFINITY,
+        f32::MIN_POSITIVE,
+        f32::MAX,
+        f32::MIN,
+        f32::EPSILON,
+        1e-45,
+        0.1,
+        0.3,
+        1.0 / 3.0,
+        123456.79,
+        16777216.0,
+        16777217.0,
+        1e30,
+        9.999999e-5,
+    ] {
+        check(v);
+    }
+    for biased in 0..255u32 {
+        for fraction in (0..2000u32).chain((1 << 23) - 2000..1 << 23) {
+            let bits = biased << 23 | fraction;
+            check(f32::from_bits(bits));
+            check(-f32::from_bits(bits));
+        }
+    }
+    for n in 0..200_000u32 {
+        check(n as f32 * 0.001);
+        check(f32::from_bits(n));
+        check(16_700_000.0 + n as f32);
+    }
+    let mut rng = Rng(0x5eed_f10a_7000_0001);
+    for _ in 0..1_000_000 {
+        check(f32::from_bits(rng.next() as u32));
+    }
+}

@@ -29,22 +29,37 @@ use tflite_rs::protocol::{MicroSolver, Service};
 #[repr(C, align(16))]
 pub struct Aligned<T: ?Sized>(pub T);
 
-// ARENA_SIZE, MODEL_NAME and MODEL, written by build.rs from the model file.
+// ARENA_SIZE, MODEL_TENSORS, MODEL_OPERATORS, MODEL_NAME and MODEL, written by build.rs from
+// the model file.
 include!(concat!(env!("OUT_DIR"), "/model.rs"));
 
 static mut ARENA: Aligned<[u8; ARENA_SIZE]> = Aligned([0; ARENA_SIZE]);
 
-/// The validated model view. It lives in `.bss`, not in `main`'s frame, so the stack holds
-/// it only while `Model::from_bytes` builds it.
-static mut MODEL_VIEW: MaybeUninit<Model<'static>> = MaybeUninit::uninit();
+/// The model view, with room for exactly the embedded model's tensors and operators.
+type EmbeddedModel = Model<'static, MODEL_TENSORS, MODEL_OPERATORS>;
+
+/// The validated model view, in `.bss` (uninitialised, so no initial image in flash):
+/// `Model::load` fills it in place, so it is never built on the stack and copied.
+static mut MODEL_VIEW: MaybeUninit<EmbeddedModel> = MaybeUninit::uninit();
 
 /// Validates the embedded model (build.rs already did, with the same code) into `MODEL_VIEW`.
 #[inline(never)]
-fn load_model(uart: &mut board::Uart) -> &'static Model<'static> {
-    match Model::from_bytes(&MODEL.0) {
-        // SAFETY: called once, from `main`, before any other use of MODEL_VIEW.
-        Ok(model) => unsafe { (*addr_of_mut!(MODEL_VIEW)).write(model) },
-        Err(e) => board::fail(uart, format_args!("embedded model {MODEL_NAME}: {e}")),
+fn load_model(uart: &mut board::Uart) -> &'static EmbeddedModel {
+    // SAFETY: called once, from `main`, before any other use of MODEL_VIEW; the only
+    // reference ever made to it is this one, shared from here on.
+    let view = unsafe { (*addr_of_mut!(MODEL_VIEW)).write(Model::empty()) };
+    match view.load(&MODEL.0) {
+        Ok(()) => view,
+        // build.rs ran this same validation on these same bytes and printed any error in full,
+        // so a failure here means the flash image is damaged. Not rendering the error keeps
+        // every validation message (several KB of text) out of the firmware.
+        Err(_) => board::fail(
+            uart,
+            format_args!(
+                "embedded model {MODEL_NAME} fails validation on the board although build.rs \
+                 accepted it: the flash image is damaged; reflash"
+            ),
+        ),
     }
 }
 

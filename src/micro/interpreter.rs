@@ -4,17 +4,19 @@ use core::ops::Range;
 
 use super::fixed_point::quantize_multiplier;
 use super::kernels::{self, FloatData, Requantize, WeightScales};
-use super::model::{Kernel, Location, LutFunction, Model, Requant, ARENA_ALIGN};
-use super::types::{ElementType, InterpreterError};
+use super::model::{Kernel, Location, LutFunction, Model, Requant, TensorMeta, ARENA_ALIGN};
+use super::types::{ElementType, InterpreterError, MAX_OPERATORS, MAX_TENSORS};
 
 /// Runs a validated [`Model`] in a caller-provided arena; allocates nothing.
 ///
 /// The arena holds the planned activations, the scratch of hybrid kernels and the
 /// per-channel multipliers; its start is aligned internally, so any `&mut [u8]` of at least
 /// [`Model::arena_size`] bytes works. Graph inputs keep their values across `invoke`.
+///
+/// `T` and `O` are the model view's capacity (see [`Model`]); they default to the library's.
 #[derive(Debug)]
-pub struct Interpreter<'m, 'a> {
-    model: &'m Model<'m>,
+pub struct Interpreter<'m, 'a, const T: usize = MAX_TENSORS, const O: usize = MAX_OPERATORS> {
+    model: &'m Model<'m, T, O>,
     arena: &'a mut [u8],
 }
 
@@ -28,7 +30,14 @@ fn carve<'x, const N: usize>(
     for (i, o) in order.iter_mut().enumerate() {
         *o = i;
     }
-    order.sort_unstable_by_key(|&i| ranges[i].start);
+    // Insertion sort by start: N is two or three, and no sort routine gets linked.
+    for k in 1..N {
+        let mut j = k;
+        while j > 0 && ranges[order[j - 1]].start > ranges[order[j]].start {
+            order.swap(j - 1, j);
+            j -= 1;
+        }
+    }
     let mut slots: [Option<&'x mut [u8]>; N] = core::array::from_fn(|_| None);
     let mut rest: &'x mut [u8] = arena;
     let mut pos = 0usize;
@@ -65,11 +74,11 @@ fn f32s_mut(op: usize, b: &mut [u8]) -> Result<&mut [f32], InterpreterError> {
     bytemuck::try_cast_slice_mut(b).map_err(|_| InterpreterError::Internal { op })
 }
 
-impl<'m, 'a> Interpreter<'m, 'a> {
+impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
     /// Prepares `model` to run in `arena`. Fails with
     /// [`ArenaTooSmall`](InterpreterError::ArenaTooSmall) if the arena (after aligning its
     /// start) cannot hold the plan; computes the per-channel multipliers into the arena.
-    pub fn new(model: &'m Model<'m>, arena: &'a mut [u8]) -> Result<Self, InterpreterError> {
+    pub fn new(model: &'m Model<'m, T, O>, arena: &'a mut [u8]) -> Result<Self, InterpreterError> {
         let plan = model.plan_bytes;
         let given = arena.len();
         let pad = arena.as_ptr().align_offset(ARENA_ALIGN);
@@ -152,7 +161,7 @@ impl<'m, 'a> Interpreter<'m, 'a> {
     }
 
     /// The model this interpreter runs.
-    pub fn model(&self) -> &'m Model<'m> {
+    pub fn model(&self) -> &'m Model<'m, T, O> {
         self.model
     }
 
@@ -259,7 +268,7 @@ impl<'m, 'a> Interpreter<'m, 'a> {
     }
 
     fn constant(&self, t: usize) -> &'m [u8] {
-        Self::view(self.model).constant(t)
+        view(self.model).constant(t)
     }
 
     fn run_op(&mut self, i: usize, kernel: &Kernel) -> Result<(), InterpreterError> {
@@ -277,7 +286,7 @@ impl<'m, 'a> Interpreter<'m, 'a> {
                 ];
                 let [x, w, b, y] = carve(&mut *self.arena, ranges).ok_or(internal)?;
                 let (x, w, b) = (&*x, &*w, &*b);
-                let this = Interpreter::<'m, '_>::view(model);
+                let this = view(model);
                 let weights = this.float_data(fc.weights as usize, w, i)?;
                 let bias = match bias_t {
                     Some(t) => Some(this.float_data(t, b, i)?),
@@ -309,7 +318,7 @@ impl<'m, 'a> Interpreter<'m, 'a> {
                     scratch as usize..scratch as usize + fc.in_dim as usize,
                 ];
                 let [x, b, y, s] = carve(&mut *self.arena, ranges).ok_or(internal)?;
-                let this = Interpreter::<'m, '_>::view(model);
+                let this = view(model);
                 let bias = match bias_t {
                     Some(t) => Some(this.float_data(t, b, i)?),
                     None => None,
@@ -367,7 +376,7 @@ impl<'m, 'a> Interpreter<'m, 'a> {
                         shifts: bytemuck::cast_slice(&*s),
                     },
                 };
-                let this = Interpreter::<'m, '_>::view(model);
+                let this = view(model);
                 kernels::fully_connected_i8(
                     bytemuck::cast_slice(&*x),
                     bytemuck::cast_slice(this.constant(fc.weights as usize)),
@@ -478,17 +487,21 @@ impl<'m, 'a> Interpreter<'m, 'a> {
         let ranges = [self.range(input as usize), self.range(output as usize)];
         carve(&mut *self.arena, ranges)
     }
+}
 
-    /// A read-only view used to resolve constants while the arena is mutably split.
-    fn view(model: &'m Model<'m>) -> ModelView<'m> {
-        ModelView { model }
+/// A read-only view used to resolve constants while the arena is mutably split.
+fn view<'m, const T: usize, const O: usize>(model: &'m Model<'m, T, O>) -> ModelView<'m> {
+    ModelView {
+        bytes: model.bytes(),
+        tensors: &model.tensors,
     }
 }
 
 /// Resolves tensor data from the model alone (constants, folded float16), or from an
 /// already split arena slot.
 struct ModelView<'m> {
-    model: &'m Model<'m>,
+    bytes: &'m [u8],
+    tensors: &'m [TensorMeta<'m>],
 }
 
 impl<'m> ModelView<'m> {
@@ -501,11 +514,11 @@ impl<'m> ModelView<'m> {
     where
         'm: 'x,
     {
-        let m = self.model;
+        let m = self;
         Ok(match m.tensors[t].location {
             Location::Arena { .. } => FloatData::Native(f32s(op, slot)?),
             Location::Constant { start, len } => {
-                let b = &m.bytes()[start as usize..(start + len) as usize];
+                let b = &m.bytes[start as usize..(start + len) as usize];
                 match m.tensors[t].ty {
                     ElementType::F16 => FloatData::Half(b),
                     _ => FloatData::LittleEndian(b),
@@ -513,7 +526,7 @@ impl<'m> ModelView<'m> {
             }
             Location::FoldedHalf { source } => match m.tensors[source as usize].location {
                 Location::Constant { start, len } => {
-                    FloatData::Half(&m.bytes()[start as usize..(start + len) as usize])
+                    FloatData::Half(&m.bytes[start as usize..(start + len) as usize])
                 }
                 _ => return Err(InterpreterError::Internal { op }),
             },
@@ -522,9 +535,9 @@ impl<'m> ModelView<'m> {
     }
 
     fn constant(&self, t: usize) -> &'m [u8] {
-        match self.model.tensors[t].location {
+        match self.tensors[t].location {
             Location::Constant { start, len } => {
-                &self.model.bytes()[start as usize..(start + len) as usize]
+                &self.bytes[start as usize..(start + len) as usize]
             }
             _ => &[],
         }

@@ -210,12 +210,15 @@ pub(crate) struct OpPlan {
 /// let theta = interp.output_f32(0)?;
 /// # let _ = theta; Ok(()) }
 /// ```
+///
+/// `T` and `O` are its capacity: the most tensors and operators it holds (by default
+/// [`MAX_TENSORS`] and [`MAX_OPERATORS`]). Firmware sizes them to its embedded model.
 #[derive(Debug)]
-pub struct Model<'a> {
+pub struct Model<'a, const T: usize = MAX_TENSORS, const O: usize = MAX_OPERATORS> {
     bytes: &'a [u8],
     description: Option<&'a str>,
-    pub(crate) tensors: Vec<TensorMeta<'a>, MAX_TENSORS>,
-    pub(crate) ops: Vec<OpPlan, MAX_OPERATORS>,
+    pub(crate) tensors: Vec<TensorMeta<'a>, T>,
+    pub(crate) ops: Vec<OpPlan, O>,
     pub(crate) inputs: Vec<u16, MAX_GRAPH_IO>,
     pub(crate) outputs: Vec<u16, MAX_GRAPH_IO>,
     planned_bytes: usize,
@@ -418,15 +421,130 @@ impl OperatorInfo {
     }
 }
 
+/// What kernel selection reads: the model bytes and the tensors parsed so far.
 struct Parsed<'a> {
     bytes: &'a [u8],
-    tensors: Vec<TensorMeta<'a>, MAX_TENSORS>,
+    tensors: &'a [TensorMeta<'a>],
 }
 
 impl<'a> Model<'a> {
     /// Validates `bytes` as a TFLite model and plans it. Nothing is copied: tensors and
     /// weights are read in place later. Any problem is an error naming where it is.
+    ///
+    /// The view has the default capacity ([`MAX_TENSORS`], [`MAX_OPERATORS`]); a board that
+    /// knows its model at build time uses [`Model::empty`] with smaller capacities and
+    /// [`Model::load`] into a static instead, so the view is neither large nor copied.
     pub fn from_bytes(bytes: &'a [u8]) -> Result<Model<'a>, ModelError> {
+        let mut model = Model::empty();
+        model.load(bytes)?;
+        Ok(model)
+    }
+}
+
+/// Where the planner reads the lifetimes of a model's arena buffers and writes their offsets:
+/// tensors `0..tensors.len()` first, then one scratch buffer per operator.
+struct ArenaBuffers<'x, 'a> {
+    tensors: &'x mut [TensorMeta<'a>],
+    inputs: &'x [u16],
+    outputs: &'x [u16],
+    producer: &'x [Option<u16>],
+    last_use: &'x [Option<u16>],
+    scratch_sizes: &'x [u32],
+    scratch_at: &'x mut [u32],
+    n_ops: usize,
+}
+
+/// Marks a buffer the planner has not placed yet.
+const UNPLACED: u32 = u32::MAX;
+
+impl planner::Buffers for ArenaBuffers<'_, '_> {
+    fn count(&self) -> usize {
+        self.tensors.len() + self.n_ops
+    }
+
+    fn request(&self, k: usize) -> Option<Request> {
+        if let Some(meta) = self.tensors.get(k) {
+            if !matches!(meta.location, Location::Arena { .. }) {
+                return None;
+            }
+            let t = k as u16;
+            let is_io = self.inputs.contains(&t) || self.outputs.contains(&t);
+            let first = self.producer[k].map_or(0, usize::from);
+            let last = if is_io {
+                self.n_ops
+            } else {
+                self.last_use[k].map_or(first, usize::from).max(first)
+            };
+            return Some(Request {
+                size: meta.bytes as usize,
+                first,
+                last,
+            });
+        }
+        let i = k - self.tensors.len();
+        match self.scratch_sizes[i] {
+            0 => None,
+            size => Some(Request {
+                size: size as usize,
+                first: i,
+                last: i,
+            }),
+        }
+    }
+
+    fn offset(&self, k: usize) -> Option<usize> {
+        let at = match self.tensors.get(k) {
+            Some(meta) => match meta.location {
+                Location::Arena { offset } => offset,
+                _ => UNPLACED,
+            },
+            None => self.scratch_at[k - self.tensors.len()],
+        };
+        (at != UNPLACED).then_some(at as usize)
+    }
+
+    fn set_offset(&mut self, k: usize, offset: usize) {
+        let n = self.tensors.len();
+        match self.tensors.get_mut(k) {
+            Some(meta) => {
+                meta.location = Location::Arena {
+                    offset: offset as u32,
+                }
+            }
+            None => self.scratch_at[k - n] = offset as u32,
+        }
+    }
+}
+
+impl<'a, const T: usize, const O: usize> Model<'a, T, O> {
+    /// A view holding no model (no tensors, no operators), for a `static` that
+    /// [`load`](Self::load) fills in place. `T` and `O` are the most tensors and operators the
+    /// view can hold; a model with more is refused with [`ModelError::TooMany`].
+    pub const fn empty() -> Self {
+        Model {
+            bytes: &[],
+            description: None,
+            tensors: Vec::new(),
+            ops: Vec::new(),
+            inputs: Vec::new(),
+            outputs: Vec::new(),
+            planned_bytes: 0,
+            plan_bytes: 0,
+        }
+    }
+
+    /// Validates `bytes` as a TFLite model and plans it into this view, in place (the view is
+    /// never built on the stack and copied). On an error the view is left empty.
+    pub fn load(&mut self, bytes: &'a [u8]) -> Result<(), ModelError> {
+        let result = self.load_checked(bytes);
+        if result.is_err() {
+            *self = Model::empty();
+        }
+        result
+    }
+
+    fn load_checked(&mut self, bytes: &'a [u8]) -> Result<(), ModelError> {
+        *self = Model::empty();
         if bytes.len() < 8 {
             return Err(ModelError::TooShort { len: bytes.len() });
         }
@@ -440,7 +558,8 @@ impl<'a> Model<'a> {
         if version != 3 {
             return Err(ModelError::UnsupportedVersion { found: version });
         }
-        let description = root
+        self.bytes = bytes;
+        self.description = root
             .str(MODEL_DESCRIPTION)
             .map_err(fb("Model.description"))?;
         let codes = root
@@ -468,33 +587,45 @@ impl<'a> Model<'a> {
             }
         }
 
-        let mut parsed = Parsed {
-            bytes,
-            tensors: Vec::new(),
-        };
         if let Some(tv) = sg
             .vector(SUBGRAPH_TENSORS, 4)
             .map_err(fb("SubGraph.tensors"))?
         {
-            if tv.len() > MAX_TENSORS {
+            if tv.len() > T {
                 return Err(ModelError::TooMany {
                     what: "tensors",
                     count: tv.len(),
-                    max: MAX_TENSORS,
+                    max: T,
                 });
             }
             for i in 0..tv.len() {
                 let t = tv.table(i).map_err(fb("SubGraph.tensors[]"))?;
                 let meta = parse_tensor(i, &t, buffers.as_ref())?;
-                let _ = parsed.tensors.push(meta);
+                let _ = self.tensors.push(meta);
             }
         }
-        let n_tensors = parsed.tensors.len();
+        let n_tensors = self.tensors.len();
+        let is_constant = |tensors: &[TensorMeta<'_>], t: usize| {
+            matches!(tensors[t].location, Location::Constant { .. })
+        };
 
-        let inputs = graph_io(&sg, SUBGRAPH_INPUTS, "SubGraph.inputs", n_tensors)?;
-        let outputs = graph_io(&sg, SUBGRAPH_OUTPUTS, "SubGraph.outputs", n_tensors)?;
+        graph_io(
+            &sg,
+            SUBGRAPH_INPUTS,
+            "SubGraph.inputs",
+            n_tensors,
+            &mut self.inputs,
+        )?;
+        graph_io(
+            &sg,
+            SUBGRAPH_OUTPUTS,
+            "SubGraph.outputs",
+            n_tensors,
+            &mut self.outputs,
+        )?;
+        let (inputs, outputs) = (&self.inputs, &self.outputs);
         for &t in inputs.iter() {
-            if parsed.is_constant(t as usize) {
+            if is_constant(&self.tensors, t as usize) {
                 return Err(ModelError::Dataflow {
                     op: 0,
                     tensor: t as usize,
@@ -508,14 +639,14 @@ impl<'a> Model<'a> {
             .vector(SUBGRAPH_OPERATORS, 4)
             .map_err(fb("SubGraph.operators"))?;
         let n_ops = ops_v.map_or(0, |v| v.len());
-        if n_ops > MAX_OPERATORS {
+        if n_ops > O {
             return Err(ModelError::TooMany {
                 what: "operators",
                 count: n_ops,
-                max: MAX_OPERATORS,
+                max: O,
             });
         }
-        let mut raw: Vec<RawOp<'a>, MAX_OPERATORS> = Vec::new();
+        let mut raw: Vec<RawOp<'a>, O> = Vec::new();
         if let Some(ops_v) = ops_v {
             for i in 0..n_ops {
                 let t = ops_v.table(i).map_err(fb("SubGraph.operators[]"))?;
@@ -524,16 +655,17 @@ impl<'a> Model<'a> {
         }
 
         // Data flow: every read after its write, one write per tensor.
-        let mut producer: [Option<u16>; MAX_TENSORS] = [None; MAX_TENSORS];
-        let mut last_use: [Option<u16>; MAX_TENSORS] = [None; MAX_TENSORS];
+        let mut producer: [Option<u16>; T] = [None; T];
+        let mut last_use: [Option<u16>; T] = [None; T];
         for (i, op) in raw.iter().enumerate() {
             for &t in op.inputs() {
                 if t < 0 {
                     continue;
                 }
                 let t = t as usize;
-                let ok =
-                    parsed.is_constant(t) || inputs.contains(&(t as u16)) || producer[t].is_some();
+                let ok = is_constant(&self.tensors, t)
+                    || inputs.contains(&(t as u16))
+                    || producer[t].is_some();
                 if !ok {
                     return Err(ModelError::Dataflow {
                         op: i,
@@ -544,7 +676,7 @@ impl<'a> Model<'a> {
                 last_use[t] = Some(i as u16);
             }
             let t = op.output as usize;
-            let reason = if parsed.is_constant(t) {
+            let reason = if is_constant(&self.tensors, t) {
                 Some("an operator writes a constant tensor")
             } else if inputs.contains(&(t as u16)) {
                 Some("an operator writes a graph input")
@@ -577,17 +709,18 @@ impl<'a> Model<'a> {
 
         // DEQUANTIZE of a float16 constant whose every reader is a float FC's weights or
         // bias: the FC reads the float16 data directly and the float32 copy never exists.
-        let mut folded = [false; MAX_OPERATORS];
+        let mut folded = [false; O];
         for (d, op) in raw.iter().enumerate() {
             if op.code != op::DEQUANTIZE || op.inputs().len() != 1 || op.inputs()[0] < 0 {
                 continue;
             }
             let (src, dst) = (op.inputs()[0] as usize, op.output as usize);
-            if !parsed.is_constant(src)
-                || parsed.tensors[src].ty != ElementType::F16
-                || parsed.tensors[dst].ty != ElementType::F32
+            let tensors = &self.tensors;
+            if !is_constant(tensors, src)
+                || tensors[src].ty != ElementType::F16
+                || tensors[dst].ty != ElementType::F32
                 || outputs.contains(&(dst as u16))
-                || parsed.tensors[src].elements != parsed.tensors[dst].elements
+                || tensors[src].elements != tensors[dst].elements
             {
                 continue;
             }
@@ -604,44 +737,47 @@ impl<'a> Model<'a> {
                         && (slot == 1 || slot == 2)
                         && x >= 0
                         && x as usize != dst
-                        && parsed.tensors[x as usize].ty == ElementType::F32;
+                        && tensors[x as usize].ty == ElementType::F32;
                     foldable &= fc_float;
                 }
             }
             if foldable && readers > 0 {
                 folded[d] = true;
-                parsed.tensors[dst].location = Location::FoldedHalf { source: src as u16 };
+                self.tensors[dst].location = Location::FoldedHalf { source: src as u16 };
             }
         }
 
-        // Arena tensors: graph inputs and everything an operator writes.
-        for (t, meta) in parsed.tensors.iter_mut().enumerate() {
+        // Arena tensors: graph inputs and everything an operator writes; not placed yet.
+        for (t, meta) in self.tensors.iter_mut().enumerate() {
             let used = inputs.contains(&(t as u16)) || producer[t].is_some();
             if matches!(meta.location, Location::Unused) && used {
-                meta.location = Location::Arena { offset: 0 };
+                meta.location = Location::Arena { offset: UNPLACED };
             }
         }
 
         // Kernels.
-        let mut ops: Vec<OpPlan, MAX_OPERATORS> = Vec::new();
-        let mut scratch_sizes = [0usize; MAX_OPERATORS];
-        let mut per_channel = [0usize; MAX_OPERATORS];
+        let mut scratch_sizes = [0u32; O];
+        let mut per_channel = [0u32; O];
         for (i, op) in raw.iter().enumerate() {
             let kernel = if folded[i] {
                 Kernel::Folded
             } else {
-                select_kernel(&parsed, i, op)?
+                let p = Parsed {
+                    bytes,
+                    tensors: &self.tensors,
+                };
+                select_kernel(&p, i, op)?
             };
             match kernel {
-                Kernel::FcHybrid { fc, .. } => scratch_sizes[i] = fc.in_dim as usize,
+                Kernel::FcHybrid { fc, .. } => scratch_sizes[i] = fc.in_dim,
                 Kernel::FcI8 {
                     fc,
                     requant: Requant::PerChannel { .. },
                     ..
-                } => per_channel[i] = fc.out_dim as usize,
+                } => per_channel[i] = fc.out_dim,
                 _ => {}
             }
-            let _ = ops.push(OpPlan {
+            let _ = self.ops.push(OpPlan {
                 code: op.code,
                 version: op.version,
                 inputs: op.inputs,
@@ -652,50 +788,25 @@ impl<'a> Model<'a> {
         }
 
         // Lifetimes and the plan.
-        const MAX_REQUESTS: usize = MAX_TENSORS + MAX_OPERATORS;
-        let mut requests: Vec<Request, MAX_REQUESTS> = Vec::new();
-        let mut owners: Vec<(bool, usize), MAX_REQUESTS> = Vec::new();
-        for t in 0..n_tensors {
-            if !matches!(parsed.tensors[t].location, Location::Arena { .. }) {
-                continue;
-            }
-            let is_io = inputs.contains(&(t as u16)) || outputs.contains(&(t as u16));
-            let first = producer[t].map_or(0, usize::from);
-            let last = if is_io {
-                n_ops
-            } else {
-                last_use[t].map_or(first, usize::from).max(first)
-            };
-            let _ = requests.push(Request {
-                size: parsed.tensors[t].bytes as usize,
-                first,
-                last,
-            });
-            let _ = owners.push((true, t));
-        }
-        for (i, &size) in scratch_sizes.iter().enumerate().take(n_ops) {
-            if size > 0 {
-                let _ = requests.push(Request {
-                    size,
-                    first: i,
-                    last: i,
-                });
-                let _ = owners.push((false, i));
-            }
-        }
-        let mut offsets = [0usize; MAX_REQUESTS];
-        let planned = planner::plan::<MAX_REQUESTS>(&requests, &mut offsets);
-        for (k, &(is_tensor, idx)) in owners.iter().enumerate() {
-            let offset = offsets[k] as u32;
-            if is_tensor {
-                parsed.tensors[idx].location = Location::Arena { offset };
-            } else if let Kernel::FcHybrid { scratch, .. } = &mut ops[idx].kernel {
-                *scratch = offset;
+        let mut scratch_at = [UNPLACED; O];
+        let planned = planner::plan_buffers(&mut ArenaBuffers {
+            tensors: &mut self.tensors,
+            inputs: &self.inputs,
+            outputs: &self.outputs,
+            producer: &producer,
+            last_use: &last_use,
+            scratch_sizes: &scratch_sizes,
+            scratch_at: &mut scratch_at,
+            n_ops,
+        });
+        for (op, &at) in self.ops.iter_mut().zip(scratch_at.iter()) {
+            if let Kernel::FcHybrid { scratch, .. } = &mut op.kernel {
+                *scratch = at;
             }
         }
         // Persistent data after the planned region.
         let mut cursor = planned.div_ceil(ARENA_ALIGN) * ARENA_ALIGN;
-        for op in ops.iter_mut() {
+        for op in self.ops.iter_mut() {
             if let Kernel::LutI8 { table_at, .. } = &mut op.kernel {
                 *table_at = cursor as u32;
                 cursor += 256;
@@ -705,7 +816,8 @@ impl<'a> Model<'a> {
             if n == 0 {
                 continue;
             }
-            if let Kernel::FcI8 { requant, .. } = &mut ops[i].kernel {
+            let n = n as usize;
+            if let Kernel::FcI8 { requant, .. } = &mut self.ops[i].kernel {
                 let multipliers_at = cursor as u32;
                 let shifts_at = (cursor + 4 * n) as u32;
                 *requant = Requant::PerChannel {
@@ -715,19 +827,13 @@ impl<'a> Model<'a> {
                 cursor = (cursor + 5 * n).div_ceil(ARENA_ALIGN) * ARENA_ALIGN;
             }
         }
-
-        Ok(Model {
-            bytes,
-            description,
-            tensors: parsed.tensors,
-            ops,
-            inputs,
-            outputs,
-            planned_bytes: planned,
-            plan_bytes: cursor,
-        })
+        self.planned_bytes = planned;
+        self.plan_bytes = cursor;
+        Ok(())
     }
+}
 
+impl<'a, const T: usize, const O: usize> Model<'a, T, O> {
     /// Bytes an arena must have for [`Interpreter::new`](super::Interpreter::new), including
     /// the worst-case padding for a slice that does not start aligned.
     pub fn arena_size(&self) -> usize {
@@ -970,8 +1076,8 @@ fn graph_io(
     slot: usize,
     field: &'static str,
     n_tensors: usize,
-) -> Result<Vec<u16, MAX_GRAPH_IO>, ModelError> {
-    let mut out = Vec::new();
+    out: &mut Vec<u16, MAX_GRAPH_IO>,
+) -> Result<(), ModelError> {
     if let Some(v) = sg.vector(slot, 4).map_err(fb(field))? {
         if v.len() > MAX_GRAPH_IO {
             return Err(ModelError::TooMany {
@@ -993,7 +1099,7 @@ fn graph_io(
             let _ = out.push(t as u16);
         }
     }
-    Ok(out)
+    Ok(())
 }
 
 struct RawOp<'a> {

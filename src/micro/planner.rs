@@ -5,8 +5,6 @@
 //! goes to the lowest offset that does not collide with an already placed buffer whose
 //! lifetime overlaps. Fixed capacity, no allocation.
 
-use heapless::Vec;
-
 /// Alignment of every planned buffer (enough for f32 and i32 elements).
 pub const BUFFER_ALIGN: usize = 4;
 
@@ -31,51 +29,110 @@ fn align_up(x: usize) -> usize {
     x.div_ceil(BUFFER_ALIGN) * BUFFER_ALIGN
 }
 
-/// Places `requests`; writes each buffer's offset into `offsets` (same order) and returns the
-/// total bytes needed. `N` bounds the number of requests.
-pub fn plan<const N: usize>(requests: &[Request], offsets: &mut [usize]) -> usize {
-    debug_assert!(requests.len() <= N && offsets.len() >= requests.len());
-    let mut order: Vec<usize, N> = Vec::new();
-    for i in 0..requests.len().min(N) {
-        let _ = order.push(i);
-    }
-    // Largest first; ties keep model order so the plan is deterministic.
-    order.sort_unstable_by(|&a, &b| requests[b].size.cmp(&requests[a].size).then(a.cmp(&b)));
-    let mut placed: Vec<usize, N> = Vec::new();
+/// The buffers of one plan, as the planner sees them: `count` slots, each with a request
+/// (or none: not an arena buffer) and an offset once placed.
+pub trait Buffers {
+    /// Number of slots.
+    fn count(&self) -> usize;
+    /// Slot `k`'s buffer, `None` when the slot needs no arena memory.
+    fn request(&self, k: usize) -> Option<Request>;
+    /// Slot `k`'s offset, `None` until [`set_offset`](Self::set_offset) placed it.
+    fn offset(&self, k: usize) -> Option<usize>;
+    /// Places slot `k` at `offset`.
+    fn set_offset(&mut self, k: usize, offset: usize);
+}
+
+/// Places every requested buffer of `buffers` (none may be placed yet) and returns the total
+/// bytes needed.
+///
+/// Buffers are taken largest first, ties in slot order, by selection rather than a sort: a
+/// plan has at most about a hundred buffers, and no sort routine is linked into firmware.
+pub fn plan_buffers(buffers: &mut impl Buffers) -> usize {
+    let n = buffers.count();
     let mut total = 0usize;
-    for &i in order.iter() {
-        let req = &requests[i];
-        let size = align_up(req.size);
-        // Candidate offsets: 0 and the end of each live neighbour; take the lowest that fits.
-        let mut best = usize::MAX;
-        let fits = |at: usize| {
-            placed.iter().all(|&j| {
-                let other = &requests[j];
-                if !req.overlaps_in_time(other) || other.size == 0 {
-                    return true;
-                }
-                let (o_start, o_end) = (offsets[j], offsets[j] + align_up(other.size));
-                at + size <= o_start || o_end <= at
-            })
-        };
-        if size == 0 || fits(0) {
-            best = 0;
-        } else {
-            for &j in placed.iter() {
-                if !req.overlaps_in_time(&requests[j]) {
-                    continue;
-                }
-                let candidate = offsets[j] + align_up(requests[j].size);
-                if candidate < best && fits(candidate) {
-                    best = candidate;
+    loop {
+        // The largest unplaced buffer (the first of equals).
+        let mut next: Option<(usize, Request)> = None;
+        for k in 0..n {
+            if buffers.offset(k).is_some() {
+                continue;
+            }
+            if let Some(req) = buffers.request(k) {
+                if next.is_none_or(|(_, best)| req.size > best.size) {
+                    next = Some((k, req));
                 }
             }
         }
-        offsets[i] = best;
+        let Some((i, req)) = next else {
+            return total;
+        };
+        let size = align_up(req.size);
+        // Live neighbours: placed, non-empty and overlapping in time.
+        let neighbour = |buffers: &dyn Buffers, j: usize| -> Option<(usize, usize)> {
+            let other = buffers.request(j)?;
+            let at = buffers.offset(j)?;
+            (req.overlaps_in_time(&other) && other.size > 0)
+                .then(|| (at, at + align_up(other.size)))
+        };
+        let fits = |buffers: &dyn Buffers, at: usize| {
+            (0..n).all(|j| match neighbour(buffers, j) {
+                Some((o_start, o_end)) => at + size <= o_start || o_end <= at,
+                None => true,
+            })
+        };
+        // Candidate offsets: 0 and the end of each live neighbour; take the lowest that fits.
+        let mut best = usize::MAX;
+        if size == 0 || fits(buffers, 0) {
+            best = 0;
+        } else {
+            for j in 0..n {
+                if let Some((_, candidate)) = neighbour(buffers, j) {
+                    if candidate < best && fits(buffers, candidate) {
+                        best = candidate;
+                    }
+                }
+            }
+        }
+        buffers.set_offset(i, best);
         total = total.max(best + size);
-        let _ = placed.push(i);
     }
-    total
+}
+
+/// `requests` with an offset each, as [`Buffers`].
+#[cfg(test)]
+struct Slices<'x, const N: usize> {
+    requests: &'x [Request],
+    offsets: &'x mut [usize],
+    placed: [bool; N],
+}
+
+#[cfg(test)]
+impl<const N: usize> Buffers for Slices<'_, N> {
+    fn count(&self) -> usize {
+        self.requests.len().min(N).min(self.offsets.len())
+    }
+    fn request(&self, k: usize) -> Option<Request> {
+        Some(self.requests[k])
+    }
+    fn offset(&self, k: usize) -> Option<usize> {
+        self.placed[k].then(|| self.offsets[k])
+    }
+    fn set_offset(&mut self, k: usize, offset: usize) {
+        self.offsets[k] = offset;
+        self.placed[k] = true;
+    }
+}
+
+/// Places `requests`; writes each buffer's offset into `offsets` (same order) and returns the
+/// total bytes needed. `N` bounds the number of requests.
+#[cfg(test)]
+pub fn plan<const N: usize>(requests: &[Request], offsets: &mut [usize]) -> usize {
+    debug_assert!(requests.len() <= N && offsets.len() >= requests.len());
+    plan_buffers(&mut Slices::<N> {
+        requests,
+        offsets,
+        placed: [false; N],
+    })
 }
 
 #[cfg(test)]
