@@ -1,7 +1,9 @@
 //! Property test of the whole path for random valid networks: `MlpModel` → `convert` (every
 //! quantization mode, per-channel and per-tensor, scalers folded or kept) → bytes →
 //! `Model::from_bytes` → `Interpreter::invoke`, against the float reference
-//! `MlpModel::predict` (f64 arithmetic, scalers applied).
+//! `MlpModel::predict` (f64 arithmetic, scalers applied); and, on the same random cases, the
+//! file's structure as our reader sees it against what the format's rules say the converter
+//! must have written (operators, shapes, types, every stored weight and bias).
 //!
 //! The tolerance is not a constant: it is an error bound propagated layer by layer through
 //! the deployed network (every activation is 1-Lipschitz): the weight rounding of the mode
@@ -294,11 +296,190 @@ fn check(c: &Case) -> Result<(), TestCaseError> {
     Ok(())
 }
 
+/// The operators the converter must write for this deployed network and mode, by schema name.
+fn expected_ops(net: &FoldedNet, opts: &ConvertOptions) -> Vec<&'static str> {
+    let float_io_int8 = opts.quantize == Quantize::Int8 && opts.io == IoType::Float;
+    let mut ops = Vec::new();
+    if float_io_int8 {
+        ops.push("QUANTIZE");
+    }
+    for l in &net.layers {
+        if opts.quantize == Quantize::Float16 {
+            ops.extend(["DEQUANTIZE", "DEQUANTIZE"]);
+        }
+        ops.push("FULLY_CONNECTED");
+        match l.activation {
+            Activation::Tanh => ops.push("TANH"),
+            Activation::Sigmoid => ops.push("LOGISTIC"),
+            _ => {}
+        }
+    }
+    if float_io_int8 {
+        ops.push("DEQUANTIZE");
+    }
+    ops
+}
+
+fn f32s(bytes: &[u8]) -> Vec<f32> {
+    bytes
+        .chunks_exact(4)
+        .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+        .collect()
+}
+
+/// The stored values of a constant FULLY_CONNECTED operand (weights or bias), following a
+/// float16 DEQUANTIZE back to its constant. Returns the constant tensor.
+fn constant_operand<'a>(m: &Model<'a>, t: usize) -> tflite_rs::micro::TensorInfo<'a> {
+    let info = m.tensor(t).unwrap();
+    if info.is_constant() {
+        return info;
+    }
+    let producer = (0..m.operator_count())
+        .map(|i| m.operator(i).unwrap())
+        .find(|o| o.output() == t)
+        .expect("a non-constant FC operand has a producer");
+    assert_eq!(producer.name(), "DEQUANTIZE");
+    m.tensor(producer.inputs()[0] as usize).unwrap()
+}
+
+/// Writer → reader structure: what our reader sees in the file is what the converter was
+/// asked to write: I/O shapes and types, the operator sequence, every weight and bias with
+/// its type, shape and value (f32 bit-exact; f16 the nearest half; int8 `round(w/s)` with
+/// `s = max|w|/127` per row or per tensor; int32 bias `round(b/(s_x·s_w))` at scale
+/// `s_x·s_w`), recomputed here from the folded network by the format's rules.
+fn check_structure(c: &Case) -> Result<(), TestCaseError> {
+    let bytes =
+        convert(&c.model, &c.opts).map_err(|e| TestCaseError::fail(format!("convert: {e}")))?;
+    let net = fold(&c.model, c.opts.fold_scalers);
+    let m = Model::from_bytes(&bytes).map_err(|e| TestCaseError::fail(format!("{e:?}")))?;
+    let int8_io = c.opts.io == IoType::Int8;
+    let io_type = if int8_io {
+        ElementType::I8
+    } else {
+        ElementType::F32
+    };
+    prop_assert_eq!((m.input_count(), m.output_count()), (1, 1));
+    let (inp, out) = (m.input(0).unwrap(), m.output(0).unwrap());
+    prop_assert_eq!(inp.shape(), &[1, net.input_width() as u32][..]);
+    prop_assert_eq!(out.shape(), &[1, net.output_width() as u32][..]);
+    prop_assert_eq!((inp.element_type(), out.element_type()), (io_type, io_type));
+
+    let ops: Vec<_> = (0..m.operator_count())
+        .map(|i| m.operator(i).unwrap())
+        .collect();
+    let names: Vec<&str> = ops.iter().map(|o| o.name()).collect();
+    prop_assert_eq!(names, expected_ops(&net, &c.opts));
+
+    let fcs: Vec<_> = ops
+        .iter()
+        .filter(|o| o.name() == "FULLY_CONNECTED")
+        .collect();
+    for (k, (fc, l)) in fcs.iter().zip(&net.layers).enumerate() {
+        let (w, b) = (
+            constant_operand(&m, fc.inputs()[1] as usize),
+            constant_operand(&m, fc.inputs()[2] as usize),
+        );
+        prop_assert_eq!(
+            w.shape(),
+            &[l.units as u32, l.fan_in as u32][..],
+            "layer {}",
+            k
+        );
+        prop_assert_eq!(b.shape(), &[l.units as u32][..], "layer {}", k);
+        let (wd, bd) = (w.constant_data().unwrap(), b.constant_data().unwrap());
+        match c.opts.quantize {
+            Quantize::None => {
+                prop_assert_eq!(w.element_type(), ElementType::F32);
+                prop_assert_eq!(f32s(wd), l.weights.clone(), "layer {}", k);
+            }
+            Quantize::Float16 => {
+                prop_assert_eq!(w.element_type(), ElementType::F16);
+                let want: Vec<u8> = l
+                    .weights
+                    .iter()
+                    .flat_map(|&v| half::f16::from_f32(v).to_le_bytes())
+                    .collect();
+                prop_assert_eq!(wd, &want[..], "layer {}", k);
+                let want: Vec<u8> = l
+                    .bias
+                    .iter()
+                    .flat_map(|&v| half::f16::from_f32(v).to_le_bytes())
+                    .collect();
+                prop_assert_eq!(bd, &want[..], "layer {}", k);
+            }
+            Quantize::Int8Weights | Quantize::Int8 => {
+                prop_assert_eq!(w.element_type(), ElementType::I8);
+                let q = w.quantization().unwrap();
+                let groups = if c.opts.per_tensor { 1 } else { l.units };
+                prop_assert_eq!(q.channel_count(), groups, "layer {}", k);
+                let rows_per_group = l.units / groups;
+                for g in 0..groups {
+                    let span = g * rows_per_group * l.fan_in..(g + 1) * rows_per_group * l.fan_in;
+                    let group = &l.weights[span.clone()];
+                    let max = group.iter().fold(0.0f64, |a, &v| a.max(f64::from(v).abs()));
+                    let s = if max == 0.0 {
+                        1.0
+                    } else {
+                        (max / 127.0) as f32
+                    };
+                    prop_assert_eq!(q.channel_scale(g), Some(s), "layer {} group {}", k, g);
+                    prop_assert_eq!(q.channel_zero_point(g), Some(0));
+                    for (i, &v) in group.iter().enumerate() {
+                        let want = (f64::from(v) / f64::from(s)).round().clamp(-127.0, 127.0);
+                        prop_assert_eq!(
+                            f64::from(wd[span.start + i] as i8),
+                            want,
+                            "layer {} weight {}",
+                            k,
+                            span.start + i
+                        );
+                    }
+                }
+                if c.opts.quantize == Quantize::Int8Weights {
+                    prop_assert_eq!(b.element_type(), ElementType::F32);
+                    prop_assert_eq!(f32s(bd), l.bias.clone(), "layer {}", k);
+                } else {
+                    prop_assert_eq!(b.element_type(), ElementType::I32);
+                    let s_x = m
+                        .tensor(fc.inputs()[0] as usize)
+                        .unwrap()
+                        .quantization()
+                        .unwrap()
+                        .scale();
+                    let bq = b.quantization().unwrap();
+                    prop_assert_eq!(bq.channel_count(), groups);
+                    for (u, chunk) in bd.chunks_exact(4).enumerate() {
+                        let g = u / rows_per_group;
+                        let s_b = (f64::from(s_x) * f64::from(q.channel_scale(g).unwrap())) as f32;
+                        prop_assert_eq!(bq.channel_scale(g), Some(s_b), "layer {} bias {}", k, u);
+                        let want = (f64::from(l.bias[u]) / f64::from(s_b))
+                            .round()
+                            .clamp(f64::from(i32::MIN), f64::from(i32::MAX));
+                        let got = i32::from_le_bytes([chunk[0], chunk[1], chunk[2], chunk[3]]);
+                        prop_assert_eq!(f64::from(got), want, "layer {} bias {}", k, u);
+                    }
+                }
+            }
+        }
+        if c.opts.quantize == Quantize::None {
+            prop_assert_eq!(b.element_type(), ElementType::F32);
+            prop_assert_eq!(f32s(bd), l.bias.clone(), "layer {}", k);
+        }
+    }
+    prop_assert_eq!(fcs.len(), net.layers.len());
+    Ok(())
+}
+
 proptest! {
     #![proptest_config(ProptestConfig { cases: 256, ..ProptestConfig::default() })]
 
     #[test]
     fn random_networks_round_trip_through_converter_and_interpreter(c in case()) {
         check(&c)?;
+    }
+
+    #[test]
+    fn what_the_writer_writes_the_reader_reads(c in case()) {
+        check_structure(&c)?;
     }
 }
