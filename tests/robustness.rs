@@ -419,12 +419,13 @@ fn zero_points_outside_int8_are_rejected() {
     }
 }
 
-/// Regression (found reviewing `fixed_point`, reproduced here; open): with a requantization
-/// ratio `s_in / s_out ≥ 2^31` (both scales finite and positive, so every load-time check
-/// passes) `quantize_multiplier` saturates to `(2^31 − 1, 30)`, and the single-rounding
-/// `multiply_by_quantized_multiplier` computes `x·M >> 1` in 64 bits and truncates it with
-/// `as i32`: any |x| ≥ 3 wraps, so an int8 RELU maps −3 to 127 and 100 to 0. The file must
-/// either be refused or give the saturated answer.
+/// Regression (found reviewing `fixed_point`, reproduced here; fixed in fdc7872): with a
+/// requantization ratio `s_in / s_out ≥ 2^31` (both scales finite and positive, so every
+/// load-time check passes) `quantize_multiplier` saturates to `(2^31 − 1, 30)`, and the
+/// single-rounding `multiply_by_quantized_multiplier` computed `x·M >> 1` in 64 bits and
+/// truncated it `as i32`: any |x| ≥ 3 wrapped, so an int8 RELU mapped −3 to 127 and 100 to
+/// 0. The product is now saturated to i32; the file must either be refused or give the
+/// saturated answer.
 #[test]
 fn huge_requantization_ratio_saturates_or_is_refused() {
     for (s_in, s_out) in [(1.0e10_f32, 1.0e-3_f32), (3.0e38, 1.0e-38), (1.0, 1.0e-30)] {

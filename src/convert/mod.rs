@@ -220,7 +220,7 @@ impl fmt::Display for ConvertError {
                 f,
                 "deployed layer {layer}: per-tensor int8 cannot represent it: input scale × \
                  weight scale = {product:e}, but the float32 bias scale {bias_scale:e} differs \
-                 from it by {:.3} output scales ({output_scale:e}) and TFLite allows 0.02 \
+                 from it by {:.2e} output steps (of {output_scale:e}) where TFLite allows 0.02 \
                  (a weight is far beyond the layer's output range); use per-channel weights \
                  (drop --per-tensor) or --quantize int8-weights",
                 (product - f64::from(*bias_scale)).abs() / f64::from(*output_scale)
