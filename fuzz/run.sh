@@ -6,8 +6,9 @@
 #   bash fuzz/run.sh 3600            # one hour per target
 #   bash fuzz/run.sh 600 model       # one target
 #
-# Needs the nightly toolchain and cargo-fuzz: `rustup toolchain install nightly` and
-# `cargo install cargo-fuzz --locked`. Seeds: fuzz/seeds/<target>/ (committed, small) plus,
+# Needs the nightly toolchain and cargo-fuzz (`bash .ci/setup` installs both: `rustup toolchain
+# install nightly --profile minimal`, `cargo install cargo-fuzz --version 0.13.2 --locked`);
+# tests/all.sh runs `bash fuzz/run.sh 30` as its last step. Seeds: fuzz/seeds/<target>/ (committed, small) plus,
 # for `model`, every .tflite under fixtures/ and, for `model_json`, every model.json under
 # fixtures/. New inputs the fuzzer keeps go to fuzz/work-corpus/<target>/ (not committed; a
 # later run starts from them). A crash input lands in fuzz/artifacts/<target>/; reproduce it

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # All tests: formatting, lints, the library without std for the Cortex-M4F, the test suite
-# (unit, integration, insta snapshots, LiteRT interop, firmware in QEMU). Every step runs even
+# (unit, integration, insta snapshots, LiteRT interop, firmware in QEMU), then each cargo-fuzz
+# target for 30 s (fuzz/run.sh; fails on any crash, hang or out-of-memory). Every step runs even
 # when an earlier one fails, so one run shows every problem; the exit status is non-zero if any
 # step failed.
 set -uo pipefail
@@ -17,6 +18,7 @@ step "cargo clippy" cargo clippy --locked --all-targets -- -D warnings
 step "no_std library for thumbv7em-none-eabihf" \
   cargo build --locked --lib --no-default-features --target thumbv7em-none-eabihf
 step "cargo test" cargo test --locked --no-fail-fast
+step "fuzz, 30 s per target" bash fuzz/run.sh 30
 if [ ${#failed[@]} -gt 0 ]; then
   echo "FAILED steps: ${failed[*]}"
   exit 1
