@@ -92,6 +92,12 @@ fn run() -> Result<(), String> {
          than {STACK_RESERVE} bytes of RAM for the stack\");\n"
     );
     write_if_changed(&out_dir.join("memory.x"), &linker)?;
+    // cortex-m-rt's `device` feature includes device.x for the interrupt handlers' names; the
+    // firmware's one interrupt vector (main.rs) names none.
+    write_if_changed(
+        &out_dir.join("device.x"),
+        "/* tflite-rs firmware: no device interrupt handlers (see __INTERRUPTS in main.rs). */\n",
+    )?;
     println!("cargo:rustc-link-search={}", out_dir.display());
 
     let name = model_path

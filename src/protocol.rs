@@ -20,7 +20,7 @@
 use core::fmt::{self, Write};
 use core::hint::black_box;
 
-use crate::kinematics::{Frame, KinematicsError, Position, Robot, PAPER_DRUM_RADIUS};
+use crate::kinematics::{Axis, Frame, KinematicsError, Position, Robot, PAPER_DRUM_RADIUS};
 use crate::micro::{
     quant, ElementType, Interpreter, InterpreterError, TensorInfo, MAX_OPERATORS, MAX_TENSORS,
 };
@@ -193,6 +193,8 @@ pub enum ProtocolError {
     BenchRuns,
     /// The board cannot count instructions.
     NoInstructionCounter,
+    /// `bench ik N` on a service built without the analytic IK ([`Service::without_ik_bench`]).
+    NoIkBench,
     /// The model could not be run or gave an unusable answer.
     Solve(SolveError),
 }
@@ -246,6 +248,9 @@ impl fmt::Display for ProtocolError {
             ProtocolError::NoInstructionCounter => {
                 f.write_str("bench: this board has no instruction counter")
             }
+            ProtocolError::NoIkBench => f.write_str(
+                "bench ik: this firmware is built without the analytic IK (feature ik-bench)",
+            ),
             ProtocolError::Solve(e) => write!(f, "model: {e}"),
         }
     }
@@ -404,7 +409,43 @@ fn robot_for(target: &Target) -> Result<Robot, ProtocolError> {
     Robot::point(frame, PAPER_DRUM_RADIUS).map_err(ProtocolError::Frame)
 }
 
+/// The checks `Frame::new`, `Robot::point` and `Robot::inverse` make of a target line, in
+/// their order and with their errors, done on the `f32` fields: widening to `f64` changes no
+/// comparison, and the firmware needs no `f64` arithmetic to answer a line (the M4F's FPU is
+/// single precision). `tests/protocol.rs` checks the two agree.
 fn check_target(target: &Target) -> Result<(), ProtocolError> {
+    let [x, y, z, b, d, h] = target.features;
+    for (axis, value) in [(Axis::X, b), (Axis::Y, d), (Axis::Z, h)] {
+        if !(value.is_finite() && value > 0.0) {
+            return Err(ProtocolError::Frame(KinematicsError::InvalidFrame {
+                axis,
+                value: f64::from(value),
+            }));
+        }
+    }
+    for (axis, value, max) in [(Axis::X, x, b), (Axis::Y, y, d), (Axis::Z, z, h)] {
+        if !value.is_finite() {
+            return Err(ProtocolError::Target(KinematicsError::NonFiniteTarget {
+                axis,
+                value: f64::from(value),
+            }));
+        }
+        if !(0.0..=max).contains(&value) {
+            return Err(ProtocolError::Target(KinematicsError::TargetOutsideFrame {
+                axis,
+                value: f64::from(value),
+                min: 0.0,
+                max: f64::from(max),
+            }));
+        }
+    }
+    Ok(())
+}
+
+/// The analytic check of a target line, through `tflite_rs::kinematics` in `f64`: what
+/// [`parse_target`]'s own `f32` check must agree with.
+#[doc(hidden)]
+pub fn check_target_analytic(target: &Target) -> Result<(), ProtocolError> {
     robot_for(target)?
         .inverse(target.position())
         .map(|_| ())
@@ -469,20 +510,35 @@ pub trait Platform {
     fn memory(&mut self) -> MemoryReport;
 }
 
+/// The `bench ik N` measurement: instructions per call of the analytic IK on `platform`.
+pub type IkBench = fn(u32, &mut dyn Platform) -> Result<u64, ProtocolError>;
+
 /// The protocol state: the line buffer and the last measured per-inference stack use.
 pub struct Service<S: Solver> {
     solver: S,
     lines: LineBuffer,
     inference_stack: Option<u32>,
+    ik_bench: Option<IkBench>,
 }
 
 impl<S: Solver> Service<S> {
-    /// A service around a model.
+    /// A service around a model, answering every request including `bench ik N`.
     pub fn new(solver: S) -> Self {
+        Service {
+            ik_bench: Some(bench_ik),
+            ..Self::without_ik_bench(solver)
+        }
+    }
+
+    /// A service that answers `bench ik N` with [`ProtocolError::NoIkBench`]: nothing then
+    /// links the `f64` analytic IK (software floating point on a Cortex-M4F, about 5 KB), which
+    /// only that measurement needs.
+    pub fn without_ik_bench(solver: S) -> Self {
         Service {
             solver,
             lines: LineBuffer::new(),
             inference_stack: None,
+            ik_bench: None,
         }
     }
 
@@ -532,7 +588,10 @@ impl<S: Solver> Service<S> {
             Request::Bench { runs } => self
                 .bench_model(runs, platform)
                 .map(|per| writeln!(out, "bench n={runs} instructions_per_inference={per}")),
-            Request::BenchIk { runs } => bench_ik(runs, platform)
+            Request::BenchIk { runs } => self
+                .ik_bench
+                .ok_or(ProtocolError::NoIkBench)
+                .and_then(|bench| bench(runs, platform))
                 .map(|per| writeln!(out, "bench ik n={runs} instructions_per_call={per}")),
         };
         match result {

@@ -282,11 +282,12 @@ fn check(model_path: &Path) {
         .unwrap_or_else(|| panic!("bench answer: {first:?}"));
     // 5,870 multiply-accumulates cannot take fewer instructions than that.
     assert!(per > 5_870, "{first}");
+    // The shipped firmware leaves the f64 analytic IK out (firmware/measure builds it with
+    // feature ik-bench for the floor); it says so.
     let ik = qemu.ask("bench ik 200", "\n");
-    println!("{ik}");
-    assert!(
-        ik.starts_with("bench ik n=200 instructions_per_call="),
-        "{ik}"
+    assert_eq!(
+        ik,
+        "error: bench ik: this firmware is built without the analytic IK (feature ik-bench)"
     );
 
     // info: the model and arena the firmware embedded are this model's.

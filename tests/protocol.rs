@@ -531,3 +531,47 @@ fn shortest_f32_matches_core_display() {
         check(f32::from_bits(rng.next() as u32));
     }
 }
+
+/// The protocol's own `f32` frame-and-target check (which keeps `f64` arithmetic out of the
+/// firmware) gives exactly the analytic kinematics' verdict and error, in `f64`, on targets
+/// inside, on the edge of and outside frames, and on invalid frames.
+#[test]
+fn the_f32_target_check_agrees_with_the_analytic_kinematics() {
+    use tflite_rs::protocol::{check_target_analytic, parse_target, ShortestF32, Target};
+    let mut rng = Rng(0x07a5_6e7c_0ffe_e011);
+    let pick = |rng: &mut Rng| -> f32 {
+        match rng.next() % 8 {
+            0 => 0.0,
+            1 => -0.0,
+            2 => -((rng.next() % 1000) as f32) / 100.0,
+            3 => f32::from_bits(rng.next() as u32 & 0x7f7f_ffff),
+            4 => 3.0,
+            _ => (rng.next() % 1000) as f32 / 100.0,
+        }
+    };
+    let (mut accepted, mut refused) = (0, 0);
+    for _ in 0..100_000 {
+        let mut features = [0f32; 6];
+        for f in features.iter_mut() {
+            *f = pick(&mut rng);
+        }
+        if rng.next().is_multiple_of(2) {
+            // A target exactly on a face of its frame.
+            let axis = (rng.next() % 3) as usize;
+            features[axis] = features[axis + 3];
+        }
+        let text = features.map(|v| ShortestF32(v).to_string()).join(",");
+        let ours = parse_target(&text).map(|t| t.features);
+        let analytic = check_target_analytic(&Target { features }).map(|()| features);
+        assert_eq!(ours, analytic, "{text}");
+        if ours.is_ok() {
+            accepted += 1;
+        } else {
+            refused += 1;
+        }
+    }
+    assert!(
+        accepted > 1_000 && refused > 1_000,
+        "{accepted} / {refused}"
+    );
+}

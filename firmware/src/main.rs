@@ -63,6 +63,18 @@ fn load_model(uart: &mut board::Uart) -> &'static EmbeddedModel {
     }
 }
 
+extern "C" {
+    /// cortex-m-rt's handler for any exception or interrupt without one of its own.
+    fn DefaultHandler();
+}
+
+/// The device-specific part of the vector table (cortex-m-rt's `device` feature). The firmware
+/// enables no interrupt (UART and timers are polled), so one entry, the default handler, is
+/// enough: cortex-m-rt needs at least one, and the generic 240 would cost 956 B of flash.
+#[link_section = ".vector_table.interrupts"]
+#[no_mangle]
+pub static __INTERRUPTS: [unsafe extern "C" fn(); 1] = [DefaultHandler];
+
 #[entry]
 fn main() -> ! {
     let (mut uart, mut platform) = board::init();
@@ -78,7 +90,11 @@ fn main() -> ! {
         Ok(solver) => solver,
         Err(e) => board::fail(&mut uart, format_args!("model {MODEL_NAME}: {e}")),
     };
+    // `bench ik` (the measurement's analytic-IK floor) only in builds that ask for it.
+    #[cfg(feature = "ik-bench")]
     let mut service = Service::new(solver);
+    #[cfg(not(feature = "ik-bench"))]
+    let mut service = Service::without_ik_bench(solver);
     memory::start_up_done();
 
     let _ = writeln!(
