@@ -75,7 +75,17 @@ pub fn rounding_divide_by_pot(x: i32, exponent: i32) -> i32 {
 /// TFLite only debug-asserts that the result fits an i32; a model whose scale ratio is near
 /// 2^31 (valid scales, absurd ratio) would wrap there. Saturating instead keeps such a model
 /// monotonic: every out-of-range value clamps at the output's int8 bounds afterwards.
+#[inline]
 pub fn multiply_by_quantized_multiplier(x: i32, multiplier: i32, shift: i32) -> i32 {
+    if (-31..0).contains(&shift) && multiplier >= 0 {
+        // The usual case (real multiplier < 0.5, total shift 32..=62), without 64-bit
+        // shifts: ⌊(p + 2^(s−1)) / 2^s⌋ = ⌊(⌊p / 2^(s−1)⌋ + 1) / 2⌋ with s = 31 − shift and
+        // ⌊p / 2^(s−1)⌋ = ⌊p / 2^31⌋ >> (−1 − shift). With 0 ≤ multiplier < 2^31 the
+        // product p lies in (−2^62, 2^62), so ⌊p / 2^31⌋ and every step fit an i32 and the
+        // result needs no saturation.
+        let t = ((i64::from(x) * i64::from(multiplier)) >> 31) as i32;
+        return ((t >> (-1 - shift)) + 1) >> 1;
+    }
     let total_shift = (31 - shift).clamp(1, 62);
     let round = 1i64 << (total_shift - 1);
     ((x as i64 * multiplier as i64 + round) >> total_shift).clamp(i32::MIN as i64, i32::MAX as i64)
@@ -190,6 +200,59 @@ mod tests {
         let (m, s) = quantize_multiplier(0.5);
         assert_eq!(multiply_by_quantized_multiplier(-3, m, s), -1);
         assert_eq!(multiply_by_quantized_multiplier(3, m, s), 2);
+    }
+
+    /// The 64-bit single-rounding formula, as TFLite writes it.
+    fn mbqm_reference(x: i32, multiplier: i32, shift: i32) -> i32 {
+        let total_shift = (31 - shift).clamp(1, 62);
+        let round = 1i64 << (total_shift - 1);
+        ((x as i64 * multiplier as i64 + round) >> total_shift)
+            .clamp(i32::MIN as i64, i32::MAX as i64) as i32
+    }
+
+    #[test]
+    fn fast_mbqm_equals_the_64_bit_formula() {
+        let mut seed = 0x2545_f491_4f6c_dd1du64;
+        let mut next = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            seed
+        };
+        let xs = [
+            i32::MIN,
+            i32::MIN + 1,
+            -1,
+            0,
+            1,
+            i32::MAX,
+            1 << 30,
+            -(1 << 30),
+        ];
+        let ms = [0, 1, 1 << 30, i32::MAX, i32::MAX - 1, 1_457_483_484];
+        for shift in -40..=31 {
+            for &x in &xs {
+                for &m in &ms {
+                    assert_eq!(
+                        multiply_by_quantized_multiplier(x, m, shift),
+                        mbqm_reference(x, m, shift),
+                        "{x} {m} {shift}"
+                    );
+                }
+            }
+            for _ in 0..20_000 {
+                let r = next();
+                let x = r as i32 >> (r >> 59);
+                let m = (r >> 32) as i32 & i32::MAX;
+                // Ties: values whose dropped bits are exactly one half.
+                let x = if r & 0x100 == 0 { x } else { x & !0xff | 0x80 };
+                assert_eq!(
+                    multiply_by_quantized_multiplier(x, m, shift),
+                    mbqm_reference(x, m, shift),
+                    "{x} {m} {shift}"
+                );
+            }
+        }
     }
 
     #[test]

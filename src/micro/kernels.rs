@@ -6,6 +6,78 @@
 
 use super::fixed_point::{multiply_by_quantized_multiplier, round_half_away_f32};
 
+#[allow(unsafe_code)]
+mod simd;
+
+/// Output rows computed per pass of the dot-product cores: each input value is loaded once
+/// and used for this many rows.
+const ROWS: usize = 4;
+
+/// `[Σ_d W[r, d] · (x[d] + offset)]` for `R` consecutive rows of `w` (row stride `stride`,
+/// the first `x.len()` bytes of each row), wrapping in i32 as TFLite's accumulators do.
+///
+/// Four inputs at a time: one word of `x` gives two packed 16-bit pairs with the offset
+/// already added (the input zero point costs nothing), and each row's word is split into
+/// two pairs that meet them in dual multiply-accumulates. Integer addition is associative
+/// (mod 2^32), so the pairing changes no bit of the result.
+#[inline(always)]
+fn dot_i8<const R: usize>(w: &[u8], stride: usize, x: &[u8], offset: i32) -> [i32; R] {
+    let n = x.len();
+    let mut acc = [0i32; R];
+    if R == 0 || w.len() < (R - 1) * stride + n {
+        return acc;
+    }
+    let rows: [&[u8]; R] = core::array::from_fn(|r| &w[r * stride..r * stride + n]);
+    let off = simd::pack2(offset);
+    let body = n & !3;
+    let (xw, xt) = x.split_at(body);
+    #[cfg(tflite_arm_dsp)]
+    if R == 4 {
+        let a = simd::dot4(w, stride, xw, off);
+        acc.iter_mut().zip(a).for_each(|(d, s)| *d = s);
+    }
+    #[cfg(tflite_arm_dsp)]
+    let xw = if R == 4 { &xw[..0] } else { xw };
+    for (k, c) in xw.chunks_exact(4).enumerate() {
+        let xv = u32::from_le_bytes([c[0], c[1], c[2], c[3]]);
+        let (xe, xo) = (simd::ext_even_add(off, xv), simd::ext_odd_add(off, xv));
+        for (a, row) in acc.iter_mut().zip(rows.iter()) {
+            let b = &row[4 * k..4 * k + 4];
+            let wv = u32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+            *a = simd::smlad(simd::ext_even(wv), xe, *a);
+            *a = simd::smlad(simd::ext_odd(wv), xo, *a);
+        }
+    }
+    for (d, &v) in xt.iter().enumerate() {
+        let v = i32::from(v as i8) + offset;
+        for (a, row) in acc.iter_mut().zip(rows.iter()) {
+            *a = a.wrapping_add(i32::from(row[body + d] as i8) * v);
+        }
+    }
+    acc
+}
+
+/// Calls `each(row, Σ_d W[row, d] · (x[d] + offset))` for every row of the `[rows, x.len()]`
+/// int8 matrix `w`, [`ROWS`] rows per pass.
+#[inline(always)]
+fn for_each_dot_i8(w: &[u8], rows: usize, x: &[u8], offset: i32, mut each: impl FnMut(usize, i32)) {
+    let n = x.len();
+    let mut c = 0;
+    // One call site for `each`, so that it is inlined.
+    while c < rows {
+        let (acc, k) = if c + ROWS <= rows {
+            (dot_i8::<ROWS>(&w[c * n..], n, x, offset), ROWS)
+        } else {
+            let [a] = dot_i8::<1>(&w[c * n..], n, x, offset);
+            ([a, 0, 0, 0], 1)
+        };
+        for (r, &a) in acc[..k].iter().enumerate() {
+            each(c + r, a);
+        }
+        c += k;
+    }
+}
+
 /// IEEE float16 bits to f32, exactly (normals, subnormals, infinities, NaN payloads).
 ///
 /// Branch-light so that float16 weights can be widened inside the dot product: the
@@ -125,6 +197,7 @@ impl FloatActivation {
 
 /// Float FULLY_CONNECTED: `out[b, c] = act(Σ_d in[b, d] · W[c, d] + bias[c])`, W row-major
 /// `[out_dim, in_dim]`. `input.len()` must be `batches · in_dim`, `output.len()` `batches · out_dim`.
+#[inline(never)]
 pub fn fully_connected_f32(
     input: &[f32],
     weights: FloatData<'_>,
@@ -141,11 +214,86 @@ pub fn fully_connected_f32(
         .chunks_exact(in_dim)
         .zip(output.chunks_exact_mut(out_dim))
     {
-        for (c, out) in y.iter_mut().enumerate() {
-            let total = weights.dot(c * in_dim, x);
+        let mut store = |c: usize, total: f32| {
             let b = bias.map_or(0.0, |b| b.get(c));
-            *out = activation.apply(total + b);
+            y[c] = activation.apply(total + b);
+        };
+        // Weights in place in the model are aligned there (16-byte buffers, aligned
+        // model); any other placement takes the byte-wise path, with the same sums.
+        match weights {
+            FloatData::Native(w) => for_each_dot_f32(w, out_dim, x, |v| v, &mut store),
+            FloatData::LittleEndian(b) => match aligned::<f32>(b) {
+                Some(w) => for_each_dot_f32(w, out_dim, x, |v| v, &mut store),
+                None => (0..out_dim).for_each(|c| store(c, weights.dot(c * in_dim, x))),
+            },
+            FloatData::Half(b) => match aligned::<u16>(b) {
+                Some(w) => for_each_dot_f32(w, out_dim, x, f16_bits_to_f32, &mut store),
+                None => (0..out_dim).for_each(|c| store(c, weights.dot(c * in_dim, x))),
+            },
         }
+    }
+}
+
+/// `b` as native values when it is aligned for them and the target is little-endian (the
+/// model's byte order).
+fn aligned<T: bytemuck::Pod>(b: &[u8]) -> Option<&[T]> {
+    if cfg!(target_endian = "little") {
+        bytemuck::try_cast_slice(b).ok()
+    } else {
+        None
+    }
+}
+
+/// `[Σ_d x[d] · widen(W[r, d])]` for `R` rows of `w` at `stride`, each summed from 0.0 in
+/// ascending `d` with a separate rounding after every multiply and add, exactly as the
+/// reference loop (on the Cortex-M4 this is VMLA, which is not fused).
+#[inline(always)]
+fn dot_f32<T: Copy, const R: usize>(
+    w: &[T],
+    stride: usize,
+    x: &[f32],
+    widen: impl Fn(T) -> f32,
+) -> [f32; R] {
+    let n = x.len();
+    let mut acc = [0.0f32; R];
+    if R == 0 || w.len() < (R - 1) * stride + n {
+        return acc;
+    }
+    let rows: [&[T]; R] = core::array::from_fn(|r| &w[r * stride..r * stride + n]);
+    for (d, &v) in x.iter().enumerate() {
+        for (a, row) in acc.iter_mut().zip(rows.iter()) {
+            *a += v * widen(row[d]);
+        }
+    }
+    acc
+}
+
+/// Calls `each(row, Σ_d x[d] · widen(W[row, d]))` for every row of the `[rows, x.len()]`
+/// matrix `w`, [`ROWS`] rows per pass.
+#[inline(always)]
+fn for_each_dot_f32<T: Copy>(
+    w: &[T],
+    rows: usize,
+    x: &[f32],
+    widen: impl Fn(T) -> f32 + Copy,
+    mut each: impl FnMut(usize, f32),
+) {
+    let n = x.len();
+    if w.len() < rows * n {
+        return;
+    }
+    let mut c = 0;
+    while c < rows {
+        let (acc, k) = if c + ROWS <= rows {
+            (dot_f32::<T, ROWS>(&w[c * n..], n, x, widen), ROWS)
+        } else {
+            let [a] = dot_f32::<T, 1>(&w[c * n..], n, x, widen);
+            ([a, 0.0, 0.0, 0.0], 1)
+        };
+        for (r, &a) in acc[..k].iter().enumerate() {
+            each(c + r, a);
+        }
+        c += k;
     }
 }
 
@@ -259,6 +407,7 @@ impl WeightScales<'_> {
 /// by the weights, and scaled back: `out = bias + (f32)(Σ W·q − rowsum·zp) · (sf · s_w)`,
 /// then the activation. An input that is zero everywhere gives `act(bias)`.
 #[allow(clippy::too_many_arguments)]
+#[inline(never)]
 pub fn fully_connected_hybrid(
     input: &[f32],
     weights: &[i8],
@@ -287,23 +436,20 @@ pub fn fully_connected_hybrid(
         .zip(output.chunks_exact_mut(out_dim))
     {
         let (sf, zp) = quantize_row(x, q, mode);
-        for (c, out) in y.iter_mut().enumerate() {
-            let row = &weights[c * in_dim..(c + 1) * in_dim];
-            let mut dot: i32 = 0;
-            let mut row_sum: i32 = 0;
-            for (&w, &v) in row.iter().zip(q.iter()) {
-                dot = dot.wrapping_add(i32::from(w) * i32::from(v));
-                row_sum = row_sum.wrapping_add(i32::from(w));
-            }
-            if mode == InputQuantization::Asymmetric {
-                dot = dot.wrapping_sub(row_sum.wrapping_mul(zp));
-            }
+        // Σ W·q − rowsum·zp = Σ W·(q − zp) in wrapping i32: the zero point rides along as
+        // the input offset.
+        let w: &[u8] = bytemuck::cast_slice(weights);
+        if w.len() < out_dim * in_dim {
+            return;
+        }
+        let qb: &[u8] = bytemuck::cast_slice(&*q);
+        for_each_dot_i8(w, out_dim, qb, zp.wrapping_neg(), |c, dot| {
             let scale = match scales {
                 WeightScales::PerTensor(s) => sf * s,
                 WeightScales::PerChannel(_) => sf * scales.channel(c),
             };
-            *out += dot as f32 * scale;
-        }
+            y[c] += dot as f32 * scale;
+        });
     }
     output.iter_mut().for_each(|y| *y = activation.apply(*y));
 }
@@ -345,6 +491,7 @@ pub struct Int8FcParams {
 /// `y = clamp(MBQM(acc, M_c, shift_c) + output_offset, act_min, act_max)`.
 /// `bias` is little-endian i32 bytes (or empty for none).
 #[allow(clippy::too_many_arguments)]
+#[inline(never)]
 pub fn fully_connected_i8(
     input: &[i8],
     weights: &[i8],
@@ -358,16 +505,16 @@ pub fn fully_connected_i8(
     if in_dim == 0 || out_dim == 0 {
         return;
     }
+    let w: &[u8] = bytemuck::cast_slice(weights);
+    if w.len() < out_dim * in_dim {
+        return;
+    }
     for (x, y) in input
         .chunks_exact(in_dim)
         .zip(output.chunks_exact_mut(out_dim))
     {
-        for (c, out) in y.iter_mut().enumerate() {
-            let row = &weights[c * in_dim..(c + 1) * in_dim];
-            let mut acc: i32 = 0;
-            for (&w, &v) in row.iter().zip(x) {
-                acc = acc.wrapping_add(i32::from(w) * (i32::from(v) + params.input_offset));
-            }
+        let x: &[u8] = bytemuck::cast_slice(x);
+        for_each_dot_i8(w, out_dim, x, params.input_offset, |c, mut acc| {
             if let Some(b) = bias.get(4 * c..4 * c + 4) {
                 acc = acc.wrapping_add(i32::from_le_bytes([b[0], b[1], b[2], b[3]]));
             }
@@ -385,8 +532,8 @@ pub fn fully_connected_i8(
             // to a large positive value when the zero point is added.
             let v =
                 multiply_by_quantized_multiplier(acc, m, s).saturating_add(params.output_offset);
-            *out = v.clamp(params.act_min, params.act_max) as i8;
-        }
+            y[c] = v.clamp(params.act_min, params.act_max) as i8;
+        });
     }
 }
 
@@ -514,6 +661,109 @@ pub fn dequantize_f16_to_f32(input: FloatData<'_>, output: &mut [f32]) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    struct Rng(u64);
+    impl Rng {
+        fn next(&mut self) -> u64 {
+            self.0 ^= self.0 << 13;
+            self.0 ^= self.0 >> 7;
+            self.0 ^= self.0 << 17;
+            self.0
+        }
+        fn i8(&mut self) -> i8 {
+            // Extremes often: -128, 127 and 0 make a third of the values.
+            match self.next() % 9 {
+                0 => -128,
+                1 => 127,
+                2 => 0,
+                _ => self.next() as i8,
+            }
+        }
+    }
+
+    /// The reference loop: one row at a time, ascending d, no packing.
+    fn dot_plain(w: &[i8], x: &[i8], offset: i32) -> i32 {
+        w.iter().zip(x).fold(0i32, |a, (&w, &v)| {
+            a.wrapping_add(i32::from(w) * (i32::from(v) + offset))
+        })
+    }
+
+    #[test]
+    fn packed_int8_dot_equals_the_plain_loop_on_odd_sizes() {
+        let mut rng = Rng(0x9e37_79b9_7f4a_7c15);
+        for in_dim in [1usize, 2, 3, 4, 5, 6, 7, 8, 13, 50, 100, 101] {
+            for rows in [1usize, 2, 3, 4, 5, 7, 9] {
+                for offset in [-127, -1, 0, 1, 128] {
+                    let w: Vec<i8> = (0..rows * in_dim).map(|_| rng.i8()).collect();
+                    let x: Vec<i8> = (0..in_dim).map(|_| rng.i8()).collect();
+                    let mut got = vec![None; rows];
+                    for_each_dot_i8(
+                        bytemuck::cast_slice(&w),
+                        rows,
+                        bytemuck::cast_slice(&x),
+                        offset,
+                        |c, a| got[c] = Some(a),
+                    );
+                    for (c, g) in got.iter().enumerate() {
+                        let want = dot_plain(&w[c * in_dim..(c + 1) * in_dim], &x, offset);
+                        assert_eq!(*g, Some(want), "in {in_dim} rows {rows} off {offset} c {c}");
+                    }
+                }
+            }
+        }
+        // All -128 weights against all 127 + 128 inputs: the largest products.
+        let w = vec![-128i8; 4 * 8];
+        let x = vec![127i8; 8];
+        for_each_dot_i8(
+            bytemuck::cast_slice(&w),
+            4,
+            bytemuck::cast_slice(&x),
+            128,
+            |_, a| assert_eq!(a, 8 * -128 * 255),
+        );
+    }
+
+    #[test]
+    fn blocked_float_dot_equals_the_reference_bits() {
+        let mut rng = Rng(0x1234_5678_9abc_def1);
+        let mut f = || {
+            let r = rng.next();
+            (r as i32 as f32) * 2f32.powi((r >> 40) as i32 % 20 - 40)
+        };
+        for in_dim in [1usize, 3, 6, 50, 101] {
+            for rows in [1usize, 3, 4, 5, 9] {
+                let w: Vec<f32> = (0..rows * in_dim).map(|_| f()).collect();
+                let x: Vec<f32> = (0..in_dim).map(|_| f()).collect();
+                let mut y = vec![0.0f32; rows];
+                let mut wb = vec![0u8; 4 * w.len()];
+                for (c, v) in wb.chunks_exact_mut(4).zip(&w) {
+                    c.copy_from_slice(&v.to_le_bytes());
+                }
+                for data in [FloatData::Native(&w), FloatData::LittleEndian(&wb)] {
+                    fully_connected_f32(
+                        &x,
+                        data,
+                        None,
+                        &mut y,
+                        in_dim,
+                        rows,
+                        FloatActivation::None,
+                    );
+                    for (c, got) in y.iter().enumerate() {
+                        let mut want = 0.0f32;
+                        for (d, v) in x.iter().enumerate() {
+                            want += v * w[c * in_dim + d];
+                        }
+                        assert_eq!(
+                            got.to_bits(),
+                            want.to_bits(),
+                            "in {in_dim} rows {rows} c {c}"
+                        );
+                    }
+                }
+            }
+        }
+    }
 
     #[test]
     fn float_fc_by_hand() {

@@ -8,7 +8,7 @@
 //! Constants (weights, biases, scales) are read in place from the model bytes with
 //! little-endian loads, so the model needs no particular alignment and is never copied.
 //! The arena's start is aligned internally; [`Model::arena_size`] includes that slack.
-#![forbid(unsafe_code)]
+#![deny(unsafe_code)]
 
 mod flatbuf;
 mod interpreter;

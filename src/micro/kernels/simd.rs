@@ -1,0 +1,243 @@
+//! Packed 16-bit arithmetic of the Cortex-M4 DSP extension: sign-extend two bytes of a word
+//! into two 16-bit lanes (adding a packed offset on the way), and the dual 16-bit
+//! multiply-accumulate. On `thumbv7em` each helper is one instruction (inline assembly); on
+//! other targets (and in the host tests) a lane-by-lane emulation gives the same bits.
+
+/// An i32 offset in both 16-bit lanes (wrapping to 16 bits, as the instructions do).
+#[inline(always)]
+pub(crate) fn pack2(offset: i32) -> u32 {
+    (offset as u32 & 0xffff).wrapping_mul(0x0001_0001)
+}
+
+#[cfg(not(tflite_arm_dsp))]
+#[inline(always)]
+fn lane(word: u32, byte: u32) -> u32 {
+    ((word >> (8 * byte)) as u8 as i8 as i16) as u16 as u32
+}
+
+#[cfg(not(tflite_arm_dsp))]
+#[inline(always)]
+fn add16(a: u32, b: u32) -> u32 {
+    let lo = (a as u16).wrapping_add(b as u16) as u32;
+    let hi = ((a >> 16) as u16).wrapping_add((b >> 16) as u16) as u32;
+    lo | hi << 16
+}
+
+/// Bytes 0 and 2 of `x`, sign-extended, each plus the matching lane of `a` (SXTAB16).
+#[inline(always)]
+pub(crate) fn ext_even_add(a: u32, x: u32) -> u32 {
+    #[cfg(tflite_arm_dsp)]
+    {
+        let r: u32;
+        // SAFETY: register-only arithmetic; no memory, stack or flags touched.
+        unsafe {
+            core::arch::asm!("sxtab16 {0}, {1}, {2}", lateout(reg) r, in(reg) a, in(reg) x,
+                options(pure, nomem, nostack, preserves_flags));
+        }
+        r
+    }
+    #[cfg(not(tflite_arm_dsp))]
+    add16(a, lane(x, 0) | lane(x, 2) << 16)
+}
+
+/// Bytes 1 and 3 of `x`, sign-extended, each plus the matching lane of `a` (SXTAB16, ROR 8).
+#[inline(always)]
+pub(crate) fn ext_odd_add(a: u32, x: u32) -> u32 {
+    #[cfg(tflite_arm_dsp)]
+    {
+        let r: u32;
+        // SAFETY: register-only arithmetic; no memory, stack or flags touched.
+        unsafe {
+            core::arch::asm!("sxtab16 {0}, {1}, {2}, ror #8", lateout(reg) r, in(reg) a, in(reg) x,
+                options(pure, nomem, nostack, preserves_flags));
+        }
+        r
+    }
+    #[cfg(not(tflite_arm_dsp))]
+    add16(a, lane(x, 1) | lane(x, 3) << 16)
+}
+
+/// Bytes 0 and 2 of `x`, sign-extended to 16-bit lanes (SXTB16).
+#[inline(always)]
+pub(crate) fn ext_even(x: u32) -> u32 {
+    #[cfg(tflite_arm_dsp)]
+    {
+        let r: u32;
+        // SAFETY: register-only arithmetic; no memory, stack or flags touched.
+        unsafe {
+            core::arch::asm!("sxtb16 {0}, {1}", lateout(reg) r, in(reg) x,
+                options(pure, nomem, nostack, preserves_flags));
+        }
+        r
+    }
+    #[cfg(not(tflite_arm_dsp))]
+    {
+        lane(x, 0) | lane(x, 2) << 16
+    }
+}
+
+/// Bytes 1 and 3 of `x`, sign-extended to 16-bit lanes (SXTB16, ROR 8).
+#[inline(always)]
+pub(crate) fn ext_odd(x: u32) -> u32 {
+    #[cfg(tflite_arm_dsp)]
+    {
+        let r: u32;
+        // SAFETY: register-only arithmetic; no memory, stack or flags touched.
+        unsafe {
+            core::arch::asm!("sxtb16 {0}, {1}, ror #8", lateout(reg) r, in(reg) x,
+                options(pure, nomem, nostack, preserves_flags));
+        }
+        r
+    }
+    #[cfg(not(tflite_arm_dsp))]
+    {
+        lane(x, 1) | lane(x, 3) << 16
+    }
+}
+
+/// `acc + a.lo·b.lo + a.hi·b.hi` over signed 16-bit lanes, wrapping (SMLAD).
+#[inline(always)]
+pub(crate) fn smlad(a: u32, b: u32, acc: i32) -> i32 {
+    #[cfg(tflite_arm_dsp)]
+    {
+        let r: i32;
+        // SAFETY: register-only arithmetic; SMLAD may set the sticky Q flag, which nothing
+        // reads, so flags are not declared preserved.
+        unsafe {
+            core::arch::asm!("smlad {0}, {1}, {2}, {3}", lateout(reg) r, in(reg) a, in(reg) b,
+                in(reg) acc, options(pure, nomem, nostack));
+        }
+        r
+    }
+    #[cfg(not(tflite_arm_dsp))]
+    {
+        let lo = i32::from(a as u16 as i16) * i32::from(b as u16 as i16);
+        let hi = i32::from((a >> 16) as u16 as i16) * i32::from((b >> 16) as u16 as i16);
+        acc.wrapping_add(lo).wrapping_add(hi)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn lanes_by_hand() {
+        // bytes (little-endian) 0x80 = -128, 0x7f = 127, 0xff = -1, 0x01 = 1.
+        let x = u32::from_le_bytes([0x80, 0x7f, 0xff, 0x01]);
+        assert_eq!(ext_even(x), 0xffff_ff80); // lanes -128, -1
+        assert_eq!(ext_odd(x), 0x0001_007f); // lanes 127, 1
+        let off = pack2(128);
+        assert_eq!(ext_even_add(off, x), 0x007f_0000); // 0, 127
+        assert_eq!(ext_odd_add(off, x), 0x0081_00ff); // 255, 129
+        assert_eq!(pack2(-1), 0xffff_ffff);
+        // (-128)·(-128) + (-1)·(-1) + 5.
+        assert_eq!(smlad(ext_even(x), ext_even(x), 5), 16384 + 1 + 5);
+        assert_eq!(
+            smlad(0x7fff_7fff, 0x7fff_7fff, i32::MAX),
+            i32::MAX.wrapping_add(2 * 32767 * 32767)
+        );
+    }
+}
+
+/// Arguments and results of [`dot4_words`].
+#[cfg(tflite_arm_dsp)]
+#[repr(C)]
+pub(crate) struct Dot4 {
+    /// First byte of row 0; rows 1..3 follow at `stride`.
+    pub w: *const u8,
+    /// Bytes between rows.
+    pub stride: usize,
+    /// First byte of the input.
+    pub x: *const u8,
+    /// Input words (4 bytes each) to consume.
+    pub words: usize,
+    /// The input offset in both 16-bit lanes ([`pack2`]).
+    pub off: u32,
+    /// Out: the four wrapping i32 sums.
+    pub acc: [i32; 4],
+}
+
+/// Four rows times `words` input words: the inner loop of the int8 dot product, 26
+/// instructions per 16 multiply-accumulates, with all 14 usable registers (hence a naked
+/// function: inline assembly may not take r7, the Thumb frame pointer).
+///
+/// # Safety
+/// `a.x` must be readable for `4 · a.words` bytes and, for each r in 0..4,
+/// `a.w + r · a.stride` for `4 · a.words` bytes.
+#[cfg(tflite_arm_dsp)]
+#[unsafe(naked)]
+pub(crate) unsafe extern "C" fn dot4_words(a: *mut Dot4) {
+    core::arch::naked_asm!(
+        "push {{r4-r11, lr}}",
+        "push {{r0}}",
+        "ldr r1, [r0, #4]",
+        "ldr r2, [r0, #8]",
+        "ldr r3, [r0, #12]",
+        "ldr r5, [r0, #16]",
+        "ldr r0, [r0, #0]",
+        "add r4, r0, r1",
+        "add r3, r2, r3, lsl #2",
+        "movs r6, #0",
+        "movs r7, #0",
+        "mov r8, #0",
+        "mov r9, #0",
+        "cmp r2, r3",
+        "beq 2f",
+        "1:",
+        "ldr lr, [r2], #4",
+        "sxtab16 r10, r5, lr",
+        "sxtab16 r11, r5, lr, ror #8",
+        "ldr r12, [r0, r1]",
+        "sxtb16 lr, r12",
+        "sxtb16 r12, r12, ror #8",
+        "smlad r7, lr, r10, r7",
+        "smlad r7, r12, r11, r7",
+        "ldr r12, [r0, r1, lsl #1]",
+        "sxtb16 lr, r12",
+        "sxtb16 r12, r12, ror #8",
+        "smlad r8, lr, r10, r8",
+        "smlad r8, r12, r11, r8",
+        "ldr r12, [r4, r1, lsl #1]",
+        "add r4, r4, #4",
+        "sxtb16 lr, r12",
+        "sxtb16 r12, r12, ror #8",
+        "smlad r9, lr, r10, r9",
+        "smlad r9, r12, r11, r9",
+        "ldr r12, [r0], #4",
+        "sxtb16 lr, r12",
+        "sxtb16 r12, r12, ror #8",
+        "smlad r6, lr, r10, r6",
+        "smlad r6, r12, r11, r6",
+        "cmp r2, r3",
+        "bne 1b",
+        "2:",
+        "pop {{r0}}",
+        "add r0, r0, #20",
+        "stm r0, {{r6-r9}}",
+        "pop {{r4-r11, pc}}",
+    )
+}
+
+/// `[Σ_{d < 4·words} W[r, d] · (x[d] + offset)]` for rows r = 0..4 of `w` at `stride`, with
+/// `words = x.len() / 4` and the offset packed by [`pack2`]; zeros if `w` is too short.
+#[cfg(tflite_arm_dsp)]
+#[inline(always)]
+pub(crate) fn dot4(w: &[u8], stride: usize, x: &[u8], off: u32) -> [i32; 4] {
+    let words = x.len() / 4;
+    if stride < 4 * words || w.len() < 3 * stride + 4 * words {
+        return [0; 4];
+    }
+    let mut a = Dot4 {
+        w: w.as_ptr(),
+        stride,
+        x: x.as_ptr(),
+        words,
+        off,
+        acc: [0; 4],
+    };
+    // SAFETY: checked above: row r spans w[r·stride .. r·stride + 4·words] ⊂ w, and x holds
+    // 4·words bytes; `a` is a valid exclusive reference.
+    unsafe { dot4_words(&mut a) };
+    a.acc
+}
