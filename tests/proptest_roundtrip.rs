@@ -413,15 +413,35 @@ fn check_structure(c: &Case) -> Result<(), TestCaseError> {
                 let groups = if c.opts.per_tensor { 1 } else { l.units };
                 prop_assert_eq!(q.channel_count(), groups, "layer {}", k);
                 let rows_per_group = l.units / groups;
+                let full_int8 = c.opts.quantize == Quantize::Int8;
+                // The input scale of a full-int8 layer (1 for the hybrid, where it is unused).
+                let s_x = if full_int8 {
+                    m.tensor(fc.inputs()[0] as usize)
+                        .unwrap()
+                        .quantization()
+                        .unwrap()
+                        .scale()
+                } else {
+                    1.0
+                };
                 for g in 0..groups {
                     let span = g * rows_per_group * l.fan_in..(g + 1) * rows_per_group * l.fan_in;
                     let group = &l.weights[span.clone()];
                     let max = group.iter().fold(0.0f64, |a, &v| a.max(f64::from(v).abs()));
-                    let s = if max == 0.0 {
+                    let mut s = if max == 0.0 {
                         1.0
                     } else {
                         (max / 127.0) as f32
                     };
+                    // Full int8: widened where an int32 bias would saturate (2^31 − 1 steps,
+                    // 10⁻⁴ margin).
+                    let bmax = l.bias[g * rows_per_group..(g + 1) * rows_per_group]
+                        .iter()
+                        .fold(0.0f64, |a, &v| a.max(f64::from(v).abs()));
+                    let need = bmax / (f64::from(s_x) * f64::from(i32::MAX)) * 1.0001;
+                    if full_int8 && f64::from(s) < need && (need as f32).is_finite() {
+                        s = need as f32;
+                    }
                     prop_assert_eq!(q.channel_scale(g), Some(s), "layer {} group {}", k, g);
                     prop_assert_eq!(q.channel_zero_point(g), Some(0));
                     for (i, &v) in group.iter().enumerate() {
@@ -440,12 +460,6 @@ fn check_structure(c: &Case) -> Result<(), TestCaseError> {
                     prop_assert_eq!(f32s(bd), l.bias.clone(), "layer {}", k);
                 } else {
                     prop_assert_eq!(b.element_type(), ElementType::I32);
-                    let s_x = m
-                        .tensor(fc.inputs()[0] as usize)
-                        .unwrap()
-                        .quantization()
-                        .unwrap()
-                        .scale();
                     let bq = b.quantization().unwrap();
                     prop_assert_eq!(bq.channel_count(), groups);
                     for (u, chunk) in bd.chunks_exact(4).enumerate() {
@@ -457,6 +471,7 @@ fn check_structure(c: &Case) -> Result<(), TestCaseError> {
                             .clamp(f64::from(i32::MIN), f64::from(i32::MAX));
                         let got = i32::from_le_bytes([chunk[0], chunk[1], chunk[2], chunk[3]]);
                         prop_assert_eq!(f64::from(got), want, "layer {} bias {}", k, u);
+                        prop_assert!(want.abs() < f64::from(i32::MAX), "bias {} saturated", u);
                     }
                 }
             }
@@ -469,6 +484,36 @@ fn check_structure(c: &Case) -> Result<(), TestCaseError> {
     prop_assert_eq!(fcs.len(), net.layers.len());
     Ok(())
 }
+
+/// Found by this property test (shrunk case, also in the regressions file): a relu6 layer
+/// fed by a one-unit layer whose calibrated range is tiny (s_x ≈ 10⁻⁶) and with a weight of
+/// 0.0103 (s_w ≈ 8·10⁻⁵) has a bias of 0.495 that is 6.3·10⁹ steps of `s_x·s_w`: the int32
+/// bias saturated and output 2 came out 0.33 low, in LiteRT as in ours. The converter now
+/// widens that channel's weight scale until the bias fits (`fit_bias_range`).
+#[test]
+fn int32_bias_that_would_saturate_widens_the_weight_scale() {
+    let model = MlpModel::from_json_str(MODEL).unwrap();
+    let rows = vec![vec![-1.587_233_f32]];
+    let c = Case {
+        model,
+        rows: rows.clone(),
+        opts: ConvertOptions {
+            quantize: Quantize::Int8,
+            fold_scalers: false,
+            calibration: Some(rows),
+            ..Default::default()
+        },
+    };
+    check(&c).unwrap();
+    check_structure(&c).unwrap();
+}
+
+const MODEL: &str = r#"{"format": "tflite-rs/mlp@1", "inputs": ["in0"], "outputs": ["out0", "out1", "out2", "out3", "out4"],
+"layers": [
+{"type": "dense", "units": 3, "activation": "sigmoid", "kernel": [[0.5649735, 0.71166235, 0.4673475]], "bias": [-0.16609725, 0.4547742, -0.05081119]},
+{"type": "dense", "units": 1, "activation": "relu", "kernel": [[-0.8968606], [0.9865068], [-0.88432205]], "bias": [0.17322633]},
+{"type": "dense", "units": 5, "activation": "relu6", "kernel": [[0.7404074, 0.7885165, 0.010291493, 0.60478616, -0.49490517]], "bias": [-0.28028625, -0.2255139, 0.49525505, 0.037654653, 0.29123762]}],
+"output_scaler": {"mean": [-1.193319160945625, 0.7274169408057127, -0.3618041101119516, 0.5019540108956883, -0.7511205118203191], "scale": [2.5840120787611074, 0.796974076373474, 1.3529318366501626, 2.81326105671029, 1.2657647427713037]}}"#;
 
 proptest! {
     #![proptest_config(ProptestConfig { cases: 256, ..ProptestConfig::default() })]

@@ -443,7 +443,8 @@ pub(crate) fn lower(net: &FoldedNet, opts: &LowerOptions<'_>) -> Result<Graph, C
             Quantize::Int8 => {
                 let ranges = ranges.as_ref().ok_or(ConvertError::MissingCalibration)?;
                 let in_q = x_q.ok_or(ConvertError::MissingCalibration)?;
-                let q = quant::quantize_symmetric(&l.weights, l.units, !opts.per_tensor);
+                let mut q = quant::quantize_symmetric(&l.weights, l.units, !opts.per_tensor);
+                quant::fit_bias_range(&mut q, &l.weights, &l.bias, in_q.scale);
                 let (bq, bscales) = quant::quantize_bias(&l.bias, in_q.scale, &q.scales);
                 let (lo, hi) = ranges.fc_out[k];
                 let out_q = quant::activation_quant(lo, hi);

@@ -30,8 +30,8 @@ pub use model_json::{
     Activation, DenseLayer, MlpModel, ModelJsonError, PredictError, Scaler, FORMAT,
 };
 pub use quant::{
-    activation_quant, quantize_bias, quantize_symmetric, quantize_value, ActivationQuant,
-    SymmetricWeights,
+    activation_quant, fit_bias_range, quantize_bias, quantize_symmetric, quantize_value,
+    ActivationQuant, SymmetricWeights,
 };
 pub use writer::PAYLOAD_ALIGN;
 

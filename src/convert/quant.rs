@@ -49,6 +49,47 @@ pub fn quantize_symmetric(weights: &[f32], rows: usize, per_channel: bool) -> Sy
     SymmetricWeights { values, scales }
 }
 
+/// Widens the weight scales of a full-int8 layer where an int32 bias would otherwise
+/// saturate (`|b| / (s_x · s_w) > 2^31 − 1`: a bias far larger than the products it is added
+/// to, e.g. after a tiny calibrated input range), and requantizes those rows. The scale
+/// becomes `max|b| / (s_x · (2^31 − 1))` with a 10⁻⁴ margin, so every bias is stored exactly
+/// to its step and the weights keep their sign and ratio with fewer levels; TFLite's
+/// converter adjusts weight scales for the same reason. Returns whether any scale changed.
+pub fn fit_bias_range(
+    q: &mut SymmetricWeights,
+    weights: &[f32],
+    bias: &[f32],
+    input_scale: f32,
+) -> bool {
+    let groups = q.scales.len();
+    if groups == 0 || bias.is_empty() {
+        return false;
+    }
+    let rows = bias.len();
+    let cols = weights.len() / rows;
+    let rows_per_group = rows / groups;
+    let mut changed = false;
+    for g in 0..groups {
+        let channels = g * rows_per_group..(g + 1) * rows_per_group;
+        let bmax = bias[channels.clone()]
+            .iter()
+            .fold(0.0f64, |m, &b| m.max(f64::from(b).abs()));
+        let need = bmax / (f64::from(input_scale) * f64::from(i32::MAX)) * 1.0001;
+        let s = need as f32;
+        // A scale beyond f32 (an absurd bias) is left to the runtimes' own checks.
+        if !s.is_finite() || f64::from(q.scales[g]) >= need {
+            continue;
+        }
+        q.scales[g] = s;
+        let span = channels.start * cols..channels.end * cols;
+        for (v, &w) in q.values[span.clone()].iter_mut().zip(&weights[span]) {
+            *v = round_away(f64::from(w) / f64::from(s)).clamp(-127.0, 127.0) as i8;
+        }
+        changed = true;
+    }
+    changed
+}
+
 /// Asymmetric int8 parameters for an activation tensor.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ActivationQuant {
@@ -148,6 +189,33 @@ mod tests {
         assert_eq!(q.zero_point, 127);
         let dead = activation_quant(0.0, 0.0);
         assert!(dead.scale > 0.0);
+    }
+
+    #[test]
+    fn weight_scale_widens_only_where_a_bias_would_saturate() {
+        // Row 0: bias 0.5 at s_x = 1e-6, s_w = 1/127 gives 6.4e7 steps: fits, unchanged.
+        // Row 1: bias 0.5 at s_w = 1e-4/127 gives 6.4e11 steps: widened to fit.
+        let w = [1.0, -1.0, 1e-4, -0.5e-4];
+        let mut q = quantize_symmetric(&w, 2, true);
+        let before = q.clone();
+        assert!(fit_bias_range(&mut q, &w, &[0.5, 0.5], 1e-6));
+        assert_eq!(
+            (q.scales[0], &q.values[..2]),
+            (before.scales[0], &before.values[..2])
+        );
+        let s1 = f64::from(q.scales[1]);
+        assert!(s1 > f64::from(before.scales[1]));
+        let steps = 0.5 / (1e-6f64 * s1);
+        assert!(steps <= f64::from(i32::MAX) && steps > 0.999 * f64::from(i32::MAX));
+        assert_eq!(
+            q.values[2..],
+            [(1e-4 / s1).round() as i8, (-0.5e-4 / s1).round() as i8]
+        );
+        let (v, _) = quantize_bias(&[0.5, 0.5], 1e-6, &q.scales);
+        assert!(v[1] < i32::MAX, "{v:?}");
+        // Nothing to do: unchanged.
+        let mut t = quantize_symmetric(&w, 2, false);
+        assert!(!fit_bias_range(&mut t, &w, &[0.0, 0.0], 1e-6));
     }
 
     #[test]
