@@ -11,7 +11,8 @@ use std::fmt::Write as _;
 use std::fs;
 use std::path::{Path, PathBuf};
 
-use tflite_rs::micro::Model;
+use tflite_rs::micro::{Interpreter, Model};
+use tflite_rs::protocol::MicroSolver;
 
 /// The model the firmware embeds unless `FIRMWARE_MODEL` names another.
 const DEFAULT_MODEL: &str = "../fixtures/models/ours/kinematics_int8_weights.tflite";
@@ -139,24 +140,16 @@ fn board() -> Result<Board, String> {
     }
 }
 
-/// The kinematics protocol needs one input of 6 values and one output of 4.
+/// The kinematics protocol needs one input of 6 values and one output of 4, FLOAT32 or INT8:
+/// checked by building the firmware's own `Interpreter` and `MicroSolver` on the model, so the
+/// firmware can trust both (and need not carry their error messages).
 fn check_io(model: &Model<'_>) -> Result<(), String> {
-    if model.input_count() != 1 || model.output_count() != 1 {
-        return Err(format!(
-            "the protocol needs 1 input and 1 output, the model has {} and {}",
-            model.input_count(),
-            model.output_count()
-        ));
-    }
-    let input = model.input(0).ok_or("input 0 missing")?.element_count();
-    let output = model.output(0).ok_or("output 0 missing")?.element_count();
-    if input != 6 || output != 4 {
-        return Err(format!(
-            "the protocol needs 6 input values (x,y,z,B,D,H) and 4 outputs (t0..t3), the model \
-             has {input} and {output}"
-        ));
-    }
-    Ok(())
+    let mut arena = vec![0u8; model.arena_size()];
+    let interpreter =
+        Interpreter::new(model, &mut arena).map_err(|e| format!("interpreter: {e}"))?;
+    MicroSolver::new(interpreter, "")
+        .map(|_| ())
+        .map_err(|e| e.to_string())
 }
 
 /// The LENGTH of a MEMORY region (`NAME : ORIGIN = …, LENGTH = 384K`), in bytes.

@@ -84,11 +84,19 @@ fn main() -> ! {
     let model = load_model(&mut uart);
     let interpreter = match Interpreter::new(model, arena) {
         Ok(interpreter) => interpreter,
-        Err(e) => board::fail(&mut uart, format_args!("interpreter: {e}")),
+        // build.rs built this same interpreter and solver on these bytes (and printed any
+        // error in full), so these failures, too, mean a damaged image; no messages kept.
+        Err(_) => board::fail(
+            &mut uart,
+            format_args!("interpreter: refused although build.rs accepted it; reflash"),
+        ),
     };
     let solver = match MicroSolver::new(interpreter, MODEL_NAME) {
         Ok(solver) => solver,
-        Err(e) => board::fail(&mut uart, format_args!("model {MODEL_NAME}: {e}")),
+        Err(_) => board::fail(
+            &mut uart,
+            format_args!("model {MODEL_NAME}: refused although build.rs accepted it; reflash"),
+        ),
     };
     // `bench ik` (the measurement's analytic-IK floor) only in builds that ask for it.
     #[cfg(feature = "ik-bench")]
