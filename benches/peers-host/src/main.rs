@@ -221,7 +221,10 @@ fn main() {
     let result = settings().and_then(|s| run(&s));
     match result {
         Ok(true) => {}
-        Ok(false) => std::process::exit(1),
+        Ok(false) => {
+            eprintln!("peers-host: tract's outputs differ from ours beyond the tolerance (table)");
+            std::process::exit(1)
+        }
         Err(e) => {
             eprintln!("peers-host: {e}");
             std::process::exit(2);
@@ -243,10 +246,14 @@ fn run(s: &Settings) -> Result<bool, String> {
     let mut all_agree = true;
     let mut refused = Vec::new();
     for path in &s.files {
-        let name = path
-            .file_name()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_default();
+        // The directory names the converter (ours/, official/, or where `run` wrote it).
+        let name: Vec<_> = path
+            .components()
+            .rev()
+            .take(2)
+            .map(|c| c.as_os_str().to_string_lossy().into_owned())
+            .collect();
+        let name = name.into_iter().rev().collect::<Vec<_>>().join("/");
         let bytes = std::fs::read(path).map_err(|e| format!("{}: {e}", path.display()))?;
         let model = Model::from_bytes(&bytes).map_err(|e| format!("{}: {e}", path.display()))?;
         let kind = model
