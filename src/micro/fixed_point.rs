@@ -13,6 +13,23 @@ pub fn round_half_away_f32(x: f32) -> f32 {
     libm::roundf(x)
 }
 
+/// `round_half_away_f32(y) as i32` (saturating, NaN → 0) without the call: truncate, then
+/// step by one where the (exact) fraction `y − trunc(y)` reaches ±0.5. The fraction is exact
+/// for |y| < 2^23; above, `y` is an integer and the fraction is 0 (or the cast saturated and
+/// the saturating step keeps it there).
+#[inline]
+pub fn round_half_away_to_i32(y: f32) -> i32 {
+    let t = y as i32;
+    let f = y - t as f32;
+    if f >= 0.5 {
+        t.saturating_add(1)
+    } else if f <= -0.5 {
+        t.saturating_sub(1)
+    } else {
+        t
+    }
+}
+
 /// Rounds half away from zero, like C's `round` on doubles.
 pub fn round_half_away_f64(x: f64) -> f64 {
     libm::round(x)
@@ -251,6 +268,58 @@ mod tests {
                     mbqm_reference(x, m, shift),
                     "{x} {m} {shift}"
                 );
+            }
+        }
+    }
+
+    #[test]
+    fn fast_rounding_to_i32_equals_roundf_then_cast() {
+        let check = |y: f32| {
+            assert_eq!(
+                round_half_away_to_i32(y),
+                round_half_away_f32(y) as i32,
+                "{y:e}"
+            );
+        };
+        for y in [
+            0.5f32,
+            -0.5,
+            1.5,
+            -1.5,
+            2.5,
+            0.49999997,
+            -0.49999997,
+            8388607.5,
+            8388608.5,
+        ] {
+            check(y);
+        }
+        for y in [
+            f32::NAN,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            2147483648.0,
+            -2147483648.0,
+            3e9,
+            -3e9,
+        ] {
+            check(y);
+        }
+        // Every 97th bit pattern: all exponents, both signs, NaNs included.
+        let mut bits = 0u32;
+        while let Some(b) = bits.checked_add(97) {
+            check(f32::from_bits(bits));
+            bits = b;
+        }
+        // Near-ties: k + 0.5 and its neighbours.
+        for k in -300i32..300 {
+            let t = k as f32 + 0.5;
+            for y in [
+                t,
+                f32::from_bits(t.to_bits() + 1),
+                f32::from_bits(t.to_bits() - 1),
+            ] {
+                check(y);
             }
         }
     }

@@ -4,7 +4,9 @@
 //! order; int8 uses the fixed-point rules of [`fixed_point`](super::fixed_point); the hybrid
 //! kernel quantizes each input row exactly as TFLite's `EvalHybridDense` does.
 
-use super::fixed_point::{multiply_by_quantized_multiplier, round_half_away_f32};
+use super::fixed_point::{
+    multiply_by_quantized_multiplier, round_half_away_f32, round_half_away_to_i32,
+};
 
 #[allow(unsafe_code)]
 mod simd;
@@ -27,7 +29,10 @@ fn dot_i8<const R: usize>(w: &[u8], stride: usize, x: &[u8], offset: i32) -> [i3
     if R == 0 || w.len() < (R - 1) * stride + n {
         return acc;
     }
-    let rows: [&[u8]; R] = core::array::from_fn(|r| &w[r * stride..r * stride + n]);
+    let mut rows = [&w[..0]; R];
+    for (r, row) in rows.iter_mut().enumerate() {
+        *row = &w[r * stride..r * stride + n];
+    }
     let off = simd::pack2(offset);
     let body = n & !3;
     let (xw, xt) = x.split_at(body);
@@ -48,11 +53,10 @@ fn dot_i8<const R: usize>(w: &[u8], stride: usize, x: &[u8], offset: i32) -> [i3
             *a = simd::smlad(simd::ext_odd(wv), xo, *a);
         }
     }
-    for (d, &v) in xt.iter().enumerate() {
-        let v = i32::from(v as i8) + offset;
-        for (a, row) in acc.iter_mut().zip(rows.iter()) {
-            *a = a.wrapping_add(i32::from(row[body + d] as i8) * v);
-        }
+    for (a, row) in acc.iter_mut().zip(rows.iter()) {
+        *a = row[body..].iter().zip(xt).fold(*a, |s, (&w, &v)| {
+            s.wrapping_add(i32::from(w as i8) * (i32::from(v as i8) + offset))
+        });
     }
     acc
 }
@@ -123,6 +127,7 @@ impl FloatData<'_> {
     }
 
     /// Value `i` (0.0 past the end; callers validate lengths at load time).
+    #[inline]
     pub fn get(&self, i: usize) -> f32 {
         match self {
             FloatData::Native(s) => s.get(i).copied().unwrap_or(0.0),
@@ -221,13 +226,13 @@ pub fn fully_connected_f32(
         // Weights in place in the model are aligned there (16-byte buffers, aligned
         // model); any other placement takes the byte-wise path, with the same sums.
         match weights {
-            FloatData::Native(w) => for_each_dot_f32(w, out_dim, x, |v| v, &mut store),
+            FloatData::Native(w) => for_each_dot_f32(w, Some(w), out_dim, x, |v| v, &mut store),
             FloatData::LittleEndian(b) => match aligned::<f32>(b) {
-                Some(w) => for_each_dot_f32(w, out_dim, x, |v| v, &mut store),
+                Some(w) => for_each_dot_f32(w, Some(w), out_dim, x, |v| v, &mut store),
                 None => (0..out_dim).for_each(|c| store(c, weights.dot(c * in_dim, x))),
             },
             FloatData::Half(b) => match aligned::<u16>(b) {
-                Some(w) => for_each_dot_f32(w, out_dim, x, f16_bits_to_f32, &mut store),
+                Some(w) => for_each_dot_f32(w, None, out_dim, x, f16_bits_to_f32, &mut store),
                 None => (0..out_dim).for_each(|c| store(c, weights.dot(c * in_dim, x))),
             },
         }
@@ -250,6 +255,7 @@ fn aligned<T: bytemuck::Pod>(b: &[u8]) -> Option<&[T]> {
 #[inline(always)]
 fn dot_f32<T: Copy, const R: usize>(
     w: &[T],
+    native: Option<&[f32]>,
     stride: usize,
     x: &[f32],
     widen: impl Fn(T) -> f32,
@@ -259,8 +265,27 @@ fn dot_f32<T: Copy, const R: usize>(
     if R == 0 || w.len() < (R - 1) * stride + n {
         return acc;
     }
-    let rows: [&[T]; R] = core::array::from_fn(|r| &w[r * stride..r * stride + n]);
-    for (d, &v) in x.iter().enumerate() {
+    let mut rows = [&w[..0]; R];
+    for (r, row) in rows.iter_mut().enumerate() {
+        *row = &w[r * stride..r * stride + n];
+    }
+    #[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
+    let start = match native.filter(|_| R == 4) {
+        Some(ws) => match simd::dot4_f32(ws, stride, x, [0.0; 4]) {
+            Some(a) => {
+                acc.iter_mut().zip(a).for_each(|(d, s)| *d = s);
+                n & !3
+            }
+            None => 0,
+        },
+        None => 0,
+    };
+    #[cfg(not(all(tflite_arm_dsp, target_abi = "eabihf")))]
+    let start = {
+        let _ = native;
+        0
+    };
+    for (d, &v) in x.iter().enumerate().skip(start) {
         for (a, row) in acc.iter_mut().zip(rows.iter()) {
             *a += v * widen(row[d]);
         }
@@ -273,6 +298,7 @@ fn dot_f32<T: Copy, const R: usize>(
 #[inline(always)]
 fn for_each_dot_f32<T: Copy>(
     w: &[T],
+    native: Option<&[f32]>,
     rows: usize,
     x: &[f32],
     widen: impl Fn(T) -> f32 + Copy,
@@ -285,9 +311,12 @@ fn for_each_dot_f32<T: Copy>(
     let mut c = 0;
     while c < rows {
         let (acc, k) = if c + ROWS <= rows {
-            (dot_f32::<T, ROWS>(&w[c * n..], n, x, widen), ROWS)
+            (
+                dot_f32::<T, ROWS>(&w[c * n..], native.map(|f| &f[c * n..]), n, x, widen),
+                ROWS,
+            )
         } else {
-            let [a] = dot_f32::<T, 1>(&w[c * n..], n, x, widen);
+            let [a] = dot_f32::<T, 1>(&w[c * n..], None, n, x, widen);
             ([a, 0.0, 0.0, 0.0], 1)
         };
         for (r, &a) in acc[..k].iter().enumerate() {
@@ -332,7 +361,7 @@ pub fn quantize_row(x: &[f32], q: &mut [i8], mode: InputQuantization) -> (f32, i
             }
             let inv = 127.0f32 / range;
             for (v, o) in x.iter().zip(q.iter_mut()) {
-                let r = round_half_away_f32(v * inv) as i32;
+                let r = round_half_away_to_i32(v * inv);
                 *o = r.clamp(-127, 127) as i8;
             }
             (range / 127.0, 0)
@@ -369,7 +398,7 @@ pub fn quantize_row(x: &[f32], q: &mut [i8], mode: InputQuantization) -> (f32, i
             };
             let inv = 1.0f32 / sf;
             for (v, o) in x.iter().zip(q.iter_mut()) {
-                let r = zp + round_half_away_f32(v * inv) as i32;
+                let r = zp + round_half_away_to_i32(v * inv);
                 *o = r.clamp(-128, 127) as i8;
             }
             (sf, zp)
@@ -387,6 +416,7 @@ pub enum WeightScales<'a> {
 }
 
 impl WeightScales<'_> {
+    #[inline]
     fn channel(&self, c: usize) -> f32 {
         match self {
             WeightScales::PerTensor(s) => *s,

@@ -241,3 +241,97 @@ pub(crate) fn dot4(w: &[u8], stride: usize, x: &[u8], off: u32) -> [i32; 4] {
     unsafe { dot4_words(&mut a) };
     a.acc
 }
+
+/// Arguments and results of [`dot4_f32_quads`].
+#[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
+#[repr(C)]
+struct DotF4 {
+    w: *const f32,
+    stride: usize,
+    x: *const f32,
+    quads: usize,
+    acc: [f32; 4],
+}
+
+/// Four float rows times `4 · quads` inputs: VLDM four inputs and four weights of a row,
+/// then four VMLA into that row's sum (23 instructions per 16 multiply-accumulates). VMLA
+/// rounds after the multiply and after the add, so each row's sum is bit for bit the
+/// reference `acc += x[d] · w[d]` in ascending `d`.
+///
+/// # Safety
+/// `a.x` must be 4-aligned and readable for `4 · a.quads` floats, and so must each row
+/// `a.w + r · a.stride` (`stride` in floats), r in 0..4.
+#[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
+#[unsafe(naked)]
+unsafe extern "C" fn dot4_f32_quads(a: *mut DotF4) {
+    core::arch::naked_asm!(
+        ".fpu fpv4-sp-d16",
+        "push {{r4-r7, lr}}",
+        "ldr r1, [r0, #4]",
+        "ldr r2, [r0, #8]",
+        "ldr r3, [r0, #12]",
+        "ldr r4, [r0, #0]",
+        "add r5, r4, r1, lsl #2",
+        "add r6, r5, r1, lsl #2",
+        "add r7, r6, r1, lsl #2",
+        "add r3, r2, r3, lsl #4",
+        "vldr s0, [r0, #16]",
+        "vldr s1, [r0, #20]",
+        "vldr s2, [r0, #24]",
+        "vldr s3, [r0, #28]",
+        "cmp r2, r3",
+        "beq 2f",
+        "1:",
+        "vldmia r2!, {{s4-s7}}",
+        "vldmia r4!, {{s8-s11}}",
+        "vmla.f32 s0, s4, s8",
+        "vmla.f32 s0, s5, s9",
+        "vmla.f32 s0, s6, s10",
+        "vmla.f32 s0, s7, s11",
+        "vldmia r5!, {{s8-s11}}",
+        "vmla.f32 s1, s4, s8",
+        "vmla.f32 s1, s5, s9",
+        "vmla.f32 s1, s6, s10",
+        "vmla.f32 s1, s7, s11",
+        "vldmia r6!, {{s8-s11}}",
+        "vmla.f32 s2, s4, s8",
+        "vmla.f32 s2, s5, s9",
+        "vmla.f32 s2, s6, s10",
+        "vmla.f32 s2, s7, s11",
+        "vldmia r7!, {{s8-s11}}",
+        "vmla.f32 s3, s4, s8",
+        "vmla.f32 s3, s5, s9",
+        "vmla.f32 s3, s6, s10",
+        "vmla.f32 s3, s7, s11",
+        "cmp r2, r3",
+        "bne 1b",
+        "2:",
+        "vstr s0, [r0, #16]",
+        "vstr s1, [r0, #20]",
+        "vstr s2, [r0, #24]",
+        "vstr s3, [r0, #28]",
+        "pop {{r4-r7, pc}}",
+    )
+}
+
+/// The four row sums of [`dot4_f32_quads`] over the first `4 · (x.len() / 4)` inputs,
+/// continuing from `acc`; `None` if a row would run past `w`.
+#[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
+#[inline(always)]
+pub(crate) fn dot4_f32(w: &[f32], stride: usize, x: &[f32], acc: [f32; 4]) -> Option<[f32; 4]> {
+    let quads = x.len() / 4;
+    if stride < 4 * quads || w.len() < 3 * stride + 4 * quads {
+        return None;
+    }
+    let mut a = DotF4 {
+        w: w.as_ptr(),
+        stride,
+        x: x.as_ptr(),
+        quads,
+        acc,
+    };
+    // SAFETY: checked above: row r spans w[r·stride .. r·stride + 4·quads] ⊂ w and x holds
+    // 4·quads floats; `&[f32]` is 4-aligned, as VLDM needs.
+    unsafe { dot4_f32_quads(&mut a) };
+    Some(a.acc)
+}
