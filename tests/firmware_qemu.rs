@@ -268,18 +268,24 @@ fn check(model_path: &Path) {
         "the firmware stopped serving after the bad lines"
     );
 
-    // bench: deterministic under -icount, and a real count.
+    // bench: a real count, repeatable under -icount. The timer is read in ticks of 40
+    // instructions, and where the measurement starts within a tick depends on when the line
+    // arrived, so two runs of 200 inferences may differ by one tick (0.2 per inference),
+    // which the rounding can turn into 1.
     let first = qemu.ask("bench 200", "\n");
     let second = qemu.ask("bench 200", "\n");
     println!("{first}");
-    assert_eq!(
-        first, second,
-        "instruction counts under -icount are deterministic"
+    let count = |answer: &str| -> u64 {
+        answer
+            .strip_prefix("bench n=200 instructions_per_inference=")
+            .and_then(|v| v.parse().ok())
+            .unwrap_or_else(|| panic!("bench answer: {answer:?}"))
+    };
+    let (per, again) = (count(&first), count(&second));
+    assert!(
+        per.abs_diff(again) <= 1,
+        "instruction counts under -icount repeat within one tick: {first} vs {second}"
     );
-    let per: u64 = first
-        .strip_prefix("bench n=200 instructions_per_inference=")
-        .and_then(|v| v.parse().ok())
-        .unwrap_or_else(|| panic!("bench answer: {first:?}"));
     // 5,870 multiply-accumulates cannot take fewer instructions than that.
     assert!(per > 5_870, "{first}");
     // The shipped firmware leaves the f64 analytic IK out (firmware/measure builds it with
