@@ -29,10 +29,6 @@ fn dot_i8<const R: usize>(w: &[u8], stride: usize, x: &[u8], offset: i32) -> [i3
     if R == 0 || w.len() < (R - 1) * stride + n {
         return acc;
     }
-    let mut rows = [&w[..0]; R];
-    for (r, row) in rows.iter_mut().enumerate() {
-        *row = &w[r * stride..r * stride + n];
-    }
     let off = simd::pack2(offset);
     let body = n & !3;
     let (xw, xt) = x.split_at(body);
@@ -46,17 +42,21 @@ fn dot_i8<const R: usize>(w: &[u8], stride: usize, x: &[u8], offset: i32) -> [i3
     for (k, c) in xw.chunks_exact(4).enumerate() {
         let xv = u32::from_le_bytes([c[0], c[1], c[2], c[3]]);
         let (xe, xo) = (simd::ext_even_add(off, xv), simd::ext_odd_add(off, xv));
-        for (a, row) in acc.iter_mut().zip(rows.iter()) {
-            let b = &row[4 * k..4 * k + 4];
+        for (r, a) in acc.iter_mut().enumerate() {
+            let b = &w[r * stride + 4 * k..r * stride + 4 * k + 4];
             let wv = u32::from_le_bytes([b[0], b[1], b[2], b[3]]);
             *a = simd::smlad(simd::ext_even(wv), xe, *a);
             *a = simd::smlad(simd::ext_odd(wv), xo, *a);
         }
     }
-    for (a, row) in acc.iter_mut().zip(rows.iter()) {
-        *a = row[body..].iter().zip(xt).fold(*a, |s, (&w, &v)| {
-            s.wrapping_add(i32::from(w as i8) * (i32::from(v as i8) + offset))
-        });
+    // The last n mod 4 inputs; rows are indexed in place (no array of row slices to build).
+    if !xt.is_empty() {
+        for (r, a) in acc.iter_mut().enumerate() {
+            let row = &w[r * stride + body..r * stride + n];
+            *a = row.iter().zip(xt).fold(*a, |s, (&w, &v)| {
+                s.wrapping_add(i32::from(w as i8) * (i32::from(v as i8) + offset))
+            });
+        }
     }
     acc
 }
@@ -560,9 +560,13 @@ pub fn fully_connected_i8(
             };
             // Saturating: a requantization that already saturated at i32::MIN must not wrap
             // to a large positive value when the zero point is added.
+            // `max` then `min` (not `clamp`): no panic path for a malformed range, the same
+            // value whenever act_min <= act_max.
             let v =
                 multiply_by_quantized_multiplier(acc, m, s).saturating_add(params.output_offset);
-            y[c] = v.clamp(params.act_min, params.act_max) as i8;
+            if let Some(o) = y.get_mut(c) {
+                *o = v.max(params.act_min).min(params.act_max) as i8;
+            }
         });
     }
 }
