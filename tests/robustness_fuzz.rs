@@ -5,7 +5,7 @@
 
 use std::path::Path;
 
-use tflite_rs::convert::{convert, ConvertError, ConvertOptions, IoType, MlpModel, Quantize};
+use tflite_rs::convert::{convert, ConvertError, ConvertOptions, MlpModel, Quantize};
 use tflite_rs::micro::{Interpreter, Model};
 
 fn seed(target: &str, name: &str) -> String {
@@ -16,37 +16,10 @@ fn seed(target: &str, name: &str) -> String {
     std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }
 
-/// Every mode and option combination the CLI offers, as the `model_json` target builds it.
-fn all_options(calibration: &[Vec<f32>]) -> Vec<ConvertOptions> {
-    let mut all = Vec::new();
-    for quantize in [
-        Quantize::None,
-        Quantize::Int8Weights,
-        Quantize::Float16,
-        Quantize::Int8,
-    ] {
-        for per_tensor in [false, true] {
-            for fold_scalers in [true, false] {
-                for io in [IoType::Float, IoType::Int8] {
-                    let int8 = quantize == Quantize::Int8;
-                    let quantized_weights =
-                        matches!(quantize, Quantize::Int8Weights | Quantize::Int8);
-                    if (per_tensor && !quantized_weights) || (io == IoType::Int8 && !int8) {
-                        continue;
-                    }
-                    all.push(ConvertOptions {
-                        quantize,
-                        per_tensor,
-                        fold_scalers,
-                        io,
-                        calibration: int8.then(|| calibration.to_vec()),
-                    });
-                }
-            }
-        }
-    }
-    all
-}
+/// Every mode and option combination the CLI offers, exactly as the `model_json` target builds it.
+#[path = "../fuzz/shared/convert_options.rs"]
+mod convert_options;
+use convert_options::all_options;
 
 /// The `model_json` target's input row and calibration rows for a model of this width.
 fn target_rows(width: usize) -> (Vec<f32>, Vec<Vec<f32>>) {

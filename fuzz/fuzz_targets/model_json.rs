@@ -8,40 +8,12 @@
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
-use tflite_rs::convert::{convert, ConvertOptions, IoType, MlpModel, Quantize};
+use tflite_rs::convert::{convert, MlpModel};
 use tflite_rs::micro::{Interpreter, Model, ModelError};
 
-/// Every mode and option combination the CLI offers.
-fn all_options(calibration: &[Vec<f32>]) -> Vec<ConvertOptions> {
-    let mut all = Vec::new();
-    for quantize in [
-        Quantize::None,
-        Quantize::Int8Weights,
-        Quantize::Float16,
-        Quantize::Int8,
-    ] {
-        for per_tensor in [false, true] {
-            for fold_scalers in [true, false] {
-                for io in [IoType::Float, IoType::Int8] {
-                    let int8 = quantize == Quantize::Int8;
-                    let quantized_weights =
-                        matches!(quantize, Quantize::Int8Weights | Quantize::Int8);
-                    if (per_tensor && !quantized_weights) || (io == IoType::Int8 && !int8) {
-                        continue;
-                    }
-                    all.push(ConvertOptions {
-                        quantize,
-                        per_tensor,
-                        fold_scalers,
-                        io,
-                        calibration: int8.then(|| calibration.to_vec()),
-                    });
-                }
-            }
-        }
-    }
-    all
-}
+#[path = "../shared/convert_options.rs"]
+mod convert_options;
+use convert_options::all_options;
 
 fuzz_target!(|data: &[u8]| {
     let Ok(text) = std::str::from_utf8(data) else {
