@@ -11,8 +11,8 @@ use std::fmt::Write as _;
 use std::fs;
 use std::path::{Path, PathBuf};
 
-use tflite_rs::micro::{Interpreter, Model};
-use tflite_rs::protocol::MicroSolver;
+use tflite_rs::micro::{compile, Interpreter, Model};
+use tflite_rs::protocol::{MicroSolver, Solver as _};
 
 /// The model the firmware embeds unless `FIRMWARE_MODEL` names another.
 const DEFAULT_MODEL: &str = "../fixtures/models/ours/kinematics_int8_weights.tflite";
@@ -70,7 +70,21 @@ fn run() -> Result<(), String> {
         )
     })?;
     check_io(&model).map_err(|e| format!("{}: {e}", model_path.display()))?;
-    let arena = model.arena_size() as u64;
+    let name = model_path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let compiled = env::var_os("CARGO_FEATURE_COMPILED").is_some();
+    let arena = if compiled {
+        // The model known at build time: a plan of kernel calls on static buffers, written
+        // by the library's compiler; the board gets neither the flatbuffer nor the interpreter.
+        let (source, summary) = compile_model(&model, &name)
+            .map_err(|e| format!("{}: compiled firmware: {e}", model_path.display()))?;
+        write_if_changed(&out_dir.join("compiled.rs"), &source)?;
+        summary.buffer_bytes as u64
+    } else {
+        model.arena_size() as u64
+    };
 
     let needed = arena + STACK_RESERVE + OTHER_STATICS;
     if needed > ram {
@@ -101,11 +115,14 @@ fn run() -> Result<(), String> {
     )?;
     println!("cargo:rustc-link-search={}", out_dir.display());
 
-    let name = model_path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let generated = format!(
+    let generated = if compiled {
+        format!(
+            "/// The compiled model's file name.\npub const MODEL_NAME: &str = {name:?};\n\
+             /// Bytes of the compiled plan's buffers (build.rs).\n\
+             #[allow(dead_code)]\npub const ARENA_SIZE: usize = {arena};\n"
+        )
+    } else {
+        format!(
         "/// Bytes of arena the embedded model needs (`Model::arena_size()`, computed by build.rs).\n\
          pub const ARENA_SIZE: usize = {arena};\n\
          /// Tensors and operators of the embedded model: the capacity of the model view.\n\
@@ -118,7 +135,8 @@ fn run() -> Result<(), String> {
         path = model_path.display().to_string(),
         tensors = model.tensor_count(),
         operators = model.operator_count(),
-    );
+    )
+    };
     write_if_changed(&out_dir.join("model.rs"), &generated)?;
     println!("cargo:rustc-env=FIRMWARE_BOARD={}", board.name);
     Ok(())
@@ -150,6 +168,35 @@ fn check_io(model: &Model<'_>) -> Result<(), String> {
     MicroSolver::new(interpreter, "")
         .map(|_| ())
         .map_err(|e| e.to_string())
+}
+
+/// The compiled plan of `model` (`tflite_rs::micro::compile`) and, as `DESCRIBE`, the model
+/// part of its `info` answer: the generic firmware's (by the same `MicroSolver::describe`), with
+/// the compiled buffers as the arena and the embedded constant bytes.
+fn compile_model(model: &Model<'_>, name: &str) -> Result<(String, compile::Summary), String> {
+    let mut arena = vec![0u8; model.arena_size()];
+    let mut source = String::new();
+    let summary = compile::emit_rust(model, &mut arena, &mut source).map_err(|e| e.to_string())?;
+
+    let mut arena = vec![0u8; model.arena_size()];
+    let interpreter =
+        Interpreter::new(model, &mut arena).map_err(|e| format!("interpreter: {e}"))?;
+    let solver = MicroSolver::new(interpreter, "").map_err(|e| e.to_string())?;
+    let mut generic = String::new();
+    solver
+        .describe(&mut generic)
+        .map_err(|_| "describe failed".to_string())?;
+    let generic = generic.strip_prefix("model= ").unwrap_or(&generic);
+    let generic = generic.split(" arena=").next().unwrap_or(generic);
+    let describe = format!(
+        "model={name} {generic} arena={} constants={} compiled=yes",
+        summary.buffer_bytes, summary.constant_bytes
+    );
+    let _ = writeln!(
+        source,
+        "/// The model part of the `info` answer (build.rs).\npub const DESCRIBE: &str = {describe:?};"
+    );
+    Ok((source, summary))
 }
 
 /// The LENGTH of a MEMORY region (`NAME : ORIGIN = …, LENGTH = 384K`), in bytes.

@@ -18,50 +18,21 @@ mod memory;
 mod noheap;
 
 use core::fmt::Write;
-use core::mem::MaybeUninit;
-use core::ptr::addr_of_mut;
 
 use cortex_m_rt::entry;
-use tflite_rs::micro::{Interpreter, Model};
-use tflite_rs::protocol::{MicroSolver, Service};
+use tflite_rs::protocol::Service;
 
-/// Bytes with the alignment the interpreter wants for the model and the arena.
-#[repr(C, align(16))]
-pub struct Aligned<T: ?Sized>(pub T);
+// The model's solver for the protocol: the generic interpreter on the embedded .tflite, or
+// (feature `compiled`) the plan build.rs compiled from it. Each gives `solver` and `MODEL_NAME`.
+#[cfg(not(feature = "compiled"))]
+mod generic;
+#[cfg(not(feature = "compiled"))]
+use generic::{solver, MODEL_NAME};
 
-// ARENA_SIZE, MODEL_TENSORS, MODEL_OPERATORS, MODEL_NAME and MODEL, written by build.rs from
-// the model file.
-include!(concat!(env!("OUT_DIR"), "/model.rs"));
-
-static mut ARENA: Aligned<[u8; ARENA_SIZE]> = Aligned([0; ARENA_SIZE]);
-
-/// The model view, with room for exactly the embedded model's tensors and operators.
-type EmbeddedModel = Model<'static, MODEL_TENSORS, MODEL_OPERATORS>;
-
-/// The validated model view, in `.bss` (uninitialised, so no initial image in flash):
-/// `Model::load` fills it in place, so it is never built on the stack and copied.
-static mut MODEL_VIEW: MaybeUninit<EmbeddedModel> = MaybeUninit::uninit();
-
-/// Validates the embedded model (build.rs already did, with the same code) into `MODEL_VIEW`.
-#[inline(never)]
-fn load_model(uart: &mut board::Uart) -> &'static EmbeddedModel {
-    // SAFETY: called once, from `main`, before any other use of MODEL_VIEW; the only
-    // reference ever made to it is this one, shared from here on.
-    let view = unsafe { (*addr_of_mut!(MODEL_VIEW)).write(Model::empty()) };
-    match view.load(&MODEL.0) {
-        Ok(()) => view,
-        // build.rs ran this same validation on these same bytes and printed any error in full,
-        // so a failure here means the flash image is damaged. Not rendering the error keeps
-        // every validation message (several KB of text) out of the firmware.
-        Err(_) => board::fail(
-            uart,
-            format_args!(
-                "embedded model {MODEL_NAME} fails validation on the board although build.rs \
-                 accepted it: the flash image is damaged; reflash"
-            ),
-        ),
-    }
-}
+#[cfg(feature = "compiled")]
+mod compiled;
+#[cfg(feature = "compiled")]
+use compiled::{solver, MODEL_NAME};
 
 extern "C" {
     /// cortex-m-rt's handler for any exception or interrupt without one of its own.
@@ -78,26 +49,7 @@ pub static __INTERRUPTS: [unsafe extern "C" fn(); 1] = [DefaultHandler];
 #[entry]
 fn main() -> ! {
     let (mut uart, mut platform) = board::init();
-    // SAFETY: `main` runs once and never returns, so this is the only reference to ARENA ever made.
-    let arena: &'static mut [u8] = unsafe { &mut (*addr_of_mut!(ARENA)).0 };
-
-    let model = load_model(&mut uart);
-    let interpreter = match Interpreter::new(model, arena) {
-        Ok(interpreter) => interpreter,
-        // build.rs built this same interpreter and solver on these bytes (and printed any
-        // error in full), so these failures, too, mean a damaged image; no messages kept.
-        Err(_) => board::fail(
-            &mut uart,
-            format_args!("interpreter: refused although build.rs accepted it; reflash"),
-        ),
-    };
-    let solver = match MicroSolver::new(interpreter, MODEL_NAME) {
-        Ok(solver) => solver,
-        Err(_) => board::fail(
-            &mut uart,
-            format_args!("model {MODEL_NAME}: refused although build.rs accepted it; reflash"),
-        ),
-    };
+    let solver = solver(&mut uart);
     // `bench ik` (the measurement's analytic-IK floor) only in builds that ask for it.
     #[cfg(feature = "ik-bench")]
     let mut service = Service::new(solver);

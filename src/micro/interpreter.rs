@@ -17,7 +17,7 @@ use super::types::{ElementType, InterpreterError, MAX_OPERATORS, MAX_TENSORS};
 #[derive(Debug)]
 pub struct Interpreter<'m, 'a, const T: usize = MAX_TENSORS, const O: usize = MAX_OPERATORS> {
     model: &'m Model<'m, T, O>,
-    arena: &'a mut [u8],
+    pub(crate) arena: &'a mut [u8],
 }
 
 /// Splits `arena` into disjoint mutable regions, one per range (empty ranges give empty

@@ -16,6 +16,7 @@ mod model;
 mod planner;
 mod types;
 
+pub mod compile;
 pub mod fixed_point;
 pub mod kernels;
 pub mod quant;

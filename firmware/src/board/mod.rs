@@ -7,9 +7,11 @@
 #[cfg(feature = "apollo3")]
 mod apollo3;
 #[cfg(feature = "apollo3")]
+#[cfg_attr(feature = "compiled", allow(unused_imports))] // `fail`: the generic solver's
 pub use apollo3::{fail, init, Calibration, Uart};
 
 #[cfg(feature = "qemu")]
 mod qemu;
 #[cfg(feature = "qemu")]
+#[cfg_attr(feature = "compiled", allow(unused_imports))] // `fail`: the generic solver's
 pub use qemu::{fail, init, Calibration, Uart};

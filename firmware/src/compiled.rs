@@ -1,0 +1,45 @@
+//! The compiled solver (feature `compiled`): the plan build.rs wrote with
+//! `tflite_rs::micro::compile`, kernel calls in operator order on static buffers. The board
+//! carries the model's constant data and the kernels it uses, nothing of the flatbuffer.
+
+use core::fmt::{self, Write};
+use core::ptr::addr_of_mut;
+
+use tflite_rs::protocol::{SolveError, Solver};
+
+use crate::board;
+
+/// The generated plan: `Buffers`, `run`, `DESCRIBE`, the constant statics.
+#[allow(dead_code, clippy::all)]
+mod plan {
+    include!(concat!(env!("OUT_DIR"), "/compiled.rs"));
+}
+
+// MODEL_NAME, written by build.rs.
+include!(concat!(env!("OUT_DIR"), "/model.rs"));
+
+/// The activations and scratch rows, in `.bss`.
+static mut BUFFERS: plan::Buffers = plan::Buffers::new();
+
+/// The protocol's solver on the compiled plan.
+pub struct CompiledSolver {
+    buffers: &'static mut plan::Buffers,
+}
+
+impl Solver for CompiledSolver {
+    fn solve(&mut self, features: &[f32; 6]) -> Result<[f32; 4], SolveError> {
+        Ok(plan::run(self.buffers, features))
+    }
+
+    fn describe(&self, out: &mut dyn Write) -> fmt::Result {
+        out.write_str(plan::DESCRIBE)
+    }
+}
+
+/// The compiled plan, wrapped for the protocol. Called once, from `main`.
+pub fn solver(_uart: &mut board::Uart) -> CompiledSolver {
+    // SAFETY: `main` calls this once and never returns, so this is the only reference to
+    // BUFFERS ever made.
+    let buffers = unsafe { &mut *addr_of_mut!(BUFFERS) };
+    CompiledSolver { buffers }
+}

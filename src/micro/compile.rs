@@ -1,0 +1,781 @@
+//! Ahead-of-time compilation of a validated [`Model`] to Rust source: for a board that knows
+//! its model at build time (the firmware's `compiled` feature).
+//!
+//! [`emit_rust`] runs on the host (in a build script). It reads the model with this crate's
+//! own reader and planner, builds the same [`Interpreter`] the board would (so the int8
+//! tables and per-channel multipliers come from the very code that computes them at run time),
+//! and writes a Rust module that calls the public [`kernels`](super::kernels) in operator order
+//! on static buffers:
+//!
+//! - each constant tensor an operator reads becomes a typed `static` (`[i8; N]`, `[f32; N]`
+//!   or 4-aligned bytes), so only the constant data is embedded, not the flatbuffer;
+//! - each activation tensor and each hybrid scratch row a field of `Buffers`;
+//! - `run(&mut Buffers, &[f32; 6]) -> [f32; 4]`, the protocol's solve: quantize or copy the
+//!   input as [`MicroSolver`](crate::protocol::MicroSolver) does, the kernels, dequantize or
+//!   copy the output.
+//!
+//! Every kernel receives the values the interpreter would hand it (weights as the same
+//! numbers, the same parameters, the same float data variant or one that reads the same
+//! values), so the answers are bit-identical to the interpreter's. Anything the compiled path
+//! does not handle is refused with [`CompileError::Unsupported`], naming the operator; such a
+//! model still runs on the generic interpreter.
+//!
+//! The generated module expects `tflite_rs` as a dependency and nothing else.
+
+use core::fmt::{self, Write};
+
+use super::interpreter::Interpreter;
+use super::kernels::{FloatActivation, FloatUnary, InputQuantization};
+use super::model::{Kernel, Location, Model, Requant, TensorMeta};
+use super::types::{builtin_name, ElementType, InterpreterError};
+
+/// Why a model cannot be compiled.
+#[derive(Debug, Clone, PartialEq)]
+pub enum CompileError {
+    /// Operator `op` (its builtin `name`) uses something the compiled path does not support.
+    Unsupported {
+        /// 0-based operator index.
+        op: usize,
+        /// The operator's schema name.
+        name: &'static str,
+        /// What is not supported.
+        why: &'static str,
+    },
+    /// The graph's input or output is not what the protocol needs (one FLOAT32 or quantized
+    /// INT8 tensor of 6 and of 4 values).
+    Io(&'static str),
+    /// The interpreter refused the model (the arena given to [`emit_rust`] is too small).
+    Interpreter(InterpreterError),
+    /// Writing the source failed.
+    Write,
+}
+
+impl fmt::Display for CompileError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            CompileError::Unsupported { op, name, why } => write!(
+                f,
+                "operator {op} ({name}): {why} is not supported by the compiled firmware; \
+                 build the generic firmware (without feature `compiled`) for this model"
+            ),
+            CompileError::Io(why) => write!(f, "graph input/output: {why}"),
+            CompileError::Interpreter(e) => write!(f, "interpreter: {e}"),
+            CompileError::Write => f.write_str("writing the generated source failed"),
+        }
+    }
+}
+
+impl From<fmt::Error> for CompileError {
+    fn from(_: fmt::Error) -> Self {
+        CompileError::Write
+    }
+}
+
+/// What [`emit_rust`] generated.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Summary {
+    /// Bytes of `Buffers` (activations and scratch; the compiled arena).
+    pub buffer_bytes: usize,
+    /// Bytes of constant data (weights, biases, scales, tables, multipliers) emitted.
+    pub constant_bytes: usize,
+    /// Kernel calls in `run`.
+    pub kernel_calls: usize,
+}
+
+/// Writes the Rust module for `model` to `out` (see the module documentation).
+///
+/// `arena` must have at least [`Model::arena_size`] bytes: the interpreter is built in it on
+/// the host to obtain the tables and multipliers it computes at start-up.
+pub fn emit_rust<const T: usize, const O: usize>(
+    model: &Model<'_, T, O>,
+    arena: &mut [u8],
+    out: &mut dyn Write,
+) -> Result<Summary, CompileError> {
+    let interpreter = Interpreter::new(model, arena).map_err(CompileError::Interpreter)?;
+    let mut e = Emitter {
+        model,
+        arena: &*interpreter.arena,
+        out,
+        emitted: [false; T],
+        summary: Summary {
+            buffer_bytes: 0,
+            constant_bytes: 0,
+            kernel_calls: 0,
+        },
+    };
+    e.emit()?;
+    Ok(e.summary)
+}
+
+struct Emitter<'x, 'm, const T: usize, const O: usize> {
+    model: &'x Model<'m, T, O>,
+    /// The host interpreter's arena after `Interpreter::new` (tables, multipliers).
+    arena: &'x [u8],
+    out: &'x mut dyn Write,
+    /// Constant tensors already written as statics.
+    emitted: [bool; T],
+    summary: Summary,
+}
+
+/// How an operator's input reaches the kernel.
+enum Operand {
+    /// A field of `Buffers`.
+    Field(usize),
+    /// A `static` of constant data.
+    Static(usize),
+}
+
+fn activation(a: FloatActivation) -> &'static str {
+    match a {
+        FloatActivation::None => "FloatActivation::None",
+        FloatActivation::Relu => "FloatActivation::Relu",
+        FloatActivation::ReluN1To1 => "FloatActivation::ReluN1To1",
+        FloatActivation::Relu6 => "FloatActivation::Relu6",
+    }
+}
+
+fn mode(m: InputQuantization) -> &'static str {
+    match m {
+        InputQuantization::Symmetric => "InputQuantization::Symmetric",
+        InputQuantization::Asymmetric => "InputQuantization::Asymmetric",
+    }
+}
+
+/// A static's name: a letter and an index.
+struct Name(char, usize);
+
+impl fmt::Display for Name {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}{}", self.0, self.1)
+    }
+}
+
+/// Float data as the interpreter would hand it to a kernel.
+#[derive(Clone, Copy)]
+enum FloatExpr {
+    /// An activation (`FloatData::Native`).
+    Field(usize),
+    /// A FLOAT32 constant, as native values (the interpreter's little-endian bytes, read
+    /// aligned, are the same values).
+    Static(usize),
+    /// FLOAT16 bytes of a constant.
+    Half(usize),
+}
+
+impl fmt::Display for FloatExpr {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match *self {
+            FloatExpr::Field(t) => write!(f, "FloatData::Native(&b.t{t})"),
+            FloatExpr::Static(t) => write!(f, "FloatData::Native(&T{t})"),
+            FloatExpr::Half(t) => write!(f, "FloatData::Half(&T{t}.0)"),
+        }
+    }
+}
+
+struct OptionExpr(Option<FloatExpr>);
+
+impl fmt::Display for OptionExpr {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self.0 {
+            Some(e) => write!(f, "Some({e})"),
+            None => f.write_str("None"),
+        }
+    }
+}
+
+enum ScalesExpr {
+    PerTensor(f32),
+    PerChannel(usize),
+}
+
+impl fmt::Display for ScalesExpr {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match *self {
+            ScalesExpr::PerTensor(s) => write!(f, "WeightScales::PerTensor({})", Bits(s)),
+            ScalesExpr::PerChannel(i) => write!(f, "WeightScales::PerChannel(&S{i}.0)"),
+        }
+    }
+}
+
+/// A slice argument.
+enum SliceExpr {
+    Field(usize),
+    /// A typed (`[i8; N]` / `[f32; N]`) constant.
+    Static(usize),
+    /// A constant as bytes.
+    Bytes(usize),
+    Empty,
+}
+
+impl fmt::Display for SliceExpr {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match *self {
+            SliceExpr::Field(t) => write!(f, "&b.t{t}"),
+            SliceExpr::Static(t) => write!(f, "&T{t}"),
+            SliceExpr::Bytes(t) => write!(f, "&T{t}.0"),
+            SliceExpr::Empty => f.write_str("&[]"),
+        }
+    }
+}
+
+struct UnaryExpr(FloatUnary);
+
+impl fmt::Display for UnaryExpr {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self.0 {
+            FloatUnary::Clamp(a) => write!(f, "FloatUnary::Clamp({})", activation(a)),
+            FloatUnary::Logistic => f.write_str("FloatUnary::Logistic"),
+            FloatUnary::Tanh => f.write_str("FloatUnary::Tanh"),
+        }
+    }
+}
+
+/// An `f32` as an exact Rust expression.
+struct Bits(f32);
+
+impl fmt::Display for Bits {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "f32::from_bits({:#010x})", self.0.to_bits())
+    }
+}
+
+impl<'m, const T: usize, const O: usize> Emitter<'_, 'm, T, O> {
+    fn meta(&self, t: usize) -> &TensorMeta<'m> {
+        &self.model.tensors[t]
+    }
+
+    fn constant(&self, t: usize) -> Option<&'m [u8]> {
+        match self.meta(t).location {
+            Location::Constant { start, len } => self
+                .model
+                .bytes()
+                .get(start as usize..(start + len) as usize),
+            _ => None,
+        }
+    }
+
+    fn emit(&mut self) -> Result<(), CompileError> {
+        let model = self.model;
+        writeln!(
+            self.out,
+            "// Generated by tflite_rs::micro::compile::emit_rust; do not edit.\n\
+             #[allow(unused_imports)]\n\
+             use tflite_rs::micro::kernels::{{self, FloatActivation, FloatData, FloatUnary, \
+             InputQuantization, Int8ClampParams, Int8FcParams, Requantize, WeightScales}};\n\
+             #[allow(unused_imports)]\n\
+             use tflite_rs::micro::quant;\n\
+             /// 4-byte aligned bytes (float data read in place, int32 biases).\n\
+             #[repr(C, align(4))]\n\
+             pub struct A4<T>(pub T);\n"
+        )?;
+        // The graph's one input and one output, as the protocol's MicroSolver takes them.
+        let (Some(&input), Some(&output), 1, 1) = (
+            model.inputs.first(),
+            model.outputs.first(),
+            model.inputs.len(),
+            model.outputs.len(),
+        ) else {
+            return Err(CompileError::Io("the protocol needs 1 input and 1 output"));
+        };
+        let (input, output) = (usize::from(input), usize::from(output));
+        for (t, n, which) in [(input, 6, "the input"), (output, 4, "the output")] {
+            let m = self.meta(t);
+            if m.elements != n || !matches!(m.location, Location::Arena { .. }) {
+                return Err(CompileError::Io(if which == "the input" {
+                    "the input must be an activation of 6 values"
+                } else {
+                    "the output must be an activation of 4 values"
+                }));
+            }
+            match (m.ty, m.quant.channels) {
+                (ElementType::F32, _) | (ElementType::I8, 1) => {}
+                _ => return Err(CompileError::Io("FLOAT32 or per-tensor INT8 only")),
+            }
+        }
+
+        // The body of `run`, written after the statics it names: kernel calls first into a
+        // buffer would need allocation, so the operators are walked twice.
+        for (i, op) in model.ops.iter().enumerate() {
+            self.statics(i, &op.kernel)?;
+        }
+        self.buffers()?;
+
+        writeln!(
+            self.out,
+            "/// One inference: the six features in, the four rotations out.\n\
+             #[inline(never)]\n\
+             pub fn run(b: &mut Buffers, features: &[f32; 6]) -> [f32; 4] {{"
+        )?;
+        let mi = *self.meta(input);
+        match mi.ty {
+            ElementType::F32 => writeln!(self.out, "    b.t{input} = *features;")?,
+            _ => writeln!(
+                self.out,
+                "    for (q, &x) in b.t{input}.iter_mut().zip(features) {{\n        \
+                 *q = quant::quantize_i8(x, {}, {});\n    }}",
+                Bits(mi.quant.scale),
+                mi.quant.zero_point
+            )?,
+        }
+        for (i, op) in model.ops.iter().enumerate() {
+            self.call(i, &op.kernel)?;
+        }
+        let mo = *self.meta(output);
+        match mo.ty {
+            ElementType::F32 => writeln!(self.out, "    b.t{output}")?,
+            _ => writeln!(
+                self.out,
+                "    let mut y = [0f32; 4];\n    for (y, &q) in y.iter_mut().zip(&b.t{output}) {{\n        \
+                 *y = quant::dequantize_i8(q, {}, {});\n    }}\n    y",
+                Bits(mo.quant.scale),
+                mo.quant.zero_point
+            )?,
+        }
+        writeln!(self.out, "}}")?;
+        writeln!(
+            self.out,
+            "/// Bytes of constant data in this module.\npub const CONSTANT_BYTES: usize = {};\n\
+             /// Bytes of `Buffers`.\npub const BUFFER_BYTES: usize = {};",
+            self.summary.constant_bytes, self.summary.buffer_bytes
+        )?;
+        Ok(())
+    }
+
+    fn unsupported(&self, op: usize, why: &'static str) -> CompileError {
+        CompileError::Unsupported {
+            op,
+            name: builtin_name(self.model.ops[op].code),
+            why,
+        }
+    }
+
+    /// The tensors of `Buffers`: every tensor placed in the arena, typed.
+    fn buffers(&mut self) -> Result<(), CompileError> {
+        let model = self.model;
+        writeln!(
+            self.out,
+            "/// The activations and scratch rows (the compiled arena).\npub struct Buffers {{"
+        )?;
+        let mut bytes = 0usize;
+        for (t, m) in model.tensors.iter().enumerate() {
+            if let Location::Arena { .. } = m.location {
+                let ty = match m.ty {
+                    ElementType::F32 => "f32",
+                    ElementType::I8 => "i8",
+                    _ => {
+                        return Err(CompileError::Io(
+                            "an activation that is neither FLOAT32 nor INT8",
+                        ))
+                    }
+                };
+                writeln!(self.out, "    t{t}: [{ty}; {}],", m.elements)?;
+                bytes += m.bytes as usize;
+            }
+        }
+        for (i, op) in model.ops.iter().enumerate() {
+            if let Kernel::FcHybrid { fc, .. } = op.kernel {
+                writeln!(self.out, "    s{i}: [i8; {}],", fc.in_dim)?;
+                bytes += fc.in_dim as usize;
+            }
+        }
+        writeln!(self.out, "}}\nimpl Buffers {{\n    /// All zero.\n    pub const fn new() -> Self {{\n        Buffers {{")?;
+        for (t, m) in model.tensors.iter().enumerate() {
+            if let Location::Arena { .. } = m.location {
+                let zero = if m.ty == ElementType::F32 { "0.0" } else { "0" };
+                writeln!(self.out, "            t{t}: [{zero}; {}],", m.elements)?;
+            }
+        }
+        for (i, op) in model.ops.iter().enumerate() {
+            if let Kernel::FcHybrid { fc, .. } = op.kernel {
+                writeln!(self.out, "            s{i}: [0; {}],", fc.in_dim)?;
+            }
+        }
+        writeln!(self.out, "        }}\n    }}\n}}")?;
+        self.summary.buffer_bytes = bytes;
+        Ok(())
+    }
+
+    /// Writes constant tensor `t` as a static, once: `[i8; N]` for INT8, `[f32; N]` for
+    /// FLOAT32, 4-aligned bytes for anything else (float16, int32 biases).
+    fn constant_static(&mut self, op: usize, t: usize) -> Result<(), CompileError> {
+        if self.emitted[t] {
+            return Ok(());
+        }
+        let data = self
+            .constant(t)
+            .ok_or_else(|| self.unsupported(op, "a constant outside the model's buffers"))?;
+        let ty = self.meta(t).ty;
+        match ty {
+            ElementType::I8 => {
+                write!(self.out, "static T{t}: [i8; {}] = [", data.len())?;
+                for &b in data {
+                    write!(self.out, "{},", b as i8)?;
+                }
+            }
+            ElementType::F32 => {
+                write!(self.out, "static T{t}: [f32; {}] = [", data.len() / 4)?;
+                for c in data.chunks_exact(4) {
+                    let v = f32::from_le_bytes([c[0], c[1], c[2], c[3]]);
+                    write!(self.out, "{},", Bits(v))?;
+                }
+            }
+            _ => self.bytes_static(&Name('T', t), data)?,
+        }
+        if matches!(ty, ElementType::I8 | ElementType::F32) {
+            writeln!(self.out, "];")?;
+        }
+        self.summary.constant_bytes += data.len();
+        self.emitted[t] = true;
+        Ok(())
+    }
+
+    /// `static NAME: A4<[u8; N]> = A4([…]);`
+    fn bytes_static(&mut self, name: &dyn fmt::Display, data: &[u8]) -> Result<(), CompileError> {
+        write!(self.out, "static {name}: A4<[u8; {}]> = A4([", data.len())?;
+        for &b in data {
+            write!(self.out, "{b},")?;
+        }
+        writeln!(self.out, "]);")?;
+        Ok(())
+    }
+
+    /// The float data a kernel reads for tensor `t` (bias or weights), as the interpreter
+    /// resolves it.
+    fn float_data(&mut self, op: usize, t: usize) -> Result<FloatExpr, CompileError> {
+        Ok(match self.meta(t).location {
+            Location::Arena { .. } => FloatExpr::Field(t),
+            Location::Constant { .. } => {
+                self.constant_static(op, t)?;
+                match self.meta(t).ty {
+                    ElementType::F16 => FloatExpr::Half(t),
+                    ElementType::F32 => FloatExpr::Static(t),
+                    _ => return Err(self.unsupported(op, "float data that is not FLOAT32/16")),
+                }
+            }
+            Location::FoldedHalf { source } => {
+                let s = usize::from(source);
+                if self.constant(s).is_none() {
+                    return Err(self.unsupported(op, "a folded float16 tensor without data"));
+                }
+                self.constant_static(op, s)?;
+                FloatExpr::Half(s)
+            }
+            Location::Unused => return Err(self.unsupported(op, "an unused tensor as input")),
+        })
+    }
+
+    fn operand(&mut self, op: usize, t: usize, constant_ok: bool) -> Result<Operand, CompileError> {
+        match self.meta(t).location {
+            Location::Arena { .. } => Ok(Operand::Field(t)),
+            Location::Constant { .. } if constant_ok => {
+                self.constant_static(op, t)?;
+                Ok(Operand::Static(t))
+            }
+            _ => Err(self.unsupported(op, "a constant or folded tensor as this input")),
+        }
+    }
+
+    fn field(&self, op: usize, t: usize) -> Result<usize, CompileError> {
+        match self.meta(t).location {
+            Location::Arena { .. } => Ok(t),
+            _ => Err(self.unsupported(op, "an output outside the arena")),
+        }
+    }
+
+    /// First pass: the statics operator `i` needs.
+    fn statics(&mut self, i: usize, kernel: &Kernel) -> Result<(), CompileError> {
+        match *kernel {
+            Kernel::FcF32 { fc, .. } => {
+                self.operand(i, fc.input.into(), false)?;
+                self.float_data(i, fc.weights.into())?;
+                if let Some(b) = fc.bias {
+                    self.float_data(i, b.into())?;
+                }
+            }
+            Kernel::FcHybrid {
+                fc, per_channel, ..
+            } => {
+                self.operand(i, fc.input.into(), false)?;
+                if self.meta(fc.weights.into()).ty != ElementType::I8 {
+                    return Err(self.unsupported(i, "hybrid weights that are not INT8"));
+                }
+                if let Operand::Field(_) = self.operand(i, fc.weights.into(), true)? {
+                    return Err(self.unsupported(i, "weights computed at run time"));
+                }
+                if let Some(b) = fc.bias {
+                    self.float_data(i, b.into())?;
+                }
+                if per_channel {
+                    let q = self.meta(fc.weights.into()).quant;
+                    let at = q.scales_at as usize;
+                    let scales = self
+                        .model
+                        .bytes()
+                        .get(at..at + 4 * q.channels as usize)
+                        .ok_or_else(|| self.unsupported(i, "weight scales outside the model"))?;
+                    self.bytes_static(&Name('S', i), scales)?;
+                    self.summary.constant_bytes += scales.len();
+                }
+            }
+            Kernel::FcI8 { fc, requant, .. } => {
+                self.operand(i, fc.input.into(), false)?;
+                if self.meta(fc.weights.into()).ty != ElementType::I8 {
+                    return Err(self.unsupported(i, "int8 weights that are not INT8"));
+                }
+                if let Operand::Field(_) = self.operand(i, fc.weights.into(), true)? {
+                    return Err(self.unsupported(i, "weights computed at run time"));
+                }
+                if let Some(b) = fc.bias {
+                    if self.meta(b.into()).ty != ElementType::I32 {
+                        return Err(self.unsupported(i, "an int8 bias that is not INT32"));
+                    }
+                    if let Operand::Field(_) = self.operand(i, b.into(), true)? {
+                        return Err(self.unsupported(i, "a bias computed at run time"));
+                    }
+                }
+                if let Requant::PerChannel {
+                    multipliers_at,
+                    shifts_at,
+                } = requant
+                {
+                    let n = fc.out_dim as usize;
+                    let (m, s) = (multipliers_at as usize, shifts_at as usize);
+                    let (Some(m), Some(s)) =
+                        (self.arena.get(m..m + 4 * n), self.arena.get(s..s + n))
+                    else {
+                        return Err(self.unsupported(i, "multipliers outside the arena"));
+                    };
+                    write!(self.out, "static M{i}: [i32; {n}] = [")?;
+                    for c in m.chunks_exact(4) {
+                        write!(
+                            self.out,
+                            "{},",
+                            i32::from_ne_bytes([c[0], c[1], c[2], c[3]])
+                        )?;
+                    }
+                    write!(self.out, "];\nstatic H{i}: [i8; {n}] = [")?;
+                    for &b in s {
+                        write!(self.out, "{},", b as i8)?;
+                    }
+                    writeln!(self.out, "];")?;
+                    self.summary.constant_bytes += 5 * n;
+                }
+            }
+            Kernel::LutI8 {
+                input, table_at, ..
+            } => {
+                self.operand(i, input.into(), false)?;
+                let at = table_at as usize;
+                let table = self
+                    .arena
+                    .get(at..at + 256)
+                    .ok_or_else(|| self.unsupported(i, "a table outside the arena"))?;
+                write!(self.out, "static L{i}: [u8; 256] = [")?;
+                for &b in table {
+                    write!(self.out, "{b},")?;
+                }
+                writeln!(self.out, "];")?;
+                self.summary.constant_bytes += 256;
+            }
+            Kernel::UnaryF32 { input, .. }
+            | Kernel::ClampI8 { input, .. }
+            | Kernel::Quantize { input, .. } => {
+                self.operand(i, input.into(), false)?;
+            }
+            Kernel::DequantizeI8 { input, .. } | Kernel::Reshape { input, .. } => {
+                self.operand(i, input.into(), true)?;
+            }
+            Kernel::DequantizeF16 { input, .. } => {
+                if let Operand::Field(_) = self.operand(i, input.into(), true)? {
+                    return Err(self.unsupported(i, "a float16 activation"));
+                }
+            }
+            Kernel::Folded => {}
+        }
+        Ok(())
+    }
+
+    fn slice(&self, operand: &Operand) -> SliceExpr {
+        match *operand {
+            Operand::Field(t) => SliceExpr::Field(t),
+            Operand::Static(t) => match self.meta(t).ty {
+                ElementType::I8 | ElementType::F32 => SliceExpr::Static(t),
+                _ => SliceExpr::Bytes(t),
+            },
+        }
+    }
+
+    /// Second pass: the kernel call of operator `i`.
+    fn call(&mut self, i: usize, kernel: &Kernel) -> Result<(), CompileError> {
+        let out_of = |t: u16| usize::from(t);
+        match *kernel {
+            Kernel::FcF32 { fc, activation: a } => {
+                let weights = self.float_data(i, fc.weights.into())?;
+                let bias = match fc.bias {
+                    Some(b) => Some(self.float_data(i, b.into())?),
+                    None => None,
+                };
+                let y = self.field(i, out_of(fc.output))?;
+                writeln!(
+                    self.out,
+                    "    kernels::fully_connected_f32(&b.t{}, {weights}, {}, &mut b.t{y}, {}, {}, {});",
+                    fc.input,
+                    OptionExpr(bias),
+                    fc.in_dim,
+                    fc.out_dim,
+                    activation(a)
+                )?;
+            }
+            Kernel::FcHybrid {
+                fc,
+                activation: a,
+                mode: m,
+                per_channel,
+                ..
+            } => {
+                let bias = match fc.bias {
+                    Some(b) => Some(self.float_data(i, b.into())?),
+                    None => None,
+                };
+                let y = self.field(i, out_of(fc.output))?;
+                let scales = if per_channel {
+                    ScalesExpr::PerChannel(i)
+                } else {
+                    ScalesExpr::PerTensor(self.meta(fc.weights.into()).quant.scale)
+                };
+                writeln!(
+                    self.out,
+                    "    kernels::fully_connected_hybrid(&b.t{}, &T{}, {}, {}, &mut b.t{y}, &mut b.s{i}, {}, {}, {}, {});",
+                    fc.input,
+                    fc.weights,
+                    scales,
+                    OptionExpr(bias),
+                    fc.in_dim,
+                    fc.out_dim,
+                    mode(m),
+                    activation(a)
+                )?;
+            }
+            Kernel::FcI8 {
+                fc,
+                params,
+                requant,
+            } => {
+                let y = self.field(i, out_of(fc.output))?;
+                let bias = match fc.bias {
+                    Some(b) => SliceExpr::Bytes(b.into()),
+                    None => SliceExpr::Empty,
+                };
+                write!(
+                    self.out,
+                    "    kernels::fully_connected_i8(&b.t{}, &T{}, {bias}, &mut b.t{y}, {}, {}, \
+                     Int8FcParams {{ input_offset: {}, output_offset: {}, act_min: {}, act_max: {} }}, ",
+                    fc.input,
+                    fc.weights,
+                    fc.in_dim,
+                    fc.out_dim,
+                    params.input_offset,
+                    params.output_offset,
+                    params.act_min,
+                    params.act_max
+                )?;
+                match requant {
+                    Requant::PerTensor { multiplier, shift } => writeln!(
+                        self.out,
+                        "Requantize::PerTensor {{ multiplier: {multiplier}, shift: {shift} }});"
+                    )?,
+                    Requant::PerChannel { .. } => writeln!(
+                        self.out,
+                        "Requantize::PerChannel {{ multipliers: &M{i}, shifts: &H{i} }});"
+                    )?,
+                }
+            }
+            Kernel::UnaryF32 {
+                input,
+                output,
+                func,
+            } => {
+                let y = self.field(i, out_of(output))?;
+                writeln!(
+                    self.out,
+                    "    kernels::activation_f32(&b.t{input}, &mut b.t{y}, {});",
+                    UnaryExpr(func)
+                )?;
+            }
+            Kernel::ClampI8 {
+                input,
+                output,
+                params: p,
+            } => {
+                let y = self.field(i, out_of(output))?;
+                writeln!(
+                    self.out,
+                    "    kernels::activation_i8(&b.t{input}, &mut b.t{y}, Int8ClampParams {{ \
+                     input_zero_point: {}, output_zero_point: {}, multiplier: {}, shift: {}, min: {}, max: {} }});",
+                    p.input_zero_point, p.output_zero_point, p.multiplier, p.shift, p.min, p.max
+                )?;
+            }
+            Kernel::LutI8 { input, output, .. } => {
+                let y = self.field(i, out_of(output))?;
+                writeln!(
+                    self.out,
+                    "    kernels::lookup_i8(&b.t{input}, &mut b.t{y}, &L{i});"
+                )?;
+            }
+            Kernel::Quantize {
+                input,
+                output,
+                scale,
+                zero_point,
+            } => {
+                let y = self.field(i, out_of(output))?;
+                writeln!(
+                    self.out,
+                    "    kernels::quantize_f32_to_i8(&b.t{input}, &mut b.t{y}, {}, {zero_point});",
+                    Bits(scale)
+                )?;
+            }
+            Kernel::DequantizeI8 {
+                input,
+                output,
+                scale,
+                zero_point,
+            } => {
+                let y = self.field(i, out_of(output))?;
+                let x = self.operand(i, input.into(), true)?;
+                let x = self.slice(&x);
+                writeln!(
+                    self.out,
+                    "    kernels::dequantize_i8_to_f32({x}, &mut b.t{y}, {}, {zero_point});",
+                    Bits(scale)
+                )?;
+            }
+            Kernel::DequantizeF16 { input, output } => {
+                let y = self.field(i, out_of(output))?;
+                writeln!(
+                    self.out,
+                    "    kernels::dequantize_f16_to_f32(FloatData::Half(&T{input}.0), &mut b.t{y});"
+                )?;
+            }
+            Kernel::Reshape { input, output } => {
+                let y = self.field(i, out_of(output))?;
+                let (mi, mo) = (*self.meta(input.into()), *self.meta(y));
+                if mi.ty != mo.ty || mi.elements != mo.elements {
+                    return Err(self.unsupported(i, "a reshape that changes type or size"));
+                }
+                match self.operand(i, input.into(), true)? {
+                    Operand::Field(x) => writeln!(self.out, "    b.t{y} = b.t{x};")?,
+                    Operand::Static(x) => match mi.ty {
+                        ElementType::F32 | ElementType::I8 => {
+                            writeln!(self.out, "    b.t{y} = T{x};")?
+                        }
+                        _ => return Err(self.unsupported(i, "a reshape of this type")),
+                    },
+                }
+            }
+            Kernel::Folded => return Ok(()),
+        }
+        self.summary.kernel_calls += 1;
+        Ok(())
+    }
+}
