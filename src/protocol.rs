@@ -201,57 +201,105 @@ pub enum ProtocolError {
 
 impl fmt::Display for ProtocolError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            ProtocolError::LineTooLong { length, max } => {
-                write!(f, "line too long: {length} bytes, at most {max}")
-            }
-            ProtocolError::NotText { column, byte } => {
-                write!(
-                    f,
-                    "byte 0x{byte:02x} at column {column} is not printable ASCII"
-                )
-            }
-            ProtocolError::UnknownCommand => f.write_str(
-                "unknown command (expected x,y,z,B,D,H or info or bench N or bench ik N)",
-            ),
-            ProtocolError::InfoArguments => f.write_str("info takes no arguments"),
-            ProtocolError::FieldCount { found } => write!(
-                f,
-                "expected 6 comma-separated fields x,y,z,B,D,H, found {found}"
-            ),
-            ProtocolError::NotANumber { field } => {
-                write!(
-                    f,
-                    "field {} ({}) is not a number",
-                    field + 1,
-                    field_name(*field)
-                )
-            }
-            ProtocolError::TooManyDigits { field } => write!(
-                f,
-                "field {} ({}) has more than {MAX_SIGNIFICANT_DIGITS} significant digits",
-                field + 1,
-                field_name(*field)
-            ),
-            ProtocolError::NonFinite { field } => write!(
-                f,
-                "field {} ({}) is not a finite f32",
-                field + 1,
-                field_name(*field)
-            ),
-            ProtocolError::Frame(e) => write!(f, "frame B,D,H: {}", KinematicsMessage(e)),
-            ProtocolError::Target(e) => write!(f, "target x,y,z: {}", KinematicsMessage(e)),
-            ProtocolError::BenchRuns => write!(
-                f,
-                "bench needs a run count: bench N or bench ik N, N in 1..={MAX_BENCH_RUNS}"
-            ),
-            ProtocolError::NoInstructionCounter => {
-                f.write_str("bench: this board has no instruction counter")
-            }
-            ProtocolError::NoIkBench => f.write_str(
-                "bench ik: this firmware is built without the analytic IK (feature ik-bench)",
-            ),
-            ProtocolError::Solve(e) => write!(f, "model: {e}"),
+        write_error(f, self)
+    }
+}
+
+/// Writes `v` in decimal. With [`write_error`] and [`write_f32`], the service's answers need
+/// no `core::fmt` machinery (formatter, padding, integer tables: about 3 KB on a Cortex-M4).
+pub fn write_u64<W: Write + ?Sized>(out: &mut W, v: u64) -> fmt::Result {
+    let mut digits = [0u8; 20];
+    let mut i = digits.len();
+    // Nine digits at a time in 32-bit arithmetic (no 64-bit division per digit).
+    let (mut high, mut low) = (v / 1_000_000_000, (v % 1_000_000_000) as u32);
+    loop {
+        let mut n = 0;
+        while n < 9 && (low != 0 || high != 0 || n == 0) {
+            i -= 1;
+            digits[i] = b'0' + (low % 10) as u8;
+            low /= 10;
+            n += 1;
+        }
+        if high == 0 {
+            break;
+        }
+        while n < 9 {
+            i -= 1;
+            digits[i] = b'0';
+            n += 1;
+        }
+        (high, low) = (high / 1_000_000_000, (high % 1_000_000_000) as u32);
+    }
+    // ASCII digits only, so this is always valid UTF-8.
+    out.write_str(core::str::from_utf8(&digits[i..]).unwrap_or("?"))
+}
+
+fn write_usize<W: Write + ?Sized>(out: &mut W, v: usize) -> fmt::Result {
+    write_u64(out, v as u64)
+}
+
+/// Writes `e` as its `Display` shows it (the `Display` impl is this function).
+pub fn write_error<W: Write + ?Sized>(f: &mut W, e: &ProtocolError) -> fmt::Result {
+    let field = |f: &mut W, field: usize, what: &str| -> fmt::Result {
+        f.write_str("field ")?;
+        write_usize(f, field + 1)?;
+        f.write_str(" (")?;
+        f.write_str(field_name(field))?;
+        f.write_str(") ")?;
+        f.write_str(what)
+    };
+    match e {
+        ProtocolError::LineTooLong { length, max } => {
+            f.write_str("line too long: ")?;
+            write_usize(f, *length)?;
+            f.write_str(" bytes, at most ")?;
+            write_usize(f, *max)
+        }
+        ProtocolError::NotText { column, byte } => {
+            const HEX: &[u8; 16] = b"0123456789abcdef";
+            f.write_str("byte 0x")?;
+            f.write_char(char::from(HEX[usize::from(byte >> 4)]))?;
+            f.write_char(char::from(HEX[usize::from(byte & 15)]))?;
+            f.write_str(" at column ")?;
+            write_usize(f, *column)?;
+            f.write_str(" is not printable ASCII")
+        }
+        ProtocolError::UnknownCommand => {
+            f.write_str("unknown command (expected x,y,z,B,D,H or info or bench N or bench ik N)")
+        }
+        ProtocolError::InfoArguments => f.write_str("info takes no arguments"),
+        ProtocolError::FieldCount { found } => {
+            f.write_str("expected 6 comma-separated fields x,y,z,B,D,H, found ")?;
+            write_usize(f, *found)
+        }
+        ProtocolError::NotANumber { field: i } => field(f, *i, "is not a number"),
+        ProtocolError::TooManyDigits { field: i } => {
+            field(f, *i, "has more than ")?;
+            write_u64(f, u64::from(MAX_SIGNIFICANT_DIGITS))?;
+            f.write_str(" significant digits")
+        }
+        ProtocolError::NonFinite { field: i } => field(f, *i, "is not a finite f32"),
+        ProtocolError::Frame(e) => {
+            f.write_str("frame B,D,H: ")?;
+            write_kinematics(f, e)
+        }
+        ProtocolError::Target(e) => {
+            f.write_str("target x,y,z: ")?;
+            write_kinematics(f, e)
+        }
+        ProtocolError::BenchRuns => {
+            f.write_str("bench needs a run count: bench N or bench ik N, N in 1..=")?;
+            write_u64(f, u64::from(MAX_BENCH_RUNS))
+        }
+        ProtocolError::NoInstructionCounter => {
+            f.write_str("bench: this board has no instruction counter")
+        }
+        ProtocolError::NoIkBench => f.write_str(
+            "bench ik: this firmware is built without the analytic IK (feature ik-bench)",
+        ),
+        ProtocolError::Solve(e) => {
+            f.write_str("model: ")?;
+            write_solve_error(f, e)
         }
     }
 }
@@ -259,41 +307,48 @@ impl fmt::Display for ProtocolError {
 /// The kinematics errors a target line can cause, worded as `KinematicsError` words them but
 /// with the values as the `f32`s they came from (they are widened line fields, 0 or B), so the
 /// firmware needs no `f64` formatting.
-struct KinematicsMessage<'e>(&'e KinematicsError);
-
-impl fmt::Display for KinematicsMessage<'_> {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        let v = |x: f64| ShortestF32(x as f32);
-        match *self.0 {
-            KinematicsError::InvalidFrame { axis, value } => write!(
-                f,
-                "frame {} must be a positive, finite length in metres, got {}",
-                axis.frame_dimension(),
-                v(value)
-            ),
-            KinematicsError::InvalidDrumRadius { value } => write!(
-                f,
-                "drum radius r must be a positive, finite length in metres, got {}",
-                v(value)
-            ),
-            KinematicsError::NonFiniteTarget { axis, value } => {
-                write!(f, "target {axis} must be a finite number, got {}", v(value))
-            }
-            KinematicsError::TargetOutsideFrame {
-                axis,
-                value,
-                min,
-                max,
-            } => write!(
-                f,
-                "target {axis} = {} m is outside the reachable range [{}, {}] m",
-                v(value),
-                v(min),
-                v(max)
-            ),
-            // Forward kinematics and box bodies: not reachable from a target line.
-            _ => f.write_str("the analytic kinematics refused it"),
+fn write_kinematics<W: Write + ?Sized>(f: &mut W, e: &KinematicsError) -> fmt::Result {
+    let v = |f: &mut W, x: f64| write_f32(f, x as f32);
+    let axis = |a: Axis| match a {
+        Axis::X => "x",
+        Axis::Y => "y",
+        Axis::Z => "z",
+    };
+    match *e {
+        KinematicsError::InvalidFrame { axis: a, value } => {
+            f.write_str("frame ")?;
+            f.write_str(a.frame_dimension())?;
+            f.write_str(" must be a positive, finite length in metres, got ")?;
+            v(f, value)
         }
+        KinematicsError::InvalidDrumRadius { value } => {
+            f.write_str("drum radius r must be a positive, finite length in metres, got ")?;
+            v(f, value)
+        }
+        KinematicsError::NonFiniteTarget { axis: a, value } => {
+            f.write_str("target ")?;
+            f.write_str(axis(a))?;
+            f.write_str(" must be a finite number, got ")?;
+            v(f, value)
+        }
+        KinematicsError::TargetOutsideFrame {
+            axis: a,
+            value,
+            min,
+            max,
+        } => {
+            f.write_str("target ")?;
+            f.write_str(axis(a))?;
+            f.write_str(" = ")?;
+            v(f, value)?;
+            f.write_str(" m is outside the reachable range [")?;
+            v(f, min)?;
+            f.write_str(", ")?;
+            v(f, max)?;
+            f.write_str("] m")
+        }
+        // Forward kinematics and box bodies: not reachable from a target line.
+        _ => f.write_str("the analytic kinematics refused it"),
     }
 }
 
@@ -466,11 +521,17 @@ pub enum SolveError {
 
 impl fmt::Display for SolveError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        match self {
-            SolveError::Interpreter => f.write_str("the interpreter failed"),
-            SolveError::NonFiniteOutput { index } => {
-                write!(f, "output t{index} is not finite")
-            }
+        write_solve_error(f, self)
+    }
+}
+
+fn write_solve_error<W: Write + ?Sized>(f: &mut W, e: &SolveError) -> fmt::Result {
+    match e {
+        SolveError::Interpreter => f.write_str("the interpreter failed"),
+        SolveError::NonFiniteOutput { index } => {
+            f.write_str("output t")?;
+            write_usize(f, *index)?;
+            f.write_str(" is not finite")
         }
     }
 }
@@ -565,7 +626,7 @@ impl<S: Solver> Service<S> {
         match request {
             Ok(None) => Ok(()),
             Ok(Some(request)) => self.answer(request, platform, out),
-            Err(e) => writeln!(out, "error: {e}"),
+            Err(e) => write_error_line(out, &e),
         }
     }
 
@@ -579,24 +640,29 @@ impl<S: Solver> Service<S> {
         let result = match request {
             Request::Solve(target) => match self.solve_checked(&target.features) {
                 Ok(t) => {
-                    let [a, b, c, d] = t.map(ShortestF32);
-                    return writeln!(out, "{a},{b},{c},{d}");
+                    for (i, v) in t.into_iter().enumerate() {
+                        if i > 0 {
+                            out.write_char(',')?;
+                        }
+                        write_f32(out, v)?;
+                    }
+                    return out.write_char('\n');
                 }
                 Err(e) => Err(ProtocolError::Solve(e)),
             },
             Request::Info => return self.info(platform, out),
             Request::Bench { runs } => self
                 .bench_model(runs, platform)
-                .map(|per| writeln!(out, "bench n={runs} instructions_per_inference={per}")),
+                .map(|per| write_bench(out, "bench n=", runs, " instructions_per_inference=", per)),
             Request::BenchIk { runs } => self
                 .ik_bench
                 .ok_or(ProtocolError::NoIkBench)
                 .and_then(|bench| bench(runs, platform))
-                .map(|per| writeln!(out, "bench ik n={runs} instructions_per_call={per}")),
+                .map(|per| write_bench(out, "bench ik n=", runs, " instructions_per_call=", per)),
         };
         match result {
             Ok(written) => written,
-            Err(e) => writeln!(out, "error: {e}"),
+            Err(e) => write_error_line(out, &e),
         }
     }
 
@@ -610,21 +676,26 @@ impl<S: Solver> Service<S> {
 
     fn info<W: Write + ?Sized>(&mut self, platform: &mut dyn Platform, out: &mut W) -> fmt::Result {
         let memory = platform.memory();
-        write!(out, "info board={} ", platform.name())?;
+        out.write_str("info board=")?;
+        out.write_str(platform.name())?;
+        out.write_char(' ')?;
         self.solver.describe(&mut Adapter(out))?;
-        write!(
-            out,
-            " flash={} ram_static={} stack_peak={} stack_serving={} ram={}",
-            memory.flash,
-            memory.ram_static,
-            memory.stack_peak,
-            memory.stack_serving,
-            memory.ram_static.saturating_add(memory.stack_peak)
-        )?;
-        match self.inference_stack {
-            Some(bytes) => writeln!(out, " inference_stack={bytes}"),
-            None => writeln!(out, " inference_stack=unmeasured(run bench)"),
+        for (key, value) in [
+            (" flash=", memory.flash),
+            (" ram_static=", memory.ram_static),
+            (" stack_peak=", memory.stack_peak),
+            (" stack_serving=", memory.stack_serving),
+            (" ram=", memory.ram_static.saturating_add(memory.stack_peak)),
+        ] {
+            out.write_str(key)?;
+            write_u64(out, u64::from(value))?;
         }
+        out.write_str(" inference_stack=")?;
+        match self.inference_stack {
+            Some(bytes) => write_u64(out, u64::from(bytes))?,
+            None => out.write_str("unmeasured(run bench)")?,
+        }
+        out.write_char('\n')
     }
 
     fn bench_model(
@@ -647,6 +718,28 @@ impl<S: Solver> Service<S> {
         })?;
         Ok(per)
     }
+}
+
+/// `error: <e>` and a newline.
+fn write_error_line<W: Write + ?Sized>(out: &mut W, e: &ProtocolError) -> fmt::Result {
+    out.write_str("error: ")?;
+    write_error(out, e)?;
+    out.write_char('\n')
+}
+
+/// `<head><runs><key><per>` and a newline.
+fn write_bench<W: Write + ?Sized>(
+    out: &mut W,
+    head: &str,
+    runs: u32,
+    key: &str,
+    per: u64,
+) -> fmt::Result {
+    out.write_str(head)?;
+    write_u64(out, u64::from(runs))?;
+    out.write_str(key)?;
+    write_u64(out, per)?;
+    out.write_char('\n')
 }
 
 /// Instructions per call of `work`, with the cost of the loop itself (timed with a `work`

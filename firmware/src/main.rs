@@ -34,6 +34,31 @@ mod compiled;
 #[cfg(feature = "compiled")]
 use compiled::{solver, MODEL_NAME};
 
+/// `ready board=… model=… <calibration>`, written without `core::fmt`.
+fn banner(uart: &mut board::Uart, platform: &board::Board) -> core::fmt::Result {
+    uart.write_str(concat!("ready board=", env!("FIRMWARE_BOARD"), " model="))?;
+    uart.write_str(MODEL_NAME)?;
+    uart.write_char(' ')?;
+    board::Calibration(platform).write(uart)?;
+    uart.write_char('\n')
+}
+
+/// `error: panic at FILE:LINE:COLUMN`, the panic report of the compiled firmware (which keeps
+/// `core::fmt`, and so the panic message, out).
+#[cfg(feature = "compiled")]
+fn write_panic(out: &mut board::Uart, info: &core::panic::PanicInfo<'_>) -> core::fmt::Result {
+    out.write_str("error: panic")?;
+    if let Some(at) = info.location() {
+        out.write_str(" at ")?;
+        out.write_str(at.file())?;
+        for n in [at.line(), at.column()] {
+            out.write_char(':')?;
+            tflite_rs::protocol::write_u64(out, u64::from(n))?;
+        }
+    }
+    out.write_char('\n')
+}
+
 extern "C" {
     /// cortex-m-rt's handler for any exception or interrupt without one of its own.
     fn DefaultHandler();
@@ -57,12 +82,7 @@ fn main() -> ! {
     let mut service = Service::without_ik_bench(solver);
     memory::start_up_done();
 
-    let _ = writeln!(
-        uart,
-        "ready board={} model={MODEL_NAME} {}",
-        env!("FIRMWARE_BOARD"),
-        board::Calibration(&platform)
-    );
+    let _ = banner(&mut uart, &platform);
     loop {
         let byte = uart.read_byte();
         // A failed UART write has nowhere to be reported; the next line starts afresh.

@@ -15,7 +15,7 @@ use core::panic::PanicInfo;
 use ambiq_apollo3_pac2 as pac;
 use cortex_m::peripheral::syst::SystClkSource;
 use cortex_m::peripheral::SYST;
-use tflite_rs::protocol::{MemoryReport, Platform};
+use tflite_rs::protocol::{write_u64, MemoryReport, Platform};
 
 use crate::memory;
 
@@ -65,9 +65,16 @@ impl Uart {
 }
 
 impl Write for Uart {
+    // One copy, called from every answer's many pieces.
+    #[inline(never)]
     fn write_str(&mut self, s: &str) -> fmt::Result {
         s.bytes().for_each(|b| self.write_byte(b));
         Ok(())
+    }
+
+    #[inline(never)]
+    fn write_char(&mut self, c: char) -> fmt::Result {
+        self.write_str(c.encode_utf8(&mut [0; 4]))
     }
 }
 
@@ -166,19 +173,23 @@ impl Platform for Board {
 /// The start-up banner's calibration field: this board has no instruction counter.
 pub struct Calibration<'a>(pub &'a Board);
 
-impl fmt::Display for Calibration<'_> {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(
-            f,
-            "instruction_counter=none core_clock_hz={}",
-            self.0.core_clock_hz
-        )
+impl Calibration<'_> {
+    /// Writes `instruction_counter=none core_clock_hz=N` (no `core::fmt`).
+    pub fn write<W: Write>(&self, out: &mut W) -> fmt::Result {
+        out.write_str("instruction_counter=none core_clock_hz=")?;
+        write_u64(out, u64::from(self.0.core_clock_hz))
     }
 }
 
 /// Reports `message` on the UART, lights the red LED and halts.
+#[cfg_attr(feature = "compiled", allow(dead_code))]
 pub fn fail(uart: &mut Uart, message: fmt::Arguments<'_>) -> ! {
-    let _ = writeln!(uart, "error: {message}");
+    stop(uart, |u| writeln!(u, "error: {message}"))
+}
+
+/// Writes a report with `write`, lights the red LED and halts.
+fn stop(uart: &mut Uart, write: impl FnOnce(&mut Uart) -> fmt::Result) -> ! {
+    let _ = write(uart);
     set_leds(LED_HEARTBEAT, false);
     set_leds(LED_FAILURE, true);
     loop {
@@ -189,11 +200,13 @@ pub fn fail(uart: &mut Uart, message: fmt::Arguments<'_>) -> ! {
 #[panic_handler]
 fn panic(info: &PanicInfo<'_>) -> ! {
     // The main loop's UART handle is out of reach here; UART0 needs no state to write.
-    fail(
-        &mut Uart {
-            syst: None,
-            led_on: false,
-        },
-        format_args!("panic: {info}"),
-    )
+    let uart = &mut Uart {
+        syst: None,
+        led_on: false,
+    };
+    #[cfg(not(feature = "compiled"))]
+    fail(uart, format_args!("panic: {info}"));
+    // The compiled firmware keeps `core::fmt` out: the location only.
+    #[cfg(feature = "compiled")]
+    stop(uart, |u| crate::write_panic(u, info))
 }

@@ -15,7 +15,7 @@ use core::panic::PanicInfo;
 use core::ptr::{read_volatile, write_volatile};
 
 use cortex_m_semihosting::debug;
-use tflite_rs::protocol::{MemoryReport, Platform};
+use tflite_rs::protocol::{write_u64, MemoryReport, Platform};
 
 use crate::memory;
 
@@ -64,9 +64,16 @@ impl Uart {
 }
 
 impl Write for Uart {
+    // One copy, called from every answer's many pieces.
+    #[inline(never)]
     fn write_str(&mut self, s: &str) -> fmt::Result {
         s.bytes().for_each(|b| self.write_byte(b));
         Ok(())
+    }
+
+    #[inline(never)]
+    fn write_char(&mut self, c: char) -> fmt::Result {
+        self.write_str(c.encode_utf8(&mut [0; 4]))
     }
 }
 
@@ -149,24 +156,35 @@ impl Platform for Board {
 /// The calibration, for the start-up banner.
 pub struct Calibration<'a>(pub &'a Board);
 
-impl fmt::Display for Calibration<'_> {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+impl Calibration<'_> {
+    /// Writes `calibration=I/T instructions_per_tick=X.XXX` (no `core::fmt`).
+    pub fn write<W: Write>(&self, out: &mut W) -> fmt::Result {
         let b = self.0;
         let milli = b.calibration_instructions * 1000 / b.calibration_ticks;
-        write!(
-            f,
-            "calibration={}/{} instructions_per_tick={}.{:03}",
-            b.calibration_instructions,
-            b.calibration_ticks,
-            milli / 1000,
-            milli % 1000
-        )
+        out.write_str("calibration=")?;
+        write_u64(out, b.calibration_instructions)?;
+        out.write_char('/')?;
+        write_u64(out, b.calibration_ticks)?;
+        out.write_str(" instructions_per_tick=")?;
+        write_u64(out, milli / 1000)?;
+        out.write_char('.')?;
+        let frac = milli % 1000;
+        for d in [frac / 100, frac / 10 % 10, frac % 10] {
+            write_u64(out, d)?;
+        }
+        Ok(())
     }
 }
 
 /// Reports `message` on the UART and ends the emulation with a failure status.
+#[cfg_attr(feature = "compiled", allow(dead_code))]
 pub fn fail(uart: &mut Uart, message: fmt::Arguments<'_>) -> ! {
-    let _ = writeln!(uart, "error: {message}");
+    stop(uart, |u| writeln!(u, "error: {message}"))
+}
+
+/// Writes a report with `write`, then ends the emulation with a failure status.
+fn stop(uart: &mut Uart, write: impl FnOnce(&mut Uart) -> fmt::Result) -> ! {
+    let _ = write(uart);
     debug::exit(debug::EXIT_FAILURE);
     loop {
         cortex_m::asm::wfi();
@@ -176,5 +194,10 @@ pub fn fail(uart: &mut Uart, message: fmt::Arguments<'_>) -> ! {
 #[panic_handler]
 fn panic(info: &PanicInfo<'_>) -> ! {
     // The main loop's UART handle is out of reach here; UART0 has no state to share.
-    fail(&mut Uart(()), format_args!("panic: {info}"))
+    let uart = &mut Uart(());
+    #[cfg(not(feature = "compiled"))]
+    fail(uart, format_args!("panic: {info}"));
+    // The compiled firmware keeps `core::fmt` out: the location only.
+    #[cfg(feature = "compiled")]
+    stop(uart, |u| crate::write_panic(u, info))
 }
