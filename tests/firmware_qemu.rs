@@ -13,7 +13,7 @@ mod firmware_support;
 use std::fmt::Write as _;
 use std::path::Path;
 
-use firmware_support::{build_firmware, default_model, field, root, Qemu};
+use firmware_support::{build_firmware, build_firmware_with, default_model, field, root, Qemu};
 use tflite_rs::convert::MlpModel;
 use tflite_rs::kinematics::{Frame, Position, Robot, PAPER_DRUM_RADIUS};
 use tflite_rs::micro::{Interpreter, Model};
@@ -168,11 +168,23 @@ fn parse_answer(line: &str) -> [f64; 4] {
 #[test]
 fn qemu_firmware_serves_the_kinematics_model_like_the_host() {
     let model_path = default_model();
-    check(&model_path);
+    check(&model_path, false);
 }
 
-fn check(model_path: &Path) {
-    let elf = build_firmware("qemu", model_path);
+/// The `compiled` firmware (the model compiled at build time, no interpreter on the board)
+/// answers exactly as the interpreter on the host does, too.
+#[test]
+fn qemu_compiled_firmware_serves_the_kinematics_model_like_the_host() {
+    let model_path = default_model();
+    check(&model_path, true);
+}
+
+fn check(model_path: &Path, compiled: bool) {
+    let elf = if compiled {
+        build_firmware_with("qemu", &["compiled"], model_path)
+    } else {
+        build_firmware("qemu", model_path)
+    };
     let bytes = std::fs::read(model_path).unwrap();
     let model = Model::from_bytes(&bytes).unwrap();
     let mut arena = vec![0u8; model.arena_size()];
@@ -303,10 +315,37 @@ fn check(model_path: &Path) {
         field(&info, "model_bytes"),
         Some(bytes.len().to_string().as_str())
     );
-    assert_eq!(
-        field(&info, "arena"),
-        Some(model.arena_size().to_string().as_str())
-    );
+    if compiled {
+        // The compiled plan's static buffers are its arena; it embeds the constant data
+        // (weights, biases, scales), less than the whole file.
+        assert_eq!(field(&info, "compiled"), Some("yes"), "{info}");
+        // Its buffers: every tensor the planner placed in the arena, and one scratch row as
+        // long as the longest input of a hybrid kernel.
+        let activations: usize = (0..model.tensor_count())
+            .filter_map(|t| model.tensor(t))
+            .filter(|t| t.arena_offset().is_some())
+            .map(|t| t.byte_size())
+            .sum();
+        let scratch = (0..model.operator_count())
+            .filter_map(|i| model.operator(i))
+            .filter(|op| op.kernel().starts_with("FcHybrid"))
+            .filter_map(|op| model.tensor(op.inputs()[0] as usize))
+            .map(|t| t.shape().last().copied().unwrap_or(0) as usize)
+            .max()
+            .unwrap_or(0);
+        assert_eq!(
+            field(&info, "arena"),
+            Some((activations + scratch).to_string().as_str()),
+            "{info}"
+        );
+        let constants: usize = field(&info, "constants").unwrap().parse().unwrap();
+        assert!(constants > 5_870 && constants < bytes.len(), "{info}");
+    } else {
+        assert_eq!(
+            field(&info, "arena"),
+            Some(model.arena_size().to_string().as_str())
+        );
+    }
     let flash: u64 = field(&info, "flash").unwrap().parse().unwrap();
     let (elf_flash, elf_ram) = firmware_support::flash_and_ram(&elf);
     // The firmware reports the span of flash it occupies (vector table start to the end of

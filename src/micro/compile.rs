@@ -9,7 +9,7 @@
 //!
 //! - each constant tensor an operator reads becomes a typed `static` (`[i8; N]`, `[f32; N]`
 //!   or 4-aligned bytes), so only the constant data is embedded, not the flatbuffer;
-//! - each activation tensor and each hybrid scratch row a field of `Buffers`;
+//! - each activation tensor a field of `Buffers`, and one scratch row for the hybrid kernels;
 //! - `run(&mut Buffers, &[f32; 6]) -> [f32; 4]`, the protocol's solve: quantize or copy the
 //!   input as [`MicroSolver`](crate::protocol::MicroSolver) does, the kernels, dequantize or
 //!   copy the output.
@@ -372,11 +372,11 @@ impl<'m, const T: usize, const O: usize> Emitter<'_, 'm, T, O> {
                 bytes += m.bytes as usize;
             }
         }
-        for (i, op) in model.ops.iter().enumerate() {
-            if let Kernel::FcHybrid { fc, .. } = op.kernel {
-                writeln!(self.out, "    s{i}: [i8; {}],", fc.in_dim)?;
-                bytes += fc.in_dim as usize;
-            }
+        // One scratch row, shared: the operators run one after the other.
+        let scratch = self.scratch_len();
+        if scratch > 0 {
+            writeln!(self.out, "    s: [i8; {scratch}],")?;
+            bytes += scratch;
         }
         writeln!(self.out, "}}\nimpl Buffers {{\n    /// All zero.\n    pub const fn new() -> Self {{\n        Buffers {{")?;
         for (t, m) in model.tensors.iter().enumerate() {
@@ -385,14 +385,21 @@ impl<'m, const T: usize, const O: usize> Emitter<'_, 'm, T, O> {
                 writeln!(self.out, "            t{t}: [{zero}; {}],", m.elements)?;
             }
         }
-        for (i, op) in model.ops.iter().enumerate() {
-            if let Kernel::FcHybrid { fc, .. } = op.kernel {
-                writeln!(self.out, "            s{i}: [0; {}],", fc.in_dim)?;
-            }
+        if scratch > 0 {
+            writeln!(self.out, "            s: [0; {scratch}],")?;
         }
         writeln!(self.out, "        }}\n    }}\n}}")?;
         self.summary.buffer_bytes = bytes;
         Ok(())
+    }
+
+    /// Bytes of the hybrid kernels' scratch row: the longest input row.
+    fn scratch_len(&self) -> usize {
+        let rows = self.model.ops.iter().map(|op| match op.kernel {
+            Kernel::FcHybrid { fc, .. } => fc.in_dim as usize,
+            _ => 0,
+        });
+        rows.max().unwrap_or(0)
     }
 
     /// Writes constant tensor `t` as a static, once: `[i8; N]` for INT8, `[f32; N]` for
@@ -645,7 +652,7 @@ impl<'m, const T: usize, const O: usize> Emitter<'_, 'm, T, O> {
                 };
                 writeln!(
                     self.out,
-                    "    kernels::fully_connected_hybrid(&b.t{}, &T{}, {}, {}, &mut b.t{y}, &mut b.s{i}, {}, {}, {}, {});",
+                    "    kernels::fully_connected_hybrid(&b.t{}, &T{}, {}, {}, &mut b.t{y}, &mut b.s, {}, {}, {}, {});",
                     fc.input,
                     fc.weights,
                     scales,

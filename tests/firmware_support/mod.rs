@@ -43,8 +43,22 @@ pub fn require_tool(tool: &str) {
 /// Each board gets its own target directory under firmware/target so that two tests (or a
 /// test and a developer) never overwrite each other's ELF between build and use.
 pub fn build_firmware(board: &str, model: &Path) -> PathBuf {
+    build_firmware_with(board, &[], model)
+}
+
+/// [`build_firmware`] with extra firmware features (e.g. `compiled`), in its own target dir.
+pub fn build_firmware_with(board: &str, extra: &[&str], model: &Path) -> PathBuf {
     let firmware = root().join("firmware");
-    let target_dir = firmware.join("target").join(format!("test-{board}"));
+    let mut name = format!("test-{board}");
+    let mut features = board.to_string();
+    for f in extra {
+        name.push('-');
+        name.push_str(f);
+        features.push(',');
+        features.push_str(f);
+    }
+    let board = features.as_str();
+    let target_dir = firmware.join("target").join(name);
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
     let output = Command::new(cargo)
         .current_dir(&firmware)

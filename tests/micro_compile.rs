@@ -1,0 +1,114 @@
+//! `tflite_rs::micro::compile`: the compiled plan of a model, as the `compiled` firmware
+//! embeds it (its answers are checked against the host in tests/firmware_qemu.rs).
+
+use std::path::PathBuf;
+
+use tflite_rs::micro::compile::{emit_rust, CompileError};
+use tflite_rs::micro::Model;
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn compile(
+    path: &str,
+) -> (
+    Result<tflite_rs::micro::compile::Summary, CompileError>,
+    String,
+) {
+    let bytes = std::fs::read(root().join(path)).unwrap();
+    let model = Model::from_bytes(&bytes).unwrap();
+    let mut arena = vec![0u8; model.arena_size()];
+    let mut source = String::new();
+    let summary = emit_rust(&model, &mut arena, &mut source);
+    (summary, source)
+}
+
+/// Our converter's four modes of the paper's network compile, with one kernel call per
+/// operator that computes and exactly the constant data the operators read.
+#[test]
+fn the_paper_network_compiles_in_every_mode() {
+    // (mode, kernel called, calls, constant bytes)
+    let weights = 600 + 5000 + 250 + 20;
+    let outputs = 100 + 50 + 5 + 4;
+    let cases = [
+        // int8 weights, f32 biases, one f32 scale per output channel.
+        (
+            "int8_weights",
+            "fully_connected_hybrid",
+            4,
+            weights + 4 * outputs + 4 * outputs,
+        ),
+        (
+            "float32",
+            "fully_connected_f32",
+            4,
+            4 * weights + 4 * outputs,
+        ),
+        // float16 weights and biases, read as float16 (the DEQUANTIZEs are folded).
+        (
+            "float16",
+            "fully_connected_f32",
+            4,
+            2 * weights + 2 * outputs,
+        ),
+    ];
+    for (mode, kernel, calls, constants) in cases {
+        let (summary, source) = compile(&format!("fixtures/models/ours/kinematics_{mode}.tflite"));
+        let summary = summary.unwrap_or_else(|e| panic!("{mode}: {e}"));
+        assert_eq!(
+            source.matches(&format!("kernels::{kernel}(")).count(),
+            calls,
+            "{mode}"
+        );
+        assert_eq!(summary.kernel_calls, calls, "{mode}");
+        assert_eq!(summary.constant_bytes, constants, "{mode}");
+        assert!(source.contains("pub fn run(b: &mut Buffers, features: &[f32; 6]) -> [f32; 4]"));
+    }
+    // Full int8: quantize in, four int8 FCs with per-channel multipliers, dequantize out.
+    let (summary, source) = compile("fixtures/models/ours/kinematics_int8.tflite");
+    summary.unwrap();
+    assert_eq!(source.matches("kernels::fully_connected_i8(").count(), 4);
+    assert_eq!(source.matches("Requantize::PerChannel").count(), 4);
+    assert!(
+        source.contains("quant::quantize_i8(") || source.contains("kernels::quantize_f32_to_i8(")
+    );
+}
+
+/// Every fixture model either compiles or is refused with an error naming the operator;
+/// nothing panics. The official converter's kinematics files compile too.
+#[test]
+fn fixture_models_compile_or_are_refused_by_operator() {
+    let mut compiled = 0;
+    for dir in ["fixtures/models/ours", "fixtures/models/official"] {
+        for entry in std::fs::read_dir(root().join(dir)).unwrap() {
+            let path = entry.unwrap().path();
+            if path.extension().and_then(|e| e.to_str()) != Some("tflite") {
+                continue;
+            }
+            let bytes = std::fs::read(&path).unwrap();
+            let Ok(model) = Model::from_bytes(&bytes) else {
+                continue;
+            };
+            let mut arena = vec![0u8; model.arena_size()];
+            let mut source = String::new();
+            match emit_rust(&model, &mut arena, &mut source) {
+                Ok(_) => compiled += 1,
+                Err(e @ CompileError::Unsupported { .. }) => {
+                    assert!(
+                        e.to_string().starts_with("operator "),
+                        "{}: {e}",
+                        path.display()
+                    )
+                }
+                Err(CompileError::Io(why)) => println!("{}: {why}", path.display()),
+                Err(e) => panic!("{}: {e}", path.display()),
+            }
+            let name = path.file_name().unwrap().to_string_lossy();
+            if name.starts_with("kinematics_") && !name.contains("_io") {
+                assert!(source.contains("pub fn run("), "{name} did not compile");
+            }
+        }
+    }
+    assert!(compiled >= 8, "{compiled}");
+}
