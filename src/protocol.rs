@@ -1135,140 +1135,71 @@ fn parse_f32_bytes(bytes: &[u8]) -> Result<f32, NumberError> {
     Ok(signed(decimal_to_f32(mantissa, significant, exponent)))
 }
 
-/// `mantissa · 10^exponent` (`mantissa` ≠ 0 with `significant` digits), correctly rounded.
+/// `mantissa · 10^exponent` (`mantissa` ≠ 0 with `significant` digits), correctly rounded:
+/// the value is the fraction `n / d` of two exact [`Big`]s, scaled by a power of two so that
+/// the quotient has the 24 bits of an `f32` significand, and the remainder rounds it (ties to
+/// even). The same big integers as the formatter's, so the parser adds little code.
 fn decimal_to_f32(mantissa: u64, significant: u32, exponent: i64) -> f32 {
-    if exponent >= 0 {
-        if exponent > 38 {
-            return f32::INFINITY;
-        }
-        return match u128::from(mantissa).checked_mul(10u128.pow(exponent as u32)) {
-            Some(n) => round_to_f32(n, 0, false),
-            None => f32::INFINITY,
-        };
-    }
-    let k = -exponent;
-    // value < 10^(significant − k) ≤ 10^−46 < 2^−150, half the smallest subnormal.
-    if k - i64::from(significant) >= 46 {
-        return 0.0;
-    }
-    // value = mantissa / 5^k · 2^−k; k ≤ 64, so 5^k < 2^149 fits three words.
-    let k = k as u32;
-    let mut divisor = Wide::from(1);
-    for _ in 0..k {
-        divisor = divisor.times5();
-    }
-    // Binary long division: the integer part, then fraction bits until 65 significant bits.
-    let (mut quotient, mut remainder) = match divisor.as_u64() {
-        Some(d) => (u128::from(mantissa / d), Wide::from(mantissa % d)),
-        None => (0, Wide::from(mantissa)),
-    };
-    let mut exp2 = -(k as i32);
-    while quotient >> 64 == 0 && exp2 > -400 {
-        remainder = remainder.shl1();
-        quotient <<= 1;
-        if !remainder.lt(&divisor) {
-            remainder = remainder.sub(&divisor);
-            quotient |= 1;
-        }
-        exp2 -= 1;
-    }
-    round_to_f32(quotient, exp2, !remainder.is_zero())
-}
-
-/// The f32 nearest to `n · 2^exp2` (plus a little more when `sticky`), ties to even.
-fn round_to_f32(n: u128, exp2: i32, sticky: bool) -> f32 {
-    if n == 0 {
-        return 0.0;
-    }
-    let msb = 127 - n.leading_zeros() as i32;
-    let e = msb + exp2; // the value lies in [2^e, 2^(e+1))
-    if e > 127 {
+    // 10^39 > f32::MAX; below 2^−150, half the smallest subnormal, everything rounds to 0.
+    if exponent > 38 {
         return f32::INFINITY;
     }
-    let quantum = (e - 23).max(-149);
-    let drop = quantum - exp2;
-    let mut mantissa: u128 = if drop <= 0 {
-        // Exactly representable; a sticky excess is below half a quantum.
-        n << (-drop) as u32
-    } else if drop > 128 {
-        0
-    } else {
-        let kept = if drop == 128 { 0 } else { n >> drop as u32 };
-        let rest = if drop == 128 {
-            n
+    // value < 10^(significant − k) ≤ 10^−46 < 2^−150.
+    if -exponent - i64::from(significant) >= 46 {
+        return 0.0;
+    }
+    // n < 2^64 · 10^38 < 2^191, d ≤ 10^64 < 2^213.
+    let (mut n, mut d) = (Big::from(mantissa as u32), Big::from(1));
+    n = n.add(&Big::from((mantissa >> 32) as u32).shl(32));
+    for _ in 0..exponent.unsigned_abs() {
+        if exponent > 0 {
+            n = n.mul_small(10);
         } else {
-            n & ((1u128 << drop as u32) - 1)
+            d = d.mul_small(10);
+        }
+    }
+    // value = q · 2^e2 with q in [2^23, 2^24) (or e2 = −149, the subnormal quantum).
+    let mut e2 = n.bits() as i32 - d.bits() as i32 - 24;
+    let (num, den) = loop {
+        e2 = e2.max(-149);
+        // Both stay below 2^238: num / den < 2^25 and den ≤ max(d, n / 2^23).
+        let (num, den) = if e2 >= 0 {
+            (n, d.shl(e2 as u32))
+        } else {
+            (n.shl((-e2) as u32), d)
         };
-        let half = 1u128 << (drop - 1) as u32;
-        let up = rest > half || (rest == half && (sticky || kept & 1 == 1));
-        kept + u128::from(up)
+        if num.cmp(&den.shl(24)) == core::cmp::Ordering::Less {
+            break (num, den);
+        }
+        e2 += 1;
     };
-    if quantum == -149 && mantissa < 1 << 23 {
-        // Subnormal (or zero): the exponent field is 0.
-        return f32::from_bits(mantissa as u32);
+    let mut q = 0u32;
+    let mut r = num;
+    for bit in (0..24).rev() {
+        let t = den.shl(bit);
+        if r.cmp(&t) != core::cmp::Ordering::Less {
+            r = r.sub(&t);
+            q |= 1 << bit;
+        }
     }
-    let mut e = if quantum == -149 { -126 } else { e };
-    if mantissa >= 1 << 24 {
-        mantissa >>= 1;
-        e += 1;
+    let up = match r.shl(1).cmp(&den) {
+        core::cmp::Ordering::Greater => true,
+        core::cmp::Ordering::Equal => q & 1 == 1,
+        core::cmp::Ordering::Less => false,
+    };
+    q += u32::from(up);
+    if q == 1 << 24 {
+        q = 1 << 23;
+        e2 += 1;
     }
-    if e > 127 {
+    if e2 > 104 {
         return f32::INFINITY;
     }
-    f32::from_bits((((e + 127) as u32) << 23) | (mantissa as u32 & 0x7F_FFFF))
-}
-
-/// A 192-bit unsigned integer, little-endian words: just enough for 5^64 and the remainders.
-#[derive(Clone, Copy)]
-struct Wide([u64; 3]);
-
-impl Wide {
-    fn from(v: u64) -> Wide {
-        Wide([v, 0, 0])
+    if q < 1 << 23 {
+        // Subnormal (e2 = −149): the exponent field is 0.
+        return f32::from_bits(q);
     }
-    fn as_u64(&self) -> Option<u64> {
-        (self.0[1] == 0 && self.0[2] == 0).then_some(self.0[0])
-    }
-    fn is_zero(&self) -> bool {
-        self.0 == [0; 3]
-    }
-    fn times5(self) -> Wide {
-        let mut out = [0u64; 3];
-        let mut carry = 0u128;
-        for (o, &w) in out.iter_mut().zip(&self.0) {
-            let p = u128::from(w) * 5 + carry;
-            *o = p as u64;
-            carry = p >> 64;
-        }
-        Wide(out)
-    }
-    fn shl1(self) -> Wide {
-        let w = self.0;
-        Wide([
-            w[0] << 1,
-            (w[1] << 1) | (w[0] >> 63),
-            (w[2] << 1) | (w[1] >> 63),
-        ])
-    }
-    fn lt(&self, other: &Wide) -> bool {
-        for i in (0..3).rev() {
-            if self.0[i] != other.0[i] {
-                return self.0[i] < other.0[i];
-            }
-        }
-        false
-    }
-    fn sub(self, other: &Wide) -> Wide {
-        let mut out = [0u64; 3];
-        let mut borrow = false;
-        for (i, o) in out.iter_mut().enumerate() {
-            let (d1, b1) = self.0[i].overflowing_sub(other.0[i]);
-            let (d2, b2) = d1.overflowing_sub(u64::from(borrow));
-            *o = d2;
-            borrow = b1 || b2;
-        }
-        Wide(out)
-    }
+    f32::from_bits((((e2 + 150) as u32) << 23) | (q & 0x7F_FFFF))
 }
 
 /// An `f32` shown exactly as `core`'s `{}` shows it (shortest digits that parse back to the
@@ -1415,21 +1346,24 @@ fn shortest_digits(v: f32, digits: &mut [u8; 9]) -> (usize, i32) {
     }
 }
 
-/// An unsigned integer of 224 bits, little-endian 32-bit words: the exact scaled values of
-/// [`shortest_digits`] stay below 2^180 (the smallest subnormal times 10^45 and a digit).
+/// An unsigned integer of 256 bits, little-endian 32-bit words: the exact scaled values of
+/// [`shortest_digits`] stay below 2^180 (the smallest subnormal times 10^45 and a digit), those of
+/// [`decimal_to_f32`] below 2^238.
 #[derive(Clone, Copy)]
-struct Big([u32; 7]);
+struct Big([u32; BIG_WORDS]);
+
+const BIG_WORDS: usize = 8;
 
 impl Big {
     fn from(v: u32) -> Big {
-        let mut w = [0; 7];
+        let mut w = [0; BIG_WORDS];
         w[0] = v;
         Big(w)
     }
     fn shl(self, n: u32) -> Big {
         let (words, bits) = ((n / 32) as usize, n % 32);
-        let mut out = [0u32; 7];
-        for i in (0..7usize).rev() {
+        let mut out = [0u32; BIG_WORDS];
+        for i in (0..BIG_WORDS).rev() {
             let lo = i.checked_sub(words).map_or(0, |j| self.0[j]);
             let below = i.checked_sub(words + 1).map_or(0, |j| self.0[j]);
             out[i] = if bits == 0 {
@@ -1441,7 +1375,7 @@ impl Big {
         Big(out)
     }
     fn mul_small(self, k: u32) -> Big {
-        let mut out = [0u32; 7];
+        let mut out = [0u32; BIG_WORDS];
         let mut carry = 0u64;
         for (o, &w) in out.iter_mut().zip(&self.0) {
             let p = u64::from(w) * u64::from(k) + carry;
@@ -1451,7 +1385,7 @@ impl Big {
         Big(out)
     }
     fn add(&self, other: &Big) -> Big {
-        let mut out = [0u32; 7];
+        let mut out = [0u32; BIG_WORDS];
         let mut carry = 0u64;
         for (i, o) in out.iter_mut().enumerate() {
             let p = u64::from(self.0[i]) + u64::from(other.0[i]) + carry;
@@ -1461,7 +1395,7 @@ impl Big {
         Big(out)
     }
     fn sub(&self, other: &Big) -> Big {
-        let mut out = [0u32; 7];
+        let mut out = [0u32; BIG_WORDS];
         let mut borrow = 0u32;
         for (i, o) in out.iter_mut().enumerate() {
             let (d1, b1) = self.0[i].overflowing_sub(other.0[i]);
@@ -1471,8 +1405,15 @@ impl Big {
         }
         Big(out)
     }
+    /// Bits up to the highest set one (0 for zero).
+    fn bits(&self) -> u32 {
+        match self.0.iter().rposition(|&w| w != 0) {
+            Some(i) => 32 * i as u32 + 32 - self.0[i].leading_zeros(),
+            None => 0,
+        }
+    }
     fn cmp(&self, other: &Big) -> core::cmp::Ordering {
-        for i in (0..7).rev() {
+        for i in (0..BIG_WORDS).rev() {
             if self.0[i] != other.0[i] {
                 return self.0[i].cmp(&other.0[i]);
             }

@@ -3,9 +3,12 @@
 
 mod firmware_support;
 
+use std::path::Path;
 use std::process::Command;
 
-use firmware_support::{build_firmware, default_model, flash_and_ram, require_tool, section_sizes};
+use firmware_support::{
+    build_firmware, build_firmware_with, default_model, flash_and_ram, require_tool, section_sizes,
+};
 
 /// Apollo3 flash after the 48 KB Ambiq secure bootloader, and its SRAM (memory/apollo3.x).
 const FLASH_BYTES: u64 = 960 * 1024;
@@ -15,7 +18,21 @@ const STACK_RESERVE: u64 = 8 * 1024;
 
 #[test]
 fn apollo3_firmware_builds_links_and_fits() {
-    let elf = build_firmware("apollo3", &default_model());
+    check(&build_firmware("apollo3", &default_model()));
+}
+
+/// The `compiled` firmware (the model compiled at build time) for the same board.
+#[test]
+fn apollo3_compiled_firmware_builds_links_and_fits() {
+    check(&build_firmware_with(
+        "apollo3",
+        &["compiled"],
+        &default_model(),
+    ));
+}
+
+fn check(elf: &Path) {
+    let elf = elf.to_path_buf();
     let (flash, ram) = flash_and_ram(&elf);
     println!("apollo3: flash {flash} B, static RAM {ram} B");
     assert!(flash <= FLASH_BYTES, "flash {flash} B > {FLASH_BYTES} B");
