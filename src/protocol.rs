@@ -230,8 +230,10 @@ pub fn write_u64<W: Write + ?Sized>(out: &mut W, v: u64) -> fmt::Result {
         }
         (high, low) = (high / 1_000_000_000, (high % 1_000_000_000) as u32);
     }
-    // ASCII digits only, so this is always valid UTF-8.
-    out.write_str(core::str::from_utf8(&digits[i..]).unwrap_or("?"))
+    // Digit by digit: no UTF-8 validation (and its 256-byte table) for what is ASCII anyway.
+    digits[i..]
+        .iter()
+        .try_for_each(|&d| out.write_char(char::from(d)))
 }
 
 fn write_usize<W: Write + ?Sized>(out: &mut W, v: usize) -> fmt::Result {
@@ -1374,6 +1376,7 @@ impl Big {
         }
         Big(out)
     }
+    #[inline(never)]
     fn mul_small(self, k: u32) -> Big {
         let mut out = [0u32; BIG_WORDS];
         let mut carry = 0u64;
@@ -1384,6 +1387,7 @@ impl Big {
         }
         Big(out)
     }
+    #[inline(never)]
     fn add(&self, other: &Big) -> Big {
         let mut out = [0u32; BIG_WORDS];
         let mut carry = 0u64;
@@ -1394,6 +1398,7 @@ impl Big {
         }
         Big(out)
     }
+    #[inline(never)]
     fn sub(&self, other: &Big) -> Big {
         let mut out = [0u32; BIG_WORDS];
         let mut borrow = 0u32;
@@ -1412,6 +1417,7 @@ impl Big {
             None => 0,
         }
     }
+    #[inline(never)]
     fn cmp(&self, other: &Big) -> core::cmp::Ordering {
         for i in (0..BIG_WORDS).rev() {
             if self.0[i] != other.0[i] {
