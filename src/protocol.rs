@@ -211,7 +211,11 @@ pub fn write_u64<W: Write + ?Sized>(out: &mut W, v: u64) -> fmt::Result {
     let mut digits = [0u8; 20];
     let mut i = digits.len();
     // Nine digits at a time in 32-bit arithmetic (no 64-bit division per digit).
-    let (mut high, mut low) = (v / 1_000_000_000, (v % 1_000_000_000) as u32);
+    let split = |v: u64| {
+        let (q, r) = div_rem_u64(v, 1_000_000_000);
+        (q, r as u32)
+    };
+    let (mut high, mut low) = split(v);
     loop {
         let mut n = 0;
         while n < 9 && (low != 0 || high != 0 || n == 0) {
@@ -228,12 +232,31 @@ pub fn write_u64<W: Write + ?Sized>(out: &mut W, v: u64) -> fmt::Result {
             digits[i] = b'0';
             n += 1;
         }
-        (high, low) = (high / 1_000_000_000, (high % 1_000_000_000) as u32);
+        (high, low) = split(high);
     }
     // Digit by digit: no UTF-8 validation (and its 256-byte table) for what is ASCII anyway.
     digits[i..]
         .iter()
         .try_for_each(|&d| out.write_char(char::from(d)))
+}
+
+/// `(n / d, n % d)` (`d` = 0 gives `(u64::MAX, n)`), by shift and subtract: a few dozen bytes
+/// of code instead of the 64-bit division routine (about 900 bytes on a Cortex-M4), for the
+/// few divisions the protocol and the boards make per answer.
+#[inline(never)]
+pub fn div_rem_u64(n: u64, d: u64) -> (u64, u64) {
+    let (mut q, mut r) = (0u64, 0u64);
+    for bit in (0..64).rev() {
+        // r < d ≤ 2^64 − 1 before the shift, so r < 2^64 after it if d ≤ 2^63; otherwise the
+        // bit shifted out means r ≥ d.
+        let carry = r >> 63 == 1;
+        r = (r << 1) | ((n >> bit) & 1);
+        if carry || r >= d {
+            r = r.wrapping_sub(d);
+            q |= 1 << bit;
+        }
+    }
+    (q, r)
 }
 
 fn write_usize<W: Write + ?Sized>(out: &mut W, v: usize) -> fmt::Result {
@@ -763,7 +786,7 @@ fn per_call(
     let total = time(work, platform).ok_or(ProtocolError::NoInstructionCounter)?;
     let overhead = time(&mut loop_only, platform).ok_or(ProtocolError::NoInstructionCounter)?;
     let runs = u64::from(runs);
-    Ok((total.saturating_sub(overhead) + runs / 2) / runs)
+    Ok(div_rem_u64(total.saturating_sub(overhead) + runs / 2, runs).0)
 }
 
 fn bench_ik(runs: u32, platform: &mut dyn Platform) -> Result<u64, ProtocolError> {

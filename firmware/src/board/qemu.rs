@@ -15,7 +15,7 @@ use core::panic::PanicInfo;
 use core::ptr::{read_volatile, write_volatile};
 
 use cortex_m_semihosting::debug;
-use tflite_rs::protocol::{write_u64, MemoryReport, Platform};
+use tflite_rs::protocol::{div_rem_u64, write_u64, MemoryReport, Platform};
 
 use crate::memory;
 
@@ -141,7 +141,7 @@ impl Platform for Board {
 
     fn count_instructions(&mut self, work: &mut dyn FnMut()) -> Option<u64> {
         let t = ticks(work);
-        Some(t * self.calibration_instructions / self.calibration_ticks)
+        Some(div_rem_u64(t * self.calibration_instructions, self.calibration_ticks).0)
     }
 
     fn stack_use(&mut self, work: &mut dyn FnMut()) -> Option<u32> {
@@ -160,17 +160,18 @@ impl Calibration<'_> {
     /// Writes `calibration=I/T instructions_per_tick=X.XXX` (no `core::fmt`).
     pub fn write<W: Write>(&self, out: &mut W) -> fmt::Result {
         let b = self.0;
-        let milli = b.calibration_instructions * 1000 / b.calibration_ticks;
+        let (milli, _) = div_rem_u64(b.calibration_instructions * 1000, b.calibration_ticks);
+        let (units, frac) = div_rem_u64(milli, 1000);
+        let frac = frac as u32;
         out.write_str("calibration=")?;
         write_u64(out, b.calibration_instructions)?;
         out.write_char('/')?;
         write_u64(out, b.calibration_ticks)?;
         out.write_str(" instructions_per_tick=")?;
-        write_u64(out, milli / 1000)?;
+        write_u64(out, units)?;
         out.write_char('.')?;
-        let frac = milli % 1000;
         for d in [frac / 100, frac / 10 % 10, frac % 10] {
-            write_u64(out, d)?;
+            write_u64(out, u64::from(d))?;
         }
         Ok(())
     }
