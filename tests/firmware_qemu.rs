@@ -365,3 +365,74 @@ fn check(model_path: &Path, compiled: bool) {
     let inference_stack: u64 = field(&info, "inference_stack").unwrap().parse().unwrap();
     assert!(inference_stack > 0, "{info}");
 }
+
+/// The compiled firmware's other kernel calls: the authors' network with TANH and LOGISTIC
+/// after its first two layers, as float32 (float activations) and full int8 with per-tensor
+/// scales (the int8 lookup tables and per-tensor requantization build.rs takes from the host
+/// interpreter). Every answer equals the host interpreter's.
+#[test]
+fn qemu_compiled_firmware_runs_tanh_and_logistic_networks_like_the_host() {
+    let json = std::fs::read_to_string(root().join("fixtures/models/kinematics_authors.json"))
+        .expect("the authors' network");
+    let mut network: serde_json::Value = serde_json::from_str(&json).unwrap();
+    network["layers"][0]["activation"] = "tanh".into();
+    network["layers"][1]["activation"] = "sigmoid".into();
+    let dir = tempfile::tempdir().unwrap();
+    let json_path = dir.path().join("activations.json");
+    std::fs::write(&json_path, network.to_string()).unwrap();
+    let mut cases: Vec<String> = golden_cases()
+        .into_iter()
+        .map(|c| c.text)
+        .take(40)
+        .collect();
+    cases.extend(off_grid_cases(20).into_iter().map(|c| c.text));
+    for (name, args) in [
+        ("float32", &["--quantize", "none"][..]),
+        (
+            "int8_per_tensor",
+            &["--quantize", "int8", "--per-tensor"][..],
+        ),
+    ] {
+        let model_path = dir.path().join(format!("activations_{name}.tflite"));
+        let status = std::process::Command::new(env!("CARGO_BIN_EXE_tflite-rs"))
+            .arg("convert")
+            .arg(&json_path)
+            .arg("-o")
+            .arg(&model_path)
+            .args(args)
+            .status()
+            .expect("tflite-rs convert");
+        assert!(status.success(), "convert {name}");
+        let bytes = std::fs::read(&model_path).unwrap();
+        let model = Model::from_bytes(&bytes).unwrap();
+        let kernels: Vec<&str> = (0..model.operator_count())
+            .filter_map(|i| model.operator(i))
+            .map(|op| op.kernel())
+            .collect();
+        let expected = if name == "float32" {
+            "UnaryF32"
+        } else {
+            "LutI8"
+        };
+        assert_eq!(
+            kernels.iter().filter(|k| k.starts_with(expected)).count(),
+            2,
+            "{name}: {kernels:?}"
+        );
+        let mut arena = vec![0u8; model.arena_size()];
+        let interpreter = Interpreter::new(&model, &mut arena).unwrap();
+        let mut host = Service::new(MicroSolver::new(interpreter, "").unwrap());
+
+        let elf = build_firmware_with("qemu", &["compiled"], &model_path);
+        let mut qemu = Qemu::boot(&elf);
+        for case in &cases {
+            let got = qemu.ask(case, "\n");
+            assert_eq!(got, host_answer(&mut host, case), "{name}: {case:?}");
+        }
+        let bench = qemu.ask("bench 20", "\n");
+        assert!(
+            bench.starts_with("bench n=20 instructions_per_inference="),
+            "{name}: {bench}"
+        );
+    }
+}

@@ -46,7 +46,8 @@ pub fn build_firmware(board: &str, model: &Path) -> PathBuf {
     build_firmware_with(board, &[], model)
 }
 
-/// [`build_firmware`] with extra firmware features (e.g. `compiled`), in its own target dir.
+/// [`build_firmware`] with extra firmware features (e.g. `compiled`), in a target dir of its
+/// own for these features and this model.
 pub fn build_firmware_with(board: &str, extra: &[&str], model: &Path) -> PathBuf {
     let firmware = root().join("firmware");
     let mut name = format!("test-{board}");
@@ -56,6 +57,11 @@ pub fn build_firmware_with(board: &str, extra: &[&str], model: &Path) -> PathBuf
         name.push_str(f);
         features.push(',');
         features.push_str(f);
+    }
+    // Tests building these variants for different models may run at once: one dir each.
+    if !extra.is_empty() {
+        name.push('-');
+        name.push_str(&model.file_stem().unwrap_or_default().to_string_lossy());
     }
     let board = features.as_str();
     let target_dir = firmware.join("target").join(name);
