@@ -329,11 +329,36 @@ pub fn write_error<W: Write + ?Sized>(f: &mut W, e: &ProtocolError) -> fmt::Resu
     }
 }
 
+/// `x as f32` for an `x` that is an `f32` widened to `f64` (what the kinematics errors of a
+/// target line carry: line fields, 0 and B), by moving the bits: exact for those values, and
+/// without the general `f64` → `f32` rounding routine (about 300 bytes on a Cortex-M4F).
+/// Other values lose their low bits (truncated); infinities and NaN stay what they are.
+fn widened_f32(x: f64) -> f32 {
+    let bits = x.to_bits();
+    let sign = ((bits >> 32) as u32) & 0x8000_0000;
+    let biased = ((bits >> 52) & 0x7ff) as i32;
+    let fraction = bits & ((1 << 52) - 1);
+    let e = biased - 1023 + 127;
+    let magnitude = if biased == 0x7ff {
+        0x7f80_0000 | ((fraction >> 29) as u32) | u32::from(fraction != 0) << 22
+    } else if e >= 0xff {
+        0x7f80_0000
+    } else if e >= 1 {
+        ((e as u32) << 23) | (fraction >> 29) as u32
+    } else if biased == 0 || 30 - e >= 64 {
+        0
+    } else {
+        // An f32 subnormal: the significand with its leading one, shifted into place.
+        ((fraction | 1 << 52) >> (30 - e)) as u32
+    };
+    f32::from_bits(sign | magnitude)
+}
+
 /// The kinematics errors a target line can cause, worded as `KinematicsError` words them but
 /// with the values as the `f32`s they came from (they are widened line fields, 0 or B), so the
 /// firmware needs no `f64` formatting.
 fn write_kinematics<W: Write + ?Sized>(f: &mut W, e: &KinematicsError) -> fmt::Result {
-    let v = |f: &mut W, x: f64| write_f32(f, x as f32);
+    let v = |f: &mut W, x: f64| write_f32(f, widened_f32(x));
     let axis = |a: Axis| match a {
         Axis::X => "x",
         Axis::Y => "y",
@@ -1090,7 +1115,7 @@ fn parse_f32_bytes(bytes: &[u8]) -> Result<f32, NumberError> {
     let mut mantissa: u64 = 0;
     let mut significant: u32 = 0;
     let mut pending_zeros: u32 = 0;
-    let mut exponent: i64 = 0;
+    let mut exponent: i32 = 0;
     let mut digits = 0usize;
     let mut i = 0;
     let mut seen_point = false;
@@ -1124,7 +1149,7 @@ fn parse_f32_bytes(bytes: &[u8]) -> Result<f32, NumberError> {
     if digits == 0 {
         return Err(NumberError::Syntax);
     }
-    exponent += i64::from(pending_zeros);
+    exponent += pending_zeros as i32;
     if let Some(&(b'e' | b'E')) = rest.get(i) {
         let mut j = i + 1;
         let negative_exponent = match rest.get(j) {
@@ -1139,10 +1164,10 @@ fn parse_f32_bytes(bytes: &[u8]) -> Result<f32, NumberError> {
             _ => false,
         };
         let start = j;
-        let mut e: i64 = 0;
+        let mut e: i32 = 0;
         while let Some(&b @ b'0'..=b'9') = rest.get(j) {
             // Saturate: any exponent beyond ±10^6 already means infinity or zero.
-            e = (e * 10 + i64::from(b - b'0')).min(1_000_000);
+            e = (e * 10 + i32::from(b - b'0')).min(1_000_000);
             j += 1;
         }
         if j == start {
@@ -1164,13 +1189,13 @@ fn parse_f32_bytes(bytes: &[u8]) -> Result<f32, NumberError> {
 /// the value is the fraction `n / d` of two exact [`Big`]s, scaled by a power of two so that
 /// the quotient has the 24 bits of an `f32` significand, and the remainder rounds it (ties to
 /// even). The same big integers as the formatter's, so the parser adds little code.
-fn decimal_to_f32(mantissa: u64, significant: u32, exponent: i64) -> f32 {
+fn decimal_to_f32(mantissa: u64, significant: u32, exponent: i32) -> f32 {
     // 10^39 > f32::MAX; below 2^−150, half the smallest subnormal, everything rounds to 0.
     if exponent > 38 {
         return f32::INFINITY;
     }
     // value < 10^(significant − k) ≤ 10^−46 < 2^−150.
-    if -exponent - i64::from(significant) >= 46 {
+    if -exponent - significant as i32 >= 46 {
         return 0.0;
     }
     // n < 2^64 · 10^38 < 2^191, d ≤ 10^64 < 2^213.
