@@ -5,6 +5,11 @@
 //! firmware runs, so a model the firmware could not load fails the build, and the arena is a
 //! static of exactly `Model::arena_size()` bytes. The build also fails when the arena and the
 //! stack reserve do not fit the board's RAM; the linker checks the final layout again.
+//!
+//! With feature `compiled`, the model is not embedded: `tflite_rs::micro::compile` turns it into
+//! Rust source (`compiled.rs` in OUT_DIR: kernel calls in operator order on static buffers, the
+//! constant data as typed statics, the `info` text) that `src/compiled.rs` includes. A model that
+//! path cannot compile fails the build with a message naming the operator.
 
 use std::env;
 use std::fmt::Write as _;
@@ -116,11 +121,7 @@ fn run() -> Result<(), String> {
     println!("cargo:rustc-link-search={}", out_dir.display());
 
     let generated = if compiled {
-        format!(
-            "/// The compiled model's file name.\npub const MODEL_NAME: &str = {name:?};\n\
-             /// Bytes of the compiled plan's buffers (build.rs).\n\
-             #[allow(dead_code)]\npub const ARENA_SIZE: usize = {arena};\n"
-        )
+        format!("/// The compiled model's file name.\npub const MODEL_NAME: &str = {name:?};\n")
     } else {
         format!(
         "/// Bytes of arena the embedded model needs (`Model::arena_size()`, computed by build.rs).\n\
