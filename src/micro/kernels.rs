@@ -181,6 +181,18 @@ pub enum FloatActivation {
 }
 
 impl FloatActivation {
+    /// The clamp as `(flags, lo, hi)`: bit 0 of `flags` when there is a lower bound, bit 1
+    /// for an upper one; absent bounds are ∓∞ (no value compares past them).
+    #[inline]
+    pub(crate) fn clamp(self) -> (u32, f32, f32) {
+        match self {
+            FloatActivation::None => (0, f32::NEG_INFINITY, f32::INFINITY),
+            FloatActivation::Relu => (1, 0.0, f32::INFINITY),
+            FloatActivation::ReluN1To1 => (3, -1.0, 1.0),
+            FloatActivation::Relu6 => (3, 0.0, 6.0),
+        }
+    }
+
     /// Applies the activation; NaN passes through, as in TFLite's min/max clamp.
     #[inline]
     pub fn apply(self, x: f32) -> f32 {
@@ -215,27 +227,63 @@ pub fn fully_connected_f32(
     if in_dim == 0 || out_dim == 0 {
         return;
     }
+    let clamp = activation.clamp();
+    let (lo, hi) = (clamp.1, clamp.2);
+    // Weights and bias in place in the model are aligned there (16-byte buffers, aligned
+    // model): the assembly kernel on the Cortex-M4F. Any other placement takes the
+    // byte-wise path, with the same sums.
+    #[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
+    let native = match (native_f32(weights), bias) {
+        (Some(w), None) => Some((w, None)),
+        (Some(w), Some(b)) => native_f32(b).map(|b| (w, Some(b))),
+        _ => None,
+    };
     for (x, y) in input
         .chunks_exact(in_dim)
         .zip(output.chunks_exact_mut(out_dim))
     {
+        #[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
+        if let Some((w, b)) = native {
+            if simd::fc_f32(w, x, b, y, clamp) {
+                continue;
+            }
+        }
         let mut store = |c: usize, total: f32| {
-            let b = bias.map_or(0.0, |b| b.get(c));
-            y[c] = activation.apply(total + b);
+            let v = total + bias.map_or(0.0, |b| b.get(c));
+            y[c] = if v < lo {
+                lo
+            } else if v > hi {
+                hi
+            } else {
+                v
+            };
         };
-        // Weights in place in the model are aligned there (16-byte buffers, aligned
-        // model); any other placement takes the byte-wise path, with the same sums.
+        #[cfg(not(all(tflite_arm_dsp, target_abi = "eabihf")))]
         match weights {
-            FloatData::Native(w) => for_each_dot_f32(w, Some(w), out_dim, x, |v| v, &mut store),
+            FloatData::Native(w) => for_each_dot_f32(w, out_dim, x, |v| v, &mut store),
             FloatData::LittleEndian(b) => match aligned::<f32>(b) {
-                Some(w) => for_each_dot_f32(w, Some(w), out_dim, x, |v| v, &mut store),
+                Some(w) => for_each_dot_f32(w, out_dim, x, |v| v, &mut store),
                 None => (0..out_dim).for_each(|c| store(c, weights.dot(c * in_dim, x))),
             },
             FloatData::Half(b) => match aligned::<u16>(b) {
-                Some(w) => for_each_dot_f32(w, None, out_dim, x, f16_bits_to_f32, &mut store),
+                Some(w) => for_each_dot_f32(w, out_dim, x, f16_bits_to_f32, &mut store),
                 None => (0..out_dim).for_each(|c| store(c, weights.dot(c * in_dim, x))),
             },
         }
+        // On the Cortex-M4F whatever the assembly does not take runs the plain loop (small
+        // code; only other converters' unaligned files and tiny layers get here).
+        #[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
+        (0..out_dim).for_each(|c| store(c, weights.dot(c * in_dim, x)));
+    }
+}
+
+/// The values as a native f32 slice, when they are f32 aligned for it.
+#[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
+fn native_f32<'b>(d: FloatData<'b>) -> Option<&'b [f32]> {
+    match d {
+        FloatData::Native(s) => Some(s),
+        FloatData::LittleEndian(b) => aligned::<f32>(b),
+        FloatData::Half(_) => None,
     }
 }
 
@@ -251,11 +299,11 @@ fn aligned<T: bytemuck::Pod>(b: &[u8]) -> Option<&[T]> {
 
 /// `[Σ_d x[d] · widen(W[r, d])]` for `R` rows of `w` at `stride`, each summed from 0.0 in
 /// ascending `d` with a separate rounding after every multiply and add, exactly as the
-/// reference loop (on the Cortex-M4 this is VMLA, which is not fused).
+/// reference loop.
+#[cfg(not(all(tflite_arm_dsp, target_abi = "eabihf")))]
 #[inline(always)]
 fn dot_f32<T: Copy, const R: usize>(
     w: &[T],
-    native: Option<&[f32]>,
     stride: usize,
     x: &[f32],
     widen: impl Fn(T) -> f32,
@@ -269,23 +317,7 @@ fn dot_f32<T: Copy, const R: usize>(
     for (r, row) in rows.iter_mut().enumerate() {
         *row = &w[r * stride..r * stride + n];
     }
-    #[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
-    let start = match native.filter(|_| R == 4) {
-        Some(ws) => match simd::dot4_f32(ws, stride, x, [0.0; 4]) {
-            Some(a) => {
-                acc.iter_mut().zip(a).for_each(|(d, s)| *d = s);
-                n & !3
-            }
-            None => 0,
-        },
-        None => 0,
-    };
-    #[cfg(not(all(tflite_arm_dsp, target_abi = "eabihf")))]
-    let start = {
-        let _ = native;
-        0
-    };
-    for (d, &v) in x.iter().enumerate().skip(start) {
+    for (d, &v) in x.iter().enumerate() {
         for (a, row) in acc.iter_mut().zip(rows.iter()) {
             *a += v * widen(row[d]);
         }
@@ -295,10 +327,10 @@ fn dot_f32<T: Copy, const R: usize>(
 
 /// Calls `each(row, Σ_d x[d] · widen(W[row, d]))` for every row of the `[rows, x.len()]`
 /// matrix `w`, [`ROWS`] rows per pass.
+#[cfg(not(all(tflite_arm_dsp, target_abi = "eabihf")))]
 #[inline(always)]
 fn for_each_dot_f32<T: Copy>(
     w: &[T],
-    native: Option<&[f32]>,
     rows: usize,
     x: &[f32],
     widen: impl Fn(T) -> f32 + Copy,
@@ -311,12 +343,9 @@ fn for_each_dot_f32<T: Copy>(
     let mut c = 0;
     while c < rows {
         let (acc, k) = if c + ROWS <= rows {
-            (
-                dot_f32::<T, ROWS>(&w[c * n..], native.map(|f| &f[c * n..]), n, x, widen),
-                ROWS,
-            )
+            (dot_f32::<T, ROWS>(&w[c * n..], n, x, widen), ROWS)
         } else {
-            let [a] = dot_f32::<T, 1>(&w[c * n..], None, n, x, widen);
+            let [a] = dot_f32::<T, 1>(&w[c * n..], n, x, widen);
             ([a, 0.0, 0.0, 0.0], 1)
         };
         for (r, &a) in acc[..k].iter().enumerate() {

@@ -242,96 +242,271 @@ pub(crate) fn dot4(w: &[u8], stride: usize, x: &[u8], off: u32) -> [i32; 4] {
     a.acc
 }
 
-/// Arguments and results of [`dot4_f32_quads`].
+/// Arguments of [`fc4_f32_groups`].
 #[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
 #[repr(C)]
-struct DotF4 {
+struct FcF32 {
+    /// Row 0 of the first group; rows follow at `n` floats.
     w: *const f32,
-    stride: usize,
+    /// The `n` inputs.
     x: *const f32,
-    quads: usize,
-    acc: [f32; 4],
+    /// Inputs per row.
+    n: usize,
+    /// Groups of four rows.
+    groups: usize,
+    /// Out: four values per group.
+    y: *mut f32,
+    /// Four bias values per group (advanced by `bias_step` bytes per group).
+    bias: *const f32,
+    /// 16, or 0 to add the same four values (zeros) to every group.
+    bias_step: usize,
+    /// Bit 0: clamp below at `lo`; bit 1: clamp above at `hi`.
+    clamp: u32,
+    lo: f32,
+    hi: f32,
 }
 
-/// Four float rows times `4 · quads` inputs: VLDM four inputs and four weights of a row,
-/// then four VMLA into that row's sum (23 instructions per 16 multiply-accumulates). VMLA
-/// rounds after the multiply and after the add, so each row's sum is bit for bit the
-/// reference `acc += x[d] · w[d]` in ascending `d`.
+/// Whole float FULLY_CONNECTED rows, four per group: for each group the four row sums
+/// from +0.0 in ascending input order (eight inputs per VLDM, then blocks of 4, 2 and 1),
+/// VMLA after VMLA, which rounds after the multiply and after the add (not fused), so each
+/// sum is bit for bit the reference `acc += x[d] · w[d]`; then `+ bias` (VADD) and the
+/// clamp `x < lo → lo`, then `x > hi → hi` (VCMP: a NaN compares false and passes), four
+/// stores. 39 instructions per 32 multiply-accumulates in the main loop.
 ///
 /// # Safety
-/// `a.x` must be 4-aligned and readable for `4 · a.quads` floats, and so must each row
-/// `a.w + r · a.stride` (`stride` in floats), r in 0..4.
+/// `x` readable for `n ≥ 1` floats, `w` for `4 · groups · n`, `y` writable for
+/// `4 · groups`, `bias` readable for `4` floats plus `bias_step / 4` per further group; all
+/// 4-aligned (VLDM/VSTM), `groups ≥ 1`.
 #[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
 #[unsafe(naked)]
-unsafe extern "C" fn dot4_f32_quads(a: *mut DotF4) {
+unsafe extern "C" fn fc4_f32_groups(a: *const FcF32) {
     core::arch::naked_asm!(
         ".fpu fpv4-sp-d16",
-        "push {{r4-r7, lr}}",
+        "push {{r4-r11, lr}}",
+        "vpush {{s16-s21}}",
         "ldr r1, [r0, #4]",
-        "ldr r2, [r0, #8]",
-        "ldr r3, [r0, #12]",
+        "ldr r3, [r0, #8]",
         "ldr r4, [r0, #0]",
-        "add r5, r4, r1, lsl #2",
-        "add r6, r5, r1, lsl #2",
-        "add r7, r6, r1, lsl #2",
-        "add r3, r2, r3, lsl #4",
-        "vldr s0, [r0, #16]",
-        "vldr s1, [r0, #20]",
-        "vldr s2, [r0, #24]",
-        "vldr s3, [r0, #28]",
-        "cmp r2, r3",
-        "beq 2f",
+        "ldr r11, [r0, #12]",
+        "ldr r8, [r0, #16]",
+        "ldr r9, [r0, #20]",
+        "ldr r10, [r0, #24]",
+        "ldr lr, [r0, #28]",
+        "vldr s20, [r0, #32]",
+        "vldr s21, [r0, #36]",
+        "movs r12, #0",
+        "bic r0, r3, #7",
+        "add r0, r1, r0, lsl #2",
+        "lsls r3, r3, #2",
         "1:",
-        "vldmia r2!, {{s4-s7}}",
-        "vldmia r4!, {{s8-s11}}",
-        "vmla.f32 s0, s4, s8",
-        "vmla.f32 s0, s5, s9",
-        "vmla.f32 s0, s6, s10",
-        "vmla.f32 s0, s7, s11",
-        "vldmia r5!, {{s8-s11}}",
-        "vmla.f32 s1, s4, s8",
-        "vmla.f32 s1, s5, s9",
-        "vmla.f32 s1, s6, s10",
-        "vmla.f32 s1, s7, s11",
-        "vldmia r6!, {{s8-s11}}",
-        "vmla.f32 s2, s4, s8",
-        "vmla.f32 s2, s5, s9",
-        "vmla.f32 s2, s6, s10",
-        "vmla.f32 s2, s7, s11",
-        "vldmia r7!, {{s8-s11}}",
-        "vmla.f32 s3, s4, s8",
-        "vmla.f32 s3, s5, s9",
-        "vmla.f32 s3, s6, s10",
-        "vmla.f32 s3, s7, s11",
-        "cmp r2, r3",
-        "bne 1b",
+        "add r5, r4, r3",
+        "add r6, r5, r3",
+        "add r7, r6, r3",
+        "mov r2, r1",
+        "vmov s0, s1, r12, r12",
+        "vmov s2, s3, r12, r12",
+        "cmp r2, r0",
+        "beq 3f",
         "2:",
-        "vstr s0, [r0, #16]",
-        "vstr s1, [r0, #20]",
-        "vstr s2, [r0, #24]",
-        "vstr s3, [r0, #28]",
-        "pop {{r4-r7, pc}}",
+        "vldmia r2!, {{s4-s11}}",
+        "vldmia r4!, {{s12-s19}}",
+        "vmla.f32 s0, s4, s12",
+        "vmla.f32 s0, s5, s13",
+        "vmla.f32 s0, s6, s14",
+        "vmla.f32 s0, s7, s15",
+        "vmla.f32 s0, s8, s16",
+        "vmla.f32 s0, s9, s17",
+        "vmla.f32 s0, s10, s18",
+        "vmla.f32 s0, s11, s19",
+        "vldmia r5!, {{s12-s19}}",
+        "vmla.f32 s1, s4, s12",
+        "vmla.f32 s1, s5, s13",
+        "vmla.f32 s1, s6, s14",
+        "vmla.f32 s1, s7, s15",
+        "vmla.f32 s1, s8, s16",
+        "vmla.f32 s1, s9, s17",
+        "vmla.f32 s1, s10, s18",
+        "vmla.f32 s1, s11, s19",
+        "vldmia r6!, {{s12-s19}}",
+        "vmla.f32 s2, s4, s12",
+        "vmla.f32 s2, s5, s13",
+        "vmla.f32 s2, s6, s14",
+        "vmla.f32 s2, s7, s15",
+        "vmla.f32 s2, s8, s16",
+        "vmla.f32 s2, s9, s17",
+        "vmla.f32 s2, s10, s18",
+        "vmla.f32 s2, s11, s19",
+        "vldmia r7!, {{s12-s19}}",
+        "vmla.f32 s3, s4, s12",
+        "vmla.f32 s3, s5, s13",
+        "vmla.f32 s3, s6, s14",
+        "vmla.f32 s3, s7, s15",
+        "vmla.f32 s3, s8, s16",
+        "vmla.f32 s3, s9, s17",
+        "vmla.f32 s3, s10, s18",
+        "vmla.f32 s3, s11, s19",
+        "cmp r2, r0",
+        "bne 2b",
+        "3:",
+        "tst r3, #16",
+        "beq 4f",
+        "vldmia r2!, {{s4-s7}}",
+        "vldmia r4!, {{s12-s15}}",
+        "vmla.f32 s0, s4, s12",
+        "vmla.f32 s0, s5, s13",
+        "vmla.f32 s0, s6, s14",
+        "vmla.f32 s0, s7, s15",
+        "vldmia r5!, {{s12-s15}}",
+        "vmla.f32 s1, s4, s12",
+        "vmla.f32 s1, s5, s13",
+        "vmla.f32 s1, s6, s14",
+        "vmla.f32 s1, s7, s15",
+        "vldmia r6!, {{s12-s15}}",
+        "vmla.f32 s2, s4, s12",
+        "vmla.f32 s2, s5, s13",
+        "vmla.f32 s2, s6, s14",
+        "vmla.f32 s2, s7, s15",
+        "vldmia r7!, {{s12-s15}}",
+        "vmla.f32 s3, s4, s12",
+        "vmla.f32 s3, s5, s13",
+        "vmla.f32 s3, s6, s14",
+        "vmla.f32 s3, s7, s15",
+        "4:",
+        "tst r3, #8",
+        "beq 5f",
+        "vldmia r2!, {{s4-s5}}",
+        "vldmia r4!, {{s12-s13}}",
+        "vmla.f32 s0, s4, s12",
+        "vmla.f32 s0, s5, s13",
+        "vldmia r5!, {{s12-s13}}",
+        "vmla.f32 s1, s4, s12",
+        "vmla.f32 s1, s5, s13",
+        "vldmia r6!, {{s12-s13}}",
+        "vmla.f32 s2, s4, s12",
+        "vmla.f32 s2, s5, s13",
+        "vldmia r7!, {{s12-s13}}",
+        "vmla.f32 s3, s4, s12",
+        "vmla.f32 s3, s5, s13",
+        "5:",
+        "tst r3, #4",
+        "beq 6f",
+        "vldr s4, [r2]",
+        "vldmia r4!, {{s12}}",
+        "vmla.f32 s0, s4, s12",
+        "vldmia r5!, {{s12}}",
+        "vmla.f32 s1, s4, s12",
+        "vldmia r6!, {{s12}}",
+        "vmla.f32 s2, s4, s12",
+        "vldmia r7!, {{s12}}",
+        "vmla.f32 s3, s4, s12",
+        "6:",
+        "vldm r9, {{s4-s7}}",
+        "add r9, r9, r10",
+        "vadd.f32 s0, s0, s4",
+        "vadd.f32 s1, s1, s5",
+        "vadd.f32 s2, s2, s6",
+        "vadd.f32 s3, s3, s7",
+        "tst lr, #1",
+        "beq 7f",
+        "vcmp.f32 s0, s20",
+        "vmrs APSR_nzcv, fpscr",
+        "it mi",
+        "vmovmi.f32 s0, s20",
+        "vcmp.f32 s1, s20",
+        "vmrs APSR_nzcv, fpscr",
+        "it mi",
+        "vmovmi.f32 s1, s20",
+        "vcmp.f32 s2, s20",
+        "vmrs APSR_nzcv, fpscr",
+        "it mi",
+        "vmovmi.f32 s2, s20",
+        "vcmp.f32 s3, s20",
+        "vmrs APSR_nzcv, fpscr",
+        "it mi",
+        "vmovmi.f32 s3, s20",
+        "7:",
+        "tst lr, #2",
+        "beq 8f",
+        "vcmp.f32 s0, s21",
+        "vmrs APSR_nzcv, fpscr",
+        "it gt",
+        "vmovgt.f32 s0, s21",
+        "vcmp.f32 s1, s21",
+        "vmrs APSR_nzcv, fpscr",
+        "it gt",
+        "vmovgt.f32 s1, s21",
+        "vcmp.f32 s2, s21",
+        "vmrs APSR_nzcv, fpscr",
+        "it gt",
+        "vmovgt.f32 s2, s21",
+        "vcmp.f32 s3, s21",
+        "vmrs APSR_nzcv, fpscr",
+        "it gt",
+        "vmovgt.f32 s3, s21",
+        "8:",
+        "vstmia r8!, {{s0-s3}}",
+        "mov r4, r7",
+        "subs r11, r11, #1",
+        "bne 1b",
+        "vpop {{s16-s21}}",
+        "pop {{r4-r11, pc}}",
     )
 }
 
-/// The four row sums of [`dot4_f32_quads`] over the first `4 · (x.len() / 4)` inputs,
-/// continuing from `acc`; `None` if a row would run past `w`.
+/// Added to every row when a layer has no bias: `total + 0.0`, as the reference loop.
+#[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
+static ZEROS: [f32; 4] = [0.0; 4];
+
+/// A clamp for the assembly epilogues: `(flags, lo, hi)` with bit 0 for a lower bound, bit
+/// 1 for an upper one.
+#[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
+pub(crate) type Clamp = (u32, f32, f32);
+
+/// Float FULLY_CONNECTED of one batch row with native f32 weights `[y.len(), x.len()]`:
+/// `y[c] = clamp(Σ_d x[d] · w[c, d] + bias[c])`. A last partial group of four rows is
+/// computed as the last four rows (the overlap is written twice with the same bits).
+/// `false`, with nothing written, when it does not apply (fewer than four rows, short
+/// slices).
 #[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
 #[inline(always)]
-pub(crate) fn dot4_f32(w: &[f32], stride: usize, x: &[f32], acc: [f32; 4]) -> Option<[f32; 4]> {
-    let quads = x.len() / 4;
-    if stride < 4 * quads || w.len() < 3 * stride + 4 * quads {
-        return None;
+pub(crate) fn fc_f32(
+    w: &[f32],
+    x: &[f32],
+    bias: Option<&[f32]>,
+    y: &mut [f32],
+    clamp: Clamp,
+) -> bool {
+    let (n, rows) = (x.len(), y.len());
+    if n == 0 || rows < 4 || w.len() / n < rows || bias.is_some_and(|b| b.len() < rows) {
+        return false;
     }
-    let mut a = DotF4 {
-        w: w.as_ptr(),
-        stride,
-        x: x.as_ptr(),
-        quads,
-        acc,
+    let (b, step) = match bias {
+        Some(b) => (b.as_ptr(), 16),
+        None => (ZEROS.as_ptr(), 0),
     };
-    // SAFETY: checked above: row r spans w[r·stride .. r·stride + 4·quads] ⊂ w and x holds
-    // 4·quads floats; `&[f32]` is 4-aligned, as VLDM needs.
-    unsafe { dot4_f32_quads(&mut a) };
-    Some(a.acc)
+    let mut a = FcF32 {
+        w: w.as_ptr(),
+        x: x.as_ptr(),
+        n,
+        groups: rows / 4,
+        y: y.as_mut_ptr(),
+        bias: b,
+        bias_step: step,
+        clamp: clamp.0,
+        lo: clamp.1,
+        hi: clamp.2,
+    };
+    // SAFETY: w holds rows · n ≥ 4 · groups · n floats, y and the bias (or ZEROS, step 0)
+    // 4 · groups; x holds n ≥ 1; slices of f32 are 4-aligned.
+    unsafe { fc4_f32_groups(&a) };
+    let last = rows - 4;
+    if rows % 4 != 0 {
+        a.w = w[last * n..].as_ptr();
+        a.groups = 1;
+        a.y = y[last..].as_mut_ptr();
+        a.bias = bias.map_or(b, |b| b[last..].as_ptr());
+        // SAFETY: as above, for the last four rows (last + 4 = rows).
+        unsafe { fc4_f32_groups(&a) };
+    }
+    true
 }
