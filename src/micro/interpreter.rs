@@ -66,6 +66,33 @@ fn carve<'x, const N: usize>(
     Some(slots.map(|s| s.unwrap_or_default()))
 }
 
+/// [`carve`] for two ranges, without sorting (`None` if both are non-empty and overlap, or
+/// one runs past the end).
+fn split2(arena: &mut [u8], a: Range<usize>, b: Range<usize>) -> Option<[&mut [u8]; 2]> {
+    if a.is_empty() || b.is_empty() {
+        let r = if a.is_empty() { b.clone() } else { a.clone() };
+        let one: &mut [u8] = if r.is_empty() {
+            &mut []
+        } else {
+            arena.get_mut(r)?
+        };
+        return Some(if a.is_empty() {
+            [&mut [], one]
+        } else {
+            [one, &mut []]
+        });
+    }
+    if a.end <= b.start {
+        let (lo, hi) = arena.split_at_mut_checked(b.start)?;
+        Some([lo.get_mut(a)?, hi.get_mut(..b.len())?])
+    } else if b.end <= a.start {
+        let (lo, hi) = arena.split_at_mut_checked(a.start)?;
+        Some([hi.get_mut(..a.len())?, lo.get_mut(b)?])
+    } else {
+        None
+    }
+}
+
 fn f32s(op: usize, b: &[u8]) -> Result<&[f32], InterpreterError> {
     bytemuck::try_cast_slice(b).map_err(|_| InterpreterError::Internal { op })
 }
@@ -278,13 +305,23 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
             Kernel::Folded => Ok(()),
             Kernel::FcF32 { fc, activation } => {
                 let bias_t = fc.bias.map(usize::from);
-                let ranges = [
-                    self.range(fc.input as usize),
+                let (wr, br) = (
                     self.range(fc.weights as usize),
                     bias_t.map_or(0..0, |b| self.range(b)),
-                    self.range(fc.output as usize),
-                ];
-                let [x, w, b, y] = carve(&mut *self.arena, ranges).ok_or(internal)?;
+                );
+                // Constant weights and bias (the usual case): only x and y are in the arena.
+                let [x, w, b, y] = if wr.is_empty() && br.is_empty() {
+                    let [x, y] = self.pair(fc.input, fc.output).ok_or(internal)?;
+                    [x, &mut [][..], &mut [][..], y]
+                } else {
+                    let ranges = [
+                        self.range(fc.input as usize),
+                        wr,
+                        br,
+                        self.range(fc.output as usize),
+                    ];
+                    carve(&mut *self.arena, ranges).ok_or(internal)?
+                };
                 let (x, w, b) = (&*x, &*w, &*b);
                 let this = view(model);
                 let weights = this.float_data(fc.weights as usize, w, i)?;
@@ -484,8 +521,8 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
     }
 
     fn pair(&mut self, input: u16, output: u16) -> Option<[&mut [u8]; 2]> {
-        let ranges = [self.range(input as usize), self.range(output as usize)];
-        carve(&mut *self.arena, ranges)
+        let (a, b) = (self.range(input as usize), self.range(output as usize));
+        split2(&mut *self.arena, a, b)
     }
 }
 

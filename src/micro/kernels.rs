@@ -228,26 +228,56 @@ pub fn fully_connected_f32(
         return;
     }
     let clamp = activation.clamp();
-    let (lo, hi) = (clamp.1, clamp.2);
     // Weights and bias in place in the model are aligned there (16-byte buffers, aligned
     // model): the assembly kernel on the Cortex-M4F. Any other placement takes the
     // byte-wise path, with the same sums.
     #[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
-    let native = match (native_f32(weights), bias) {
-        (Some(w), None) => Some((w, None)),
-        (Some(w), Some(b)) => native_f32(b).map(|b| (w, Some(b))),
-        _ => None,
-    };
+    {
+        let batches = (input.len() / in_dim).min(output.len() / out_dim);
+        let native = match (native_f32(weights), bias) {
+            (Some(w), None) => Some((w, None)),
+            (Some(w), Some(b)) => native_f32(b).map(|b| (w, Some(b))),
+            _ => None,
+        };
+        if let Some((w, b)) = native {
+            let mut k = 0;
+            // Either every batch row fits (same shapes) or the first one does not.
+            while k < batches
+                && simd::fc_f32(
+                    w,
+                    &input[k * in_dim..][..in_dim],
+                    b,
+                    &mut output[k * out_dim..][..out_dim],
+                    clamp,
+                )
+            {
+                k += 1;
+            }
+            if k == batches {
+                return;
+            }
+        }
+    }
+    fully_connected_f32_rows(input, weights, bias, output, in_dim, out_dim, clamp);
+}
+
+/// [`fully_connected_f32`] in Rust: the host's kernel, and on the Cortex-M4F the one for
+/// what the assembly does not take.
+#[inline(never)]
+fn fully_connected_f32_rows(
+    input: &[f32],
+    weights: FloatData<'_>,
+    bias: Option<FloatData<'_>>,
+    output: &mut [f32],
+    in_dim: usize,
+    out_dim: usize,
+    clamp: (u32, f32, f32),
+) {
+    let (lo, hi) = (clamp.1, clamp.2);
     for (x, y) in input
         .chunks_exact(in_dim)
         .zip(output.chunks_exact_mut(out_dim))
     {
-        #[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
-        if let Some((w, b)) = native {
-            if simd::fc_f32(w, x, b, y, clamp) {
-                continue;
-            }
-        }
         let mut store = |c: usize, total: f32| {
             let v = total + bias.map_or(0.0, |b| b.get(c));
             y[c] = if v < lo {
@@ -279,6 +309,7 @@ pub fn fully_connected_f32(
 
 /// The values as a native f32 slice, when they are f32 aligned for it.
 #[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
+#[inline(always)]
 fn native_f32<'b>(d: FloatData<'b>) -> Option<&'b [f32]> {
     match d {
         FloatData::Native(s) => Some(s),
