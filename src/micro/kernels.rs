@@ -234,23 +234,28 @@ pub fn fully_connected_f32(
     #[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
     {
         let batches = (input.len() / in_dim).min(output.len() / out_dim);
-        let native = match (native_f32(weights), bias) {
-            (Some(w), None) => Some((w, None)),
-            (Some(w), Some(b)) => native_f32(b).map(|b| (w, Some(b))),
-            _ => None,
+        let b = match bias {
+            None => Some(simd::Bias::None),
+            Some(FloatData::Half(h)) => Some(simd::Bias::F16(h)),
+            Some(d) => native_f32(d).map(simd::Bias::F32),
         };
-        if let Some((w, b)) = native {
+        let w = match weights {
+            FloatData::Half(h) => Some(Err(h)),
+            d => native_f32(d).map(Ok),
+        };
+        if let (Some(w), Some(b)) = (w, b) {
             let mut k = 0;
             // Either every batch row fits (same shapes) or the first one does not.
-            while k < batches
-                && simd::fc_f32(
-                    w,
+            while k < batches && {
+                let (x, y) = (
                     &input[k * in_dim..][..in_dim],
-                    b,
                     &mut output[k * out_dim..][..out_dim],
-                    clamp,
-                )
-            {
+                );
+                match w {
+                    Ok(w) => simd::fc_f32(w, x, b, y, clamp),
+                    Err(h) => simd::fc_f16(h, x, b, y, clamp),
+                }
+            } {
                 k += 1;
             }
             if k == batches {

@@ -246,8 +246,8 @@ pub(crate) fn dot4(w: &[u8], stride: usize, x: &[u8], off: u32) -> [i32; 4] {
 #[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
 #[repr(C)]
 struct FcF32 {
-    /// Row 0 of the first group; rows follow at `n` floats.
-    w: *const f32,
+    /// Row 0 of the first group; rows follow at `n` values.
+    w: *const u8,
     /// The `n` inputs.
     x: *const f32,
     /// Inputs per row.
@@ -257,10 +257,11 @@ struct FcF32 {
     /// Out: four values per group.
     y: *mut f32,
     /// Four bias values per group (advanced by `bias_step` bytes per group).
-    bias: *const f32,
-    /// 16, or 0 to add the same four values (zeros) to every group.
+    bias: *const u8,
+    /// 16 (8 for a float16 bias), or 0 to add the same four values (zeros) to every group.
     bias_step: usize,
-    /// Bit 0: clamp below at `lo`; bit 1: clamp above at `hi`.
+    /// Bit 0: clamp below at `lo`; bit 1: clamp above at `hi`; bit 2 (float16 weights
+    /// only): the bias is float16.
     clamp: u32,
     lo: f32,
     hi: f32,
@@ -453,6 +454,254 @@ unsafe extern "C" fn fc4_f32_groups(a: *const FcF32) {
     )
 }
 
+/// [`fc4_f32_groups`] with float16 weights, widened in the loop by VCVTB/VCVTT (exact:
+/// FPSCR.AHP is cleared for the call, IEEE half, and restored after), eight inputs per
+/// VLDM of four weight words, then blocks of 4 and 2 (`n` is even). Clamp bit 2: the bias
+/// is float16 too (`bias_step` 8), read with word loads that may be unaligned (LDR, as
+/// ARMv7-M allows with CCR.UNALIGN_TRP clear, its reset state) and widened the same way.
+/// 71 instructions per 32 multiply-accumulates in the main loop.
+///
+/// # Safety
+/// As [`fc4_f32_groups`] with `w` the words of `4 · groups · n / 2` halves, 4-aligned, `n`
+/// even and ≥ 2; a float16 bias readable for 8 bytes plus `bias_step` per further group.
+#[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
+#[unsafe(naked)]
+unsafe extern "C" fn fc4_f16_groups(a: *const FcF32) {
+    core::arch::naked_asm!(
+        ".fpu fpv4-sp-d16",
+        "push {{r4-r11, lr}}",
+        "vpush {{s16-s25}}",
+        "vmrs r12, fpscr",
+        "str r12, [sp, #-8]!",
+        "bic r12, r12, #0x4000000",
+        "vmsr fpscr, r12",
+        "ldr r1, [r0, #4]",
+        "ldr r3, [r0, #8]",
+        "ldr r4, [r0, #0]",
+        "ldr r11, [r0, #12]",
+        "ldr r8, [r0, #16]",
+        "ldr r9, [r0, #20]",
+        "ldr r10, [r0, #24]",
+        "ldr lr, [r0, #28]",
+        "vldr s24, [r0, #32]",
+        "vldr s25, [r0, #36]",
+        "bic r0, r3, #7",
+        "add r0, r1, r0, lsl #2",
+        "lsls r3, r3, #1",
+        "1:",
+        "movs r12, #0",
+        "add r5, r4, r3",
+        "add r6, r5, r3",
+        "add r7, r6, r3",
+        "mov r2, r1",
+        "vmov s0, s1, r12, r12",
+        "vmov s2, s3, r12, r12",
+        "cmp r2, r0",
+        "beq 3f",
+        "2:",
+        "vldmia r2!, {{s4-s11}}",
+        "vldmia r4!, {{s12-s15}}",
+        "vcvtb.f32.f16 s16, s12",
+        "vcvtt.f32.f16 s17, s12",
+        "vcvtb.f32.f16 s18, s13",
+        "vcvtt.f32.f16 s19, s13",
+        "vcvtb.f32.f16 s20, s14",
+        "vcvtt.f32.f16 s21, s14",
+        "vcvtb.f32.f16 s22, s15",
+        "vcvtt.f32.f16 s23, s15",
+        "vmla.f32 s0, s4, s16",
+        "vmla.f32 s0, s5, s17",
+        "vmla.f32 s0, s6, s18",
+        "vmla.f32 s0, s7, s19",
+        "vmla.f32 s0, s8, s20",
+        "vmla.f32 s0, s9, s21",
+        "vmla.f32 s0, s10, s22",
+        "vmla.f32 s0, s11, s23",
+        "vldmia r5!, {{s12-s15}}",
+        "vcvtb.f32.f16 s16, s12",
+        "vcvtt.f32.f16 s17, s12",
+        "vcvtb.f32.f16 s18, s13",
+        "vcvtt.f32.f16 s19, s13",
+        "vcvtb.f32.f16 s20, s14",
+        "vcvtt.f32.f16 s21, s14",
+        "vcvtb.f32.f16 s22, s15",
+        "vcvtt.f32.f16 s23, s15",
+        "vmla.f32 s1, s4, s16",
+        "vmla.f32 s1, s5, s17",
+        "vmla.f32 s1, s6, s18",
+        "vmla.f32 s1, s7, s19",
+        "vmla.f32 s1, s8, s20",
+        "vmla.f32 s1, s9, s21",
+        "vmla.f32 s1, s10, s22",
+        "vmla.f32 s1, s11, s23",
+        "vldmia r6!, {{s12-s15}}",
+        "vcvtb.f32.f16 s16, s12",
+        "vcvtt.f32.f16 s17, s12",
+        "vcvtb.f32.f16 s18, s13",
+        "vcvtt.f32.f16 s19, s13",
+        "vcvtb.f32.f16 s20, s14",
+        "vcvtt.f32.f16 s21, s14",
+        "vcvtb.f32.f16 s22, s15",
+        "vcvtt.f32.f16 s23, s15",
+        "vmla.f32 s2, s4, s16",
+        "vmla.f32 s2, s5, s17",
+        "vmla.f32 s2, s6, s18",
+        "vmla.f32 s2, s7, s19",
+        "vmla.f32 s2, s8, s20",
+        "vmla.f32 s2, s9, s21",
+        "vmla.f32 s2, s10, s22",
+        "vmla.f32 s2, s11, s23",
+        "vldmia r7!, {{s12-s15}}",
+        "vcvtb.f32.f16 s16, s12",
+        "vcvtt.f32.f16 s17, s12",
+        "vcvtb.f32.f16 s18, s13",
+        "vcvtt.f32.f16 s19, s13",
+        "vcvtb.f32.f16 s20, s14",
+        "vcvtt.f32.f16 s21, s14",
+        "vcvtb.f32.f16 s22, s15",
+        "vcvtt.f32.f16 s23, s15",
+        "vmla.f32 s3, s4, s16",
+        "vmla.f32 s3, s5, s17",
+        "vmla.f32 s3, s6, s18",
+        "vmla.f32 s3, s7, s19",
+        "vmla.f32 s3, s8, s20",
+        "vmla.f32 s3, s9, s21",
+        "vmla.f32 s3, s10, s22",
+        "vmla.f32 s3, s11, s23",
+        "cmp r2, r0",
+        "bne 2b",
+        "3:",
+        "tst r3, #8",
+        "beq 4f",
+        "vldmia r2!, {{s4-s7}}",
+        "vldmia r4!, {{s12-s13}}",
+        "vcvtb.f32.f16 s16, s12",
+        "vcvtt.f32.f16 s17, s12",
+        "vcvtb.f32.f16 s18, s13",
+        "vcvtt.f32.f16 s19, s13",
+        "vmla.f32 s0, s4, s16",
+        "vmla.f32 s0, s5, s17",
+        "vmla.f32 s0, s6, s18",
+        "vmla.f32 s0, s7, s19",
+        "vldmia r5!, {{s12-s13}}",
+        "vcvtb.f32.f16 s16, s12",
+        "vcvtt.f32.f16 s17, s12",
+        "vcvtb.f32.f16 s18, s13",
+        "vcvtt.f32.f16 s19, s13",
+        "vmla.f32 s1, s4, s16",
+        "vmla.f32 s1, s5, s17",
+        "vmla.f32 s1, s6, s18",
+        "vmla.f32 s1, s7, s19",
+        "vldmia r6!, {{s12-s13}}",
+        "vcvtb.f32.f16 s16, s12",
+        "vcvtt.f32.f16 s17, s12",
+        "vcvtb.f32.f16 s18, s13",
+        "vcvtt.f32.f16 s19, s13",
+        "vmla.f32 s2, s4, s16",
+        "vmla.f32 s2, s5, s17",
+        "vmla.f32 s2, s6, s18",
+        "vmla.f32 s2, s7, s19",
+        "vldmia r7!, {{s12-s13}}",
+        "vcvtb.f32.f16 s16, s12",
+        "vcvtt.f32.f16 s17, s12",
+        "vcvtb.f32.f16 s18, s13",
+        "vcvtt.f32.f16 s19, s13",
+        "vmla.f32 s3, s4, s16",
+        "vmla.f32 s3, s5, s17",
+        "vmla.f32 s3, s6, s18",
+        "vmla.f32 s3, s7, s19",
+        "4:",
+        "tst r3, #4",
+        "beq 5f",
+        "vldmia r2!, {{s4-s5}}",
+        "vldmia r4!, {{s12}}",
+        "vcvtb.f32.f16 s16, s12",
+        "vcvtt.f32.f16 s17, s12",
+        "vmla.f32 s0, s4, s16",
+        "vmla.f32 s0, s5, s17",
+        "vldmia r5!, {{s12}}",
+        "vcvtb.f32.f16 s16, s12",
+        "vcvtt.f32.f16 s17, s12",
+        "vmla.f32 s1, s4, s16",
+        "vmla.f32 s1, s5, s17",
+        "vldmia r6!, {{s12}}",
+        "vcvtb.f32.f16 s16, s12",
+        "vcvtt.f32.f16 s17, s12",
+        "vmla.f32 s2, s4, s16",
+        "vmla.f32 s2, s5, s17",
+        "vldmia r7!, {{s12}}",
+        "vcvtb.f32.f16 s16, s12",
+        "vcvtt.f32.f16 s17, s12",
+        "vmla.f32 s3, s4, s16",
+        "vmla.f32 s3, s5, s17",
+        "5:",
+        "tst lr, #4",
+        "bne 6f",
+        "vldm r9, {{s4-s7}}",
+        "b 7f",
+        "6:",
+        "ldr r2, [r9]",
+        "ldr r12, [r9, #4]",
+        "vmov s6, s7, r2, r12",
+        "vcvtb.f32.f16 s4, s6",
+        "vcvtt.f32.f16 s5, s6",
+        "vcvtb.f32.f16 s6, s7",
+        "vcvtt.f32.f16 s7, s7",
+        "7:",
+        "add r9, r9, r10",
+        "vadd.f32 s0, s0, s4",
+        "vadd.f32 s1, s1, s5",
+        "vadd.f32 s2, s2, s6",
+        "vadd.f32 s3, s3, s7",
+        "tst lr, #1",
+        "beq 8f",
+        "vcmp.f32 s0, s24",
+        "vmrs APSR_nzcv, fpscr",
+        "it mi",
+        "vmovmi.f32 s0, s24",
+        "vcmp.f32 s1, s24",
+        "vmrs APSR_nzcv, fpscr",
+        "it mi",
+        "vmovmi.f32 s1, s24",
+        "vcmp.f32 s2, s24",
+        "vmrs APSR_nzcv, fpscr",
+        "it mi",
+        "vmovmi.f32 s2, s24",
+        "vcmp.f32 s3, s24",
+        "vmrs APSR_nzcv, fpscr",
+        "it mi",
+        "vmovmi.f32 s3, s24",
+        "8:",
+        "tst lr, #2",
+        "beq 9f",
+        "vcmp.f32 s0, s25",
+        "vmrs APSR_nzcv, fpscr",
+        "it gt",
+        "vmovgt.f32 s0, s25",
+        "vcmp.f32 s1, s25",
+        "vmrs APSR_nzcv, fpscr",
+        "it gt",
+        "vmovgt.f32 s1, s25",
+        "vcmp.f32 s2, s25",
+        "vmrs APSR_nzcv, fpscr",
+        "it gt",
+        "vmovgt.f32 s2, s25",
+        "vcmp.f32 s3, s25",
+        "vmrs APSR_nzcv, fpscr",
+        "it gt",
+        "vmovgt.f32 s3, s25",
+        "9:",
+        "vstmia r8!, {{s0-s3}}",
+        "mov r4, r7",
+        "subs r11, r11, #1",
+        "bne 1b",
+        "ldr r12, [sp], #8",
+        "vmsr fpscr, r12",
+        "vpop {{s16-s25}}",
+        "pop {{r4-r11, pc}}",
+    )
+}
+
 /// Added to every row when a layer has no bias: `total + 0.0`, as the reference loop.
 #[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
 static ZEROS: [f32; 4] = [0.0; 4];
@@ -462,33 +711,77 @@ static ZEROS: [f32; 4] = [0.0; 4];
 #[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
 pub(crate) type Clamp = (u32, f32, f32);
 
-/// Float FULLY_CONNECTED of one batch row with native f32 weights `[y.len(), x.len()]`:
-/// `y[c] = clamp(Σ_d x[d] · w[c, d] + bias[c])`. A last partial group of four rows is
-/// computed as the last four rows (the overlap is written twice with the same bits).
-/// `false`, with nothing written, when it does not apply (fewer than four rows, short
-/// slices).
+/// The bias of a layer, as the assembly reads it.
+#[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
+#[derive(Clone, Copy)]
+pub(crate) enum Bias<'b> {
+    /// No bias: `+ 0.0`.
+    None,
+    /// Native f32.
+    F32(&'b [f32]),
+    /// Little-endian float16 bytes, any alignment (float16 weights only).
+    F16(&'b [u8]),
+}
+
+/// Runs `kernel` over `rows ≥ 4` rows from `a` (groups of four, then the last four rows
+/// again when `rows % 4 != 0`: the overlap is written twice with the same bits).
+///
+/// # Safety
+/// `a` must satisfy `kernel`'s contract for `rows / 4` groups and for the last four rows,
+/// with `row_bytes` and `bias_bytes` (0 for no bias) the sizes of one weight row and one
+/// bias value.
 #[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
 #[inline(always)]
-pub(crate) fn fc_f32(
-    w: &[f32],
-    x: &[f32],
-    bias: Option<&[f32]>,
-    y: &mut [f32],
-    clamp: Clamp,
-) -> bool {
+unsafe fn launch(
+    kernel: unsafe extern "C" fn(*const FcF32),
+    mut a: FcF32,
+    rows: usize,
+    row_bytes: usize,
+    bias_bytes: usize,
+) {
+    a.groups = rows / 4;
+    // SAFETY: the caller's contract.
+    unsafe { kernel(&a) };
+    if rows % 4 != 0 {
+        let last = rows - 4;
+        a.w = a.w.wrapping_add(last * row_bytes);
+        a.y = a.y.wrapping_add(last);
+        a.bias = a.bias.wrapping_add(last * bias_bytes);
+        a.groups = 1;
+        // SAFETY: the caller's contract, for the last four rows.
+        unsafe { kernel(&a) };
+    }
+}
+
+/// The bias fields of [`FcF32`]: pointer, bytes per value, step per group, clamp bit.
+#[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
+#[inline(always)]
+fn bias_fields(bias: Bias<'_>, rows: usize) -> Option<(*const u8, usize, usize, u32)> {
+    match bias {
+        Bias::None => Some((ZEROS.as_ptr().cast(), 0, 0, 0)),
+        Bias::F32(b) => (b.len() >= rows).then(|| (b.as_ptr().cast(), 4, 16, 0)),
+        Bias::F16(b) => (b.len() >= 2 * rows).then(|| (b.as_ptr(), 2, 8, 4)),
+    }
+}
+
+/// Float FULLY_CONNECTED of one batch row with native f32 weights `[y.len(), x.len()]`:
+/// `y[c] = clamp(Σ_d x[d] · w[c, d] + bias[c])`. `false`, with nothing written, when it
+/// does not apply (fewer than four rows, short slices, a float16 bias).
+#[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
+#[inline(always)]
+pub(crate) fn fc_f32(w: &[f32], x: &[f32], bias: Bias<'_>, y: &mut [f32], clamp: Clamp) -> bool {
     let (n, rows) = (x.len(), y.len());
-    if n == 0 || rows < 4 || w.len() / n < rows || bias.is_some_and(|b| b.len() < rows) {
+    if n == 0 || rows < 4 || w.len() / n < rows || matches!(bias, Bias::F16(_)) {
         return false;
     }
-    let (b, step) = match bias {
-        Some(b) => (b.as_ptr(), 16),
-        None => (ZEROS.as_ptr(), 0),
+    let Some((b, bias_bytes, step, _)) = bias_fields(bias, rows) else {
+        return false;
     };
-    let mut a = FcF32 {
-        w: w.as_ptr(),
+    let a = FcF32 {
+        w: w.as_ptr().cast(),
         x: x.as_ptr(),
         n,
-        groups: rows / 4,
+        groups: 0,
         y: y.as_mut_ptr(),
         bias: b,
         bias_step: step,
@@ -496,17 +789,40 @@ pub(crate) fn fc_f32(
         lo: clamp.1,
         hi: clamp.2,
     };
-    // SAFETY: w holds rows · n ≥ 4 · groups · n floats, y and the bias (or ZEROS, step 0)
-    // 4 · groups; x holds n ≥ 1; slices of f32 are 4-aligned.
-    unsafe { fc4_f32_groups(&a) };
-    let last = rows - 4;
-    if rows % 4 != 0 {
-        a.w = w[last * n..].as_ptr();
-        a.groups = 1;
-        a.y = y[last..].as_mut_ptr();
-        a.bias = bias.map_or(b, |b| b[last..].as_ptr());
-        // SAFETY: as above, for the last four rows (last + 4 = rows).
-        unsafe { fc4_f32_groups(&a) };
+    // SAFETY: w holds rows · n floats, y and the bias rows values (or ZEROS, step 0), x
+    // n ≥ 1, so every group and the last four rows are in bounds; f32 slices are 4-aligned.
+    unsafe { launch(fc4_f32_groups, a, rows, 4 * n, bias_bytes) };
+    true
+}
+
+/// [`fc_f32`] with float16 weights `w` (little-endian bytes of `[y.len(), x.len()]`
+/// halves). `false`, with nothing written, unless `w` is 4-aligned, `x.len()` even and
+/// there are at least four rows.
+#[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
+#[inline(always)]
+pub(crate) fn fc_f16(w: &[u8], x: &[f32], bias: Bias<'_>, y: &mut [f32], clamp: Clamp) -> bool {
+    let (n, rows) = (x.len(), y.len());
+    if n == 0 || n % 2 != 0 || rows < 4 || w.len() / (2 * n) < rows || w.as_ptr() as usize % 4 != 0
+    {
+        return false;
     }
+    let Some((b, bias_bytes, step, half)) = bias_fields(bias, rows) else {
+        return false;
+    };
+    let a = FcF32 {
+        w: w.as_ptr(),
+        x: x.as_ptr(),
+        n,
+        groups: 0,
+        y: y.as_mut_ptr(),
+        bias: b,
+        bias_step: step,
+        clamp: clamp.0 | half,
+        lo: clamp.1,
+        hi: clamp.2,
+    };
+    // SAFETY: w holds rows · n halves from a 4-aligned start with n even (every row
+    // 4-aligned), y and the bias rows values (or ZEROS, step 0), x n ≥ 2 floats.
+    unsafe { launch(fc4_f16_groups, a, rows, 2 * n, bias_bytes) };
     true
 }
