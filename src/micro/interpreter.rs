@@ -580,3 +580,42 @@ impl<'m> ModelView<'m> {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn split2_gives_what_carve_gives() {
+        let ranges = [
+            0..0,
+            0..4,
+            2..6,
+            4..8,
+            8..8,
+            5..5,
+            6..10,
+            9..12,
+            12..13,
+            0..12,
+        ];
+        for a in ranges.iter() {
+            for b in ranges.iter() {
+                let (mut m1, mut m2) = ([0u8; 12], [0u8; 12]);
+                for (i, v) in m1.iter_mut().enumerate() {
+                    *v = i as u8;
+                }
+                m2.copy_from_slice(&m1);
+                let c = carve(&mut m1, [a.clone(), b.clone()]);
+                let s = split2(&mut m2, a.clone(), b.clone());
+                match (c, s) {
+                    (Some([c0, c1]), Some([s0, s1])) => {
+                        assert_eq!((&*c0, &*c1), (&*s0, &*s1), "{a:?} {b:?}");
+                    }
+                    (None, None) => {}
+                    (c, s) => panic!("{a:?} {b:?}: carve {c:?}, split2 {s:?}"),
+                }
+            }
+        }
+    }
+}

@@ -864,6 +864,91 @@ mod tests {
         }
     }
 
+    /// The reference FULLY_CONNECTED row: `acc += x[d] · w[d]` from 0.0 in ascending `d`,
+    /// then `+ bias` (0.0 without one), then the activation.
+    fn fc_row_plain(x: &[f32], w: &[f32], bias: f32, act: FloatActivation) -> f32 {
+        let mut acc = 0.0f32;
+        for (v, w) in x.iter().zip(w) {
+            acc += v * w;
+        }
+        act.apply(acc + bias)
+    }
+
+    #[test]
+    fn float_fc_with_bias_activation_float16_and_odd_placements_equals_the_reference() {
+        let mut rng = Rng(0x0dd_5eed_f00d_cafe);
+        // Random halves of every class (subnormals, ±0, large values), never inf/NaN.
+        let mut h = || loop {
+            let b = rng.next() as u16;
+            if b & 0x7c00 != 0x7c00 {
+                return b;
+            }
+        };
+        let acts = [
+            FloatActivation::None,
+            FloatActivation::Relu,
+            FloatActivation::ReluN1To1,
+            FloatActivation::Relu6,
+        ];
+        for in_dim in (1usize..=17).chain([31, 32, 49, 50, 64, 99, 100, 101]) {
+            for rows in 1usize..=9 {
+                let wh: Vec<u16> = (0..rows * in_dim).map(|_| h()).collect();
+                let bh: Vec<u16> = (0..rows).map(|_| h()).collect();
+                let xh: Vec<u16> = (0..2 * in_dim).map(|_| h()).collect();
+                let w: Vec<f32> = wh.iter().map(|&b| f16_bits_to_f32(b)).collect();
+                let bias: Vec<f32> = bh.iter().map(|&b| f16_bits_to_f32(b)).collect();
+                // Two batch rows; the second one's inputs scaled to reach the clamps.
+                let x: Vec<f32> = xh.iter().map(|&b| f16_bits_to_f32(b) * 0.25).collect();
+                let act = acts[(in_dim + rows) % 4];
+                // Little-endian bytes at every offset 0..4 in a larger buffer.
+                for shift in 0..4 {
+                    let mut wb = vec![0u8; 4 * w.len() + 4];
+                    for (c, v) in wb[shift..].chunks_exact_mut(4).zip(&w) {
+                        c.copy_from_slice(&v.to_le_bytes());
+                    }
+                    let mut hb = vec![0u8; 2 * wh.len() + 4];
+                    for (c, v) in hb[shift..].chunks_exact_mut(2).zip(&wh) {
+                        c.copy_from_slice(&v.to_le_bytes());
+                    }
+                    let mut bb = vec![0u8; 2 * bh.len() + 4];
+                    for (c, v) in bb[shift..].chunks_exact_mut(2).zip(&bh) {
+                        c.copy_from_slice(&v.to_le_bytes());
+                    }
+                    let weights = [
+                        FloatData::Native(&w),
+                        FloatData::LittleEndian(&wb[shift..shift + 4 * w.len()]),
+                        FloatData::Half(&hb[shift..shift + 2 * wh.len()]),
+                    ];
+                    let biases = [
+                        None,
+                        Some(FloatData::Native(&bias)),
+                        Some(FloatData::Half(&bb[shift..shift + 2 * bh.len()])),
+                    ];
+                    for data in weights {
+                        for (k, b) in biases.iter().enumerate() {
+                            let mut y = vec![f32::NAN; 2 * rows];
+                            fully_connected_f32(&x, data, *b, &mut y, in_dim, rows, act);
+                            for (i, got) in y.iter().enumerate() {
+                                let (batch, c) = (i / rows, i % rows);
+                                let want = fc_row_plain(
+                                    &x[batch * in_dim..(batch + 1) * in_dim],
+                                    &w[c * in_dim..(c + 1) * in_dim],
+                                    if k == 0 { 0.0 } else { bias[c] },
+                                    act,
+                                );
+                                assert_eq!(
+                                    got.to_bits(),
+                                    want.to_bits(),
+                                    "in {in_dim} rows {rows} shift {shift} bias {k} {act:?} y[{i}]"
+                                );
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+
     #[test]
     fn float_fc_by_hand() {
         // W = [[1, 2, 3], [-1, 0, 1]], x = [1, 1, 2], bias = [0.5, -4].
