@@ -267,7 +267,8 @@ struct FcF32 {
     hi: f32,
 }
 
-/// Whole float FULLY_CONNECTED rows, four per group: for each group the four row sums
+/// Whole float FULLY_CONNECTED rows, four per group and then the `clamp >> 8` rows left
+/// one by one (same order, loads and epilogue): for each group the four row sums
 /// from +0.0 in ascending input order (eight inputs per VLDM, then blocks of 4, 2 and 1),
 /// VMLA after VMLA, which rounds after the multiply and after the add (not fused), so each
 /// sum is bit for bit the reference `acc += x[d] · w[d]`; then `+ bias` (VADD) and the
@@ -275,9 +276,9 @@ struct FcF32 {
 /// stores. 39 instructions per 32 multiply-accumulates in the main loop.
 ///
 /// # Safety
-/// `x` readable for `n ≥ 1` floats, `w` for `4 · groups · n`, `y` writable for
-/// `4 · groups`, `bias` readable for `4` floats plus `bias_step / 4` per further group; all
-/// 4-aligned (VLDM/VSTM), `groups ≥ 1`.
+/// With `rows = 4 · groups + (clamp >> 8)`: `x` readable for `n ≥ 1` floats, `w` for
+/// `rows · n`, `y` writable for `rows`, `bias` readable for `rows` floats when `bias_step`
+/// is 16 (4 when it is 0); all 4-aligned (VLDM/VSTM).
 #[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
 #[unsafe(naked)]
 unsafe extern "C" fn fc4_f32_groups(a: *const FcF32) {
@@ -299,6 +300,8 @@ unsafe extern "C" fn fc4_f32_groups(a: *const FcF32) {
         "bic r0, r3, #7",
         "add r0, r1, r0, lsl #2",
         "lsls r3, r3, #2",
+        "cmp r11, #0",
+        "beq 10f",
         "1:",
         "add r5, r4, r3",
         "add r6, r5, r3",
@@ -449,6 +452,72 @@ unsafe extern "C" fn fc4_f32_groups(a: *const FcF32) {
         "mov r4, r7",
         "subs r11, r11, #1",
         "bne 1b",
+        "10:",
+        "lsrs r11, lr, #8",
+        "beq 19f",
+        "lsr r10, r10, #2",
+        "11:",
+        "mov r2, r1",
+        "vmov s0, r12",
+        "cmp r2, r0",
+        "beq 13f",
+        "12:",
+        "vldmia r2!, {{s4-s11}}",
+        "vldmia r4!, {{s12-s19}}",
+        "vmla.f32 s0, s4, s12",
+        "vmla.f32 s0, s5, s13",
+        "vmla.f32 s0, s6, s14",
+        "vmla.f32 s0, s7, s15",
+        "vmla.f32 s0, s8, s16",
+        "vmla.f32 s0, s9, s17",
+        "vmla.f32 s0, s10, s18",
+        "vmla.f32 s0, s11, s19",
+        "cmp r2, r0",
+        "bne 12b",
+        "13:",
+        "tst r3, #16",
+        "beq 14f",
+        "vldmia r2!, {{s4-s7}}",
+        "vldmia r4!, {{s12-s15}}",
+        "vmla.f32 s0, s4, s12",
+        "vmla.f32 s0, s5, s13",
+        "vmla.f32 s0, s6, s14",
+        "vmla.f32 s0, s7, s15",
+        "14:",
+        "tst r3, #8",
+        "beq 15f",
+        "vldmia r2!, {{s4-s5}}",
+        "vldmia r4!, {{s12-s13}}",
+        "vmla.f32 s0, s4, s12",
+        "vmla.f32 s0, s5, s13",
+        "15:",
+        "tst r3, #4",
+        "beq 16f",
+        "vldr s4, [r2]",
+        "vldmia r4!, {{s12}}",
+        "vmla.f32 s0, s4, s12",
+        "16:",
+        "vldr s4, [r9]",
+        "add r9, r9, r10",
+        "vadd.f32 s0, s0, s4",
+        "tst lr, #1",
+        "beq 17f",
+        "vcmp.f32 s0, s20",
+        "vmrs APSR_nzcv, fpscr",
+        "it mi",
+        "vmovmi.f32 s0, s20",
+        "17:",
+        "tst lr, #2",
+        "beq 18f",
+        "vcmp.f32 s0, s21",
+        "vmrs APSR_nzcv, fpscr",
+        "it gt",
+        "vmovgt.f32 s0, s21",
+        "18:",
+        "vstmia r8!, {{s0}}",
+        "subs r11, r11, #1",
+        "bne 11b",
+        "19:",
         "vpop {{s16-s21}}",
         "pop {{r4-r11, pc}}",
     )
@@ -766,32 +835,32 @@ fn bias_fields(bias: Bias<'_>, rows: usize) -> Option<(*const u8, usize, usize, 
 
 /// Float FULLY_CONNECTED of one batch row with native f32 weights `[y.len(), x.len()]`:
 /// `y[c] = clamp(Σ_d x[d] · w[c, d] + bias[c])`. `false`, with nothing written, when it
-/// does not apply (fewer than four rows, short slices, a float16 bias).
+/// does not apply (short slices, a float16 bias).
 #[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
 #[inline(always)]
 pub(crate) fn fc_f32(w: &[f32], x: &[f32], bias: Bias<'_>, y: &mut [f32], clamp: Clamp) -> bool {
     let (n, rows) = (x.len(), y.len());
-    if n == 0 || rows < 4 || w.len() / n < rows || matches!(bias, Bias::F16(_)) {
+    if n == 0 || w.len() / n < rows || matches!(bias, Bias::F16(_)) {
         return false;
     }
-    let Some((b, bias_bytes, step, _)) = bias_fields(bias, rows) else {
+    let Some((b, _, step, _)) = bias_fields(bias, rows) else {
         return false;
     };
     let a = FcF32 {
         w: w.as_ptr().cast(),
         x: x.as_ptr(),
         n,
-        groups: 0,
+        groups: rows / 4,
         y: y.as_mut_ptr(),
         bias: b,
         bias_step: step,
-        clamp: clamp.0,
+        clamp: clamp.0 | ((rows % 4) as u32) << 8,
         lo: clamp.1,
         hi: clamp.2,
     };
     // SAFETY: w holds rows · n floats, y and the bias rows values (or ZEROS, step 0), x
-    // n ≥ 1, so every group and the last four rows are in bounds; f32 slices are 4-aligned.
-    unsafe { launch(fc4_f32_groups, a, rows, 4 * n, bias_bytes) };
+    // n ≥ 1: the groups and the rows left are in bounds; f32 slices are 4-aligned.
+    unsafe { fc4_f32_groups(&a) };
     true
 }
 
