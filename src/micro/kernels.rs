@@ -233,34 +233,26 @@ pub fn fully_connected_f32(
     // byte-wise path, with the same sums.
     #[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
     {
-        let batches = (input.len() / in_dim).min(output.len() / out_dim);
         let b = match bias {
             None => Some(simd::Bias::None),
             Some(FloatData::Half(h)) => Some(simd::Bias::F16(h)),
             Some(d) => native_f32(d).map(simd::Bias::F32),
         };
         let w = match weights {
-            FloatData::Half(h) => Some(Err(h)),
-            d => native_f32(d).map(Ok),
+            FloatData::Half(h) => Some(simd::Weights::F16(h)),
+            d => native_f32(d).map(simd::Weights::F32),
         };
-        if let (Some(w), Some(b)) = (w, b) {
-            let mut k = 0;
-            // Either every batch row fits (same shapes) or the first one does not.
-            while k < batches && {
-                let (x, y) = (
-                    &input[k * in_dim..][..in_dim],
-                    &mut output[k * out_dim..][..out_dim],
-                );
-                match w {
-                    Ok(w) => simd::fc_f32(w, x, b, y, clamp),
-                    Err(h) => simd::fc_f16(h, x, b, y, clamp),
-                }
-            } {
-                k += 1;
+        if let Some(mut fc) = w
+            .zip(b)
+            .and_then(|(w, b)| simd::Fc::new(w, b, in_dim, out_dim, clamp))
+        {
+            for (x, y) in input
+                .chunks_exact(in_dim)
+                .zip(output.chunks_exact_mut(out_dim))
+            {
+                fc.run(x, y);
             }
-            if k == batches {
-                return;
-            }
+            return;
         }
     }
     fully_connected_f32_rows(input, weights, bias, output, in_dim, out_dim, clamp);

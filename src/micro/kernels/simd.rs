@@ -245,6 +245,7 @@ pub(crate) fn dot4(w: &[u8], stride: usize, x: &[u8], off: u32) -> [i32; 4] {
 /// Arguments of [`fc4_f32_groups`].
 #[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
 #[repr(C)]
+#[derive(Clone, Copy)]
 struct FcF32 {
     /// Row 0 of the first group; rows follow at `n` values.
     w: *const u8,
@@ -792,34 +793,14 @@ pub(crate) enum Bias<'b> {
     F16(&'b [u8]),
 }
 
-/// Runs `kernel` over `rows ≥ 4` rows from `a` (groups of four, then the last four rows
-/// again when `rows % 4 != 0`: the overlap is written twice with the same bits).
-///
-/// # Safety
-/// `a` must satisfy `kernel`'s contract for `rows / 4` groups and for the last four rows,
-/// with `row_bytes` and `bias_bytes` (0 for no bias) the sizes of one weight row and one
-/// bias value.
+/// The weights of a layer, as the assembly reads them.
 #[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
-#[inline(always)]
-unsafe fn launch(
-    kernel: unsafe extern "C" fn(*const FcF32),
-    mut a: FcF32,
-    rows: usize,
-    row_bytes: usize,
-    bias_bytes: usize,
-) {
-    a.groups = rows / 4;
-    // SAFETY: the caller's contract.
-    unsafe { kernel(&a) };
-    if rows % 4 != 0 {
-        let last = rows - 4;
-        a.w = a.w.wrapping_add(last * row_bytes);
-        a.y = a.y.wrapping_add(last);
-        a.bias = a.bias.wrapping_add(last * bias_bytes);
-        a.groups = 1;
-        // SAFETY: the caller's contract, for the last four rows.
-        unsafe { kernel(&a) };
-    }
+#[derive(Clone, Copy)]
+pub(crate) enum Weights<'w> {
+    /// Native f32.
+    F32(&'w [f32]),
+    /// Little-endian float16 bytes (4-aligned start for the assembly).
+    F16(&'w [u8]),
 }
 
 /// The bias fields of [`FcF32`]: pointer, bytes per value, step per group, clamp bit.
@@ -833,65 +814,103 @@ fn bias_fields(bias: Bias<'_>, rows: usize) -> Option<(*const u8, usize, usize, 
     }
 }
 
-/// Float FULLY_CONNECTED of one batch row with native f32 weights `[y.len(), x.len()]`:
-/// `y[c] = clamp(Σ_d x[d] · w[c, d] + bias[c])`. `false`, with nothing written, when it
-/// does not apply (short slices, a float16 bias).
+/// One float FULLY_CONNECTED layer checked once for the assembly, then run per batch row:
+/// `y[c] = clamp(Σ_d x[d] · w[c, d] + bias[c])` with `w` `[rows, n]`.
 #[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
-#[inline(always)]
-pub(crate) fn fc_f32(w: &[f32], x: &[f32], bias: Bias<'_>, y: &mut [f32], clamp: Clamp) -> bool {
-    let (n, rows) = (x.len(), y.len());
-    if n == 0 || w.len() / n < rows || matches!(bias, Bias::F16(_)) {
-        return false;
-    }
-    let Some((b, _, step, _)) = bias_fields(bias, rows) else {
-        return false;
-    };
-    let a = FcF32 {
-        w: w.as_ptr().cast(),
-        x: x.as_ptr(),
-        n,
-        groups: rows / 4,
-        y: y.as_mut_ptr(),
-        bias: b,
-        bias_step: step,
-        clamp: clamp.0 | ((rows % 4) as u32) << 8,
-        lo: clamp.1,
-        hi: clamp.2,
-    };
-    // SAFETY: w holds rows · n floats, y and the bias rows values (or ZEROS, step 0), x
-    // n ≥ 1: the groups and the rows left are in bounds; f32 slices are 4-aligned.
-    unsafe { fc4_f32_groups(&a) };
-    true
+pub(crate) struct Fc<'w> {
+    a: FcF32,
+    kernel: unsafe extern "C" fn(*const FcF32),
+    rows: usize,
+    /// Float16 layers with `rows % 4 != 0`: the last four rows again (the overlap is
+    /// written twice, with the same bits), at these byte offsets of weights and bias.
+    overlap: Option<(usize, usize)>,
+    _data: core::marker::PhantomData<&'w [u8]>,
 }
 
-/// [`fc_f32`] with float16 weights `w` (little-endian bytes of `[y.len(), x.len()]`
-/// halves). `false`, with nothing written, unless `w` is 4-aligned, `x.len()` even and
-/// there are at least four rows.
 #[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
-#[inline(always)]
-pub(crate) fn fc_f16(w: &[u8], x: &[f32], bias: Bias<'_>, y: &mut [f32], clamp: Clamp) -> bool {
-    let (n, rows) = (x.len(), y.len());
-    if n == 0 || n % 2 != 0 || rows < 4 || w.len() / (2 * n) < rows || w.as_ptr() as usize % 4 != 0
-    {
-        return false;
+impl<'w> Fc<'w> {
+    /// `None` when the assembly does not take the layer: short slices, a float16 bias with
+    /// f32 weights, float16 weights not 4-aligned, with odd `n` or fewer than four rows.
+    #[inline(always)]
+    pub(crate) fn new(
+        w: Weights<'w>,
+        bias: Bias<'w>,
+        n: usize,
+        rows: usize,
+        clamp: Clamp,
+    ) -> Option<Self> {
+        if n == 0 || rows == 0 {
+            return None;
+        }
+        let (b, bias_bytes, bias_step, half) = bias_fields(bias, rows)?;
+        let last = rows - rows.min(4);
+        let (kernel, wp, groups, rest, overlap) = match w {
+            Weights::F32(w) if half == 0 && w.len() / n >= rows => (
+                fc4_f32_groups as unsafe extern "C" fn(*const FcF32),
+                w.as_ptr().cast::<u8>(),
+                rows / 4,
+                rows % 4,
+                None,
+            ),
+            Weights::F16(w)
+                if n % 2 == 0
+                    && rows >= 4
+                    && w.len() / (2 * n) >= rows
+                    && w.as_ptr() as usize % 4 == 0 =>
+            {
+                let o = (rows % 4 != 0).then_some((last * 2 * n, last * bias_bytes));
+                (
+                    fc4_f16_groups as unsafe extern "C" fn(*const FcF32),
+                    w.as_ptr(),
+                    rows / 4,
+                    0,
+                    o,
+                )
+            }
+            _ => return None,
+        };
+        Some(Fc {
+            a: FcF32 {
+                w: wp,
+                x: core::ptr::null(),
+                n,
+                groups,
+                y: core::ptr::null_mut(),
+                bias: b,
+                bias_step,
+                clamp: clamp.0 | half | (rest as u32) << 8,
+                lo: clamp.1,
+                hi: clamp.2,
+            },
+            kernel,
+            rows,
+            overlap,
+            _data: core::marker::PhantomData,
+        })
     }
-    let Some((b, bias_bytes, step, half)) = bias_fields(bias, rows) else {
-        return false;
-    };
-    let a = FcF32 {
-        w: w.as_ptr(),
-        x: x.as_ptr(),
-        n,
-        groups: 0,
-        y: y.as_mut_ptr(),
-        bias: b,
-        bias_step: step,
-        clamp: clamp.0 | half,
-        lo: clamp.1,
-        hi: clamp.2,
-    };
-    // SAFETY: w holds rows · n halves from a 4-aligned start with n even (every row
-    // 4-aligned), y and the bias rows values (or ZEROS, step 0), x n ≥ 2 floats.
-    unsafe { launch(fc4_f16_groups, a, rows, 2 * n, bias_bytes) };
-    true
+
+    /// One batch row; nothing happens unless `x.len() == n` and `y.len() == rows`.
+    #[inline(always)]
+    pub(crate) fn run(&mut self, x: &[f32], y: &mut [f32]) {
+        if x.len() != self.a.n || y.len() != self.rows {
+            return;
+        }
+        self.a.x = x.as_ptr();
+        self.a.y = y.as_mut_ptr();
+        // SAFETY: `new` checked w (rows · n values, 4-aligned; n even for float16) and the
+        // bias (rows values, or ZEROS with step 0) for `rows = 4 · groups + rest`; x and y
+        // have n and rows values, f32 slices 4-aligned.
+        unsafe { (self.kernel)(&self.a) };
+        if let Some((wo, bo)) = self.overlap {
+            let mut a = FcF32 {
+                groups: 1,
+                ..self.a
+            };
+            a.w = a.w.wrapping_add(wo);
+            a.bias = a.bias.wrapping_add(bo);
+            a.y = a.y.wrapping_add(self.rows - 4);
+            // SAFETY: as above, for the last four rows (rows ≥ 4 for float16).
+            unsafe { (self.kernel)(&a) };
+        }
+    }
 }
