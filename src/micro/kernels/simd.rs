@@ -809,8 +809,8 @@ pub(crate) enum Weights<'w> {
 fn bias_fields(bias: Bias<'_>, rows: usize) -> Option<(*const u8, usize, usize, u32)> {
     match bias {
         Bias::None => Some((ZEROS.as_ptr().cast(), 0, 0, 0)),
-        Bias::F32(b) => (b.len() >= rows).then(|| (b.as_ptr().cast(), 4, 16, 0)),
-        Bias::F16(b) => (b.len() >= 2 * rows).then(|| (b.as_ptr(), 2, 8, 4)),
+        Bias::F32(b) => (b.len() >= rows).then_some((b.as_ptr().cast(), 4, 16, 0)),
+        Bias::F16(b) => (b.len() >= 2 * rows).then_some((b.as_ptr(), 2, 8, 4)),
     }
 }
 
@@ -853,12 +853,12 @@ impl<'w> Fc<'w> {
                 None,
             ),
             Weights::F16(w)
-                if n % 2 == 0
+                if n.is_multiple_of(2)
                     && rows >= 4
                     && w.len() / (2 * n) >= rows
-                    && w.as_ptr() as usize % 4 == 0 =>
+                    && (w.as_ptr() as usize).is_multiple_of(4) =>
             {
-                let o = (rows % 4 != 0).then_some((last * 2 * n, last * bias_bytes));
+                let o = (!rows.is_multiple_of(4)).then_some((last * 2 * n, last * bias_bytes));
                 (
                     fc4_f16_groups as unsafe extern "C" fn(*const FcF32),
                     w.as_ptr(),
