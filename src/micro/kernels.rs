@@ -181,6 +181,18 @@ pub enum FloatActivation {
 }
 
 impl FloatActivation {
+    /// The clamp as `(flags, lo, hi)`: bit 0 of `flags` when there is a lower bound, bit 1
+    /// for an upper one; absent bounds are ∓∞ (no value compares past them).
+    #[inline]
+    pub(crate) fn clamp(self) -> (u32, f32, f32) {
+        match self {
+            FloatActivation::None => (0, f32::NEG_INFINITY, f32::INFINITY),
+            FloatActivation::Relu => (1, 0.0, f32::INFINITY),
+            FloatActivation::ReluN1To1 => (3, -1.0, 1.0),
+            FloatActivation::Relu6 => (3, 0.0, 6.0),
+        }
+    }
+
     /// Applies the activation; NaN passes through, as in TFLite's min/max clamp.
     #[inline]
     pub fn apply(self, x: f32) -> f32 {
@@ -215,27 +227,91 @@ pub fn fully_connected_f32(
     if in_dim == 0 || out_dim == 0 {
         return;
     }
+    let clamp = activation.clamp();
+    // Weights and bias in place in the model are aligned there (16-byte buffers, aligned
+    // model): the assembly kernel on the Cortex-M4F. Any other placement takes the
+    // byte-wise path, with the same sums.
+    #[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
+    {
+        let b = match bias {
+            None => Some(simd::Bias::None),
+            Some(FloatData::Half(h)) => Some(simd::Bias::F16(h)),
+            Some(d) => native_f32(d).map(simd::Bias::F32),
+        };
+        let w = match weights {
+            FloatData::Half(h) => Some(simd::Weights::F16(h)),
+            d => native_f32(d).map(simd::Weights::F32),
+        };
+        if let Some(mut fc) = w
+            .zip(b)
+            .and_then(|(w, b)| simd::Fc::new(w, b, in_dim, out_dim, clamp))
+        {
+            for (x, y) in input
+                .chunks_exact(in_dim)
+                .zip(output.chunks_exact_mut(out_dim))
+            {
+                fc.run(x, y);
+            }
+            return;
+        }
+    }
+    fully_connected_f32_rows(input, weights, bias, output, in_dim, out_dim, clamp);
+}
+
+/// [`fully_connected_f32`] in Rust: the host's kernel, and on the Cortex-M4F the one for
+/// what the assembly does not take.
+#[inline(never)]
+fn fully_connected_f32_rows(
+    input: &[f32],
+    weights: FloatData<'_>,
+    bias: Option<FloatData<'_>>,
+    output: &mut [f32],
+    in_dim: usize,
+    out_dim: usize,
+    clamp: (u32, f32, f32),
+) {
+    let (lo, hi) = (clamp.1, clamp.2);
     for (x, y) in input
         .chunks_exact(in_dim)
         .zip(output.chunks_exact_mut(out_dim))
     {
         let mut store = |c: usize, total: f32| {
-            let b = bias.map_or(0.0, |b| b.get(c));
-            y[c] = activation.apply(total + b);
+            let v = total + bias.map_or(0.0, |b| b.get(c));
+            y[c] = if v < lo {
+                lo
+            } else if v > hi {
+                hi
+            } else {
+                v
+            };
         };
-        // Weights in place in the model are aligned there (16-byte buffers, aligned
-        // model); any other placement takes the byte-wise path, with the same sums.
+        #[cfg(not(all(tflite_arm_dsp, target_abi = "eabihf")))]
         match weights {
-            FloatData::Native(w) => for_each_dot_f32(w, Some(w), out_dim, x, |v| v, &mut store),
+            FloatData::Native(w) => for_each_dot_f32(w, out_dim, x, |v| v, &mut store),
             FloatData::LittleEndian(b) => match aligned::<f32>(b) {
-                Some(w) => for_each_dot_f32(w, Some(w), out_dim, x, |v| v, &mut store),
+                Some(w) => for_each_dot_f32(w, out_dim, x, |v| v, &mut store),
                 None => (0..out_dim).for_each(|c| store(c, weights.dot(c * in_dim, x))),
             },
             FloatData::Half(b) => match aligned::<u16>(b) {
-                Some(w) => for_each_dot_f32(w, None, out_dim, x, f16_bits_to_f32, &mut store),
+                Some(w) => for_each_dot_f32(w, out_dim, x, f16_bits_to_f32, &mut store),
                 None => (0..out_dim).for_each(|c| store(c, weights.dot(c * in_dim, x))),
             },
         }
+        // On the Cortex-M4F whatever the assembly does not take runs the plain loop (small
+        // code; only other converters' unaligned files and tiny layers get here).
+        #[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
+        (0..out_dim).for_each(|c| store(c, weights.dot(c * in_dim, x)));
+    }
+}
+
+/// The values as a native f32 slice, when they are f32 aligned for it.
+#[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
+#[inline(always)]
+fn native_f32<'b>(d: FloatData<'b>) -> Option<&'b [f32]> {
+    match d {
+        FloatData::Native(s) => Some(s),
+        FloatData::LittleEndian(b) => aligned::<f32>(b),
+        FloatData::Half(_) => None,
     }
 }
 
@@ -251,11 +327,11 @@ fn aligned<T: bytemuck::Pod>(b: &[u8]) -> Option<&[T]> {
 
 /// `[Σ_d x[d] · widen(W[r, d])]` for `R` rows of `w` at `stride`, each summed from 0.0 in
 /// ascending `d` with a separate rounding after every multiply and add, exactly as the
-/// reference loop (on the Cortex-M4 this is VMLA, which is not fused).
+/// reference loop.
+#[cfg(not(all(tflite_arm_dsp, target_abi = "eabihf")))]
 #[inline(always)]
 fn dot_f32<T: Copy, const R: usize>(
     w: &[T],
-    native: Option<&[f32]>,
     stride: usize,
     x: &[f32],
     widen: impl Fn(T) -> f32,
@@ -269,23 +345,7 @@ fn dot_f32<T: Copy, const R: usize>(
     for (r, row) in rows.iter_mut().enumerate() {
         *row = &w[r * stride..r * stride + n];
     }
-    #[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
-    let start = match native.filter(|_| R == 4) {
-        Some(ws) => match simd::dot4_f32(ws, stride, x, [0.0; 4]) {
-            Some(a) => {
-                acc.iter_mut().zip(a).for_each(|(d, s)| *d = s);
-                n & !3
-            }
-            None => 0,
-        },
-        None => 0,
-    };
-    #[cfg(not(all(tflite_arm_dsp, target_abi = "eabihf")))]
-    let start = {
-        let _ = native;
-        0
-    };
-    for (d, &v) in x.iter().enumerate().skip(start) {
+    for (d, &v) in x.iter().enumerate() {
         for (a, row) in acc.iter_mut().zip(rows.iter()) {
             *a += v * widen(row[d]);
         }
@@ -295,10 +355,10 @@ fn dot_f32<T: Copy, const R: usize>(
 
 /// Calls `each(row, Σ_d x[d] · widen(W[row, d]))` for every row of the `[rows, x.len()]`
 /// matrix `w`, [`ROWS`] rows per pass.
+#[cfg(not(all(tflite_arm_dsp, target_abi = "eabihf")))]
 #[inline(always)]
 fn for_each_dot_f32<T: Copy>(
     w: &[T],
-    native: Option<&[f32]>,
     rows: usize,
     x: &[f32],
     widen: impl Fn(T) -> f32 + Copy,
@@ -311,12 +371,9 @@ fn for_each_dot_f32<T: Copy>(
     let mut c = 0;
     while c < rows {
         let (acc, k) = if c + ROWS <= rows {
-            (
-                dot_f32::<T, ROWS>(&w[c * n..], native.map(|f| &f[c * n..]), n, x, widen),
-                ROWS,
-            )
+            (dot_f32::<T, ROWS>(&w[c * n..], n, x, widen), ROWS)
         } else {
-            let [a] = dot_f32::<T, 1>(&w[c * n..], None, n, x, widen);
+            let [a] = dot_f32::<T, 1>(&w[c * n..], n, x, widen);
             ([a, 0.0, 0.0, 0.0], 1)
         };
         for (r, &a) in acc[..k].iter().enumerate() {
@@ -793,6 +850,91 @@ mod tests {
                             want.to_bits(),
                             "in {in_dim} rows {rows} c {c}"
                         );
+                    }
+                }
+            }
+        }
+    }
+
+    /// The reference FULLY_CONNECTED row: `acc += x[d] · w[d]` from 0.0 in ascending `d`,
+    /// then `+ bias` (0.0 without one), then the activation.
+    fn fc_row_plain(x: &[f32], w: &[f32], bias: f32, act: FloatActivation) -> f32 {
+        let mut acc = 0.0f32;
+        for (v, w) in x.iter().zip(w) {
+            acc += v * w;
+        }
+        act.apply(acc + bias)
+    }
+
+    #[test]
+    fn float_fc_with_bias_activation_float16_and_odd_placements_equals_the_reference() {
+        let mut rng = Rng(0x0dd_5eed_f00d_cafe);
+        // Random halves of every class (subnormals, ±0, large values), never inf/NaN.
+        let mut h = || loop {
+            let b = rng.next() as u16;
+            if b & 0x7c00 != 0x7c00 {
+                return b;
+            }
+        };
+        let acts = [
+            FloatActivation::None,
+            FloatActivation::Relu,
+            FloatActivation::ReluN1To1,
+            FloatActivation::Relu6,
+        ];
+        for in_dim in (1usize..=17).chain([31, 32, 49, 50, 64, 99, 100, 101]) {
+            for rows in 1usize..=9 {
+                let wh: Vec<u16> = (0..rows * in_dim).map(|_| h()).collect();
+                let bh: Vec<u16> = (0..rows).map(|_| h()).collect();
+                let xh: Vec<u16> = (0..2 * in_dim).map(|_| h()).collect();
+                let w: Vec<f32> = wh.iter().map(|&b| f16_bits_to_f32(b)).collect();
+                let bias: Vec<f32> = bh.iter().map(|&b| f16_bits_to_f32(b)).collect();
+                // Two batch rows; the second one's inputs scaled to reach the clamps.
+                let x: Vec<f32> = xh.iter().map(|&b| f16_bits_to_f32(b) * 0.25).collect();
+                let act = acts[(in_dim + rows) % 4];
+                // Little-endian bytes at every offset 0..4 in a larger buffer.
+                for shift in 0..4 {
+                    let mut wb = vec![0u8; 4 * w.len() + 4];
+                    for (c, v) in wb[shift..].chunks_exact_mut(4).zip(&w) {
+                        c.copy_from_slice(&v.to_le_bytes());
+                    }
+                    let mut hb = vec![0u8; 2 * wh.len() + 4];
+                    for (c, v) in hb[shift..].chunks_exact_mut(2).zip(&wh) {
+                        c.copy_from_slice(&v.to_le_bytes());
+                    }
+                    let mut bb = vec![0u8; 2 * bh.len() + 4];
+                    for (c, v) in bb[shift..].chunks_exact_mut(2).zip(&bh) {
+                        c.copy_from_slice(&v.to_le_bytes());
+                    }
+                    let weights = [
+                        FloatData::Native(&w),
+                        FloatData::LittleEndian(&wb[shift..shift + 4 * w.len()]),
+                        FloatData::Half(&hb[shift..shift + 2 * wh.len()]),
+                    ];
+                    let biases = [
+                        None,
+                        Some(FloatData::Native(&bias)),
+                        Some(FloatData::Half(&bb[shift..shift + 2 * bh.len()])),
+                    ];
+                    for data in weights {
+                        for (k, b) in biases.iter().enumerate() {
+                            let mut y = vec![f32::NAN; 2 * rows];
+                            fully_connected_f32(&x, data, *b, &mut y, in_dim, rows, act);
+                            for (i, got) in y.iter().enumerate() {
+                                let (batch, c) = (i / rows, i % rows);
+                                let want = fc_row_plain(
+                                    &x[batch * in_dim..(batch + 1) * in_dim],
+                                    &w[c * in_dim..(c + 1) * in_dim],
+                                    if k == 0 { 0.0 } else { bias[c] },
+                                    act,
+                                );
+                                assert_eq!(
+                                    got.to_bits(),
+                                    want.to_bits(),
+                                    "in {in_dim} rows {rows} shift {shift} bias {k} {act:?} y[{i}]"
+                                );
+                            }
+                        }
                     }
                 }
             }

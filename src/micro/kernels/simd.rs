@@ -242,96 +242,675 @@ pub(crate) fn dot4(w: &[u8], stride: usize, x: &[u8], off: u32) -> [i32; 4] {
     a.acc
 }
 
-/// Arguments and results of [`dot4_f32_quads`].
+/// Arguments of [`fc4_f32_groups`].
 #[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
 #[repr(C)]
-struct DotF4 {
-    w: *const f32,
-    stride: usize,
+#[derive(Clone, Copy)]
+struct FcF32 {
+    /// Row 0 of the first group; rows follow at `n` values.
+    w: *const u8,
+    /// The `n` inputs.
     x: *const f32,
-    quads: usize,
-    acc: [f32; 4],
+    /// Inputs per row.
+    n: usize,
+    /// Groups of four rows.
+    groups: usize,
+    /// Out: four values per group.
+    y: *mut f32,
+    /// Four bias values per group (advanced by `bias_step` bytes per group).
+    bias: *const u8,
+    /// 16 (8 for a float16 bias), or 0 to add the same four values (zeros) to every group.
+    bias_step: usize,
+    /// Bit 0: clamp below at `lo`; bit 1: clamp above at `hi`; bit 2 (float16 weights
+    /// only): the bias is float16.
+    clamp: u32,
+    lo: f32,
+    hi: f32,
 }
 
-/// Four float rows times `4 · quads` inputs: VLDM four inputs and four weights of a row,
-/// then four VMLA into that row's sum (23 instructions per 16 multiply-accumulates). VMLA
-/// rounds after the multiply and after the add, so each row's sum is bit for bit the
-/// reference `acc += x[d] · w[d]` in ascending `d`.
+/// Whole float FULLY_CONNECTED rows, four per group and then the `clamp >> 8` rows left
+/// one by one (same order, loads and epilogue): for each group the four row sums
+/// from +0.0 in ascending input order (eight inputs per VLDM, then blocks of 4, 2 and 1),
+/// VMLA after VMLA, which rounds after the multiply and after the add (not fused), so each
+/// sum is bit for bit the reference `acc += x[d] · w[d]`; then `+ bias` (VADD) and the
+/// clamp `x < lo → lo`, then `x > hi → hi` (VCMP: a NaN compares false and passes), four
+/// stores. 39 instructions per 32 multiply-accumulates in the main loop.
 ///
 /// # Safety
-/// `a.x` must be 4-aligned and readable for `4 · a.quads` floats, and so must each row
-/// `a.w + r · a.stride` (`stride` in floats), r in 0..4.
+/// With `rows = 4 · groups + (clamp >> 8)`: `x` readable for `n ≥ 1` floats, `w` for
+/// `rows · n`, `y` writable for `rows`, `bias` readable for `rows` floats when `bias_step`
+/// is 16 (4 when it is 0); all 4-aligned (VLDM/VSTM).
 #[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
 #[unsafe(naked)]
-unsafe extern "C" fn dot4_f32_quads(a: *mut DotF4) {
+unsafe extern "C" fn fc4_f32_groups(a: *const FcF32) {
     core::arch::naked_asm!(
         ".fpu fpv4-sp-d16",
-        "push {{r4-r7, lr}}",
+        "push {{r4-r11, lr}}",
+        "vpush {{s16-s21}}",
         "ldr r1, [r0, #4]",
-        "ldr r2, [r0, #8]",
-        "ldr r3, [r0, #12]",
+        "ldr r3, [r0, #8]",
         "ldr r4, [r0, #0]",
-        "add r5, r4, r1, lsl #2",
-        "add r6, r5, r1, lsl #2",
-        "add r7, r6, r1, lsl #2",
-        "add r3, r2, r3, lsl #4",
-        "vldr s0, [r0, #16]",
-        "vldr s1, [r0, #20]",
-        "vldr s2, [r0, #24]",
-        "vldr s3, [r0, #28]",
-        "cmp r2, r3",
-        "beq 2f",
+        "ldr r11, [r0, #12]",
+        "ldr r8, [r0, #16]",
+        "ldr r9, [r0, #20]",
+        "ldr r10, [r0, #24]",
+        "ldr lr, [r0, #28]",
+        "vldr s20, [r0, #32]",
+        "vldr s21, [r0, #36]",
+        "movs r12, #0",
+        "bic r0, r3, #7",
+        "add r0, r1, r0, lsl #2",
+        "lsls r3, r3, #2",
+        "cmp r11, #0",
+        "beq 10f",
         "1:",
-        "vldmia r2!, {{s4-s7}}",
-        "vldmia r4!, {{s8-s11}}",
-        "vmla.f32 s0, s4, s8",
-        "vmla.f32 s0, s5, s9",
-        "vmla.f32 s0, s6, s10",
-        "vmla.f32 s0, s7, s11",
-        "vldmia r5!, {{s8-s11}}",
-        "vmla.f32 s1, s4, s8",
-        "vmla.f32 s1, s5, s9",
-        "vmla.f32 s1, s6, s10",
-        "vmla.f32 s1, s7, s11",
-        "vldmia r6!, {{s8-s11}}",
-        "vmla.f32 s2, s4, s8",
-        "vmla.f32 s2, s5, s9",
-        "vmla.f32 s2, s6, s10",
-        "vmla.f32 s2, s7, s11",
-        "vldmia r7!, {{s8-s11}}",
-        "vmla.f32 s3, s4, s8",
-        "vmla.f32 s3, s5, s9",
-        "vmla.f32 s3, s6, s10",
-        "vmla.f32 s3, s7, s11",
-        "cmp r2, r3",
-        "bne 1b",
+        "add r5, r4, r3",
+        "add r6, r5, r3",
+        "add r7, r6, r3",
+        "mov r2, r1",
+        "vmov s0, s1, r12, r12",
+        "vmov s2, s3, r12, r12",
+        "cmp r2, r0",
+        "beq 3f",
         "2:",
-        "vstr s0, [r0, #16]",
-        "vstr s1, [r0, #20]",
-        "vstr s2, [r0, #24]",
-        "vstr s3, [r0, #28]",
-        "pop {{r4-r7, pc}}",
+        "vldmia r2!, {{s4-s11}}",
+        "vldmia r4!, {{s12-s19}}",
+        "vmla.f32 s0, s4, s12",
+        "vmla.f32 s0, s5, s13",
+        "vmla.f32 s0, s6, s14",
+        "vmla.f32 s0, s7, s15",
+        "vmla.f32 s0, s8, s16",
+        "vmla.f32 s0, s9, s17",
+        "vmla.f32 s0, s10, s18",
+        "vmla.f32 s0, s11, s19",
+        "vldmia r5!, {{s12-s19}}",
+        "vmla.f32 s1, s4, s12",
+        "vmla.f32 s1, s5, s13",
+        "vmla.f32 s1, s6, s14",
+        "vmla.f32 s1, s7, s15",
+        "vmla.f32 s1, s8, s16",
+        "vmla.f32 s1, s9, s17",
+        "vmla.f32 s1, s10, s18",
+        "vmla.f32 s1, s11, s19",
+        "vldmia r6!, {{s12-s19}}",
+        "vmla.f32 s2, s4, s12",
+        "vmla.f32 s2, s5, s13",
+        "vmla.f32 s2, s6, s14",
+        "vmla.f32 s2, s7, s15",
+        "vmla.f32 s2, s8, s16",
+        "vmla.f32 s2, s9, s17",
+        "vmla.f32 s2, s10, s18",
+        "vmla.f32 s2, s11, s19",
+        "vldmia r7!, {{s12-s19}}",
+        "vmla.f32 s3, s4, s12",
+        "vmla.f32 s3, s5, s13",
+        "vmla.f32 s3, s6, s14",
+        "vmla.f32 s3, s7, s15",
+        "vmla.f32 s3, s8, s16",
+        "vmla.f32 s3, s9, s17",
+        "vmla.f32 s3, s10, s18",
+        "vmla.f32 s3, s11, s19",
+        "cmp r2, r0",
+        "bne 2b",
+        "3:",
+        "tst r3, #16",
+        "beq 4f",
+        "vldmia r2!, {{s4-s7}}",
+        "vldmia r4!, {{s12-s15}}",
+        "vmla.f32 s0, s4, s12",
+        "vmla.f32 s0, s5, s13",
+        "vmla.f32 s0, s6, s14",
+        "vmla.f32 s0, s7, s15",
+        "vldmia r5!, {{s12-s15}}",
+        "vmla.f32 s1, s4, s12",
+        "vmla.f32 s1, s5, s13",
+        "vmla.f32 s1, s6, s14",
+        "vmla.f32 s1, s7, s15",
+        "vldmia r6!, {{s12-s15}}",
+        "vmla.f32 s2, s4, s12",
+        "vmla.f32 s2, s5, s13",
+        "vmla.f32 s2, s6, s14",
+        "vmla.f32 s2, s7, s15",
+        "vldmia r7!, {{s12-s15}}",
+        "vmla.f32 s3, s4, s12",
+        "vmla.f32 s3, s5, s13",
+        "vmla.f32 s3, s6, s14",
+        "vmla.f32 s3, s7, s15",
+        "4:",
+        "tst r3, #8",
+        "beq 5f",
+        "vldmia r2!, {{s4-s5}}",
+        "vldmia r4!, {{s12-s13}}",
+        "vmla.f32 s0, s4, s12",
+        "vmla.f32 s0, s5, s13",
+        "vldmia r5!, {{s12-s13}}",
+        "vmla.f32 s1, s4, s12",
+        "vmla.f32 s1, s5, s13",
+        "vldmia r6!, {{s12-s13}}",
+        "vmla.f32 s2, s4, s12",
+        "vmla.f32 s2, s5, s13",
+        "vldmia r7!, {{s12-s13}}",
+        "vmla.f32 s3, s4, s12",
+        "vmla.f32 s3, s5, s13",
+        "5:",
+        "tst r3, #4",
+        "beq 6f",
+        "vldr s4, [r2]",
+        "vldmia r4!, {{s12}}",
+        "vmla.f32 s0, s4, s12",
+        "vldmia r5!, {{s12}}",
+        "vmla.f32 s1, s4, s12",
+        "vldmia r6!, {{s12}}",
+        "vmla.f32 s2, s4, s12",
+        "vldmia r7!, {{s12}}",
+        "vmla.f32 s3, s4, s12",
+        "6:",
+        "vldm r9, {{s4-s7}}",
+        "add r9, r9, r10",
+        "vadd.f32 s0, s0, s4",
+        "vadd.f32 s1, s1, s5",
+        "vadd.f32 s2, s2, s6",
+        "vadd.f32 s3, s3, s7",
+        "tst lr, #1",
+        "beq 7f",
+        "vcmp.f32 s0, s20",
+        "vmrs APSR_nzcv, fpscr",
+        "it mi",
+        "vmovmi.f32 s0, s20",
+        "vcmp.f32 s1, s20",
+        "vmrs APSR_nzcv, fpscr",
+        "it mi",
+        "vmovmi.f32 s1, s20",
+        "vcmp.f32 s2, s20",
+        "vmrs APSR_nzcv, fpscr",
+        "it mi",
+        "vmovmi.f32 s2, s20",
+        "vcmp.f32 s3, s20",
+        "vmrs APSR_nzcv, fpscr",
+        "it mi",
+        "vmovmi.f32 s3, s20",
+        "7:",
+        "tst lr, #2",
+        "beq 8f",
+        "vcmp.f32 s0, s21",
+        "vmrs APSR_nzcv, fpscr",
+        "it gt",
+        "vmovgt.f32 s0, s21",
+        "vcmp.f32 s1, s21",
+        "vmrs APSR_nzcv, fpscr",
+        "it gt",
+        "vmovgt.f32 s1, s21",
+        "vcmp.f32 s2, s21",
+        "vmrs APSR_nzcv, fpscr",
+        "it gt",
+        "vmovgt.f32 s2, s21",
+        "vcmp.f32 s3, s21",
+        "vmrs APSR_nzcv, fpscr",
+        "it gt",
+        "vmovgt.f32 s3, s21",
+        "8:",
+        "vstmia r8!, {{s0-s3}}",
+        "mov r4, r7",
+        "subs r11, r11, #1",
+        "bne 1b",
+        "10:",
+        "lsrs r11, lr, #8",
+        "beq 19f",
+        "lsr r10, r10, #2",
+        "11:",
+        "mov r2, r1",
+        "vmov s0, r12",
+        "cmp r2, r0",
+        "beq 13f",
+        "12:",
+        "vldmia r2!, {{s4-s11}}",
+        "vldmia r4!, {{s12-s19}}",
+        "vmla.f32 s0, s4, s12",
+        "vmla.f32 s0, s5, s13",
+        "vmla.f32 s0, s6, s14",
+        "vmla.f32 s0, s7, s15",
+        "vmla.f32 s0, s8, s16",
+        "vmla.f32 s0, s9, s17",
+        "vmla.f32 s0, s10, s18",
+        "vmla.f32 s0, s11, s19",
+        "cmp r2, r0",
+        "bne 12b",
+        "13:",
+        "tst r3, #16",
+        "beq 14f",
+        "vldmia r2!, {{s4-s7}}",
+        "vldmia r4!, {{s12-s15}}",
+        "vmla.f32 s0, s4, s12",
+        "vmla.f32 s0, s5, s13",
+        "vmla.f32 s0, s6, s14",
+        "vmla.f32 s0, s7, s15",
+        "14:",
+        "tst r3, #8",
+        "beq 15f",
+        "vldmia r2!, {{s4-s5}}",
+        "vldmia r4!, {{s12-s13}}",
+        "vmla.f32 s0, s4, s12",
+        "vmla.f32 s0, s5, s13",
+        "15:",
+        "tst r3, #4",
+        "beq 16f",
+        "vldr s4, [r2]",
+        "vldmia r4!, {{s12}}",
+        "vmla.f32 s0, s4, s12",
+        "16:",
+        "vldr s4, [r9]",
+        "add r9, r9, r10",
+        "vadd.f32 s0, s0, s4",
+        "tst lr, #1",
+        "beq 17f",
+        "vcmp.f32 s0, s20",
+        "vmrs APSR_nzcv, fpscr",
+        "it mi",
+        "vmovmi.f32 s0, s20",
+        "17:",
+        "tst lr, #2",
+        "beq 18f",
+        "vcmp.f32 s0, s21",
+        "vmrs APSR_nzcv, fpscr",
+        "it gt",
+        "vmovgt.f32 s0, s21",
+        "18:",
+        "vstmia r8!, {{s0}}",
+        "subs r11, r11, #1",
+        "bne 11b",
+        "19:",
+        "vpop {{s16-s21}}",
+        "pop {{r4-r11, pc}}",
     )
 }
 
-/// The four row sums of [`dot4_f32_quads`] over the first `4 · (x.len() / 4)` inputs,
-/// continuing from `acc`; `None` if a row would run past `w`.
+/// [`fc4_f32_groups`] with float16 weights, widened in the loop by VCVTB/VCVTT (exact:
+/// FPSCR.AHP is cleared for the call, IEEE half, and restored after), eight inputs per
+/// VLDM of four weight words, then blocks of 4 and 2 (`n` is even). Clamp bit 2: the bias
+/// is float16 too (`bias_step` 8), read with word loads that may be unaligned (LDR, as
+/// ARMv7-M allows with CCR.UNALIGN_TRP clear, its reset state) and widened the same way.
+/// 71 instructions per 32 multiply-accumulates in the main loop.
+///
+/// # Safety
+/// As [`fc4_f32_groups`] with `w` the words of `4 · groups · n / 2` halves, 4-aligned, `n`
+/// even and ≥ 2; a float16 bias readable for 8 bytes plus `bias_step` per further group.
+#[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
+#[unsafe(naked)]
+unsafe extern "C" fn fc4_f16_groups(a: *const FcF32) {
+    core::arch::naked_asm!(
+        ".fpu fpv4-sp-d16",
+        "push {{r4-r11, lr}}",
+        "vpush {{s16-s25}}",
+        "vmrs r12, fpscr",
+        "str r12, [sp, #-8]!",
+        "bic r12, r12, #0x4000000",
+        "vmsr fpscr, r12",
+        "ldr r1, [r0, #4]",
+        "ldr r3, [r0, #8]",
+        "ldr r4, [r0, #0]",
+        "ldr r11, [r0, #12]",
+        "ldr r8, [r0, #16]",
+        "ldr r9, [r0, #20]",
+        "ldr r10, [r0, #24]",
+        "ldr lr, [r0, #28]",
+        "vldr s24, [r0, #32]",
+        "vldr s25, [r0, #36]",
+        "bic r0, r3, #7",
+        "add r0, r1, r0, lsl #2",
+        "lsls r3, r3, #1",
+        "1:",
+        "movs r12, #0",
+        "add r5, r4, r3",
+        "add r6, r5, r3",
+        "add r7, r6, r3",
+        "mov r2, r1",
+        "vmov s0, s1, r12, r12",
+        "vmov s2, s3, r12, r12",
+        "cmp r2, r0",
+        "beq 3f",
+        "2:",
+        "vldmia r2!, {{s4-s11}}",
+        "vldmia r4!, {{s12-s15}}",
+        "vcvtb.f32.f16 s16, s12",
+        "vcvtt.f32.f16 s17, s12",
+        "vcvtb.f32.f16 s18, s13",
+        "vcvtt.f32.f16 s19, s13",
+        "vcvtb.f32.f16 s20, s14",
+        "vcvtt.f32.f16 s21, s14",
+        "vcvtb.f32.f16 s22, s15",
+        "vcvtt.f32.f16 s23, s15",
+        "vmla.f32 s0, s4, s16",
+        "vmla.f32 s0, s5, s17",
+        "vmla.f32 s0, s6, s18",
+        "vmla.f32 s0, s7, s19",
+        "vmla.f32 s0, s8, s20",
+        "vmla.f32 s0, s9, s21",
+        "vmla.f32 s0, s10, s22",
+        "vmla.f32 s0, s11, s23",
+        "vldmia r5!, {{s12-s15}}",
+        "vcvtb.f32.f16 s16, s12",
+        "vcvtt.f32.f16 s17, s12",
+        "vcvtb.f32.f16 s18, s13",
+        "vcvtt.f32.f16 s19, s13",
+        "vcvtb.f32.f16 s20, s14",
+        "vcvtt.f32.f16 s21, s14",
+        "vcvtb.f32.f16 s22, s15",
+        "vcvtt.f32.f16 s23, s15",
+        "vmla.f32 s1, s4, s16",
+        "vmla.f32 s1, s5, s17",
+        "vmla.f32 s1, s6, s18",
+        "vmla.f32 s1, s7, s19",
+        "vmla.f32 s1, s8, s20",
+        "vmla.f32 s1, s9, s21",
+        "vmla.f32 s1, s10, s22",
+        "vmla.f32 s1, s11, s23",
+        "vldmia r6!, {{s12-s15}}",
+        "vcvtb.f32.f16 s16, s12",
+        "vcvtt.f32.f16 s17, s12",
+        "vcvtb.f32.f16 s18, s13",
+        "vcvtt.f32.f16 s19, s13",
+        "vcvtb.f32.f16 s20, s14",
+        "vcvtt.f32.f16 s21, s14",
+        "vcvtb.f32.f16 s22, s15",
+        "vcvtt.f32.f16 s23, s15",
+        "vmla.f32 s2, s4, s16",
+        "vmla.f32 s2, s5, s17",
+        "vmla.f32 s2, s6, s18",
+        "vmla.f32 s2, s7, s19",
+        "vmla.f32 s2, s8, s20",
+        "vmla.f32 s2, s9, s21",
+        "vmla.f32 s2, s10, s22",
+        "vmla.f32 s2, s11, s23",
+        "vldmia r7!, {{s12-s15}}",
+        "vcvtb.f32.f16 s16, s12",
+        "vcvtt.f32.f16 s17, s12",
+        "vcvtb.f32.f16 s18, s13",
+        "vcvtt.f32.f16 s19, s13",
+        "vcvtb.f32.f16 s20, s14",
+        "vcvtt.f32.f16 s21, s14",
+        "vcvtb.f32.f16 s22, s15",
+        "vcvtt.f32.f16 s23, s15",
+        "vmla.f32 s3, s4, s16",
+        "vmla.f32 s3, s5, s17",
+        "vmla.f32 s3, s6, s18",
+        "vmla.f32 s3, s7, s19",
+        "vmla.f32 s3, s8, s20",
+        "vmla.f32 s3, s9, s21",
+        "vmla.f32 s3, s10, s22",
+        "vmla.f32 s3, s11, s23",
+        "cmp r2, r0",
+        "bne 2b",
+        "3:",
+        "tst r3, #8",
+        "beq 4f",
+        "vldmia r2!, {{s4-s7}}",
+        "vldmia r4!, {{s12-s13}}",
+        "vcvtb.f32.f16 s16, s12",
+        "vcvtt.f32.f16 s17, s12",
+        "vcvtb.f32.f16 s18, s13",
+        "vcvtt.f32.f16 s19, s13",
+        "vmla.f32 s0, s4, s16",
+        "vmla.f32 s0, s5, s17",
+        "vmla.f32 s0, s6, s18",
+        "vmla.f32 s0, s7, s19",
+        "vldmia r5!, {{s12-s13}}",
+        "vcvtb.f32.f16 s16, s12",
+        "vcvtt.f32.f16 s17, s12",
+        "vcvtb.f32.f16 s18, s13",
+        "vcvtt.f32.f16 s19, s13",
+        "vmla.f32 s1, s4, s16",
+        "vmla.f32 s1, s5, s17",
+        "vmla.f32 s1, s6, s18",
+        "vmla.f32 s1, s7, s19",
+        "vldmia r6!, {{s12-s13}}",
+        "vcvtb.f32.f16 s16, s12",
+        "vcvtt.f32.f16 s17, s12",
+        "vcvtb.f32.f16 s18, s13",
+        "vcvtt.f32.f16 s19, s13",
+        "vmla.f32 s2, s4, s16",
+        "vmla.f32 s2, s5, s17",
+        "vmla.f32 s2, s6, s18",
+        "vmla.f32 s2, s7, s19",
+        "vldmia r7!, {{s12-s13}}",
+        "vcvtb.f32.f16 s16, s12",
+        "vcvtt.f32.f16 s17, s12",
+        "vcvtb.f32.f16 s18, s13",
+        "vcvtt.f32.f16 s19, s13",
+        "vmla.f32 s3, s4, s16",
+        "vmla.f32 s3, s5, s17",
+        "vmla.f32 s3, s6, s18",
+        "vmla.f32 s3, s7, s19",
+        "4:",
+        "tst r3, #4",
+        "beq 5f",
+        "vldmia r2!, {{s4-s5}}",
+        "vldmia r4!, {{s12}}",
+        "vcvtb.f32.f16 s16, s12",
+        "vcvtt.f32.f16 s17, s12",
+        "vmla.f32 s0, s4, s16",
+        "vmla.f32 s0, s5, s17",
+        "vldmia r5!, {{s12}}",
+        "vcvtb.f32.f16 s16, s12",
+        "vcvtt.f32.f16 s17, s12",
+        "vmla.f32 s1, s4, s16",
+        "vmla.f32 s1, s5, s17",
+        "vldmia r6!, {{s12}}",
+        "vcvtb.f32.f16 s16, s12",
+        "vcvtt.f32.f16 s17, s12",
+        "vmla.f32 s2, s4, s16",
+        "vmla.f32 s2, s5, s17",
+        "vldmia r7!, {{s12}}",
+        "vcvtb.f32.f16 s16, s12",
+        "vcvtt.f32.f16 s17, s12",
+        "vmla.f32 s3, s4, s16",
+        "vmla.f32 s3, s5, s17",
+        "5:",
+        "tst lr, #4",
+        "bne 6f",
+        "vldm r9, {{s4-s7}}",
+        "b 7f",
+        "6:",
+        "ldr r2, [r9]",
+        "ldr r12, [r9, #4]",
+        "vmov s6, s7, r2, r12",
+        "vcvtb.f32.f16 s4, s6",
+        "vcvtt.f32.f16 s5, s6",
+        "vcvtb.f32.f16 s6, s7",
+        "vcvtt.f32.f16 s7, s7",
+        "7:",
+        "add r9, r9, r10",
+        "vadd.f32 s0, s0, s4",
+        "vadd.f32 s1, s1, s5",
+        "vadd.f32 s2, s2, s6",
+        "vadd.f32 s3, s3, s7",
+        "tst lr, #1",
+        "beq 8f",
+        "vcmp.f32 s0, s24",
+        "vmrs APSR_nzcv, fpscr",
+        "it mi",
+        "vmovmi.f32 s0, s24",
+        "vcmp.f32 s1, s24",
+        "vmrs APSR_nzcv, fpscr",
+        "it mi",
+        "vmovmi.f32 s1, s24",
+        "vcmp.f32 s2, s24",
+        "vmrs APSR_nzcv, fpscr",
+        "it mi",
+        "vmovmi.f32 s2, s24",
+        "vcmp.f32 s3, s24",
+        "vmrs APSR_nzcv, fpscr",
+        "it mi",
+        "vmovmi.f32 s3, s24",
+        "8:",
+        "tst lr, #2",
+        "beq 9f",
+        "vcmp.f32 s0, s25",
+        "vmrs APSR_nzcv, fpscr",
+        "it gt",
+        "vmovgt.f32 s0, s25",
+        "vcmp.f32 s1, s25",
+        "vmrs APSR_nzcv, fpscr",
+        "it gt",
+        "vmovgt.f32 s1, s25",
+        "vcmp.f32 s2, s25",
+        "vmrs APSR_nzcv, fpscr",
+        "it gt",
+        "vmovgt.f32 s2, s25",
+        "vcmp.f32 s3, s25",
+        "vmrs APSR_nzcv, fpscr",
+        "it gt",
+        "vmovgt.f32 s3, s25",
+        "9:",
+        "vstmia r8!, {{s0-s3}}",
+        "mov r4, r7",
+        "subs r11, r11, #1",
+        "bne 1b",
+        "ldr r12, [sp], #8",
+        "vmsr fpscr, r12",
+        "vpop {{s16-s25}}",
+        "pop {{r4-r11, pc}}",
+    )
+}
+
+/// Added to every row when a layer has no bias: `total + 0.0`, as the reference loop.
+#[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
+static ZEROS: [f32; 4] = [0.0; 4];
+
+/// A clamp for the assembly epilogues: `(flags, lo, hi)` with bit 0 for a lower bound, bit
+/// 1 for an upper one.
+#[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
+pub(crate) type Clamp = (u32, f32, f32);
+
+/// The bias of a layer, as the assembly reads it.
+#[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
+#[derive(Clone, Copy)]
+pub(crate) enum Bias<'b> {
+    /// No bias: `+ 0.0`.
+    None,
+    /// Native f32.
+    F32(&'b [f32]),
+    /// Little-endian float16 bytes, any alignment (float16 weights only).
+    F16(&'b [u8]),
+}
+
+/// The weights of a layer, as the assembly reads them.
+#[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
+#[derive(Clone, Copy)]
+pub(crate) enum Weights<'w> {
+    /// Native f32.
+    F32(&'w [f32]),
+    /// Little-endian float16 bytes (4-aligned start for the assembly).
+    F16(&'w [u8]),
+}
+
+/// The bias fields of [`FcF32`]: pointer, bytes per value, step per group, clamp bit.
 #[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
 #[inline(always)]
-pub(crate) fn dot4_f32(w: &[f32], stride: usize, x: &[f32], acc: [f32; 4]) -> Option<[f32; 4]> {
-    let quads = x.len() / 4;
-    if stride < 4 * quads || w.len() < 3 * stride + 4 * quads {
-        return None;
+fn bias_fields(bias: Bias<'_>, rows: usize) -> Option<(*const u8, usize, usize, u32)> {
+    match bias {
+        Bias::None => Some((ZEROS.as_ptr().cast(), 0, 0, 0)),
+        Bias::F32(b) => (b.len() >= rows).then_some((b.as_ptr().cast(), 4, 16, 0)),
+        Bias::F16(b) => (b.len() >= 2 * rows).then_some((b.as_ptr(), 2, 8, 4)),
     }
-    let mut a = DotF4 {
-        w: w.as_ptr(),
-        stride,
-        x: x.as_ptr(),
-        quads,
-        acc,
-    };
-    // SAFETY: checked above: row r spans w[r·stride .. r·stride + 4·quads] ⊂ w and x holds
-    // 4·quads floats; `&[f32]` is 4-aligned, as VLDM needs.
-    unsafe { dot4_f32_quads(&mut a) };
-    Some(a.acc)
+}
+
+/// One float FULLY_CONNECTED layer checked once for the assembly, then run per batch row:
+/// `y[c] = clamp(Σ_d x[d] · w[c, d] + bias[c])` with `w` `[rows, n]`.
+#[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
+pub(crate) struct Fc<'w> {
+    a: FcF32,
+    kernel: unsafe extern "C" fn(*const FcF32),
+    rows: usize,
+    /// Float16 layers with `rows % 4 != 0`: the last four rows again (the overlap is
+    /// written twice, with the same bits), at these byte offsets of weights and bias.
+    overlap: Option<(usize, usize)>,
+    _data: core::marker::PhantomData<&'w [u8]>,
+}
+
+#[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
+impl<'w> Fc<'w> {
+    /// `None` when the assembly does not take the layer: short slices, a float16 bias with
+    /// f32 weights, float16 weights not 4-aligned, with odd `n` or fewer than four rows.
+    #[inline(always)]
+    pub(crate) fn new(
+        w: Weights<'w>,
+        bias: Bias<'w>,
+        n: usize,
+        rows: usize,
+        clamp: Clamp,
+    ) -> Option<Self> {
+        if n == 0 || rows == 0 {
+            return None;
+        }
+        let (b, bias_bytes, bias_step, half) = bias_fields(bias, rows)?;
+        let last = rows - rows.min(4);
+        let (kernel, wp, groups, rest, overlap) = match w {
+            Weights::F32(w) if half == 0 && w.len() / n >= rows => (
+                fc4_f32_groups as unsafe extern "C" fn(*const FcF32),
+                w.as_ptr().cast::<u8>(),
+                rows / 4,
+                rows % 4,
+                None,
+            ),
+            Weights::F16(w)
+                if n.is_multiple_of(2)
+                    && rows >= 4
+                    && w.len() / (2 * n) >= rows
+                    && (w.as_ptr() as usize).is_multiple_of(4) =>
+            {
+                let o = (!rows.is_multiple_of(4)).then_some((last * 2 * n, last * bias_bytes));
+                (
+                    fc4_f16_groups as unsafe extern "C" fn(*const FcF32),
+                    w.as_ptr(),
+                    rows / 4,
+                    0,
+                    o,
+                )
+            }
+            _ => return None,
+        };
+        Some(Fc {
+            a: FcF32 {
+                w: wp,
+                x: core::ptr::null(),
+                n,
+                groups,
+                y: core::ptr::null_mut(),
+                bias: b,
+                bias_step,
+                clamp: clamp.0 | half | (rest as u32) << 8,
+                lo: clamp.1,
+                hi: clamp.2,
+            },
+            kernel,
+            rows,
+            overlap,
+            _data: core::marker::PhantomData,
+        })
+    }
+
+    /// One batch row; nothing happens unless `x.len() == n` and `y.len() == rows`.
+    #[inline(always)]
+    pub(crate) fn run(&mut self, x: &[f32], y: &mut [f32]) {
+        if x.len() != self.a.n || y.len() != self.rows {
+            return;
+        }
+        self.a.x = x.as_ptr();
+        self.a.y = y.as_mut_ptr();
+        // SAFETY: `new` checked w (rows · n values, 4-aligned; n even for float16) and the
+        // bias (rows values, or ZEROS with step 0) for `rows = 4 · groups + rest`; x and y
+        // have n and rows values, f32 slices 4-aligned.
+        unsafe { (self.kernel)(&self.a) };
+        if let Some((wo, bo)) = self.overlap {
+            let mut a = FcF32 {
+                groups: 1,
+                ..self.a
+            };
+            a.w = a.w.wrapping_add(wo);
+            a.bias = a.bias.wrapping_add(bo);
+            a.y = a.y.wrapping_add(self.rows - 4);
+            // SAFETY: as above, for the last four rows (rows ≥ 4 for float16).
+            unsafe { (self.kernel)(&a) };
+        }
+    }
 }
