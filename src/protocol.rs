@@ -302,6 +302,10 @@ fn field_name(field: usize) -> &'static str {
 }
 
 /// Parses one line (terminator already removed). `Ok(None)` for a blank line.
+///
+/// Out of line (as are the answers of [`Service::answer`]): its frame and an answer's never
+/// add up on a board's stack.
+#[inline(never)]
 pub fn parse_request(line: &[u8]) -> Result<Option<Request>, ProtocolError> {
     if let Some(column) = line
         .iter()
@@ -570,6 +574,7 @@ impl<S: Solver> Service<S> {
     }
 
     /// Answers one parsed request.
+    #[inline(never)]
     pub fn answer<W: Write + ?Sized>(
         &mut self,
         request: Request,
@@ -608,6 +613,7 @@ impl<S: Solver> Service<S> {
         }
     }
 
+    #[inline(never)]
     fn info<W: Write + ?Sized>(&mut self, platform: &mut dyn Platform, out: &mut W) -> fmt::Result {
         let memory = platform.memory();
         write!(out, "info board={} ", platform.name())?;
@@ -627,6 +633,7 @@ impl<S: Solver> Service<S> {
         }
     }
 
+    #[inline(never)]
     fn bench_model(
         &mut self,
         runs: u32,

@@ -3,8 +3,11 @@
 use core::ops::Range;
 
 use super::fixed_point::quantize_multiplier;
-use super::kernels::{self, FloatData, Requantize, WeightScales};
-use super::model::{Kernel, Location, LutFunction, Model, Requant, TensorMeta, ARENA_ALIGN};
+use super::kernels::{
+    self, FloatActivation, FloatData, FloatUnary, InputQuantization, Int8ClampParams, Int8FcParams,
+    Requantize, WeightScales,
+};
+use super::model::{Fc, Kernel, Location, LutFunction, Model, Requant, TensorMeta, ARENA_ALIGN};
 use super::types::{ElementType, InterpreterError, MAX_OPERATORS, MAX_TENSORS};
 
 /// Runs a validated [`Model`] in a caller-provided arena; allocates nothing.
@@ -271,216 +274,307 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
         view(self.model).constant(t)
     }
 
+    /// Dispatches one operator to its kernel. Each kernel's set-up (splitting the arena,
+    /// resolving constants) is a function of its own, kept out of line: their frames then
+    /// never add up, and the deepest inference stack is this dispatch plus one of them.
     fn run_op(&mut self, i: usize, kernel: &Kernel) -> Result<(), InterpreterError> {
-        let internal = InterpreterError::Internal { op: i };
-        let model = self.model;
         match *kernel {
             Kernel::Folded => Ok(()),
-            Kernel::FcF32 { fc, activation } => {
-                let bias_t = fc.bias.map(usize::from);
-                let ranges = [
-                    self.range(fc.input as usize),
-                    self.range(fc.weights as usize),
-                    bias_t.map_or(0..0, |b| self.range(b)),
-                    self.range(fc.output as usize),
-                ];
-                let [x, w, b, y] = carve(&mut *self.arena, ranges).ok_or(internal)?;
-                let (x, w, b) = (&*x, &*w, &*b);
-                let this = view(model);
-                let weights = this.float_data(fc.weights as usize, w, i)?;
-                let bias = match bias_t {
-                    Some(t) => Some(this.float_data(t, b, i)?),
-                    None => None,
-                };
-                kernels::fully_connected_f32(
-                    f32s(i, x)?,
-                    weights,
-                    bias,
-                    f32s_mut(i, y)?,
-                    fc.in_dim as usize,
-                    fc.out_dim as usize,
-                    activation,
-                );
-                Ok(())
-            }
+            Kernel::FcF32 { fc, activation } => self.fc_f32(i, fc, activation),
             Kernel::FcHybrid {
                 fc,
                 activation,
                 mode,
                 per_channel,
                 scratch,
-            } => {
-                let bias_t = fc.bias.map(usize::from);
-                let ranges = [
-                    self.range(fc.input as usize),
-                    bias_t.map_or(0..0, |b| self.range(b)),
-                    self.range(fc.output as usize),
-                    scratch as usize..scratch as usize + fc.in_dim as usize,
-                ];
-                let [x, b, y, s] = carve(&mut *self.arena, ranges).ok_or(internal)?;
-                let this = view(model);
-                let bias = match bias_t {
-                    Some(t) => Some(this.float_data(t, b, i)?),
-                    None => None,
-                };
-                let w = &model.tensors[fc.weights as usize];
-                let scales = if per_channel {
-                    let at = w.quant.scales_at as usize;
-                    WeightScales::PerChannel(&model.bytes()[at..at + 4 * w.quant.channels as usize])
-                } else {
-                    WeightScales::PerTensor(w.quant.scale)
-                };
-                kernels::fully_connected_hybrid(
-                    f32s(i, x)?,
-                    bytemuck::cast_slice(this.constant(fc.weights as usize)),
-                    scales,
-                    bias,
-                    f32s_mut(i, y)?,
-                    bytemuck::cast_slice_mut(s),
-                    fc.in_dim as usize,
-                    fc.out_dim as usize,
-                    mode,
-                    activation,
-                );
-                Ok(())
-            }
+            } => self.fc_hybrid(i, fc, activation, mode, per_channel, scratch),
             Kernel::FcI8 {
                 fc,
                 params,
                 requant,
-            } => {
-                let n = fc.out_dim as usize;
-                let (mr, sr) = match requant {
-                    Requant::PerChannel {
-                        multipliers_at,
-                        shifts_at,
-                    } => (
-                        multipliers_at as usize..multipliers_at as usize + 4 * n,
-                        shifts_at as usize..shifts_at as usize + n,
-                    ),
-                    Requant::PerTensor { .. } => (0..0, 0..0),
-                };
-                let ranges = [
-                    self.range(fc.input as usize),
-                    self.range(fc.output as usize),
-                    mr,
-                    sr,
-                ];
-                let [x, y, m, s] = carve(&mut *self.arena, ranges).ok_or(internal)?;
-                let requantize = match requant {
-                    Requant::PerTensor { multiplier, shift } => {
-                        Requantize::PerTensor { multiplier, shift }
-                    }
-                    Requant::PerChannel { .. } => Requantize::PerChannel {
-                        multipliers: bytemuck::try_cast_slice(&*m).map_err(|_| internal)?,
-                        shifts: bytemuck::cast_slice(&*s),
-                    },
-                };
-                let this = view(model);
-                kernels::fully_connected_i8(
-                    bytemuck::cast_slice(&*x),
-                    bytemuck::cast_slice(this.constant(fc.weights as usize)),
-                    fc.bias.map_or(&[][..], |b| this.constant(b as usize)),
-                    bytemuck::cast_slice_mut(y),
-                    fc.in_dim as usize,
-                    n,
-                    params,
-                    requantize,
-                );
-                Ok(())
-            }
+            } => self.fc_i8(i, fc, params, requant),
+            _ => self.elementwise(i, kernel),
+        }
+    }
+
+    /// The operators other than FULLY_CONNECTED (element-wise, small frames), out of line
+    /// together.
+    #[inline(never)]
+    fn elementwise(&mut self, i: usize, kernel: &Kernel) -> Result<(), InterpreterError> {
+        match *kernel {
             Kernel::UnaryF32 {
                 input,
                 output,
                 func,
-            } => {
-                let [x, y] = self.pair(input, output).ok_or(internal)?;
-                kernels::activation_f32(f32s(i, x)?, f32s_mut(i, y)?, func);
-                Ok(())
-            }
+            } => self.unary_f32(i, input, output, func),
             Kernel::ClampI8 {
                 input,
                 output,
                 params,
-            } => {
-                let [x, y] = self.pair(input, output).ok_or(internal)?;
-                kernels::activation_i8(
-                    bytemuck::cast_slice(&*x),
-                    bytemuck::cast_slice_mut(y),
-                    params,
-                );
-                Ok(())
-            }
+            } => self.clamp_i8(i, input, output, params),
             Kernel::LutI8 {
                 input,
                 output,
                 table_at,
                 ..
-            } => {
-                let t = table_at as usize;
-                let ranges = [
-                    self.range(input as usize),
-                    self.range(output as usize),
-                    t..t + 256,
-                ];
-                let [x, y, table] = carve(&mut *self.arena, ranges).ok_or(internal)?;
-                kernels::lookup_i8(
-                    bytemuck::cast_slice(&*x),
-                    bytemuck::cast_slice_mut(y),
-                    table,
-                );
-                Ok(())
-            }
+            } => self.lut_i8(i, input, output, table_at),
             Kernel::Quantize {
                 input,
                 output,
                 scale,
                 zero_point,
-            } => {
-                let [x, y] = self.pair(input, output).ok_or(internal)?;
-                kernels::quantize_f32_to_i8(
-                    f32s(i, x)?,
-                    bytemuck::cast_slice_mut(y),
-                    scale,
-                    zero_point,
-                );
-                Ok(())
-            }
+            } => self.quantize(i, input, output, scale, zero_point),
             Kernel::DequantizeI8 {
                 input,
                 output,
                 scale,
                 zero_point,
-            } => {
-                let constant = self.constant(input as usize);
-                let [x, y] = self.pair(input, output).ok_or(internal)?;
-                let x: &[u8] = if x.is_empty() { constant } else { x };
-                kernels::dequantize_i8_to_f32(
-                    bytemuck::cast_slice(x),
-                    f32s_mut(i, y)?,
-                    scale,
-                    zero_point,
-                );
-                Ok(())
-            }
-            Kernel::DequantizeF16 { input, output } => {
-                let constant = self.constant(input as usize);
-                let [x, y] = self.pair(input, output).ok_or(internal)?;
-                let x: &[u8] = if x.is_empty() { constant } else { x };
-                kernels::dequantize_f16_to_f32(FloatData::Half(x), f32s_mut(i, y)?);
-                Ok(())
-            }
-            Kernel::Reshape { input, output } => {
-                let constant = self.constant(input as usize);
-                let [x, y] = self.pair(input, output).ok_or(internal)?;
-                let x: &[u8] = if x.is_empty() { constant } else { x };
-                if x.len() != y.len() {
-                    return Err(internal);
-                }
-                y.copy_from_slice(x);
-                Ok(())
-            }
+            } => self.dequantize_i8(i, input, output, scale, zero_point),
+            Kernel::DequantizeF16 { input, output } => self.dequantize_f16(i, input, output),
+            Kernel::Reshape { input, output } => self.reshape(i, input, output),
+            _ => Err(InterpreterError::Internal { op: i }),
         }
+    }
+
+    #[inline(never)]
+    fn fc_f32(
+        &mut self,
+        i: usize,
+        fc: Fc,
+        activation: FloatActivation,
+    ) -> Result<(), InterpreterError> {
+        let internal = InterpreterError::Internal { op: i };
+        let model = self.model;
+        let bias_t = fc.bias.map(usize::from);
+        let ranges = [
+            self.range(fc.input as usize),
+            self.range(fc.weights as usize),
+            bias_t.map_or(0..0, |b| self.range(b)),
+            self.range(fc.output as usize),
+        ];
+        let [x, w, b, y] = carve(&mut *self.arena, ranges).ok_or(internal)?;
+        let (x, w, b) = (&*x, &*w, &*b);
+        let this = view(model);
+        let weights = this.float_data(fc.weights as usize, w, i)?;
+        let bias = match bias_t {
+            Some(t) => Some(this.float_data(t, b, i)?),
+            None => None,
+        };
+        kernels::fully_connected_f32(
+            f32s(i, x)?,
+            weights,
+            bias,
+            f32s_mut(i, y)?,
+            fc.in_dim as usize,
+            fc.out_dim as usize,
+            activation,
+        );
+        Ok(())
+    }
+
+    #[inline(never)]
+    fn fc_hybrid(
+        &mut self,
+        i: usize,
+        fc: Fc,
+        activation: FloatActivation,
+        mode: InputQuantization,
+        per_channel: bool,
+        scratch: u32,
+    ) -> Result<(), InterpreterError> {
+        let internal = InterpreterError::Internal { op: i };
+        let model = self.model;
+        let bias_t = fc.bias.map(usize::from);
+        let ranges = [
+            self.range(fc.input as usize),
+            bias_t.map_or(0..0, |b| self.range(b)),
+            self.range(fc.output as usize),
+            scratch as usize..scratch as usize + fc.in_dim as usize,
+        ];
+        let [x, b, y, s] = carve(&mut *self.arena, ranges).ok_or(internal)?;
+        let this = view(model);
+        let bias = match bias_t {
+            Some(t) => Some(this.float_data(t, b, i)?),
+            None => None,
+        };
+        let w = &model.tensors[fc.weights as usize];
+        let scales = if per_channel {
+            let at = w.quant.scales_at as usize;
+            WeightScales::PerChannel(&model.bytes()[at..at + 4 * w.quant.channels as usize])
+        } else {
+            WeightScales::PerTensor(w.quant.scale)
+        };
+        kernels::fully_connected_hybrid(
+            f32s(i, x)?,
+            bytemuck::cast_slice(this.constant(fc.weights as usize)),
+            scales,
+            bias,
+            f32s_mut(i, y)?,
+            bytemuck::cast_slice_mut(s),
+            fc.in_dim as usize,
+            fc.out_dim as usize,
+            mode,
+            activation,
+        );
+        Ok(())
+    }
+
+    #[inline(never)]
+    fn fc_i8(
+        &mut self,
+        i: usize,
+        fc: Fc,
+        params: Int8FcParams,
+        requant: Requant,
+    ) -> Result<(), InterpreterError> {
+        let internal = InterpreterError::Internal { op: i };
+        let model = self.model;
+        let n = fc.out_dim as usize;
+        let (mr, sr) = match requant {
+            Requant::PerChannel {
+                multipliers_at,
+                shifts_at,
+            } => (
+                multipliers_at as usize..multipliers_at as usize + 4 * n,
+                shifts_at as usize..shifts_at as usize + n,
+            ),
+            Requant::PerTensor { .. } => (0..0, 0..0),
+        };
+        let ranges = [
+            self.range(fc.input as usize),
+            self.range(fc.output as usize),
+            mr,
+            sr,
+        ];
+        let [x, y, m, s] = carve(&mut *self.arena, ranges).ok_or(internal)?;
+        let requantize = match requant {
+            Requant::PerTensor { multiplier, shift } => Requantize::PerTensor { multiplier, shift },
+            Requant::PerChannel { .. } => Requantize::PerChannel {
+                multipliers: bytemuck::try_cast_slice(&*m).map_err(|_| internal)?,
+                shifts: bytemuck::cast_slice(&*s),
+            },
+        };
+        let this = view(model);
+        kernels::fully_connected_i8(
+            bytemuck::cast_slice(&*x),
+            bytemuck::cast_slice(this.constant(fc.weights as usize)),
+            fc.bias.map_or(&[][..], |b| this.constant(b as usize)),
+            bytemuck::cast_slice_mut(y),
+            fc.in_dim as usize,
+            n,
+            params,
+            requantize,
+        );
+        Ok(())
+    }
+
+    fn unary_f32(
+        &mut self,
+        i: usize,
+        input: u16,
+        output: u16,
+        func: FloatUnary,
+    ) -> Result<(), InterpreterError> {
+        let internal = InterpreterError::Internal { op: i };
+        let [x, y] = self.pair(input, output).ok_or(internal)?;
+        kernels::activation_f32(f32s(i, x)?, f32s_mut(i, y)?, func);
+        Ok(())
+    }
+
+    fn clamp_i8(
+        &mut self,
+        i: usize,
+        input: u16,
+        output: u16,
+        params: Int8ClampParams,
+    ) -> Result<(), InterpreterError> {
+        let internal = InterpreterError::Internal { op: i };
+        let [x, y] = self.pair(input, output).ok_or(internal)?;
+        kernels::activation_i8(
+            bytemuck::cast_slice(&*x),
+            bytemuck::cast_slice_mut(y),
+            params,
+        );
+        Ok(())
+    }
+
+    fn lut_i8(
+        &mut self,
+        i: usize,
+        input: u16,
+        output: u16,
+        table_at: u32,
+    ) -> Result<(), InterpreterError> {
+        let internal = InterpreterError::Internal { op: i };
+        let t = table_at as usize;
+        let ranges = [
+            self.range(input as usize),
+            self.range(output as usize),
+            t..t + 256,
+        ];
+        let [x, y, table] = carve(&mut *self.arena, ranges).ok_or(internal)?;
+        kernels::lookup_i8(
+            bytemuck::cast_slice(&*x),
+            bytemuck::cast_slice_mut(y),
+            table,
+        );
+        Ok(())
+    }
+
+    fn quantize(
+        &mut self,
+        i: usize,
+        input: u16,
+        output: u16,
+        scale: f32,
+        zero_point: i32,
+    ) -> Result<(), InterpreterError> {
+        let internal = InterpreterError::Internal { op: i };
+        let [x, y] = self.pair(input, output).ok_or(internal)?;
+        kernels::quantize_f32_to_i8(f32s(i, x)?, bytemuck::cast_slice_mut(y), scale, zero_point);
+        Ok(())
+    }
+
+    fn dequantize_i8(
+        &mut self,
+        i: usize,
+        input: u16,
+        output: u16,
+        scale: f32,
+        zero_point: i32,
+    ) -> Result<(), InterpreterError> {
+        let internal = InterpreterError::Internal { op: i };
+        let constant = self.constant(input as usize);
+        let [x, y] = self.pair(input, output).ok_or(internal)?;
+        let x: &[u8] = if x.is_empty() { constant } else { x };
+        kernels::dequantize_i8_to_f32(bytemuck::cast_slice(x), f32s_mut(i, y)?, scale, zero_point);
+        Ok(())
+    }
+
+    fn dequantize_f16(
+        &mut self,
+        i: usize,
+        input: u16,
+        output: u16,
+    ) -> Result<(), InterpreterError> {
+        let internal = InterpreterError::Internal { op: i };
+        let constant = self.constant(input as usize);
+        let [x, y] = self.pair(input, output).ok_or(internal)?;
+        let x: &[u8] = if x.is_empty() { constant } else { x };
+        kernels::dequantize_f16_to_f32(FloatData::Half(x), f32s_mut(i, y)?);
+        Ok(())
+    }
+
+    fn reshape(&mut self, i: usize, input: u16, output: u16) -> Result<(), InterpreterError> {
+        let internal = InterpreterError::Internal { op: i };
+        let constant = self.constant(input as usize);
+        let [x, y] = self.pair(input, output).ok_or(internal)?;
+        let x: &[u8] = if x.is_empty() { constant } else { x };
+        if x.len() != y.len() {
+            return Err(internal);
+        }
+        y.copy_from_slice(x);
+        Ok(())
     }
 
     fn pair(&mut self, input: u16, output: u16) -> Option<[&mut [u8]; 2]> {
