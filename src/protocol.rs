@@ -558,50 +558,92 @@ impl<S: Solver> Service<S> {
         platform: &mut dyn Platform,
         out: &mut W,
     ) -> fmt::Result {
-        let request = match self.lines.push(byte) {
+        let length = match self.lines.push(byte) {
             None => return Ok(()),
-            Some(Line::TooLong { length }) => Err(ProtocolError::LineTooLong {
-                length,
-                max: MAX_LINE,
-            }),
-            Some(Line::Text(text)) => parse_request(text),
+            Some(Line::TooLong { length }) => {
+                let e = ProtocolError::LineTooLong {
+                    length,
+                    max: MAX_LINE,
+                };
+                return write_error(out, &e);
+            }
+            Some(Line::Text(text)) => text.len(),
         };
-        match request {
+        self.answer_line(length, platform, out)
+    }
+
+    /// Parses and answers the line just completed: the first `length` bytes of the line
+    /// buffer. Out of line, so the byte loop that calls [`feed`](Self::feed) keeps a small frame.
+    #[inline(never)]
+    fn answer_line<W: Write + ?Sized>(
+        &mut self,
+        length: usize,
+        platform: &mut dyn Platform,
+        out: &mut W,
+    ) -> fmt::Result {
+        match parse_request(&self.lines.bytes[..length]) {
             Ok(None) => Ok(()),
             Ok(Some(request)) => self.answer(request, platform, out),
-            Err(e) => writeln!(out, "error: {e}"),
+            Err(e) => write_error(out, &e),
         }
     }
 
     /// Answers one parsed request.
-    #[inline(never)]
+    ///
+    /// Each kind of request is answered out of line, so that only the frame of the one being
+    /// answered is on the stack (the inference under `bench` the deepest).
     pub fn answer<W: Write + ?Sized>(
         &mut self,
         request: Request,
         platform: &mut dyn Platform,
         out: &mut W,
     ) -> fmt::Result {
-        let result = match request {
-            Request::Solve(target) => match self.solve_checked(&target.features) {
-                Ok(t) => {
-                    let [a, b, c, d] = t.map(ShortestF32);
-                    return writeln!(out, "{a},{b},{c},{d}");
-                }
-                Err(e) => Err(ProtocolError::Solve(e)),
-            },
-            Request::Info => return self.info(platform, out),
-            Request::Bench { runs } => self
-                .bench_model(runs, platform)
-                .map(|per| writeln!(out, "bench n={runs} instructions_per_inference={per}")),
-            Request::BenchIk { runs } => self
-                .ik_bench
-                .ok_or(ProtocolError::NoIkBench)
-                .and_then(|bench| bench(runs, platform))
-                .map(|per| writeln!(out, "bench ik n={runs} instructions_per_call={per}")),
-        };
+        match request {
+            Request::Solve(target) => self.answer_solve(&target.features, out),
+            Request::Info => self.info(platform, out),
+            Request::Bench { runs } => self.answer_bench(runs, platform, out),
+            Request::BenchIk { runs } => self.answer_bench_ik(runs, platform, out),
+        }
+    }
+
+    #[inline(never)]
+    fn answer_solve<W: Write + ?Sized>(&mut self, features: &[f32; 6], out: &mut W) -> fmt::Result {
+        match self.solve_checked(features) {
+            Ok(t) => {
+                let [a, b, c, d] = t.map(ShortestF32);
+                writeln!(out, "{a},{b},{c},{d}")
+            }
+            Err(e) => write_error(out, &ProtocolError::Solve(e)),
+        }
+    }
+
+    #[inline(never)]
+    fn answer_bench<W: Write + ?Sized>(
+        &mut self,
+        runs: u32,
+        platform: &mut dyn Platform,
+        out: &mut W,
+    ) -> fmt::Result {
+        match self.bench_model(runs, platform) {
+            Ok(per) => writeln!(out, "bench n={runs} instructions_per_inference={per}"),
+            Err(e) => write_error(out, &e),
+        }
+    }
+
+    #[inline(never)]
+    fn answer_bench_ik<W: Write + ?Sized>(
+        &mut self,
+        runs: u32,
+        platform: &mut dyn Platform,
+        out: &mut W,
+    ) -> fmt::Result {
+        let result = self
+            .ik_bench
+            .ok_or(ProtocolError::NoIkBench)
+            .and_then(|bench| bench(runs, platform));
         match result {
-            Ok(written) => written,
-            Err(e) => writeln!(out, "error: {e}"),
+            Ok(per) => writeln!(out, "bench ik n={runs} instructions_per_call={per}"),
+            Err(e) => write_error(out, &e),
         }
     }
 
@@ -633,7 +675,6 @@ impl<S: Solver> Service<S> {
         }
     }
 
-    #[inline(never)]
     fn bench_model(
         &mut self,
         runs: u32,
@@ -654,6 +695,12 @@ impl<S: Solver> Service<S> {
         })?;
         Ok(per)
     }
+}
+
+/// Writes the answer to a refused request (out of line: one copy of the error formatting).
+#[inline(never)]
+fn write_error<W: Write + ?Sized>(out: &mut W, e: &ProtocolError) -> fmt::Result {
+    writeln!(out, "error: {e}")
 }
 
 /// Instructions per call of `work`, with the cost of the loop itself (timed with a `work`

@@ -75,34 +75,50 @@ extern "C" {
 #[no_mangle]
 pub static __INTERRUPTS: [unsafe extern "C" fn(); 1] = [DefaultHandler];
 
-#[entry]
-fn main() -> ! {
-    let (mut uart, mut platform) = board::init();
-    // SAFETY: `main` runs once and never returns, so this is the only reference to ARENA ever made.
-    let arena: &'static mut [u8] = unsafe { &mut (*addr_of_mut!(ARENA)).0 };
+/// What `main` serves: the protocol around the embedded model.
+type EmbeddedService = Service<MicroSolver<'static, 'static, MODEL_TENSORS, MODEL_OPERATORS>>;
 
-    let model = load_model(&mut uart);
+/// The service (line buffer, interpreter, solver), in `.bss` like the model view: a
+/// long-lived value on `main`'s frame would add its size to every stack frame below it.
+static mut SERVICE: MaybeUninit<EmbeddedService> = MaybeUninit::uninit();
+
+/// Start-up after [`load_model`]: builds the interpreter and the service into `SERVICE`. Out
+/// of line, so its frame and `load_model`'s never add up, and both are gone before serving.
+#[inline(never)]
+fn start(model: &'static EmbeddedModel, uart: &mut board::Uart) -> &'static mut EmbeddedService {
+    // SAFETY: `start` runs once, from `main`, so this is the only reference to ARENA ever made.
+    let arena: &'static mut [u8] = unsafe { &mut (*addr_of_mut!(ARENA)).0 };
     let interpreter = match Interpreter::new(model, arena) {
         Ok(interpreter) => interpreter,
         // build.rs built this same interpreter and solver on these bytes (and printed any
         // error in full), so these failures, too, mean a damaged image; no messages kept.
         Err(_) => board::fail(
-            &mut uart,
+            uart,
             format_args!("interpreter: refused although build.rs accepted it; reflash"),
         ),
     };
     let solver = match MicroSolver::new(interpreter, MODEL_NAME) {
         Ok(solver) => solver,
         Err(_) => board::fail(
-            &mut uart,
+            uart,
             format_args!("model {MODEL_NAME}: refused although build.rs accepted it; reflash"),
         ),
     };
     // `bench ik` (the measurement's analytic-IK floor) only in builds that ask for it.
     #[cfg(feature = "ik-bench")]
-    let mut service = Service::new(solver);
+    let service = Service::new(solver);
     #[cfg(not(feature = "ik-bench"))]
-    let mut service = Service::without_ik_bench(solver);
+    let service = Service::without_ik_bench(solver);
+    // SAFETY: `start` runs once, from `main`, before any other use of SERVICE; the only
+    // reference ever made to it is this one, which `main` keeps.
+    unsafe { (*addr_of_mut!(SERVICE)).write(service) }
+}
+
+#[entry]
+fn main() -> ! {
+    let (mut uart, mut platform) = board::init();
+    let model = load_model(&mut uart);
+    let service = start(model, &mut uart);
     memory::start_up_done();
 
     let _ = writeln!(
