@@ -22,7 +22,8 @@ use core::hint::black_box;
 
 use crate::kinematics::{Axis, Frame, KinematicsError, Position, Robot, PAPER_DRUM_RADIUS};
 use crate::micro::{
-    quant, ElementType, Interpreter, InterpreterError, TensorInfo, MAX_OPERATORS, MAX_TENSORS,
+    quant, ElementType, Interpreter, InterpreterError, Model, TensorInfo, MAX_OPERATORS,
+    MAX_TENSORS,
 };
 
 /// Longest line accepted, in bytes, terminator excluded. A target line with six shortest
@@ -913,6 +914,7 @@ impl<const T: usize, const O: usize> Solver for MicroSolver<'_, '_, T, O> {
         self.run(features).map_err(|_| SolveError::Interpreter)
     }
 
+    #[inline(never)]
     fn describe(&self, out: &mut dyn Write) -> fmt::Result {
         let model = self.interpreter.model();
         write!(
@@ -921,50 +923,10 @@ impl<const T: usize, const O: usize> Solver for MicroSolver<'_, '_, T, O> {
             self.name,
             model.bytes().len()
         )?;
-        // Runs of the same operator are grouped: FULLY_CONNECTED*4.
-        let mut run: Option<(&'static str, usize)> = None;
-        let mut first = true;
-        let ops = (0..model.operator_count()).filter_map(|i| model.operator(i));
-        for name in ops.map(|op| op.name()).chain(core::iter::once("")) {
-            match run {
-                Some((current, n)) if current == name => run = Some((current, n + 1)),
-                _ => {
-                    if let Some((current, n)) = run {
-                        if !first {
-                            out.write_char(',')?;
-                        }
-                        first = false;
-                        out.write_str(current)?;
-                        if n > 1 {
-                            write!(out, "*{n}")?;
-                        }
-                    }
-                    run = Some((name, 1));
-                }
-            }
-        }
-        if first {
-            out.write_str("none")?;
-        }
-        for (which, tensor) in [("input", model.input(0)), ("output", model.output(0))] {
-            if let Some(t) = tensor {
-                write!(out, " {which}={}", t.element_type())?;
-                let mut sep = '[';
-                for d in t.shape() {
-                    write!(out, "{sep}{d}")?;
-                    sep = ',';
-                }
-                out.write_str(if sep == '[' { "[]" } else { "]" })?;
-                if let (ElementType::I8, Some(q)) = (t.element_type(), t.quantization()) {
-                    write!(
-                        out,
-                        "(scale={},zero_point={})",
-                        ShortestF32(q.scale()),
-                        q.zero_point()
-                    )?;
-                }
-            }
-        }
+        describe_ops(model, out)?;
+        // One tensor at a time: a `TensorInfo` is about 100 bytes.
+        describe_io(out, "input", model.input(0).as_ref())?;
+        describe_io(out, "output", model.output(0).as_ref())?;
         let layout = model.arena_layout();
         write!(
             out,
@@ -974,6 +936,63 @@ impl<const T: usize, const O: usize> Solver for MicroSolver<'_, '_, T, O> {
             layout.persistent
         )
     }
+}
+
+/// The `ops=` value of `info`: runs of the same operator grouped, `FULLY_CONNECTED*4`.
+#[inline(never)]
+fn describe_ops<const T: usize, const O: usize>(
+    model: &Model<'_, T, O>,
+    out: &mut dyn Write,
+) -> fmt::Result {
+    let mut run: Option<(&'static str, usize)> = None;
+    let mut first = true;
+    let ops = (0..model.operator_count()).filter_map(|i| model.operator(i));
+    for name in ops.map(|op| op.name()).chain(core::iter::once("")) {
+        match run {
+            Some((current, n)) if current == name => run = Some((current, n + 1)),
+            _ => {
+                if let Some((current, n)) = run {
+                    if !first {
+                        out.write_char(',')?;
+                    }
+                    first = false;
+                    out.write_str(current)?;
+                    if n > 1 {
+                        write!(out, "*{n}")?;
+                    }
+                }
+                run = Some((name, 1));
+            }
+        }
+    }
+    if first {
+        out.write_str("none")?;
+    }
+    Ok(())
+}
+
+/// ` input=FLOAT32[1,6]` or ` output=…` (and the quantization of an INT8 tensor) for `info`.
+#[inline(never)]
+fn describe_io(out: &mut dyn Write, which: &str, tensor: Option<&TensorInfo<'_>>) -> fmt::Result {
+    let Some(t) = tensor else {
+        return Ok(());
+    };
+    write!(out, " {which}={}", t.element_type())?;
+    let mut sep = '[';
+    for d in t.shape() {
+        write!(out, "{sep}{d}")?;
+        sep = ',';
+    }
+    out.write_str(if sep == '[' { "[]" } else { "]" })?;
+    if let (ElementType::I8, Some(q)) = (t.element_type(), t.quantization()) {
+        write!(
+            out,
+            "(scale={},zero_point={})",
+            ShortestF32(q.scale()),
+            q.zero_point()
+        )?;
+    }
+    Ok(())
 }
 
 /// Most significant digits a number on the wire may have (leading and trailing zeros do not
