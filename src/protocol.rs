@@ -582,11 +582,22 @@ impl<S: Solver> Service<S> {
         platform: &mut dyn Platform,
         out: &mut W,
     ) -> fmt::Result {
-        match parse_request(&self.lines.bytes[..length]) {
-            Ok(None) => Ok(()),
+        match self.parse_line(length, out) {
             Ok(Some(request)) => self.answer(request, platform, out),
-            Err(e) => write_error(out, &e),
+            Ok(None) => Ok(()),
+            Err(written) => written,
         }
+    }
+
+    /// The request in the first `length` bytes of the line buffer; a refused line is answered
+    /// here (`Err` holds that write's result), so the caller never holds a `ProtocolError`.
+    #[inline(never)]
+    fn parse_line<W: Write + ?Sized>(
+        &self,
+        length: usize,
+        out: &mut W,
+    ) -> Result<Option<Request>, fmt::Result> {
+        parse_request(&self.lines.bytes[..length]).map_err(|e| write_error(out, &e))
     }
 
     /// Answers one parsed request.
@@ -625,9 +636,12 @@ impl<S: Solver> Service<S> {
         platform: &mut dyn Platform,
         out: &mut W,
     ) -> fmt::Result {
+        // The errors are written out of line, so that no `ProtocolError` (40 bytes) is in
+        // this frame, which is on the stack under every benchmarked inference.
         match self.bench_model(runs, platform) {
-            Ok(per) => writeln!(out, "bench n={runs} instructions_per_inference={per}"),
-            Err(e) => write_error(out, &e),
+            Ok(Some(per)) => writeln!(out, "bench n={runs} instructions_per_inference={per}"),
+            Ok(None) => write_error(out, &ProtocolError::NoInstructionCounter),
+            Err(e) => write_solve_error(out, e),
         }
     }
 
@@ -676,25 +690,25 @@ impl<S: Solver> Service<S> {
         }
     }
 
+    /// Instructions per inference, `None` without an instruction counter.
     fn bench_model(
         &mut self,
         runs: u32,
         platform: &mut dyn Platform,
-    ) -> Result<u64, ProtocolError> {
+    ) -> Result<Option<u64>, SolveError> {
         // One inference outside the counter: it must succeed, and it gives the stack probe.
         let mut first = Ok([0f32; 4]);
         let solver = &mut self.solver;
         let stack = platform.stack_use(&mut || first = solver.solve(black_box(&BENCH_TARGETS[0])));
-        first.map_err(ProtocolError::Solve)?;
+        first?;
         if stack.is_some() {
             self.inference_stack = stack;
         }
         let solver = &mut self.solver;
-        let per = per_call(runs, platform, &mut |i| {
+        Ok(per_call(runs, platform, &mut |i| {
             let r = solver.solve(black_box(&BENCH_TARGETS[i as usize % BENCH_TARGETS.len()]));
             black_box(r).is_ok()
-        })?;
-        Ok(per)
+        }))
     }
 }
 
@@ -704,13 +718,19 @@ fn write_error<W: Write + ?Sized>(out: &mut W, e: &ProtocolError) -> fmt::Result
     writeln!(out, "error: {e}")
 }
 
+/// [`write_error`] of [`ProtocolError::Solve`], the error built in this frame, not the caller's.
+#[inline(never)]
+fn write_solve_error<W: Write + ?Sized>(out: &mut W, e: SolveError) -> fmt::Result {
+    write_error(out, &ProtocolError::Solve(e))
+}
+
 /// Instructions per call of `work`, with the cost of the loop itself (timed with a `work`
-/// that only touches the same input) subtracted.
+/// that only touches the same input) subtracted; `None` without an instruction counter.
 fn per_call(
     runs: u32,
     platform: &mut dyn Platform,
     work: &mut dyn FnMut(u32) -> bool,
-) -> Result<u64, ProtocolError> {
+) -> Option<u64> {
     let mut loop_only =
         |i: u32| black_box(&BENCH_TARGETS[i as usize % BENCH_TARGETS.len()])[0] > 0.0;
     let time = |f: &mut dyn FnMut(u32) -> bool, platform: &mut dyn Platform| {
@@ -720,10 +740,10 @@ fn per_call(
             }
         })
     };
-    let total = time(work, platform).ok_or(ProtocolError::NoInstructionCounter)?;
-    let overhead = time(&mut loop_only, platform).ok_or(ProtocolError::NoInstructionCounter)?;
+    let total = time(work, platform)?;
+    let overhead = time(&mut loop_only, platform)?;
     let runs = u64::from(runs);
-    Ok((total.saturating_sub(overhead) + runs / 2) / runs)
+    Some((total.saturating_sub(overhead) + runs / 2) / runs)
 }
 
 fn bench_ik(runs: u32, platform: &mut dyn Platform) -> Result<u64, ProtocolError> {
@@ -750,6 +770,7 @@ fn bench_ik(runs: u32, platform: &mut dyn Platform) -> Result<u64, ProtocolError
             None => false,
         },
     )
+    .ok_or(ProtocolError::NoInstructionCounter)
 }
 
 /// `&mut W` as a `dyn Write` for `W: ?Sized`.
