@@ -561,13 +561,7 @@ impl<S: Solver> Service<S> {
     ) -> fmt::Result {
         let length = match self.lines.push(byte) {
             None => return Ok(()),
-            Some(Line::TooLong { length }) => {
-                let e = ProtocolError::LineTooLong {
-                    length,
-                    max: MAX_LINE,
-                };
-                return write_error(out, &e);
-            }
+            Some(Line::TooLong { length }) => return write_too_long(out, length),
             Some(Line::Text(text)) => text.len(),
         };
         self.answer_line(length, platform, out)
@@ -716,6 +710,17 @@ impl<S: Solver> Service<S> {
 #[inline(never)]
 fn write_error<W: Write + ?Sized>(out: &mut W, e: &ProtocolError) -> fmt::Result {
     writeln!(out, "error: {e}")
+}
+
+/// [`write_error`] of [`ProtocolError::LineTooLong`], the error built in this frame, not in
+/// the byte loop's.
+#[inline(never)]
+fn write_too_long<W: Write + ?Sized>(out: &mut W, length: usize) -> fmt::Result {
+    let e = ProtocolError::LineTooLong {
+        length,
+        max: MAX_LINE,
+    };
+    write_error(out, &e)
 }
 
 /// [`write_error`] of [`ProtocolError::Solve`], the error built in this frame, not the caller's.

@@ -114,6 +114,17 @@ fn start(model: &'static EmbeddedModel, uart: &mut board::Uart) -> &'static mut 
     unsafe { (*addr_of_mut!(SERVICE)).write(service) }
 }
 
+/// The `ready` line (out of line: its formatting is not on `main`'s frame while serving).
+#[inline(never)]
+fn announce(uart: &mut board::Uart, calibration: board::Calibration<'_>) {
+    let _ = writeln!(
+        uart,
+        "ready board={} model={MODEL_NAME} {}",
+        env!("FIRMWARE_BOARD"),
+        calibration
+    );
+}
+
 #[entry]
 fn main() -> ! {
     let (mut uart, mut platform) = board::init();
@@ -121,12 +132,7 @@ fn main() -> ! {
     let service = start(model, &mut uart);
     memory::start_up_done();
 
-    let _ = writeln!(
-        uart,
-        "ready board={} model={MODEL_NAME} {}",
-        env!("FIRMWARE_BOARD"),
-        board::Calibration(&platform)
-    );
+    announce(&mut uart, board::Calibration(&platform));
     loop {
         let byte = uart.read_byte();
         // A failed UART write has nowhere to be reported; the next line starts afresh.
