@@ -197,6 +197,12 @@ pub(crate) struct OpPlan {
     pub kernel: Kernel,
 }
 
+impl OpPlan {
+    fn inputs(&self) -> &[i32] {
+        &self.inputs[..self.input_count as usize]
+    }
+}
+
 /// A validated, zero-copy view of a `.tflite` model with its arena plan.
 ///
 /// ```no_run
@@ -646,18 +652,28 @@ impl<'a, const T: usize, const O: usize> Model<'a, T, O> {
                 max: O,
             });
         }
-        let mut raw: Vec<RawOp<'a>, O> = Vec::new();
+        // Each operator goes into the view at once, its kernel chosen below; the kernel pass
+        // reads the operator's options again rather than keep every parse on the stack
+        // (about 50 bytes per operator).
         if let Some(ops_v) = ops_v {
             for i in 0..n_ops {
                 let t = ops_v.table(i).map_err(fb("SubGraph.operators[]"))?;
-                let _ = raw.push(parse_operator(i, &t, codes.as_ref(), n_tensors)?);
+                let op = parse_operator(i, &t, codes.as_ref(), n_tensors)?;
+                let _ = self.ops.push(OpPlan {
+                    code: op.code,
+                    version: op.version,
+                    inputs: op.inputs,
+                    input_count: op.input_count,
+                    output: op.output,
+                    kernel: Kernel::Folded,
+                });
             }
         }
 
         // Data flow: every read after its write, one write per tensor.
         let mut producer: [Option<u16>; T] = [None; T];
         let mut last_use: [Option<u16>; T] = [None; T];
-        for (i, op) in raw.iter().enumerate() {
+        for (i, op) in self.ops.iter().enumerate() {
             for &t in op.inputs() {
                 if t < 0 {
                     continue;
@@ -710,7 +726,7 @@ impl<'a, const T: usize, const O: usize> Model<'a, T, O> {
         // DEQUANTIZE of a float16 constant whose every reader is a float FC's weights or
         // bias: the FC reads the float16 data directly and the float32 copy never exists.
         let mut folded = [false; O];
-        for (d, op) in raw.iter().enumerate() {
+        for (d, op) in self.ops.iter().enumerate() {
             if op.code != op::DEQUANTIZE || op.inputs().len() != 1 || op.inputs()[0] < 0 {
                 continue;
             }
@@ -726,7 +742,7 @@ impl<'a, const T: usize, const O: usize> Model<'a, T, O> {
             }
             let mut readers = 0;
             let mut foldable = true;
-            for c in raw.iter() {
+            for c in self.ops.iter() {
                 for (slot, &t) in c.inputs().iter().enumerate() {
                     if t as usize != dst || t < 0 {
                         continue;
@@ -758,33 +774,47 @@ impl<'a, const T: usize, const O: usize> Model<'a, T, O> {
         // Kernels.
         let mut scratch_sizes = [0u32; O];
         let mut per_channel = [0u32; O];
-        for (i, op) in raw.iter().enumerate() {
-            let kernel = if folded[i] {
-                Kernel::Folded
-            } else {
+        if let Some(ops_v) = ops_v {
+            for i in 0..n_ops {
+                if folded[i] {
+                    continue; // stays Kernel::Folded
+                }
+                // Read above already, without error: the same bytes give the same result.
+                let t = ops_v.table(i).map_err(fb("SubGraph.operators[]"))?;
+                let Some(&plan) = self.ops.get(i) else {
+                    continue;
+                };
+                let op = RawOp {
+                    code: plan.code,
+                    version: plan.version,
+                    inputs: plan.inputs,
+                    input_count: plan.input_count,
+                    output: plan.output,
+                    options_type: t
+                        .u8(OPERATOR_OPTIONS_TYPE, 0)
+                        .map_err(fb("Operator.builtin_options_type"))?,
+                    options: t
+                        .table(OPERATOR_OPTIONS)
+                        .map_err(fb("Operator.builtin_options"))?,
+                };
                 let p = Parsed {
                     bytes,
                     tensors: &self.tensors,
                 };
-                select_kernel(&p, i, op)?
-            };
-            match kernel {
-                Kernel::FcHybrid { fc, .. } => scratch_sizes[i] = fc.in_dim,
-                Kernel::FcI8 {
-                    fc,
-                    requant: Requant::PerChannel { .. },
-                    ..
-                } => per_channel[i] = fc.out_dim,
-                _ => {}
+                let kernel = select_kernel(&p, i, &op)?;
+                match kernel {
+                    Kernel::FcHybrid { fc, .. } => scratch_sizes[i] = fc.in_dim,
+                    Kernel::FcI8 {
+                        fc,
+                        requant: Requant::PerChannel { .. },
+                        ..
+                    } => per_channel[i] = fc.out_dim,
+                    _ => {}
+                }
+                if let Some(plan) = self.ops.get_mut(i) {
+                    plan.kernel = kernel;
+                }
             }
-            let _ = self.ops.push(OpPlan {
-                code: op.code,
-                version: op.version,
-                inputs: op.inputs,
-                input_count: op.input_count,
-                output: op.output,
-                kernel,
-            });
         }
 
         // Lifetimes and the plan.
