@@ -343,6 +343,28 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
         fc: Fc,
         activation: FloatActivation,
     ) -> Result<(), InterpreterError> {
+        let (x, weights, bias, y) = self.fc_f32_operands(i, fc)?;
+        kernels::fully_connected_f32(
+            x,
+            weights,
+            bias,
+            y,
+            fc.in_dim as usize,
+            fc.out_dim as usize,
+            activation,
+        );
+        Ok(())
+    }
+
+    /// [`fc_f32`](Self::fc_f32)'s operands, resolved out of line: splitting the arena and
+    /// viewing the constants then take no room on the stack under the kernel.
+    #[inline(never)]
+    #[allow(clippy::type_complexity)]
+    fn fc_f32_operands(
+        &mut self,
+        i: usize,
+        fc: Fc,
+    ) -> Result<(&[f32], FloatData<'_>, Option<FloatData<'_>>, &mut [f32]), InterpreterError> {
         let internal = InterpreterError::Internal { op: i };
         let model = self.model;
         let bias_t = fc.bias.map(usize::from);
@@ -360,16 +382,7 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
             Some(t) => Some(this.float_data(t, b, i)?),
             None => None,
         };
-        kernels::fully_connected_f32(
-            f32s(i, x)?,
-            weights,
-            bias,
-            f32s_mut(i, y)?,
-            fc.in_dim as usize,
-            fc.out_dim as usize,
-            activation,
-        );
-        Ok(())
+        Ok((f32s(i, x)?, weights, bias, f32s_mut(i, y)?))
     }
 
     #[inline(never)]
@@ -382,6 +395,44 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
         per_channel: bool,
         scratch: u32,
     ) -> Result<(), InterpreterError> {
+        let (x, weights, scales, bias, y, s) =
+            self.fc_hybrid_operands(i, fc, per_channel, scratch)?;
+        kernels::fully_connected_hybrid(
+            x,
+            weights,
+            scales,
+            bias,
+            y,
+            s,
+            fc.in_dim as usize,
+            fc.out_dim as usize,
+            mode,
+            activation,
+        );
+        Ok(())
+    }
+
+    /// [`fc_hybrid`](Self::fc_hybrid)'s operands, resolved out of line (as for
+    /// [`fc_f32`](Self::fc_f32)).
+    #[inline(never)]
+    #[allow(clippy::type_complexity)]
+    fn fc_hybrid_operands(
+        &mut self,
+        i: usize,
+        fc: Fc,
+        per_channel: bool,
+        scratch: u32,
+    ) -> Result<
+        (
+            &[f32],
+            &[i8],
+            WeightScales<'_>,
+            Option<FloatData<'_>>,
+            &mut [f32],
+            &mut [i8],
+        ),
+        InterpreterError,
+    > {
         let internal = InterpreterError::Internal { op: i };
         let model = self.model;
         let bias_t = fc.bias.map(usize::from);
@@ -404,19 +455,14 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
         } else {
             WeightScales::PerTensor(w.quant.scale)
         };
-        kernels::fully_connected_hybrid(
+        Ok((
             f32s(i, x)?,
             bytemuck::cast_slice(this.constant(fc.weights as usize)),
             scales,
             bias,
             f32s_mut(i, y)?,
             bytemuck::cast_slice_mut(s),
-            fc.in_dim as usize,
-            fc.out_dim as usize,
-            mode,
-            activation,
-        );
-        Ok(())
+        ))
     }
 
     #[inline(never)]
