@@ -85,6 +85,8 @@ static mut SERVICE: MaybeUninit<EmbeddedService> = MaybeUninit::uninit();
 /// Start-up after [`load_model`]: builds the interpreter and the service into `SERVICE`. Out
 /// of line, so its frame and `load_model`'s never add up, and both are gone before serving.
 #[inline(never)]
+// The `&'static mut` is SERVICE's, not borrowed from `model` or `uart`.
+#[allow(clippy::mut_from_ref)]
 fn start(model: &'static EmbeddedModel, uart: &mut board::Uart) -> &'static mut EmbeddedService {
     // SAFETY: `start` runs once, from `main`, so this is the only reference to ARENA ever made.
     let arena: &'static mut [u8] = unsafe { &mut (*addr_of_mut!(ARENA)).0 };
