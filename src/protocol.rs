@@ -1361,17 +1361,10 @@ fn shortest_digits(v: f32, digits: &mut [u8; 9]) -> (usize, i32) {
     let closer_below = fraction == 0 && biased > 1;
     let shift = u32::from(closer_below);
     let (e_pos, e_neg) = (e.max(0) as u32, (-e).max(0) as u32);
-    // The big integers are updated in place and compared through one scratch value: this
-    // runs while an answer is formatted, and each `Big` is 28 bytes of stack.
-    let mut r = Big::from(m);
-    r.shl(e_pos + 1 + shift);
-    let mut s = Big::from(1);
-    s.shl(e_neg + 1 + shift);
-    let mut up = Big::from(1);
-    up.shl(e_pos + shift);
-    let mut down = Big::from(1);
-    down.shl(e_pos);
-    let mut scratch = Big::from(0);
+    let mut r = Big::from(m).shl(e_pos + 1 + shift);
+    let mut s = Big::from(1).shl(e_neg + 1 + shift);
+    let mut up = Big::from(1).shl(e_pos + shift);
+    let mut down = Big::from(1).shl(e_pos);
     // `a` reaches `b` (or passes it, for exclusive bounds).
     let reaches = |a: &Big, b: &Big| match a.cmp(b) {
         core::cmp::Ordering::Greater => true,
@@ -1380,39 +1373,30 @@ fn shortest_digits(v: f32, digits: &mut [u8; 9]) -> (usize, i32) {
     };
     // k: the smallest power of ten the interval's top does not reach.
     let mut k = 0i32;
-    while reaches(scratch.sum(&r, &up), &s) {
-        s.mul_small(10);
+    while reaches(&r.add(&up), &s) {
+        s = s.mul_small(10);
         k += 1;
     }
-    loop {
-        scratch.sum(&r, &up).mul_small(10);
-        if reaches(&scratch, &s) {
-            break;
-        }
-        r.mul_small(10);
-        up.mul_small(10);
-        down.mul_small(10);
+    while !reaches(&r.add(&up).mul_small(10), &s) {
+        r = r.mul_small(10);
+        up = up.mul_small(10);
+        down = down.mul_small(10);
         k -= 1;
     }
     let mut len = 0;
     loop {
-        r.mul_small(10);
-        up.mul_small(10);
-        down.mul_small(10);
+        r = r.mul_small(10);
+        up = up.mul_small(10);
+        down = down.mul_small(10);
         let mut d = 0u8;
         while r.cmp(&s) != core::cmp::Ordering::Less {
-            r.sub(&s);
+            r = r.sub(&s);
             d += 1;
         }
         let low = reaches(&down, &r);
-        let high = reaches(scratch.sum(&r, &up), &s);
+        let high = reaches(&r.add(&up), &s);
         if low || high || len + 1 == digits.len() {
-            let round_up = high
-                && (!low || {
-                    scratch = r;
-                    scratch.shl(1);
-                    scratch.cmp(&s) != core::cmp::Ordering::Less
-                });
+            let round_up = high && (!low || r.shl(1).cmp(&s) != core::cmp::Ordering::Less);
             digits[len] = d;
             len += 1;
             if round_up {
@@ -1448,48 +1432,50 @@ impl Big {
         w[0] = v;
         Big(w)
     }
-    /// `self <<= n`, in place (words are read below the one written, so top down is safe).
-    fn shl(&mut self, n: u32) {
+    fn shl(self, n: u32) -> Big {
         let (words, bits) = ((n / 32) as usize, n % 32);
+        let mut out = [0u32; 7];
         for i in (0..7usize).rev() {
             let lo = i.checked_sub(words).map_or(0, |j| self.0[j]);
             let below = i.checked_sub(words + 1).map_or(0, |j| self.0[j]);
-            self.0[i] = if bits == 0 {
+            out[i] = if bits == 0 {
                 lo
             } else {
                 (lo << bits) | (below >> (32 - bits))
             };
         }
+        Big(out)
     }
-    /// `self *= k`, in place.
-    fn mul_small(&mut self, k: u32) -> &mut Big {
+    fn mul_small(self, k: u32) -> Big {
+        let mut out = [0u32; 7];
         let mut carry = 0u64;
-        for w in self.0.iter_mut() {
-            let p = u64::from(*w) * u64::from(k) + carry;
-            *w = p as u32;
-            carry = p >> 32;
-        }
-        self
-    }
-    /// `self = a + b`; returns `self`.
-    fn sum(&mut self, a: &Big, b: &Big) -> &mut Big {
-        let mut carry = 0u64;
-        for (i, o) in self.0.iter_mut().enumerate() {
-            let p = u64::from(a.0[i]) + u64::from(b.0[i]) + carry;
+        for (o, &w) in out.iter_mut().zip(&self.0) {
+            let p = u64::from(w) * u64::from(k) + carry;
             *o = p as u32;
             carry = p >> 32;
         }
-        self
+        Big(out)
     }
-    /// `self -= other`, in place.
-    fn sub(&mut self, other: &Big) {
+    fn add(&self, other: &Big) -> Big {
+        let mut out = [0u32; 7];
+        let mut carry = 0u64;
+        for (i, o) in out.iter_mut().enumerate() {
+            let p = u64::from(self.0[i]) + u64::from(other.0[i]) + carry;
+            *o = p as u32;
+            carry = p >> 32;
+        }
+        Big(out)
+    }
+    fn sub(&self, other: &Big) -> Big {
+        let mut out = [0u32; 7];
         let mut borrow = 0u32;
-        for (w, &o) in self.0.iter_mut().zip(other.0.iter()) {
-            let (d1, b1) = w.overflowing_sub(o);
+        for (i, o) in out.iter_mut().enumerate() {
+            let (d1, b1) = self.0[i].overflowing_sub(other.0[i]);
             let (d2, b2) = d1.overflowing_sub(borrow);
-            *w = d2;
+            *o = d2;
             borrow = u32::from(b1 || b2);
         }
+        Big(out)
     }
     fn cmp(&self, other: &Big) -> core::cmp::Ordering {
         for i in (0..7).rev() {
