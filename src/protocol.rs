@@ -22,7 +22,8 @@ use core::hint::black_box;
 
 use crate::kinematics::{Axis, Frame, KinematicsError, Position, Robot, PAPER_DRUM_RADIUS};
 use crate::micro::{
-    quant, ElementType, Interpreter, InterpreterError, TensorInfo, MAX_OPERATORS, MAX_TENSORS,
+    quant, ElementType, Interpreter, InterpreterError, Model, TensorInfo, MAX_OPERATORS,
+    MAX_TENSORS,
 };
 
 /// Longest line accepted, in bytes, terminator excluded. A target line with six shortest
@@ -407,6 +408,10 @@ fn field_name(field: usize) -> &'static str {
 }
 
 /// Parses one line (terminator already removed). `Ok(None)` for a blank line.
+///
+/// Out of line (as are the answers of [`Service::answer`]): its frame and an answer's never
+/// add up on a board's stack.
+#[inline(never)]
 pub fn parse_request(line: &[u8]) -> Result<Option<Request>, ProtocolError> {
     if let Some(column) = line
         .iter()
@@ -665,53 +670,106 @@ impl<S: Solver> Service<S> {
         platform: &mut dyn Platform,
         out: &mut W,
     ) -> fmt::Result {
-        let request = match self.lines.push(byte) {
+        let length = match self.lines.push(byte) {
             None => return Ok(()),
-            Some(Line::TooLong { length }) => Err(ProtocolError::LineTooLong {
-                length,
-                max: MAX_LINE,
-            }),
-            Some(Line::Text(text)) => parse_request(text),
+            Some(Line::TooLong { length }) => return write_too_long(out, length),
+            Some(Line::Text(text)) => text.len(),
         };
-        match request {
-            Ok(None) => Ok(()),
+        self.answer_line(length, platform, out)
+    }
+
+    /// Parses and answers the line just completed: the first `length` bytes of the line
+    /// buffer. Out of line, so the byte loop that calls [`feed`](Self::feed) keeps a small frame.
+    #[inline(never)]
+    fn answer_line<W: Write + ?Sized>(
+        &mut self,
+        length: usize,
+        platform: &mut dyn Platform,
+        out: &mut W,
+    ) -> fmt::Result {
+        match self.parse_line(length, out) {
             Ok(Some(request)) => self.answer(request, platform, out),
-            Err(e) => write_error_line(out, &e),
+            Ok(None) => Ok(()),
+            Err(written) => written,
         }
     }
 
+    /// The request in the first `length` bytes of the line buffer; a refused line is answered
+    /// here (`Err` holds that write's result), so the caller never holds a `ProtocolError`.
+    #[inline(never)]
+    fn parse_line<W: Write + ?Sized>(
+        &self,
+        length: usize,
+        out: &mut W,
+    ) -> Result<Option<Request>, fmt::Result> {
+        parse_request(&self.lines.bytes[..length]).map_err(|e| write_error_line(out, &e))
+    }
+
     /// Answers one parsed request.
+    ///
+    /// Each kind of request is answered out of line, so that only the frame of the one being
+    /// answered is on the stack (the inference under `bench` the deepest).
     pub fn answer<W: Write + ?Sized>(
         &mut self,
         request: Request,
         platform: &mut dyn Platform,
         out: &mut W,
     ) -> fmt::Result {
-        let result = match request {
-            Request::Solve(target) => match self.solve_checked(&target.features) {
-                Ok(t) => {
-                    for (i, v) in t.into_iter().enumerate() {
-                        if i > 0 {
-                            out.write_char(',')?;
-                        }
-                        write_f32(out, v)?;
+        match request {
+            Request::Solve(target) => self.answer_solve(&target.features, out),
+            Request::Info => self.info(platform, out),
+            Request::Bench { runs } => self.answer_bench(runs, platform, out),
+            Request::BenchIk { runs } => self.answer_bench_ik(runs, platform, out),
+        }
+    }
+
+    #[inline(never)]
+    fn answer_solve<W: Write + ?Sized>(&mut self, features: &[f32; 6], out: &mut W) -> fmt::Result {
+        match self.solve_checked(features) {
+            Ok(t) => {
+                for (i, v) in t.into_iter().enumerate() {
+                    if i > 0 {
+                        out.write_char(',')?;
                     }
-                    return out.write_char('\n');
+                    write_f32(out, v)?;
                 }
-                Err(e) => Err(ProtocolError::Solve(e)),
-            },
-            Request::Info => return self.info(platform, out),
-            Request::Bench { runs } => self
-                .bench_model(runs, platform)
-                .map(|per| write_bench(out, "bench n=", runs, " instructions_per_inference=", per)),
-            Request::BenchIk { runs } => self
-                .ik_bench
-                .ok_or(ProtocolError::NoIkBench)
-                .and_then(|bench| bench(runs, platform))
-                .map(|per| write_bench(out, "bench ik n=", runs, " instructions_per_call=", per)),
-        };
+                out.write_char('\n')
+            }
+            Err(e) => write_solve_error_line(out, e),
+        }
+    }
+
+    #[inline(never)]
+    fn answer_bench<W: Write + ?Sized>(
+        &mut self,
+        runs: u32,
+        platform: &mut dyn Platform,
+        out: &mut W,
+    ) -> fmt::Result {
+        // The errors are written out of line, so that no `ProtocolError` (40 bytes) is in
+        // this frame, which is on the stack under every benchmarked inference.
+        match self.bench_model(runs, platform) {
+            Ok(Some(per)) => {
+                write_bench(out, "bench n=", runs, " instructions_per_inference=", per)
+            }
+            Ok(None) => write_error_line(out, &ProtocolError::NoInstructionCounter),
+            Err(e) => write_solve_error_line(out, e),
+        }
+    }
+
+    #[inline(never)]
+    fn answer_bench_ik<W: Write + ?Sized>(
+        &mut self,
+        runs: u32,
+        platform: &mut dyn Platform,
+        out: &mut W,
+    ) -> fmt::Result {
+        let result = self
+            .ik_bench
+            .ok_or(ProtocolError::NoIkBench)
+            .and_then(|bench| bench(runs, platform));
         match result {
-            Ok(written) => written,
+            Ok(per) => write_bench(out, "bench ik n=", runs, " instructions_per_call=", per),
             Err(e) => write_error_line(out, &e),
         }
     }
@@ -724,6 +782,7 @@ impl<S: Solver> Service<S> {
         }
     }
 
+    #[inline(never)]
     fn info<W: Write + ?Sized>(&mut self, platform: &mut dyn Platform, out: &mut W) -> fmt::Result {
         let memory = platform.memory();
         out.write_str("info board=")?;
@@ -748,29 +807,31 @@ impl<S: Solver> Service<S> {
         out.write_char('\n')
     }
 
+    /// Instructions per inference, `None` without an instruction counter.
     fn bench_model(
         &mut self,
         runs: u32,
         platform: &mut dyn Platform,
-    ) -> Result<u64, ProtocolError> {
+    ) -> Result<Option<u64>, SolveError> {
         // One inference outside the counter: it must succeed, and it gives the stack probe.
         let mut first = Ok([0f32; 4]);
         let solver = &mut self.solver;
         let stack = platform.stack_use(&mut || first = solver.solve(black_box(&BENCH_TARGETS[0])));
-        first.map_err(ProtocolError::Solve)?;
+        first?;
         if stack.is_some() {
             self.inference_stack = stack;
         }
         let solver = &mut self.solver;
-        let per = per_call(runs, platform, &mut |i| {
+        Ok(per_call(runs, platform, &mut |i| {
             let r = solver.solve(black_box(&BENCH_TARGETS[i as usize % BENCH_TARGETS.len()]));
             black_box(r).is_ok()
-        })?;
-        Ok(per)
+        }))
     }
 }
 
-/// `error: <e>` and a newline.
+/// `error: <e>` and a newline: the answer to a refused request (out of line: one copy of the
+/// error formatting).
+#[inline(never)]
 fn write_error_line<W: Write + ?Sized>(out: &mut W, e: &ProtocolError) -> fmt::Result {
     out.write_str("error: ")?;
     write_error(out, e)?;
@@ -792,13 +853,31 @@ fn write_bench<W: Write + ?Sized>(
     out.write_char('\n')
 }
 
+/// [`write_error_line`] of [`ProtocolError::LineTooLong`], the error built in this frame, not
+/// in the byte loop's.
+#[inline(never)]
+fn write_too_long<W: Write + ?Sized>(out: &mut W, length: usize) -> fmt::Result {
+    let e = ProtocolError::LineTooLong {
+        length,
+        max: MAX_LINE,
+    };
+    write_error_line(out, &e)
+}
+
+/// [`write_error_line`] of [`ProtocolError::Solve`], the error built in this frame, not the
+/// caller's.
+#[inline(never)]
+fn write_solve_error_line<W: Write + ?Sized>(out: &mut W, e: SolveError) -> fmt::Result {
+    write_error_line(out, &ProtocolError::Solve(e))
+}
+
 /// Instructions per call of `work`, with the cost of the loop itself (timed with a `work`
-/// that only touches the same input) subtracted.
+/// that only touches the same input) subtracted; `None` without an instruction counter.
 fn per_call(
     runs: u32,
     platform: &mut dyn Platform,
     work: &mut dyn FnMut(u32) -> bool,
-) -> Result<u64, ProtocolError> {
+) -> Option<u64> {
     let mut loop_only =
         |i: u32| black_box(&BENCH_TARGETS[i as usize % BENCH_TARGETS.len()])[0] > 0.0;
     let time = |f: &mut dyn FnMut(u32) -> bool, platform: &mut dyn Platform| {
@@ -808,10 +887,10 @@ fn per_call(
             }
         })
     };
-    let total = time(work, platform).ok_or(ProtocolError::NoInstructionCounter)?;
-    let overhead = time(&mut loop_only, platform).ok_or(ProtocolError::NoInstructionCounter)?;
+    let total = time(work, platform)?;
+    let overhead = time(&mut loop_only, platform)?;
     let runs = u64::from(runs);
-    Ok(div_rem_u64(total.saturating_sub(overhead) + runs / 2, runs).0)
+    Some(div_rem_u64(total.saturating_sub(overhead) + runs / 2, runs).0)
 }
 
 fn bench_ik(runs: u32, platform: &mut dyn Platform) -> Result<u64, ProtocolError> {
@@ -838,6 +917,7 @@ fn bench_ik(runs: u32, platform: &mut dyn Platform) -> Result<u64, ProtocolError
             None => false,
         },
     )
+    .ok_or(ProtocolError::NoInstructionCounter)
 }
 
 /// `&mut W` as a `dyn Write` for `W: ?Sized`.
@@ -1002,6 +1082,7 @@ impl<const T: usize, const O: usize> Solver for MicroSolver<'_, '_, T, O> {
         self.run(features).map_err(|_| SolveError::Interpreter)
     }
 
+    #[inline(never)]
     fn describe(&self, out: &mut dyn Write) -> fmt::Result {
         let model = self.interpreter.model();
         write!(
@@ -1010,50 +1091,10 @@ impl<const T: usize, const O: usize> Solver for MicroSolver<'_, '_, T, O> {
             self.name,
             model.bytes().len()
         )?;
-        // Runs of the same operator are grouped: FULLY_CONNECTED*4.
-        let mut run: Option<(&'static str, usize)> = None;
-        let mut first = true;
-        let ops = (0..model.operator_count()).filter_map(|i| model.operator(i));
-        for name in ops.map(|op| op.name()).chain(core::iter::once("")) {
-            match run {
-                Some((current, n)) if current == name => run = Some((current, n + 1)),
-                _ => {
-                    if let Some((current, n)) = run {
-                        if !first {
-                            out.write_char(',')?;
-                        }
-                        first = false;
-                        out.write_str(current)?;
-                        if n > 1 {
-                            write!(out, "*{n}")?;
-                        }
-                    }
-                    run = Some((name, 1));
-                }
-            }
-        }
-        if first {
-            out.write_str("none")?;
-        }
-        for (which, tensor) in [("input", model.input(0)), ("output", model.output(0))] {
-            if let Some(t) = tensor {
-                write!(out, " {which}={}", t.element_type())?;
-                let mut sep = '[';
-                for d in t.shape() {
-                    write!(out, "{sep}{d}")?;
-                    sep = ',';
-                }
-                out.write_str(if sep == '[' { "[]" } else { "]" })?;
-                if let (ElementType::I8, Some(q)) = (t.element_type(), t.quantization()) {
-                    write!(
-                        out,
-                        "(scale={},zero_point={})",
-                        ShortestF32(q.scale()),
-                        q.zero_point()
-                    )?;
-                }
-            }
-        }
+        describe_ops(model, out)?;
+        // One tensor at a time: a `TensorInfo` is about 100 bytes.
+        describe_io(out, "input", model.input(0).as_ref())?;
+        describe_io(out, "output", model.output(0).as_ref())?;
         let layout = model.arena_layout();
         write!(
             out,
@@ -1063,6 +1104,63 @@ impl<const T: usize, const O: usize> Solver for MicroSolver<'_, '_, T, O> {
             layout.persistent
         )
     }
+}
+
+/// The `ops=` value of `info`: runs of the same operator grouped, `FULLY_CONNECTED*4`.
+#[inline(never)]
+fn describe_ops<const T: usize, const O: usize>(
+    model: &Model<'_, T, O>,
+    out: &mut dyn Write,
+) -> fmt::Result {
+    let mut run: Option<(&'static str, usize)> = None;
+    let mut first = true;
+    let ops = (0..model.operator_count()).filter_map(|i| model.operator(i));
+    for name in ops.map(|op| op.name()).chain(core::iter::once("")) {
+        match run {
+            Some((current, n)) if current == name => run = Some((current, n + 1)),
+            _ => {
+                if let Some((current, n)) = run {
+                    if !first {
+                        out.write_char(',')?;
+                    }
+                    first = false;
+                    out.write_str(current)?;
+                    if n > 1 {
+                        write!(out, "*{n}")?;
+                    }
+                }
+                run = Some((name, 1));
+            }
+        }
+    }
+    if first {
+        out.write_str("none")?;
+    }
+    Ok(())
+}
+
+/// ` input=FLOAT32[1,6]` or ` output=…` (and the quantization of an INT8 tensor) for `info`.
+#[inline(never)]
+fn describe_io(out: &mut dyn Write, which: &str, tensor: Option<&TensorInfo<'_>>) -> fmt::Result {
+    let Some(t) = tensor else {
+        return Ok(());
+    };
+    write!(out, " {which}={}", t.element_type())?;
+    let mut sep = '[';
+    for d in t.shape() {
+        write!(out, "{sep}{d}")?;
+        sep = ',';
+    }
+    out.write_str(if sep == '[' { "[]" } else { "]" })?;
+    if let (ElementType::I8, Some(q)) = (t.element_type(), t.quantization()) {
+        write!(
+            out,
+            "(scale={},zero_point={})",
+            ShortestF32(q.scale()),
+            q.zero_point()
+        )?;
+    }
+    Ok(())
 }
 
 /// Most significant digits a number on the wire may have (leading and trailing zeros do not

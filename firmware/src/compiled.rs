@@ -36,6 +36,9 @@ impl Solver for CompiledSolver {
     }
 }
 
+/// This build's solver type.
+pub type EmbeddedSolver = CompiledSolver;
+
 /// The compiled plan, wrapped for the protocol. Called once, from `main`.
 pub fn solver(_uart: &mut board::Uart) -> CompiledSolver {
     // SAFETY: `main` calls this once and never returns, so this is the only reference to

@@ -47,15 +47,23 @@ fn load_model(uart: &mut board::Uart) -> &'static EmbeddedModel {
     }
 }
 
-/// The interpreter on the embedded model, wrapped for the protocol. Called once, from `main`.
-pub fn solver(
-    uart: &mut board::Uart,
-) -> MicroSolver<'static, 'static, MODEL_TENSORS, MODEL_OPERATORS> {
-    // SAFETY: `main` calls this once and never returns, so this is the only reference to
-    // ARENA ever made.
-    let arena: &'static mut [u8] = unsafe { &mut (*addr_of_mut!(ARENA)).0 };
+/// This build's solver type.
+pub type EmbeddedSolver = MicroSolver<'static, 'static, MODEL_TENSORS, MODEL_OPERATORS>;
 
+/// The interpreter on the embedded model, wrapped for the protocol. Called once, from `main`.
+/// Validation and the interpreter's set-up are separate out-of-line calls, so their frames
+/// never add up.
+pub fn solver(uart: &mut board::Uart) -> EmbeddedSolver {
     let model = load_model(uart);
+    build(model, uart)
+}
+
+/// The interpreter and solver on the validated model.
+#[inline(never)]
+fn build(model: &'static EmbeddedModel, uart: &mut board::Uart) -> EmbeddedSolver {
+    // SAFETY: `main` calls `solver` (and so this) once and never returns, so this is the only
+    // reference to ARENA ever made.
+    let arena: &'static mut [u8] = unsafe { &mut (*addr_of_mut!(ARENA)).0 };
     let interpreter = match Interpreter::new(model, arena) {
         Ok(interpreter) => interpreter,
         // build.rs built this same interpreter and solver on these bytes (and printed any

@@ -18,6 +18,8 @@ mod memory;
 mod noheap;
 
 use core::fmt::Write;
+use core::mem::MaybeUninit;
+use core::ptr::addr_of_mut;
 
 use cortex_m_rt::entry;
 use tflite_rs::protocol::Service;
@@ -27,14 +29,16 @@ use tflite_rs::protocol::Service;
 #[cfg(not(feature = "compiled"))]
 mod generic;
 #[cfg(not(feature = "compiled"))]
-use generic::{solver, MODEL_NAME};
+use generic::{solver, EmbeddedSolver, MODEL_NAME};
 
 #[cfg(feature = "compiled")]
 mod compiled;
 #[cfg(feature = "compiled")]
-use compiled::{solver, MODEL_NAME};
+use compiled::{solver, EmbeddedSolver, MODEL_NAME};
 
-/// `ready board=… model=… <calibration>`, written without `core::fmt`.
+/// `ready board=… model=… <calibration>`, written without `core::fmt` (out of line: not on
+/// `main`'s frame while serving).
+#[inline(never)]
 fn banner(uart: &mut board::Uart, platform: &board::Board) -> core::fmt::Result {
     uart.write_str(concat!("ready board=", env!("FIRMWARE_BOARD"), " model="))?;
     uart.write_str(MODEL_NAME)?;
@@ -71,15 +75,34 @@ extern "C" {
 #[no_mangle]
 pub static __INTERRUPTS: [unsafe extern "C" fn(); 1] = [DefaultHandler];
 
+/// What `main` serves: the protocol around this build's solver.
+type EmbeddedService = Service<EmbeddedSolver>;
+
+/// The service (line buffer, solver and, in the generic build, the interpreter), in `.bss`: a
+/// long-lived value on `main`'s frame would add its size under every frame below it.
+static mut SERVICE: MaybeUninit<EmbeddedService> = MaybeUninit::uninit();
+
+/// Start-up: builds the solver and the service into `SERVICE`. Out of line, so its frame is
+/// gone before serving.
+#[inline(never)]
+// The `&'static mut` is SERVICE's, not borrowed from `uart`.
+#[allow(clippy::mut_from_ref)]
+fn start(uart: &mut board::Uart) -> &'static mut EmbeddedService {
+    let solver = solver(uart);
+    // `bench ik` (the measurement's analytic-IK floor) only in builds that ask for it.
+    #[cfg(feature = "ik-bench")]
+    let service = Service::new(solver);
+    #[cfg(not(feature = "ik-bench"))]
+    let service = Service::without_ik_bench(solver);
+    // SAFETY: `start` runs once, from `main`, before any other use of SERVICE; the only
+    // reference ever made to it is this one, which `main` keeps.
+    unsafe { (*addr_of_mut!(SERVICE)).write(service) }
+}
+
 #[entry]
 fn main() -> ! {
     let (mut uart, mut platform) = board::init();
-    let solver = solver(&mut uart);
-    // `bench ik` (the measurement's analytic-IK floor) only in builds that ask for it.
-    #[cfg(feature = "ik-bench")]
-    let mut service = Service::new(solver);
-    #[cfg(not(feature = "ik-bench"))]
-    let mut service = Service::without_ik_bench(solver);
+    let service = start(&mut uart);
     memory::start_up_done();
 
     let _ = banner(&mut uart, &platform);
