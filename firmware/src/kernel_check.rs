@@ -1,0 +1,723 @@
+//! Kernel self-check for the QEMU board (`--features qemu,kernel-check --bin kernel-check`):
+//! the fully-connected kernels as the Cortex-M4F runs them (the naked assembly behind
+//! `cfg(tflite_arm_dsp)`: float FC groups with VLDM/VMLA/VCVTB, int8 SMLAD dot products) against
+//! plain reference loops written here, over many shapes and random data from a fixed PRNG.
+//!
+//! Shapes (twice, with fresh data): `in_dim` 1..=17 and 31, 32, 33, 49, 50, 63, 64, 99, 100, 101; rows 1..=9, 50, 100;
+//! batches 1 and 2. Per shape: float FC with every weight placement (native f32, little-endian
+//! f32 at byte offsets 0..=3, float16 at byte offsets 0..=2) times every bias (none, native
+//! f32, little-endian f32 at an odd offset, float16), the activations rotating; int8 FC with
+//! per-tensor and per-channel requantization, with and without bias, random zero points and
+//! clamps; hybrid FC with per-tensor and per-channel scales, symmetric and asymmetric input
+//! quantization: 42 cases per shape, 49,896 in all (about 5 s in QEMU). Values include ±0, subnormals, tiny and huge floats and the int8 extremes.
+//!
+//! Float outputs must match the reference bit for bit; outputs past the slice must stay as
+//! they were. The answer is one UART line, `kernel-check cases=N mismatches=M` (and on a
+//! mismatch the first failing case), then the emulation exits with success only when M = 0.
+#![no_std]
+#![no_main]
+
+#[cfg(not(feature = "qemu"))]
+compile_error!("kernel-check runs on the QEMU board: --features qemu,kernel-check");
+
+// The board and memory modules of the firmware, of which the check uses a part (UART, exit,
+// panic handler).
+#[allow(dead_code, unused_imports)]
+mod board;
+#[allow(dead_code)]
+mod memory;
+mod noheap;
+
+use core::fmt::{self, Write};
+
+use cortex_m_rt::entry;
+use cortex_m_semihosting::debug;
+use tflite_rs::micro::kernels::{
+    fully_connected_f32, fully_connected_hybrid, fully_connected_i8, quantize_row, FloatActivation,
+    FloatData, InputQuantization, Int8FcParams, Requantize, WeightScales,
+};
+
+extern "C" {
+    /// cortex-m-rt's handler for any exception or interrupt without one of its own.
+    fn DefaultHandler();
+}
+
+/// The device part of the vector table (cortex-m-rt's `device` feature), as in main.rs.
+#[link_section = ".vector_table.interrupts"]
+#[no_mangle]
+pub static __INTERRUPTS: [unsafe extern "C" fn(); 1] = [DefaultHandler];
+
+const IN_DIMS: [usize; 27] = [
+    1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 31, 32, 33, 49, 50, 63, 64, 99, 100,
+    101,
+];
+const ROWS: [usize; 11] = [1, 2, 3, 4, 5, 6, 7, 8, 9, 50, 100];
+/// Sweeps over all shapes, each with fresh random data.
+const ROUNDS: usize = 2;
+const MAX_IN: usize = 101;
+const MAX_ROWS: usize = 100;
+const MAX_BATCHES: usize = 2;
+const MAX_W: usize = MAX_IN * MAX_ROWS;
+const MAX_OUT: usize = MAX_ROWS * MAX_BATCHES;
+/// Output values past the slice handed to the kernel, which must stay untouched.
+const GUARD: usize = 4;
+const SENTINEL_F32: u32 = 0x7fa5_a5a5;
+const SENTINEL_I8: i8 = 0x5a;
+
+const ACTIVATIONS: [FloatActivation; 4] = [
+    FloatActivation::None,
+    FloatActivation::Relu,
+    FloatActivation::ReluN1To1,
+    FloatActivation::Relu6,
+];
+
+/// xorshift32: deterministic, no state beyond one word.
+struct Rng(u32);
+
+impl Rng {
+    fn next(&mut self) -> u32 {
+        let mut x = self.0;
+        x ^= x << 13;
+        x ^= x >> 17;
+        x ^= x << 5;
+        self.0 = x;
+        x
+    }
+
+    fn below(&mut self, n: u32) -> u32 {
+        self.next() % n
+    }
+
+    fn range(&mut self, lo: i32, hi: i32) -> i32 {
+        lo + self.below((hi - lo + 1) as u32) as i32
+    }
+
+    /// A finite f32; with `extremes`, a quarter are ±0, subnormals, tiny, large or huge.
+    fn float(&mut self, extremes: bool) -> f32 {
+        let r = self.next();
+        let sign = r & 0x8000_0000;
+        let mantissa = self.next() & 0x007f_ffff;
+        let kind = if extremes { r & 15 } else { 15 };
+        let exponent = |lo: u32, span: u32| (lo + (r >> 8) % span) << 23;
+        let bits = match kind {
+            0 => 0,
+            1 => mantissa | 1,
+            2 => exponent(127 + 30, 31) | mantissa,
+            3 => exponent(127 - 60, 31) | mantissa,
+            4 => exponent(127 + 100, 28) | mantissa,
+            _ => exponent(127 - 4, 9) | mantissa,
+        };
+        f32::from_bits(sign | bits)
+    }
+
+    /// Finite float16 bits; with `extremes`, a quarter are ±0, subnormals or near the maximum.
+    fn half(&mut self, extremes: bool) -> u16 {
+        let r = self.next();
+        let sign = (r & 0x8000) as u16;
+        let mantissa = ((r >> 16) & 0x3ff) as u16;
+        let kind = if extremes { (r >> 26) & 7 } else { 7 };
+        let bits = match kind {
+            0 => 0,
+            1 => mantissa | 1,
+            2 => (30 << 10) | mantissa,
+            _ => ((10 + (r >> 12) % 11) as u16) << 10 | mantissa,
+        };
+        sign | bits
+    }
+
+    /// An int8 value; with `extremes`, half are -128, 127 or 0.
+    fn int8(&mut self, extremes: bool) -> i8 {
+        let r = self.next();
+        if extremes && r & 1 == 0 {
+            [-128, 127, 0, -128][(r >> 1) as usize & 3]
+        } else {
+            (r >> 8) as u8 as i8
+        }
+    }
+}
+
+/// Float16 bits to f32, written plainly: `m · 2^-24` for subnormals, `(1024 + m) · 2^(e-25)`
+/// otherwise (exact in f32; the generator makes no infinities or NaN).
+fn half_to_f32(h: u16) -> f32 {
+    let e = i32::from((h >> 10) & 0x1f);
+    let m = f32::from(h & 0x3ff);
+    let pow2 = |k: i32| f32::from_bits(((k + 127) as u32) << 23);
+    let magnitude = if e == 0 {
+        m * pow2(-24)
+    } else {
+        (1024.0 + m) * pow2(e - 25)
+    };
+    if h & 0x8000 != 0 {
+        -magnitude
+    } else {
+        magnitude
+    }
+}
+
+/// The activation as TFLite's clamp: lower bound first, then upper; NaN passes.
+fn activate(act: FloatActivation, v: f32) -> f32 {
+    let (lo, hi) = match act {
+        FloatActivation::None => return v,
+        FloatActivation::Relu => (0.0, f32::INFINITY),
+        FloatActivation::ReluN1To1 => (-1.0, 1.0),
+        FloatActivation::Relu6 => (0.0, 6.0),
+    };
+    let v = if v < lo { lo } else { v };
+    if v > hi {
+        hi
+    } else {
+        v
+    }
+}
+
+/// TFLite's `MultiplyByQuantizedMultiplier` (single rounding), in 64 bits, saturated.
+fn requantize_ref(x: i32, multiplier: i32, shift: i32) -> i32 {
+    let total = 31 - shift;
+    let round = 1i64 << (total - 1);
+    let v = (i64::from(x) * i64::from(multiplier) + round) >> total;
+    v.clamp(i64::from(i32::MIN), i64::from(i32::MAX)) as i32
+}
+
+#[repr(C, align(16))]
+struct Aligned<T>(T);
+
+/// All buffers, on the stack (about 120 KB of the 256 KB RAM).
+struct Buffers {
+    x: [f32; MAX_IN * MAX_BATCHES],
+    w32: [f32; MAX_W],
+    w16: [u16; MAX_W],
+    wbytes: Aligned<[u8; 4 * MAX_W + 8]>,
+    bias32: [f32; MAX_ROWS],
+    bias16: [u16; MAX_ROWS],
+    bbytes: Aligned<[u8; 4 * MAX_ROWS + 8]>,
+    out: [f32; MAX_OUT + GUARD],
+    xi: [i8; MAX_IN * MAX_BATCHES],
+    wi: [i8; MAX_W],
+    biasi: [i32; MAX_ROWS],
+    multipliers: [i32; MAX_ROWS],
+    shifts: [i8; MAX_ROWS],
+    outi: [i8; MAX_OUT + GUARD],
+    scales: [f32; MAX_ROWS],
+    scratch: [i8; MAX_IN + GUARD],
+    q: [i8; MAX_IN],
+}
+
+/// The parameters of one case, for the report of the first mismatch.
+#[derive(Clone, Copy)]
+struct Case {
+    kernel: &'static str,
+    in_dim: usize,
+    rows: usize,
+    batches: usize,
+    weights: &'static str,
+    bias: &'static str,
+    mode: &'static str,
+    seed: u32,
+}
+
+#[derive(Clone, Copy)]
+struct Mismatch {
+    case: Case,
+    /// Output index (batch · rows + row), or past the end for a clobbered guard.
+    index: usize,
+    got: u32,
+    want: u32,
+}
+
+struct Check {
+    cases: u32,
+    mismatches: u32,
+    first: Option<Mismatch>,
+}
+
+impl Check {
+    fn compare(&mut self, case: &Case, index: usize, got: u32, want: u32) {
+        if got != want {
+            self.mismatches += 1;
+            if self.first.is_none() {
+                self.first = Some(Mismatch {
+                    case: *case,
+                    index,
+                    got,
+                    want,
+                });
+            }
+        }
+    }
+}
+
+const WEIGHT_KINDS: [&str; 8] = ["f32", "le0", "le1", "le2", "le3", "f16@0", "f16@1", "f16@2"];
+const BIAS_KINDS: [&str; 4] = ["none", "f32", "le", "f16"];
+
+fn float_case(
+    check: &mut Check,
+    rng: &mut Rng,
+    b: &mut Buffers,
+    (n, rows, batches): (usize, usize, usize),
+    (wk, bk, act): (usize, usize, FloatActivation),
+) {
+    let seed = rng.0;
+    let extremes = rng.below(2) == 0;
+    let half = wk >= 5;
+    for v in &mut b.x[..n * batches] {
+        *v = rng.float(extremes);
+    }
+    let nw = n * rows;
+    if half {
+        for v in &mut b.w16[..nw] {
+            *v = rng.half(extremes);
+        }
+        let at = wk - 5;
+        for (i, v) in b.w16[..nw].iter().enumerate() {
+            b.wbytes.0[at + 2 * i..at + 2 * i + 2].copy_from_slice(&v.to_le_bytes());
+        }
+    } else {
+        for v in &mut b.w32[..nw] {
+            *v = rng.float(extremes);
+        }
+        if wk >= 1 {
+            let at = wk - 1;
+            for (i, v) in b.w32[..nw].iter().enumerate() {
+                b.wbytes.0[at + 4 * i..at + 4 * i + 4].copy_from_slice(&v.to_le_bytes());
+            }
+        }
+    }
+    // Little-endian f32: an odd offset; float16: 0 or 2 (aligned halves) or 1.
+    let bias_at = if bk == 3 {
+        rng.below(3) as usize
+    } else {
+        (rng.below(4) as usize) | 1
+    };
+    match bk {
+        1 | 2 => {
+            for v in &mut b.bias32[..rows] {
+                *v = rng.float(extremes);
+            }
+            for (i, v) in b.bias32[..rows].iter().enumerate() {
+                b.bbytes.0[bias_at + 4 * i..bias_at + 4 * i + 4].copy_from_slice(&v.to_le_bytes());
+            }
+        }
+        3 => {
+            for v in &mut b.bias16[..rows] {
+                *v = rng.half(extremes);
+            }
+            for (i, v) in b.bias16[..rows].iter().enumerate() {
+                b.bbytes.0[bias_at + 2 * i..bias_at + 2 * i + 2].copy_from_slice(&v.to_le_bytes());
+            }
+        }
+        _ => {}
+    }
+    let weights = match wk {
+        0 => FloatData::Native(&b.w32[..nw]),
+        1..=4 => FloatData::LittleEndian(&b.wbytes.0[wk - 1..wk - 1 + 4 * nw]),
+        _ => FloatData::Half(&b.wbytes.0[wk - 5..wk - 5 + 2 * nw]),
+    };
+    let bias = match bk {
+        1 => Some(FloatData::Native(&b.bias32[..rows])),
+        2 => Some(FloatData::LittleEndian(
+            &b.bbytes.0[bias_at..bias_at + 4 * rows],
+        )),
+        3 => Some(FloatData::Half(&b.bbytes.0[bias_at..bias_at + 2 * rows])),
+        _ => None,
+    };
+    let total = rows * batches;
+    for v in &mut b.out {
+        *v = f32::from_bits(SENTINEL_F32);
+    }
+    fully_connected_f32(
+        &b.x[..n * batches],
+        weights,
+        bias,
+        &mut b.out[..total],
+        n,
+        rows,
+        act,
+    );
+    check.cases += 1;
+    let case = Case {
+        kernel: "f32",
+        in_dim: n,
+        rows,
+        batches,
+        weights: WEIGHT_KINDS[wk],
+        bias: BIAS_KINDS[bk],
+        mode: act_name(act),
+        seed,
+    };
+    for batch in 0..batches {
+        let x = &b.x[batch * n..batch * n + n];
+        for c in 0..rows {
+            let mut acc = 0.0f32;
+            for (d, &xv) in x.iter().enumerate() {
+                let w = if half {
+                    half_to_f32(b.w16[c * n + d])
+                } else {
+                    b.w32[c * n + d]
+                };
+                acc += xv * w;
+            }
+            let bias = match bk {
+                1 | 2 => b.bias32[c],
+                3 => half_to_f32(b.bias16[c]),
+                _ => 0.0,
+            };
+            let want = activate(act, acc + bias);
+            let i = batch * rows + c;
+            check.compare(&case, i, b.out[i].to_bits(), want.to_bits());
+        }
+    }
+    for i in total..total + GUARD {
+        check.compare(&case, i, b.out[i].to_bits(), SENTINEL_F32);
+    }
+}
+
+fn act_name(act: FloatActivation) -> &'static str {
+    match act {
+        FloatActivation::None => "none",
+        FloatActivation::Relu => "relu",
+        FloatActivation::ReluN1To1 => "relu_n1_to_1",
+        FloatActivation::Relu6 => "relu6",
+    }
+}
+
+fn int8_case(
+    check: &mut Check,
+    rng: &mut Rng,
+    b: &mut Buffers,
+    (n, rows, batches): (usize, usize, usize),
+    (per_channel, with_bias, clamp): (bool, bool, u32),
+) {
+    let seed = rng.0;
+    let extremes = rng.below(2) == 0;
+    for v in &mut b.xi[..n * batches] {
+        *v = rng.int8(extremes);
+    }
+    for v in &mut b.wi[..n * rows] {
+        *v = rng.int8(extremes);
+    }
+    let mut bias_bytes = [0u8; 4 * MAX_ROWS];
+    for (c, v) in b.biasi[..rows].iter_mut().enumerate() {
+        *v = match rng.below(16) {
+            0 => i32::MAX - rng.range(0, 1000),
+            1 => i32::MIN + rng.range(0, 1000),
+            _ => rng.range(-(1 << 20), 1 << 20),
+        };
+        bias_bytes[4 * c..4 * c + 4].copy_from_slice(&v.to_le_bytes());
+    }
+    for (m, s) in b.multipliers[..rows].iter_mut().zip(&mut b.shifts[..rows]) {
+        *m = match rng.below(16) {
+            0 => 0,
+            1 => i32::MAX,
+            _ => (1 << 30) | (rng.next() >> 2) as i32,
+        };
+        *s = rng.range(-24, 3) as i8;
+    }
+    let input_offset = match rng.below(8) {
+        0 => -128,
+        1 => 128,
+        2 => 0,
+        _ => rng.range(-128, 128),
+    };
+    let output_offset = rng.range(-128, 127);
+    let (act_min, act_max) = match clamp {
+        0 => (-128, 127),
+        1 => (output_offset, 127),
+        _ => {
+            let a = rng.range(-128, 127);
+            let z = rng.range(-128, 127);
+            (a.min(z), a.max(z))
+        }
+    };
+    let params = Int8FcParams {
+        input_offset,
+        output_offset,
+        act_min,
+        act_max,
+    };
+    let requantize = if per_channel {
+        Requantize::PerChannel {
+            multipliers: &b.multipliers[..rows],
+            shifts: &b.shifts[..rows],
+        }
+    } else {
+        Requantize::PerTensor {
+            multiplier: b.multipliers[0],
+            shift: i32::from(b.shifts[0]),
+        }
+    };
+    let total = rows * batches;
+    b.outi.iter_mut().for_each(|v| *v = SENTINEL_I8);
+    let bias: &[u8] = if with_bias {
+        &bias_bytes[..4 * rows]
+    } else {
+        &[]
+    };
+    fully_connected_i8(
+        &b.xi[..n * batches],
+        &b.wi[..n * rows],
+        bias,
+        &mut b.outi[..total],
+        n,
+        rows,
+        params,
+        requantize,
+    );
+    check.cases += 1;
+    let case = Case {
+        kernel: "int8",
+        in_dim: n,
+        rows,
+        batches,
+        weights: if per_channel {
+            "per_channel"
+        } else {
+            "per_tensor"
+        },
+        bias: if with_bias { "i32" } else { "none" },
+        mode: ["full", "relu", "random"][clamp as usize],
+        seed,
+    };
+    for batch in 0..batches {
+        let x = &b.xi[batch * n..batch * n + n];
+        for c in 0..rows {
+            let mut acc = 0i32;
+            for (d, &xv) in x.iter().enumerate() {
+                let w = i32::from(b.wi[c * n + d]);
+                acc = acc.wrapping_add(w * (i32::from(xv) + input_offset));
+            }
+            if with_bias {
+                acc = acc.wrapping_add(b.biasi[c]);
+            }
+            let (m, s) = if per_channel {
+                (b.multipliers[c], b.shifts[c])
+            } else {
+                (b.multipliers[0], b.shifts[0])
+            };
+            let v = requantize_ref(acc, m, i32::from(s)).saturating_add(output_offset);
+            let want = v.max(act_min).min(act_max) as i8;
+            let i = batch * rows + c;
+            check.compare(&case, i, b.outi[i] as u8 as u32, want as u8 as u32);
+        }
+    }
+    for i in total..total + GUARD {
+        check.compare(&case, i, b.outi[i] as u8 as u32, SENTINEL_I8 as u8 as u32);
+    }
+}
+
+fn hybrid_case(
+    check: &mut Check,
+    rng: &mut Rng,
+    b: &mut Buffers,
+    (n, rows, batches): (usize, usize, usize),
+    (per_channel, mode, bk, act): (bool, InputQuantization, usize, FloatActivation),
+) {
+    let seed = rng.0;
+    let profile = rng.below(8);
+    let extremes = profile < 3;
+    for v in &mut b.x[..n * batches] {
+        *v = match profile {
+            // Zero everywhere (±0): the kernel's `act(bias)` case.
+            0 => [0.0, -0.0][rng.below(2) as usize],
+            // One row zero, the other not.
+            1 if rng.below(4) != 0 => 0.0,
+            _ => rng.float(extremes),
+        };
+    }
+    for v in &mut b.wi[..n * rows] {
+        *v = rng.int8(extremes);
+    }
+    let mut scale_bytes = [0u8; 4 * MAX_ROWS];
+    for (c, s) in b.scales[..rows].iter_mut().enumerate() {
+        let r = rng.next();
+        *s = f32::from_bits(((127 - 12 + (r >> 23) % 10) << 23) | (r & 0x007f_ffff));
+        scale_bytes[4 * c..4 * c + 4].copy_from_slice(&s.to_le_bytes());
+    }
+    match bk {
+        1 => {
+            for v in &mut b.bias32[..rows] {
+                *v = rng.float(extremes);
+            }
+        }
+        2 => {
+            for (i, v) in b.bias16[..rows].iter_mut().enumerate() {
+                *v = rng.half(extremes);
+                b.bbytes.0[2 * i..2 * i + 2].copy_from_slice(&v.to_le_bytes());
+            }
+        }
+        _ => {}
+    }
+    let bias = match bk {
+        1 => Some(FloatData::Native(&b.bias32[..rows])),
+        2 => Some(FloatData::Half(&b.bbytes.0[..2 * rows])),
+        _ => None,
+    };
+    let scales = if per_channel {
+        WeightScales::PerChannel(&scale_bytes[..4 * rows])
+    } else {
+        WeightScales::PerTensor(b.scales[0])
+    };
+    let total = rows * batches;
+    for v in &mut b.out {
+        *v = f32::from_bits(SENTINEL_F32);
+    }
+    fully_connected_hybrid(
+        &b.x[..n * batches],
+        &b.wi[..n * rows],
+        scales,
+        bias,
+        &mut b.out[..total],
+        &mut b.scratch[..n],
+        n,
+        rows,
+        mode,
+        act,
+    );
+    check.cases += 1;
+    let case = Case {
+        kernel: "hybrid",
+        in_dim: n,
+        rows,
+        batches,
+        weights: if per_channel {
+            "per_channel"
+        } else {
+            "per_tensor"
+        },
+        bias: ["none", "f32", "f16"][bk],
+        mode: match mode {
+            InputQuantization::Symmetric => "symmetric",
+            InputQuantization::Asymmetric => "asymmetric",
+        },
+        seed,
+    };
+    // The kernel's documented formula: an input zero everywhere gives act(bias); otherwise
+    // each row quantized (the library's quantize_row), out = bias + (f32)(Σ W·(q − zp)) ·
+    // (sf · s_w), then the activation.
+    let all_zero = b.x[..n * batches].iter().all(|&v| v == 0.0);
+    for batch in 0..batches {
+        let (sf, zp) = quantize_row(&b.x[batch * n..batch * n + n], &mut b.q[..n], mode);
+        for c in 0..rows {
+            let bias = match bk {
+                1 => b.bias32[c],
+                2 => half_to_f32(b.bias16[c]),
+                _ => 0.0,
+            };
+            let want = if all_zero {
+                activate(act, bias)
+            } else {
+                let mut dot = 0i32;
+                for d in 0..n {
+                    let w = i32::from(b.wi[c * n + d]);
+                    dot = dot.wrapping_add(w * (i32::from(b.q[d]) - zp));
+                }
+                let s = if per_channel {
+                    b.scales[c]
+                } else {
+                    b.scales[0]
+                };
+                activate(act, bias + dot as f32 * (sf * s))
+            };
+            let i = batch * rows + c;
+            check.compare(&case, i, b.out[i].to_bits(), want.to_bits());
+        }
+    }
+    for i in total..total + GUARD {
+        check.compare(&case, i, b.out[i].to_bits(), SENTINEL_F32);
+    }
+}
+
+fn run(check: &mut Check, b: &mut Buffers) {
+    let mut rng = Rng(0x2545_f491);
+    let mut k = 0usize;
+    for _round in 0..ROUNDS {
+        for &n in &IN_DIMS {
+            for &rows in &ROWS {
+                for batches in 1..=MAX_BATCHES {
+                    let shape = (n, rows, batches);
+                    k += 1;
+                    for wk in 0..WEIGHT_KINDS.len() {
+                        for bk in 0..BIAS_KINDS.len() {
+                            let act = ACTIVATIONS[(k + wk + bk) % 4];
+                            float_case(check, &mut rng, b, shape, (wk, bk, act));
+                        }
+                    }
+                    for v in 0..6u32 {
+                        let per_channel = v & 1 == 1;
+                        let with_bias = (v >> 1) & 1 == 1 || v == 4;
+                        let clamp = (v + k as u32) % 3;
+                        int8_case(check, &mut rng, b, shape, (per_channel, with_bias, clamp));
+                    }
+                    for v in 0..4usize {
+                        let per_channel = v & 1 == 1;
+                        let mode = if v & 2 == 0 {
+                            InputQuantization::Symmetric
+                        } else {
+                            InputQuantization::Asymmetric
+                        };
+                        let bk = (v + k) % 3;
+                        let act = ACTIVATIONS[(v + 2 * k) % 4];
+                        hybrid_case(check, &mut rng, b, shape, (per_channel, mode, bk, act));
+                    }
+                }
+            }
+        }
+    }
+}
+
+fn report(out: &mut impl Write, check: &Check) -> fmt::Result {
+    write!(
+        out,
+        "kernel-check cases={} mismatches={}",
+        check.cases, check.mismatches
+    )?;
+    if let Some(m) = check.first {
+        let c = m.case;
+        write!(
+            out,
+            " first: kernel={} in_dim={} rows={} batches={} weights={} bias={} mode={} seed={:#010x} \
+             index={} got={:#010x} want={:#010x}",
+            c.kernel, c.in_dim, c.rows, c.batches, c.weights, c.bias, c.mode, c.seed, m.index,
+            m.got, m.want
+        )?;
+    }
+    out.write_char('\n')
+}
+
+#[entry]
+fn main() -> ! {
+    let (mut uart, _board) = board::init();
+    let mut buffers = Buffers {
+        x: [0.0; MAX_IN * MAX_BATCHES],
+        w32: [0.0; MAX_W],
+        w16: [0; MAX_W],
+        wbytes: Aligned([0; 4 * MAX_W + 8]),
+        bias32: [0.0; MAX_ROWS],
+        bias16: [0; MAX_ROWS],
+        bbytes: Aligned([0; 4 * MAX_ROWS + 8]),
+        out: [0.0; MAX_OUT + GUARD],
+        xi: [0; MAX_IN * MAX_BATCHES],
+        wi: [0; MAX_W],
+        biasi: [0; MAX_ROWS],
+        multipliers: [0; MAX_ROWS],
+        shifts: [0; MAX_ROWS],
+        outi: [0; MAX_OUT + GUARD],
+        scales: [0.0; MAX_ROWS],
+        scratch: [0; MAX_IN + GUARD],
+        q: [0; MAX_IN],
+    };
+    let mut check = Check {
+        cases: 0,
+        mismatches: 0,
+        first: None,
+    };
+    run(&mut check, &mut buffers);
+    let _ = report(&mut uart, &check);
+    debug::exit(if check.mismatches == 0 {
+        debug::EXIT_SUCCESS
+    } else {
+        debug::EXIT_FAILURE
+    });
+    loop {
+        cortex_m::asm::wfi();
+    }
+}

@@ -1,0 +1,101 @@
+//! The kernels' on-device self-check: firmware/src/kernel_check.rs, built for the QEMU board
+//! (`--features qemu,kernel-check --bin kernel-check`) and run under `qemu-system-arm -M
+//! mps2-an386`. It runs the fully-connected kernels as the Cortex-M4F executes them (the naked
+//! assembly of src/micro/kernels/simd.rs, which the host tests never reach) against plain
+//! reference loops over tens of thousands of shapes and data, and must report no mismatch.
+
+mod firmware_support;
+
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use firmware_support::{field, require_tool, root};
+
+/// The check covers 42 cases per shape over 594 shapes, twice: fewer means a part was lost.
+const MIN_CASES: u64 = 49_896;
+
+/// QEMU needs about 5 s; a hang fails the test rather than blocking it.
+const TIMEOUT: Duration = Duration::from_secs(180);
+
+#[test]
+fn kernels_match_the_reference_loops_on_the_cortex_m4f() {
+    require_tool("qemu-system-arm");
+    let firmware = root().join("firmware");
+    let target_dir = firmware.join("target").join("test-qemu-kernel-check");
+    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+    let output = Command::new(cargo)
+        .current_dir(&firmware)
+        .args([
+            "build",
+            "--release",
+            "--locked",
+            "--features",
+            "qemu,kernel-check",
+        ])
+        .args(["--bin", "kernel-check"])
+        .env("CARGO_TARGET_DIR", &target_dir)
+        // The outer `cargo test` may carry flags for the host; the firmware has its own.
+        .env_remove("RUSTFLAGS")
+        .env_remove("CARGO_ENCODED_RUSTFLAGS")
+        .env_remove("CARGO_BUILD_TARGET")
+        .env_remove("CARGO_BUILD_RUSTFLAGS")
+        .output()
+        .expect("run cargo for the kernel check");
+    assert!(
+        output.status.success(),
+        "kernel-check build failed:\n{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let elf = target_dir.join("thumbv7em-none-eabihf/release/kernel-check");
+    assert!(elf.is_file(), "no ELF at {}", elf.display());
+
+    let start = Instant::now();
+    let mut child = Command::new("qemu-system-arm")
+        .args(["-M", "mps2-an386", "-cpu", "cortex-m4", "-nographic"])
+        .args(["-icount", "shift=0"])
+        .args(["-semihosting-config", "enable=on,target=native"])
+        .arg("-kernel")
+        .arg(&elf)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .expect("start qemu-system-arm");
+    // The report is one short line: the pipe cannot fill before QEMU exits.
+    let status = loop {
+        if let Some(status) = child.try_wait().expect("wait for qemu") {
+            break status;
+        }
+        if start.elapsed() > TIMEOUT {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("the kernel check did not finish within {TIMEOUT:?}");
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    let elapsed = start.elapsed();
+    let stdout = child.wait_with_output().expect("qemu output").stdout;
+    let text = String::from_utf8_lossy(&stdout);
+    println!("{} ({elapsed:.1?} in QEMU)", text.trim_end());
+
+    let line = text
+        .lines()
+        .find(|l| l.starts_with("kernel-check "))
+        .unwrap_or_else(|| panic!("no kernel-check report in the output:\n{text}"));
+    let number = |key: &str| -> u64 {
+        field(line, key)
+            .and_then(|v| v.parse().ok())
+            .unwrap_or_else(|| panic!("no {key}= in {line:?}"))
+    };
+    assert_eq!(
+        number("mismatches"),
+        0,
+        "the kernels differ from the reference loops: {line}"
+    );
+    let cases = number("cases");
+    assert!(
+        cases >= MIN_CASES,
+        "only {cases} cases ran (expected ≥ {MIN_CASES}): {line}"
+    );
+    assert!(status.success(), "QEMU exited with {status} after: {line}");
+}
