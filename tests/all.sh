@@ -17,6 +17,16 @@ step "cargo fmt --check" cargo fmt --all -- --check
 step "cargo clippy" cargo clippy --locked --all-targets -- -D warnings
 step "no_std library for thumbv7em-none-eabihf" \
   cargo build --locked --lib --no-default-features --target thumbv7em-none-eabihf
+# The Cortex-M4F code paths (inline and naked assembly under cfg(tflite_arm_dsp)) are only
+# compiled for the thumbv7em target, so they are linted there, and so is the firmware crate in
+# each of its builds.
+step "cargo clippy, library for thumbv7em-none-eabihf" \
+  cargo clippy --locked --lib --no-default-features --target thumbv7em-none-eabihf -- -D warnings
+step "firmware cargo fmt --check" bash -c 'cd firmware && cargo fmt -- --check'
+for features in qemu apollo3 qemu,compiled apollo3,compiled qemu,ik-bench qemu,kernel-check; do
+  step "firmware cargo clippy --features $features" bash -c "cd firmware && \
+    cargo clippy --locked --features $features --target thumbv7em-none-eabihf --all-targets -- -D warnings"
+done
 step "cargo test" cargo test --locked --no-fail-fast
 step "fuzz, 30 s per target" bash fuzz/run.sh 30
 if [ ${#failed[@]} -gt 0 ]; then
