@@ -92,7 +92,7 @@ pub fn rounding_divide_by_pot(x: i32, exponent: i32) -> i32 {
 /// TFLite only debug-asserts that the result fits an i32; a model whose scale ratio is near
 /// 2^31 (valid scales, absurd ratio) would wrap there. Saturating instead keeps such a model
 /// monotonic: every out-of-range value clamps at the output's int8 bounds afterwards.
-#[inline]
+#[inline(always)]
 pub fn multiply_by_quantized_multiplier(x: i32, multiplier: i32, shift: i32) -> i32 {
     if (-31..0).contains(&shift) && multiplier >= 0 {
         // The usual case (real multiplier < 0.5, total shift 32..=62), without 64-bit
@@ -103,6 +103,13 @@ pub fn multiply_by_quantized_multiplier(x: i32, multiplier: i32, shift: i32) -> 
         let t = ((i64::from(x) * i64::from(multiplier)) >> 31) as i32;
         return ((t >> (-1 - shift)) + 1) >> 1;
     }
+    multiply_by_quantized_multiplier_wide(x, multiplier, shift)
+}
+
+/// The general case of [`multiply_by_quantized_multiplier`]: 64-bit rounding shift and
+/// saturation (out of line: the usual multipliers never get here).
+#[inline(never)]
+fn multiply_by_quantized_multiplier_wide(x: i32, multiplier: i32, shift: i32) -> i32 {
     let total_shift = (31 - shift).clamp(1, 62);
     let round = 1i64 << (total_shift - 1);
     ((x as i64 * multiplier as i64 + round) >> total_shift).clamp(i32::MIN as i64, i32::MAX as i64)

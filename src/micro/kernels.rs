@@ -15,71 +15,49 @@ mod simd;
 /// and used for this many rows.
 const ROWS: usize = 4;
 
-/// `[Σ_d W[r, d] · (x[d] + offset)]` for `R` consecutive rows of `w` (row stride `stride`,
-/// the first `x.len()` bytes of each row), wrapping in i32 as TFLite's accumulators do.
-///
-/// Four inputs at a time: one word of `x` gives two packed 16-bit pairs with the offset
-/// already added (the input zero point costs nothing), and each row's word is split into
-/// two pairs that meet them in dual multiply-accumulates. Integer addition is associative
-/// (mod 2^32), so the pairing changes no bit of the result.
+/// `Σ_d W[d] · (x[d] + offset)` for one row `w` (at least `x.len()` bytes), wrapping in
+/// i32 as TFLite's accumulators do: whole words through the dual 16-bit multiply-accumulate
+/// (the offset added to both lanes of the input pair, so it costs nothing), then the last
+/// `n mod 4` bytes. Integer addition is associative (mod 2^32), so the pairing changes no
+/// bit of the result.
 #[inline(always)]
-fn dot_i8<const R: usize>(w: &[u8], stride: usize, x: &[u8], offset: i32) -> [i32; R] {
+fn dot_i8_row(w: &[u8], x: &[u8], offset: i32) -> i32 {
     let n = x.len();
-    let mut acc = [0i32; R];
-    if R == 0 || w.len() < (R - 1) * stride + n {
-        return acc;
+    if w.len() < n {
+        return 0;
     }
     let off = simd::pack2(offset);
     let body = n & !3;
-    let (xw, xt) = x.split_at(body);
-    #[cfg(tflite_arm_dsp)]
-    if R == 4 {
-        let a = simd::dot4(w, stride, xw, off);
-        acc.iter_mut().zip(a).for_each(|(d, s)| *d = s);
-    }
-    #[cfg(tflite_arm_dsp)]
-    let xw = if R == 4 { &xw[..0] } else { xw };
-    for (k, c) in xw.chunks_exact(4).enumerate() {
+    let mut a = 0i32;
+    for (c, b) in x[..body].chunks_exact(4).zip(w[..body].chunks_exact(4)) {
         let xv = u32::from_le_bytes([c[0], c[1], c[2], c[3]]);
-        let (xe, xo) = (simd::ext_even_add(off, xv), simd::ext_odd_add(off, xv));
-        for (r, a) in acc.iter_mut().enumerate() {
-            let b = &w[r * stride + 4 * k..r * stride + 4 * k + 4];
-            let wv = u32::from_le_bytes([b[0], b[1], b[2], b[3]]);
-            *a = simd::smlad(simd::ext_even(wv), xe, *a);
-            *a = simd::smlad(simd::ext_odd(wv), xo, *a);
-        }
+        let wv = u32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+        a = simd::smlad(simd::ext_even(wv), simd::ext_even_add(off, xv), a);
+        a = simd::smlad(simd::ext_odd(wv), simd::ext_odd_add(off, xv), a);
     }
-    // The last n mod 4 inputs; rows are indexed in place (no array of row slices to build).
-    if !xt.is_empty() {
-        for (r, a) in acc.iter_mut().enumerate() {
-            let row = &w[r * stride + body..r * stride + n];
-            *a = row.iter().zip(xt).fold(*a, |s, (&w, &v)| {
-                s.wrapping_add(i32::from(w as i8) * (i32::from(v as i8) + offset))
-            });
-        }
-    }
-    acc
+    w[body..n].iter().zip(&x[body..]).fold(a, |s, (&w, &v)| {
+        s.wrapping_add(i32::from(w as i8) * (i32::from(v as i8) + offset))
+    })
 }
 
-/// Calls `each(row, Σ_d W[row, d] · (x[d] + offset))` for every row of the `[rows, x.len()]`
-/// int8 matrix `w`, [`ROWS`] rows per pass.
+/// Four-row passes over the `[rows, x.len()]` int8 matrix `w` ([`simd::Dot4Rows`]: each
+/// input word loaded once for four rows), the last `n mod 4` columns as one more word: the
+/// last four weights of each row against the input bytes they meet, the ones already
+/// counted neutralized ([`simd::tail_word`]), so no byte outside a row is read. The
+/// kernels run passes at c0 = 0, 4, 8, … with the last one at `rows − 4` (overlapping the
+/// one before when `rows` is not a multiple of 4; the rows already done are skipped).
+/// `None` (fewer than four inputs or rows, or an offset whose negation is no int8): the
+/// kernels go row by row with [`dot_i8_row`].
 #[inline(always)]
-fn for_each_dot_i8(w: &[u8], rows: usize, x: &[u8], offset: i32, mut each: impl FnMut(usize, i32)) {
-    let n = x.len();
-    let mut c = 0;
-    // One call site for `each`, so that it is inlined.
-    while c < rows {
-        let (acc, k) = if c + ROWS <= rows {
-            (dot_i8::<ROWS>(&w[c * n..], n, x, offset), ROWS)
-        } else {
-            let [a] = dot_i8::<1>(&w[c * n..], n, x, offset);
-            ([a, 0, 0, 0], 1)
-        };
-        for (r, &a) in acc[..k].iter().enumerate() {
-            each(c + r, a);
-        }
-        c += k;
-    }
+fn four_rows<'a>(w: &'a [u8], rows: usize, x: &'a [u8], offset: i32) -> Option<simd::Dot4Rows<'a>> {
+    let tail = simd::tail_word(x, offset)?;
+    simd::Dot4Rows::new(w, rows, x, simd::pack2(offset), tail)
+}
+
+/// `&s[c..c + 4]` as an array (`None` past the end).
+#[inline(always)]
+fn block4<T>(s: &[T], c: usize) -> Option<&[T; ROWS]> {
+    s.get(c..c + ROWS)?.try_into().ok()
 }
 
 /// IEEE float16 bits to f32, exactly (normals, subnormals, infinities, NaN payloads).
@@ -377,25 +355,7 @@ pub fn quantize_row(x: &[f32], q: &mut [i8], mode: InputQuantization) -> (f32, i
                 return (1.0, 0);
             }
             let sf = (rmax - rmin) / 255.0f32;
-            let (qmin, qmax) = (-128.0f64, 127.0f64);
-            let scale = (f64::from(rmax) - f64::from(rmin)) / (qmax - qmin);
-            let (rmin, rmax) = (f64::from(rmin), f64::from(rmax));
-            let zp_from_min = qmin - rmin / scale;
-            let zp_from_max = qmax - rmax / scale;
-            let err_min = libm::fabs(qmin) + libm::fabs(rmin / scale);
-            let err_max = libm::fabs(qmax) + libm::fabs(rmax / scale);
-            let zp_real = if err_min < err_max {
-                zp_from_min
-            } else {
-                zp_from_max
-            };
-            let zp = if zp_real <= qmin {
-                -128
-            } else if zp_real >= qmax {
-                127
-            } else {
-                libm::round(zp_real) as i32
-            };
+            let zp = asymmetric_zero_point(rmin, rmax);
             let inv = 1.0f32 / sf;
             for (v, o) in x.iter().zip(q.iter_mut()) {
                 let r = zp + round_half_away_to_i32(v * inv);
@@ -404,6 +364,69 @@ pub fn quantize_row(x: &[f32], q: &mut [i8], mode: InputQuantization) -> (f32, i
             (sf, zp)
         }
     }
+}
+
+/// TFLite's asymmetric zero point of the range `[rmin, rmax]` (rmin ≤ 0 ≤ rmax, not both
+/// 0), in f64 as `AsymmetricQuantizeFloats` computes it: the candidate from `rmin` or from
+/// `rmax` with the smaller error, clamped, rounded half away.
+fn asymmetric_zero_point_f64(rmin: f32, rmax: f32) -> i32 {
+    let (qmin, qmax) = (-128.0f64, 127.0f64);
+    let scale = (f64::from(rmax) - f64::from(rmin)) / (qmax - qmin);
+    let (rmin, rmax) = (f64::from(rmin), f64::from(rmax));
+    let zp_from_min = qmin - rmin / scale;
+    let zp_from_max = qmax - rmax / scale;
+    let err_min = libm::fabs(qmin) + libm::fabs(rmin / scale);
+    let err_max = libm::fabs(qmax) + libm::fabs(rmax / scale);
+    let zp_real = if err_min < err_max {
+        zp_from_min
+    } else {
+        zp_from_max
+    };
+    if zp_real <= qmin {
+        -128
+    } else if zp_real >= qmax {
+        127
+    } else {
+        libm::round(zp_real) as i32
+    }
+}
+
+/// [`asymmetric_zero_point_f64`] without f64 arithmetic on all but a few ranges.
+///
+/// With a = −rmin, b = rmax, both candidates are exactly −128 + V, V = 255·a / (a + b) ∈
+/// [0, 255] (127 − 255·b/(a+b) = −128 + 255·a/(a+b)); TFLite's f64 value is within 2e-13 of
+/// it. Here v = fl(fl(255·a) / fl(a + b)) in f32: for a ∈ [2^-100, 2^100], b ∈ [0, 2^100]
+/// each operand is a finite normal, so |v − V| ≤ 255·(3·2^-24 + O(2^-48)) + 2^-150 <
+/// 4.6e-5. Where v's fraction is more than 2^-13 (1.2e-4) away from 1/2, V and TFLite's
+/// value lie strictly on the same side of the same half-integer, so both round to −128 +
+/// nearest(v), which lies in [−128, 127] (TFLite's clamp then changes nothing). a = 0
+/// gives −128 in both (V = 0 exactly; TFLite picks the candidate from rmin, error 128).
+/// Any other range (near ties, infinities, extreme exponents) takes the f64 formula.
+/// `zero_point_fast_path_equals_f64` checks this over millions of ranges, ties included.
+#[inline]
+fn asymmetric_zero_point(rmin: f32, rmax: f32) -> i32 {
+    const BIG: f32 = 1.267_650_6e30; // 2^100
+    const SMALL: f32 = 7.888_609e-31; // 2^-100
+    const NEAR: f32 = 1.0 / 8192.0; // 2^-13
+    let (a, b) = (-rmin, rmax);
+    // NaN fails every comparison and falls through.
+    if a <= BIG && b <= BIG && b >= 0.0 {
+        if a == 0.0 {
+            return -128;
+        }
+        if a >= SMALL {
+            let v = (255.0 * a) / (a + b);
+            let t = v as i32; // v ∈ [0, 256): truncation is the floor
+            let f = v - t as f32; // exact
+            if f < 0.5 - NEAR {
+                return t - 128;
+            }
+            if f > 0.5 + NEAR {
+                return t - 127;
+            }
+        }
+    }
+    asymmetric_zero_point_f64(rmin, rmax)
 }
 
 /// Weight scales of an int8 weight tensor: one for the tensor or one per output channel.
@@ -453,14 +476,36 @@ pub fn fully_connected_hybrid(
     if in_dim == 0 || out_dim == 0 || scratch.len() < in_dim {
         return;
     }
-    for (c, out) in output.iter_mut().enumerate() {
-        *out = bias.map_or(0.0, |b| b.get(c % out_dim));
-    }
     if input.iter().all(|&v| v == 0.0) {
-        output.iter_mut().for_each(|y| *y = activation.apply(*y));
+        for (c, out) in output.iter_mut().enumerate() {
+            *out = activation.apply(bias.map_or(0.0, |b| b.get(c % out_dim)));
+        }
         return;
     }
     let q = &mut scratch[..in_dim];
+    // Bias and per-channel scales as native f32 where they are (aligned in the model, or
+    // in the arena); anything else is read value by value.
+    let bias_f32: Option<&[f32]> = match bias {
+        None => Some(&[][..]),
+        Some(FloatData::Native(b)) => Some(b),
+        Some(FloatData::LittleEndian(b)) => aligned(b),
+        Some(FloatData::Half(_)) => None,
+    }
+    .filter(|b| b.is_empty() || b.len() >= out_dim);
+    let channel_scales: Option<&[f32]> = match scales {
+        WeightScales::PerChannel(b) => aligned(b).filter(|s| s.len() >= out_dim),
+        WeightScales::PerTensor(_) => None,
+    };
+    let (lo, hi) = match activation {
+        FloatActivation::None => (f32::NEG_INFINITY, f32::INFINITY),
+        FloatActivation::Relu => (0.0, f32::INFINITY),
+        FloatActivation::ReluN1To1 => (-1.0, 1.0),
+        FloatActivation::Relu6 => (0.0, 6.0),
+    };
+    let w: &[u8] = bytemuck::cast_slice(weights);
+    if w.len() < out_dim * in_dim {
+        return;
+    }
     for (x, y) in input
         .chunks_exact(in_dim)
         .zip(output.chunks_exact_mut(out_dim))
@@ -468,20 +513,97 @@ pub fn fully_connected_hybrid(
         let (sf, zp) = quantize_row(x, q, mode);
         // Σ W·q − rowsum·zp = Σ W·(q − zp) in wrapping i32: the zero point rides along as
         // the input offset.
-        let w: &[u8] = bytemuck::cast_slice(weights);
-        if w.len() < out_dim * in_dim {
-            return;
-        }
         let qb: &[u8] = bytemuck::cast_slice(&*q);
-        for_each_dot_i8(w, out_dim, qb, zp.wrapping_neg(), |c, dot| {
-            let scale = match scales {
-                WeightScales::PerTensor(s) => sf * s,
-                WeightScales::PerChannel(_) => sf * scales.channel(c),
+        let scale = match (scales, channel_scales) {
+            (WeightScales::PerTensor(s), _) => HybridScale::One(sf * s),
+            (_, Some(cs)) => HybridScale::Rows(sf, cs),
+            (s, None) => HybridScale::Data(sf, s),
+        };
+        let slow = |c: usize, a: i32| {
+            let b = bias.map_or(0.0, |b| b.get(c));
+            activation.apply(b + a as f32 * scale.at(c))
+        };
+        let Some(mut d) = four_rows(w, out_dim, qb, zp.wrapping_neg()) else {
+            for (c, o) in y.iter_mut().enumerate() {
+                *o = slow(c, dot_i8_row(&w[c * in_dim..], qb, zp.wrapping_neg()));
+            }
+            continue;
+        };
+        let mut c = 0;
+        while c < out_dim {
+            let c0 = c.min(out_dim - ROWS);
+            let acc = d.pass(c0);
+            let Ok(y4) = <&mut [f32; ROWS]>::try_from(&mut y[c0..c0 + ROWS]) else {
+                return;
             };
-            y[c] += dot as f32 * scale;
-        });
+            let b4 = match bias_f32 {
+                Some([]) => [0.0; ROWS],
+                Some(b) => match block4(b, c0) {
+                    Some(b) => *b,
+                    None => return,
+                },
+                None => core::array::from_fn(|r| bias.map_or(0.0, |b| b.get(c0 + r))),
+            };
+            let s4 = match scale {
+                HybridScale::One(s) => [s; ROWS],
+                HybridScale::Rows(sf, cs) => match block4(cs, c0) {
+                    Some(cs) => cs.map(|s| sf * s),
+                    None => return,
+                },
+                HybridScale::Data(..) => core::array::from_fn(|r| scale.at(c0 + r)),
+            };
+            hybrid4(&acc, c - c0, y4, &b4, &s4, lo, hi);
+            c = c0 + ROWS;
+        }
     }
-    output.iter_mut().for_each(|y| *y = activation.apply(*y));
+}
+
+/// The scale of row `c`'s integer sum in the hybrid kernel: `sf · s_w`.
+#[derive(Clone, Copy)]
+enum HybridScale<'a> {
+    /// Per-tensor weight scale, already times sf.
+    One(f32),
+    /// sf and native per-channel scales.
+    Rows(f32, &'a [f32]),
+    /// sf and scales read byte-wise.
+    Data(f32, WeightScales<'a>),
+}
+
+impl HybridScale<'_> {
+    #[inline(always)]
+    fn at(self, c: usize) -> f32 {
+        match self {
+            HybridScale::One(s) => s,
+            HybridScale::Rows(sf, s) => sf * s[c],
+            HybridScale::Data(sf, s) => sf * s.channel(c),
+        }
+    }
+}
+
+/// `y[r] = act(bias[r] + acc[r] · scale[r])` for rows `skip..4` of a pass of the hybrid
+/// kernel, the activation as `lo`/`hi` bounds (NaN passes). The same f32 operations as
+/// TFLite's: the output starts at the bias (0.0 without one, which turns a −0.0 product
+/// into +0.0, as there), the scaled sum is added once.
+#[inline(never)]
+fn hybrid4(
+    acc: &[i32; ROWS],
+    skip: usize,
+    y: &mut [f32; ROWS],
+    bias: &[f32; ROWS],
+    scale: &[f32; ROWS],
+    lo: f32,
+    hi: f32,
+) {
+    for r in skip..ROWS {
+        let v = bias[r] + acc[r] as f32 * scale[r];
+        y[r] = if v < lo {
+            lo
+        } else if v > hi {
+            hi
+        } else {
+            v
+        };
+    }
 }
 
 /// Requantization of an int8 FULLY_CONNECTED accumulator.
@@ -516,6 +638,13 @@ pub struct Int8FcParams {
     pub act_max: i32,
 }
 
+/// Bias `c` from little-endian i32 bytes (0 past the end: no bias).
+#[inline(never)]
+fn bias_i32(bias: &[u8], c: usize) -> i32 {
+    bias.get(4 * c..4 * c + 4)
+        .map_or(0, |b| i32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+}
+
 /// Int8 FULLY_CONNECTED, TFLite's reference integer kernel:
 /// `acc = Σ_d W[c, d] · (x[b, d] + input_offset) + bias[c]`,
 /// `y = clamp(MBQM(acc, M_c, shift_c) + output_offset, act_min, act_max)`.
@@ -539,35 +668,104 @@ pub fn fully_connected_i8(
     if w.len() < out_dim * in_dim {
         return;
     }
+    // The bias as native i32 where it is aligned (it is, in place in an aligned model);
+    // otherwise (or absent) the byte-wise read.
+    let bias_words: Option<&[i32]> = aligned(bias).filter(|b| b.len() >= out_dim);
+    let (multipliers, shifts) = match requantize {
+        Requantize::PerTensor { .. } => (&[][..], &[][..]),
+        Requantize::PerChannel {
+            multipliers,
+            shifts,
+        } => {
+            if multipliers.len() < out_dim || shifts.len() < out_dim {
+                return;
+            }
+            (multipliers, shifts)
+        }
+    };
     for (x, y) in input
         .chunks_exact(in_dim)
         .zip(output.chunks_exact_mut(out_dim))
     {
         let x: &[u8] = bytemuck::cast_slice(x);
-        for_each_dot_i8(w, out_dim, x, params.input_offset, |c, mut acc| {
-            if let Some(b) = bias.get(4 * c..4 * c + 4) {
-                acc = acc.wrapping_add(i32::from_le_bytes([b[0], b[1], b[2], b[3]]));
+        let (m_t, s_t) = match requantize {
+            Requantize::PerTensor { multiplier, shift } => (multiplier, shift),
+            Requantize::PerChannel { .. } => (0, 0),
+        };
+        let Some(mut d) = four_rows(w, out_dim, x, params.input_offset) else {
+            for (c, o) in y.iter_mut().enumerate() {
+                let acc = dot_i8_row(&w[c * in_dim..], x, params.input_offset);
+                let b = bias_i32(bias, c);
+                *o = match requantize {
+                    Requantize::PerTensor { .. } => requantize_one(acc, b, m_t, s_t, &params),
+                    Requantize::PerChannel { .. } => {
+                        requantize_one(acc, b, multipliers[c], i32::from(shifts[c]), &params)
+                    }
+                };
             }
-            let (m, s) = match requantize {
-                Requantize::PerTensor { multiplier, shift } => (multiplier, shift),
-                Requantize::PerChannel {
-                    multipliers,
-                    shifts,
-                } => (
-                    multipliers.get(c).copied().unwrap_or(0),
-                    i32::from(shifts.get(c).copied().unwrap_or(0)),
-                ),
+            continue;
+        };
+        let mut c = 0;
+        while c < out_dim {
+            let c0 = c.min(out_dim - ROWS);
+            let acc = d.pass(c0);
+            let Ok(y4) = <&mut [i8; ROWS]>::try_from(&mut y[c0..c0 + ROWS]) else {
+                return;
             };
-            // Saturating: a requantization that already saturated at i32::MIN must not wrap
-            // to a large positive value when the zero point is added.
-            // `max` then `min` (not `clamp`): no panic path for a malformed range, the same
-            // value whenever act_min <= act_max.
-            let v =
-                multiply_by_quantized_multiplier(acc, m, s).saturating_add(params.output_offset);
-            if let Some(o) = y.get_mut(c) {
-                *o = v.max(params.act_min).min(params.act_max) as i8;
+            let b4 = match bias_words.and_then(|b| block4(b, c0)) {
+                Some(b) => *b,
+                None => core::array::from_fn(|r| bias_i32(bias, c0 + r)),
+            };
+            match (block4(multipliers, c0), block4(shifts, c0)) {
+                (Some(m), Some(s)) => requantize4_per_channel(&acc, c - c0, y4, &b4, m, s, &params),
+                _ => requantize4(&acc, c - c0, y4, &b4, m_t, s_t, &params),
             }
-        });
+            c = c0 + ROWS;
+        }
+    }
+}
+
+/// `y = clamp(MBQM(acc + bias, M, shift) + output_offset, act_min, act_max)` for a few rows.
+/// Saturating: a requantization that already saturated at i32::MIN must not wrap to a large
+/// positive value when the zero point is added. `max` then `min` (not `clamp`): no panic
+/// path for a malformed range, the same value whenever act_min <= act_max.
+#[inline(always)]
+fn requantize_one(acc: i32, bias: i32, m: i32, s: i32, p: &Int8FcParams) -> i8 {
+    let v = multiply_by_quantized_multiplier(acc.wrapping_add(bias), m, s)
+        .saturating_add(p.output_offset);
+    v.max(p.act_min).min(p.act_max) as i8
+}
+
+/// [`requantize_one`] over rows `skip..4` of a pass with one multiplier (out of line: a
+/// tight loop with every register free, after the dot products).
+#[inline(never)]
+fn requantize4(
+    acc: &[i32; ROWS],
+    skip: usize,
+    y: &mut [i8; ROWS],
+    bias: &[i32; ROWS],
+    m: i32,
+    s: i32,
+    p: &Int8FcParams,
+) {
+    for r in skip..ROWS {
+        y[r] = requantize_one(acc[r], bias[r], m, s, p);
+    }
+}
+
+/// [`requantize_one`] over rows `skip..4` of a pass, one multiplier and shift per row.
+#[inline(never)]
+fn requantize4_per_channel(
+    acc: &[i32; ROWS],
+    skip: usize,
+    y: &mut [i8; ROWS],
+    bias: &[i32; ROWS],
+    m: &[i32; ROWS],
+    s: &[i8; ROWS],
+    p: &Int8FcParams,
+) {
+    for r in skip..ROWS {
+        y[r] = requantize_one(acc[r], bias[r], m[r], i32::from(s[r]), p);
     }
 }
 
@@ -712,6 +910,31 @@ mod tests {
                 2 => 0,
                 _ => self.next() as i8,
             }
+        }
+    }
+
+    /// Every row's sum as the kernels drive [`four_rows`] (or [`dot_i8_row`]).
+    fn for_each_dot_i8(
+        w: &[u8],
+        rows: usize,
+        x: &[u8],
+        offset: i32,
+        mut each: impl FnMut(usize, i32),
+    ) {
+        let n = x.len();
+        match four_rows(w, rows, x, offset) {
+            Some(mut d) => {
+                let mut c = 0;
+                while c < rows {
+                    let c0 = c.min(rows - ROWS);
+                    let acc = d.pass(c0);
+                    for (r, &a) in acc.iter().enumerate().skip(c - c0) {
+                        each(c0 + r, a);
+                    }
+                    c = c0 + ROWS;
+                }
+            }
+            None => (0..rows).for_each(|c| each(c, dot_i8_row(&w[c * n..], x, offset))),
         }
     }
 
@@ -881,6 +1104,60 @@ mod tests {
         let mut q = [0i8; 3];
         quantize_row(&[1.0, 3.0, 6.0], &mut q, InputQuantization::Asymmetric);
         assert_eq!(q, [-85, 0, 127]);
+    }
+
+    #[test]
+    fn zero_point_fast_path_equals_f64() {
+        let check = |rmin: f32, rmax: f32| {
+            if rmin <= 0.0 && rmax >= 0.0 && rmin != rmax {
+                assert_eq!(
+                    asymmetric_zero_point(rmin, rmax),
+                    asymmetric_zero_point_f64(rmin, rmax),
+                    "rmin {rmin:e} ({:#x}) rmax {rmax:e} ({:#x})",
+                    rmin.to_bits(),
+                    rmax.to_bits()
+                );
+            }
+        };
+        // Small integers and their ratios: exact ties (a = b, 255·a = (k + 1/2)·(a + b)).
+        for a in 0..=300 {
+            for b in 0..=300 {
+                check(-(a as f32), b as f32);
+                check(-(a as f32) / 7.0, b as f32 / 7.0);
+                check(-(a as f32) * 1e-30, b as f32 * 1e-30);
+            }
+        }
+        // Ranges at and around every half-integer V = k + 1/2: b = 1, a = (k + ½)/(254.5 − k),
+        // and a few thousand ulps either side, at several magnitudes.
+        for k in 0..255 {
+            let v = k as f64 + 0.5;
+            let a0 = (v / (255.0 - v)) as f32;
+            for scale in [1.0f32, 3.0, 1e-20, 1e20, 2f32.powi(-100), 2f32.powi(99)] {
+                for d in -3000i32..=3000 {
+                    let a = f32::from_bits((a0.to_bits() as i32 + d) as u32);
+                    check(-a * scale, scale);
+                    check(-scale, scale / a);
+                }
+            }
+        }
+        // Random bit patterns over the whole range, extremes and specials included.
+        let mut rng = Rng(0x0123_4567_89ab_cdef);
+        let mut f = |rng: &mut Rng| {
+            let r = rng.next();
+            match r % 8 {
+                0 => 0.0,
+                1 => f32::INFINITY,
+                2 => f32::from_bits((r >> 8) as u32 & 0x7f7f_ffff),
+                _ => f32::from_bits(0x3f80_0000 + ((r >> 8) as u32 % (60 << 23)) - (30 << 23)),
+            }
+        };
+        for _ in 0..2_000_000 {
+            let (a, b) = (f(&mut rng), f(&mut rng));
+            check(-a, b);
+        }
+        check(-f32::MAX, f32::MAX);
+        check(-f32::from_bits(1), f32::MAX);
+        check(-f32::MAX, f32::from_bits(1));
     }
 
     #[test]

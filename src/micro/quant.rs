@@ -24,9 +24,17 @@ pub fn quantize_i8(x: f32, scale: f32, zero_point: i32) -> i8 {
 /// assert_eq!(dequantize_i8(-1, 0.5, -3), 1.0);
 /// ```
 pub fn dequantize_i8(q: i8, scale: f32, zero_point: i32) -> f32 {
-    // The product of an f32 and a small integer is exact in f64, so one rounding to f32
-    // matches TFLite's double-precision product.
-    (f64::from(scale) * f64::from(i32::from(q) - zero_point)) as f32
+    // TFLite multiplies in f64 and rounds to f32. With |d| ≤ 2^24, d is exact in f32 and
+    // the product of 24 and 25 significant bits is exact in f64 (49 ≤ 53), so TFLite's
+    // result is the exact product rounded once to f32 (subnormal and infinite results
+    // included: f64 reaches past f32's range both ways), which is what an f32 multiply
+    // gives. Other d (zero points far outside int8) keep the f64 product.
+    let d = i32::from(q) - zero_point;
+    if d.unsigned_abs() <= 1 << 24 {
+        scale * d as f32
+    } else {
+        (f64::from(scale) * f64::from(d)) as f32
+    }
 }
 
 #[cfg(test)]
@@ -40,6 +48,39 @@ mod tests {
         assert_eq!(quantize_i8(-1000.0, 0.1, 5), -128);
         assert_eq!(quantize_i8(f32::NAN, 0.1, 7), 7);
         assert_eq!(quantize_i8(1.0, 0.5, -128), -126);
+    }
+
+    #[test]
+    fn dequantize_in_f32_equals_the_f64_product() {
+        // Scales over the whole f32 range (subnormal, near overflow, random mantissas)
+        // times every int8 value and zero points inside and far outside int8.
+        let mut r = 0x2545_f491_4f6c_dd1du64;
+        let mut scales = vec![
+            f32::from_bits(1),
+            f32::MIN_POSITIVE,
+            f32::MAX,
+            1.0,
+            0.1,
+            3e-39,
+        ];
+        for _ in 0..4000 {
+            r ^= r << 13;
+            r ^= r >> 7;
+            r ^= r << 17;
+            scales.push(f32::from_bits((r as u32) & 0x7fff_ffff).min(f32::MAX));
+        }
+        for s in scales {
+            for zp in [-128, -1, 0, 5, 127, 1 << 24, -(1 << 24) - 200, i32::MAX / 2] {
+                for q in i8::MIN..=i8::MAX {
+                    let want = (f64::from(s) * f64::from(i32::from(q) - zp)) as f32;
+                    let got = dequantize_i8(q, s, zp);
+                    assert!(
+                        got.to_bits() == want.to_bits() || (got.is_nan() && want.is_nan()),
+                        "{s:e} {zp} {q}: {got:e} vs {want:e}"
+                    );
+                }
+            }
+        }
     }
 
     #[test]

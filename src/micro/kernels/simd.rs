@@ -154,17 +154,28 @@ pub(crate) struct Dot4 {
     pub words: usize,
     /// The input offset in both 16-bit lanes ([`pack2`]).
     pub off: u32,
+    /// The tail word: four input bytes that meet the four weight bytes ending `back` bytes
+    /// after the last word (bytes that were already counted are the negated offset, so they
+    /// add zero).
+    pub tail: u32,
+    /// 0 for no tail word; else how far the weights step back before the tail word
+    /// (4 − n mod 4). Cleared by the call.
+    pub back: usize,
     /// Out: the four wrapping i32 sums.
     pub acc: [i32; 4],
 }
 
-/// Four rows times `words` input words: the inner loop of the int8 dot product, 26
-/// instructions per 16 multiply-accumulates, with all 14 usable registers (hence a naked
-/// function: inline assembly may not take r7, the Thumb frame pointer).
+/// Four rows times `words` input words, then the optional tail word: the inner loop of the
+/// int8 dot product, 25 instructions per 16 multiply-accumulates, with all 14 usable
+/// registers (hence a naked function: inline assembly may not take r7, the Thumb frame
+/// pointer). Rows 1..3 are addressed from row 0's pointer (`stride`, `2·stride`,
+/// `3·stride`), so one pointer advances. The tail runs through the same loop once more,
+/// with the input pointer at the struct's `tail` field and the weights stepped back.
 ///
 /// # Safety
 /// `a.x` must be readable for `4 · a.words` bytes and, for each r in 0..4,
-/// `a.w + r · a.stride` for `4 · a.words` bytes.
+/// `a.w + r · a.stride` for `4 · a.words` bytes, and for `4 · a.words + 4 − a.back` bytes
+/// when `a.back` is not 0 (then `a.back` ≤ 4 ≤ `4 · a.words + 4 − a.back`).
 #[cfg(tflite_arm_dsp)]
 #[unsafe(naked)]
 pub(crate) unsafe extern "C" fn dot4_words(a: *mut Dot4) {
@@ -176,7 +187,7 @@ pub(crate) unsafe extern "C" fn dot4_words(a: *mut Dot4) {
         "ldr r3, [r0, #12]",
         "ldr r5, [r0, #16]",
         "ldr r0, [r0, #0]",
-        "add r4, r0, r1",
+        "add r4, r1, r1, lsl #1",
         "add r3, r2, r3, lsl #2",
         "movs r6, #0",
         "movs r7, #0",
@@ -198,8 +209,7 @@ pub(crate) unsafe extern "C" fn dot4_words(a: *mut Dot4) {
         "sxtb16 r12, r12, ror #8",
         "smlad r8, lr, r10, r8",
         "smlad r8, r12, r11, r8",
-        "ldr r12, [r4, r1, lsl #1]",
-        "add r4, r4, #4",
+        "ldr r12, [r0, r4]",
         "sxtb16 lr, r12",
         "sxtb16 r12, r12, ror #8",
         "smlad r9, lr, r10, r9",
@@ -212,34 +222,151 @@ pub(crate) unsafe extern "C" fn dot4_words(a: *mut Dot4) {
         "cmp r2, r3",
         "bne 1b",
         "2:",
+        "ldr r12, [sp]",
+        "ldr lr, [r12, #24]",
+        "cmp lr, #0",
+        "beq 3f",
+        "sub r0, r0, lr",
+        "mov r10, #0",
+        "str r10, [r12, #24]",
+        "add r2, r12, #20",
+        "add r3, r12, #24",
+        "b 1b",
+        "3:",
         "pop {{r0}}",
-        "add r0, r0, #20",
+        "add r0, r0, #28",
         "stm r0, {{r6-r9}}",
         "pop {{r4-r11, pc}}",
     )
 }
 
-/// `[Σ_{d < 4·words} W[r, d] · (x[d] + offset)]` for rows r = 0..4 of `w` at `stride`, with
-/// `words = x.len() / 4` and the offset packed by [`pack2`]; zeros if `w` is too short.
+/// Four-row passes over one `[rows, n]` int8 matrix against one input: the call's
+/// arguments are set up once, each pass only moves the weight pointer.
 #[cfg(tflite_arm_dsp)]
-#[inline(always)]
-pub(crate) fn dot4(w: &[u8], stride: usize, x: &[u8], off: u32) -> [i32; 4] {
-    let words = x.len() / 4;
-    if stride < 4 * words || w.len() < 3 * stride + 4 * words {
-        return [0; 4];
+pub(crate) struct Dot4Rows<'a> {
+    a: Dot4,
+    w: &'a [u8],
+    rows: usize,
+    back: usize,
+}
+
+#[cfg(tflite_arm_dsp)]
+impl<'a> Dot4Rows<'a> {
+    /// `None` unless `rows ≥ 4`, `n = x.len() ≥ 4` and `w` holds `rows · n` bytes; the
+    /// offset packed by [`pack2`], `tail` from [`tail_word`].
+    #[inline(always)]
+    pub(crate) fn new(w: &'a [u8], rows: usize, x: &'a [u8], off: u32, tail: u32) -> Option<Self> {
+        let n = x.len();
+        if rows < 4 || n < 4 || w.len() / n < rows {
+            return None;
+        }
+        let back = if n % 4 == 0 { 0 } else { 4 - n % 4 };
+        Some(Dot4Rows {
+            a: Dot4 {
+                w: w.as_ptr(),
+                stride: n,
+                x: x.as_ptr(),
+                words: n / 4,
+                off,
+                tail,
+                back,
+                acc: [0; 4],
+            },
+            w,
+            rows,
+            back,
+        })
     }
-    let mut a = Dot4 {
-        w: w.as_ptr(),
-        stride,
-        x: x.as_ptr(),
-        words,
-        off,
-        acc: [0; 4],
-    };
-    // SAFETY: checked above: row r spans w[r·stride .. r·stride + 4·words] ⊂ w, and x holds
-    // 4·words bytes; `a` is a valid exclusive reference.
-    unsafe { dot4_words(&mut a) };
-    a.acc
+
+    /// `[Σ_{d < n} W[c0 + r, d] · (x[d] + offset)]` for r = 0..4, with `c0` limited to
+    /// `rows − 4`.
+    #[inline(always)]
+    pub(crate) fn pass(&mut self, c0: usize) -> [i32; 4] {
+        let c0 = c0.min(self.rows - 4);
+        let n = self.a.stride;
+        self.a.w = self.w[c0 * n..].as_ptr();
+        self.a.back = self.back;
+        // SAFETY: `new` checked rows·n ≤ w.len() and n ≥ 4; with c0 + 4 ≤ rows, each row
+        // c0 + r spans w[(c0 + r)·n .. (c0 + r + 1)·n] ⊂ w; the words read its first
+        // 4·(n/4) bytes and the tail word its last 4; x holds n bytes; `self.a` is a valid
+        // exclusive reference.
+        unsafe { dot4_words(&mut self.a) };
+        self.a.acc
+    }
+}
+
+/// The same sums as the DSP [`Dot4Rows`], lane by lane through the emulated
+/// instructions, in the same order (words, then the tail word against the weights ending
+/// each row).
+#[cfg(not(tflite_arm_dsp))]
+pub(crate) struct Dot4Rows<'a> {
+    w: &'a [u8],
+    rows: usize,
+    x: &'a [u8],
+    off: u32,
+    tail: u32,
+}
+
+#[cfg(not(tflite_arm_dsp))]
+impl<'a> Dot4Rows<'a> {
+    /// `None` unless `rows ≥ 4`, `n = x.len() ≥ 4` and `w` holds `rows · n` bytes.
+    #[inline(always)]
+    pub(crate) fn new(w: &'a [u8], rows: usize, x: &'a [u8], off: u32, tail: u32) -> Option<Self> {
+        let n = x.len();
+        if rows < 4 || n < 4 || w.len() / n < rows {
+            return None;
+        }
+        Some(Dot4Rows {
+            w,
+            rows,
+            x,
+            off,
+            tail,
+        })
+    }
+
+    /// The sums of rows `c0 .. c0 + 4`, `c0` limited to `rows − 4`.
+    #[inline(always)]
+    pub(crate) fn pass(&mut self, c0: usize) -> [i32; 4] {
+        let (x, n) = (self.x, self.x.len());
+        let w = &self.w[c0.min(self.rows - 4) * n..];
+        let mut acc = [0i32; 4];
+        let word =
+            |b: &[u8], at: usize| u32::from_le_bytes([b[at], b[at + 1], b[at + 2], b[at + 3]]);
+        let mut step = |xv: u32, at: usize| {
+            let (xe, xo) = (ext_even_add(self.off, xv), ext_odd_add(self.off, xv));
+            for (r, a) in acc.iter_mut().enumerate() {
+                let wv = word(w, r * n + at);
+                *a = smlad(ext_even(wv), xe, *a);
+                *a = smlad(ext_odd(wv), xo, *a);
+            }
+        };
+        for k in 0..n / 4 {
+            step(word(x, 4 * k), 4 * k);
+        }
+        if n % 4 != 0 {
+            step(self.tail, n - 4);
+        }
+        acc
+    }
+}
+
+/// The input word that goes with the last four weights of each row when `x.len()` is not a
+/// multiple of 4: `x[n − 4 .. n]` with the first `4 − n mod 4` bytes (already counted by the
+/// last whole word) replaced by `−offset`, which the offset brings to zero. `None` when
+/// `x` is shorter than 4 or `−offset` is not an int8.
+#[inline(always)]
+pub(crate) fn tail_word(x: &[u8], offset: i32) -> Option<u32> {
+    let n = x.len();
+    if n < 4 || !(-127..=128).contains(&offset) {
+        return None;
+    }
+    let mut b = [x[n - 4], x[n - 3], x[n - 2], x[n - 1]];
+    let pad = offset.wrapping_neg() as i8 as u8;
+    for v in b.iter_mut().take((4 - n % 4) % 4) {
+        *v = pad;
+    }
+    Some(u32::from_le_bytes(b))
 }
 
 /// Arguments and results of [`dot4_f32_quads`].
