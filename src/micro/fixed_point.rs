@@ -94,12 +94,14 @@ pub fn rounding_divide_by_pot(x: i32, exponent: i32) -> i32 {
 /// monotonic: every out-of-range value clamps at the output's int8 bounds afterwards.
 #[inline(always)]
 pub fn multiply_by_quantized_multiplier(x: i32, multiplier: i32, shift: i32) -> i32 {
-    if (-31..0).contains(&shift) && multiplier >= 0 {
-        // The usual case (real multiplier < 0.5, total shift 32..=62), without 64-bit
-        // shifts: ⌊(p + 2^(s−1)) / 2^s⌋ = ⌊(⌊p / 2^(s−1)⌋ + 1) / 2⌋ with s = 31 − shift and
-        // ⌊p / 2^(s−1)⌋ = ⌊p / 2^31⌋ >> (−1 − shift). With 0 ≤ multiplier < 2^31 the
-        // product p lies in (−2^62, 2^62), so ⌊p / 2^31⌋ and every step fit an i32 and the
-        // result needs no saturation.
+    if (-31..0).contains(&shift) && multiplier > i32::MIN + 1 {
+        // The usual case (real multiplier < 0.5, total shift s = 31 − shift in 32..=62),
+        // without 64-bit shifts: ⌊(p + 2^(s−1)) / 2^s⌋ = ⌊(⌊p / 2^(s−1)⌋ + 1) / 2⌋ and
+        // ⌊p / 2^(s−1)⌋ = ⌊p / 2^31⌋ >> (−1 − shift), for any integer p. With |multiplier| ≤
+        // 2^31 − 2, −2^31·(2^31 − 1) ≤ p ≤ 2^31·(2^31 − 2), so t = ⌊p / 2^31⌋ lies in
+        // [−2^31 + 1, 2^31 − 2], t + 1 fits, and the result (|·| < 2^30) needs no
+        // saturation. (TFLite's multipliers are ≥ 0; not assuming it keeps the multiply a
+        // single signed 32×32→64 one.)
         let t = ((i64::from(x) * i64::from(multiplier)) >> 31) as i32;
         return ((t >> (-1 - shift)) + 1) >> 1;
     }
@@ -253,7 +255,20 @@ mod tests {
             1 << 30,
             -(1 << 30),
         ];
-        let ms = [0, 1, 1 << 30, i32::MAX, i32::MAX - 1, 1_457_483_484];
+        // Negative multipliers too (TFLite never makes them; the fast path takes them).
+        let ms = [
+            0,
+            1,
+            1 << 30,
+            i32::MAX,
+            i32::MAX - 1,
+            1_457_483_484,
+            -1,
+            i32::MIN + 2,
+            i32::MIN + 1,
+            i32::MIN,
+            -(1 << 30),
+        ];
         for shift in -40..=31 {
             for &x in &xs {
                 for &m in &ms {
@@ -267,7 +282,8 @@ mod tests {
             for _ in 0..20_000 {
                 let r = next();
                 let x = r as i32 >> (r >> 59);
-                let m = (r >> 32) as i32 & i32::MAX;
+                let m = (r >> 32) as i32;
+                let m = if r & 0x200 == 0 { m & i32::MAX } else { m };
                 // Ties: values whose dropped bits are exactly one half.
                 let x = if r & 0x100 == 0 { x } else { x & !0xff | 0x80 };
                 assert_eq!(

@@ -552,7 +552,7 @@ pub fn fully_connected_hybrid(
                 },
                 HybridScale::Data(..) => core::array::from_fn(|r| scale.at(c0 + r)),
             };
-            hybrid4(&acc, c - c0, y4, &b4, &s4, lo, hi);
+            hybrid4(&acc, y4, &b4, &s4, lo, hi);
             c = c0 + ROWS;
         }
     }
@@ -580,30 +580,36 @@ impl HybridScale<'_> {
     }
 }
 
-/// `y[r] = act(bias[r] + acc[r] · scale[r])` for rows `skip..4` of a pass of the hybrid
-/// kernel, the activation as `lo`/`hi` bounds (NaN passes). The same f32 operations as
-/// TFLite's: the output starts at the bias (0.0 without one, which turns a −0.0 product
-/// into +0.0, as there), the scaled sum is added once.
+/// `act(bias + acc · scale)`, the activation as `lo`/`hi` bounds (NaN passes).
+#[inline(always)]
+fn hybrid_one(acc: i32, bias: f32, scale: f32, lo: f32, hi: f32) -> f32 {
+    let v = bias + acc as f32 * scale;
+    if v < lo {
+        lo
+    } else if v > hi {
+        hi
+    } else {
+        v
+    }
+}
+
+/// [`hybrid_one`] over the four rows of a pass of the hybrid kernel. The same f32
+/// operations as TFLite's: the output starts at the bias (0.0 without one, which turns a
+/// −0.0 product into +0.0, as there), the scaled sum is added once. Rows an overlapping last
+/// pass shares with the one before are written again with the same value.
 #[inline(never)]
 fn hybrid4(
     acc: &[i32; ROWS],
-    skip: usize,
     y: &mut [f32; ROWS],
     bias: &[f32; ROWS],
     scale: &[f32; ROWS],
     lo: f32,
     hi: f32,
 ) {
-    for r in skip..ROWS {
-        let v = bias[r] + acc[r] as f32 * scale[r];
-        y[r] = if v < lo {
-            lo
-        } else if v > hi {
-            hi
-        } else {
-            v
-        };
-    }
+    y[0] = hybrid_one(acc[0], bias[0], scale[0], lo, hi);
+    y[1] = hybrid_one(acc[1], bias[1], scale[1], lo, hi);
+    y[2] = hybrid_one(acc[2], bias[2], scale[2], lo, hi);
+    y[3] = hybrid_one(acc[3], bias[3], scale[3], lo, hi);
 }
 
 /// Requantization of an int8 FULLY_CONNECTED accumulator.
@@ -717,8 +723,8 @@ pub fn fully_connected_i8(
                 None => core::array::from_fn(|r| bias_i32(bias, c0 + r)),
             };
             match (block4(multipliers, c0), block4(shifts, c0)) {
-                (Some(m), Some(s)) => requantize4_per_channel(&acc, c - c0, y4, &b4, m, s, &params),
-                _ => requantize4(&acc, c - c0, y4, &b4, m_t, s_t, &params),
+                (Some(m), Some(s)) => requantize4_per_channel(&acc, y4, &b4, m, s, &params),
+                _ => requantize4(&acc, y4, &b4, m_t, s_t, &params),
             }
             c = c0 + ROWS;
         }
@@ -736,37 +742,38 @@ fn requantize_one(acc: i32, bias: i32, m: i32, s: i32, p: &Int8FcParams) -> i8 {
     v.max(p.act_min).min(p.act_max) as i8
 }
 
-/// [`requantize_one`] over rows `skip..4` of a pass with one multiplier (out of line: a
-/// tight loop with every register free, after the dot products).
+/// [`requantize_one`] over the four rows of a pass with one multiplier (out of line: a
+/// straight run with every register free, after the dot products). Rows an overlapping
+/// last pass shares with the one before are written again with the same value.
 #[inline(never)]
 fn requantize4(
     acc: &[i32; ROWS],
-    skip: usize,
     y: &mut [i8; ROWS],
     bias: &[i32; ROWS],
     m: i32,
     s: i32,
     p: &Int8FcParams,
 ) {
-    for r in skip..ROWS {
-        y[r] = requantize_one(acc[r], bias[r], m, s, p);
-    }
+    y[0] = requantize_one(acc[0], bias[0], m, s, p);
+    y[1] = requantize_one(acc[1], bias[1], m, s, p);
+    y[2] = requantize_one(acc[2], bias[2], m, s, p);
+    y[3] = requantize_one(acc[3], bias[3], m, s, p);
 }
 
-/// [`requantize_one`] over rows `skip..4` of a pass, one multiplier and shift per row.
+/// [`requantize4`] with one multiplier and shift per row.
 #[inline(never)]
 fn requantize4_per_channel(
     acc: &[i32; ROWS],
-    skip: usize,
     y: &mut [i8; ROWS],
     bias: &[i32; ROWS],
     m: &[i32; ROWS],
     s: &[i8; ROWS],
     p: &Int8FcParams,
 ) {
-    for r in skip..ROWS {
-        y[r] = requantize_one(acc[r], bias[r], m[r], i32::from(s[r]), p);
-    }
+    y[0] = requantize_one(acc[0], bias[0], m[0], i32::from(s[0]), p);
+    y[1] = requantize_one(acc[1], bias[1], m[1], i32::from(s[1]), p);
+    y[2] = requantize_one(acc[2], bias[2], m[2], i32::from(s[2]), p);
+    y[3] = requantize_one(acc[3], bias[3], m[3], i32::from(s[3]), p);
 }
 
 /// Standalone float activations.
