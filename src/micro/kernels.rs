@@ -536,23 +536,30 @@ pub fn fully_connected_hybrid(
             let Ok(y4) = <&mut [f32; ROWS]>::try_from(&mut y[c0..c0 + ROWS]) else {
                 return;
             };
+            let zero = [0.0; ROWS];
+            let held;
             let b4 = match bias_f32 {
-                Some([]) => [0.0; ROWS],
+                Some([]) => &zero,
                 Some(b) => match block4(b, c0) {
-                    Some(b) => *b,
+                    Some(b) => b,
                     None => return,
                 },
-                None => core::array::from_fn(|r| bias.map_or(0.0, |b| b.get(c0 + r))),
+                None => {
+                    held = core::array::from_fn(|r| bias.map_or(0.0, |b| b.get(c0 + r)));
+                    &held
+                }
             };
-            let s4 = match scale {
-                HybridScale::One(s) => [s; ROWS],
+            match scale {
+                HybridScale::One(s) => hybrid4(&acc, y4, b4, 1.0, &[s; ROWS], lo, hi),
                 HybridScale::Rows(sf, cs) => match block4(cs, c0) {
-                    Some(cs) => cs.map(|s| sf * s),
+                    Some(cs) => hybrid4(&acc, y4, b4, sf, cs, lo, hi),
                     None => return,
                 },
-                HybridScale::Data(..) => core::array::from_fn(|r| scale.at(c0 + r)),
-            };
-            hybrid4(&acc, y4, &b4, &s4, lo, hi);
+                HybridScale::Data(..) => {
+                    let s4 = core::array::from_fn(|r| scale.at(c0 + r));
+                    hybrid4(&acc, y4, b4, 1.0, &s4, lo, hi)
+                }
+            }
             c = c0 + ROWS;
         }
     }
@@ -580,10 +587,11 @@ impl HybridScale<'_> {
     }
 }
 
-/// `act(bias + acc · scale)`, the activation as `lo`/`hi` bounds (NaN passes).
+/// `act(bias + acc · (sf · scale))`, the activation as `lo`/`hi` bounds (NaN passes).
+/// `sf = 1.0` for a scale already multiplied (x · 1.0 is x, exactly).
 #[inline(always)]
-fn hybrid_one(acc: i32, bias: f32, scale: f32, lo: f32, hi: f32) -> f32 {
-    let v = bias + acc as f32 * scale;
+fn hybrid_one(acc: i32, bias: f32, sf: f32, scale: f32, lo: f32, hi: f32) -> f32 {
+    let v = bias + acc as f32 * (sf * scale);
     if v < lo {
         lo
     } else if v > hi {
@@ -602,14 +610,15 @@ fn hybrid4(
     acc: &[i32; ROWS],
     y: &mut [f32; ROWS],
     bias: &[f32; ROWS],
+    sf: f32,
     scale: &[f32; ROWS],
     lo: f32,
     hi: f32,
 ) {
-    y[0] = hybrid_one(acc[0], bias[0], scale[0], lo, hi);
-    y[1] = hybrid_one(acc[1], bias[1], scale[1], lo, hi);
-    y[2] = hybrid_one(acc[2], bias[2], scale[2], lo, hi);
-    y[3] = hybrid_one(acc[3], bias[3], scale[3], lo, hi);
+    y[0] = hybrid_one(acc[0], bias[0], sf, scale[0], lo, hi);
+    y[1] = hybrid_one(acc[1], bias[1], sf, scale[1], lo, hi);
+    y[2] = hybrid_one(acc[2], bias[2], sf, scale[2], lo, hi);
+    y[3] = hybrid_one(acc[3], bias[3], sf, scale[3], lo, hi);
 }
 
 /// Requantization of an int8 FULLY_CONNECTED accumulator.
@@ -1168,6 +1177,71 @@ mod tests {
     }
 
     #[test]
+    fn hybrid_fc_equals_the_plain_loop_on_odd_sizes() {
+        let mut rng = Rng(0x5555_aaaa_1234_4321);
+        for in_dim in [1usize, 3, 4, 5, 6, 7, 50, 101] {
+            for rows in [1usize, 3, 4, 5, 9, 50] {
+                for mode in [InputQuantization::Symmetric, InputQuantization::Asymmetric] {
+                    let w: Vec<i8> = (0..rows * in_dim).map(|_| rng.i8()).collect();
+                    let x: Vec<f32> = (0..in_dim)
+                        .map(|_| (rng.next() % 2001) as f32 / 100.0 - 8.0)
+                        .collect();
+                    let bias: Vec<f32> = (0..rows).map(|_| rng.i8() as f32 / 16.0).collect();
+                    let cs: Vec<f32> = (0..rows)
+                        .map(|_| (1 + rng.next() % 99) as f32 / 997.0)
+                        .collect();
+                    let mut csb = vec![0u8; 4 * rows];
+                    for (c, v) in csb.chunks_exact_mut(4).zip(&cs) {
+                        c.copy_from_slice(&v.to_le_bytes());
+                    }
+                    let act = [
+                        FloatActivation::None,
+                        FloatActivation::Relu,
+                        FloatActivation::Relu6,
+                    ][(rng.next() % 3) as usize];
+                    for (scales, per_channel) in [
+                        (WeightScales::PerTensor(0.013), false),
+                        (WeightScales::PerChannel(&csb), true),
+                    ] {
+                        for b in [Some(FloatData::Native(&bias)), None] {
+                            let mut y = vec![0.0f32; rows];
+                            let mut scratch = vec![0i8; in_dim];
+                            fully_connected_hybrid(
+                                &x,
+                                &w,
+                                scales,
+                                b,
+                                &mut y,
+                                &mut scratch,
+                                in_dim,
+                                rows,
+                                mode,
+                                act,
+                            );
+                            let mut q = vec![0i8; in_dim];
+                            let (sf, zp) = quantize_row(&x, &mut q, mode);
+                            for c in 0..rows {
+                                let dot = (0..in_dim).fold(0i32, |a, d| {
+                                    a + i32::from(w[c * in_dim + d]) * (i32::from(q[d]) - zp)
+                                });
+                                let s = if per_channel { sf * cs[c] } else { sf * 0.013 };
+                                let mut want = b.map_or(0.0, |_| bias[c]);
+                                want += dot as f32 * s;
+                                let want = act.apply(want);
+                                assert_eq!(
+                                    y[c].to_bits(),
+                                    want.to_bits(),
+                                    "in {in_dim} rows {rows} {mode:?} c {c}"
+                                );
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
     fn hybrid_fc_by_hand() {
         // x = [1, -2] → symmetric: sf = 2/127, q = [64, -127] (63.5 rounds away to 64).
         // W = [[1, 2], [3, -1]] s_w = 0.5: dot0 = 64 - 254 = -190, dot1 = 192 + 127 = 319.
@@ -1204,6 +1278,75 @@ mod tests {
             FloatActivation::Relu,
         );
         assert_eq!(y, [0.0, 2.0]);
+    }
+
+    #[test]
+    fn int8_fc_equals_the_plain_loop_on_odd_sizes() {
+        use crate::micro::fixed_point::quantize_multiplier;
+        let mut rng = Rng(0x7777_1111_2222_9999);
+        for in_dim in [1usize, 2, 3, 4, 5, 6, 7, 50, 100, 101] {
+            for rows in [1usize, 2, 3, 4, 5, 6, 9, 50] {
+                let w: Vec<i8> = (0..rows * in_dim).map(|_| rng.i8()).collect();
+                let x: Vec<i8> = (0..in_dim).map(|_| rng.i8()).collect();
+                let mut bias = vec![0u8; 4 * rows];
+                for c in bias.chunks_exact_mut(4) {
+                    c.copy_from_slice(&((rng.next() as i32) >> 14).to_le_bytes());
+                }
+                let reals: Vec<f64> = (0..rows)
+                    .map(|_| (1 + rng.next() % 5000) as f64 * 1e-5)
+                    .collect();
+                let (ms, ss): (Vec<i32>, Vec<i8>) = reals
+                    .iter()
+                    .map(|&r| {
+                        let (m, s) = quantize_multiplier(r);
+                        (m, s as i8)
+                    })
+                    .unzip();
+                let p = Int8FcParams {
+                    input_offset: i32::from(rng.i8()).clamp(-127, 127),
+                    output_offset: i32::from(rng.i8()),
+                    act_min: if rng.next() % 2 == 0 { -128 } else { -3 },
+                    act_max: 127,
+                };
+                for per_channel in [false, true] {
+                    for b in [&bias[..], &[][..]] {
+                        let rq = if per_channel {
+                            Requantize::PerChannel {
+                                multipliers: &ms,
+                                shifts: &ss,
+                            }
+                        } else {
+                            Requantize::PerTensor {
+                                multiplier: ms[0],
+                                shift: i32::from(ss[0]),
+                            }
+                        };
+                        let mut y = vec![0i8; rows];
+                        fully_connected_i8(&x, &w, b, &mut y, in_dim, rows, p, rq);
+                        for c in 0..rows {
+                            let mut acc =
+                                dot_plain(&w[c * in_dim..(c + 1) * in_dim], &x, p.input_offset);
+                            if !b.is_empty() {
+                                acc += i32::from_le_bytes([
+                                    b[4 * c],
+                                    b[4 * c + 1],
+                                    b[4 * c + 2],
+                                    b[4 * c + 3],
+                                ]);
+                            }
+                            let k = if per_channel { c } else { 0 };
+                            let v = multiply_by_quantized_multiplier(acc, ms[k], i32::from(ss[k]))
+                                + p.output_offset;
+                            let want = v.clamp(p.act_min, p.act_max) as i8;
+                            assert_eq!(
+                                y[c], want,
+                                "in {in_dim} rows {rows} pc {per_channel} c {c}"
+                            );
+                        }
+                    }
+                }
+            }
+        }
     }
 
     #[test]
