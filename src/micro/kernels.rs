@@ -20,7 +20,7 @@ const ROWS: usize = 4;
 /// (the offset added to both lanes of the input pair, so it costs nothing), then the last
 /// `n mod 4` bytes. Integer addition is associative (mod 2^32), so the pairing changes no
 /// bit of the result.
-#[inline(always)]
+#[inline(never)]
 fn dot_i8_row(w: &[u8], x: &[u8], offset: i32) -> i32 {
     let n = x.len();
     if w.len() < n {
@@ -40,24 +40,52 @@ fn dot_i8_row(w: &[u8], x: &[u8], offset: i32) -> i32 {
     })
 }
 
-/// Four-row passes over the `[rows, x.len()]` int8 matrix `w` ([`simd::Dot4Rows`]: each
-/// input word loaded once for four rows), the last `n mod 4` columns as one more word: the
-/// last four weights of each row against the input bytes they meet, the ones already
-/// counted neutralized ([`simd::tail_word`]), so no byte outside a row is read. The
-/// kernels run passes at c0 = 0, 4, 8, … with the last one at `rows − 4` (overlapping the
-/// one before when `rows` is not a multiple of 4; the rows already done are skipped).
-/// `None` (fewer than four inputs or rows, or an offset whose negation is no int8): the
-/// kernels go row by row with [`dot_i8_row`].
-#[inline(always)]
-fn four_rows<'a>(w: &'a [u8], rows: usize, x: &'a [u8], offset: i32) -> Option<simd::Dot4Rows<'a>> {
-    let tail = simd::tail_word(x, offset)?;
-    simd::Dot4Rows::new(w, rows, x, simd::pack2(offset), tail)
+/// The row sums `Σ_d W[row, d] · (x[d] + offset)` of the `[rows, x.len()]` int8 matrix
+/// `w`, pass by pass.
+///
+/// Four-row passes ([`simd::Dot4Rows`]: each input word loaded once for four rows), the
+/// last `n mod 4` columns as one more word: the last four weights of each row against the
+/// input bytes they meet, the ones already counted neutralized ([`simd::tail_word`]), so no
+/// byte outside a row is read. When `rows` is not a multiple of 4 the last pass overlaps
+/// the one before (at `rows − 4`; the rows already done are skipped). Fewer than four inputs
+/// or rows, or an offset whose negation is no int8: one row per pass ([`dot_i8_row`]).
+enum Rows<'a> {
+    Four(simd::Dot4Rows<'a>),
+    One {
+        w: &'a [u8],
+        x: &'a [u8],
+        offset: i32,
+    },
 }
 
-/// `&s[c..c + 4]` as an array (`None` past the end).
-#[inline(always)]
-fn block4<T>(s: &[T], c: usize) -> Option<&[T; ROWS]> {
-    s.get(c..c + ROWS)?.try_into().ok()
+impl<'a> Rows<'a> {
+    /// `w` must hold `rows · x.len()` bytes (else every sum is 0).
+    #[inline(always)]
+    fn new(w: &'a [u8], rows: usize, x: &'a [u8], offset: i32) -> Self {
+        match simd::tail_word(x, offset)
+            .and_then(|t| simd::Dot4Rows::new(w, rows, x, simd::pack2(offset), t))
+        {
+            Some(d) => Rows::Four(d),
+            None => Rows::One { w, x, offset },
+        }
+    }
+
+    /// The pass that holds row `c`: `(c0, k, acc)` with `acc[r]` the sum of row `c0 + r`
+    /// for r < k and `c0 ≤ c < c0 + k`; the caller takes rows `c .. c0 + k`.
+    #[inline(always)]
+    fn pass(&mut self, c: usize) -> (usize, usize, [i32; ROWS]) {
+        match self {
+            Rows::Four(d) => {
+                let (c0, acc) = d.pass(c);
+                (c0, ROWS, acc)
+            }
+            Rows::One { w, x, offset } => {
+                let n = x.len();
+                let a = w.get(c * n..).map_or(0, |r| dot_i8_row(r, x, *offset));
+                (c, 1, [a, 0, 0, 0])
+            }
+        }
+    }
 }
 
 /// IEEE float16 bits to f32, exactly (normals, subnormals, infinities, NaN payloads).
@@ -438,34 +466,17 @@ pub enum WeightScales<'a> {
     PerChannel(&'a [u8]),
 }
 
-impl WeightScales<'_> {
-    #[inline]
-    fn channel(&self, c: usize) -> f32 {
-        match self {
-            WeightScales::PerTensor(s) => *s,
-            WeightScales::PerChannel(_) => FloatData::LittleEndian(self.bytes()).get(c),
-        }
-    }
-
-    fn bytes(&self) -> &[u8] {
-        match self {
-            WeightScales::PerTensor(_) => &[],
-            WeightScales::PerChannel(b) => b,
-        }
-    }
-}
-
 /// Hybrid FULLY_CONNECTED (float activations, int8 weights), TFLite's `EvalHybridDense`:
 /// each input row is quantized to int8 (`scratch`, `in_dim` bytes), multiplied in integers
 /// by the weights, and scaled back: `out = bias + (f32)(Σ W·q − rowsum·zp) · (sf · s_w)`,
 /// then the activation. An input that is zero everywhere gives `act(bias)`.
 #[allow(clippy::too_many_arguments)]
 #[inline(never)]
-pub fn fully_connected_hybrid(
+pub fn fully_connected_hybrid<'a>(
     input: &[f32],
     weights: &[i8],
-    scales: WeightScales<'_>,
-    bias: Option<FloatData<'_>>,
+    scales: WeightScales<'a>,
+    bias: Option<FloatData<'a>>,
     output: &mut [f32],
     scratch: &mut [i8],
     in_dim: usize,
@@ -483,18 +494,9 @@ pub fn fully_connected_hybrid(
         return;
     }
     let q = &mut scratch[..in_dim];
-    // Bias and per-channel scales as native f32 where they are (aligned in the model, or
-    // in the arena); anything else is read value by value.
-    let bias_f32: Option<&[f32]> = match bias {
-        None => Some(&[][..]),
-        Some(FloatData::Native(b)) => Some(b),
-        Some(FloatData::LittleEndian(b)) => aligned(b),
-        Some(FloatData::Half(_)) => None,
-    }
-    .filter(|b| b.is_empty() || b.len() >= out_dim);
-    let channel_scales: Option<&[f32]> = match scales {
-        WeightScales::PerChannel(b) => aligned(b).filter(|s| s.len() >= out_dim),
-        WeightScales::PerTensor(_) => None,
+    let (channel, per_channel) = match scales {
+        WeightScales::PerChannel(b) => (b, true),
+        WeightScales::PerTensor(_) => (&[][..], false),
     };
     let (lo, hi) = match activation {
         FloatActivation::None => (f32::NEG_INFINITY, f32::INFINITY),
@@ -514,111 +516,70 @@ pub fn fully_connected_hybrid(
         // Σ W·q − rowsum·zp = Σ W·(q − zp) in wrapping i32: the zero point rides along as
         // the input offset.
         let qb: &[u8] = bytemuck::cast_slice(&*q);
-        let scale = match (scales, channel_scales) {
-            (WeightScales::PerTensor(s), _) => HybridScale::One(sf * s),
-            (_, Some(cs)) => HybridScale::Rows(sf, cs),
-            (s, None) => HybridScale::Data(sf, s),
+        let scale = match scales {
+            WeightScales::PerTensor(s) => sf * s,
+            WeightScales::PerChannel(_) => sf,
         };
-        let slow = |c: usize, a: i32| {
-            let b = bias.map_or(0.0, |b| b.get(c));
-            activation.apply(b + a as f32 * scale.at(c))
-        };
-        let Some(mut d) = four_rows(w, out_dim, qb, zp.wrapping_neg()) else {
-            for (c, o) in y.iter_mut().enumerate() {
-                *o = slow(c, dot_i8_row(&w[c * in_dim..], qb, zp.wrapping_neg()));
+        // The output starts at the bias, as TFLite's (0.0 without one).
+        match bias {
+            Some(FloatData::LittleEndian(b)) => {
+                for (o, b) in y.iter_mut().zip(b.chunks_exact(4)) {
+                    *o = f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+                }
             }
-            continue;
-        };
+            Some(b) => {
+                for (c, o) in y.iter_mut().enumerate() {
+                    *o = b.get(c);
+                }
+            }
+            None => y.iter_mut().for_each(|o| *o = 0.0),
+        }
+        let mut rows = Rows::new(w, out_dim, qb, zp.wrapping_neg());
         let mut c = 0;
         while c < out_dim {
-            let c0 = c.min(out_dim - ROWS);
-            let acc = d.pass(c0);
-            let Ok(y4) = <&mut [f32; ROWS]>::try_from(&mut y[c0..c0 + ROWS]) else {
-                return;
-            };
-            let zero = [0.0; ROWS];
-            let held;
-            let b4 = match bias_f32 {
-                Some([]) => &zero,
-                Some(b) => match block4(b, c0) {
-                    Some(b) => b,
-                    None => return,
-                },
-                None => {
-                    held = core::array::from_fn(|r| bias.map_or(0.0, |b| b.get(c0 + r)));
-                    &held
-                }
-            };
-            match scale {
-                HybridScale::One(s) => hybrid4(&acc, y4, b4, 1.0, &[s; ROWS], lo, hi),
-                HybridScale::Rows(sf, cs) => match block4(cs, c0) {
-                    Some(cs) => hybrid4(&acc, y4, b4, sf, cs, lo, hi),
-                    None => return,
-                },
-                HybridScale::Data(..) => {
-                    let s4 = core::array::from_fn(|r| scale.at(c0 + r));
-                    hybrid4(&acc, y4, b4, 1.0, &s4, lo, hi)
-                }
-            }
-            c = c0 + ROWS;
+            let (c0, k, acc) = rows.pass(c);
+            let end = c0 + k;
+            let rows = (&acc[c - c0..k], &mut y[c..end], c);
+            hybrid_store(rows, scale, channel, per_channel, lo, hi);
+            c = end;
         }
     }
 }
 
-/// The scale of row `c`'s integer sum in the hybrid kernel: `sf · s_w`.
-#[derive(Clone, Copy)]
-enum HybridScale<'a> {
-    /// Per-tensor weight scale, already times sf.
-    One(f32),
-    /// sf and native per-channel scales.
-    Rows(f32, &'a [f32]),
-    /// sf and scales read byte-wise.
-    Data(f32, WeightScales<'a>),
-}
-
-impl HybridScale<'_> {
-    #[inline(always)]
-    fn at(self, c: usize) -> f32 {
-        match self {
-            HybridScale::One(s) => s,
-            HybridScale::Rows(sf, s) => sf * s[c],
-            HybridScale::Data(sf, s) => sf * s.channel(c),
-        }
-    }
-}
-
-/// `act(bias + acc · (sf · scale))`, the activation as `lo`/`hi` bounds (NaN passes).
-/// `sf = 1.0` for a scale already multiplied (x · 1.0 is x, exactly).
-#[inline(always)]
-fn hybrid_one(acc: i32, bias: f32, sf: f32, scale: f32, lo: f32, hi: f32) -> f32 {
-    let v = bias + acc as f32 * (sf * scale);
-    if v < lo {
-        lo
-    } else if v > hi {
-        hi
-    } else {
-        v
-    }
-}
-
-/// [`hybrid_one`] over the four rows of a pass of the hybrid kernel. The same f32
-/// operations as TFLite's: the output starts at the bias (0.0 without one, which turns a
-/// −0.0 product into +0.0, as there), the scaled sum is added once. Rows an overlapping last
-/// pass shares with the one before are written again with the same value.
+/// `y[r] = act(y[r] + acc[r] · (scale · s_w[c + r]))`, `y` holding the bias (per tensor:
+/// `scale` already holds s_w; per channel `s_w` little-endian f32 bytes, 0 past the end)
+/// for a few rows of the hybrid kernel, the activation as `lo`/`hi`
+/// bounds (NaN passes). The same f32 operations as TFLite's: the output starts at the bias
+/// (0.0 without one, which turns a −0.0 product into +0.0, as there), the scaled sum is
+/// added once.
 #[inline(never)]
-fn hybrid4(
-    acc: &[i32; ROWS],
-    y: &mut [f32; ROWS],
-    bias: &[f32; ROWS],
-    sf: f32,
-    scale: &[f32; ROWS],
+fn hybrid_store(
+    (acc, y, c): (&[i32], &mut [f32], usize),
+    scale: f32,
+    channel: &[u8],
+    per_channel: bool,
     lo: f32,
     hi: f32,
 ) {
-    y[0] = hybrid_one(acc[0], bias[0], sf, scale[0], lo, hi);
-    y[1] = hybrid_one(acc[1], bias[1], sf, scale[1], lo, hi);
-    y[2] = hybrid_one(acc[2], bias[2], sf, scale[2], lo, hi);
-    y[3] = hybrid_one(acc[3], bias[3], sf, scale[3], lo, hi);
+    for (r, (y, &a)) in y.iter_mut().zip(acc).enumerate() {
+        let i = c + r;
+        let s = if per_channel {
+            scale
+                * channel
+                    .get(4 * i..4 * i + 4)
+                    .map_or(0.0, |b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+        } else {
+            scale
+        };
+        let v = *y + a as f32 * s;
+        *y = if v < lo {
+            lo
+        } else if v > hi {
+            hi
+        } else {
+            v
+        };
+    }
 }
 
 /// Requantization of an int8 FULLY_CONNECTED accumulator.
@@ -685,57 +646,27 @@ pub fn fully_connected_i8(
     }
     // The bias as native i32 where it is aligned (it is, in place in an aligned model);
     // otherwise (or absent) the byte-wise read.
-    let bias_words: Option<&[i32]> = aligned(bias).filter(|b| b.len() >= out_dim);
-    let (multipliers, shifts) = match requantize {
-        Requantize::PerTensor { .. } => (&[][..], &[][..]),
-        Requantize::PerChannel {
-            multipliers,
-            shifts,
-        } => {
-            if multipliers.len() < out_dim || shifts.len() < out_dim {
-                return;
-            }
-            (multipliers, shifts)
-        }
-    };
+    let bias_words: Option<&[i32]> = aligned(bias);
     for (x, y) in input
         .chunks_exact(in_dim)
         .zip(output.chunks_exact_mut(out_dim))
     {
         let x: &[u8] = bytemuck::cast_slice(x);
-        let (m_t, s_t) = match requantize {
-            Requantize::PerTensor { multiplier, shift } => (multiplier, shift),
-            Requantize::PerChannel { .. } => (0, 0),
-        };
-        let Some(mut d) = four_rows(w, out_dim, x, params.input_offset) else {
-            for (c, o) in y.iter_mut().enumerate() {
-                let acc = dot_i8_row(&w[c * in_dim..], x, params.input_offset);
-                let b = bias_i32(bias, c);
-                *o = match requantize {
-                    Requantize::PerTensor { .. } => requantize_one(acc, b, m_t, s_t, &params),
-                    Requantize::PerChannel { .. } => {
-                        requantize_one(acc, b, multipliers[c], i32::from(shifts[c]), &params)
-                    }
-                };
-            }
-            continue;
-        };
+        let mut rows = Rows::new(w, out_dim, x, params.input_offset);
         let mut c = 0;
         while c < out_dim {
-            let c0 = c.min(out_dim - ROWS);
-            let acc = d.pass(c0);
-            let Ok(y4) = <&mut [i8; ROWS]>::try_from(&mut y[c0..c0 + ROWS]) else {
-                return;
-            };
-            let b4 = match bias_words.and_then(|b| block4(b, c0)) {
-                Some(b) => *b,
-                None => core::array::from_fn(|r| bias_i32(bias, c0 + r)),
-            };
-            match (block4(multipliers, c0), block4(shifts, c0)) {
-                (Some(m), Some(s)) => requantize4_per_channel(&acc, y4, &b4, m, s, &params),
-                _ => requantize4(&acc, y4, &b4, m_t, s_t, &params),
-            }
-            c = c0 + ROWS;
+            let (c0, k, acc) = rows.pass(c);
+            let end = c0 + k;
+            requantize_store(
+                &acc[c - c0..k],
+                &mut y[c..end],
+                c,
+                bias,
+                bias_words,
+                requantize,
+                &params,
+            );
+            c = end;
         }
     }
 }
@@ -751,38 +682,37 @@ fn requantize_one(acc: i32, bias: i32, m: i32, s: i32, p: &Int8FcParams) -> i8 {
     v.max(p.act_min).min(p.act_max) as i8
 }
 
-/// [`requantize_one`] over the four rows of a pass with one multiplier (out of line: a
-/// straight run with every register free, after the dot products). Rows an overlapping
-/// last pass shares with the one before are written again with the same value.
+/// [`requantize_one`] over a few rows (`acc[r]` is row `c + r`; out of line: a tight loop
+/// with every register free, after the dot products). Multipliers past the end give 0, as
+/// a missing bias does.
 #[inline(never)]
-fn requantize4(
-    acc: &[i32; ROWS],
-    y: &mut [i8; ROWS],
-    bias: &[i32; ROWS],
-    m: i32,
-    s: i32,
+fn requantize_store(
+    acc: &[i32],
+    y: &mut [i8],
+    c: usize,
+    bias: &[u8],
+    bias_words: Option<&[i32]>,
+    requantize: Requantize<'_>,
     p: &Int8FcParams,
 ) {
-    y[0] = requantize_one(acc[0], bias[0], m, s, p);
-    y[1] = requantize_one(acc[1], bias[1], m, s, p);
-    y[2] = requantize_one(acc[2], bias[2], m, s, p);
-    y[3] = requantize_one(acc[3], bias[3], m, s, p);
-}
-
-/// [`requantize4`] with one multiplier and shift per row.
-#[inline(never)]
-fn requantize4_per_channel(
-    acc: &[i32; ROWS],
-    y: &mut [i8; ROWS],
-    bias: &[i32; ROWS],
-    m: &[i32; ROWS],
-    s: &[i8; ROWS],
-    p: &Int8FcParams,
-) {
-    y[0] = requantize_one(acc[0], bias[0], m[0], i32::from(s[0]), p);
-    y[1] = requantize_one(acc[1], bias[1], m[1], i32::from(s[1]), p);
-    y[2] = requantize_one(acc[2], bias[2], m[2], i32::from(s[2]), p);
-    y[3] = requantize_one(acc[3], bias[3], m[3], i32::from(s[3]), p);
+    for (r, (y, &a)) in y.iter_mut().zip(acc).enumerate() {
+        let row = c + r;
+        let b = match bias_words {
+            Some(b) => b.get(row).copied().unwrap_or(0),
+            None => bias_i32(bias, row),
+        };
+        let (m, s) = match requantize {
+            Requantize::PerTensor { multiplier, shift } => (multiplier, shift),
+            Requantize::PerChannel {
+                multipliers,
+                shifts,
+            } => (
+                multipliers.get(row).copied().unwrap_or(0),
+                i32::from(shifts.get(row).copied().unwrap_or(0)),
+            ),
+        };
+        *y = requantize_one(a, b, m, s, p);
+    }
 }
 
 /// Standalone float activations.
@@ -929,7 +859,7 @@ mod tests {
         }
     }
 
-    /// Every row's sum as the kernels drive [`four_rows`] (or [`dot_i8_row`]).
+    /// Every row's sum as the kernels drive [`Rows`].
     fn for_each_dot_i8(
         w: &[u8],
         rows: usize,
@@ -937,20 +867,15 @@ mod tests {
         offset: i32,
         mut each: impl FnMut(usize, i32),
     ) {
-        let n = x.len();
-        match four_rows(w, rows, x, offset) {
-            Some(mut d) => {
-                let mut c = 0;
-                while c < rows {
-                    let c0 = c.min(rows - ROWS);
-                    let acc = d.pass(c0);
-                    for (r, &a) in acc.iter().enumerate().skip(c - c0) {
-                        each(c0 + r, a);
-                    }
-                    c = c0 + ROWS;
-                }
+        let mut it = Rows::new(w, rows, x, offset);
+        let mut c = 0;
+        while c < rows {
+            let (c0, k, acc) = it.pass(c);
+            assert!(c0 <= c && c < c0 + k && c0 + k <= rows);
+            for (r, &a) in acc.iter().enumerate().take(k).skip(c - c0) {
+                each(c0 + r, a);
             }
-            None => (0..rows).for_each(|c| each(c, dot_i8_row(&w[c * n..], x, offset))),
+            c = c0 + k;
         }
     }
 

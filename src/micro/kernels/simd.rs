@@ -278,11 +278,11 @@ impl<'a> Dot4Rows<'a> {
         })
     }
 
-    /// `[Σ_{d < n} W[c0 + r, d] · (x[d] + offset)]` for r = 0..4, with `c0` limited to
-    /// `rows − 4`.
+    /// `(c0, [Σ_{d < n} W[c0 + r, d] · (x[d] + offset)] for r = 0..4)` with `c0` =
+    /// min(c, rows − 4).
     #[inline(always)]
-    pub(crate) fn pass(&mut self, c0: usize) -> [i32; 4] {
-        let c0 = c0.min(self.rows - 4);
+    pub(crate) fn pass(&mut self, c: usize) -> (usize, [i32; 4]) {
+        let c0 = c.min(self.rows - 4);
         let n = self.a.stride;
         self.a.w = self.w[c0 * n..].as_ptr();
         self.a.back = self.back;
@@ -291,7 +291,7 @@ impl<'a> Dot4Rows<'a> {
         // 4·(n/4) bytes and the tail word its last 4; x holds n bytes; `self.a` is a valid
         // exclusive reference.
         unsafe { dot4_words(&mut self.a) };
-        self.a.acc
+        (c0, self.a.acc)
     }
 }
 
@@ -325,11 +325,12 @@ impl<'a> Dot4Rows<'a> {
         })
     }
 
-    /// The sums of rows `c0 .. c0 + 4`, `c0` limited to `rows − 4`.
+    /// `(c0, the sums of rows c0 .. c0 + 4)` with `c0` = min(c, rows − 4).
     #[inline(always)]
-    pub(crate) fn pass(&mut self, c0: usize) -> [i32; 4] {
+    pub(crate) fn pass(&mut self, c: usize) -> (usize, [i32; 4]) {
         let (x, n) = (self.x, self.x.len());
-        let w = &self.w[c0.min(self.rows - 4) * n..];
+        let c0 = c.min(self.rows - 4);
+        let w = &self.w[c0 * n..];
         let mut acc = [0i32; 4];
         let word =
             |b: &[u8], at: usize| u32::from_le_bytes([b[at], b[at + 1], b[at + 2], b[at + 3]]);
@@ -347,7 +348,7 @@ impl<'a> Dot4Rows<'a> {
         if n % 4 != 0 {
             step(self.tail, n - 4);
         }
-        acc
+        (c0, acc)
     }
 }
 
@@ -361,12 +362,14 @@ pub(crate) fn tail_word(x: &[u8], offset: i32) -> Option<u32> {
     if n < 4 || !(-127..=128).contains(&offset) {
         return None;
     }
-    let mut b = [x[n - 4], x[n - 3], x[n - 2], x[n - 1]];
-    let pad = offset.wrapping_neg() as i8 as u8;
-    for v in b.iter_mut().take((4 - n % 4) % 4) {
-        *v = pad;
-    }
-    Some(u32::from_le_bytes(b))
+    let word = u32::from_le_bytes([x[n - 4], x[n - 3], x[n - 2], x[n - 1]]);
+    let pad = u32::from(offset.wrapping_neg() as i8 as u8).wrapping_mul(0x0101_0101);
+    // The low 4 − n mod 4 bytes (none when n mod 4 = 0) become the pad.
+    let keep = match n % 4 {
+        0 => u32::MAX,
+        t => u32::MAX << (8 * (4 - t)),
+    };
+    Some(word & keep | pad & !keep)
 }
 
 /// Arguments and results of [`dot4_f32_quads`].
