@@ -438,7 +438,7 @@ fn asymmetric_zero_point(rmin: f32, rmax: f32) -> i32 {
     const NEAR: f32 = 1.0 / 8192.0; // 2^-13
     let (a, b) = (-rmin, rmax);
     // NaN fails every comparison and falls through.
-    if a <= BIG && b <= BIG && b >= 0.0 {
+    if a <= BIG && (0.0..=BIG).contains(&b) {
         if a == 0.0 {
             return -128;
         }
@@ -1084,7 +1084,7 @@ mod tests {
         }
         // Random bit patterns over the whole range, extremes and specials included.
         let mut rng = Rng(0x0123_4567_89ab_cdef);
-        let mut f = |rng: &mut Rng| {
+        let f = |rng: &mut Rng| {
             let r = rng.next();
             match r % 8 {
                 0 => 0.0,
@@ -1231,7 +1231,11 @@ mod tests {
                 let p = Int8FcParams {
                     input_offset: i32::from(rng.i8()).clamp(-127, 127),
                     output_offset: i32::from(rng.i8()),
-                    act_min: if rng.next() % 2 == 0 { -128 } else { -3 },
+                    act_min: if rng.next().is_multiple_of(2) {
+                        -128
+                    } else {
+                        -3
+                    },
                     act_max: 127,
                 };
                 for per_channel in [false, true] {

@@ -117,29 +117,6 @@ pub(crate) fn smlad(a: u32, b: u32, acc: i32) -> i32 {
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn lanes_by_hand() {
-        // bytes (little-endian) 0x80 = -128, 0x7f = 127, 0xff = -1, 0x01 = 1.
-        let x = u32::from_le_bytes([0x80, 0x7f, 0xff, 0x01]);
-        assert_eq!(ext_even(x), 0xffff_ff80); // lanes -128, -1
-        assert_eq!(ext_odd(x), 0x0001_007f); // lanes 127, 1
-        let off = pack2(128);
-        assert_eq!(ext_even_add(off, x), 0x007f_0000); // 0, 127
-        assert_eq!(ext_odd_add(off, x), 0x0081_00ff); // 255, 129
-        assert_eq!(pack2(-1), 0xffff_ffff);
-        // (-128)·(-128) + (-1)·(-1) + 5.
-        assert_eq!(smlad(ext_even(x), ext_even(x), 5), 16384 + 1 + 5);
-        assert_eq!(
-            smlad(0x7fff_7fff, 0x7fff_7fff, i32::MAX),
-            i32::MAX.wrapping_add(2 * 32767 * 32767)
-        );
-    }
-}
-
 /// Arguments and results of [`dot4_words`].
 #[cfg(tflite_arm_dsp)]
 #[repr(C)]
@@ -464,4 +441,27 @@ pub(crate) fn dot4_f32(w: &[f32], stride: usize, x: &[f32], acc: [f32; 4]) -> Op
     // 4·quads floats; `&[f32]` is 4-aligned, as VLDM needs.
     unsafe { dot4_f32_quads(&mut a) };
     Some(a.acc)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn lanes_by_hand() {
+        // bytes (little-endian) 0x80 = -128, 0x7f = 127, 0xff = -1, 0x01 = 1.
+        let x = u32::from_le_bytes([0x80, 0x7f, 0xff, 0x01]);
+        assert_eq!(ext_even(x), 0xffff_ff80); // lanes -128, -1
+        assert_eq!(ext_odd(x), 0x0001_007f); // lanes 127, 1
+        let off = pack2(128);
+        assert_eq!(ext_even_add(off, x), 0x007f_0000); // 0, 127
+        assert_eq!(ext_odd_add(off, x), 0x0081_00ff); // 255, 129
+        assert_eq!(pack2(-1), 0xffff_ffff);
+        // (-128)·(-128) + (-1)·(-1) + 5.
+        assert_eq!(smlad(ext_even(x), ext_even(x), 5), 16384 + 1 + 5);
+        assert_eq!(
+            smlad(0x7fff_7fff, 0x7fff_7fff, i32::MAX),
+            i32::MAX.wrapping_add(2 * 32767 * 32767)
+        );
+    }
 }
