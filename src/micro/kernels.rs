@@ -614,6 +614,13 @@ pub struct Int8FcParams {
     pub act_max: i32,
 }
 
+/// Bias `c` from little-endian i32 bytes (0 past the end: no bias).
+#[inline(never)]
+fn bias_i32(bias: &[u8], c: usize) -> i32 {
+    bias.get(4 * c..4 * c + 4)
+        .map_or(0, |b| i32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+}
+
 /// Int8 FULLY_CONNECTED, TFLite's reference integer kernel:
 /// `acc = Σ_d W[c, d] · (x[b, d] + input_offset) + bias[c]`,
 /// `y = clamp(MBQM(acc, M_c, shift_c) + output_offset, act_min, act_max)`.
@@ -638,24 +645,8 @@ pub fn fully_connected_i8(
         return;
     }
     // The bias as native i32 where it is aligned (it is, in place in an aligned model);
-    // otherwise (or absent) read into a block byte-wise.
-    let bias_words: Option<&[i32]> = aligned(bias).filter(|b| b.len() >= out_dim);
-    // Per tensor: the one multiplier and shift repeated for the (at most four) rows of a
-    // store; a shift outside i8 behaves as ±31 would (the total shift is clamped), so it is
-    // clamped to the i8 range on the way. Per channel: the rows' own values.
-    let (one_m, one_s, step) = match requantize {
-        Requantize::PerTensor { multiplier, shift } => {
-            ([multiplier; ROWS], [shift.clamp(-128, 127) as i8; ROWS], 0)
-        }
-        Requantize::PerChannel { .. } => ([0; ROWS], [0; ROWS], 1),
-    };
-    let (ms, ss) = match requantize {
-        Requantize::PerTensor { .. } => (&[][..], &[][..]),
-        Requantize::PerChannel {
-            multipliers,
-            shifts,
-        } => (multipliers, shifts),
-    };
+    // otherwise (or absent) the byte-wise read.
+    let bias_words: Option<&[i32]> = aligned(bias);
     for (x, y) in input
         .chunks_exact(in_dim)
         .zip(output.chunks_exact_mut(out_dim))
@@ -666,23 +657,15 @@ pub fn fully_connected_i8(
         while c < out_dim {
             let (c0, k, acc) = rows.pass(c);
             let end = c0 + k;
-            let mut block = [0i32; ROWS];
-            let b = match bias_words.and_then(|b| b.get(c..end)) {
-                Some(b) => b,
-                None => {
-                    for (r, v) in block.iter_mut().enumerate().take(end - c) {
-                        *v = bias
-                            .get(4 * (c + r)..4 * (c + r) + 4)
-                            .map_or(0, |b| i32::from_le_bytes([b[0], b[1], b[2], b[3]]));
-                    }
-                    &block[..end - c]
-                }
-            };
-            let (m, s) = match (ms.get(c..end), ss.get(c..end)) {
-                (Some(m), Some(s)) if step == 1 => (m, s),
-                _ => (&one_m[..end - c], &one_s[..end - c]),
-            };
-            requantize_store(&acc[c - c0..k], &mut y[c..end], b, m, s, &params);
+            requantize_store(
+                &acc[c - c0..k],
+                &mut y[c..end],
+                c,
+                bias,
+                bias_words,
+                requantize,
+                &params,
+            );
             c = end;
         }
     }
@@ -699,20 +682,36 @@ fn requantize_one(acc: i32, bias: i32, m: i32, s: i32, p: &Int8FcParams) -> i8 {
     v.max(p.act_min).min(p.act_max) as i8
 }
 
-/// [`requantize_one`] over the (at most four) rows of a store, every slice starting at the
-/// first of them (out of line: a tight loop with every register free, after the dot
-/// products).
+/// [`requantize_one`] over a few rows (`acc[r]` is row `c + r`; out of line: a tight loop
+/// with every register free, after the dot products). Multipliers past the end give 0, as
+/// a missing bias does.
 #[inline(never)]
 fn requantize_store(
     acc: &[i32],
     y: &mut [i8],
-    bias: &[i32],
-    m: &[i32],
-    s: &[i8],
+    c: usize,
+    bias: &[u8],
+    bias_words: Option<&[i32]>,
+    requantize: Requantize<'_>,
     p: &Int8FcParams,
 ) {
-    for ((((y, &a), &b), &m), &s) in y.iter_mut().zip(acc).zip(bias).zip(m).zip(s) {
-        *y = requantize_one(a, b, m, i32::from(s), p);
+    for (r, (y, &a)) in y.iter_mut().zip(acc).enumerate() {
+        let row = c + r;
+        let b = match bias_words {
+            Some(b) => b.get(row).copied().unwrap_or(0),
+            None => bias_i32(bias, row),
+        };
+        let (m, s) = match requantize {
+            Requantize::PerTensor { multiplier, shift } => (multiplier, shift),
+            Requantize::PerChannel {
+                multipliers,
+                shifts,
+            } => (
+                multipliers.get(row).copied().unwrap_or(0),
+                i32::from(shifts.get(row).copied().unwrap_or(0)),
+            ),
+        };
+        *y = requantize_one(a, b, m, s, p);
     }
 }
 
