@@ -15,70 +15,76 @@ mod simd;
 /// and used for this many rows.
 const ROWS: usize = 4;
 
-/// `[Σ_d W[r, d] · (x[d] + offset)]` for `R` consecutive rows of `w` (row stride `stride`,
-/// the first `x.len()` bytes of each row), wrapping in i32 as TFLite's accumulators do.
-///
-/// Four inputs at a time: one word of `x` gives two packed 16-bit pairs with the offset
-/// already added (the input zero point costs nothing), and each row's word is split into
-/// two pairs that meet them in dual multiply-accumulates. Integer addition is associative
-/// (mod 2^32), so the pairing changes no bit of the result.
-#[inline(always)]
-fn dot_i8<const R: usize>(w: &[u8], stride: usize, x: &[u8], offset: i32) -> [i32; R] {
+/// `Σ_d W[d] · (x[d] + offset)` for one row `w` (at least `x.len()` bytes), wrapping in
+/// i32 as TFLite's accumulators do: whole words through the dual 16-bit multiply-accumulate
+/// (the offset added to both lanes of the input pair, so it costs nothing), then the last
+/// `n mod 4` bytes. Integer addition is associative (mod 2^32), so the pairing changes no
+/// bit of the result.
+#[inline(never)]
+fn dot_i8_row(w: &[u8], x: &[u8], offset: i32) -> i32 {
     let n = x.len();
-    let mut acc = [0i32; R];
-    if R == 0 || w.len() < (R - 1) * stride + n {
-        return acc;
+    if w.len() < n {
+        return 0;
     }
     let off = simd::pack2(offset);
     let body = n & !3;
-    let (xw, xt) = x.split_at(body);
-    #[cfg(tflite_arm_dsp)]
-    if R == 4 {
-        let a = simd::dot4(w, stride, xw, off);
-        acc.iter_mut().zip(a).for_each(|(d, s)| *d = s);
-    }
-    #[cfg(tflite_arm_dsp)]
-    let xw = if R == 4 { &xw[..0] } else { xw };
-    for (k, c) in xw.chunks_exact(4).enumerate() {
+    let mut a = 0i32;
+    for (c, b) in x[..body].chunks_exact(4).zip(w[..body].chunks_exact(4)) {
         let xv = u32::from_le_bytes([c[0], c[1], c[2], c[3]]);
-        let (xe, xo) = (simd::ext_even_add(off, xv), simd::ext_odd_add(off, xv));
-        for (r, a) in acc.iter_mut().enumerate() {
-            let b = &w[r * stride + 4 * k..r * stride + 4 * k + 4];
-            let wv = u32::from_le_bytes([b[0], b[1], b[2], b[3]]);
-            *a = simd::smlad(simd::ext_even(wv), xe, *a);
-            *a = simd::smlad(simd::ext_odd(wv), xo, *a);
-        }
+        let wv = u32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+        a = simd::smlad(simd::ext_even(wv), simd::ext_even_add(off, xv), a);
+        a = simd::smlad(simd::ext_odd(wv), simd::ext_odd_add(off, xv), a);
     }
-    // The last n mod 4 inputs; rows are indexed in place (no array of row slices to build).
-    if !xt.is_empty() {
-        for (r, a) in acc.iter_mut().enumerate() {
-            let row = &w[r * stride + body..r * stride + n];
-            *a = row.iter().zip(xt).fold(*a, |s, (&w, &v)| {
-                s.wrapping_add(i32::from(w as i8) * (i32::from(v as i8) + offset))
-            });
-        }
-    }
-    acc
+    w[body..n].iter().zip(&x[body..]).fold(a, |s, (&w, &v)| {
+        s.wrapping_add(i32::from(w as i8) * (i32::from(v as i8) + offset))
+    })
 }
 
-/// Calls `each(row, Σ_d W[row, d] · (x[d] + offset))` for every row of the `[rows, x.len()]`
-/// int8 matrix `w`, [`ROWS`] rows per pass.
-#[inline(always)]
-fn for_each_dot_i8(w: &[u8], rows: usize, x: &[u8], offset: i32, mut each: impl FnMut(usize, i32)) {
-    let n = x.len();
-    let mut c = 0;
-    // One call site for `each`, so that it is inlined.
-    while c < rows {
-        let (acc, k) = if c + ROWS <= rows {
-            (dot_i8::<ROWS>(&w[c * n..], n, x, offset), ROWS)
-        } else {
-            let [a] = dot_i8::<1>(&w[c * n..], n, x, offset);
-            ([a, 0, 0, 0], 1)
-        };
-        for (r, &a) in acc[..k].iter().enumerate() {
-            each(c + r, a);
+/// The row sums `Σ_d W[row, d] · (x[d] + offset)` of the `[rows, x.len()]` int8 matrix
+/// `w`, pass by pass.
+///
+/// Four-row passes ([`simd::Dot4Rows`]: each input word loaded once for four rows), the
+/// last `n mod 4` columns as one more word: the last four weights of each row against the
+/// input bytes they meet, the ones already counted neutralized ([`simd::tail_word`]), so no
+/// byte outside a row is read. When `rows` is not a multiple of 4 the last pass overlaps
+/// the one before (at `rows − 4`; the rows already done are skipped). Fewer than four inputs
+/// or rows, or an offset whose negation is no int8: one row per pass ([`dot_i8_row`]).
+enum Rows<'a> {
+    Four(simd::Dot4Rows<'a>),
+    One {
+        w: &'a [u8],
+        x: &'a [u8],
+        offset: i32,
+    },
+}
+
+impl<'a> Rows<'a> {
+    /// `w` must hold `rows · x.len()` bytes (else every sum is 0).
+    #[inline(always)]
+    fn new(w: &'a [u8], rows: usize, x: &'a [u8], offset: i32) -> Self {
+        match simd::tail_word(x, offset)
+            .and_then(|t| simd::Dot4Rows::new(w, rows, x, simd::pack2(offset), t))
+        {
+            Some(d) => Rows::Four(d),
+            None => Rows::One { w, x, offset },
         }
-        c += k;
+    }
+
+    /// The pass that holds row `c`: `(c0, k, acc)` with `acc[r]` the sum of row `c0 + r`
+    /// for r < k and `c0 ≤ c < c0 + k`; the caller takes rows `c .. c0 + k`.
+    #[inline(always)]
+    fn pass(&mut self, c: usize) -> (usize, usize, [i32; ROWS]) {
+        match self {
+            Rows::Four(d) => {
+                let (c0, acc) = d.pass(c);
+                (c0, ROWS, acc)
+            }
+            Rows::One { w, x, offset } => {
+                let n = x.len();
+                let a = w.get(c * n..).map_or(0, |r| dot_i8_row(r, x, *offset));
+                (c, 1, [a, 0, 0, 0])
+            }
+        }
     }
 }
 
@@ -434,25 +440,7 @@ pub fn quantize_row(x: &[f32], q: &mut [i8], mode: InputQuantization) -> (f32, i
                 return (1.0, 0);
             }
             let sf = (rmax - rmin) / 255.0f32;
-            let (qmin, qmax) = (-128.0f64, 127.0f64);
-            let scale = (f64::from(rmax) - f64::from(rmin)) / (qmax - qmin);
-            let (rmin, rmax) = (f64::from(rmin), f64::from(rmax));
-            let zp_from_min = qmin - rmin / scale;
-            let zp_from_max = qmax - rmax / scale;
-            let err_min = libm::fabs(qmin) + libm::fabs(rmin / scale);
-            let err_max = libm::fabs(qmax) + libm::fabs(rmax / scale);
-            let zp_real = if err_min < err_max {
-                zp_from_min
-            } else {
-                zp_from_max
-            };
-            let zp = if zp_real <= qmin {
-                -128
-            } else if zp_real >= qmax {
-                127
-            } else {
-                libm::round(zp_real) as i32
-            };
+            let zp = asymmetric_zero_point(rmin, rmax);
             let inv = 1.0f32 / sf;
             for (v, o) in x.iter().zip(q.iter_mut()) {
                 let r = zp + round_half_away_to_i32(v * inv);
@@ -461,6 +449,69 @@ pub fn quantize_row(x: &[f32], q: &mut [i8], mode: InputQuantization) -> (f32, i
             (sf, zp)
         }
     }
+}
+
+/// TFLite's asymmetric zero point of the range `[rmin, rmax]` (rmin ≤ 0 ≤ rmax, not both
+/// 0), in f64 as `AsymmetricQuantizeFloats` computes it: the candidate from `rmin` or from
+/// `rmax` with the smaller error, clamped, rounded half away.
+fn asymmetric_zero_point_f64(rmin: f32, rmax: f32) -> i32 {
+    let (qmin, qmax) = (-128.0f64, 127.0f64);
+    let scale = (f64::from(rmax) - f64::from(rmin)) / (qmax - qmin);
+    let (rmin, rmax) = (f64::from(rmin), f64::from(rmax));
+    let zp_from_min = qmin - rmin / scale;
+    let zp_from_max = qmax - rmax / scale;
+    let err_min = libm::fabs(qmin) + libm::fabs(rmin / scale);
+    let err_max = libm::fabs(qmax) + libm::fabs(rmax / scale);
+    let zp_real = if err_min < err_max {
+        zp_from_min
+    } else {
+        zp_from_max
+    };
+    if zp_real <= qmin {
+        -128
+    } else if zp_real >= qmax {
+        127
+    } else {
+        libm::round(zp_real) as i32
+    }
+}
+
+/// [`asymmetric_zero_point_f64`] without f64 arithmetic on all but a few ranges.
+///
+/// With a = −rmin, b = rmax, both candidates are exactly −128 + V, V = 255·a / (a + b) ∈
+/// [0, 255] (127 − 255·b/(a+b) = −128 + 255·a/(a+b)); TFLite's f64 value is within 2e-13 of
+/// it. Here v = fl(fl(255·a) / fl(a + b)) in f32: for a ∈ [2^-100, 2^100], b ∈ [0, 2^100]
+/// each operand is a finite normal, so |v − V| ≤ 255·(3·2^-24 + O(2^-48)) + 2^-150 <
+/// 4.6e-5. Where v's fraction is more than 2^-13 (1.2e-4) away from 1/2, V and TFLite's
+/// value lie strictly on the same side of the same half-integer, so both round to −128 +
+/// nearest(v), which lies in [−128, 127] (TFLite's clamp then changes nothing). a = 0
+/// gives −128 in both (V = 0 exactly; TFLite picks the candidate from rmin, error 128).
+/// Any other range (near ties, infinities, extreme exponents) takes the f64 formula.
+/// `zero_point_fast_path_equals_f64` checks this over millions of ranges, ties included.
+#[inline]
+fn asymmetric_zero_point(rmin: f32, rmax: f32) -> i32 {
+    const BIG: f32 = 1.267_650_6e30; // 2^100
+    const SMALL: f32 = 7.888_609e-31; // 2^-100
+    const NEAR: f32 = 1.0 / 8192.0; // 2^-13
+    let (a, b) = (-rmin, rmax);
+    // NaN fails every comparison and falls through.
+    if a <= BIG && (0.0..=BIG).contains(&b) {
+        if a == 0.0 {
+            return -128;
+        }
+        if a >= SMALL {
+            let v = (255.0 * a) / (a + b);
+            let t = v as i32; // v ∈ [0, 256): truncation is the floor
+            let f = v - t as f32; // exact
+            if f < 0.5 - NEAR {
+                return t - 128;
+            }
+            if f > 0.5 + NEAR {
+                return t - 127;
+            }
+        }
+    }
+    asymmetric_zero_point_f64(rmin, rmax)
 }
 
 /// Weight scales of an int8 weight tensor: one for the tensor or one per output channel.
@@ -472,34 +523,17 @@ pub enum WeightScales<'a> {
     PerChannel(&'a [u8]),
 }
 
-impl WeightScales<'_> {
-    #[inline]
-    fn channel(&self, c: usize) -> f32 {
-        match self {
-            WeightScales::PerTensor(s) => *s,
-            WeightScales::PerChannel(_) => FloatData::LittleEndian(self.bytes()).get(c),
-        }
-    }
-
-    fn bytes(&self) -> &[u8] {
-        match self {
-            WeightScales::PerTensor(_) => &[],
-            WeightScales::PerChannel(b) => b,
-        }
-    }
-}
-
 /// Hybrid FULLY_CONNECTED (float activations, int8 weights), TFLite's `EvalHybridDense`:
 /// each input row is quantized to int8 (`scratch`, `in_dim` bytes), multiplied in integers
 /// by the weights, and scaled back: `out = bias + (f32)(Σ W·q − rowsum·zp) · (sf · s_w)`,
 /// then the activation. An input that is zero everywhere gives `act(bias)`.
 #[allow(clippy::too_many_arguments)]
 #[inline(never)]
-pub fn fully_connected_hybrid(
+pub fn fully_connected_hybrid<'a>(
     input: &[f32],
     weights: &[i8],
-    scales: WeightScales<'_>,
-    bias: Option<FloatData<'_>>,
+    scales: WeightScales<'a>,
+    bias: Option<FloatData<'a>>,
     output: &mut [f32],
     scratch: &mut [i8],
     in_dim: usize,
@@ -510,14 +544,27 @@ pub fn fully_connected_hybrid(
     if in_dim == 0 || out_dim == 0 || scratch.len() < in_dim {
         return;
     }
-    for (c, out) in output.iter_mut().enumerate() {
-        *out = bias.map_or(0.0, |b| b.get(c % out_dim));
-    }
     if input.iter().all(|&v| v == 0.0) {
-        output.iter_mut().for_each(|y| *y = activation.apply(*y));
+        for (c, out) in output.iter_mut().enumerate() {
+            *out = activation.apply(bias.map_or(0.0, |b| b.get(c % out_dim)));
+        }
         return;
     }
     let q = &mut scratch[..in_dim];
+    let (channel, per_channel) = match scales {
+        WeightScales::PerChannel(b) => (b, true),
+        WeightScales::PerTensor(_) => (&[][..], false),
+    };
+    let (lo, hi) = match activation {
+        FloatActivation::None => (f32::NEG_INFINITY, f32::INFINITY),
+        FloatActivation::Relu => (0.0, f32::INFINITY),
+        FloatActivation::ReluN1To1 => (-1.0, 1.0),
+        FloatActivation::Relu6 => (0.0, 6.0),
+    };
+    let w: &[u8] = bytemuck::cast_slice(weights);
+    if w.len() < out_dim * in_dim {
+        return;
+    }
     for (x, y) in input
         .chunks_exact(in_dim)
         .zip(output.chunks_exact_mut(out_dim))
@@ -525,20 +572,71 @@ pub fn fully_connected_hybrid(
         let (sf, zp) = quantize_row(x, q, mode);
         // Σ W·q − rowsum·zp = Σ W·(q − zp) in wrapping i32: the zero point rides along as
         // the input offset.
-        let w: &[u8] = bytemuck::cast_slice(weights);
-        if w.len() < out_dim * in_dim {
-            return;
-        }
         let qb: &[u8] = bytemuck::cast_slice(&*q);
-        for_each_dot_i8(w, out_dim, qb, zp.wrapping_neg(), |c, dot| {
-            let scale = match scales {
-                WeightScales::PerTensor(s) => sf * s,
-                WeightScales::PerChannel(_) => sf * scales.channel(c),
-            };
-            y[c] += dot as f32 * scale;
-        });
+        let scale = match scales {
+            WeightScales::PerTensor(s) => sf * s,
+            WeightScales::PerChannel(_) => sf,
+        };
+        // The output starts at the bias, as TFLite's (0.0 without one).
+        match bias {
+            Some(FloatData::LittleEndian(b)) => {
+                for (o, b) in y.iter_mut().zip(b.chunks_exact(4)) {
+                    *o = f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+                }
+            }
+            Some(b) => {
+                for (c, o) in y.iter_mut().enumerate() {
+                    *o = b.get(c);
+                }
+            }
+            None => y.iter_mut().for_each(|o| *o = 0.0),
+        }
+        let mut rows = Rows::new(w, out_dim, qb, zp.wrapping_neg());
+        let mut c = 0;
+        while c < out_dim {
+            let (c0, k, acc) = rows.pass(c);
+            let end = c0 + k;
+            let rows = (&acc[c - c0..k], &mut y[c..end], c);
+            hybrid_store(rows, scale, channel, per_channel, lo, hi);
+            c = end;
+        }
     }
-    output.iter_mut().for_each(|y| *y = activation.apply(*y));
+}
+
+/// `y[r] = act(y[r] + acc[r] · (scale · s_w[c + r]))`, `y` holding the bias (per tensor:
+/// `scale` already holds s_w; per channel `s_w` little-endian f32 bytes, 0 past the end)
+/// for a few rows of the hybrid kernel, the activation as `lo`/`hi`
+/// bounds (NaN passes). The same f32 operations as TFLite's: the output starts at the bias
+/// (0.0 without one, which turns a −0.0 product into +0.0, as there), the scaled sum is
+/// added once.
+#[inline(never)]
+fn hybrid_store(
+    (acc, y, c): (&[i32], &mut [f32], usize),
+    scale: f32,
+    channel: &[u8],
+    per_channel: bool,
+    lo: f32,
+    hi: f32,
+) {
+    for (r, (y, &a)) in y.iter_mut().zip(acc).enumerate() {
+        let i = c + r;
+        let s = if per_channel {
+            scale
+                * channel
+                    .get(4 * i..4 * i + 4)
+                    .map_or(0.0, |b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+        } else {
+            scale
+        };
+        let v = *y + a as f32 * s;
+        *y = if v < lo {
+            lo
+        } else if v > hi {
+            hi
+        } else {
+            v
+        };
+    }
 }
 
 /// Requantization of an int8 FULLY_CONNECTED accumulator.
@@ -573,6 +671,13 @@ pub struct Int8FcParams {
     pub act_max: i32,
 }
 
+/// Bias `c` from little-endian i32 bytes (0 past the end: no bias).
+#[inline(never)]
+fn bias_i32(bias: &[u8], c: usize) -> i32 {
+    bias.get(4 * c..4 * c + 4)
+        .map_or(0, |b| i32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+}
+
 /// Int8 FULLY_CONNECTED, TFLite's reference integer kernel:
 /// `acc = Σ_d W[c, d] · (x[b, d] + input_offset) + bias[c]`,
 /// `y = clamp(MBQM(acc, M_c, shift_c) + output_offset, act_min, act_max)`.
@@ -596,35 +701,74 @@ pub fn fully_connected_i8(
     if w.len() < out_dim * in_dim {
         return;
     }
+    // The bias as native i32 where it is aligned (it is, in place in an aligned model);
+    // otherwise (or absent) the byte-wise read.
+    let bias_words: Option<&[i32]> = aligned(bias);
     for (x, y) in input
         .chunks_exact(in_dim)
         .zip(output.chunks_exact_mut(out_dim))
     {
         let x: &[u8] = bytemuck::cast_slice(x);
-        for_each_dot_i8(w, out_dim, x, params.input_offset, |c, mut acc| {
-            if let Some(b) = bias.get(4 * c..4 * c + 4) {
-                acc = acc.wrapping_add(i32::from_le_bytes([b[0], b[1], b[2], b[3]]));
-            }
-            let (m, s) = match requantize {
-                Requantize::PerTensor { multiplier, shift } => (multiplier, shift),
-                Requantize::PerChannel {
-                    multipliers,
-                    shifts,
-                } => (
-                    multipliers.get(c).copied().unwrap_or(0),
-                    i32::from(shifts.get(c).copied().unwrap_or(0)),
-                ),
-            };
-            // Saturating: a requantization that already saturated at i32::MIN must not wrap
-            // to a large positive value when the zero point is added.
-            // `max` then `min` (not `clamp`): no panic path for a malformed range, the same
-            // value whenever act_min <= act_max.
-            let v =
-                multiply_by_quantized_multiplier(acc, m, s).saturating_add(params.output_offset);
-            if let Some(o) = y.get_mut(c) {
-                *o = v.max(params.act_min).min(params.act_max) as i8;
-            }
-        });
+        let mut rows = Rows::new(w, out_dim, x, params.input_offset);
+        let mut c = 0;
+        while c < out_dim {
+            let (c0, k, acc) = rows.pass(c);
+            let end = c0 + k;
+            requantize_store(
+                &acc[c - c0..k],
+                &mut y[c..end],
+                c,
+                bias,
+                bias_words,
+                requantize,
+                &params,
+            );
+            c = end;
+        }
+    }
+}
+
+/// `y = clamp(MBQM(acc + bias, M, shift) + output_offset, act_min, act_max)` for a few rows.
+/// Saturating: a requantization that already saturated at i32::MIN must not wrap to a large
+/// positive value when the zero point is added. `max` then `min` (not `clamp`): no panic
+/// path for a malformed range, the same value whenever act_min <= act_max.
+#[inline(always)]
+fn requantize_one(acc: i32, bias: i32, m: i32, s: i32, p: &Int8FcParams) -> i8 {
+    let v = multiply_by_quantized_multiplier(acc.wrapping_add(bias), m, s)
+        .saturating_add(p.output_offset);
+    v.max(p.act_min).min(p.act_max) as i8
+}
+
+/// [`requantize_one`] over a few rows (`acc[r]` is row `c + r`; out of line: a tight loop
+/// with every register free, after the dot products). Multipliers past the end give 0, as
+/// a missing bias does.
+#[inline(never)]
+fn requantize_store(
+    acc: &[i32],
+    y: &mut [i8],
+    c: usize,
+    bias: &[u8],
+    bias_words: Option<&[i32]>,
+    requantize: Requantize<'_>,
+    p: &Int8FcParams,
+) {
+    for (r, (y, &a)) in y.iter_mut().zip(acc).enumerate() {
+        let row = c + r;
+        let b = match bias_words {
+            Some(b) => b.get(row).copied().unwrap_or(0),
+            None => bias_i32(bias, row),
+        };
+        let (m, s) = match requantize {
+            Requantize::PerTensor { multiplier, shift } => (multiplier, shift),
+            Requantize::PerChannel {
+                multipliers,
+                shifts,
+            } => (
+                multipliers.get(row).copied().unwrap_or(0),
+                i32::from(shifts.get(row).copied().unwrap_or(0)),
+            ),
+        };
+        *y = requantize_one(a, b, m, s, p);
     }
 }
 
@@ -769,6 +913,26 @@ mod tests {
                 2 => 0,
                 _ => self.next() as i8,
             }
+        }
+    }
+
+    /// Every row's sum as the kernels drive [`Rows`].
+    fn for_each_dot_i8(
+        w: &[u8],
+        rows: usize,
+        x: &[u8],
+        offset: i32,
+        mut each: impl FnMut(usize, i32),
+    ) {
+        let mut it = Rows::new(w, rows, x, offset);
+        let mut c = 0;
+        while c < rows {
+            let (c0, k, acc) = it.pass(c);
+            assert!(c0 <= c && c < c0 + k && c0 + k <= rows);
+            for (r, &a) in acc.iter().enumerate().take(k).skip(c - c0) {
+                each(c0 + r, a);
+            }
+            c = c0 + k;
         }
     }
 
@@ -1026,6 +1190,125 @@ mod tests {
     }
 
     #[test]
+    fn zero_point_fast_path_equals_f64() {
+        let check = |rmin: f32, rmax: f32| {
+            if rmin <= 0.0 && rmax >= 0.0 && rmin != rmax {
+                assert_eq!(
+                    asymmetric_zero_point(rmin, rmax),
+                    asymmetric_zero_point_f64(rmin, rmax),
+                    "rmin {rmin:e} ({:#x}) rmax {rmax:e} ({:#x})",
+                    rmin.to_bits(),
+                    rmax.to_bits()
+                );
+            }
+        };
+        // Small integers and their ratios: exact ties (a = b, 255·a = (k + 1/2)·(a + b)).
+        for a in 0..=300 {
+            for b in 0..=300 {
+                check(-(a as f32), b as f32);
+                check(-(a as f32) / 7.0, b as f32 / 7.0);
+                check(-(a as f32) * 1e-30, b as f32 * 1e-30);
+            }
+        }
+        // Ranges at and around every half-integer V = k + 1/2: b = 1, a = (k + ½)/(254.5 − k),
+        // and a few thousand ulps either side, at several magnitudes.
+        for k in 0..255 {
+            let v = k as f64 + 0.5;
+            let a0 = (v / (255.0 - v)) as f32;
+            for scale in [1.0f32, 3.0, 1e-20, 1e20, 2f32.powi(-100), 2f32.powi(99)] {
+                for d in -3000i32..=3000 {
+                    let a = f32::from_bits((a0.to_bits() as i32 + d) as u32);
+                    check(-a * scale, scale);
+                    check(-scale, scale / a);
+                }
+            }
+        }
+        // Random bit patterns over the whole range, extremes and specials included.
+        let mut rng = Rng(0x0123_4567_89ab_cdef);
+        let f = |rng: &mut Rng| {
+            let r = rng.next();
+            match r % 8 {
+                0 => 0.0,
+                1 => f32::INFINITY,
+                2 => f32::from_bits((r >> 8) as u32 & 0x7f7f_ffff),
+                _ => f32::from_bits(0x3f80_0000 + ((r >> 8) as u32 % (60 << 23)) - (30 << 23)),
+            }
+        };
+        for _ in 0..2_000_000 {
+            let (a, b) = (f(&mut rng), f(&mut rng));
+            check(-a, b);
+        }
+        check(-f32::MAX, f32::MAX);
+        check(-f32::from_bits(1), f32::MAX);
+        check(-f32::MAX, f32::from_bits(1));
+    }
+
+    #[test]
+    fn hybrid_fc_equals_the_plain_loop_on_odd_sizes() {
+        let mut rng = Rng(0x5555_aaaa_1234_4321);
+        for in_dim in [1usize, 3, 4, 5, 6, 7, 50, 101] {
+            for rows in [1usize, 3, 4, 5, 9, 50] {
+                for mode in [InputQuantization::Symmetric, InputQuantization::Asymmetric] {
+                    let w: Vec<i8> = (0..rows * in_dim).map(|_| rng.i8()).collect();
+                    let x: Vec<f32> = (0..in_dim)
+                        .map(|_| (rng.next() % 2001) as f32 / 100.0 - 8.0)
+                        .collect();
+                    let bias: Vec<f32> = (0..rows).map(|_| rng.i8() as f32 / 16.0).collect();
+                    let cs: Vec<f32> = (0..rows)
+                        .map(|_| (1 + rng.next() % 99) as f32 / 997.0)
+                        .collect();
+                    let mut csb = vec![0u8; 4 * rows];
+                    for (c, v) in csb.chunks_exact_mut(4).zip(&cs) {
+                        c.copy_from_slice(&v.to_le_bytes());
+                    }
+                    let act = [
+                        FloatActivation::None,
+                        FloatActivation::Relu,
+                        FloatActivation::Relu6,
+                    ][(rng.next() % 3) as usize];
+                    for (scales, per_channel) in [
+                        (WeightScales::PerTensor(0.013), false),
+                        (WeightScales::PerChannel(&csb), true),
+                    ] {
+                        for b in [Some(FloatData::Native(&bias)), None] {
+                            let mut y = vec![0.0f32; rows];
+                            let mut scratch = vec![0i8; in_dim];
+                            fully_connected_hybrid(
+                                &x,
+                                &w,
+                                scales,
+                                b,
+                                &mut y,
+                                &mut scratch,
+                                in_dim,
+                                rows,
+                                mode,
+                                act,
+                            );
+                            let mut q = vec![0i8; in_dim];
+                            let (sf, zp) = quantize_row(&x, &mut q, mode);
+                            for c in 0..rows {
+                                let dot = (0..in_dim).fold(0i32, |a, d| {
+                                    a + i32::from(w[c * in_dim + d]) * (i32::from(q[d]) - zp)
+                                });
+                                let s = if per_channel { sf * cs[c] } else { sf * 0.013 };
+                                let mut want = b.map_or(0.0, |_| bias[c]);
+                                want += dot as f32 * s;
+                                let want = act.apply(want);
+                                assert_eq!(
+                                    y[c].to_bits(),
+                                    want.to_bits(),
+                                    "in {in_dim} rows {rows} {mode:?} c {c}"
+                                );
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
     fn hybrid_fc_by_hand() {
         // x = [1, -2] → symmetric: sf = 2/127, q = [64, -127] (63.5 rounds away to 64).
         // W = [[1, 2], [3, -1]] s_w = 0.5: dot0 = 64 - 254 = -190, dot1 = 192 + 127 = 319.
@@ -1062,6 +1345,79 @@ mod tests {
             FloatActivation::Relu,
         );
         assert_eq!(y, [0.0, 2.0]);
+    }
+
+    #[test]
+    fn int8_fc_equals_the_plain_loop_on_odd_sizes() {
+        use crate::micro::fixed_point::quantize_multiplier;
+        let mut rng = Rng(0x7777_1111_2222_9999);
+        for in_dim in [1usize, 2, 3, 4, 5, 6, 7, 50, 100, 101] {
+            for rows in [1usize, 2, 3, 4, 5, 6, 9, 50] {
+                let w: Vec<i8> = (0..rows * in_dim).map(|_| rng.i8()).collect();
+                let x: Vec<i8> = (0..in_dim).map(|_| rng.i8()).collect();
+                let mut bias = vec![0u8; 4 * rows];
+                for c in bias.chunks_exact_mut(4) {
+                    c.copy_from_slice(&((rng.next() as i32) >> 14).to_le_bytes());
+                }
+                let reals: Vec<f64> = (0..rows)
+                    .map(|_| (1 + rng.next() % 5000) as f64 * 1e-5)
+                    .collect();
+                let (ms, ss): (Vec<i32>, Vec<i8>) = reals
+                    .iter()
+                    .map(|&r| {
+                        let (m, s) = quantize_multiplier(r);
+                        (m, s as i8)
+                    })
+                    .unzip();
+                let p = Int8FcParams {
+                    input_offset: i32::from(rng.i8()).clamp(-127, 127),
+                    output_offset: i32::from(rng.i8()),
+                    act_min: if rng.next().is_multiple_of(2) {
+                        -128
+                    } else {
+                        -3
+                    },
+                    act_max: 127,
+                };
+                for per_channel in [false, true] {
+                    for b in [&bias[..], &[][..]] {
+                        let rq = if per_channel {
+                            Requantize::PerChannel {
+                                multipliers: &ms,
+                                shifts: &ss,
+                            }
+                        } else {
+                            Requantize::PerTensor {
+                                multiplier: ms[0],
+                                shift: i32::from(ss[0]),
+                            }
+                        };
+                        let mut y = vec![0i8; rows];
+                        fully_connected_i8(&x, &w, b, &mut y, in_dim, rows, p, rq);
+                        for c in 0..rows {
+                            let mut acc =
+                                dot_plain(&w[c * in_dim..(c + 1) * in_dim], &x, p.input_offset);
+                            if !b.is_empty() {
+                                acc += i32::from_le_bytes([
+                                    b[4 * c],
+                                    b[4 * c + 1],
+                                    b[4 * c + 2],
+                                    b[4 * c + 3],
+                                ]);
+                            }
+                            let k = if per_channel { c } else { 0 };
+                            let v = multiply_by_quantized_multiplier(acc, ms[k], i32::from(ss[k]))
+                                + p.output_offset;
+                            let want = v.clamp(p.act_min, p.act_max) as i8;
+                            assert_eq!(
+                                y[c], want,
+                                "in {in_dim} rows {rows} pc {per_channel} c {c}"
+                            );
+                        }
+                    }
+                }
+            }
+        }
     }
 
     #[test]
