@@ -237,7 +237,7 @@ impl<'a> Dot4Rows<'a> {
         if rows < 4 || n < 4 || w.len() / n < rows {
             return None;
         }
-        let back = if n % 4 == 0 { 0 } else { 4 - n % 4 };
+        let back = if n.is_multiple_of(4) { 0 } else { 4 - n % 4 };
         Some(Dot4Rows {
             a: Dot4 {
                 w: w.as_ptr(),
