@@ -704,6 +704,25 @@ pub fn fully_connected_i8(
     // The bias as native i32 where it is aligned (it is, in place in an aligned model);
     // otherwise (or absent) the byte-wise read.
     let bias_words: Option<&[i32]> = aligned(bias);
+    // The usual case (aligned bias, per-channel multipliers, all of them long enough): the
+    // epilogue inline after each pass, over pre-sliced rows (no per-row call or lookup).
+    let fast = match (bias_words, requantize) {
+        (
+            Some(b),
+            Requantize::PerChannel {
+                multipliers,
+                shifts,
+            },
+        ) => match (
+            b.get(..out_dim),
+            multipliers.get(..out_dim),
+            shifts.get(..out_dim),
+        ) {
+            (Some(b), Some(m), Some(s)) => Some((b, m, s)),
+            _ => None,
+        },
+        _ => None,
+    };
     for (x, y) in input
         .chunks_exact(in_dim)
         .zip(output.chunks_exact_mut(out_dim))
@@ -714,6 +733,21 @@ pub fn fully_connected_i8(
         while c < out_dim {
             let (c0, k, acc) = rows.pass(c);
             let end = c0 + k;
+            if let Some((b, m, s)) = fast {
+                if let (Some(acc), Some(y), Some(b), Some(m), Some(s)) = (
+                    acc.get(c - c0..k),
+                    y.get_mut(c..end),
+                    b.get(c..end),
+                    m.get(c..end),
+                    s.get(c..end),
+                ) {
+                    for ((((y, &a), &b), &m), &s) in y.iter_mut().zip(acc).zip(b).zip(m).zip(s) {
+                        *y = requantize_one(a, b, m, i32::from(s), &params);
+                    }
+                }
+                c = end;
+                continue;
+            }
             requantize_store(
                 &acc[c - c0..k],
                 &mut y[c..end],
