@@ -9,7 +9,7 @@ mod firmware_support;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use firmware_support::{field, require_tool, root};
+use firmware_support::{build_bin, field, require_tool};
 
 /// The check covers 42 cases per shape over 594 shapes, twice: fewer means a part was lost.
 const MIN_CASES: u64 = 49_896;
@@ -20,34 +20,12 @@ const TIMEOUT: Duration = Duration::from_secs(180);
 #[test]
 fn kernels_match_the_reference_loops_on_the_cortex_m4f() {
     require_tool("qemu-system-arm");
-    let firmware = root().join("firmware");
-    let target_dir = firmware.join("target").join("test-qemu-kernel-check");
-    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-    let output = Command::new(cargo)
-        .current_dir(&firmware)
-        .args([
-            "build",
-            "--release",
-            "--locked",
-            "--features",
-            "qemu,kernel-check",
-        ])
-        .args(["--bin", "kernel-check"])
-        .env("CARGO_TARGET_DIR", &target_dir)
-        // The outer `cargo test` may carry flags for the host; the firmware has its own.
-        .env_remove("RUSTFLAGS")
-        .env_remove("CARGO_ENCODED_RUSTFLAGS")
-        .env_remove("CARGO_BUILD_TARGET")
-        .env_remove("CARGO_BUILD_RUSTFLAGS")
-        .output()
-        .expect("run cargo for the kernel check");
-    assert!(
-        output.status.success(),
-        "kernel-check build failed:\n{}",
-        String::from_utf8_lossy(&output.stderr)
+    let elf = build_bin(
+        "test-qemu-kernel-check",
+        "qemu,kernel-check",
+        "kernel-check",
+        None,
     );
-    let elf = target_dir.join("thumbv7em-none-eabihf/release/kernel-check");
-    assert!(elf.is_file(), "no ELF at {}", elf.display());
 
     let start = Instant::now();
     let mut child = Command::new("qemu-system-arm")

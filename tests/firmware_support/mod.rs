@@ -49,7 +49,6 @@ pub fn build_firmware(board: &str, model: &Path) -> PathBuf {
 /// [`build_firmware`] with extra firmware features (e.g. `compiled`), in a target dir of its
 /// own for these features and this model.
 pub fn build_firmware_with(board: &str, extra: &[&str], model: &Path) -> PathBuf {
-    let firmware = root().join("firmware");
     let mut name = format!("test-{board}");
     let mut features = board.to_string();
     for f in extra {
@@ -63,28 +62,37 @@ pub fn build_firmware_with(board: &str, extra: &[&str], model: &Path) -> PathBuf
         name.push('-');
         name.push_str(&model.file_stem().unwrap_or_default().to_string_lossy());
     }
-    let board = features.as_str();
-    let target_dir = firmware.join("target").join(name);
+    build_bin(&name, &features, "firmware", Some(model))
+}
+
+/// Builds binary `bin` of the firmware crate with `features` (and `model` as FIRMWARE_MODEL,
+/// or build.rs's default) in firmware/target/`dir`; returns the ELF's path.
+pub fn build_bin(dir: &str, features: &str, bin: &str, model: Option<&Path>) -> PathBuf {
+    let firmware = root().join("firmware");
+    let target_dir = firmware.join("target").join(dir);
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-    let output = Command::new(cargo)
+    let mut command = Command::new(cargo);
+    command
         .current_dir(&firmware)
-        .args(["build", "--release", "--locked", "--features", board])
+        .args(["build", "--release", "--locked", "--features", features])
+        .args(["--bin", bin])
         .env("CARGO_TARGET_DIR", &target_dir)
-        .env("FIRMWARE_MODEL", model)
         // The outer `cargo test` may carry flags for the host; the firmware has its own.
         .env_remove("RUSTFLAGS")
         .env_remove("CARGO_ENCODED_RUSTFLAGS")
         .env_remove("CARGO_BUILD_TARGET")
-        .env_remove("CARGO_BUILD_RUSTFLAGS")
-        .output()
-        .expect("run cargo for the firmware");
+        .env_remove("CARGO_BUILD_RUSTFLAGS");
+    if let Some(model) = model {
+        command.env("FIRMWARE_MODEL", model);
+    }
+    let output = command.output().expect("run cargo for the firmware");
     assert!(
         output.status.success(),
-        "firmware build for {board} with {} failed:\n{}",
-        model.display(),
+        "firmware build of `{bin}` with features {features} (model {}) failed:\n{}",
+        model.map_or("build.rs's default".into(), |m| m.display().to_string()),
         String::from_utf8_lossy(&output.stderr)
     );
-    let elf = target_dir.join("thumbv7em-none-eabihf/release/firmware");
+    let elf = target_dir.join("thumbv7em-none-eabihf/release").join(bin);
     assert!(elf.is_file(), "no ELF at {}", elf.display());
     elf
 }
