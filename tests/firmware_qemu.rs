@@ -25,6 +25,11 @@ use tflite_rs::protocol::{serve_bytes, MemoryReport, MicroSolver, Platform, Serv
 /// to 0.038 σ on these rows (per-channel int8 weights, inputs quantized per row); 0.05 σ
 /// (about 10 rad of a ±400 rad range) still catches a broken kernel, which is off by far more.
 const QUANTIZATION_ALLOWANCE_SIGMA: f64 = 0.05;
+/// The same for full int8 (activations quantized too, per-tensor scales from calibration):
+/// up to 0.50 σ beyond the float network on these rows (at grid corners), which the host
+/// interpreter gives too (the answers are compared byte for byte first); 0.6 σ still catches
+/// a broken kernel.
+const FULL_INT8_ALLOWANCE_SIGMA: f64 = 0.6;
 
 /// The host: no instruction counter, no stack painting, no memory figures.
 struct Host;
@@ -168,7 +173,7 @@ fn parse_answer(line: &str) -> [f64; 4] {
 #[test]
 fn qemu_firmware_serves_the_kinematics_model_like_the_host() {
     let model_path = default_model();
-    check(&model_path, false);
+    check(&model_path, false, QUANTIZATION_ALLOWANCE_SIGMA);
 }
 
 /// The `compiled` firmware (the model compiled at build time, no interpreter on the board)
@@ -176,10 +181,24 @@ fn qemu_firmware_serves_the_kinematics_model_like_the_host() {
 #[test]
 fn qemu_compiled_firmware_serves_the_kinematics_model_like_the_host() {
     let model_path = default_model();
-    check(&model_path, true);
+    check(&model_path, true, QUANTIZATION_ALLOWANCE_SIGMA);
 }
 
-fn check(model_path: &Path, compiled: bool) {
+/// The full int8 network compiled: its four FCs run on the stream layout (16-bit weights,
+/// folded requantization, the Cortex-M4 assembly), and every answer is the host
+/// interpreter's, byte for byte.
+#[test]
+fn qemu_compiled_full_int8_firmware_serves_like_the_host() {
+    check(
+        &root().join("fixtures/models/ours/kinematics_int8.tflite"),
+        true,
+        FULL_INT8_ALLOWANCE_SIGMA,
+    );
+}
+
+/// `allowance`: how far (in output σ) a device answer may be from the analytic IK beyond the
+/// float network's own error: the quantization's cost.
+fn check(model_path: &Path, compiled: bool, allowance: f64) {
     let elf = if compiled {
         build_firmware_with("qemu", &["compiled"], model_path)
     } else {
@@ -189,7 +208,14 @@ fn check(model_path: &Path, compiled: bool) {
     let model = Model::from_bytes(&bytes).unwrap();
     let mut arena = vec![0u8; model.arena_size()];
     let interpreter = Interpreter::new(&model, &mut arena).unwrap();
-    let name = "kinematics_int8_weights.tflite";
+    let name: &'static str = Box::leak(
+        model_path
+            .file_name()
+            .unwrap()
+            .to_string_lossy()
+            .into_owned()
+            .into_boxed_str(),
+    );
     let mut host = Service::new(MicroSolver::new(interpreter, name).unwrap());
     let network = MlpModel::from_file(&root().join("fixtures/models/kinematics_authors.json"))
         .expect("the authors' network as model.json");
@@ -212,6 +238,7 @@ fn check(model_path: &Path, compiled: bool) {
     cases.extend(off_grid_cases(60));
     let terminators = [";", "\n", ";\n", "\r\n"];
     let (mut sq_device, mut sq_float) = ([0f64; 4], [0f64; 4]);
+    let mut worst_excess = f64::NEG_INFINITY;
     for (i, case) in cases.iter().enumerate() {
         let terminator = terminators[i % terminators.len()];
         let got = qemu.ask(&case.text, terminator);
@@ -222,7 +249,7 @@ fn check(model_path: &Path, compiled: bool) {
         for k in 0..4 {
             let err_device = (device[k] - case.theta[k]).abs();
             let err_float = (f64::from(float[k]) - case.theta[k]).abs();
-            let bound = err_float + QUANTIZATION_ALLOWANCE_SIGMA * sigma[k];
+            let bound = err_float + allowance * sigma[k];
             assert!(
                 err_device <= bound,
                 "{:?}: theta{k} = {} on the device, {} analytic: error {err_device} exceeds the \
@@ -231,16 +258,20 @@ fn check(model_path: &Path, compiled: bool) {
                 device[k],
                 case.theta[k]
             );
+            worst_excess = worst_excess.max((err_device - err_float) / sigma[k]);
             sq_device[k] += err_device * err_device;
             sq_float[k] += err_float * err_float;
         }
     }
+    println!(
+        "worst device error beyond the float network's: {worst_excess:.4} σ (allowed {allowance})"
+    );
     let n = cases.len() as f64;
     for k in 0..4 {
         let (rms_device, rms_float) = ((sq_device[k] / n).sqrt(), (sq_float[k] / n).sqrt());
         println!("theta{k}: RMS error vs analytic IK {rms_device:.3} rad on the device, {rms_float:.3} rad for the float network ({} cases)", cases.len());
         assert!(
-            rms_device <= rms_float + 0.01 * sigma[k],
+            rms_device <= rms_float + allowance / 5.0 * sigma[k],
             "theta{k}: quantization costs too much accuracy: RMS {rms_device} vs {rms_float}"
         );
     }
@@ -320,11 +351,26 @@ fn check(model_path: &Path, compiled: bool) {
         // (weights, biases, scales), less than the whole file.
         assert_eq!(field(&info, "compiled"), Some("yes"), "{info}");
         // Its buffers: every tensor the planner placed in the arena, and one scratch row as
-        // long as the longest input of a hybrid kernel.
+        // long as the longest input of a hybrid kernel. In a full int8 network of FCs every
+        // int8 activation is held as 16-bit lanes, rounded up to 4 (the stream layout).
+        let kernels: Vec<&str> = (0..model.operator_count())
+            .filter_map(|i| model.operator(i))
+            .map(|op| op.kernel())
+            .collect();
+        let stream = kernels.iter().any(|k| k.starts_with("FcI8"))
+            && kernels.iter().all(|k| {
+                k.starts_with("FcI8") || k.starts_with("Quantize") || k.starts_with("Dequantize")
+            });
         let activations: usize = (0..model.tensor_count())
             .filter_map(|t| model.tensor(t))
             .filter(|t| t.arena_offset().is_some())
-            .map(|t| t.byte_size())
+            .map(|t| {
+                if stream && t.byte_size() == t.element_count() {
+                    2 * t.element_count().next_multiple_of(4)
+                } else {
+                    t.byte_size()
+                }
+            })
             .sum();
         let scratch = (0..model.operator_count())
             .filter_map(|i| model.operator(i))
@@ -338,8 +384,10 @@ fn check(model_path: &Path, compiled: bool) {
             Some((activations + scratch).to_string().as_str()),
             "{info}"
         );
+        // The stream layout stores the int8 weights as 16-bit lanes: less than twice the file.
         let constants: usize = field(&info, "constants").unwrap().parse().unwrap();
-        assert!(constants > 5_870 && constants < bytes.len(), "{info}");
+        let most = if stream { 2 * bytes.len() } else { bytes.len() };
+        assert!(constants > 5_870 && constants < most, "{info}");
     } else {
         assert_eq!(
             field(&info, "arena"),

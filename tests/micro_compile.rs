@@ -66,13 +66,29 @@ fn the_paper_network_compiles_in_every_mode() {
         assert!(source.contains("pub fn run(b: &mut Buffers, features: &[f32; 6]) -> [f32; 4]"));
     }
     // Full int8: quantize in, four int8 FCs with per-channel multipliers, dequantize out.
+    // Full int8: quantize in, four int8 FCs on the stream layout (16-bit weights, folded
+    // per-channel requantization), dequantize out; every activation in 16-bit lanes.
     let (summary, source) = compile("fixtures/models/ours/kinematics_int8.tflite");
-    summary.unwrap();
-    assert_eq!(source.matches("kernels::fully_connected_i8(").count(), 4);
-    assert_eq!(source.matches("Requantize::PerChannel").count(), 4);
-    assert!(
-        source.contains("quant::quantize_i8(") || source.contains("kernels::quantize_f32_to_i8(")
+    let summary = summary.unwrap();
+    assert_eq!(
+        source
+            .matches("kernels::fully_connected_i8_stream(")
+            .count(),
+        4,
+        "{source}"
     );
+    assert_eq!(source.matches("kernels::fully_connected_i8(").count(), 0);
+    // Per group of 4 rows: 16 constants and 2 words per row per chunk of 4 inputs.
+    let words: usize = [(6, 100), (100, 50), (50, 5), (5, 4)]
+        .iter()
+        .map(|&(i, o): &(usize, usize)| o.div_ceil(4) * (16 + 8 * i.div_ceil(4)))
+        .sum();
+    assert_eq!(summary.constant_bytes, 4 * words);
+    assert_eq!(source.matches(": A4<[i16; ").count(), 5, "{source}");
+    assert!(source.contains("*q = i16::from(quant::quantize_i8("));
+    assert!(source.contains("quant::dequantize_i8(q as i8, "));
+    // Per-tensor requantization and clamps narrower than int8 (RELU with a zero point above
+    // -128) are folded too, as the library's tests check kernel by kernel.
 }
 
 /// Every fixture model either compiles or is refused with an error naming the operator;

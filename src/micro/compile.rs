@@ -20,13 +20,22 @@
 //! does not handle is refused with [`CompileError::Unsupported`], naming the operator; such a
 //! model still runs on the generic interpreter.
 //!
+//! - each int8 FULLY_CONNECTED that [`stream_words`] accepts, with batch 1, runs on
+//!   [`fully_connected_i8_stream`](super::kernels::fully_connected_i8_stream): its weights,
+//!   bias and requantization laid out once as the words that kernel reads, and its input and
+//!   output activations held as 16-bit lanes (only where every reader of the activation is
+//!   such a layer, or the protocol's own quantize and dequantize).
+//!
 //! The generated module expects `tflite_rs` as a dependency and nothing else.
 
 use core::fmt::{self, Write};
 
 use super::interpreter::Interpreter;
-use super::kernels::{FloatActivation, FloatUnary, InputQuantization};
-use super::model::{Kernel, Location, Model, Requant, TensorMeta};
+use super::kernels::{
+    row_requantization, stream_words, FloatActivation, FloatUnary, InputQuantization, Int8FcParams,
+    Requantize, StreamRefusal, StreamShape,
+};
+use super::model::{Fc, Kernel, Location, Model, Requant, TensorMeta};
 use super::types::{builtin_name, ElementType, InterpreterError};
 
 /// Why a model cannot be compiled.
@@ -97,6 +106,8 @@ pub fn emit_rust<const T: usize, const O: usize>(
         arena: &*interpreter.arena,
         out,
         emitted: [false; T],
+        stream: [None; O],
+        wide: [0; T],
         summary: Summary {
             buffer_bytes: 0,
             constant_bytes: 0,
@@ -114,6 +125,11 @@ struct Emitter<'x, 'm, const T: usize, const O: usize> {
     out: &'x mut dyn Write,
     /// Constant tensors already written as statics.
     emitted: [bool; T],
+    /// The int8 FC operators that run on the stream layout (see [`Emitter::plan_stream`]).
+    stream: [Option<StreamShape>; O],
+    /// For each activation held as 16-bit lanes (the stream layers' inputs and outputs), its
+    /// lane count; 0 for the others.
+    wide: [usize; T],
     summary: Summary,
 }
 
@@ -230,6 +246,18 @@ impl fmt::Display for UnaryExpr {
     }
 }
 
+/// A stream layer's clamp: `None` for the full int8 range.
+struct ClampExpr(Int8FcParams);
+
+impl fmt::Display for ClampExpr {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match (self.0.act_min, self.0.act_max) {
+            (-128, 127) => f.write_str("None"),
+            (lo, hi) => write!(f, "Some(({lo}, {hi}))"),
+        }
+    }
+}
+
 /// An `f32` as an exact Rust expression.
 struct Bits(f32);
 
@@ -239,7 +267,7 @@ impl fmt::Display for Bits {
     }
 }
 
-impl<'m, const T: usize, const O: usize> Emitter<'_, 'm, T, O> {
+impl<'x, 'm, const T: usize, const O: usize> Emitter<'x, 'm, T, O> {
     fn meta(&self, t: usize) -> &TensorMeta<'m> {
         &self.model.tensors[t]
     }
@@ -251,6 +279,153 @@ impl<'m, const T: usize, const O: usize> Emitter<'_, 'm, T, O> {
                 .bytes()
                 .get(start as usize..(start + len) as usize),
             _ => None,
+        }
+    }
+
+    /// The int8 FC's weights (row-major int8) and bias (little-endian i32 bytes, or empty).
+    fn int8_constants(&self, op: usize, fc: Fc) -> Result<(&'m [i8], &'m [u8]), CompileError> {
+        let weights = self
+            .constant(fc.weights.into())
+            .filter(|_| self.meta(fc.weights.into()).ty == ElementType::I8)
+            .ok_or_else(|| self.unsupported(op, "int8 weights that are not constant INT8"))?;
+        let bias = match fc.bias {
+            None => &[][..],
+            Some(b) => self
+                .constant(b.into())
+                .filter(|_| self.meta(b.into()).ty == ElementType::I32)
+                .ok_or_else(|| self.unsupported(op, "an int8 bias that is not constant INT32"))?,
+        };
+        Ok((bytemuck::cast_slice(weights), bias))
+    }
+
+    /// The int8 FC's requantization as the interpreter hands it to the kernel.
+    fn requantize(
+        &self,
+        op: usize,
+        fc: Fc,
+        requant: Requant,
+    ) -> Result<Requantize<'x>, CompileError> {
+        Ok(match requant {
+            Requant::PerTensor { multiplier, shift } => Requantize::PerTensor { multiplier, shift },
+            Requant::PerChannel {
+                multipliers_at,
+                shifts_at,
+            } => {
+                let n = fc.out_dim as usize;
+                let (m, s) = (multipliers_at as usize, shifts_at as usize);
+                let arena: &'x [u8] = self.arena;
+                let (Some(m), Some(s)) = (arena.get(m..m + 4 * n), arena.get(s..s + n)) else {
+                    return Err(self.unsupported(op, "multipliers outside the arena"));
+                };
+                Requantize::PerChannel {
+                    multipliers: bytemuck::try_cast_slice(m)
+                        .map_err(|_| self.unsupported(op, "unaligned multipliers"))?,
+                    shifts: bytemuck::cast_slice(s),
+                }
+            }
+        })
+    }
+
+    /// Whether int8 FC operator `op` can run on the stream layout (batch 1, constant weights
+    /// and bias, a requantization [`stream_words`] folds exactly): its shape.
+    fn stream_shape(&self, op: usize) -> Option<StreamShape> {
+        let Kernel::FcI8 {
+            fc,
+            params,
+            requant,
+        } = self.model.ops[op].kernel
+        else {
+            return None;
+        };
+        let (in_dim, out_dim) = (fc.in_dim as usize, fc.out_dim as usize);
+        let batch_one = self.meta(fc.input.into()).elements as usize == in_dim
+            && self.meta(fc.output.into()).elements as usize == out_dim;
+        let arena = |t: u16| matches!(self.meta(t.into()).location, Location::Arena { .. });
+        if !batch_one || !arena(fc.input) || !arena(fc.output) {
+            return None;
+        }
+        let requant = self.requantize(op, fc, requant).ok()?;
+        let (weights, bias) = self.int8_constants(op, fc).ok()?;
+        let per_row = |r| row_requantization(requant, r);
+        let shape: Result<StreamShape, StreamRefusal> = stream_words(
+            weights,
+            bias,
+            in_dim,
+            out_dim,
+            params,
+            &per_row,
+            &mut |_| {},
+        );
+        shape.ok()
+    }
+
+    /// Chooses the stream layers and the activations held as 16-bit lanes: a layer runs on
+    /// the stream layout when [`Self::stream_shape`] takes it and its input and output are
+    /// wide; an int8 activation is wide when it comes from a stream layer or a QUANTIZE (or
+    /// is the graph's `input`) and every operator reading it is a stream layer reading it as
+    /// its input or a DEQUANTIZE (those two write and read the lanes in an inline loop).
+    /// Dropping a layer can make a tensor narrow, so this runs until nothing changes.
+    fn plan_stream(&mut self, input: usize) {
+        let model = self.model;
+        for i in 0..model.ops.len() {
+            self.stream[i] = self.stream_shape(i);
+        }
+        loop {
+            let mut wide = [0usize; T];
+            for (t, m) in model.tensors.iter().enumerate() {
+                if m.ty != ElementType::I8 || !matches!(m.location, Location::Arena { .. }) {
+                    continue;
+                }
+                let mut lanes = (m.elements as usize).next_multiple_of(4);
+                // Produced by stream layers only (or the graph's input, which the protocol
+                // writes).
+                let (mut produced, mut ok) = (t == input, true);
+                for (i, op) in model.ops.iter().enumerate() {
+                    if op.output == t as i32 {
+                        match (self.stream[i], op.kernel) {
+                            (Some(s), _) => {
+                                produced = true;
+                                lanes = lanes.max(s.output_len());
+                            }
+                            (None, Kernel::Quantize { .. }) => produced = true,
+                            _ => ok = false,
+                        }
+                    }
+                }
+                ok &= produced;
+                for (i, op) in model.ops.iter().enumerate() {
+                    if !op.inputs[..usize::from(op.input_count)].contains(&(t as i32)) {
+                        continue;
+                    }
+                    match (self.stream[i], op.kernel) {
+                        (Some(s), Kernel::FcI8 { fc, .. })
+                            if usize::from(fc.input) == t
+                                && usize::from(fc.weights) != t
+                                && fc.bias.map(usize::from) != Some(t) =>
+                        {
+                            lanes = lanes.max(s.input_len())
+                        }
+                        (None, Kernel::DequantizeI8 { input, .. }) if usize::from(input) == t => {}
+                        _ => ok = false,
+                    }
+                }
+                if ok {
+                    wide[t] = lanes;
+                }
+            }
+            let mut changed = false;
+            for (i, op) in model.ops.iter().enumerate() {
+                if let (Some(_), Kernel::FcI8 { fc, .. }) = (self.stream[i], op.kernel) {
+                    if wide[usize::from(fc.input)] == 0 || wide[usize::from(fc.output)] == 0 {
+                        self.stream[i] = None;
+                        changed = true;
+                    }
+                }
+            }
+            if !changed {
+                self.wide = wide;
+                return;
+            }
         }
     }
 
@@ -293,6 +468,7 @@ impl<'m, const T: usize, const O: usize> Emitter<'_, 'm, T, O> {
             }
         }
 
+        self.plan_stream(input);
         // The body of `run`, written after the statics it names: kernel calls first into a
         // buffer would need allocation, so the operators are walked twice.
         for (i, op) in model.ops.iter().enumerate() {
@@ -309,6 +485,13 @@ impl<'m, const T: usize, const O: usize> Emitter<'_, 'm, T, O> {
         let mi = *self.meta(input);
         match mi.ty {
             ElementType::F32 => writeln!(self.out, "    b.t{input} = *features;")?,
+            _ if self.wide[input] > 0 => writeln!(
+                self.out,
+                "    for (q, &x) in b.t{input}.0.iter_mut().zip(features) {{\n        \
+                 *q = i16::from(quant::quantize_i8(x, {}, {}));\n    }}",
+                Bits(mi.quant.scale),
+                mi.quant.zero_point
+            )?,
             _ => writeln!(
                 self.out,
                 "    for (q, &x) in b.t{input}.iter_mut().zip(features) {{\n        \
@@ -323,6 +506,14 @@ impl<'m, const T: usize, const O: usize> Emitter<'_, 'm, T, O> {
         let mo = *self.meta(output);
         match mo.ty {
             ElementType::F32 => writeln!(self.out, "    b.t{output}")?,
+            // The lanes hold int8 values (the kernel's clamp).
+            _ if self.wide[output] > 0 => writeln!(
+                self.out,
+                "    let mut y = [0f32; 4];\n    for (y, &q) in y.iter_mut().zip(&b.t{output}.0) {{\n        \
+                 *y = quant::dequantize_i8(q as i8, {}, {});\n    }}\n    y",
+                Bits(mo.quant.scale),
+                mo.quant.zero_point
+            )?,
             _ => writeln!(
                 self.out,
                 "    let mut y = [0f32; 4];\n    for (y, &q) in y.iter_mut().zip(&b.t{output}) {{\n        \
@@ -359,6 +550,11 @@ impl<'m, const T: usize, const O: usize> Emitter<'_, 'm, T, O> {
         let mut bytes = 0usize;
         for (t, m) in model.tensors.iter().enumerate() {
             if let Location::Arena { .. } = m.location {
+                if self.wide[t] > 0 {
+                    writeln!(self.out, "    t{t}: A4<[i16; {}]>,", self.wide[t])?;
+                    bytes += 2 * self.wide[t];
+                    continue;
+                }
                 let ty = match m.ty {
                     ElementType::F32 => "f32",
                     ElementType::I8 => "i8",
@@ -381,6 +577,10 @@ impl<'m, const T: usize, const O: usize> Emitter<'_, 'm, T, O> {
         writeln!(self.out, "}}\nimpl Buffers {{\n    /// All zero.\n    pub const fn new() -> Self {{\n        Buffers {{")?;
         for (t, m) in model.tensors.iter().enumerate() {
             if let Location::Arena { .. } = m.location {
+                if self.wide[t] > 0 {
+                    writeln!(self.out, "            t{t}: A4([0; {}]),", self.wide[t])?;
+                    continue;
+                }
                 let zero = if m.ty == ElementType::F32 { "0.0" } else { "0" };
                 writeln!(self.out, "            t{t}: [{zero}; {}],", m.elements)?;
             }
@@ -524,6 +724,42 @@ impl<'m, const T: usize, const O: usize> Emitter<'_, 'm, T, O> {
                     self.summary.constant_bytes += scales.len();
                 }
             }
+            Kernel::FcI8 {
+                fc,
+                params,
+                requant,
+            } if self.stream[i].is_some() => {
+                let requant = self.requantize(i, fc, requant)?;
+                let (weights, bias) = self.int8_constants(i, fc)?;
+                write!(
+                    self.out,
+                    "static W{i}: [i32; {}] = [",
+                    self.stream[i].map_or(0, |s| s.words())
+                )?;
+                let mut failed = false;
+                let out = &mut *self.out;
+                let shape = stream_words(
+                    weights,
+                    bias,
+                    fc.in_dim as usize,
+                    fc.out_dim as usize,
+                    params,
+                    &|r| row_requantization(requant, r),
+                    &mut |w| failed |= write!(out, "{w},").is_err(),
+                )
+                .map_err(|e| self.unsupported(i, e.as_str()))?;
+                if failed {
+                    return Err(CompileError::Write);
+                }
+                let clamp = ClampExpr(params);
+                writeln!(
+                    self.out,
+                    "];\nstatic F{i}: kernels::StreamLayer<'static> = kernels::StreamLayer {{ \
+                     words: &W{i}, shape: kernels::StreamShape {{ groups: {}, chunks: {} }}, clamp: {clamp} }};",
+                    shape.groups, shape.chunks
+                )?;
+                self.summary.constant_bytes += 4 * shape.words();
+            }
             Kernel::FcI8 { fc, requant, .. } => {
                 self.operand(i, fc.input.into(), false)?;
                 if self.meta(fc.weights.into()).ty != ElementType::I8 {
@@ -663,6 +899,13 @@ impl<'m, const T: usize, const O: usize> Emitter<'_, 'm, T, O> {
                     activation(a)
                 )?;
             }
+            Kernel::FcI8 { fc, .. } if self.stream[i].is_some() => {
+                writeln!(
+                    self.out,
+                    "    kernels::fully_connected_i8_stream(&b.t{}.0, &mut b.t{}.0, &F{i});",
+                    fc.input, fc.output
+                )?;
+            }
             Kernel::FcI8 {
                 fc,
                 params,
@@ -727,6 +970,33 @@ impl<'m, const T: usize, const O: usize> Emitter<'_, 'm, T, O> {
                 writeln!(
                     self.out,
                     "    kernels::lookup_i8(&b.t{input}, &mut b.t{y}, &L{i});"
+                )?;
+            }
+            Kernel::Quantize {
+                input,
+                output,
+                scale,
+                zero_point,
+            } if self.wide[usize::from(output)] > 0 => {
+                writeln!(
+                    self.out,
+                    "    for (q, &x) in b.t{output}.0.iter_mut().zip(&b.t{input}) {{\n        \
+                     *q = i16::from(quant::quantize_i8(x, {}, {zero_point}));\n    }}",
+                    Bits(scale)
+                )?;
+            }
+            Kernel::DequantizeI8 {
+                input,
+                output,
+                scale,
+                zero_point,
+            } if self.wide[usize::from(input)] > 0 => {
+                let y = self.field(i, out_of(output))?;
+                writeln!(
+                    self.out,
+                    "    for (y, &q) in b.t{y}.iter_mut().zip(&b.t{input}.0) {{\n        \
+                     *y = quant::dequantize_i8(q as i8, {}, {zero_point});\n    }}",
+                    Bits(scale)
                 )?;
             }
             Kernel::Quantize {

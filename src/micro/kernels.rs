@@ -10,6 +10,13 @@ use super::fixed_point::{
 
 #[allow(unsafe_code)]
 mod simd;
+#[allow(unsafe_code)]
+mod stream;
+
+pub use stream::{
+    fully_connected_i8_stream, row_requantization, stream_words, StreamLayer, StreamRefusal,
+    StreamShape, STREAM_CHUNK, STREAM_ROWS,
+};
 
 /// Output rows computed per pass of the dot-product cores: each input value is loaded once
 /// and used for this many rows.

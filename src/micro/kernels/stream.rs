@@ -1,0 +1,693 @@
+//! Int8 FULLY_CONNECTED in the *stream layout*: the weights, biases and requantization
+//! constants of one layer laid out once, ahead of time, as the words the kernel reads in
+//! order, and activations widened to 16-bit lanes. This is for a board that knows its model
+//! at build time (the compiled firmware, [`compile`](crate::micro::compile)); the generic
+//! interpreter keeps the file's int8 weights and [`fully_connected_i8`](super::fully_connected_i8).
+//!
+//! Why it is faster on the Cortex-M4: an int8 weight must be widened to a 16-bit lane before
+//! the dual multiply-accumulate (SMLAD) can use it, which costs as much again as the SMLAD.
+//! Stored already widened, a word holds the two weights one SMLAD takes, four of them come
+//! in with one LDM, and the inputs (16-bit too) with one LDRD: 24 instructions per 32
+//! multiply-accumulates. The requantization is folded into constants as well, so each row
+//! costs one SMMLA, one ASR and one SSAT (see [`stream_words`]). The price is flash: 16-bit
+//! weights take twice the bytes of the file's.
+//!
+//! The results are TFLite's reference int8 results bit for bit (the single-rounding
+//! `MultiplyByQuantizedMultiplier` of [`fixed_point`](crate::micro::fixed_point)); where the
+//! folding could change a result, [`stream_words`] refuses the layer instead.
+
+use super::{Int8FcParams, Requantize};
+
+/// Rows per group: the kernel computes four output rows per pass over the input.
+pub const STREAM_ROWS: usize = 4;
+/// Inputs per chunk (two words of 16-bit lanes).
+pub const STREAM_CHUNK: usize = 4;
+/// Words of per-group constants besides the weights: 4 biases, 4 (multiplier, constant)
+/// pairs, 4 shifts.
+const GROUP_CONSTANTS: usize = 4 + 8 + 4;
+
+/// Why a layer cannot take the stream layout (it then runs on `fully_connected_i8`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StreamRefusal {
+    /// No rows or no inputs, or the weights, bias or multipliers are shorter than the shape.
+    Shape,
+    /// A negative multiplier (TFLite's are never negative).
+    Multiplier,
+    /// A multiplier of 32 or more (shift > 5): the weights would not stay 16-bit.
+    LargeMultiplier,
+    /// A multiplier so small (shift < −23) that the folded rounding constant would overflow.
+    SmallMultiplier,
+    /// The accumulator bound, scaled for the rounding, could reach 2^31.
+    Bound,
+    /// A clamp outside [−128, 127].
+    Clamp,
+}
+
+impl StreamRefusal {
+    /// What is wrong, in words.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            StreamRefusal::Shape => "a shape without rows or inputs, or short constants",
+            StreamRefusal::Multiplier => "a negative requantization multiplier",
+            StreamRefusal::LargeMultiplier => "a requantization multiplier of 32 or more",
+            StreamRefusal::SmallMultiplier => "a requantization shift below -23",
+            StreamRefusal::Bound => "an accumulator bound near 2^31",
+            StreamRefusal::Clamp => "a clamp outside the int8 range",
+        }
+    }
+}
+
+/// A layer's geometry in the stream layout.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct StreamShape {
+    /// Groups of [`STREAM_ROWS`] output rows (the rows rounded up).
+    pub groups: usize,
+    /// Chunks of [`STREAM_CHUNK`] inputs (the inputs rounded up).
+    pub chunks: usize,
+}
+
+impl StreamShape {
+    /// The shape for `out_dim` rows of `in_dim` inputs.
+    pub const fn new(in_dim: usize, out_dim: usize) -> Self {
+        StreamShape {
+            groups: out_dim.div_ceil(STREAM_ROWS),
+            chunks: in_dim.div_ceil(STREAM_CHUNK),
+        }
+    }
+
+    /// Words of the layer's stream.
+    pub const fn words(&self) -> usize {
+        self.groups * (2 * STREAM_ROWS * self.chunks + GROUP_CONSTANTS)
+    }
+
+    /// 16-bit input lanes the kernel reads (the inputs rounded up to a chunk; the lanes past
+    /// the real inputs meet zero weights).
+    pub const fn input_len(&self) -> usize {
+        self.chunks * STREAM_CHUNK
+    }
+
+    /// 16-bit output lanes the kernel writes (the rows rounded up to a group).
+    pub const fn output_len(&self) -> usize {
+        self.groups * STREAM_ROWS
+    }
+}
+
+/// One layer in the stream layout, as [`fully_connected_i8_stream`] takes it.
+#[derive(Debug, Clone, Copy)]
+pub struct StreamLayer<'a> {
+    /// The words [`stream_words`] wrote.
+    pub words: &'a [i32],
+    /// Their geometry.
+    pub shape: StreamShape,
+    /// The clamp `(act_min, act_max)` where it is narrower than [−128, 127]; `None` for the
+    /// full int8 range (the saturation alone).
+    pub clamp: Option<(i32, i32)>,
+}
+
+/// One row's requantization, folded: `v = (SMMLA(acc', m, c)) >> k` is
+/// `MBQM(acc, multiplier, shift) + output_offset`, with `acc' = acc · 2^j`.
+struct Folded {
+    /// Weights and bias scale (`acc' = acc · 2^j`).
+    j: u32,
+    /// The Q31 multiplier.
+    m: i32,
+    /// `2^(k−1) + output_offset · 2^k`.
+    c: i32,
+    /// The right shift after the high multiply.
+    k: i32,
+}
+
+/// Folds one row's multiplier and shift (TFLite's single rounding:
+/// `(acc · M + 2^(30 − shift)) >> (31 − shift)`) and the output offset, for an accumulator
+/// bounded by `bound` in magnitude.
+///
+/// With `acc' = acc · 2^j` and `k = j − 1 − shift ≥ 1`, `31 − shift = 32 + k − j`, so
+/// `⌊(acc·M + 2^(30−shift)) / 2^(31−shift)⌋ = ⌊(acc'·M + 2^(31+k)) / 2^(32+k)⌋
+/// = ⌊(⌊acc'·M / 2^32⌋ + 2^(k−1)) / 2^k⌋` (2^(31+k) is a multiple of 2^32), which is SMMLA
+/// (high word of the product plus a constant) then ASR. The output offset rides in the
+/// constant as `offset · 2^k`. `j = max(0, 2 + shift)` makes `k ≥ 1`; `j > 0` is exact only
+/// when `acc'` cannot wrap, hence the bound. For `j = 0` the identity holds for the wrapped
+/// i32 accumulator itself, as TFLite computes it.
+fn fold(
+    multiplier: i32,
+    shift: i32,
+    output_offset: i32,
+    bound: u64,
+) -> Result<Folded, StreamRefusal> {
+    if multiplier < 0 {
+        return Err(StreamRefusal::Multiplier);
+    }
+    if shift > 5 {
+        return Err(StreamRefusal::LargeMultiplier);
+    }
+    let j = (2 + shift).max(0) as u32;
+    let k = j as i32 - 1 - shift;
+    // |c| ≤ 2^(k−1) + 128 · 2^k ≤ 2^30 for k ≤ 22 (|output_offset| ≤ 128 from the clamp
+    // check): the high word (|·| < 2^30) plus c never wraps.
+    if k > 22 {
+        return Err(StreamRefusal::SmallMultiplier);
+    }
+    if j > 0 && bound << j >= 1 << 31 {
+        return Err(StreamRefusal::Bound);
+    }
+    let c = (1i64 << (k - 1)) + i64::from(output_offset) * (1i64 << k);
+    Ok(Folded {
+        j,
+        m: multiplier,
+        c: c as i32,
+        k,
+    })
+}
+
+/// Writes the stream words of one int8 FULLY_CONNECTED layer (row-major `[out_dim, in_dim]`
+/// weights, the bias as little-endian i32 bytes or empty, the interpreter's zero points and
+/// clamp, and each row's `(multiplier, shift)`, see [`row_requantization`]) through `emit`,
+/// in order, and returns its shape; nothing is emitted when the layer is refused.
+///
+/// Per group of four rows: the four biases `(bias + input_offset · Σ_d W[r, d]) · 2^j`
+/// (wrapping, as TFLite's i32 accumulator: the input offset is folded out of the loop); then
+/// per chunk of four inputs `d`, for each row, the words `W[r, d] | W[r, d+1] << 16` and
+/// `W[r, d+2] | W[r, d+3] << 16` (16-bit lanes, times 2^j); then `m0, c0, m1, c1`,
+/// `m2, c2, m3, c3` and `k0..k3` (see [`fold`]). Rows and inputs past the layer's are zero.
+pub fn stream_words(
+    weights: &[i8],
+    bias: &[u8],
+    in_dim: usize,
+    out_dim: usize,
+    params: Int8FcParams,
+    requantize: &dyn Fn(usize) -> Option<(i32, i32)>,
+    emit: &mut dyn FnMut(i32),
+) -> Result<StreamShape, StreamRefusal> {
+    let shape = StreamShape::new(in_dim, out_dim);
+    if in_dim == 0 || out_dim == 0 || weights.len() < in_dim * out_dim {
+        return Err(StreamRefusal::Shape);
+    }
+    if !bias.is_empty() && bias.len() < 4 * out_dim {
+        return Err(StreamRefusal::Shape);
+    }
+    let p = params;
+    let int8 = -128..=127;
+    if !int8.contains(&p.act_min) || !int8.contains(&p.act_max) {
+        return Err(StreamRefusal::Clamp);
+    }
+    // |x + input_offset| for x in [−128, 127].
+    let x_max = (i64::from(p.input_offset) - 128)
+        .unsigned_abs()
+        .max((i64::from(p.input_offset) + 127).unsigned_abs());
+    // Fold every row first: a refusal emits nothing.
+    let row = |r: usize| -> Result<(Folded, i64), StreamRefusal> {
+        let w = &weights[r * in_dim..(r + 1) * in_dim];
+        let b = bias
+            .get(4 * r..4 * r + 4)
+            .map_or(0, |b| i32::from_le_bytes([b[0], b[1], b[2], b[3]]));
+        let abs: u64 = w.iter().map(|&v| u64::from(v.unsigned_abs())).sum();
+        let sum: i64 = w.iter().map(|&v| i64::from(v)).sum();
+        let bound = u64::from(b.unsigned_abs()) + abs * x_max;
+        let (m, s) = requantize(r).ok_or(StreamRefusal::Shape)?;
+        let f = fold(m, s, p.output_offset, bound)?;
+        // The folded bias in wrapping i32 (for j > 0 the bound keeps it exact).
+        let folded = (i64::from(b) + i64::from(p.input_offset) * sum) as i32;
+        let scaled = i64::from(folded.wrapping_mul(1 << f.j));
+        Ok((f, scaled))
+    };
+    for r in 0..out_dim {
+        row(r)?;
+    }
+    let lane = |r: usize, d: usize, j: u32| -> u32 {
+        if r < out_dim && d < in_dim {
+            (i32::from(weights[r * in_dim + d]) << j) as u16 as u32
+        } else {
+            0
+        }
+    };
+    for g in 0..shape.groups {
+        let mut folded: [Option<(Folded, i64)>; STREAM_ROWS] = [None, None, None, None];
+        for (i, f) in folded.iter_mut().enumerate() {
+            let r = g * STREAM_ROWS + i;
+            if r < out_dim {
+                *f = Some(row(r)?);
+            }
+        }
+        for f in &folded {
+            emit(f.as_ref().map_or(0, |f| f.1 as i32));
+        }
+        for chunk in 0..shape.chunks {
+            for (i, f) in folded.iter().enumerate() {
+                let r = g * STREAM_ROWS + i;
+                let j = f.as_ref().map_or(0, |f| f.0.j);
+                let d = chunk * STREAM_CHUNK;
+                for pair in [d, d + 2] {
+                    emit((lane(r, pair, j) | lane(r, pair + 1, j) << 16) as i32);
+                }
+            }
+        }
+        for f in &folded {
+            let (m, c) = f.as_ref().map_or((0, 0), |f| (f.0.m, f.0.c));
+            emit(m);
+            emit(c);
+        }
+        for f in &folded {
+            emit(f.as_ref().map_or(0, |f| f.0.k));
+        }
+    }
+    Ok(shape)
+}
+
+/// Row `r`'s `(multiplier, shift)` of a [`Requantize`] (`None` past per-channel tables).
+pub fn row_requantization(requantize: Requantize<'_>, r: usize) -> Option<(i32, i32)> {
+    match requantize {
+        Requantize::PerTensor { multiplier, shift } => Some((multiplier, shift)),
+        Requantize::PerChannel {
+            multipliers,
+            shifts,
+        } => Some((*multipliers.get(r)?, i32::from(*shifts.get(r)?))),
+    }
+}
+
+/// Int8 FULLY_CONNECTED on a stream layer: `x` holds the int8 inputs widened to i16 (at
+/// least `shape.input_len()` lanes; those past the layer's inputs may hold anything), `y`
+/// receives the int8 outputs as i16, `shape.output_len()` lanes (those past the layer's rows
+/// hold the clamp of a zero accumulator). A layer whose words do not match its shape, or
+/// buffers too short, leave `y` untouched.
+pub fn fully_connected_i8_stream(x: &[i16], y: &mut [i16], layer: &StreamLayer<'_>) {
+    let s = layer.shape;
+    if s.groups == 0
+        || s.chunks == 0
+        || layer.words.len() != s.words()
+        || x.len() < s.input_len()
+        || y.len() < s.output_len()
+    {
+        return;
+    }
+    #[cfg(tflite_arm_dsp)]
+    {
+        // LDRD and STRD need word alignment.
+        if (x.as_ptr() as usize).is_multiple_of(4) && (y.as_ptr() as usize).is_multiple_of(4) {
+            let (lo, hi) = layer.clamp.unwrap_or((-128, 127));
+            let mut a = asm::Args {
+                w: layer.words.as_ptr(),
+                x: x.as_ptr(),
+                // SAFETY: input_len() ≤ x.len(): one past the read lanes, in the slice.
+                x_end: unsafe { x.as_ptr().add(s.input_len()) },
+                y: y.as_mut_ptr(),
+                // SAFETY: words() = words.len(): the end of the slice.
+                w_end: unsafe { layer.words.as_ptr().add(s.words()) },
+                odd: (s.chunks % 2) as u32,
+                lo: super::simd::pack2(lo),
+                hi: super::simd::pack2(hi),
+                clamp: u32::from(layer.clamp.is_some()),
+            };
+            // SAFETY: the words hold `groups` whole groups of `chunks` chunks (checked
+            // above), x has input_len() lanes and y output_len() lanes, both word-aligned;
+            // `a` is a valid exclusive reference.
+            unsafe { asm::fc_stream(&mut a) };
+            return;
+        }
+    }
+    portable(x, y, layer);
+}
+
+/// The kernel's arithmetic in Rust, in the same order: the host's path, and the board's for
+/// unaligned buffers.
+fn portable(x: &[i16], y: &mut [i16], layer: &StreamLayer<'_>) {
+    let s = layer.shape;
+    let mut words = layer.words.iter().map(|&w| w as u32);
+    let mut next = || words.next().unwrap_or(0);
+    let smlad = |acc: i32, w: u32, x0: i16, x1: i16| {
+        acc.wrapping_add(i32::from(w as u16 as i16) * i32::from(x0))
+            .wrapping_add(i32::from((w >> 16) as u16 as i16) * i32::from(x1))
+    };
+    for g in 0..s.groups {
+        let mut acc = [0i32; STREAM_ROWS];
+        for a in acc.iter_mut() {
+            *a = next() as i32;
+        }
+        for chunk in x[..s.input_len()].chunks_exact(STREAM_CHUNK) {
+            for a in acc.iter_mut() {
+                *a = smlad(*a, next(), chunk[0], chunk[1]);
+                *a = smlad(*a, next(), chunk[2], chunk[3]);
+            }
+        }
+        let mut mc = [(0i32, 0i32); STREAM_ROWS];
+        for v in mc.iter_mut() {
+            *v = (next() as i32, next() as i32);
+        }
+        let (lo, hi) = layer.clamp.unwrap_or((-128, 127));
+        for (r, (&a, &(m, c))) in acc.iter().zip(&mc).enumerate() {
+            let k = next();
+            let high = ((i64::from(a) * i64::from(m)) >> 32) as i32;
+            let v = (high.wrapping_add(c) >> (k & 31)).clamp(-128, 127);
+            y[g * STREAM_ROWS + r] = v.max(lo).min(hi) as i16;
+        }
+    }
+}
+
+#[cfg(tflite_arm_dsp)]
+#[allow(unsafe_code)]
+mod asm {
+    /// The call's arguments (offsets fixed: the assembly reads them).
+    #[repr(C)]
+    pub(super) struct Args {
+        pub w: *const i32,
+        pub x: *const i16,
+        pub x_end: *const i16,
+        pub y: *mut i16,
+        pub w_end: *const i32,
+        /// 1 for an odd chunk count: each group's loop then starts at the second chunk of
+        /// the unrolled pair.
+        pub odd: u32,
+        /// The clamp bounds in both 16-bit lanes.
+        pub lo: u32,
+        pub hi: u32,
+        /// Non-zero: apply `lo`/`hi` after the int8 saturation.
+        pub clamp: u32,
+    }
+
+    /// One chunk: two input words (four 16-bit lanes) against two words per row.
+    macro_rules! chunk {
+        () => {
+            concat!(
+                "ldrd r8, r9, [r2], #8\n",
+                "ldm r0!, {{r10, r11, r12, lr}}\n",
+                "smlad r4, r10, r8, r4\n",
+                "smlad r4, r11, r9, r4\n",
+                "smlad r5, r12, r8, r5\n",
+                "smlad r5, lr, r9, r5\n",
+                "ldm r0!, {{r10, r11, r12, lr}}\n",
+                "smlad r6, r10, r8, r6\n",
+                "smlad r6, r11, r9, r6\n",
+                "smlad r7, r12, r8, r7\n",
+                "smlad r7, lr, r9, r7\n",
+            )
+        };
+    }
+
+    /// The layer: for each group, the biases, the chunks (two per loop turn), then the
+    /// requantization of the four rows (SMMLA, ASR, SSAT; the clamp on packed lanes with
+    /// SSUB16/SEL) and one STRD of the four 16-bit outputs. Naked: it needs all 14 usable
+    /// registers (r7, the Thumb frame pointer, included).
+    ///
+    /// Frame: [sp] y, [sp+4] w_end, [sp+8] the loop entry, [sp+12] lo, [sp+16] hi, [sp+20] clamp.
+    ///
+    /// # Safety
+    /// `a.w .. a.w_end` must hold whole groups for the chunk count `(a.x_end − a.x) / 4`
+    /// (at least one), `a.x` readable and `a.y` writable for 4 lanes per chunk and per group,
+    /// both word-aligned.
+    #[unsafe(naked)]
+    pub(super) unsafe extern "C" fn fc_stream(a: *mut Args) {
+        core::arch::naked_asm!(
+            "push {{r4-r11, lr}}",
+            "sub sp, sp, #24",
+            "ldr r2, [r0, #12]",
+            "str r2, [sp, #0]",
+            "ldr r2, [r0, #16]",
+            "str r2, [sp, #4]",
+            // Each group's loop entry (Thumb bit set), for the chunk count's parity.
+            "ldr r2, [r0, #20]",
+            "adr.w r8, 3f",
+            "adr.w r9, 4f",
+            "cmp r2, #0",
+            "it ne",
+            "movne r8, r9",
+            "orr r8, r8, #1",
+            "str r8, [sp, #8]",
+            "ldr r2, [r0, #24]",
+            "str r2, [sp, #12]",
+            "ldr r2, [r0, #28]",
+            "str r2, [sp, #16]",
+            "ldr r2, [r0, #32]",
+            "str r2, [sp, #20]",
+            "ldr r1, [r0, #4]",
+            "ldr r3, [r0, #8]",
+            "ldr r0, [r0, #0]",
+            // Each group.
+            "1:",
+            "ldm r0!, {{r4-r7}}",
+            "mov r2, r1",
+            "ldr pc, [sp, #8]",
+            "3:",
+            chunk!(),
+            "4:",
+            chunk!(),
+            "cmp r2, r3",
+            "bne 3b",
+            // Requantize the four rows.
+            "ldm r0!, {{r8-r11}}",
+            "smmla r4, r4, r8, r9",
+            "smmla r5, r5, r10, r11",
+            "ldm r0!, {{r8-r11}}",
+            "smmla r6, r6, r8, r9",
+            "smmla r7, r7, r10, r11",
+            "ldm r0!, {{r8-r11}}",
+            "asr r4, r4, r8",
+            "asr r5, r5, r9",
+            "asr r6, r6, r10",
+            "asr r7, r7, r11",
+            "ssat r4, #8, r4",
+            "ssat r5, #8, r5",
+            "ssat r6, #8, r6",
+            "ssat r7, #8, r7",
+            "pkhbt r4, r4, r5, lsl #16",
+            "pkhbt r6, r6, r7, lsl #16",
+            "ldr r2, [sp, #20]",
+            "cbz r2, 2f",
+            "ldr r8, [sp, #12]",
+            "ssub16 r9, r4, r8",
+            "sel r4, r4, r8",
+            "ssub16 r9, r6, r8",
+            "sel r6, r6, r8",
+            "ldr r8, [sp, #16]",
+            "ssub16 r9, r8, r4",
+            "sel r4, r4, r8",
+            "ssub16 r9, r8, r6",
+            "sel r6, r6, r8",
+            "2:",
+            "ldr r8, [sp, #0]",
+            "strd r4, r6, [r8], #8",
+            "str r8, [sp, #0]",
+            "ldr r8, [sp, #4]",
+            "cmp r0, r8",
+            "bne 1b",
+            "add sp, sp, #24",
+            "pop {{r4-r11, pc}}",
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::fully_connected_i8;
+    use super::*;
+    use crate::micro::fixed_point::quantize_multiplier;
+
+    struct Rng(u64);
+    impl Rng {
+        fn next(&mut self) -> u64 {
+            self.0 ^= self.0 << 13;
+            self.0 ^= self.0 >> 7;
+            self.0 ^= self.0 << 17;
+            self.0
+        }
+        fn i8(&mut self) -> i8 {
+            self.next() as i8
+        }
+        fn range(&mut self, lo: i32, hi: i32) -> i32 {
+            lo + (self.next() % (hi - lo + 1) as u64) as i32
+        }
+    }
+
+    /// Builds the stream of a layer, runs it, and compares every row with
+    /// `fully_connected_i8` (the reference kernel).
+    #[allow(clippy::too_many_arguments)]
+    fn check(
+        w: &[i8],
+        bias: Option<&[i32]>,
+        x: &[i8],
+        in_dim: usize,
+        out_dim: usize,
+        params: Int8FcParams,
+        rq: Requantize<'_>,
+    ) -> Result<(), StreamRefusal> {
+        let mut words = Vec::new();
+        let bias_bytes: Vec<u8> = bias
+            .map(|b| b.iter().flat_map(|v| v.to_le_bytes()).collect())
+            .unwrap_or_default();
+        let per_row = |r| row_requantization(rq, r);
+        let shape = stream_words(
+            w,
+            &bias_bytes,
+            in_dim,
+            out_dim,
+            params,
+            &per_row,
+            &mut |v| words.push(v),
+        )?;
+        assert_eq!(words.len(), shape.words());
+        let clamp = (params.act_min != -128 || params.act_max != 127)
+            .then_some((params.act_min, params.act_max));
+        let layer = StreamLayer {
+            words: &words,
+            shape,
+            clamp,
+        };
+        // Lanes past the inputs hold garbage: the zero weights must ignore it.
+        let mut xs = vec![0x5a5ai16; shape.input_len()];
+        for (l, &v) in xs.iter_mut().zip(x) {
+            *l = i16::from(v);
+        }
+        let mut y = vec![0x7777i16; shape.output_len() + 1];
+        fully_connected_i8_stream(&xs, &mut y, &layer);
+        let mut want = vec![0i8; out_dim];
+        fully_connected_i8(x, w, &bias_bytes, &mut want, in_dim, out_dim, params, rq);
+        for r in 0..out_dim {
+            assert_eq!(
+                y[r],
+                i16::from(want[r]),
+                "row {r} of {out_dim}x{in_dim}, {params:?}"
+            );
+        }
+        assert_eq!(y[shape.output_len()], 0x7777, "wrote past the output lanes");
+        Ok(())
+    }
+
+    #[test]
+    fn stream_equals_the_reference_kernel_on_random_layers() {
+        let mut rng = Rng(0x9e37_79b9_7f4a_7c15);
+        let mut checked = 0;
+        for case in 0..600 {
+            let in_dim = 1 + (rng.next() % 40) as usize + if case % 7 == 0 { 90 } else { 0 };
+            let out_dim = 1 + (rng.next() % 13) as usize;
+            let w: Vec<i8> = (0..in_dim * out_dim).map(|_| rng.i8()).collect();
+            let x: Vec<i8> = (0..in_dim).map(|_| rng.i8()).collect();
+            let bias: Vec<i32> = (0..out_dim).map(|_| rng.range(-40_000, 40_000)).collect();
+            let lo = if case % 3 == 0 {
+                rng.range(-128, 20)
+            } else {
+                -128
+            };
+            let hi = if case % 5 == 0 {
+                rng.range(lo, 127)
+            } else {
+                127
+            };
+            let params = Int8FcParams {
+                input_offset: rng.range(-127, 128),
+                output_offset: rng.range(-128, 127),
+                act_min: lo,
+                act_max: hi,
+            };
+            // Real multipliers from 2^-20 to 4: every shift the fold handles, k = 0 rows
+            // (shift −1) and left shifts included.
+            let mut real = || 2f64.powf(f64::from(rng.range(-2000, 200)) / 100.0);
+            let (mults, shifts): (Vec<i32>, Vec<i8>) = (0..out_dim)
+                .map(|_| {
+                    let (m, s) = quantize_multiplier(real());
+                    (m, s as i8)
+                })
+                .unzip();
+            let (pm, ps) = quantize_multiplier(real());
+            let rq = if case % 2 == 0 {
+                Requantize::PerChannel {
+                    multipliers: &mults,
+                    shifts: &shifts,
+                }
+            } else {
+                Requantize::PerTensor {
+                    multiplier: pm,
+                    shift: ps,
+                }
+            };
+            let b = (case % 4 != 3).then_some(&bias[..]);
+            if check(&w, b, &x, in_dim, out_dim, params, rq).is_ok() {
+                checked += 1;
+            }
+        }
+        assert!(
+            checked > 550,
+            "only {checked} of 600 layers took the stream"
+        );
+    }
+
+    #[test]
+    fn ties_and_extremes_round_as_the_reference() {
+        // One input, weight 1: the accumulator is exactly x + offset + bias, so every
+        // accumulator value near the rounding ties of a shift can be aimed at.
+        for shift in [-1, -2, -3, -9, -23, 0, 1, 5] {
+            for m in [1 << 30, (1 << 30) + 1, i32::MAX, 1_717_986_918] {
+                for bias in (-600..600).step_by(7).chain([-1 << 20, 1 << 20]) {
+                    for x in [-128i8, -1, 0, 1, 127] {
+                        let params = Int8FcParams {
+                            input_offset: 3,
+                            output_offset: -5,
+                            act_min: -128,
+                            act_max: 127,
+                        };
+                        let rq = Requantize::PerTensor {
+                            multiplier: m,
+                            shift,
+                        };
+                        check(&[1], Some(&[bias]), &[x], 1, 1, params, rq).unwrap();
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn refusals_name_the_reason_and_emit_nothing() {
+        let p = Int8FcParams {
+            input_offset: 0,
+            output_offset: 0,
+            act_min: -128,
+            act_max: 127,
+        };
+        let big: Vec<u8> = [1i32 << 29, 0]
+            .iter()
+            .flat_map(|v| v.to_le_bytes())
+            .collect();
+        let mut n = 0;
+        let mut count = |_| n += 1;
+        let tensor = |multiplier, shift| Requantize::PerTensor { multiplier, shift };
+        let w = [1i8, 2, 3, 4];
+        let run = |rq, bias: &[u8], p, emit: &mut dyn FnMut(i32)| {
+            stream_words(&w, bias, 2, 2, p, &|r| row_requantization(rq, r), emit)
+        };
+        assert_eq!(
+            run(tensor(-5, -3), &[], p, &mut count),
+            Err(StreamRefusal::Multiplier)
+        );
+        assert_eq!(
+            run(tensor(1 << 30, 6), &[], p, &mut count),
+            Err(StreamRefusal::LargeMultiplier)
+        );
+        assert_eq!(
+            run(tensor(1 << 30, -24), &[], p, &mut count),
+            Err(StreamRefusal::SmallMultiplier)
+        );
+        assert_eq!(
+            run(tensor(1 << 30, 0), &big, p, &mut count),
+            Err(StreamRefusal::Bound)
+        );
+        let wide = Int8FcParams { act_min: -129, ..p };
+        assert_eq!(
+            run(tensor(1 << 30, -3), &[], wide, &mut count),
+            Err(StreamRefusal::Clamp)
+        );
+        let per_tensor = |_| Some((1 << 30, -3));
+        assert_eq!(
+            stream_words(&w, &[], 3, 2, p, &per_tensor, &mut count),
+            Err(StreamRefusal::Shape)
+        );
+        let short = Requantize::PerChannel {
+            multipliers: &[1 << 30],
+            shifts: &[-3],
+        };
+        assert_eq!(run(short, &[], p, &mut count), Err(StreamRefusal::Shape));
+        assert_eq!(
+            run(tensor(1 << 30, -3), &[0; 4], p, &mut count),
+            Err(StreamRefusal::Shape)
+        );
+        assert_eq!(n, 0);
+        assert!(!StreamRefusal::Bound.as_str().is_empty());
+    }
+}
