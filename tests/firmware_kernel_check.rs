@@ -13,6 +13,9 @@ use firmware_support::{build_bin, field, require_tool};
 
 /// The check covers 42 cases per shape over 594 shapes, twice: fewer means a part was lost.
 const MIN_CASES: u64 = 49_896;
+/// Of the int8 cases with batch 1 (3,564), those the stream layout folds (the others have a
+/// shift below −23 or a bias near 2^31 with a left shift, which `stream_words` refuses).
+const MIN_STREAM_CASES: u64 = 2_835;
 
 /// QEMU needs about 5 s; a hang fails the test rather than blocking it.
 const TIMEOUT: Duration = Duration::from_secs(180);
@@ -74,6 +77,11 @@ fn kernels_match_the_reference_loops_on_the_cortex_m4f() {
     assert!(
         cases >= MIN_CASES,
         "only {cases} cases ran (expected ≥ {MIN_CASES}): {line}"
+    );
+    let stream = number("stream_cases");
+    assert!(
+        stream >= MIN_STREAM_CASES,
+        "only {stream} stream-layout cases ran (expected ≥ {MIN_STREAM_CASES}): {line}"
     );
     assert!(status.success(), "QEMU exited with {status} after: {line}");
 }

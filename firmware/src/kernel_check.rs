@@ -9,7 +9,10 @@
 //! f32, little-endian f32 at an odd offset, float16), the activations rotating; int8 FC with
 //! per-tensor and per-channel requantization, with and without bias, random zero points and
 //! clamps; hybrid FC with per-tensor and per-channel scales, symmetric and asymmetric input
-//! quantization: 42 cases per shape, 49,896 in all (about 5 s in QEMU). Values include ±0, subnormals, tiny and huge floats and the int8 extremes.
+//! quantization: 42 cases per shape, 49,896 in all (about 5 s in QEMU). Each int8 case with
+//! batch 1 also runs on the compiled firmware's stream layout (`stream_words` then the
+//! `fully_connected_i8_stream` assembly) against the same reference outputs: 2,835 cases, the
+//! other 729 being layers `stream_words` refuses (shift below −23, bound near 2^31). Values include ±0, subnormals, tiny and huge floats and the int8 extremes.
 //!
 //! Float outputs must match the reference bit for bit; outputs past the slice must stay as
 //! they were. The answer is one UART line, `kernel-check cases=N mismatches=M` (and on a
@@ -33,8 +36,9 @@ use core::fmt::{self, Write};
 use cortex_m_rt::entry;
 use cortex_m_semihosting::debug;
 use tflite_rs::micro::kernels::{
-    fully_connected_f32, fully_connected_hybrid, fully_connected_i8, quantize_row, FloatActivation,
-    FloatData, InputQuantization, Int8FcParams, Requantize, WeightScales,
+    fully_connected_f32, fully_connected_hybrid, fully_connected_i8, fully_connected_i8_stream,
+    quantize_row, row_requantization, stream_words, FloatActivation, FloatData, InputQuantization,
+    Int8FcParams, Requantize, StreamLayer, StreamShape, WeightScales,
 };
 
 extern "C" {
@@ -59,6 +63,8 @@ const MAX_ROWS: usize = 100;
 const MAX_BATCHES: usize = 2;
 const MAX_W: usize = MAX_IN * MAX_ROWS;
 const MAX_OUT: usize = MAX_ROWS * MAX_BATCHES;
+/// Words of the largest stream layer (the compiled firmware's int8 FC layout).
+const STREAM_WORDS: usize = StreamShape::new(MAX_IN, MAX_ROWS).words();
 /// Output values past the slice handed to the kernel, which must stay untouched.
 const GUARD: usize = 4;
 const SENTINEL_F32: u32 = 0x7fa5_a5a5;
@@ -200,6 +206,9 @@ struct Buffers {
     scales: [f32; MAX_ROWS],
     scratch: [i8; MAX_IN + GUARD],
     q: [i8; MAX_IN],
+    words: [i32; STREAM_WORDS],
+    x16: Aligned<[i16; MAX_IN + 8]>,
+    y16: Aligned<[i16; MAX_ROWS + 4 + GUARD]>,
 }
 
 /// The parameters of one case, for the report of the first mismatch.
@@ -228,6 +237,9 @@ struct Check {
     cases: u32,
     mismatches: u32,
     first: Option<Mismatch>,
+    /// Int8 cases also run on the stream layout, and those `stream_words` refused.
+    stream_cases: u32,
+    stream_refused: u32,
 }
 
 impl Check {
@@ -446,6 +458,7 @@ fn int8_case(
         }
     };
     let total = rows * batches;
+    let mut wants = [0i8; MAX_ROWS];
     b.outi.iter_mut().for_each(|v| *v = SENTINEL_I8);
     let bias: &[u8] = if with_bias {
         &bias_bytes[..4 * rows]
@@ -497,10 +510,104 @@ fn int8_case(
             let want = v.max(act_min).min(act_max) as i8;
             let i = batch * rows + c;
             check.compare(&case, i, b.outi[i] as u8 as u32, want as u8 as u32);
+            if batch == 0 {
+                wants[c] = want;
+            }
         }
     }
     for i in total..total + GUARD {
         check.compare(&case, i, b.outi[i] as u8 as u32, SENTINEL_I8 as u8 as u32);
+    }
+    if batches == 1 {
+        stream_case(check, b, (n, rows), bias, params, per_channel, &wants, case);
+    }
+}
+
+/// The same int8 layer (batch 1) on the stream layout: `stream_words` folds it (or refuses a
+/// multiplier or bound it cannot fold exactly), `fully_connected_i8_stream` (the assembly)
+/// must give the reference loop's outputs, write nothing past its lanes and ignore whatever
+/// the input lanes past `n` hold.
+#[allow(clippy::too_many_arguments)]
+fn stream_case(
+    check: &mut Check,
+    b: &mut Buffers,
+    (n, rows): (usize, usize),
+    bias: &[u8],
+    params: Int8FcParams,
+    per_channel: bool,
+    wants: &[i8; MAX_ROWS],
+    case: Case,
+) {
+    let Buffers {
+        xi,
+        wi,
+        multipliers,
+        shifts,
+        words,
+        x16,
+        y16,
+        ..
+    } = b;
+    let requantize = if per_channel {
+        Requantize::PerChannel {
+            multipliers: &multipliers[..rows],
+            shifts: &shifts[..rows],
+        }
+    } else {
+        Requantize::PerTensor {
+            multiplier: multipliers[0],
+            shift: i32::from(shifts[0]),
+        }
+    };
+    let mut at = 0usize;
+    let shape = stream_words(
+        &wi[..n * rows],
+        bias,
+        n,
+        rows,
+        params,
+        &|r| row_requantization(requantize, r),
+        &mut |w| {
+            if let Some(slot) = words.get_mut(at) {
+                *slot = w;
+            }
+            at += 1;
+        },
+    );
+    let Ok(shape) = shape else {
+        check.stream_refused += 1;
+        return;
+    };
+    check.stream_cases += 1;
+    let case = Case {
+        kernel: "int8_stream",
+        ..case
+    };
+    if at != shape.words() {
+        check.compare(&case, usize::MAX, at as u32, shape.words() as u32);
+        return;
+    }
+    for (l, v) in x16.0.iter_mut().enumerate() {
+        *v = match xi.get(l) {
+            Some(&x) if l < n => i16::from(x),
+            _ => 0x5a5a,
+        };
+    }
+    y16.0.iter_mut().for_each(|v| *v = 0x5a5a);
+    let clamp = (params.act_min != -128 || params.act_max != 127)
+        .then_some((params.act_min, params.act_max));
+    let layer = StreamLayer {
+        words: &words[..at],
+        shape,
+        clamp,
+    };
+    let lanes = shape.output_len();
+    fully_connected_i8_stream(&x16.0[..shape.input_len()], &mut y16.0[..lanes], &layer);
+    for (c, &want) in wants[..rows].iter().enumerate() {
+        check.compare(&case, c, y16.0[c] as u16 as u32, i16::from(want) as u16 as u32);
+    }
+    for i in lanes..lanes + GUARD {
+        check.compare(&case, i, y16.0[i] as u16 as u32, 0x5a5a);
     }
 }
 
@@ -667,8 +774,8 @@ fn run(check: &mut Check, b: &mut Buffers) {
 fn report(out: &mut impl Write, check: &Check) -> fmt::Result {
     write!(
         out,
-        "kernel-check cases={} mismatches={}",
-        check.cases, check.mismatches
+        "kernel-check cases={} mismatches={} stream_cases={} stream_refused={}",
+        check.cases, check.mismatches, check.stream_cases, check.stream_refused
     )?;
     if let Some(m) = check.first {
         let c = m.case;
@@ -704,11 +811,16 @@ fn main() -> ! {
         scales: [0.0; MAX_ROWS],
         scratch: [0; MAX_IN + GUARD],
         q: [0; MAX_IN],
+        words: [0; STREAM_WORDS],
+        x16: Aligned([0; MAX_IN + 8]),
+        y16: Aligned([0; MAX_ROWS + 4 + GUARD]),
     };
     let mut check = Check {
         cases: 0,
         mismatches: 0,
         first: None,
+        stream_cases: 0,
+        stream_refused: 0,
     };
     run(&mut check, &mut buffers);
     let _ = report(&mut uart, &check);
