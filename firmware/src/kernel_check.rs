@@ -492,7 +492,7 @@ fn int8_case(
     };
     for batch in 0..batches {
         let x = &b.xi[batch * n..batch * n + n];
-        for c in 0..rows {
+        for (c, slot) in wants[..rows].iter_mut().enumerate() {
             let mut acc = 0i32;
             for (d, &xv) in x.iter().enumerate() {
                 let w = i32::from(b.wi[c * n + d]);
@@ -511,7 +511,7 @@ fn int8_case(
             let i = batch * rows + c;
             check.compare(&case, i, b.outi[i] as u8 as u32, want as u8 as u32);
             if batch == 0 {
-                wants[c] = want;
+                *slot = want;
             }
         }
     }
