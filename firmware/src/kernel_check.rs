@@ -33,8 +33,9 @@ use core::fmt::{self, Write};
 use cortex_m_rt::entry;
 use cortex_m_semihosting::debug;
 use tflite_rs::micro::kernels::{
-    fully_connected_f32, fully_connected_hybrid, fully_connected_i8, quantize_row, FloatActivation,
-    FloatData, InputQuantization, Int8FcParams, Requantize, WeightScales,
+    fully_connected_f32, fully_connected_hybrid, fully_connected_i8, quantize_row,
+    quantize_row_offset, FloatActivation, FloatData, InputQuantization, Int8FcParams, Requantize,
+    WeightScales,
 };
 
 extern "C" {
@@ -711,6 +712,7 @@ fn main() -> ! {
         first: None,
     };
     run(&mut check, &mut buffers);
+    quantize_rows(&mut check);
     let _ = report(&mut uart, &check);
     debug::exit(if check.mismatches == 0 {
         debug::EXIT_SUCCESS
@@ -719,5 +721,152 @@ fn main() -> ! {
     });
     loop {
         cortex_m::asm::wfi();
+    }
+}
+
+/// Rounds half away from zero to i32, written plainly: truncate, then step where the exact
+/// fraction reaches ±½ (saturating, NaN → 0).
+fn round_away_f32(y: f32) -> i32 {
+    let t = y as i32;
+    let f = y - t as f32;
+    if f >= 0.5 {
+        t.saturating_add(1)
+    } else if f <= -0.5 {
+        t.saturating_sub(1)
+    } else {
+        t
+    }
+}
+
+/// TFLite's `AsymmetricQuantizeFloats` row quantization written plainly (the zero point in
+/// f64, as there): (values, scaling factor, zero point). The library's `+` of zero point and
+/// rounded value wraps, as its release build always did.
+fn quantize_row_ref(x: &[f32], q: &mut [i8], mode: InputQuantization) -> (f32, i32) {
+    let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+    for &v in x {
+        if v < lo {
+            lo = v;
+        }
+        if v > hi {
+            hi = v;
+        }
+    }
+    if x.is_empty() {
+        (lo, hi) = (0.0, 0.0);
+    }
+    let (inv, sf, zp, qmin) = match mode {
+        InputQuantization::Symmetric => {
+            let range = lo.abs().max(hi.abs());
+            if range == 0.0 {
+                q.iter_mut().for_each(|v| *v = 0);
+                return (1.0, 0);
+            }
+            (127.0f32 / range, range / 127.0, 0, -127)
+        }
+        InputQuantization::Asymmetric => {
+            let (rmin, rmax) = (lo.min(0.0), hi.max(0.0));
+            if rmin == rmax {
+                q.iter_mut().for_each(|v| *v = 0);
+                return (1.0, 0);
+            }
+            let sf = (rmax - rmin) / 255.0f32;
+            let scale = (f64::from(rmax) - f64::from(rmin)) / 255.0;
+            let (a, b) = (f64::from(rmin) / scale, f64::from(rmax) / scale);
+            let zp_real = if 128.0 + a.abs() < 127.0 + b.abs() {
+                -128.0 - a
+            } else {
+                127.0 - b
+            };
+            let zp = if zp_real <= -128.0 {
+                -128
+            } else if zp_real >= 127.0 {
+                127
+            } else if zp_real.is_nan() {
+                0
+            } else {
+                let t = zp_real as i32;
+                let f = zp_real - f64::from(t);
+                t + i32::from(f >= 0.5) - i32::from(f <= -0.5)
+            };
+            (1.0f32 / sf, sf, zp, -128)
+        }
+    };
+    for (v, o) in x.iter().zip(q.iter_mut()) {
+        *o = zp.wrapping_add(round_away_f32(v * inv)).clamp(qmin, 127) as i8;
+    }
+    (sf, zp)
+}
+
+/// `quantize_row` and `quantize_row_offset` (the Cortex-M4F assembly for the range pass and
+/// the rounding) against [`quantize_row_ref`]: rows of 0..=130 values, ordinary and extreme
+/// floats with NaN, ±∞ and ±0 mixed in, rows of one repeated value, both modes; the values,
+/// the bits of the scaling factor, the zero point and what lies past the row all compared.
+fn quantize_rows(check: &mut Check) {
+    const N: usize = 130;
+    const GUARD_Q: usize = 3;
+    let mut rng = Rng(0x9e37_79b9);
+    let mut x = [0.0f32; N];
+    let (mut got, mut want) = ([0i8; N + GUARD_Q], [0i8; N + GUARD_Q]);
+    let mut off = [0i16; N + GUARD_Q];
+    for round in 0..6u32 {
+        for n in 0..=N {
+            let seed = rng.0;
+            let style = rng.below(6);
+            let one = rng.float(true);
+            for v in &mut x[..n] {
+                *v = match (style, rng.below(24)) {
+                    (0, _) => one,
+                    (1, _) => [0.0, -0.0][rng.below(2) as usize],
+                    (_, 0) => f32::from_bits(0x7fc0_0000 | rng.next() & 0x803f_ffff),
+                    (_, 1) => [f32::INFINITY, f32::NEG_INFINITY][rng.below(2) as usize],
+                    (2, _) => rng.float(true),
+                    _ => rng.float(false),
+                };
+            }
+            // Rows with NaN or ∞ only in later rounds, so most rows take the fast paths.
+            if round < 2 {
+                for v in &mut x[..n] {
+                    if !v.is_finite() {
+                        *v = one;
+                    }
+                }
+            }
+            for mode in [InputQuantization::Symmetric, InputQuantization::Asymmetric] {
+                let case = Case {
+                    kernel: "quantize_row",
+                    in_dim: n,
+                    rows: 1,
+                    batches: 1,
+                    weights: "-",
+                    bias: "-",
+                    mode: match mode {
+                        InputQuantization::Symmetric => "symmetric",
+                        InputQuantization::Asymmetric => "asymmetric",
+                    },
+                    seed,
+                };
+                got.iter_mut().for_each(|v| *v = SENTINEL_I8);
+                want.iter_mut().for_each(|v| *v = SENTINEL_I8);
+                off.iter_mut().for_each(|v| *v = i16::from(SENTINEL_I8));
+                let len = n + (round as usize % (GUARD_Q + 1));
+                let (sf, zp) = quantize_row(&x[..n], &mut got[..len], mode);
+                let sf_off = quantize_row_offset(&x[..n], &mut off[..len], mode);
+                let (sf_ref, zp_ref) = quantize_row_ref(&x[..n], &mut want[..len], mode);
+                check.cases += 1;
+                for i in 0..N + GUARD_Q {
+                    check.compare(&case, i, got[i] as u32, want[i] as u32);
+                    // Past the row: 0 where the row quantized to zero, else untouched.
+                    let want_off = if i < n {
+                        i32::from(want[i]) - zp_ref
+                    } else {
+                        i32::from(want[i])
+                    };
+                    check.compare(&case, i, i32::from(off[i]) as u32, want_off as u32);
+                }
+                check.compare(&case, N + GUARD_Q, sf.to_bits(), sf_ref.to_bits());
+                check.compare(&case, N + GUARD_Q, sf_off.to_bits(), sf_ref.to_bits());
+                check.compare(&case, N + GUARD_Q + 1, zp as u32, zp_ref as u32);
+            }
+        }
     }
 }

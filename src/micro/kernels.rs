@@ -11,6 +11,9 @@ use super::fixed_point::{
 #[allow(unsafe_code)]
 mod simd;
 
+#[allow(unsafe_code)]
+mod quant_asm;
+
 /// Output rows computed per pass of the dot-product cores: each input value is loaded once
 /// and used for this many rows.
 const ROWS: usize = 4;
@@ -400,10 +403,61 @@ pub enum InputQuantization {
 
 /// Quantizes one float row into `q` as TFLite's `SymmetricQuantizeFloats` /
 /// `AsymmetricQuantizeFloats`; returns (scaling factor, zero point).
+///
+/// A row quantized to zero (all ±0, empty, or no range) fills all of `q` with 0 and returns
+/// (1.0, 0); otherwise the first `min(x.len(), q.len())` values are written.
 pub fn quantize_row(x: &[f32], q: &mut [i8], mode: InputQuantization) -> (f32, i32) {
+    RowQuant::new(x, mode).write(x, q)
+}
+
+/// [`quantize_row`] with the zero point taken off: `q[i]` is `quantize_row`'s value minus
+/// the zero point (in [-255, 255]), as i16; returns the same scaling factor.
+pub fn quantize_row_offset(x: &[f32], q: &mut [i16], mode: InputQuantization) -> f32 {
+    RowQuant::new(x, mode).write(x, q).0
+}
+
+/// What a quantized row is stored as: [`quantize_row`]'s int8 value, or (for
+/// [`quantize_row_offset`]) that value minus the zero point in an i16.
+trait Quantized: Copy {
+    const ZERO: Self;
+    /// `q` (already clamped) stored with the zero point `zp`.
+    fn from_q(q: i32, zp: i32) -> Self;
+    /// `from_q(clamp(zp + round_half_away(v · inv), -128, 127), zp)` for each pair of
+    /// `x` and `q`, for a row whose every `|v · inv|` (NaN aside) is below 2^30.
+    fn bounded(x: &[f32], q: &mut [Self], inv: f32, zp: i32);
+}
+
+impl Quantized for i8 {
+    const ZERO: Self = 0;
+    #[inline(always)]
+    fn from_q(q: i32, _zp: i32) -> Self {
+        q as i8
+    }
+    #[inline(always)]
+    fn bounded(x: &[f32], q: &mut [Self], inv: f32, zp: i32) {
+        quant_asm::quantize_i8(x, q, inv, zp);
+    }
+}
+
+impl Quantized for i16 {
+    const ZERO: Self = 0;
+    #[inline(always)]
+    fn from_q(q: i32, zp: i32) -> Self {
+        (q - zp) as i16
+    }
+    #[inline(always)]
+    fn bounded(x: &[f32], q: &mut [Self], inv: f32, zp: i32) {
+        quant_asm::quantize_i16(x, q, inv, zp);
+    }
+}
+
+/// The minimum and maximum of a row as `std::minmax_element` finds them (comparisons with
+/// NaN are false, so NaN is skipped; `(+∞, −∞)` when nothing else is there; (0, 0) for an
+/// empty row): the float compares, for rows with NaN.
+#[inline(never)]
+fn min_max_exact(x: &[f32]) -> (f32, f32) {
     let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
     for &v in x {
-        // std::minmax_element semantics: comparisons with NaN are false.
         if v < lo {
             lo = v;
         }
@@ -412,42 +466,147 @@ pub fn quantize_row(x: &[f32], q: &mut [i8], mode: InputQuantization) -> (f32, i
         }
     }
     if x.is_empty() {
-        lo = 0.0;
-        hi = 0.0;
+        (0.0, 0.0)
+    } else {
+        (lo, hi)
     }
-    match mode {
-        InputQuantization::Symmetric => {
-            let range = libm::fabsf(lo).max(libm::fabsf(hi));
-            if range == 0.0 {
-                q.iter_mut().for_each(|v| *v = 0);
-                return (1.0, 0);
-            }
-            let inv = 127.0f32 / range;
-            for (v, o) in x.iter().zip(q.iter_mut()) {
-                let r = round_half_away_to_i32(v * inv);
-                *o = r.clamp(-127, 127) as i8;
-            }
-            (range / 127.0, 0)
+}
+
+/// Largest bit pattern of an f32 that is no NaN (+∞).
+const INF_BITS: u32 = 0x7f80_0000;
+
+/// One row's quantization, from its range: scaling factor, zero point, `inv` (what each
+/// value is multiplied by before rounding) and how the values are rounded.
+///
+/// The range comes from the bit patterns, in integers: for floats that are no NaN, a
+/// larger magnitude is a larger `bits & 0x7fff_ffff`; the positives (sign bit clear) are
+/// ordered as their bits as i32, the negatives as their bits as u32. So `max|x|` is the
+/// unsigned maximum of the magnitudes, the largest positive the signed maximum of the bits,
+/// the most negative the unsigned maximum (when it has the sign bit). A NaN shows as a
+/// maximum past ±∞; such a row takes the float compares ([`min_max_exact`]). Which zero
+/// (+0 or −0) the range ends on changes nothing downstream (`|·|`, differences with a
+/// non-zero value, `a == 0`).
+struct RowQuant {
+    sf: f32,
+    zp: i32,
+    inv: f32,
+    /// Lower clamp of the exact path: −127 symmetric, −128 asymmetric.
+    qmin: i32,
+    /// No range: every value quantizes to 0 with scaling factor 1.
+    zero: bool,
+    /// Every `|v · inv|` (NaN aside) is below 2^30 (symmetric: below 127.5), so the values
+    /// take [`Quantized::bounded`].
+    bounded: bool,
+    /// Every value is ±0 (the hybrid kernel's all-zero shortcut).
+    all_zero: bool,
+}
+
+impl RowQuant {
+    #[inline(always)]
+    fn zero(all_zero: bool) -> Self {
+        RowQuant {
+            sf: 1.0,
+            zp: 0,
+            inv: 0.0,
+            qmin: 0,
+            zero: true,
+            bounded: false,
+            all_zero,
         }
-        InputQuantization::Asymmetric => {
-            // Checked against LiteRT 2.3 (its hybrid kernel's quantized input tensors, over
-            // thousands of random rows): the scaling factor is computed in f32, the zero
-            // point from the range in f64 (the one of `−128 − rmin/s`, `127 − rmax/s` with
-            // the smaller error, rounded half away), and each value is `zp + round(x / s)`.
-            let (rmin, rmax) = (lo.min(0.0), hi.max(0.0));
-            if rmin == rmax {
-                q.iter_mut().for_each(|v| *v = 0);
-                return (1.0, 0);
+    }
+
+    #[inline(never)]
+    fn new(x: &[f32], mode: InputQuantization) -> Self {
+        match mode {
+            InputQuantization::Symmetric => {
+                let m = quant_asm::abs_max_bits(x);
+                let range = if m <= INF_BITS {
+                    f32::from_bits(m)
+                } else {
+                    let (lo, hi) = min_max_exact(x);
+                    libm::fabsf(lo).max(libm::fabsf(hi))
+                };
+                if range == 0.0 {
+                    return Self::zero(m == 0);
+                }
+                let inv = 127.0f32 / range;
+                // |v| ≤ range for every v that is no NaN, and rounding is monotonic: |fl(v ·
+                // inv)| ≤ fl(range · inv). Below 127.5 every rounded value is in [-127, 127]
+                // (no clamp to tell apart from the asymmetric one). NaN fails.
+                RowQuant {
+                    sf: range / 127.0,
+                    zp: 0,
+                    inv,
+                    qmin: -127,
+                    zero: false,
+                    bounded: range * inv < 127.5,
+                    all_zero: false,
+                }
             }
-            let sf = (rmax - rmin) / 255.0f32;
-            let zp = asymmetric_zero_point(rmin, rmax);
-            let inv = 1.0f32 / sf;
-            for (v, o) in x.iter().zip(q.iter_mut()) {
-                let r = zp + round_half_away_to_i32(v * inv);
-                *o = r.clamp(-128, 127) as i8;
+            InputQuantization::Asymmetric => {
+                let (smax, umax) = quant_asm::signed_unsigned_max(x);
+                let (rmin, rmax) = if smax <= INF_BITS as i32 && umax <= INF_BITS | 1 << 31 {
+                    (
+                        if umax > 1 << 31 {
+                            f32::from_bits(umax)
+                        } else {
+                            0.0
+                        },
+                        if smax > 0 {
+                            f32::from_bits(smax as u32)
+                        } else {
+                            0.0
+                        },
+                    )
+                } else {
+                    let (lo, hi) = min_max_exact(x);
+                    (lo.min(0.0), hi.max(0.0))
+                };
+                if rmin == rmax {
+                    // Bits in {0, 0x8000_0000} only: all ±0.
+                    return Self::zero(smax <= 0 && umax <= 1 << 31);
+                }
+                // Checked against LiteRT 2.3 (its hybrid kernel's quantized input tensors,
+                // over thousands of random rows): the scaling factor is computed in f32, the
+                // zero point from the range in f64 (the one of `−128 − rmin/s`, `127 −
+                // rmax/s` with the smaller error, rounded half away), and each value is `zp +
+                // round(x / s)`.
+                let sf = (rmax - rmin) / 255.0f32;
+                let zp = asymmetric_zero_point(rmin, rmax);
+                let inv = 1.0f32 / sf;
+                // rmin ≤ v ≤ rmax for every v that is no NaN (see the symmetric case).
+                RowQuant {
+                    sf,
+                    zp,
+                    inv,
+                    qmin: -128,
+                    zero: false,
+                    bounded: rmax.max(-rmin) * inv < 1_073_741_824.0,
+                    all_zero: false,
+                }
             }
-            (sf, zp)
         }
+    }
+
+    /// Writes the row into `q`; returns (scaling factor, zero point).
+    #[inline(always)]
+    fn write<T: Quantized>(&self, x: &[f32], q: &mut [T]) -> (f32, i32) {
+        if self.zero {
+            q.iter_mut().for_each(|v| *v = T::ZERO);
+            return (1.0, 0);
+        }
+        let (inv, zp) = (self.inv, self.zp);
+        if self.bounded {
+            T::bounded(x, q, inv, zp);
+        } else {
+            // Wrapping, as the release build always did: a saturated ±2^31 from an infinite
+            // `inv` can wrap past the clamp (in C++ the conversion itself is undefined).
+            for (v, o) in x.iter().zip(q.iter_mut()) {
+                let r = zp.wrapping_add(round_half_away_to_i32(v * inv));
+                *o = T::from_q(r.clamp(self.qmin, 127), zp);
+            }
+        }
+        (self.sf, zp)
     }
 }
 
@@ -544,7 +703,13 @@ pub fn fully_connected_hybrid<'a>(
     if in_dim == 0 || out_dim == 0 || scratch.len() < in_dim {
         return;
     }
-    if input.iter().all(|&v| v == 0.0) {
+    // One row (the usual case): its range pass also tells whether it is all zero.
+    let mut first = (input.len() == in_dim).then(|| RowQuant::new(input, mode));
+    let all_zero = match &first {
+        Some(p) => p.all_zero,
+        None => input.iter().all(|&v| v == 0.0),
+    };
+    if all_zero {
         for (c, out) in output.iter_mut().enumerate() {
             *out = activation.apply(bias.map_or(0.0, |b| b.get(c % out_dim)));
         }
@@ -569,7 +734,10 @@ pub fn fully_connected_hybrid<'a>(
         .chunks_exact(in_dim)
         .zip(output.chunks_exact_mut(out_dim))
     {
-        let (sf, zp) = quantize_row(x, q, mode);
+        let (sf, zp) = first
+            .take()
+            .unwrap_or_else(|| RowQuant::new(x, mode))
+            .write(x, q);
         // Σ W·q − rowsum·zp = Σ W·(q − zp) in wrapping i32: the zero point rides along as
         // the input offset.
         let qb: &[u8] = bytemuck::cast_slice(&*q);
@@ -1549,5 +1717,216 @@ mod tests {
         };
         activation_i8(&[-128, -10, 50], &mut y, p);
         assert_eq!(y, [-10, -10, 50]);
+    }
+
+    /// `quantize_row` as it was before the integer range pass and the bounded rounding (the
+    /// LiteRT-checked semantics), kept as the reference (verbatim but for the explicit
+    /// wrapping add, what the release build did).
+    fn quantize_row_reference(x: &[f32], q: &mut [i8], mode: InputQuantization) -> (f32, i32) {
+        let (mut lo, mut hi) = (f32::INFINITY, f32::NEG_INFINITY);
+        for &v in x {
+            if v < lo {
+                lo = v;
+            }
+            if v > hi {
+                hi = v;
+            }
+        }
+        if x.is_empty() {
+            lo = 0.0;
+            hi = 0.0;
+        }
+        match mode {
+            InputQuantization::Symmetric => {
+                let range = libm::fabsf(lo).max(libm::fabsf(hi));
+                if range == 0.0 {
+                    q.iter_mut().for_each(|v| *v = 0);
+                    return (1.0, 0);
+                }
+                let inv = 127.0f32 / range;
+                for (v, o) in x.iter().zip(q.iter_mut()) {
+                    let r = round_half_away_to_i32(v * inv);
+                    *o = r.clamp(-127, 127) as i8;
+                }
+                (range / 127.0, 0)
+            }
+            InputQuantization::Asymmetric => {
+                let (rmin, rmax) = (lo.min(0.0), hi.max(0.0));
+                if rmin == rmax {
+                    q.iter_mut().for_each(|v| *v = 0);
+                    return (1.0, 0);
+                }
+                let sf = (rmax - rmin) / 255.0f32;
+                let zp = asymmetric_zero_point(rmin, rmax);
+                let inv = 1.0f32 / sf;
+                for (v, o) in x.iter().zip(q.iter_mut()) {
+                    // `+` in the original, wrapping in its release build.
+                    let r = zp.wrapping_add(round_half_away_to_i32(v * inv));
+                    *o = r.clamp(-128, 127) as i8;
+                }
+                (sf, zp)
+            }
+        }
+    }
+
+    /// An adversarial float: specials (NaN of both signs and several payloads, ±∞, ±0),
+    /// subnormals, the extremes of f32, huge and tiny normals, values near half-integers
+    /// and ordinary ones.
+    fn nasty(rng: &mut Rng) -> f32 {
+        let r = rng.next();
+        let sign = (r as u32) & 0x8000_0000;
+        let m = (r >> 32) as u32 & 0x007f_ffff;
+        let bits = match (r >> 56) % 16 {
+            0 => 0x7fc0_0000 | (m & 0x3f_ffff),
+            1 => 0x7f80_0000 | (m | 1),
+            2 => 0x7f80_0000,
+            3 => 0,
+            4 => m | 1,
+            5 => [1, 0x007f_ffff, 0x0080_0000, 0x7f7f_ffff][(m & 3) as usize],
+            6 => (((r >> 8) as u32 % 254 + 1) << 23) | m,
+            7 => (((r >> 8) as u32 % 30 + 200) << 23) | m,
+            8 => (((r >> 8) as u32 % 30 + 1) << 23) | m,
+            9 => {
+                (0.5f32 + (m % 300) as f32)
+                    .to_bits()
+                    .wrapping_add((r >> 20) as u32 % 5)
+                    - 2
+            }
+            _ => (((r >> 8) as u32 % 12 + 121) << 23) | m,
+        };
+        f32::from_bits(sign | bits)
+    }
+
+    /// A row of `n` values in one of several styles: all alike, all ±0, ordinary values with
+    /// a few nasty ones, a shared magnitude with random signs, or all nasty.
+    fn nasty_row(rng: &mut Rng, n: usize) -> Vec<f32> {
+        let style = rng.next() % 7;
+        let one = nasty(rng);
+        (0..n)
+            .map(|_| match style {
+                0 => one,
+                1 => [0.0, -0.0][(rng.next() & 1) as usize],
+                2 | 3 => {
+                    if rng.next().is_multiple_of(16) {
+                        nasty(rng)
+                    } else {
+                        (rng.next() % 20001) as f32 / 1000.0 - 10.0
+                    }
+                }
+                4 => f32::from_bits(one.to_bits() ^ ((rng.next() as u32) & 0x8000_0000)),
+                5 => {
+                    if rng.next().is_multiple_of(4) {
+                        one
+                    } else {
+                        (rng.next() % 255) as f32 * 0.25 - 31.0
+                    }
+                }
+                _ => nasty(rng),
+            })
+            .collect()
+    }
+
+    #[test]
+    fn bounded_rounding_equals_round_half_away() {
+        let check = |y: f32| {
+            assert_eq!(
+                quant_asm::round_bounded(y),
+                round_half_away_to_i32(y),
+                "{y:e} ({:#x})",
+                y.to_bits()
+            );
+        };
+        // Every half-integer up to 2^12 and 2^22..2^23, a few ulps either side, both signs;
+        // the integers and their neighbours around 2^23, 2^24 and just below 2^30.
+        for k in (0..4096).chain((1 << 22) - 64..1 << 22) {
+            let h = k as f32 + 0.5;
+            for d in -3i32..=3 {
+                let y = f32::from_bits((h.to_bits() as i32 + d) as u32);
+                check(y);
+                check(-y);
+            }
+        }
+        for base in [8_388_608.0f32, 16_777_216.0, 1_073_741_824.0] {
+            for d in -300i32..=300 {
+                let y = f32::from_bits((base.to_bits() as i32 + d) as u32);
+                if y.abs() < 1_073_741_824.0 {
+                    check(y);
+                    check(-y);
+                }
+            }
+        }
+        for y in [0.0f32, -0.0, f32::from_bits(1), 0.499_999_97, 0.5, f32::NAN] {
+            check(y);
+            check(-y);
+        }
+        let mut rng = Rng(0x2468_ace0_1357_9bdf);
+        for _ in 0..3_000_000 {
+            let y = f32::from_bits(rng.next() as u32);
+            if y.is_nan() || y.abs() < 1_073_741_824.0 {
+                check(y);
+            }
+        }
+    }
+
+    #[test]
+    fn quantize_row_equals_the_reference() {
+        let mut rng = Rng(0x1357_2468_9bdf_ace0);
+        for round in 0..400 {
+            for n in 0..=130usize {
+                let x = nasty_row(&mut rng, n);
+                for mode in [InputQuantization::Symmetric, InputQuantization::Asymmetric] {
+                    // `q` longer than the row (by round % 3): what is written past it is
+                    // compared too.
+                    let len = n + round % 3;
+                    let (mut got, mut want) = (vec![0x5ai8; len], vec![0x5ai8; len]);
+                    let a = quantize_row(&x, &mut got, mode);
+                    let b = quantize_row_reference(&x, &mut want, mode);
+                    let bits = |x: &[f32]| x.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+                    assert_eq!(
+                        (a.0.to_bits(), a.1, &got),
+                        (b.0.to_bits(), b.1, &want),
+                        "{mode:?} n {n} x {:x?}",
+                        bits(&x)
+                    );
+                    // The offset form: the same values less the zero point, the same factor.
+                    let mut off = vec![0x5a5ai16; len];
+                    let sf = quantize_row_offset(&x, &mut off, mode);
+                    assert_eq!(sf.to_bits(), b.0.to_bits());
+                    for (i, (&o, &w)) in off.iter().zip(&want).enumerate() {
+                        // Past the row: 0 where it quantized to zero, else untouched.
+                        let expect = if i < n {
+                            i16::from(w) - b.1 as i16
+                        } else if w == 0 {
+                            0
+                        } else {
+                            0x5a5a
+                        };
+                        assert_eq!(o, expect, "{mode:?} n {n} i {i} x {:x?}", bits(&x));
+                    }
+                }
+            }
+        }
+        // Shorter `q` than the row, and the hand-picked rows.
+        let rows: [&[f32]; 9] = [
+            &[-f32::from_bits(1), f32::from_bits(2)],
+            &[f32::NAN, 1.0, -2.0],
+            &[f32::NAN, f32::NAN],
+            &[-0.0, 0.0, -0.0],
+            &[f32::INFINITY, 1.0],
+            &[f32::NEG_INFINITY, f32::INFINITY, 0.0],
+            &[f32::from_bits(1), -f32::from_bits(1)],
+            &[f32::MAX, -f32::MAX, 1.0],
+            &[3.0; 7],
+        ];
+        for x in rows {
+            for mode in [InputQuantization::Symmetric, InputQuantization::Asymmetric] {
+                for len in [0, 1, x.len(), x.len() + 2] {
+                    let (mut got, mut want) = (vec![7i8; len], vec![7i8; len]);
+                    let a = quantize_row(x, &mut got, mode);
+                    let b = quantize_row_reference(x, &mut want, mode);
+                    assert_eq!((a.0.to_bits(), a.1, got), (b.0.to_bits(), b.1, want));
+                }
+            }
+        }
     }
 }
