@@ -372,11 +372,13 @@ fn check(model_path: &Path, compiled: bool, allowance: f64) {
                 }
             })
             .sum();
+        // The hybrid FCs (batch 1 here) quantize their input into one shared row of 16-bit
+        // lanes, rounded up to 4.
         let scratch = (0..model.operator_count())
             .filter_map(|i| model.operator(i))
             .filter(|op| op.kernel().starts_with("FcHybrid"))
             .filter_map(|op| model.tensor(op.inputs()[0] as usize))
-            .map(|t| t.shape().last().copied().unwrap_or(0) as usize)
+            .map(|t| 2 * (t.shape().last().copied().unwrap_or(0) as usize).next_multiple_of(4))
             .max()
             .unwrap_or(0);
         assert_eq!(
@@ -384,9 +386,14 @@ fn check(model_path: &Path, compiled: bool, allowance: f64) {
             Some((activations + scratch).to_string().as_str()),
             "{info}"
         );
-        // The stream layout stores the int8 weights as 16-bit lanes: less than twice the file.
+        // The stream layouts store the int8 weights as 16-bit lanes: less than twice the file.
         let constants: usize = field(&info, "constants").unwrap().parse().unwrap();
-        let most = if stream { 2 * bytes.len() } else { bytes.len() };
+        let hybrid = kernels.iter().any(|k| k.starts_with("FcHybrid"));
+        let most = if stream || hybrid {
+            2 * bytes.len()
+        } else {
+            bytes.len()
+        };
         assert!(constants > 5_870 && constants < most, "{info}");
     } else {
         assert_eq!(

@@ -32,12 +32,16 @@ fn the_paper_network_compiles_in_every_mode() {
     let weights = 600 + 5000 + 250 + 20;
     let outputs = 100 + 50 + 5 + 4;
     let cases = [
-        // int8 weights, f32 biases, one f32 scale per output channel.
+        // int8 weights as 16-bit lanes with one f32 scale and bias per row, in groups of 4
+        // rows (4 zero words, 2 words per row and 4 inputs, 8 constants).
         (
             "int8_weights",
-            "fully_connected_hybrid",
+            "fully_connected_hybrid_stream",
             4,
-            weights + 4 * outputs + 4 * outputs,
+            [(6, 100), (100, 50), (50, 5), (5, 4)]
+                .iter()
+                .map(|&(i, o): &(usize, usize)| 4 * o.div_ceil(4) * (12 + 8 * i.div_ceil(4)))
+                .sum(),
         ),
         (
             "float32",

@@ -20,6 +20,10 @@
 //! does not handle is refused with [`CompileError::Unsupported`], naming the operator; such a
 //! model still runs on the generic interpreter.
 //!
+//! - each hybrid FULLY_CONNECTED with batch 1 and constant weights and bias runs on
+//!   [`fully_connected_hybrid_stream`](super::kernels::fully_connected_hybrid_stream), its
+//!   weights as 16-bit lanes with the scales and biases ([`stream_words_hybrid`]), its
+//!   input quantized into one shared row of 16-bit lanes;
 //! - each int8 FULLY_CONNECTED that [`stream_words`] accepts, with batch 1, runs on
 //!   [`fully_connected_i8_stream`](super::kernels::fully_connected_i8_stream): its weights,
 //!   bias and requantization laid out once as the words that kernel reads, and its input and
@@ -32,8 +36,8 @@ use core::fmt::{self, Write};
 
 use super::interpreter::Interpreter;
 use super::kernels::{
-    row_requantization, stream_words, FloatActivation, FloatUnary, InputQuantization, Int8FcParams,
-    Requantize, StreamRefusal, StreamShape,
+    f16_bits_to_f32, row_requantization, stream_words, stream_words_hybrid, FloatActivation,
+    FloatUnary, InputQuantization, Int8FcParams, Requantize, StreamRefusal, StreamShape,
 };
 use super::model::{Fc, Kernel, Location, Model, Requant, TensorMeta};
 use super::types::{builtin_name, ElementType, InterpreterError};
@@ -107,6 +111,7 @@ pub fn emit_rust<const T: usize, const O: usize>(
         out,
         emitted: [false; T],
         stream: [None; O],
+        hybrid: [None; O],
         wide: [0; T],
         summary: Summary {
             buffer_bytes: 0,
@@ -127,6 +132,9 @@ struct Emitter<'x, 'm, const T: usize, const O: usize> {
     emitted: [bool; T],
     /// The int8 FC operators that run on the stream layout (see [`Emitter::plan_stream`]).
     stream: [Option<StreamShape>; O],
+    /// The hybrid FC operators that run on the hybrid stream layout (batch 1, constant
+    /// weights and bias).
+    hybrid: [Option<StreamShape>; O],
     /// For each activation held as 16-bit lanes (the stream layers' inputs and outputs), its
     /// lane count; 0 for the others.
     wide: [usize; T],
@@ -258,6 +266,36 @@ impl fmt::Display for ClampExpr {
     }
 }
 
+/// Float constants a hybrid stream layer folds: little-endian f32 or f16 bytes, or one
+/// value for every row.
+#[derive(Clone, Copy)]
+enum Floats<'m> {
+    F32(&'m [u8]),
+    F16(&'m [u8]),
+    One(f32),
+}
+
+impl Floats<'_> {
+    fn covers(&self, n: usize) -> bool {
+        match self {
+            Floats::F32(b) => b.len() >= 4 * n,
+            Floats::F16(b) => b.len() >= 2 * n,
+            Floats::One(_) => true,
+        }
+    }
+
+    /// Value `r` (in range: see [`Self::covers`]).
+    fn get(&self, r: usize) -> f32 {
+        match *self {
+            Floats::F32(b) => {
+                f32::from_le_bytes([b[4 * r], b[4 * r + 1], b[4 * r + 2], b[4 * r + 3]])
+            }
+            Floats::F16(b) => f16_bits_to_f32(u16::from_le_bytes([b[2 * r], b[2 * r + 1]])),
+            Floats::One(v) => v,
+        }
+    }
+}
+
 /// An `f32` as an exact Rust expression.
 struct Bits(f32);
 
@@ -359,6 +397,63 @@ impl<'x, 'm, const T: usize, const O: usize> Emitter<'x, 'm, T, O> {
         shape.ok()
     }
 
+    /// The float values of a constant tensor (f32 or f16 data, or a folded float16 tensor).
+    fn float_values(&self, t: usize) -> Option<Floats<'m>> {
+        match self.meta(t).location {
+            Location::Constant { .. } => match self.meta(t).ty {
+                ElementType::F32 => self.constant(t).map(Floats::F32),
+                ElementType::F16 => self.constant(t).map(Floats::F16),
+                _ => None,
+            },
+            Location::FoldedHalf { source } => self.constant(source.into()).map(Floats::F16),
+            _ => None,
+        }
+    }
+
+    /// A hybrid FC's weights, per-row weight scales and biases, when it can take the hybrid
+    /// stream layout (batch 1, constant INT8 weights, constant float bias or none).
+    fn hybrid_parts(&self, op: usize) -> Option<(Fc, &'m [i8], Floats<'m>, Option<Floats<'m>>)> {
+        let Kernel::FcHybrid {
+            fc, per_channel, ..
+        } = self.model.ops[op].kernel
+        else {
+            return None;
+        };
+        let (in_dim, out_dim) = (fc.in_dim as usize, fc.out_dim as usize);
+        let (wm, xm, ym) = (
+            self.meta(fc.weights.into()),
+            self.meta(fc.input.into()),
+            self.meta(fc.output.into()),
+        );
+        if xm.elements as usize != in_dim
+            || ym.elements as usize != out_dim
+            || wm.ty != ElementType::I8
+            || !matches!(ym.location, Location::Arena { .. })
+            || !matches!(xm.location, Location::Arena { .. })
+        {
+            return None;
+        }
+        let weights: &'m [i8] = bytemuck::cast_slice(self.constant(fc.weights.into())?);
+        let scales = if per_channel {
+            let at = wm.quant.scales_at as usize;
+            let bytes = self.model.bytes().get(at..at + 4 * out_dim)?;
+            Floats::F32(bytes)
+        } else {
+            Floats::One(wm.quant.scale)
+        };
+        let bias = match fc.bias {
+            None => None,
+            Some(b) => Some(self.float_values(b.into())?),
+        };
+        if weights.len() < in_dim * out_dim
+            || !scales.covers(out_dim)
+            || bias.is_some_and(|b| !b.covers(out_dim))
+        {
+            return None;
+        }
+        Some((fc, weights, scales, bias))
+    }
+
     /// Chooses the stream layers and the activations held as 16-bit lanes: a layer runs on
     /// the stream layout when [`Self::stream_shape`] takes it and its input and output are
     /// wide; an int8 activation is wide when it comes from a stream layer or a QUANTIZE (or
@@ -369,6 +464,9 @@ impl<'x, 'm, const T: usize, const O: usize> Emitter<'x, 'm, T, O> {
         let model = self.model;
         for i in 0..model.ops.len() {
             self.stream[i] = self.stream_shape(i);
+            self.hybrid[i] = self
+                .hybrid_parts(i)
+                .map(|(fc, ..)| StreamShape::new(fc.in_dim as usize, fc.out_dim as usize));
         }
         loop {
             let mut wide = [0usize; T];
@@ -574,6 +672,11 @@ impl<'x, 'm, const T: usize, const O: usize> Emitter<'x, 'm, T, O> {
             writeln!(self.out, "    s: [i8; {scratch}],")?;
             bytes += scratch;
         }
+        let lanes = self.lanes_len();
+        if lanes > 0 {
+            writeln!(self.out, "    l: A4<[i16; {lanes}]>,")?;
+            bytes += 2 * lanes;
+        }
         writeln!(self.out, "}}\nimpl Buffers {{\n    /// All zero.\n    pub const fn new() -> Self {{\n        Buffers {{")?;
         for (t, m) in model.tensors.iter().enumerate() {
             if let Location::Arena { .. } = m.location {
@@ -588,6 +691,9 @@ impl<'x, 'm, const T: usize, const O: usize> Emitter<'x, 'm, T, O> {
         if scratch > 0 {
             writeln!(self.out, "            s: [0; {scratch}],")?;
         }
+        if lanes > 0 {
+            writeln!(self.out, "            l: A4([0; {lanes}]),")?;
+        }
         writeln!(self.out, "        }}\n    }}\n}}")?;
         self.summary.buffer_bytes = bytes;
         Ok(())
@@ -595,11 +701,22 @@ impl<'x, 'm, const T: usize, const O: usize> Emitter<'x, 'm, T, O> {
 
     /// Bytes of the hybrid kernels' scratch row: the longest input row.
     fn scratch_len(&self) -> usize {
-        let rows = self.model.ops.iter().map(|op| match op.kernel {
-            Kernel::FcHybrid { fc, .. } => fc.in_dim as usize,
-            _ => 0,
-        });
+        let rows = self
+            .model
+            .ops
+            .iter()
+            .enumerate()
+            .map(|(i, op)| match op.kernel {
+                Kernel::FcHybrid { fc, .. } if self.hybrid[i].is_none() => fc.in_dim as usize,
+                _ => 0,
+            });
         rows.max().unwrap_or(0)
+    }
+
+    /// 16-bit lanes of the hybrid stream layers' shared quantized input row.
+    fn lanes_len(&self) -> usize {
+        let lanes = self.hybrid.iter().flatten().map(|s| s.input_len());
+        lanes.max().unwrap_or(0)
     }
 
     /// Writes constant tensor `t` as a static, once: `[i8; N]` for INT8, `[f32; N]` for
@@ -698,6 +815,44 @@ impl<'x, 'm, const T: usize, const O: usize> Emitter<'x, 'm, T, O> {
                 if let Some(b) = fc.bias {
                     self.float_data(i, b.into())?;
                 }
+            }
+            Kernel::FcHybrid {
+                activation: a,
+                mode: m,
+                ..
+            } if self.hybrid[i].is_some() => {
+                let Some((fc, weights, scales, bias)) = self.hybrid_parts(i) else {
+                    return Err(self.unsupported(i, "a hybrid layer that changed"));
+                };
+                self.operand(i, fc.input.into(), false)?;
+                let (in_dim, out_dim) = (fc.in_dim as usize, fc.out_dim as usize);
+                let words = StreamShape::new(in_dim, out_dim).hybrid_words();
+                write!(self.out, "static W{i}: [i32; {words}] = [")?;
+                let mut failed = false;
+                let out = &mut *self.out;
+                let shape = stream_words_hybrid(
+                    weights,
+                    &|r| scales.get(r),
+                    &|r| bias.map_or(0.0, |b| b.get(r)),
+                    in_dim,
+                    out_dim,
+                    &mut |w| failed |= write!(out, "{w},").is_err(),
+                )
+                .map_err(|e| self.unsupported(i, e.as_str()))?;
+                if failed {
+                    return Err(CompileError::Write);
+                }
+                writeln!(
+                    self.out,
+                    "];\nstatic F{i}: kernels::HybridLayer<'static> = kernels::HybridLayer {{ \
+                     words: &W{i}, shape: kernels::StreamShape {{ groups: {}, chunks: {} }}, \
+                     in_dim: {in_dim}, out_dim: {out_dim}, mode: {}, activation: {} }};",
+                    shape.groups,
+                    shape.chunks,
+                    mode(m),
+                    activation(a)
+                )?;
+                self.summary.constant_bytes += 4 * shape.hybrid_words();
             }
             Kernel::FcHybrid {
                 fc, per_channel, ..
@@ -867,6 +1022,14 @@ impl<'x, 'm, const T: usize, const O: usize> Emitter<'x, 'm, T, O> {
                     fc.in_dim,
                     fc.out_dim,
                     activation(a)
+                )?;
+            }
+            Kernel::FcHybrid { fc, .. } if self.hybrid[i].is_some() => {
+                let y = self.field(i, out_of(fc.output))?;
+                writeln!(
+                    self.out,
+                    "    kernels::fully_connected_hybrid_stream(&b.t{}, &mut b.l.0, &mut b.t{y}, &F{i});",
+                    fc.input
                 )?;
             }
             Kernel::FcHybrid {

@@ -14,8 +14,9 @@ mod simd;
 mod stream;
 
 pub use stream::{
-    fully_connected_i8_stream, row_requantization, stream_words, StreamLayer, StreamRefusal,
-    StreamShape, STREAM_CHUNK, STREAM_ROWS,
+    fully_connected_hybrid_stream, fully_connected_i8_stream, row_requantization, stream_words,
+    stream_words_hybrid, HybridLayer, StreamLayer, StreamRefusal, StreamShape, STREAM_CHUNK,
+    STREAM_ROWS,
 };
 
 #[allow(unsafe_code)]
@@ -421,6 +422,20 @@ pub fn quantize_row(x: &[f32], q: &mut [i8], mode: InputQuantization) -> (f32, i
 /// the zero point (in [-255, 255]), as i16; returns the same scaling factor.
 pub fn quantize_row_offset(x: &[f32], q: &mut [i16], mode: InputQuantization) -> f32 {
     RowQuant::new(x, mode).write(x, q).0
+}
+
+/// [`quantize_row_offset`], or `None` (nothing written) when every value is ±0 (or `x` is
+/// empty): the hybrid kernels' all-zero shortcut, told by the same pass over the row.
+pub fn quantize_row_offset_nonzero(
+    x: &[f32],
+    q: &mut [i16],
+    mode: InputQuantization,
+) -> Option<f32> {
+    let p = RowQuant::new(x, mode);
+    if p.all_zero {
+        return None;
+    }
+    Some(p.write(x, q).0)
 }
 
 /// What a quantized row is stored as: [`quantize_row`]'s int8 value, or (for

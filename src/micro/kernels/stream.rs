@@ -16,7 +16,9 @@
 //! `MultiplyByQuantizedMultiplier` of [`fixed_point`](crate::micro::fixed_point)); where the
 //! folding could change a result, [`stream_words`] refuses the layer instead.
 
-use super::{Int8FcParams, Requantize};
+use super::{
+    quantize_row_offset_nonzero, FloatActivation, InputQuantization, Int8FcParams, Requantize,
+};
 
 /// Rows per group: the kernel computes four output rows per pass over the input.
 pub const STREAM_ROWS: usize = 4;
@@ -25,6 +27,8 @@ pub const STREAM_CHUNK: usize = 4;
 /// Words of per-group constants besides the weights: 4 biases, 4 (multiplier, constant)
 /// pairs, 4 shifts.
 const GROUP_CONSTANTS: usize = 4 + 8 + 4;
+/// The same for a hybrid group: 4 zero initial sums, 4 weight scales, 4 float biases.
+const HYBRID_CONSTANTS: usize = 4 + 4 + 4;
 
 /// Why a layer cannot take the stream layout (it then runs on `fully_connected_i8`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -78,6 +82,11 @@ impl StreamShape {
     /// Words of the layer's stream.
     pub const fn words(&self) -> usize {
         self.groups * (2 * STREAM_ROWS * self.chunks + GROUP_CONSTANTS)
+    }
+
+    /// Words of the layer's hybrid stream ([`stream_words_hybrid`]).
+    pub const fn hybrid_words(&self) -> usize {
+        self.groups * (2 * STREAM_ROWS * self.chunks + HYBRID_CONSTANTS)
     }
 
     /// 16-bit input lanes the kernel reads (the inputs rounded up to a chunk; the lanes past
@@ -289,13 +298,14 @@ pub fn fully_connected_i8_stream(x: &[i16], y: &mut [i16], layer: &StreamLayer<'
                 x: x.as_ptr(),
                 // SAFETY: input_len() ≤ x.len(): one past the read lanes, in the slice.
                 x_end: unsafe { x.as_ptr().add(s.input_len()) },
-                y: y.as_mut_ptr(),
+                y: y.as_mut_ptr().cast(),
                 // SAFETY: words() = words.len(): the end of the slice.
                 w_end: unsafe { layer.words.as_ptr().add(s.words()) },
                 odd: (s.chunks % 2) as u32,
                 lo: super::simd::pack2(lo),
                 hi: super::simd::pack2(hi),
                 clamp: u32::from(layer.clamp.is_some()),
+                scale: 0,
             };
             // SAFETY: the words hold `groups` whole groups of `chunks` chunks (checked
             // above), x has input_len() lanes and y output_len() lanes, both word-aligned;
@@ -313,10 +323,6 @@ fn portable(x: &[i16], y: &mut [i16], layer: &StreamLayer<'_>) {
     let s = layer.shape;
     let mut words = layer.words.iter().map(|&w| w as u32);
     let mut next = || words.next().unwrap_or(0);
-    let smlad = |acc: i32, w: u32, x0: i16, x1: i16| {
-        acc.wrapping_add(i32::from(w as u16 as i16) * i32::from(x0))
-            .wrapping_add(i32::from((w >> 16) as u16 as i16) * i32::from(x1))
-    };
     for g in 0..s.groups {
         let mut acc = [0i32; STREAM_ROWS];
         for a in acc.iter_mut() {
@@ -342,25 +348,269 @@ fn portable(x: &[i16], y: &mut [i16], layer: &StreamLayer<'_>) {
     }
 }
 
+/// Writes the hybrid stream words of one FULLY_CONNECTED layer with int8 weights and float
+/// activations (row-major `[out_dim, in_dim]` weights; each row's weight scale `scale(r)`,
+/// per tensor or per channel, and float bias `bias(r)`, 0.0 without one) through `emit`.
+///
+/// Per group of four rows: four zero initial sums; per chunk of four inputs, for each row,
+/// the words `W[r, d] | W[r, d+1] << 16` and `W[r, d+2] | W[r, d+3] << 16`; then the four
+/// rows' scales and biases as f32 bits. Rows and inputs past the layer's are zero.
+pub fn stream_words_hybrid(
+    weights: &[i8],
+    scale: &dyn Fn(usize) -> f32,
+    bias: &dyn Fn(usize) -> f32,
+    in_dim: usize,
+    out_dim: usize,
+    emit: &mut dyn FnMut(i32),
+) -> Result<StreamShape, StreamRefusal> {
+    let shape = StreamShape::new(in_dim, out_dim);
+    if in_dim == 0 || out_dim == 0 || weights.len() < in_dim * out_dim {
+        return Err(StreamRefusal::Shape);
+    }
+    let lane = |r: usize, d: usize| -> u32 {
+        if r < out_dim && d < in_dim {
+            i32::from(weights[r * in_dim + d]) as u16 as u32
+        } else {
+            0
+        }
+    };
+    for g in 0..shape.groups {
+        let rows = g * STREAM_ROWS..(g + 1) * STREAM_ROWS;
+        for _ in rows.clone() {
+            emit(0);
+        }
+        for chunk in 0..shape.chunks {
+            let d = chunk * STREAM_CHUNK;
+            for r in rows.clone() {
+                emit((lane(r, d) | lane(r, d + 1) << 16) as i32);
+                emit((lane(r, d + 2) | lane(r, d + 3) << 16) as i32);
+            }
+        }
+        for r in rows.clone() {
+            emit(if r < out_dim {
+                scale(r).to_bits() as i32
+            } else {
+                0
+            });
+        }
+        for r in rows {
+            emit(if r < out_dim {
+                bias(r).to_bits() as i32
+            } else {
+                0
+            });
+        }
+    }
+    Ok(shape)
+}
+
+/// One hybrid layer in the stream layout, as [`fully_connected_hybrid_stream`] takes it.
+#[derive(Debug, Clone, Copy)]
+pub struct HybridLayer<'a> {
+    /// The words [`stream_words_hybrid`] wrote.
+    pub words: &'a [i32],
+    /// Their geometry.
+    pub shape: StreamShape,
+    /// The layer's inputs and rows (at most the shape's, and more than one group less).
+    pub in_dim: usize,
+    pub out_dim: usize,
+    /// How each input row is quantized.
+    pub mode: InputQuantization,
+    /// The fused activation.
+    pub activation: FloatActivation,
+}
+
+impl HybridLayer<'_> {
+    /// Row `r`'s (scale, bias) from the words.
+    fn constants(&self, r: usize) -> (f32, f32) {
+        let per_group = 2 * STREAM_ROWS * self.shape.chunks + HYBRID_CONSTANTS;
+        let at = (r / STREAM_ROWS) * per_group + per_group - 2 * STREAM_ROWS + r % STREAM_ROWS;
+        let word = |i: usize| f32::from_bits(self.words.get(i).map_or(0, |&w| w as u32));
+        (word(at), word(at + STREAM_ROWS))
+    }
+}
+
+/// Hybrid FULLY_CONNECTED (batch 1) on a stream layer, TFLite's `EvalHybridDense` bit for
+/// bit (as [`fully_connected_hybrid`](super::fully_connected_hybrid)): `x` (at least
+/// `in_dim` floats) is quantized by [`quantize_row_offset_nonzero`] into `lanes` (at least
+/// `shape.input_len()`; the lanes past `in_dim` meet zero weights), the sums run on the
+/// 16-bit weights, and `y[r] = act(bias[r] + (f32)acc[r] · (scale · s_w[r]))` for the
+/// `out_dim` rows (nothing past them is written). An input that is zero everywhere gives
+/// `act(bias)`. A layer whose words or sizes do not fit leaves `y` untouched.
+pub fn fully_connected_hybrid_stream(
+    x: &[f32],
+    lanes: &mut [i16],
+    y: &mut [f32],
+    layer: &HybridLayer<'_>,
+) {
+    let s = layer.shape;
+    let (n, rows) = (layer.in_dim, layer.out_dim);
+    if n == 0
+        || rows == 0
+        || n > s.input_len()
+        || rows > s.output_len()
+        || rows + STREAM_ROWS <= s.output_len()
+        || layer.words.len() != s.hybrid_words()
+        || x.len() < n
+        || lanes.len() < s.input_len()
+        || y.len() < rows
+    {
+        return;
+    }
+    let x = &x[..n];
+    let Some(scale) = quantize_row_offset_nonzero(x, &mut lanes[..n], layer.mode) else {
+        // Zero everywhere (either sign).
+        for (r, y) in y[..rows].iter_mut().enumerate() {
+            *y = layer.activation.apply(layer.constants(r).1);
+        }
+        return;
+    };
+    let lanes = &lanes[..s.input_len()];
+    // Whole groups straight into `y`; a partial last group through four floats here.
+    let whole = rows / STREAM_ROWS;
+    let per_group = s.hybrid_words() / s.groups;
+    let (head, tail) = layer.words.split_at(whole * per_group);
+    groups_hybrid(lanes, head, &mut y[..whole * STREAM_ROWS], scale, layer);
+    if !tail.is_empty() {
+        let mut last = [0f32; STREAM_ROWS];
+        groups_hybrid(lanes, tail, &mut last, scale, layer);
+        let k = rows - whole * STREAM_ROWS;
+        y[whole * STREAM_ROWS..rows].copy_from_slice(&last[..k]);
+    }
+}
+
+/// The hybrid groups in `words` (whole groups; `y` four floats per group).
+fn groups_hybrid(lanes: &[i16], words: &[i32], y: &mut [f32], scale: f32, layer: &HybridLayer<'_>) {
+    if words.is_empty() {
+        return;
+    }
+    let (lo, hi, clamp) = match layer.activation {
+        FloatActivation::None => (f32::NEG_INFINITY, f32::INFINITY, 0),
+        FloatActivation::Relu => (0.0, f32::INFINITY, 1),
+        FloatActivation::ReluN1To1 => (-1.0, 1.0, 2),
+        FloatActivation::Relu6 => (0.0, 6.0, 2),
+    };
+    #[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
+    {
+        // LDRD needs word-aligned lanes (f32 is aligned already).
+        if (lanes.as_ptr() as usize).is_multiple_of(4) {
+            let mut a = asm::Args {
+                w: words.as_ptr(),
+                x: lanes.as_ptr(),
+                // SAFETY: one past the lanes' end, in the slice's allocation.
+                x_end: unsafe { lanes.as_ptr().add(lanes.len()) },
+                y: y.as_mut_ptr().cast(),
+                // SAFETY: one past the words' end.
+                w_end: unsafe { words.as_ptr().add(words.len()) },
+                odd: (layer.shape.chunks % 2) as u32,
+                lo: lo.to_bits(),
+                hi: hi.to_bits(),
+                clamp,
+                scale: scale.to_bits(),
+            };
+            // SAFETY: `words` holds whole hybrid groups of `chunks` chunks (its length is a
+            // multiple of the group's, checked by the caller), the lanes are `chunks` whole
+            // chunks, word-aligned, and `y` has four floats per group; `a` is a valid
+            // exclusive reference.
+            unsafe { asm::fc_stream_hybrid(&mut a) };
+            return;
+        }
+    }
+    let _ = clamp;
+    let mut it = words.iter().map(|&w| w as u32);
+    let mut next = || it.next().unwrap_or(0);
+    for y in y.chunks_exact_mut(STREAM_ROWS) {
+        let mut acc = [0i32; STREAM_ROWS];
+        for a in acc.iter_mut() {
+            *a = next() as i32;
+        }
+        for chunk in lanes.chunks_exact(STREAM_CHUNK) {
+            for a in acc.iter_mut() {
+                *a = smlad(*a, next(), chunk[0], chunk[1]);
+                *a = smlad(*a, next(), chunk[2], chunk[3]);
+            }
+        }
+        let mut scales = [0f32; STREAM_ROWS];
+        for v in scales.iter_mut() {
+            *v = f32::from_bits(next());
+        }
+        for ((y, &a), &w) in y.iter_mut().zip(&acc).zip(&scales) {
+            let v = f32::from_bits(next()) + a as f32 * (scale * w);
+            *y = if v < lo {
+                lo
+            } else if v > hi {
+                hi
+            } else {
+                v
+            };
+        }
+    }
+}
+
+/// SMLAD: `acc + w.lo · x0 + w.hi · x1`, wrapping.
+fn smlad(acc: i32, w: u32, x0: i16, x1: i16) -> i32 {
+    acc.wrapping_add(i32::from(w as u16 as i16) * i32::from(x0))
+        .wrapping_add(i32::from((w >> 16) as u16 as i16) * i32::from(x1))
+}
+
 #[cfg(tflite_arm_dsp)]
 #[allow(unsafe_code)]
 mod asm {
     /// The call's arguments (offsets fixed: the assembly reads them).
     #[repr(C)]
     pub(super) struct Args {
+        /// The first group's words, and the end of the last one's.
         pub w: *const i32,
+        /// The 16-bit input lanes, and the end of the chunks.
         pub x: *const i16,
         pub x_end: *const i16,
-        pub y: *mut i16,
+        /// Where the first group's four outputs go (i16 lanes or f32).
+        pub y: *mut u8,
         pub w_end: *const i32,
         /// 1 for an odd chunk count: each group's loop then starts at the second chunk of
         /// the unrolled pair.
         pub odd: u32,
-        /// The clamp bounds in both 16-bit lanes.
+        /// int8: the clamp bounds in both 16-bit lanes; float: the bounds' bits.
         pub lo: u32,
         pub hi: u32,
-        /// Non-zero: apply `lo`/`hi` after the int8 saturation.
+        /// int8: non-zero to apply `lo`/`hi` after the saturation. Float: 0 no clamp, 1
+        /// the lower bound only, 2 both.
         pub clamp: u32,
+        /// Float: the input's scaling factor (bits).
+        pub scale: u32,
+    }
+
+    /// Saves registers, copies the per-call arguments into the frame ([sp] y, [sp+4]
+    /// w_end, [sp+8] the loop entry for the chunk count's parity with the Thumb bit,
+    /// [sp+12] lo, [sp+16] hi, [sp+20] clamp) and loads r0 = w, r1 = x, r3 = x_end.
+    macro_rules! prologue {
+        () => {
+            concat!(
+                "push {{r4-r11, lr}}\n",
+                "sub sp, sp, #24\n",
+                "ldr r2, [r0, #12]\n",
+                "str r2, [sp, #0]\n",
+                "ldr r2, [r0, #16]\n",
+                "str r2, [sp, #4]\n",
+                "ldr r2, [r0, #20]\n",
+                "adr.w r8, 3f\n",
+                "adr.w r9, 4f\n",
+                "cmp r2, #0\n",
+                "it ne\n",
+                "movne r8, r9\n",
+                "orr r8, r8, #1\n",
+                "str r8, [sp, #8]\n",
+                "ldr r2, [r0, #24]\n",
+                "str r2, [sp, #12]\n",
+                "ldr r2, [r0, #28]\n",
+                "str r2, [sp, #16]\n",
+                "ldr r2, [r0, #32]\n",
+                "str r2, [sp, #20]\n",
+                "ldr r1, [r0, #4]\n",
+                "ldr r3, [r0, #8]\n",
+                "ldr r0, [r0, #0]\n",
+            )
+        };
     }
 
     /// One chunk: two input words (four 16-bit lanes) against two words per row.
@@ -382,55 +632,53 @@ mod asm {
         };
     }
 
-    /// The layer: for each group, the biases, the chunks (two per loop turn), then the
-    /// requantization of the four rows (SMMLA, ASR, SSAT; the clamp on packed lanes with
-    /// SSUB16/SEL) and one STRD of the four 16-bit outputs. Naked: it needs all 14 usable
-    /// registers (r7, the Thumb frame pointer, included).
-    ///
-    /// Frame: [sp] y, [sp+4] w_end, [sp+8] the loop entry, [sp+12] lo, [sp+16] hi, [sp+20] clamp.
+    /// Label 1: a group starts (its four initial sums into r4-r7, the input cursor r2 back
+    /// to the start, the jump to the loop entry); labels 3 and 4: the two chunks of a loop
+    /// turn; after the loop the group's constants follow in the words.
+    macro_rules! group_loop {
+        () => {
+            concat!(
+                "1:\n",
+                "ldm r0!, {{r4-r7}}\n",
+                "mov r2, r1\n",
+                "ldr pc, [sp, #8]\n",
+                "3:\n",
+                chunk!(),
+                "4:\n",
+                chunk!(),
+                "cmp r2, r3\n",
+                "bne 3b\n",
+            )
+        };
+    }
+
+    /// After a group's epilogue: the next group, or the end.
+    macro_rules! next_group {
+        () => {
+            concat!(
+                "ldr r8, [sp, #4]\n",
+                "cmp r0, r8\n",
+                "bne 1b\n",
+                "add sp, sp, #24\n",
+                "pop {{r4-r11, pc}}\n",
+            )
+        };
+    }
+
+    /// The int8 layer: each group's chunks (two per loop turn), then the requantization
+    /// of its four rows (SMMLA, ASR, SSAT; the clamp on packed lanes with SSUB16/SEL) and
+    /// one STRD of the four 16-bit outputs. Naked: it needs all 14 usable registers (r7,
+    /// the Thumb frame pointer, included).
     ///
     /// # Safety
-    /// `a.w .. a.w_end` must hold whole groups for the chunk count `(a.x_end − a.x) / 4`
-    /// (at least one), `a.x` readable and `a.y` writable for 4 lanes per chunk and per group,
-    /// both word-aligned.
+    /// `a.w .. a.w_end` must hold whole int8 groups for the chunk count
+    /// `(a.x_end − a.x) / 4` (at least one), `a.x` readable and `a.y` writable for 4 lanes
+    /// per chunk and per group, both word-aligned.
     #[unsafe(naked)]
     pub(super) unsafe extern "C" fn fc_stream(a: *mut Args) {
         core::arch::naked_asm!(
-            "push {{r4-r11, lr}}",
-            "sub sp, sp, #24",
-            "ldr r2, [r0, #12]",
-            "str r2, [sp, #0]",
-            "ldr r2, [r0, #16]",
-            "str r2, [sp, #4]",
-            // Each group's loop entry (Thumb bit set), for the chunk count's parity.
-            "ldr r2, [r0, #20]",
-            "adr.w r8, 3f",
-            "adr.w r9, 4f",
-            "cmp r2, #0",
-            "it ne",
-            "movne r8, r9",
-            "orr r8, r8, #1",
-            "str r8, [sp, #8]",
-            "ldr r2, [r0, #24]",
-            "str r2, [sp, #12]",
-            "ldr r2, [r0, #28]",
-            "str r2, [sp, #16]",
-            "ldr r2, [r0, #32]",
-            "str r2, [sp, #20]",
-            "ldr r1, [r0, #4]",
-            "ldr r3, [r0, #8]",
-            "ldr r0, [r0, #0]",
-            // Each group.
-            "1:",
-            "ldm r0!, {{r4-r7}}",
-            "mov r2, r1",
-            "ldr pc, [sp, #8]",
-            "3:",
-            chunk!(),
-            "4:",
-            chunk!(),
-            "cmp r2, r3",
-            "bne 3b",
+            prologue!(),
+            group_loop!(),
             // Requantize the four rows.
             "ldm r0!, {{r8-r11}}",
             "smmla r4, r4, r8, r9",
@@ -465,11 +713,86 @@ mod asm {
             "ldr r8, [sp, #0]",
             "strd r4, r6, [r8], #8",
             "str r8, [sp, #0]",
-            "ldr r8, [sp, #4]",
-            "cmp r0, r8",
-            "bne 1b",
-            "add sp, sp, #24",
-            "pop {{r4-r11, pc}}",
+            next_group!(),
+        )
+    }
+
+    /// The hybrid layer: the same groups over the quantized input (initial sums zero), then
+    /// per row `bias + (f32)acc · (scale · s_w)` (VCVT, VMUL, VMLA: VFPv4's VMLA rounds the
+    /// product before the sum, as the separate operations of the reference do), the clamp
+    /// (`v < lo → lo`, then `v > hi → hi`; NaN passes both) and one VSTM of the four floats.
+    /// s12-s14 hold scale, lo and hi (caller-saved registers: no VPUSH).
+    ///
+    /// # Safety
+    /// As [`fc_stream`], with hybrid groups and `a.y` writable for 4 floats per group.
+    #[cfg(target_abi = "eabihf")]
+    #[unsafe(naked)]
+    pub(super) unsafe extern "C" fn fc_stream_hybrid(a: *mut Args) {
+        core::arch::naked_asm!(
+            ".fpu fpv4-sp-d16",
+            "vldr s12, [r0, #36]",
+            "vldr s13, [r0, #24]",
+            "vldr s14, [r0, #28]",
+            prologue!(),
+            group_loop!(),
+            "vmov s0, r4",
+            "vmov s1, r5",
+            "vmov s2, r6",
+            "vmov s3, r7",
+            "vcvt.f32.s32 s0, s0",
+            "vcvt.f32.s32 s1, s1",
+            "vcvt.f32.s32 s2, s2",
+            "vcvt.f32.s32 s3, s3",
+            "vldmia r0!, {{s4-s11}}",
+            "vmul.f32 s4, s12, s4",
+            "vmul.f32 s5, s12, s5",
+            "vmul.f32 s6, s12, s6",
+            "vmul.f32 s7, s12, s7",
+            "vmla.f32 s8, s0, s4",
+            "vmla.f32 s9, s1, s5",
+            "vmla.f32 s10, s2, s6",
+            "vmla.f32 s11, s3, s7",
+            "ldr r2, [sp, #20]",
+            "cbz r2, 2f",
+            "vcmp.f32 s8, s13",
+            "vmrs APSR_nzcv, fpscr",
+            "it mi",
+            "vmovmi.f32 s8, s13",
+            "vcmp.f32 s9, s13",
+            "vmrs APSR_nzcv, fpscr",
+            "it mi",
+            "vmovmi.f32 s9, s13",
+            "vcmp.f32 s10, s13",
+            "vmrs APSR_nzcv, fpscr",
+            "it mi",
+            "vmovmi.f32 s10, s13",
+            "vcmp.f32 s11, s13",
+            "vmrs APSR_nzcv, fpscr",
+            "it mi",
+            "vmovmi.f32 s11, s13",
+            "cmp r2, #1",
+            "beq 2f",
+            "vcmp.f32 s8, s14",
+            "vmrs APSR_nzcv, fpscr",
+            "it gt",
+            "vmovgt.f32 s8, s14",
+            "vcmp.f32 s9, s14",
+            "vmrs APSR_nzcv, fpscr",
+            "it gt",
+            "vmovgt.f32 s9, s14",
+            "vcmp.f32 s10, s14",
+            "vmrs APSR_nzcv, fpscr",
+            "it gt",
+            "vmovgt.f32 s10, s14",
+            "vcmp.f32 s11, s14",
+            "vmrs APSR_nzcv, fpscr",
+            "it gt",
+            "vmovgt.f32 s11, s14",
+            "2:",
+            "ldr r8, [sp, #0]",
+            "vstmia r8!, {{s8-s11}}",
+            "str r8, [sp, #0]",
+            next_group!(),
         )
     }
 }
@@ -689,5 +1012,104 @@ mod tests {
         );
         assert_eq!(n, 0);
         assert!(!StreamRefusal::Bound.as_str().is_empty());
+    }
+
+    #[test]
+    fn hybrid_stream_equals_the_reference_kernel() {
+        use super::super::{fully_connected_hybrid, FloatData, WeightScales};
+        let mut rng = Rng(0x2545_f491_4f6c_dd1d);
+        let acts = [
+            FloatActivation::None,
+            FloatActivation::Relu,
+            FloatActivation::ReluN1To1,
+            FloatActivation::Relu6,
+        ];
+        for case in 0..800 {
+            let in_dim = 1 + (rng.next() % 40) as usize + if case % 9 == 0 { 70 } else { 0 };
+            let out_dim = 1 + (rng.next() % 13) as usize;
+            let w: Vec<i8> = (0..in_dim * out_dim).map(|_| rng.i8()).collect();
+            let mut x: Vec<f32> = (0..in_dim)
+                .map(|_| (rng.range(-100_000, 100_000) as f32) * 1e-4)
+                .collect();
+            match case % 11 {
+                0 => x.iter_mut().for_each(|v| *v = 0.0),
+                1 => x.iter_mut().for_each(|v| *v = -0.0),
+                2 => x[0] = 0.0,
+                3 => x.iter_mut().for_each(|v| *v = v.abs()),
+                4 => x.iter_mut().for_each(|v| *v = -v.abs() * 1e30),
+                _ => {}
+            }
+            let scales: Vec<f32> = (0..out_dim)
+                .map(|_| rng.range(1, 10_000) as f32 * 1e-5)
+                .collect();
+            let scale_bytes: Vec<u8> = scales.iter().flat_map(|v| v.to_le_bytes()).collect();
+            let bias: Vec<f32> = (0..out_dim)
+                .map(|r| {
+                    if r % 5 == 4 {
+                        -0.0
+                    } else {
+                        rng.range(-3000, 3000) as f32 * 1e-3
+                    }
+                })
+                .collect();
+            let per_channel = case % 2 == 0;
+            let with_bias = case % 3 != 2;
+            let mode = if case % 4 < 2 {
+                InputQuantization::Asymmetric
+            } else {
+                InputQuantization::Symmetric
+            };
+            let act = acts[case % 4];
+            let tensor_scale = scales[0];
+            let scale_of = |r: usize| if per_channel { scales[r] } else { tensor_scale };
+            let bias_of = |r: usize| if with_bias { bias[r] } else { 0.0 };
+            let mut words = Vec::new();
+            let shape = stream_words_hybrid(&w, &scale_of, &bias_of, in_dim, out_dim, &mut |v| {
+                words.push(v)
+            })
+            .unwrap();
+            assert_eq!(words.len(), shape.hybrid_words());
+            let layer = HybridLayer {
+                words: &words,
+                shape,
+                in_dim,
+                out_dim,
+                mode,
+                activation: act,
+            };
+            let mut lanes = vec![0x5a5ai16; shape.input_len()];
+            let mut y = vec![f32::from_bits(0x7fa5_a5a5); out_dim + 1];
+            fully_connected_hybrid_stream(&x, &mut lanes, &mut y, &layer);
+            let bias_data = FloatData::Native(&bias);
+            let ws = if per_channel {
+                WeightScales::PerChannel(&scale_bytes)
+            } else {
+                WeightScales::PerTensor(tensor_scale)
+            };
+            let mut want = vec![0f32; out_dim];
+            let mut scratch = vec![0i8; in_dim];
+            fully_connected_hybrid(
+                &x,
+                &w,
+                ws,
+                with_bias.then_some(bias_data),
+                &mut want,
+                &mut scratch,
+                in_dim,
+                out_dim,
+                mode,
+                act,
+            );
+            for r in 0..out_dim {
+                assert_eq!(
+                    y[r].to_bits(),
+                    want[r].to_bits(),
+                    "case {case} row {r} of {out_dim}x{in_dim}: {} vs {}",
+                    y[r],
+                    want[r]
+                );
+            }
+            assert_eq!(y[out_dim].to_bits(), 0x7fa5_a5a5, "wrote past the rows");
+        }
     }
 }
