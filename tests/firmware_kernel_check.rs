@@ -13,9 +13,10 @@ use firmware_support::{build_bin, field, require_tool};
 
 /// The check covers 42 cases per shape over 594 shapes, twice: fewer means a part was lost.
 const MIN_CASES: u64 = 49_896;
-/// Of the int8 cases with batch 1 (3,564), those the stream layout folds (the others have a
-/// shift below −23 or a bias near 2^31 with a left shift, which `stream_words` refuses).
-const MIN_STREAM_CASES: u64 = 2_835;
+/// Cases on the compiled firmware's stream layouts: of the int8 cases with batch 1 (3,564),
+/// the 2,835 that `stream_words` folds (the others have a shift below −23 or a bias near 2^31
+/// with a left shift, which it refuses), and every hybrid case with batch 1 (2,376).
+const MIN_STREAM_CASES: u64 = 2_835 + 2_376;
 
 /// QEMU needs about 5 s; a hang fails the test rather than blocking it.
 const TIMEOUT: Duration = Duration::from_secs(180);

@@ -12,7 +12,9 @@
 //! quantization: 42 cases per shape, 49,896 in all (about 5 s in QEMU). Each int8 case with
 //! batch 1 also runs on the compiled firmware's stream layout (`stream_words` then the
 //! `fully_connected_i8_stream` assembly) against the same reference outputs: 2,835 cases, the
-//! other 729 being layers `stream_words` refuses (shift below −23, bound near 2^31). Values include ±0, subnormals, tiny and huge floats and the int8 extremes.
+//! other 729 being layers `stream_words` refuses (shift below −23, bound near 2^31); each hybrid
+//! case with batch 1 on the hybrid stream layout (`stream_words_hybrid`, then
+//! `fully_connected_hybrid_stream`). Values include ±0, subnormals, tiny and huge floats and the int8 extremes.
 //!
 //! Float outputs must match the reference bit for bit; outputs past the slice must stay as
 //! they were. The answer is one UART line, `kernel-check cases=N mismatches=M` (and on a
@@ -36,7 +38,8 @@ use core::fmt::{self, Write};
 use cortex_m_rt::entry;
 use cortex_m_semihosting::debug;
 use tflite_rs::micro::kernels::{
-    fully_connected_f32, fully_connected_hybrid, fully_connected_i8, fully_connected_i8_stream,
+    fully_connected_f32, fully_connected_hybrid, fully_connected_hybrid_stream, fully_connected_i8,
+    fully_connected_i8_stream, stream_words_hybrid, HybridLayer,
     quantize_row, quantize_row_offset, row_requantization, stream_words, FloatActivation,
     FloatData, InputQuantization, Int8FcParams, Requantize, StreamLayer, StreamShape,
     WeightScales,
@@ -665,6 +668,7 @@ fn hybrid_case(
         WeightScales::PerTensor(b.scales[0])
     };
     let total = rows * batches;
+    let mut wants = [0f32; MAX_ROWS];
     for v in &mut b.out {
         *v = f32::from_bits(SENTINEL_F32);
     }
@@ -727,10 +731,84 @@ fn hybrid_case(
             };
             let i = batch * rows + c;
             check.compare(&case, i, b.out[i].to_bits(), want.to_bits());
+            if batch == 0 {
+                wants[c] = want;
+            }
         }
     }
     for i in total..total + GUARD {
         check.compare(&case, i, b.out[i].to_bits(), SENTINEL_F32);
+    }
+    if batches == 1 {
+        hybrid_stream_case(check, b, (n, rows), (per_channel, mode, bk, act), &wants, case);
+    }
+}
+
+/// The same hybrid layer (batch 1) on the compiled firmware's hybrid stream layout
+/// (`stream_words_hybrid`, then `fully_connected_hybrid_stream`: the shared quantizer into
+/// 16-bit lanes and the assembly's float epilogue): the reference loop's outputs bit for bit,
+/// nothing written past the rows, whatever the lanes past `n` hold.
+fn hybrid_stream_case(
+    check: &mut Check,
+    b: &mut Buffers,
+    (n, rows): (usize, usize),
+    (per_channel, mode, bk, act): (bool, InputQuantization, usize, FloatActivation),
+    wants: &[f32; MAX_ROWS],
+    case: Case,
+) {
+    let Buffers {
+        x,
+        wi,
+        scales,
+        bias32,
+        bias16,
+        out,
+        words,
+        x16,
+        ..
+    } = b;
+    let scale = |r: usize| if per_channel { scales[r] } else { scales[0] };
+    let bias = |r: usize| match bk {
+        1 => bias32[r],
+        2 => half_to_f32(bias16[r]),
+        _ => 0.0,
+    };
+    let mut at = 0usize;
+    let shape = stream_words_hybrid(&wi[..n * rows], &scale, &bias, n, rows, &mut |w| {
+        if let Some(slot) = words.get_mut(at) {
+            *slot = w;
+        }
+        at += 1;
+    });
+    check.stream_cases += 1;
+    let case = Case {
+        kernel: "hybrid_stream",
+        ..case
+    };
+    let Ok(shape) = shape else {
+        check.compare(&case, usize::MAX, 1, 0);
+        return;
+    };
+    if at != shape.hybrid_words() {
+        check.compare(&case, usize::MAX, at as u32, shape.hybrid_words() as u32);
+        return;
+    }
+    x16.0.iter_mut().for_each(|v| *v = 0x5a5a);
+    out.iter_mut().for_each(|v| *v = f32::from_bits(SENTINEL_F32));
+    let layer = HybridLayer {
+        words: &words[..at],
+        shape,
+        in_dim: n,
+        out_dim: rows,
+        mode,
+        activation: act,
+    };
+    fully_connected_hybrid_stream(&x[..n], &mut x16.0[..shape.input_len()], &mut out[..rows], &layer);
+    for (c, want) in wants[..rows].iter().enumerate() {
+        check.compare(&case, c, out[c].to_bits(), want.to_bits());
+    }
+    for i in rows..rows + GUARD {
+        check.compare(&case, i, out[i].to_bits(), SENTINEL_F32);
     }
 }
 
