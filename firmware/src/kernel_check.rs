@@ -39,10 +39,9 @@ use cortex_m_rt::entry;
 use cortex_m_semihosting::debug;
 use tflite_rs::micro::kernels::{
     fully_connected_f32, fully_connected_hybrid, fully_connected_hybrid_stream, fully_connected_i8,
-    fully_connected_i8_stream, stream_words_hybrid, HybridLayer,
-    quantize_row, quantize_row_offset, row_requantization, stream_words, FloatActivation,
-    FloatData, InputQuantization, Int8FcParams, Requantize, StreamLayer, StreamShape,
-    WeightScales,
+    fully_connected_i8_stream, quantize_row, quantize_row_offset, row_requantization, stream_words,
+    stream_words_hybrid, FloatActivation, FloatData, HybridLayer, InputQuantization, Int8FcParams,
+    Requantize, StreamLayer, StreamShape, WeightScales,
 };
 
 extern "C" {
@@ -608,7 +607,12 @@ fn stream_case(
     let lanes = shape.output_len();
     fully_connected_i8_stream(&x16.0[..shape.input_len()], &mut y16.0[..lanes], &layer);
     for (c, &want) in wants[..rows].iter().enumerate() {
-        check.compare(&case, c, y16.0[c] as u16 as u32, i16::from(want) as u16 as u32);
+        check.compare(
+            &case,
+            c,
+            y16.0[c] as u16 as u32,
+            i16::from(want) as u16 as u32,
+        );
     }
     for i in lanes..lanes + GUARD {
         check.compare(&case, i, y16.0[i] as u16 as u32, 0x5a5a);
@@ -708,7 +712,7 @@ fn hybrid_case(
     let all_zero = b.x[..n * batches].iter().all(|&v| v == 0.0);
     for batch in 0..batches {
         let (sf, zp) = quantize_row(&b.x[batch * n..batch * n + n], &mut b.q[..n], mode);
-        for c in 0..rows {
+        for (c, slot) in wants[..rows].iter_mut().enumerate() {
             let bias = match bk {
                 1 => b.bias32[c],
                 2 => half_to_f32(b.bias16[c]),
@@ -732,7 +736,7 @@ fn hybrid_case(
             let i = batch * rows + c;
             check.compare(&case, i, b.out[i].to_bits(), want.to_bits());
             if batch == 0 {
-                wants[c] = want;
+                *slot = want;
             }
         }
     }
@@ -740,7 +744,14 @@ fn hybrid_case(
         check.compare(&case, i, b.out[i].to_bits(), SENTINEL_F32);
     }
     if batches == 1 {
-        hybrid_stream_case(check, b, (n, rows), (per_channel, mode, bk, act), &wants, case);
+        hybrid_stream_case(
+            check,
+            b,
+            (n, rows),
+            (per_channel, mode, bk, act),
+            &wants,
+            case,
+        );
     }
 }
 
@@ -794,7 +805,8 @@ fn hybrid_stream_case(
         return;
     }
     x16.0.iter_mut().for_each(|v| *v = 0x5a5a);
-    out.iter_mut().for_each(|v| *v = f32::from_bits(SENTINEL_F32));
+    out.iter_mut()
+        .for_each(|v| *v = f32::from_bits(SENTINEL_F32));
     let layer = HybridLayer {
         words: &words[..at],
         shape,
@@ -803,12 +815,17 @@ fn hybrid_stream_case(
         mode,
         activation: act,
     };
-    fully_connected_hybrid_stream(&x[..n], &mut x16.0[..shape.input_len()], &mut out[..rows], &layer);
+    fully_connected_hybrid_stream(
+        &x[..n],
+        &mut x16.0[..shape.input_len()],
+        &mut out[..rows],
+        &layer,
+    );
     for (c, want) in wants[..rows].iter().enumerate() {
         check.compare(&case, c, out[c].to_bits(), want.to_bits());
     }
-    for i in rows..rows + GUARD {
-        check.compare(&case, i, out[i].to_bits(), SENTINEL_F32);
+    for (i, v) in out.iter().enumerate().skip(rows).take(GUARD) {
+        check.compare(&case, i, v.to_bits(), SENTINEL_F32);
     }
 }
 
