@@ -361,12 +361,22 @@ fn check(model_path: &Path, compiled: bool, allowance: f64) {
             && kernels.iter().all(|k| {
                 k.starts_with("FcI8") || k.starts_with("Quantize") || k.starts_with("Dequantize")
             });
+        // In a network of hybrid FCs, the float activations between them are rounded up to
+        // 4 too (the kernel stores whole groups of four rows).
+        let all_hybrid = kernels.iter().all(|k| k.starts_with("FcHybrid"));
+        let produced = |t: usize| {
+            (0..model.operator_count())
+                .filter_map(|i| model.operator(i))
+                .any(|op| op.output() == t)
+        };
         let activations: usize = (0..model.tensor_count())
-            .filter_map(|t| model.tensor(t))
-            .filter(|t| t.arena_offset().is_some())
-            .map(|t| {
+            .filter_map(|t| model.tensor(t).map(|info| (t, info)))
+            .filter(|(_, t)| t.arena_offset().is_some())
+            .map(|(i, t)| {
                 if stream && t.byte_size() == t.element_count() {
                     2 * t.element_count().next_multiple_of(4)
+                } else if all_hybrid && produced(i) {
+                    4 * t.element_count().next_multiple_of(4)
                 } else {
                     t.byte_size()
                 }

@@ -113,6 +113,7 @@ pub fn emit_rust<const T: usize, const O: usize>(
         stream: [None; O],
         hybrid: [None; O],
         wide: [0; T],
+        padded: [0; T],
         summary: Summary {
             buffer_bytes: 0,
             constant_bytes: 0,
@@ -135,6 +136,10 @@ struct Emitter<'x, 'm, const T: usize, const O: usize> {
     /// The hybrid FC operators that run on the hybrid stream layout (batch 1, constant
     /// weights and bias).
     hybrid: [Option<StreamShape>; O],
+    /// For each float activation a hybrid stream layer writes and only hybrid stream layers
+    /// read, its length rounded up to the layer's groups (the kernel stores whole groups);
+    /// 0 for the others.
+    padded: [usize; T],
     /// For each activation held as 16-bit lanes (the stream layers' inputs and outputs), its
     /// lane count; 0 for the others.
     wide: [usize; T],
@@ -468,6 +473,27 @@ impl<'x, 'm, const T: usize, const O: usize> Emitter<'x, 'm, T, O> {
                 .hybrid_parts(i)
                 .map(|(fc, ..)| StreamShape::new(fc.in_dim as usize, fc.out_dim as usize));
         }
+        for (i, op) in model.ops.iter().enumerate() {
+            let (Some(s), Kernel::FcHybrid { fc, .. }) = (self.hybrid[i], op.kernel) else {
+                continue;
+            };
+            let t = usize::from(fc.output);
+            let only_hybrid_inputs = model.ops.iter().enumerate().all(|(j, r)| {
+                let reads = r.inputs[..usize::from(r.input_count)].contains(&(t as i32));
+                let as_input = match r.kernel {
+                    Kernel::FcHybrid { fc, .. } => {
+                        usize::from(fc.input) == t
+                            && usize::from(fc.weights) != t
+                            && fc.bias.map(usize::from) != Some(t)
+                    }
+                    _ => false,
+                };
+                !reads || (self.hybrid[j].is_some() && as_input)
+            });
+            if only_hybrid_inputs {
+                self.padded[t] = s.output_len();
+            }
+        }
         loop {
             let mut wide = [0usize; T];
             for (t, m) in model.tensors.iter().enumerate() {
@@ -653,6 +679,11 @@ impl<'x, 'm, const T: usize, const O: usize> Emitter<'x, 'm, T, O> {
                     bytes += 2 * self.wide[t];
                     continue;
                 }
+                if self.padded[t] > 0 {
+                    writeln!(self.out, "    t{t}: [f32; {}],", self.padded[t])?;
+                    bytes += 4 * self.padded[t];
+                    continue;
+                }
                 let ty = match m.ty {
                     ElementType::F32 => "f32",
                     ElementType::I8 => "i8",
@@ -682,6 +713,10 @@ impl<'x, 'm, const T: usize, const O: usize> Emitter<'x, 'm, T, O> {
             if let Location::Arena { .. } = m.location {
                 if self.wide[t] > 0 {
                     writeln!(self.out, "            t{t}: A4([0; {}]),", self.wide[t])?;
+                    continue;
+                }
+                if self.padded[t] > 0 {
+                    writeln!(self.out, "            t{t}: [0.0; {}],", self.padded[t])?;
                     continue;
                 }
                 let zero = if m.ty == ElementType::F32 { "0.0" } else { "0" };

@@ -435,8 +435,11 @@ impl HybridLayer<'_> {
 /// `in_dim` floats) is quantized by [`quantize_row_offset_nonzero`] into `lanes` (at least
 /// `shape.input_len()`; the lanes past `in_dim` meet zero weights), the sums run on the
 /// 16-bit weights, and `y[r] = act(bias[r] + (f32)acc[r] · (scale · s_w[r]))` for the
-/// `out_dim` rows (nothing past them is written). An input that is zero everywhere gives
-/// `act(bias)`. A layer whose words or sizes do not fit leaves `y` untouched.
+/// `out_dim` rows. With `y` as long as `shape.output_len()`, the four rows of each group are
+/// stored at once (the rows past `out_dim` get `act(0.0)`); with a shorter `y`, nothing past
+/// `out_dim` is written (the last group goes through a copy). An input that is zero
+/// everywhere gives `act(bias)` (then nothing past `out_dim` is written). A layer whose words
+/// or sizes do not fit leaves `y` untouched.
 pub fn fully_connected_hybrid_stream(
     x: &[f32],
     lanes: &mut [i16],
@@ -466,6 +469,10 @@ pub fn fully_connected_hybrid_stream(
         return;
     };
     let lanes = &lanes[..s.input_len()];
+    if y.len() >= s.output_len() {
+        groups_hybrid(lanes, layer.words, &mut y[..s.output_len()], scale, layer);
+        return;
+    }
     // Whole groups straight into `y`; a partial last group through four floats here.
     let whole = rows / STREAM_ROWS;
     let per_group = s.hybrid_words() / s.groups;
@@ -735,10 +742,8 @@ mod asm {
             "vldr s14, [r0, #28]",
             prologue!(),
             group_loop!(),
-            "vmov s0, r4",
-            "vmov s1, r5",
-            "vmov s2, r6",
-            "vmov s3, r7",
+            "vmov s0, s1, r4, r5",
+            "vmov s2, s3, r6, r7",
             "vcvt.f32.s32 s0, s0",
             "vcvt.f32.s32 s1, s1",
             "vcvt.f32.s32 s2, s2",
@@ -1078,8 +1083,11 @@ mod tests {
                 activation: act,
             };
             let mut lanes = vec![0x5a5ai16; shape.input_len()];
+            // Short output (exactly the rows, then a guard), and padded to whole groups.
             let mut y = vec![f32::from_bits(0x7fa5_a5a5); out_dim + 1];
-            fully_connected_hybrid_stream(&x, &mut lanes, &mut y, &layer);
+            fully_connected_hybrid_stream(&x, &mut lanes, &mut y[..out_dim], &layer);
+            let mut padded = vec![f32::from_bits(0x7fa5_a5a5); shape.output_len() + 1];
+            fully_connected_hybrid_stream(&x, &mut lanes, &mut padded, &layer);
             let bias_data = FloatData::Native(&bias);
             let ws = if per_channel {
                 WeightScales::PerChannel(&scale_bytes)
@@ -1110,6 +1118,18 @@ mod tests {
                 );
             }
             assert_eq!(y[out_dim].to_bits(), 0x7fa5_a5a5, "wrote past the rows");
+            let bits = |v: &[f32]| v.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&padded[..out_dim]), bits(&y[..out_dim]));
+            let all_zero = x.iter().all(|&v| v == 0.0);
+            for &v in &padded[out_dim..shape.output_len()] {
+                let want = if all_zero {
+                    0x7fa5_a5a5
+                } else {
+                    act.apply(0.0).to_bits()
+                };
+                assert_eq!(v.to_bits(), want, "case {case}: a padding row");
+            }
+            assert_eq!(padded[shape.output_len()].to_bits(), 0x7fa5_a5a5);
         }
     }
 }
