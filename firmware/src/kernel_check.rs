@@ -712,7 +712,7 @@ fn main() -> ! {
         first: None,
     };
     run(&mut check, &mut buffers);
-    quantize_rows(&mut check);
+    quantize_checks(&mut check, &mut buffers);
     let _ = report(&mut uart, &check);
     debug::exit(if check.mismatches == 0 {
         debug::EXIT_SUCCESS
@@ -869,4 +869,125 @@ fn quantize_rows(check: &mut Check) {
             }
         }
     }
+}
+
+/// The hybrid kernel's inline epilogue (f32 bias and per-channel scales, both aligned: the
+/// assembly for passes of four rows and for the rest) against a plain loop over
+/// [`quantize_row_ref`]: `act(bias + (f32)Σ W·(q − zp) · (sf · s_w))`, or `act(bias)` for
+/// an input zero everywhere. Bias and scales include NaN, ±∞ and ±0; every activation,
+/// both modes, one and two batches; output past the slice must stay untouched.
+fn hybrid_epilogue_rows(check: &mut Check, b: &mut Buffers) {
+    const DIMS: [usize; 7] = [1, 3, 4, 5, 6, 50, 100];
+    const OUTS: [usize; 11] = [1, 2, 3, 4, 5, 6, 7, 8, 9, 50, 100];
+    let mut rng = Rng(0x7f4a_7c15);
+    let special = |rng: &mut Rng| match rng.below(6) {
+        0 => f32::from_bits(0x7fc0_0000 | rng.next() & 0x8000_ffff),
+        1 => [f32::INFINITY, f32::NEG_INFINITY][rng.below(2) as usize],
+        _ => [0.0, -0.0][rng.below(2) as usize],
+    };
+    let mut k = 0;
+    for _round in 0..2 {
+        for &n in &DIMS {
+            for &rows in &OUTS {
+                for batches in 1..=MAX_BATCHES {
+                    for (v, &act) in ACTIVATIONS.iter().enumerate() {
+                        k += 1;
+                        let mode = if k % 2 == 0 {
+                            InputQuantization::Symmetric
+                        } else {
+                            InputQuantization::Asymmetric
+                        };
+                        let seed = rng.0;
+                        let zero = rng.below(10) == 0;
+                        for x in &mut b.x[..n * batches] {
+                            *x = match rng.below(40) {
+                                _ if zero => 0.0,
+                                0 => special(&mut rng),
+                                1..=3 => 0.0,
+                                _ => rng.float(v == 0),
+                            };
+                        }
+                        for w in &mut b.wi[..n * rows] {
+                            *w = rng.int8(v == 1);
+                        }
+                        for c in 0..rows {
+                            b.bias32[c] = if rng.below(8) == 0 {
+                                special(&mut rng)
+                            } else {
+                                rng.float(true)
+                            };
+                            let r = rng.next();
+                            b.scales[c] = if rng.below(16) == 0 {
+                                special(&mut rng)
+                            } else {
+                                f32::from_bits(
+                                    ((127 - 12 + (r >> 23) % 10) << 23) | (r & 0x7f_ffff),
+                                )
+                            };
+                            b.bbytes.0[4 * c..4 * c + 4]
+                                .copy_from_slice(&b.scales[c].to_le_bytes());
+                        }
+                        let total = rows * batches;
+                        for v in &mut b.out {
+                            *v = f32::from_bits(SENTINEL_F32);
+                        }
+                        fully_connected_hybrid(
+                            &b.x[..n * batches],
+                            &b.wi[..n * rows],
+                            WeightScales::PerChannel(&b.bbytes.0[..4 * rows]),
+                            Some(FloatData::Native(&b.bias32[..rows])),
+                            &mut b.out[..total],
+                            &mut b.scratch[..n],
+                            n,
+                            rows,
+                            mode,
+                            act,
+                        );
+                        check.cases += 1;
+                        let case = Case {
+                            kernel: "hybrid-epilogue",
+                            in_dim: n,
+                            rows,
+                            batches,
+                            weights: "per_channel",
+                            bias: "f32",
+                            mode: match mode {
+                                InputQuantization::Symmetric => "symmetric",
+                                InputQuantization::Asymmetric => "asymmetric",
+                            },
+                            seed,
+                        };
+                        let all_zero = b.x[..n * batches].iter().all(|&v| v == 0.0);
+                        for batch in 0..batches {
+                            let x = &b.x[batch * n..batch * n + n];
+                            let (sf, zp) = quantize_row_ref(x, &mut b.q[..n], mode);
+                            for c in 0..rows {
+                                let want = if all_zero {
+                                    activate(act, b.bias32[c])
+                                } else {
+                                    let mut dot = 0i32;
+                                    for d in 0..n {
+                                        let w = i32::from(b.wi[c * n + d]);
+                                        dot = dot.wrapping_add(w * (i32::from(b.q[d]) - zp));
+                                    }
+                                    activate(act, b.bias32[c] + dot as f32 * (sf * b.scales[c]))
+                                };
+                                let i = batch * rows + c;
+                                check.compare(&case, i, b.out[i].to_bits(), want.to_bits());
+                            }
+                        }
+                        for i in total..total + GUARD {
+                            check.compare(&case, i, b.out[i].to_bits(), SENTINEL_F32);
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// This file's checks of the hybrid kernel's quantization and epilogue.
+fn quantize_checks(check: &mut Check, b: &mut Buffers) {
+    quantize_rows(check);
+    hybrid_epilogue_rows(check, b);
 }

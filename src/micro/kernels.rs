@@ -574,14 +574,16 @@ impl RowQuant {
                 let sf = (rmax - rmin) / 255.0f32;
                 let zp = asymmetric_zero_point(rmin, rmax);
                 let inv = 1.0f32 / sf;
-                // rmin ≤ v ≤ rmax for every v that is no NaN (see the symmetric case).
+                // rmin ≤ v ≤ rmax for every v that is no NaN (see the symmetric case). Neither
+                // bound is NaN: a compare, not `f32::max` (a libm call on the Cortex-M4F).
+                let m = if rmax > -rmin { rmax } else { -rmin };
                 RowQuant {
                     sf,
                     zp,
                     inv,
                     qmin: -128,
                     zero: false,
-                    bounded: rmax.max(-rmin) * inv < 1_073_741_824.0,
+                    bounded: m * inv < 1_073_741_824.0,
                     all_zero: false,
                 }
             }
@@ -720,16 +722,25 @@ pub fn fully_connected_hybrid<'a>(
         WeightScales::PerChannel(b) => (b, true),
         WeightScales::PerTensor(_) => (&[][..], false),
     };
-    let (lo, hi) = match activation {
-        FloatActivation::None => (f32::NEG_INFINITY, f32::INFINITY),
-        FloatActivation::Relu => (0.0, f32::INFINITY),
-        FloatActivation::ReluN1To1 => (-1.0, 1.0),
-        FloatActivation::Relu6 => (0.0, 6.0),
-    };
+    let (flags, lo, hi) = activation.clamp();
     let w: &[u8] = bytemuck::cast_slice(weights);
     if w.len() < out_dim * in_dim {
         return;
     }
+    // The usual case (an f32 bias, per-channel scales, both native f32 and long enough:
+    // the model's are aligned in place): the epilogue inline after each pass, over
+    // pre-sliced rows, the bias read where it is (no copy into the output first).
+    let fast = match (bias, scales) {
+        (Some(FloatData::Native(b)), WeightScales::PerChannel(s)) => Some((b, s)),
+        (Some(FloatData::LittleEndian(b)), WeightScales::PerChannel(s)) => {
+            aligned::<f32>(b).map(|b| (b, s))
+        }
+        _ => None,
+    }
+    .and_then(|(b, s)| {
+        let s = aligned::<f32>(s)?;
+        Some((b.get(..out_dim)?, s.get(..out_dim)?))
+    });
     for (x, y) in input
         .chunks_exact(in_dim)
         .zip(output.chunks_exact_mut(out_dim))
@@ -745,25 +756,42 @@ pub fn fully_connected_hybrid<'a>(
             WeightScales::PerTensor(s) => sf * s,
             WeightScales::PerChannel(_) => sf,
         };
-        // The output starts at the bias, as TFLite's (0.0 without one).
-        match bias {
-            Some(FloatData::LittleEndian(b)) => {
-                for (o, b) in y.iter_mut().zip(b.chunks_exact(4)) {
-                    *o = f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+        // Otherwise the output starts at the bias, as TFLite's (0.0 without one).
+        if fast.is_none() {
+            match bias {
+                Some(FloatData::LittleEndian(b)) => {
+                    for (o, b) in y.iter_mut().zip(b.chunks_exact(4)) {
+                        *o = f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+                    }
                 }
-            }
-            Some(b) => {
-                for (c, o) in y.iter_mut().enumerate() {
-                    *o = b.get(c);
+                Some(b) => {
+                    for (c, o) in y.iter_mut().enumerate() {
+                        *o = b.get(c);
+                    }
                 }
+                None => y.iter_mut().for_each(|o| *o = 0.0),
             }
-            None => y.iter_mut().for_each(|o| *o = 0.0),
         }
+        let params = [sf, lo, hi];
         let mut rows = Rows::new(w, out_dim, qb, zp.wrapping_neg());
         let mut c = 0;
         while c < out_dim {
             let (c0, k, acc) = rows.pass(c);
             let end = c0 + k;
+            if let Some((b, s)) = fast {
+                if let (Some(acc), Some(y), Some(b), Some(s)) = (
+                    acc.get(c - c0..k),
+                    y.get_mut(c..end),
+                    b.get(c..end),
+                    s.get(c..end),
+                ) {
+                    // TFLite's operations: bias + (f32)acc · (sf · s_w), then the clamp
+                    // (NaN passes; an absent bound is ∓∞, which no value passes).
+                    quant_asm::hybrid_epilogue(acc, y, b, s, &params, flags & 2 != 0);
+                }
+                c = end;
+                continue;
+            }
             let rows = (&acc[c - c0..k], &mut y[c..end], c);
             hybrid_store(rows, scale, channel, per_channel, lo, hi);
             c = end;
@@ -1927,6 +1955,170 @@ mod tests {
                     assert_eq!((a.0.to_bits(), a.1, got), (b.0.to_bits(), b.1, want));
                 }
             }
+        }
+    }
+
+    /// The hybrid kernel as a plain loop with the semantics it has always had (the
+    /// reference `quantize_row`, the output starting at the bias, `+ (f32)acc · s`, the
+    /// clamp with NaN passing; an input zero everywhere gives act(bias)).
+    #[allow(clippy::too_many_arguments)]
+    fn fully_connected_hybrid_reference(
+        input: &[f32],
+        weights: &[i8],
+        scales: WeightScales<'_>,
+        bias: Option<FloatData<'_>>,
+        output: &mut [f32],
+        in_dim: usize,
+        out_dim: usize,
+        mode: InputQuantization,
+        activation: FloatActivation,
+    ) {
+        if input.iter().all(|&v| v == 0.0) {
+            for (c, out) in output.iter_mut().enumerate() {
+                *out = activation.apply(bias.map_or(0.0, |b| b.get(c % out_dim)));
+            }
+            return;
+        }
+        let mut q = vec![0i8; in_dim];
+        for (x, y) in input
+            .chunks_exact(in_dim)
+            .zip(output.chunks_exact_mut(out_dim))
+        {
+            let (sf, zp) = quantize_row_reference(x, &mut q, mode);
+            for (c, y) in y.iter_mut().enumerate() {
+                let mut acc = 0i32;
+                for d in 0..in_dim {
+                    let w = i32::from(weights[c * in_dim + d]);
+                    acc = acc.wrapping_add(w.wrapping_mul(i32::from(q[d]) - zp));
+                }
+                let s = match scales {
+                    WeightScales::PerTensor(s) => sf * s,
+                    WeightScales::PerChannel(b) => {
+                        let v = f32::from_le_bytes([
+                            b[4 * c],
+                            b[4 * c + 1],
+                            b[4 * c + 2],
+                            b[4 * c + 3],
+                        ]);
+                        sf * v
+                    }
+                };
+                let mut v = bias.map_or(0.0, |b| b.get(c));
+                v += acc as f32 * s;
+                *y = activation.apply(v);
+            }
+        }
+    }
+
+    const ACTS: [FloatActivation; 4] = [
+        FloatActivation::None,
+        FloatActivation::Relu,
+        FloatActivation::ReluN1To1,
+        FloatActivation::Relu6,
+    ];
+
+    #[test]
+    fn hybrid_fc_equals_the_reference_on_nasty_data() {
+        let mut rng = Rng(0x0f0f_1e1e_2d2d_3c3c);
+        // Room for byte offsets 0..=3 of little-endian f32 (and 16-bit) bias and scales.
+        let mut bias_bytes = vec![0u8; 4 * 64 + 8];
+        let mut scale_bytes = vec![0u8; 4 * 64 + 8];
+        for case in 0..6000 {
+            let in_dim = [1usize, 2, 3, 4, 5, 7, 8, 16, 33, 100][case % 10];
+            let out_dim = [1usize, 2, 3, 4, 5, 6, 9, 50][(case / 10) % 8];
+            let batches = 1 + (case / 80) % 3;
+            let mode = [InputQuantization::Symmetric, InputQuantization::Asymmetric][case % 2];
+            let act = ACTS[(case / 2) % 4];
+            let style = rng.next() % 8;
+            let mut x: Vec<f32> = Vec::new();
+            for _ in 0..batches {
+                x.extend(match style {
+                    // All zero (±0), the kernel's shortcut; one row zero; NaN and the rest.
+                    0 => (0..in_dim)
+                        .map(|_| [0.0, -0.0][(rng.next() & 1) as usize])
+                        .collect(),
+                    1 if rng.next() & 1 == 0 => vec![0.0; in_dim],
+                    2 | 3 => nasty_row(&mut rng, in_dim),
+                    _ => (0..in_dim)
+                        .map(|_| (rng.next() % 2001) as f32 / 100.0 - 10.0)
+                        .collect::<Vec<_>>(),
+                });
+            }
+            let w: Vec<i8> = (0..in_dim * out_dim).map(|_| rng.i8()).collect();
+            let value = |rng: &mut Rng| match rng.next() % 6 {
+                0 => nasty(rng),
+                1 => [0.0, -0.0][(rng.next() & 1) as usize],
+                _ => (rng.next() % 2001) as f32 / 500.0 - 2.0,
+            };
+            let bias_f32: Vec<f32> = (0..out_dim).map(|_| value(&mut rng)).collect();
+            let scales_f32: Vec<f32> = (0..out_dim)
+                .map(|_| {
+                    if rng.next().is_multiple_of(10) {
+                        value(&mut rng)
+                    } else {
+                        (1 + rng.next() % 999) as f32 / 7919.0
+                    }
+                })
+                .collect();
+            let (bo, so) = ((rng.next() % 4) as usize, (rng.next() % 4) as usize);
+            for (c, v) in bias_f32.iter().enumerate() {
+                bias_bytes[bo + 4 * c..bo + 4 * c + 4].copy_from_slice(&v.to_le_bytes());
+            }
+            for (c, v) in scales_f32.iter().enumerate() {
+                scale_bytes[so + 4 * c..so + 4 * c + 4].copy_from_slice(&v.to_le_bytes());
+            }
+            let half: Vec<u8> = bias_f32
+                .iter()
+                .flat_map(|v| {
+                    let h = half::f16::from_f32(*v).to_bits();
+                    h.to_le_bytes()
+                })
+                .collect();
+            let bias = match rng.next() % 4 {
+                0 => None,
+                1 => Some(FloatData::Native(&bias_f32)),
+                2 => Some(FloatData::LittleEndian(&bias_bytes[bo..bo + 4 * out_dim])),
+                _ => Some(FloatData::Half(&half)),
+            };
+            let scales = if rng.next().is_multiple_of(3) {
+                WeightScales::PerTensor(scales_f32[0])
+            } else {
+                WeightScales::PerChannel(&scale_bytes[so..so + 4 * out_dim])
+            };
+            let total = batches * out_dim;
+            let (mut got, mut want) = (vec![7.0f32; total + 2], vec![7.0f32; total + 2]);
+            let mut scratch = vec![0i8; in_dim];
+            fully_connected_hybrid(
+                &x,
+                &w,
+                scales,
+                bias,
+                &mut got[..total],
+                &mut scratch,
+                in_dim,
+                out_dim,
+                mode,
+                act,
+            );
+            fully_connected_hybrid_reference(
+                &x,
+                &w,
+                scales,
+                bias,
+                &mut want[..total],
+                in_dim,
+                out_dim,
+                mode,
+                act,
+            );
+            let bits = |v: &[f32]| v.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+            assert_eq!(
+                bits(&got),
+                bits(&want),
+                "case {case}: in {in_dim} out {out_dim} batches {batches} {mode:?} {act:?} \
+                 bias {bias:?} scales {scales:?} x {:x?}",
+                bits(&x)
+            );
         }
     }
 }

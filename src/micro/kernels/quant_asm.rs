@@ -21,7 +21,48 @@ pub(super) fn abs_max_bits(x: &[f32]) -> u32 {
 /// empty): the largest positive value and the most negative one, when no value is NaN.
 #[inline(always)]
 pub(super) fn signed_unsigned_max(x: &[f32]) -> (i32, u32) {
-    x.iter().fold((i32::MIN, 0), |(s, u), v| {
+    #[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
+    let (done, start) = {
+        let pairs = x.len() / 2;
+        let (mut smax, mut umax) = (i32::MIN, 0u32);
+        if pairs > 0 {
+            // Two values a turn (LDRD), each compared once as i32 (`gt`) and once as u32
+            // (`hi`): one CMP sets both.
+            // SAFETY: reads `2 · pairs ≤ x.len()` words of `x` (aligned); only the named
+            // registers and the flags change.
+            unsafe {
+                core::arch::asm!(
+                    "2:",
+                    "ldrd {a}, {b}, [{x}], #8",
+                    "cmp {a}, {s}",
+                    "it gt",
+                    "movgt {s}, {a}",
+                    "cmp {a}, {u}",
+                    "it hi",
+                    "movhi {u}, {a}",
+                    "cmp {b}, {s}",
+                    "it gt",
+                    "movgt {s}, {b}",
+                    "cmp {b}, {u}",
+                    "it hi",
+                    "movhi {u}, {b}",
+                    "subs {k}, {k}, #1",
+                    "bne 2b",
+                    x = inout(reg) x.as_ptr() => _,
+                    k = inout(reg) pairs => _,
+                    s = inout(reg) smax,
+                    u = inout(reg) umax,
+                    a = out(reg) _,
+                    b = out(reg) _,
+                    options(nostack, readonly),
+                );
+            }
+        }
+        (2 * pairs, (smax, umax))
+    };
+    #[cfg(not(all(tflite_arm_dsp, target_abi = "eabihf")))]
+    let (done, start) = (0, (i32::MIN, 0));
+    x[done..].iter().fold(start, |(s, u), v| {
         let b = v.to_bits();
         (s.max(b as i32), u.max(b))
     })
@@ -188,5 +229,155 @@ pub(super) fn quantize_i16(x: &[f32], q: &mut [i16], inv: f32, zp: i32) {
     let done = 0;
     for (v, o) in x[done..n].iter().zip(q[done..n].iter_mut()) {
         *o = (zp.wrapping_add(round_bounded(v * inv)).clamp(-128, 127) - zp) as i16;
+    }
+}
+
+/// The hybrid kernel's epilogue for a few rows: `y[r] = clamp(b[r] + (f32)acc[r] · (sf ·
+/// s[r]))` with `p = [sf, lo, hi]`, the clamp `v < lo → lo`, then (when `upper`) `v > hi
+/// → hi`; NaN passes, −0.0 stays. The f32 operations of TFLite's, one rounding each
+/// (VMUL, VMUL, VADD: no fused multiply-add). Rows up to the shortest slice.
+#[inline(always)]
+pub(super) fn hybrid_epilogue(
+    acc: &[i32],
+    y: &mut [f32],
+    b: &[f32],
+    s: &[f32],
+    p: &[f32; 3],
+    upper: bool,
+) {
+    let n = acc.len().min(y.len()).min(b.len()).min(s.len());
+    #[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
+    if n == 4 {
+        // A whole pass of four rows: three VLDM of four words, then each step on the four:
+        // VCVT, VMUL (sf · s), VMUL, VADD, the clamp (VCMP; `mi` is ordered less, `gt`
+        // ordered greater: NaN takes neither, −0.0 equals 0), VSTM.
+        // SAFETY: reads four words from each of `acc`, `s` and `b` and three from `p`,
+        // writes four of `y` (all f32/i32 aligned, each slice at least four long); only the
+        // named registers and the flags change.
+        unsafe {
+            core::arch::asm!(
+                "vldmia {p}, {{s8-s10}}",
+                "vldmia {acc}, {{s0-s3}}",
+                "vldmia {s}, {{s4-s7}}",
+                "vcvt.f32.s32 s0, s0",
+                "vcvt.f32.s32 s1, s1",
+                "vcvt.f32.s32 s2, s2",
+                "vcvt.f32.s32 s3, s3",
+                "vmul.f32 s4, s8, s4",
+                "vmul.f32 s5, s8, s5",
+                "vmul.f32 s6, s8, s6",
+                "vmul.f32 s7, s8, s7",
+                "vmul.f32 s0, s0, s4",
+                "vmul.f32 s1, s1, s5",
+                "vmul.f32 s2, s2, s6",
+                "vmul.f32 s3, s3, s7",
+                "vldmia {b}, {{s4-s7}}",
+                "vadd.f32 s0, s4, s0",
+                "vadd.f32 s1, s5, s1",
+                "vadd.f32 s2, s6, s2",
+                "vadd.f32 s3, s7, s3",
+                "vcmp.f32 s0, s9",
+                "vmrs APSR_nzcv, fpscr",
+                "it mi",
+                "vmovmi.f32 s0, s9",
+                "vcmp.f32 s1, s9",
+                "vmrs APSR_nzcv, fpscr",
+                "it mi",
+                "vmovmi.f32 s1, s9",
+                "vcmp.f32 s2, s9",
+                "vmrs APSR_nzcv, fpscr",
+                "it mi",
+                "vmovmi.f32 s2, s9",
+                "vcmp.f32 s3, s9",
+                "vmrs APSR_nzcv, fpscr",
+                "it mi",
+                "vmovmi.f32 s3, s9",
+                "cmp {upper}, #0",
+                "beq 3f",
+                "vcmp.f32 s0, s10",
+                "vmrs APSR_nzcv, fpscr",
+                "it gt",
+                "vmovgt.f32 s0, s10",
+                "vcmp.f32 s1, s10",
+                "vmrs APSR_nzcv, fpscr",
+                "it gt",
+                "vmovgt.f32 s1, s10",
+                "vcmp.f32 s2, s10",
+                "vmrs APSR_nzcv, fpscr",
+                "it gt",
+                "vmovgt.f32 s2, s10",
+                "vcmp.f32 s3, s10",
+                "vmrs APSR_nzcv, fpscr",
+                "it gt",
+                "vmovgt.f32 s3, s10",
+                "3:",
+                "vstmia {y}, {{s0-s3}}",
+                p = in(reg) p.as_ptr(),
+                acc = in(reg) acc.as_ptr(),
+                s = in(reg) s.as_ptr(),
+                b = in(reg) b.as_ptr(),
+                y = in(reg) y.as_mut_ptr(),
+                upper = in(reg) u32::from(upper),
+                out("s0") _, out("s1") _, out("s2") _, out("s3") _,
+                out("s4") _, out("s5") _, out("s6") _, out("s7") _,
+                out("s8") _, out("s9") _, out("s10") _,
+                options(nostack),
+            );
+        }
+    } else if n > 0 {
+        // One row a turn, the same steps.
+        // SAFETY: reads `n` words from each of `acc`, `s` and `b` and three from `p`,
+        // writes `n` of `y` (all f32/i32 aligned, `n` no longer than any slice); only the
+        // named registers and the flags change.
+        unsafe {
+            core::arch::asm!(
+                "vldmia {p}, {{s4-s6}}",
+                "2:",
+                "vldmia {acc}!, {{s0}}",
+                "vldmia {s}!, {{s1}}",
+                "vldmia {b}!, {{s2}}",
+                "vcvt.f32.s32 s0, s0",
+                "vmul.f32 s1, s4, s1",
+                "vmul.f32 s0, s0, s1",
+                "vadd.f32 s0, s2, s0",
+                "vcmp.f32 s0, s5",
+                "vmrs APSR_nzcv, fpscr",
+                "it mi",
+                "vmovmi.f32 s0, s5",
+                "cmp {upper}, #0",
+                "beq 3f",
+                "vcmp.f32 s0, s6",
+                "vmrs APSR_nzcv, fpscr",
+                "it gt",
+                "vmovgt.f32 s0, s6",
+                "3:",
+                "vstmia {y}!, {{s0}}",
+                "subs {n}, {n}, #1",
+                "bne 2b",
+                p = in(reg) p.as_ptr(),
+                acc = inout(reg) acc.as_ptr() => _,
+                s = inout(reg) s.as_ptr() => _,
+                b = inout(reg) b.as_ptr() => _,
+                y = inout(reg) y.as_mut_ptr() => _,
+                n = inout(reg) n => _,
+                upper = in(reg) u32::from(upper),
+                out("s0") _, out("s1") _, out("s2") _, out("s4") _, out("s5") _, out("s6") _,
+                options(nostack),
+            );
+        }
+    }
+    #[cfg(not(all(tflite_arm_dsp, target_abi = "eabihf")))]
+    {
+        let [sf, lo, hi] = *p;
+        for (((y, &a), &b), &s) in y[..n].iter_mut().zip(acc).zip(b).zip(s) {
+            let v = b + a as f32 * (sf * s);
+            *y = if v < lo {
+                lo
+            } else if upper && v > hi {
+                hi
+            } else {
+                v
+            };
+        }
     }
 }
