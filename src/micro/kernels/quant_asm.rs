@@ -1,7 +1,7 @@
-//! The loops of the hybrid kernel's input quantization ([`quantize_row`](super::quantize_row)):
-//! the range pass over a row's bit patterns and the rounding of bounded values. On the
-//! Cortex-M4F (`thumbv7em-*-eabihf`) they are assembly; elsewhere (and in the host tests)
-//! plain Rust with the same results.
+//! The loops of the hybrid kernel: its input quantization ([`quantize_row`](super::quantize_row):
+//! the range pass over a row's bit patterns, the rounding of bounded values) and its float
+//! epilogue. On the Cortex-M4F (`thumbv7em-*-eabihf`) they are assembly; elsewhere (and in
+//! the host tests) plain Rust with the same results.
 //!
 //! Rounding half away from zero of a `y` with `|y| < 2^30`: with `F = trunc(2y)` (exact:
 //! doubling is exact and `|2y| < 2^31`), `round_half_away(y) = F − trunc(F / 2)`. Writing
@@ -9,6 +9,10 @@
 //! `trunc(2f)` = 1 where `f ≥ ½`, −1 where `f ≤ −½`, else 0, and `trunc(F / 2) = n`. NaN
 //! converts to 0 and gives 0, as [`round_half_away_to_i32`](super::round_half_away_to_i32)
 //! does. (Checked over every f32 below 2^30 in magnitude, and by `bounded_rounding_*`.)
+//!
+//! The assembly takes the FPU as the firmware leaves it (IEEE defaults: round to nearest,
+//! no flush-to-zero, no default NaN), as the Rust it replaces did; the on-device kernel
+//! check compares it with plain loops there, subnormals, NaN and ±∞ included.
 
 /// `max(bits & 0x7fff_ffff)` over the row (0 when empty): `max |x|`'s bits when no value is
 /// NaN, past +∞'s bits when one is.
