@@ -7,7 +7,7 @@
 //! Why it is faster on the Cortex-M4: an int8 weight must be widened to a 16-bit lane before
 //! the dual multiply-accumulate (SMLAD) can use it, which costs as much again as the SMLAD.
 //! Stored already widened, a word holds the two weights one SMLAD takes, four of them come
-//! in with one LDM, and the inputs (16-bit too) with one LDRD: 24 instructions per 32
+//! in with one LDM, and the inputs (16-bit too) with one LDRD: 46 instructions per 64
 //! multiply-accumulates. The requantization is folded into constants as well, so each row
 //! costs one SMMLA, one ASR and one SSAT (see [`stream_words`]). The price is flash: 16-bit
 //! weights take twice the bytes of the file's.
@@ -301,7 +301,7 @@ pub fn fully_connected_i8_stream(x: &[i16], y: &mut [i16], layer: &StreamLayer<'
                 y: y.as_mut_ptr().cast(),
                 // SAFETY: words() = words.len(): the end of the slice.
                 w_end: unsafe { layer.words.as_ptr().add(s.words()) },
-                odd: (s.chunks % 2) as u32,
+                rem: (s.chunks % 4) as u32,
                 lo: super::simd::pack2(lo),
                 hi: super::simd::pack2(hi),
                 clamp: u32::from(layer.clamp.is_some()),
@@ -509,7 +509,7 @@ fn groups_hybrid(lanes: &[i16], words: &[i32], y: &mut [f32], scale: f32, layer:
                 y: y.as_mut_ptr().cast(),
                 // SAFETY: one past the words' end.
                 w_end: unsafe { words.as_ptr().add(words.len()) },
-                odd: (layer.shape.chunks % 2) as u32,
+                rem: (layer.shape.chunks % 4) as u32,
                 lo: lo.to_bits(),
                 hi: hi.to_bits(),
                 clamp,
@@ -574,9 +574,8 @@ mod asm {
         /// Where the first group's four outputs go (i16 lanes or f32).
         pub y: *mut u8,
         pub w_end: *const i32,
-        /// 1 for an odd chunk count: each group's loop then starts at the second chunk of
-        /// the unrolled pair.
-        pub odd: u32,
+        /// The chunk count mod 4: where each group's loop enters the four unrolled chunks.
+        pub rem: u32,
         /// int8: the clamp bounds in both 16-bit lanes; float: the bounds' bits.
         pub lo: u32,
         pub hi: u32,
@@ -588,7 +587,7 @@ mod asm {
     }
 
     /// Saves registers, copies the per-call arguments into the frame ([sp] y, [sp+4]
-    /// w_end, [sp+8] the loop entry for the chunk count's parity with the Thumb bit,
+    /// w_end, [sp+8] the loop entry for the chunk count mod 4 with the Thumb bit,
     /// [sp+12] lo, [sp+16] hi, [sp+20] clamp) and loads r0 = w, r1 = x, r3 = x_end.
     macro_rules! prologue {
         () => {
@@ -600,11 +599,16 @@ mod asm {
                 "ldr r2, [r0, #16]\n",
                 "str r2, [sp, #4]\n",
                 "ldr r2, [r0, #20]\n",
-                "adr.w r8, 3f\n",
-                "adr.w r9, 4f\n",
-                "cmp r2, #0\n",
-                "it ne\n",
-                "movne r8, r9\n",
+                "adr.w r8, 5f\n",
+                "cmp r2, #3\n",
+                "it eq\n",
+                "adreq.w r8, 6f\n",
+                "cmp r2, #2\n",
+                "it eq\n",
+                "adreq.w r8, 7f\n",
+                "cmp r2, #1\n",
+                "it eq\n",
+                "adreq.w r8, 8f\n",
                 "orr r8, r8, #1\n",
                 "str r8, [sp, #8]\n",
                 "ldr r2, [r0, #24]\n",
@@ -640,8 +644,9 @@ mod asm {
     }
 
     /// Label 1: a group starts (its four initial sums into r4-r7, the input cursor r2 back
-    /// to the start, the jump to the loop entry); labels 3 and 4: the two chunks of a loop
-    /// turn; after the loop the group's constants follow in the words.
+    /// to the start, the jump to the loop entry); labels 5 to 8: the four chunks of a loop
+    /// turn (a chunk count `c` enters at the `c mod 4`-th from the end, so the first turn
+    /// runs the remainder); after the loop the group's constants follow in the words.
     macro_rules! group_loop {
         () => {
             concat!(
@@ -649,12 +654,16 @@ mod asm {
                 "ldm r0!, {{r4-r7}}\n",
                 "mov r2, r1\n",
                 "ldr pc, [sp, #8]\n",
-                "3:\n",
+                "5:\n",
                 chunk!(),
-                "4:\n",
+                "6:\n",
+                chunk!(),
+                "7:\n",
+                chunk!(),
+                "8:\n",
                 chunk!(),
                 "cmp r2, r3\n",
-                "bne 3b\n",
+                "bne 5b\n",
             )
         };
     }
@@ -672,7 +681,7 @@ mod asm {
         };
     }
 
-    /// The int8 layer: each group's chunks (two per loop turn), then the requantization
+    /// The int8 layer: each group's chunks (four per loop turn), then the requantization
     /// of its four rows (SMMLA, ASR, SSAT; the clamp on packed lanes with SSUB16/SEL) and
     /// one STRD of the four 16-bit outputs. Naked: it needs all 14 usable registers (r7,
     /// the Thumb frame pointer, included).
