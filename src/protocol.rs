@@ -486,17 +486,20 @@ pub fn parse_target(text: &str) -> Result<Target, ProtocolError> {
     parse_fields(text.trim().as_bytes())
 }
 
+// Inline into `parse_request`: the target is built in its result, not copied up a frame.
+#[inline(always)]
 fn parse_fields(text: &[u8]) -> Result<Target, ProtocolError> {
-    let found = text.split(|&b| b == b',').count();
+    let found = 1 + text.iter().filter(|&&b| b == b',').count();
     if found != 6 {
         return Err(ProtocolError::FieldCount { found });
     }
+    // The fields by position (no iterator state kept across the number parser's frames).
     let mut features = [0f32; 6];
-    for (field, (slot, word)) in features
-        .iter_mut()
-        .zip(text.split(|&b| b == b','))
-        .enumerate()
-    {
+    let mut rest = text;
+    for (field, slot) in features.iter_mut().enumerate() {
+        let end = rest.iter().position(|&b| b == b',').unwrap_or(rest.len());
+        let (word, next) = rest.split_at(end);
+        rest = next.get(1..).unwrap_or_default();
         let value = parse_f32_bytes(word.trim_ascii()).map_err(|e| match e {
             NumberError::Syntax => ProtocolError::NotANumber { field },
             NumberError::TooManyDigits => ProtocolError::TooManyDigits { field },
@@ -523,6 +526,7 @@ fn robot_for(target: &Target) -> Result<Robot, ProtocolError> {
 /// their order and with their errors, done on the `f32` fields: widening to `f64` changes no
 /// comparison, and the firmware needs no `f64` arithmetic to answer a line (the M4F's FPU is
 /// single precision). `tests/protocol.rs` checks the two agree.
+#[inline(never)]
 fn check_target(target: &Target) -> Result<(), ProtocolError> {
     let [x, y, z, b, d, h] = target.features;
     for (axis, value) in [(Axis::X, b), (Axis::Y, d), (Axis::Z, h)] {
@@ -696,7 +700,8 @@ impl<S: Solver> Service<S> {
 
     /// The request in the first `length` bytes of the line buffer; a refused line is answered
     /// here (`Err` holds that write's result), so the caller never holds a `ProtocolError`.
-    #[inline(never)]
+    /// Inline into `answer_line`: one frame holds the request, not two.
+    #[inline(always)]
     fn parse_line<W: Write + ?Sized>(
         &self,
         length: usize,
@@ -1195,6 +1200,9 @@ pub fn parse_f32(text: &str) -> Result<f32, NumberError> {
 }
 
 /// [`parse_f32`] on bytes.
+// Out of line (as `check_target` and `decimal_to_f32`): the frames of the calls a line's
+// parse makes one after the other are not stacked on one another.
+#[inline(never)]
 fn parse_f32_bytes(bytes: &[u8]) -> Result<f32, NumberError> {
     let (negative, rest) = match bytes.first() {
         Some(b'-') => (true, &bytes[1..]),
@@ -1287,6 +1295,7 @@ fn parse_f32_bytes(bytes: &[u8]) -> Result<f32, NumberError> {
 /// the value is the fraction `n / d` of two exact [`Big`]s, scaled by a power of two so that
 /// the quotient has the 24 bits of an `f32` significand, and the remainder rounds it (ties to
 /// even). The same big integers as the formatter's, so the parser adds little code.
+#[inline(never)]
 fn decimal_to_f32(mantissa: u64, significant: u32, exponent: i32) -> f32 {
     // 10^39 > f32::MAX; below 2^−150, half the smallest subnormal, everything rounds to 0.
     if exponent > 38 {
@@ -1296,41 +1305,42 @@ fn decimal_to_f32(mantissa: u64, significant: u32, exponent: i32) -> f32 {
     if -exponent - significant as i32 >= 46 {
         return 0.0;
     }
-    // n < 2^64 · 10^38 < 2^191, d ≤ 10^64 < 2^213.
-    let (mut n, mut d) = (Big::from(mantissa as u32), Big::from(1));
-    n = n.add(&Big::from((mantissa >> 32) as u32).shl(32));
+    // n < 2^64 · 10^38 < 2^191, d ≤ 10^64 < 2^213. The big integers are updated in place
+    // (at most four live at once: the parser's stack frame stays small).
+    let (mut n, mut d) = (Big::from_u64(mantissa), Big::from(1));
     for _ in 0..exponent.unsigned_abs() {
         if exponent > 0 {
-            n = n.mul_small(10);
+            n.mul_small_assign(10);
         } else {
-            d = d.mul_small(10);
+            d.mul_small_assign(10);
         }
     }
-    // value = q · 2^e2 with q in [2^23, 2^24) (or e2 = −149, the subnormal quantum).
+    // value = q · 2^e2 with q in [2^23, 2^24) (or e2 = −149, the subnormal quantum): the
+    // smallest e2 (from an estimate) with n / 2^e2 < d · 2^24.
     let mut e2 = n.bits() as i32 - d.bits() as i32 - 24;
-    let (num, den) = loop {
+    loop {
         e2 = e2.max(-149);
         // Both stay below 2^238: num / den < 2^25 and den ≤ max(d, n / 2^23).
-        let (num, den) = if e2 >= 0 {
-            (n, d.shl(e2 as u32))
-        } else {
-            (n.shl((-e2) as u32), d)
-        };
-        if num.cmp(&den.shl(24)) == core::cmp::Ordering::Less {
-            break (num, den);
+        let (a, b) = ((-e2).max(0) as u32, e2.max(0) as u32 + 24);
+        if Big::less_shifted(&n, a, &d, b) {
+            break;
         }
         e2 += 1;
-    };
+    }
+    // num = n · 2^max(0, −e2), den = d · 2^max(0, e2); the quotient's 24 bits by restoring
+    // division against den · 2^bit (shifted word by word, never stored).
+    n.shl_assign((-e2).max(0) as u32);
+    d.shl_assign(e2.max(0) as u32);
     let mut q = 0u32;
-    let mut r = num;
     for bit in (0..24).rev() {
-        let t = den.shl(bit);
-        if r.cmp(&t) != core::cmp::Ordering::Less {
-            r = r.sub(&t);
+        if n.cmp_shifted(&d, bit) != core::cmp::Ordering::Less {
+            n.sub_shifted(&d, bit);
             q |= 1 << bit;
         }
     }
-    let up = match r.shl(1).cmp(&den) {
+    // The remainder n against half the divisor.
+    n.shl_assign(1);
+    let up = match n.cmp(&d) {
         core::cmp::Ordering::Greater => true,
         core::cmp::Ordering::Equal => q & 1 == 1,
         core::cmp::Ordering::Less => false,
@@ -1434,10 +1444,14 @@ fn shortest_digits(v: f32, digits: &mut [u8; 9]) -> (usize, i32) {
     let closer_below = fraction == 0 && biased > 1;
     let shift = u32::from(closer_below);
     let (e_pos, e_neg) = (e.max(0) as u32, (-e).max(0) as u32);
-    let mut r = Big::from(m).shl(e_pos + 1 + shift);
-    let mut s = Big::from(1).shl(e_neg + 1 + shift);
-    let mut up = Big::from(1).shl(e_pos + shift);
-    let mut down = Big::from(1).shl(e_pos);
+    let mut r = Big::from(m);
+    r.shl_assign(e_pos + 1 + shift);
+    let mut s = Big::from(1);
+    s.shl_assign(e_neg + 1 + shift);
+    let mut up = Big::from(1);
+    up.shl_assign(e_pos + shift);
+    let mut down = Big::from(1);
+    down.shl_assign(e_pos);
     // `a` reaches `b` (or passes it, for exclusive bounds).
     let reaches = |a: &Big, b: &Big| match a.cmp(b) {
         core::cmp::Ordering::Greater => true,
@@ -1446,30 +1460,31 @@ fn shortest_digits(v: f32, digits: &mut [u8; 9]) -> (usize, i32) {
     };
     // k: the smallest power of ten the interval's top does not reach.
     let mut k = 0i32;
-    while reaches(&r.add(&up), &s) {
-        s = s.mul_small(10);
+    while Big::sum_reaches(&r, &up, 1, &s, inclusive) {
+        s.mul_small_assign(10);
         k += 1;
     }
-    while !reaches(&r.add(&up).mul_small(10), &s) {
-        r = r.mul_small(10);
-        up = up.mul_small(10);
-        down = down.mul_small(10);
+    while !Big::sum_reaches(&r, &up, 10, &s, inclusive) {
+        r.mul_small_assign(10);
+        up.mul_small_assign(10);
+        down.mul_small_assign(10);
         k -= 1;
     }
     let mut len = 0;
     loop {
-        r = r.mul_small(10);
-        up = up.mul_small(10);
-        down = down.mul_small(10);
+        r.mul_small_assign(10);
+        up.mul_small_assign(10);
+        down.mul_small_assign(10);
         let mut d = 0u8;
         while r.cmp(&s) != core::cmp::Ordering::Less {
-            r = r.sub(&s);
+            r.sub_assign(&s);
             d += 1;
         }
         let low = reaches(&down, &r);
-        let high = reaches(&r.add(&up), &s);
+        let high = Big::sum_reaches(&r, &up, 1, &s, inclusive);
         if low || high || len + 1 == digits.len() {
-            let round_up = high && (!low || r.shl(1).cmp(&s) != core::cmp::Ordering::Less);
+            // 2r ≥ s: at least half-way to the next digit.
+            let round_up = high && (!low || Big::sum_reaches(&r, &r, 1, &s, true));
             digits[len] = d;
             len += 1;
             if round_up {
@@ -1508,53 +1523,100 @@ impl Big {
         w[0] = v;
         Big(w)
     }
-    fn shl(self, n: u32) -> Big {
+    fn from_u64(v: u64) -> Big {
+        let mut w = [0; BIG_WORDS];
+        w[0] = v as u32;
+        w[1] = (v >> 32) as u32;
+        Big(w)
+    }
+    /// Word `i` of `self << n` (bits shifted past 256 are lost; the callers stay below).
+    #[inline(always)]
+    fn shifted_word(&self, n: u32, i: usize) -> u32 {
         let (words, bits) = ((n / 32) as usize, n % 32);
-        let mut out = [0u32; BIG_WORDS];
+        let lo = i.checked_sub(words).map_or(0, |j| self.0[j]);
+        let below = i.checked_sub(words + 1).map_or(0, |j| self.0[j]);
+        if bits == 0 {
+            lo
+        } else {
+            (lo << bits) | (below >> (32 - bits))
+        }
+    }
+    /// `self <<= n` (from the top word down: each word reads only words below it).
+    #[inline(never)]
+    fn shl_assign(&mut self, n: u32) {
         for i in (0..BIG_WORDS).rev() {
-            let lo = i.checked_sub(words).map_or(0, |j| self.0[j]);
-            let below = i.checked_sub(words + 1).map_or(0, |j| self.0[j]);
-            out[i] = if bits == 0 {
-                lo
-            } else {
-                (lo << bits) | (below >> (32 - bits))
-            };
+            self.0[i] = self.shifted_word(n, i);
         }
-        Big(out)
     }
+    /// `self` against `other · 2^n`.
     #[inline(never)]
-    fn mul_small(self, k: u32) -> Big {
-        let mut out = [0u32; BIG_WORDS];
-        let mut carry = 0u64;
-        for (o, &w) in out.iter_mut().zip(&self.0) {
-            let p = u64::from(w) * u64::from(k) + carry;
-            *o = p as u32;
-            carry = p >> 32;
+    fn cmp_shifted(&self, other: &Big, n: u32) -> core::cmp::Ordering {
+        for i in (0..BIG_WORDS).rev() {
+            let o = other.shifted_word(n, i);
+            if self.0[i] != o {
+                return self.0[i].cmp(&o);
+            }
         }
-        Big(out)
+        core::cmp::Ordering::Equal
     }
+    /// `self −= other · 2^n` (`self` at least as large).
     #[inline(never)]
-    fn add(&self, other: &Big) -> Big {
-        let mut out = [0u32; BIG_WORDS];
-        let mut carry = 0u64;
-        for (i, o) in out.iter_mut().enumerate() {
-            let p = u64::from(self.0[i]) + u64::from(other.0[i]) + carry;
-            *o = p as u32;
-            carry = p >> 32;
-        }
-        Big(out)
-    }
-    #[inline(never)]
-    fn sub(&self, other: &Big) -> Big {
-        let mut out = [0u32; BIG_WORDS];
+    fn sub_shifted(&mut self, other: &Big, n: u32) {
         let mut borrow = 0u32;
-        for (i, o) in out.iter_mut().enumerate() {
-            let (d1, b1) = self.0[i].overflowing_sub(other.0[i]);
+        for i in 0..BIG_WORDS {
+            let (d1, b1) = self.0[i].overflowing_sub(other.shifted_word(n, i));
             let (d2, b2) = d1.overflowing_sub(borrow);
-            *o = d2;
+            self.0[i] = d2;
             borrow = u32::from(b1 || b2);
         }
-        Big(out)
+    }
+    #[inline(never)]
+    fn mul_small_assign(&mut self, k: u32) {
+        let mut carry = 0u64;
+        for w in self.0.iter_mut() {
+            let p = u64::from(*w) * u64::from(k) + carry;
+            *w = p as u32;
+            carry = p >> 32;
+        }
+    }
+    #[inline(never)]
+    fn add_assign(&mut self, other: &Big) {
+        let mut carry = 0u64;
+        for (w, &o) in self.0.iter_mut().zip(&other.0) {
+            let p = u64::from(*w) + u64::from(o) + carry;
+            *w = p as u32;
+            carry = p >> 32;
+        }
+    }
+    #[inline(never)]
+    fn sub_assign(&mut self, other: &Big) {
+        let mut borrow = 0u32;
+        for (w, &o) in self.0.iter_mut().zip(&other.0) {
+            let (d1, b1) = w.overflowing_sub(o);
+            let (d2, b2) = d1.overflowing_sub(borrow);
+            *w = d2;
+            borrow = u32::from(b1 || b2);
+        }
+    }
+    /// `(a + b) · k > c`, or `= c` too when `inclusive`.
+    #[inline(never)]
+    fn sum_reaches(a: &Big, b: &Big, k: u32, c: &Big, inclusive: bool) -> bool {
+        let mut t = *a;
+        t.add_assign(b);
+        t.mul_small_assign(k);
+        match t.cmp(c) {
+            core::cmp::Ordering::Greater => true,
+            core::cmp::Ordering::Equal => inclusive,
+            core::cmp::Ordering::Less => false,
+        }
+    }
+    /// `x · 2^sx < y · 2^sy` (the smaller shift taken off both, no copy).
+    fn less_shifted(x: &Big, sx: u32, y: &Big, sy: u32) -> bool {
+        if sx >= sy {
+            y.cmp_shifted(x, sx - sy) == core::cmp::Ordering::Greater
+        } else {
+            x.cmp_shifted(y, sy - sx) == core::cmp::Ordering::Less
+        }
     }
     /// Bits up to the highest set one (0 for zero).
     fn bits(&self) -> u32 {
