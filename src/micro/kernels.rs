@@ -478,14 +478,13 @@ const INF_BITS: u32 = 0x7f80_0000;
 /// One row's quantization, from its range: scaling factor, zero point, `inv` (what each
 /// value is multiplied by before rounding) and how the values are rounded.
 ///
-/// The range comes from the bit patterns, in integers: for floats that are no NaN, a
-/// larger magnitude is a larger `bits & 0x7fff_ffff`; the positives (sign bit clear) are
-/// ordered as their bits as i32, the negatives as their bits as u32. So `max|x|` is the
-/// unsigned maximum of the magnitudes, the largest positive the signed maximum of the bits,
-/// the most negative the unsigned maximum (when it has the sign bit). A NaN shows as a
-/// maximum past ±∞; such a row takes the float compares ([`min_max_exact`]). Which zero
-/// (+0 or −0) the range ends on changes nothing downstream (`|·|`, differences with a
-/// non-zero value, `a == 0`).
+/// The range comes from the bit patterns, in integers: for floats that are no NaN, the
+/// positives (sign bit clear) are ordered as their bits as i32, the negatives by magnitude
+/// as their bits as u32. So the largest positive is the signed maximum of the bits, the
+/// most negative the unsigned maximum (when it has the sign bit), and `max|x|` the larger of
+/// their magnitudes. A NaN shows as a maximum past ±∞; such a row takes the float compares
+/// ([`min_max_exact`]). Which zero (+0 or −0) the range ends on changes nothing downstream
+/// (`|·|`, differences with a non-zero value, `a == 0`).
 struct RowQuant {
     sf: f32,
     zp: i32,
@@ -517,17 +516,35 @@ impl RowQuant {
 
     #[inline(never)]
     fn new(x: &[f32], mode: InputQuantization) -> Self {
+        let (smax, umax) = quant_asm::signed_unsigned_max(x);
+        // Without NaN, (rmin, rmax) straight from the bits: the most negative value and the
+        // largest positive one, 0 where there is none; with NaN, the float compares.
+        let (lo, hi) = if smax <= INF_BITS as i32 && umax <= INF_BITS | 1 << 31 {
+            (
+                if umax > 1 << 31 {
+                    f32::from_bits(umax)
+                } else {
+                    0.0
+                },
+                if smax > 0 {
+                    f32::from_bits(smax as u32)
+                } else {
+                    0.0
+                },
+            )
+        } else {
+            min_max_exact(x)
+        };
+        // Bits in {0, 0x8000_0000} only (no NaN): all ±0.
+        let all_zero = smax <= 0 && umax <= 1 << 31;
+        // Neither `lo` nor `hi` is NaN: compares, not `f32::min`/`max` (libm calls on the
+        // Cortex-M4F), which may differ only in the sign of a zero.
         match mode {
             InputQuantization::Symmetric => {
-                let m = quant_asm::abs_max_bits(x);
-                let range = if m <= INF_BITS {
-                    f32::from_bits(m)
-                } else {
-                    let (lo, hi) = min_max_exact(x);
-                    libm::fabsf(lo).max(libm::fabsf(hi))
-                };
+                let (a, b) = (libm::fabsf(lo), libm::fabsf(hi));
+                let range = if a > b { a } else { b };
                 if range == 0.0 {
-                    return Self::zero(m == 0);
+                    return Self::zero(all_zero);
                 }
                 let inv = 127.0f32 / range;
                 // |v| ≤ range for every v that is no NaN, and rounding is monotonic: |fl(v ·
@@ -544,27 +561,10 @@ impl RowQuant {
                 }
             }
             InputQuantization::Asymmetric => {
-                let (smax, umax) = quant_asm::signed_unsigned_max(x);
-                let (rmin, rmax) = if smax <= INF_BITS as i32 && umax <= INF_BITS | 1 << 31 {
-                    (
-                        if umax > 1 << 31 {
-                            f32::from_bits(umax)
-                        } else {
-                            0.0
-                        },
-                        if smax > 0 {
-                            f32::from_bits(smax as u32)
-                        } else {
-                            0.0
-                        },
-                    )
-                } else {
-                    let (lo, hi) = min_max_exact(x);
-                    (lo.min(0.0), hi.max(0.0))
-                };
+                let rmin = if lo < 0.0 { lo } else { 0.0 };
+                let rmax = if hi > 0.0 { hi } else { 0.0 };
                 if rmin == rmax {
-                    // Bits in {0, 0x8000_0000} only: all ±0.
-                    return Self::zero(smax <= 0 && umax <= 1 << 31);
+                    return Self::zero(all_zero);
                 }
                 // Checked against LiteRT 2.3 (its hybrid kernel's quantized input tensors,
                 // over thousands of random rows): the scaling factor is computed in f32, the
@@ -574,8 +574,7 @@ impl RowQuant {
                 let sf = (rmax - rmin) / 255.0f32;
                 let zp = asymmetric_zero_point(rmin, rmax);
                 let inv = 1.0f32 / sf;
-                // rmin ≤ v ≤ rmax for every v that is no NaN (see the symmetric case). Neither
-                // bound is NaN: a compare, not `f32::max` (a libm call on the Cortex-M4F).
+                // rmin ≤ v ≤ rmax for every v that is no NaN (see the symmetric case).
                 let m = if rmax > -rmin { rmax } else { -rmin };
                 RowQuant {
                     sf,
@@ -603,9 +602,10 @@ impl RowQuant {
         } else {
             // Wrapping, as the release build always did: a saturated ±2^31 from an infinite
             // `inv` can wrap past the clamp (in C++ the conversion itself is undefined).
+            // `max` then `min`, not `clamp`: no panic path for the runtime lower bound.
             for (v, o) in x.iter().zip(q.iter_mut()) {
                 let r = zp.wrapping_add(round_half_away_to_i32(v * inv));
-                *o = T::from_q(r.clamp(self.qmin, 127), zp);
+                *o = T::from_q(r.max(self.qmin).min(127), zp);
             }
         }
         (self.sf, zp)

@@ -14,50 +14,6 @@
 //! no flush-to-zero, no default NaN), as the Rust it replaces did; the on-device kernel
 //! check compares it with plain loops there, subnormals, NaN and ±∞ included.
 
-/// `max(bits & 0x7fff_ffff)` over the row (0 when empty): `max |x|`'s bits when no value is
-/// NaN, past +∞'s bits when one is.
-#[inline(always)]
-pub(super) fn abs_max_bits(x: &[f32]) -> u32 {
-    #[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
-    let (done, start) = {
-        let pairs = x.len() / 2;
-        let mut m = 0u32;
-        if pairs > 0 {
-            // Two values a turn (LDRD), the sign bit cleared (BIC), an unsigned maximum.
-            // SAFETY: reads `2 · pairs ≤ x.len()` words of `x` (aligned); only the named
-            // registers and the flags change.
-            unsafe {
-                core::arch::asm!(
-                    "2:",
-                    "ldrd {a}, {b}, [{x}], #8",
-                    "bic {a}, {a}, #0x80000000",
-                    "cmp {a}, {m}",
-                    "it hi",
-                    "movhi {m}, {a}",
-                    "bic {b}, {b}, #0x80000000",
-                    "cmp {b}, {m}",
-                    "it hi",
-                    "movhi {m}, {b}",
-                    "subs {k}, {k}, #1",
-                    "bne 2b",
-                    x = inout(reg) x.as_ptr() => _,
-                    k = inout(reg) pairs => _,
-                    m = inout(reg) m,
-                    a = out(reg) _,
-                    b = out(reg) _,
-                    options(nostack, readonly),
-                );
-            }
-        }
-        (2 * pairs, m)
-    };
-    #[cfg(not(all(tflite_arm_dsp, target_abi = "eabihf")))]
-    let (done, start) = (0, 0);
-    x[done..]
-        .iter()
-        .fold(start, |m, v| m.max(v.to_bits() & 0x7fff_ffff))
-}
-
 /// (signed maximum, unsigned maximum) of the row's bit patterns (`(i32::MIN, 0)` when
 /// empty): the largest positive value and the most negative one, when no value is NaN.
 #[inline(always)]
