@@ -11,8 +11,9 @@ use std::time::{Duration, Instant};
 
 use firmware_support::{build_bin, field, require_tool};
 
-/// The check covers 42 cases per shape over 594 shapes, twice: fewer means a part was lost.
-const MIN_CASES: u64 = 49_896;
+/// The check covers 42 cases per shape over 594 shapes, twice, and 2,804 cases of the hybrid
+/// quantization and epilogue: fewer means a part was lost.
+const MIN_CASES: u64 = 52_700;
 /// Cases on the compiled firmware's stream layouts: of the int8 cases with batch 1 (3,564),
 /// the 2,835 that `stream_words` folds (the others have a shift below −23 or a bias near 2^31
 /// with a left shift, which it refuses), and every hybrid case with batch 1 (2,376).

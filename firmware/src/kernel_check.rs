@@ -9,7 +9,8 @@
 //! f32, little-endian f32 at an odd offset, float16), the activations rotating; int8 FC with
 //! per-tensor and per-channel requantization, with and without bias, random zero points and
 //! clamps; hybrid FC with per-tensor and per-channel scales, symmetric and asymmetric input
-//! quantization: 42 cases per shape, 49,896 in all (about 5 s in QEMU). Each int8 case with
+//! quantization: 42 cases per shape, 49,896 in all, and 2,804 cases of the hybrid
+//! quantization and epilogue (`quantize_checks`): 52,700 (about 5 s in QEMU). Each int8 case with
 //! batch 1 also runs on the compiled firmware's stream layout (`stream_words` then the
 //! `fully_connected_i8_stream` assembly) against the same reference outputs: 2,835 cases, the
 //! other 729 being layers `stream_words` refuses (shift below −23, bound near 2^31); each hybrid
