@@ -40,9 +40,9 @@ use cortex_m_rt::entry;
 use cortex_m_semihosting::debug;
 use tflite_rs::micro::kernels::{
     fully_connected_f32, fully_connected_hybrid, fully_connected_hybrid_stream, fully_connected_i8,
-    fully_connected_i8_stream, quantize_row, quantize_row_offset, row_requantization, stream_words,
-    stream_words_hybrid, FloatActivation, FloatData, HybridLayer, InputQuantization, Int8FcParams,
-    Requantize, StreamLayer, StreamShape, WeightScales,
+    fully_connected_i8_stream, quantize_row, quantize_row_offset, relu_bits_bound,
+    row_requantization, stream_words, stream_words_hybrid, FloatActivation, FloatData, HybridLayer,
+    InputQuantization, Int8FcParams, Requantize, StreamLayer, StreamShape, WeightScales,
 };
 
 extern "C" {
@@ -815,6 +815,7 @@ fn hybrid_stream_case(
         out_dim: rows,
         mode,
         activation: act,
+        relu_bits_below: relu_bits_bound(act, rows, &scale, &bias),
     };
     fully_connected_hybrid_stream(
         &x[..n],

@@ -36,8 +36,9 @@ use core::fmt::{self, Write};
 
 use super::interpreter::Interpreter;
 use super::kernels::{
-    f16_bits_to_f32, row_requantization, stream_words, stream_words_hybrid, FloatActivation,
-    FloatUnary, InputQuantization, Int8FcParams, Requantize, StreamRefusal, StreamShape,
+    f16_bits_to_f32, relu_bits_bound, row_requantization, stream_words, stream_words_hybrid,
+    FloatActivation, FloatUnary, InputQuantization, Int8FcParams, Requantize, StreamRefusal,
+    StreamShape,
 };
 use super::model::{Fc, Kernel, Location, Model, Requant, TensorMeta};
 use super::types::{builtin_name, ElementType, InterpreterError};
@@ -877,15 +878,20 @@ impl<'x, 'm, const T: usize, const O: usize> Emitter<'x, 'm, T, O> {
                 if failed {
                     return Err(CompileError::Write);
                 }
+                let relu = relu_bits_bound(a, out_dim, &|r| scales.get(r), &|r| {
+                    bias.map_or(0.0, |b| b.get(r))
+                });
                 writeln!(
                     self.out,
                     "];\nstatic F{i}: kernels::HybridLayer<'static> = kernels::HybridLayer {{ \
                      words: &W{i}, shape: kernels::StreamShape {{ groups: {}, chunks: {} }}, \
-                     in_dim: {in_dim}, out_dim: {out_dim}, mode: {}, activation: {} }};",
+                     in_dim: {in_dim}, out_dim: {out_dim}, mode: {}, activation: {}, \
+                     relu_bits_below: {} }};",
                     shape.groups,
                     shape.chunks,
                     mode(m),
-                    activation(a)
+                    activation(a),
+                    Bits(relu)
                 )?;
                 self.summary.constant_bytes += 4 * shape.hybrid_words();
             }

@@ -14,9 +14,9 @@ mod simd;
 mod stream;
 
 pub use stream::{
-    fully_connected_hybrid_stream, fully_connected_i8_stream, row_requantization, stream_words,
-    stream_words_hybrid, HybridLayer, StreamLayer, StreamRefusal, StreamShape, STREAM_CHUNK,
-    STREAM_ROWS,
+    fully_connected_hybrid_stream, fully_connected_i8_stream, relu_bits_bound, row_requantization,
+    stream_words, stream_words_hybrid, HybridLayer, StreamLayer, StreamRefusal, StreamShape,
+    STREAM_CHUNK, STREAM_ROWS,
 };
 
 #[allow(unsafe_code)]
