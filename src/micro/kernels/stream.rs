@@ -319,6 +319,7 @@ pub fn fully_connected_i8_stream(x: &[i16], y: &mut [i16], layer: &StreamLayer<'
 
 /// The kernel's arithmetic in Rust, in the same order: the host's path, and the board's for
 /// unaligned buffers.
+#[inline(never)]
 fn portable(x: &[i16], y: &mut [i16], layer: &StreamLayer<'_>) {
     let s = layer.shape;
     let mut words = layer.words.iter().map(|&w| w as u32);
@@ -513,7 +514,14 @@ pub fn fully_connected_hybrid_stream(
         groups_hybrid(lanes, layer.words, &mut y[..s.output_len()], scale, layer);
         return;
     }
-    // Whole groups straight into `y`; a partial last group through four floats here.
+    partial_groups(lanes, y, scale, layer);
+}
+
+/// The hybrid groups into a `y` shorter than whole groups: whole groups straight in, the
+/// last one through four floats here (out of line: the usual padded call keeps no copy).
+#[inline(never)]
+fn partial_groups(lanes: &[i16], y: &mut [f32], scale: f32, layer: &HybridLayer<'_>) {
+    let (s, rows) = (layer.shape, layer.out_dim);
     let whole = rows / STREAM_ROWS;
     let per_group = s.hybrid_words() / s.groups;
     let (head, tail) = layer.words.split_at(whole * per_group);
@@ -564,6 +572,19 @@ fn groups_hybrid(lanes: &[i16], words: &[i32], y: &mut [f32], scale: f32, layer:
             return;
         }
     }
+    groups_hybrid_portable(lanes, words, y, scale, (lo, hi, clamp));
+}
+
+/// [`groups_hybrid`]'s arithmetic in Rust (the host's path; the board's for unaligned lanes),
+/// out of line so that the assembly's caller keeps a small frame.
+#[inline(never)]
+fn groups_hybrid_portable(
+    lanes: &[i16],
+    words: &[i32],
+    y: &mut [f32],
+    scale: f32,
+    (lo, hi, clamp): (f32, f32, u32),
+) {
     let mut it = words.iter().map(|&w| w as u32);
     let mut next = || it.next().unwrap_or(0);
     for y in y.chunks_exact_mut(STREAM_ROWS) {
