@@ -445,8 +445,9 @@ trait Quantized: Copy {
     /// `q` (already clamped) stored with the zero point `zp`.
     fn from_q(q: i32, zp: i32) -> Self;
     /// `from_q(clamp(zp + round_half_away(v · inv), -128, 127), zp)` for each pair of
-    /// `x` and `q`, for a row whose every `|v · inv|` (NaN aside) is below 2^30.
-    fn bounded(x: &[f32], q: &mut [Self], inv: f32, zp: i32);
+    /// `x` and `q`, for a row whose every `|v · inv|` (NaN aside) is below 2^30 (below
+    /// 16,000 when `small`).
+    fn bounded(x: &[f32], q: &mut [Self], inv: f32, zp: i32, small: bool);
 }
 
 impl Quantized for i8 {
@@ -456,7 +457,7 @@ impl Quantized for i8 {
         q as i8
     }
     #[inline(always)]
-    fn bounded(x: &[f32], q: &mut [Self], inv: f32, zp: i32) {
+    fn bounded(x: &[f32], q: &mut [Self], inv: f32, zp: i32, _small: bool) {
         quant_asm::quantize_i8(x, q, inv, zp);
     }
 }
@@ -468,8 +469,8 @@ impl Quantized for i16 {
         (q - zp) as i16
     }
     #[inline(always)]
-    fn bounded(x: &[f32], q: &mut [Self], inv: f32, zp: i32) {
-        quant_asm::quantize_i16(x, q, inv, zp);
+    fn bounded(x: &[f32], q: &mut [Self], inv: f32, zp: i32, small: bool) {
+        quant_asm::quantize_i16(x, q, inv, zp, small);
     }
 }
 
@@ -518,6 +519,8 @@ struct RowQuant {
     /// Every `|v · inv|` (NaN aside) is below 2^30 (symmetric: below 127.5), so the values
     /// take [`Quantized::bounded`].
     bounded: bool,
+    /// Every `|v · inv|` (NaN aside) is below 16,000: twice it fits a 16-bit lane.
+    small: bool,
     /// Every value is ±0 (the hybrid kernel's all-zero shortcut).
     all_zero: bool,
 }
@@ -532,6 +535,7 @@ impl RowQuant {
             qmin: 0,
             zero: true,
             bounded: false,
+            small: false,
             all_zero,
         }
     }
@@ -579,6 +583,7 @@ impl RowQuant {
                     qmin: -127,
                     zero: false,
                     bounded: range * inv < 127.5,
+                    small: range * inv < 127.5,
                     all_zero: false,
                 }
             }
@@ -605,6 +610,7 @@ impl RowQuant {
                     qmin: -128,
                     zero: false,
                     bounded: m * inv < 1_073_741_824.0,
+                    small: m * inv < 16_000.0,
                     all_zero: false,
                 }
             }
@@ -620,7 +626,7 @@ impl RowQuant {
         }
         let (inv, zp) = (self.inv, self.zp);
         if self.bounded {
-            T::bounded(x, q, inv, zp);
+            T::bounded(x, q, inv, zp, self.small);
         } else {
             // Wrapping, as the release build always did: a saturated ±2^31 from an infinite
             // `inv` can wrap past the clamp (in C++ the conversion itself is undefined).

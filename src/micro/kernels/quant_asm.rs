@@ -152,12 +152,68 @@ pub(super) fn quantize_i8(x: &[f32], q: &mut [i8], inv: f32, zp: i32) {
 
 /// [`quantize_i8`]'s value minus `zp`, as i16.
 #[inline(never)]
-pub(super) fn quantize_i16(x: &[f32], q: &mut [i16], inv: f32, zp: i32) {
+pub(super) fn quantize_i16(x: &[f32], q: &mut [i16], inv: f32, zp: i32, small: bool) {
     let n = x.len().min(q.len());
     #[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
     let done = {
         let groups = n / 4;
-        if groups > 0 {
+        if groups > 0 && small && (q.as_ptr() as usize).is_multiple_of(4) {
+            // `F = trunc(2y)` fits a 16-bit lane (|y| < 16,000): two values per word from
+            // there. `F − trunc(F/2)` is F halved rounding away from zero, SHADD16 of F and
+            // 1 − sign(F); then + zp, SSAT16 to int8 and − zp, lane by lane.
+            // SAFETY: reads `4 · groups ≤ x.len()` f32 from `x` (aligned) and writes `4 ·
+            // groups ≤ q.len()` halfwords of `q` (word-aligned: STRD); only the named
+            // registers and the flags change.
+            unsafe {
+                core::arch::asm!(
+                    "vmov s4, {inv}",
+                    "2:",
+                    "vldmia {x}!, {{s0-s3}}",
+                    "vmul.f32 s0, s0, s4",
+                    "vmul.f32 s1, s1, s4",
+                    "vmul.f32 s2, s2, s4",
+                    "vmul.f32 s3, s3, s4",
+                    "vcvt.s32.f32 s0, s0, #1",
+                    "vcvt.s32.f32 s1, s1, #1",
+                    "vcvt.s32.f32 s2, s2, #1",
+                    "vcvt.s32.f32 s3, s3, #1",
+                    "vmov {a}, {t}, s0, s1",
+                    "pkhbt {a}, {a}, {t}, lsl #16",
+                    "vmov {c}, {t}, s2, s3",
+                    "pkhbt {c}, {c}, {t}, lsl #16",
+                    "and {t}, {one}, {a}, lsr #15",
+                    "sub {t}, {one}, {t}",
+                    "shadd16 {a}, {a}, {t}",
+                    "and {t}, {one}, {c}, lsr #15",
+                    "sub {t}, {one}, {t}",
+                    "shadd16 {c}, {c}, {t}",
+                    "sadd16 {a}, {a}, {zp}",
+                    "ssat16 {a}, #8, {a}",
+                    "ssub16 {a}, {a}, {zp}",
+                    "sadd16 {c}, {c}, {zp}",
+                    "ssat16 {c}, #8, {c}",
+                    "ssub16 {c}, {c}, {zp}",
+                    "strd {a}, {c}, [{q}], #8",
+                    "subs {k}, {k}, #1",
+                    "bne 2b",
+                    x = inout(reg) x.as_ptr() => _,
+                    q = inout(reg) q.as_mut_ptr() => _,
+                    k = inout(reg) groups => _,
+                    inv = in(reg) inv.to_bits(),
+                    zp = in(reg) super::simd::pack2(zp),
+                    one = in(reg) 0x0001_0001u32,
+                    a = out(reg) _,
+                    c = out(reg) _,
+                    t = out(reg) _,
+                    out("s0") _,
+                    out("s1") _,
+                    out("s2") _,
+                    out("s3") _,
+                    out("s4") _,
+                    options(nostack),
+                );
+            }
+        } else if groups > 0 {
             // As in `quantize_i8`, then less zp, one halfword stored.
             // SAFETY: reads `4 · groups ≤ x.len()` f32 from `x` (aligned) and writes `4 ·
             // groups ≤ q.len()` halfwords of `q` (aligned); only the named registers and the
@@ -223,7 +279,10 @@ pub(super) fn quantize_i16(x: &[f32], q: &mut [i16], inv: f32, zp: i32) {
         4 * groups
     };
     #[cfg(not(all(tflite_arm_dsp, target_abi = "eabihf")))]
-    let done = 0;
+    let done = {
+        let _ = small;
+        0
+    };
     for (v, o) in x[done..n].iter().zip(q[done..n].iter_mut()) {
         *o = (zp.wrapping_add(round_bounded(v * inv)).clamp(-128, 127) - zp) as i16;
     }
