@@ -36,7 +36,7 @@ fn the_paper_network_compiles_in_every_mode() {
         // rows (4 zero words, 2 words per row and 4 inputs, 8 constants).
         (
             "int8_weights",
-            "fully_connected_hybrid_stream",
+            "fully_connected_hybrid_stream_ranged",
             4,
             [(6, 100), (100, 50), (50, 5), (5, 4)]
                 .iter()

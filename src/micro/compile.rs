@@ -115,6 +115,7 @@ pub fn emit_rust<const T: usize, const O: usize>(
         hybrid: [None; O],
         wide: [0; T],
         padded: [0; T],
+        max_of: [None; T],
         summary: Summary {
             buffer_bytes: 0,
             constant_bytes: 0,
@@ -141,6 +142,9 @@ struct Emitter<'x, 'm, const T: usize, const O: usize> {
     /// read, its length rounded up to the layer's groups (the kernel stores whole groups);
     /// 0 for the others.
     padded: [usize; T],
+    /// For each float activation a hybrid stream layer has written, that operator: its call
+    /// returned the activation's maximum (`_m{op}`) for the next layer's quantizer.
+    max_of: [Option<usize>; T],
     /// For each activation held as 16-bit lanes (the stream layers' inputs and outputs), its
     /// lane count; 0 for the others.
     wide: [usize; T],
@@ -1067,11 +1071,16 @@ impl<'x, 'm, const T: usize, const O: usize> Emitter<'x, 'm, T, O> {
             }
             Kernel::FcHybrid { fc, .. } if self.hybrid[i].is_some() => {
                 let y = self.field(i, out_of(fc.output))?;
-                writeln!(
+                let x = usize::from(fc.input);
+                write!(
                     self.out,
-                    "    kernels::fully_connected_hybrid_stream(&b.t{}, &mut b.l.0, &mut b.t{y}, &F{i});",
-                    fc.input
+                    "    let _m{i} = kernels::fully_connected_hybrid_stream_ranged(&b.t{x}, &mut b.l.0, &mut b.t{y}, &F{i}, "
                 )?;
+                match self.max_of[x] {
+                    Some(j) => writeln!(self.out, "_m{j});")?,
+                    None => writeln!(self.out, "None);")?,
+                }
+                self.max_of[y] = Some(i);
             }
             Kernel::FcHybrid {
                 fc,

@@ -14,9 +14,9 @@ mod simd;
 mod stream;
 
 pub use stream::{
-    fully_connected_hybrid_stream, fully_connected_i8_stream, relu_bits_bound, row_requantization,
-    stream_words, stream_words_hybrid, HybridLayer, StreamLayer, StreamRefusal, StreamShape,
-    STREAM_CHUNK, STREAM_ROWS,
+    fully_connected_hybrid_stream, fully_connected_hybrid_stream_ranged, fully_connected_i8_stream,
+    relu_bits_bound, row_requantization, stream_words, stream_words_hybrid, HybridLayer,
+    StreamLayer, StreamRefusal, StreamShape, STREAM_CHUNK, STREAM_ROWS,
 };
 
 #[allow(unsafe_code)]
@@ -424,6 +424,29 @@ pub fn quantize_row_offset(x: &[f32], q: &mut [i16], mode: InputQuantization) ->
     RowQuant::new(x, mode).write(x, q).0
 }
 
+/// [`quantize_row_offset_nonzero`] for a row whose values are all +0.0 or more (no NaN, no
+/// −0.0) with `max_bits` the largest one's bits: such a row's range needs no pass over it
+/// (the hybrid stream kernel tells it from the previous layer's RELU). A `max_bits` past
+/// +∞ takes the pass.
+#[inline(never)]
+pub fn quantize_row_offset_nonnegative(
+    x: &[f32],
+    q: &mut [i16],
+    mode: InputQuantization,
+    max_bits: u32,
+) -> Option<f32> {
+    let p = if max_bits <= INF_BITS {
+        // Signed and unsigned maxima of non-negative bits are the same.
+        RowQuant::from_maxima(x, mode, max_bits as i32, max_bits)
+    } else {
+        RowQuant::new(x, mode)
+    };
+    if p.all_zero {
+        return None;
+    }
+    Some(p.write(x, q).0)
+}
+
 /// [`quantize_row_offset`], or `None` (nothing written) when every value is ±0 (or `x` is
 /// empty): the hybrid kernels' all-zero shortcut, told by the same pass over the row.
 pub fn quantize_row_offset_nonzero(
@@ -543,6 +566,12 @@ impl RowQuant {
     #[inline(never)]
     fn new(x: &[f32], mode: InputQuantization) -> Self {
         let (smax, umax) = quant_asm::signed_unsigned_max(x);
+        Self::from_maxima(x, mode, smax, umax)
+    }
+
+    /// The rest of [`Self::new`], from the row's signed and unsigned maxima of the bits.
+    #[inline(always)]
+    fn from_maxima(x: &[f32], mode: InputQuantization, smax: i32, umax: u32) -> Self {
         // Without NaN, (rmin, rmax) straight from the bits: the most negative value and the
         // largest positive one, 0 where there is none; with NaN, the float compares.
         let (lo, hi) = if smax <= INF_BITS as i32 && umax <= INF_BITS | 1 << 31 {

@@ -17,7 +17,8 @@
 //! folding could change a result, [`stream_words`] refuses the layer instead.
 
 use super::{
-    quantize_row_offset_nonzero, FloatActivation, InputQuantization, Int8FcParams, Requantize,
+    quantize_row_offset_nonnegative, quantize_row_offset_nonzero, FloatActivation,
+    InputQuantization, Int8FcParams, Requantize,
 };
 
 /// Rows per group: the kernel computes four output rows per pass over the input.
@@ -306,6 +307,7 @@ pub fn fully_connected_i8_stream(x: &[i16], y: &mut [i16], layer: &StreamLayer<'
                 hi: super::simd::pack2(hi),
                 clamp: u32::from(layer.clamp.is_some()),
                 scale: 0,
+                max: 0,
             };
             // SAFETY: the words hold `groups` whole groups of `chunks` chunks (checked
             // above), x has input_len() lanes and y output_len() lanes, both word-aligned;
@@ -487,6 +489,21 @@ pub fn fully_connected_hybrid_stream(
     y: &mut [f32],
     layer: &HybridLayer<'_>,
 ) {
+    fully_connected_hybrid_stream_ranged(x, lanes, y, layer, None);
+}
+
+/// [`fully_connected_hybrid_stream`] that also passes the range along: with `x_max` the
+/// largest input's bits of an input that is all +0.0 or more (no NaN, no −0.0: what a
+/// previous call returned for exactly this `x`), the quantizer skips its pass over the row;
+/// the result is the largest output's bits when the RELU ran on the bits (every output,
+/// padding rows included, is then +0.0 or more, no NaN), else `None`.
+pub fn fully_connected_hybrid_stream_ranged(
+    x: &[f32],
+    lanes: &mut [i16],
+    y: &mut [f32],
+    layer: &HybridLayer<'_>,
+    x_max: Option<u32>,
+) -> Option<u32> {
     let s = layer.shape;
     let (n, rows) = (layer.in_dim, layer.out_dim);
     if n == 0
@@ -499,45 +516,71 @@ pub fn fully_connected_hybrid_stream(
         || lanes.len() < s.input_len()
         || y.len() < rows
     {
-        return;
+        return None;
     }
     let x = &x[..n];
-    let Some(scale) = quantize_row_offset_nonzero(x, &mut lanes[..n], layer.mode) else {
+    let q = &mut lanes[..n];
+    let scale = match x_max {
+        Some(m) => quantize_row_offset_nonnegative(x, q, layer.mode, m),
+        None => quantize_row_offset_nonzero(x, q, layer.mode),
+    };
+    let Some(scale) = scale else {
         // Zero everywhere (either sign).
         for (r, y) in y[..rows].iter_mut().enumerate() {
             *y = layer.activation.apply(layer.constants(r).1);
         }
-        return;
+        return None;
     };
     let lanes = &lanes[..s.input_len()];
     if y.len() >= s.output_len() {
-        groups_hybrid(lanes, layer.words, &mut y[..s.output_len()], scale, layer);
-        return;
+        return groups_hybrid(lanes, layer.words, &mut y[..s.output_len()], scale, layer);
     }
-    partial_groups(lanes, y, scale, layer);
+    partial_groups(lanes, y, scale, layer)
 }
 
 /// The hybrid groups into a `y` shorter than whole groups: whole groups straight in, the
 /// last one through four floats here (out of line: the usual padded call keeps no copy).
 #[inline(never)]
-fn partial_groups(lanes: &[i16], y: &mut [f32], scale: f32, layer: &HybridLayer<'_>) {
+fn partial_groups(
+    lanes: &[i16],
+    y: &mut [f32],
+    scale: f32,
+    layer: &HybridLayer<'_>,
+) -> Option<u32> {
     let (s, rows) = (layer.shape, layer.out_dim);
     let whole = rows / STREAM_ROWS;
     let per_group = s.hybrid_words() / s.groups;
     let (head, tail) = layer.words.split_at(whole * per_group);
-    groups_hybrid(lanes, head, &mut y[..whole * STREAM_ROWS], scale, layer);
-    if !tail.is_empty() {
-        let mut last = [0f32; STREAM_ROWS];
-        groups_hybrid(lanes, tail, &mut last, scale, layer);
-        let k = rows - whole * STREAM_ROWS;
-        y[whole * STREAM_ROWS..rows].copy_from_slice(&last[..k]);
+    let head_max = groups_hybrid(lanes, head, &mut y[..whole * STREAM_ROWS], scale, layer);
+    if tail.is_empty() {
+        return head_max;
+    }
+    let mut last = [0f32; STREAM_ROWS];
+    let tail_ran = groups_hybrid(lanes, tail, &mut last, scale, layer);
+    let k = rows - whole * STREAM_ROWS;
+    y[whole * STREAM_ROWS..rows].copy_from_slice(&last[..k]);
+    // The maximum of the rows kept (the copy's other lanes are gone); both parts must have
+    // had the RELU on the bits (the head only when there is one).
+    tail_ran?;
+    let tail_max = last[..k].iter().map(|v| v.to_bits()).max()?;
+    match (head.is_empty(), head_max) {
+        (true, _) => Some(tail_max),
+        (false, Some(h)) => Some(h.max(tail_max)),
+        (false, None) => None,
     }
 }
 
-/// The hybrid groups in `words` (whole groups; `y` four floats per group).
-fn groups_hybrid(lanes: &[i16], words: &[i32], y: &mut [f32], scale: f32, layer: &HybridLayer<'_>) {
+/// The hybrid groups in `words` (whole groups; `y` four floats per group); the largest
+/// output's bits when the RELU ran on the bits (`None` otherwise, and for no groups).
+fn groups_hybrid(
+    lanes: &[i16],
+    words: &[i32],
+    y: &mut [f32],
+    scale: f32,
+    layer: &HybridLayer<'_>,
+) -> Option<u32> {
     if words.is_empty() {
-        return;
+        return None;
     }
     let (lo, hi, clamp) = match layer.activation {
         FloatActivation::None => (f32::NEG_INFINITY, f32::INFINITY, 0),
@@ -563,16 +606,17 @@ fn groups_hybrid(lanes: &[i16], words: &[i32], y: &mut [f32], scale: f32, layer:
                 hi: hi.to_bits(),
                 clamp,
                 scale: scale.to_bits(),
+                max: 0,
             };
             // SAFETY: `words` holds whole hybrid groups of `chunks` chunks (its length is a
             // multiple of the group's, checked by the caller), the lanes are `chunks` whole
             // chunks, word-aligned, and `y` has four floats per group; `a` is a valid
             // exclusive reference.
             unsafe { asm::fc_stream_hybrid(&mut a) };
-            return;
+            return (clamp == 3).then_some(a.max);
         }
     }
-    groups_hybrid_portable(lanes, words, y, scale, (lo, hi, clamp));
+    groups_hybrid_portable(lanes, words, y, scale, (lo, hi, clamp))
 }
 
 /// [`groups_hybrid`]'s arithmetic in Rust (the host's path; the board's for unaligned lanes),
@@ -584,7 +628,8 @@ fn groups_hybrid_portable(
     y: &mut [f32],
     scale: f32,
     (lo, hi, clamp): (f32, f32, u32),
-) {
+) -> Option<u32> {
+    let mut max = 0u32;
     let mut it = words.iter().map(|&w| w as u32);
     let mut next = || it.next().unwrap_or(0);
     for y in y.chunks_exact_mut(STREAM_ROWS) {
@@ -606,7 +651,9 @@ fn groups_hybrid_portable(
             let v = f32::from_bits(next()) + a as f32 * (scale * w);
             if clamp == 3 {
                 let b = v.to_bits();
-                *y = f32::from_bits(b & !(((b as i32) >> 31) as u32));
+                let b = b & !(((b as i32) >> 31) as u32);
+                max = max.max(b);
+                *y = f32::from_bits(b);
                 continue;
             }
             *y = if v < lo {
@@ -618,6 +665,7 @@ fn groups_hybrid_portable(
             };
         }
     }
+    (clamp == 3).then_some(max)
 }
 
 /// SMLAD: `acc + w.lo · x0 + w.hi · x1`, wrapping.
@@ -650,16 +698,22 @@ mod asm {
         pub clamp: u32,
         /// Float: the input's scaling factor (bits).
         pub scale: u32,
+        /// Out, float with `clamp` 3: the largest output's bits (all are non-negative).
+        pub max: u32,
     }
 
     /// Saves registers, copies the per-call arguments into the frame ([sp] y, [sp+4]
     /// w_end, [sp+8] the loop entry for the chunk count mod 4 with the Thumb bit,
-    /// [sp+12] lo, [sp+16] hi, [sp+20] clamp) and loads r0 = w, r1 = x, r3 = x_end.
+    /// [sp+12] lo, [sp+16] hi, [sp+20] clamp, [sp+24] the running maximum, 0, [sp+28]
+    /// the arguments' address) and loads r0 = w, r1 = x, r3 = x_end.
     macro_rules! prologue {
         () => {
             concat!(
                 "push {{r4-r11, lr}}\n",
-                "sub sp, sp, #24\n",
+                "sub sp, sp, #32\n",
+                "str r0, [sp, #28]\n",
+                "movs r2, #0\n",
+                "str r2, [sp, #24]\n",
                 "ldr r2, [r0, #12]\n",
                 "str r2, [sp, #0]\n",
                 "ldr r2, [r0, #16]\n",
@@ -741,7 +795,23 @@ mod asm {
                 "ldr r8, [sp, #4]\n",
                 "cmp r0, r8\n",
                 "bne 1b\n",
-                "add sp, sp, #24\n",
+                "add sp, sp, #32\n",
+                "pop {{r4-r11, pc}}\n",
+            )
+        };
+    }
+
+    /// [`next_group`] that also writes the running maximum to the arguments at the end.
+    macro_rules! next_group_max {
+        () => {
+            concat!(
+                "ldr r8, [sp, #4]\n",
+                "cmp r0, r8\n",
+                "bne 1b\n",
+                "ldr r2, [sp, #28]\n",
+                "ldr r3, [sp, #24]\n",
+                "str r3, [r2, #40]\n",
+                "add sp, sp, #32\n",
                 "pop {{r4-r11, pc}}\n",
             )
         };
@@ -874,9 +944,10 @@ mod asm {
             "ldr r8, [sp, #0]",
             "vstmia r8!, {{s8-s11}}",
             "str r8, [sp, #0]",
-            next_group!(),
+            next_group_max!(),
             // RELU on the bits (the caller proved no −0.0 or NaN can occur): a set sign bit
-            // means below zero, which becomes +0.0.
+            // means below zero, which becomes +0.0; the outputs' maximum (as unsigned bits:
+            // all are non-negative) rides along for the next layer's quantizer.
             "9:",
             "vmov r4, r5, s8, s9",
             "vmov r6, r7, s10, s11",
@@ -887,7 +958,21 @@ mod asm {
             "ldr r8, [sp, #0]",
             "stmia r8!, {{r4-r7}}",
             "str r8, [sp, #0]",
-            next_group!(),
+            "ldr r2, [sp, #24]",
+            "cmp r4, r2",
+            "it hi",
+            "movhi r2, r4",
+            "cmp r5, r2",
+            "it hi",
+            "movhi r2, r5",
+            "cmp r6, r2",
+            "it hi",
+            "movhi r2, r6",
+            "cmp r7, r2",
+            "it hi",
+            "movhi r2, r7",
+            "str r2, [sp, #24]",
+            next_group_max!(),
         )
     }
 }
@@ -1216,5 +1301,86 @@ mod tests {
             // The padding rows' values are the kernel's business; nothing past them.
             assert_eq!(padded[shape.output_len()].to_bits(), 0x7fa5_a5a5);
         }
+    }
+
+    #[test]
+    fn a_relu_layers_maximum_feeds_the_next_quantizer_unchanged() {
+        let mut rng = Rng(0x0123_4567_89ab_cdef);
+        let mut fast = 0;
+        for case in 0..300 {
+            let n = 1 + (rng.next() % 30) as usize;
+            let (a_rows, b_rows) = (
+                1 + (rng.next() % 12) as usize,
+                1 + (rng.next() % 9) as usize,
+            );
+            let layer_words = |rows: usize, inputs: usize, rng: &mut Rng| {
+                let w: Vec<i8> = (0..rows * inputs).map(|_| rng.i8()).collect();
+                let sc: Vec<f32> = (0..rows)
+                    .map(|_| rng.range(1, 5000) as f32 * 1e-5)
+                    .collect();
+                let bi: Vec<f32> = (0..rows)
+                    .map(|_| rng.range(-500, 500) as f32 * 1e-3)
+                    .collect();
+                let mut words = Vec::new();
+                let shape =
+                    stream_words_hybrid(&w, &|r| sc[r], &|r| bi[r], inputs, rows, &mut |v| {
+                        words.push(v)
+                    })
+                    .unwrap();
+                let relu = relu_bits_bound(FloatActivation::Relu, rows, &|r| sc[r], &|r| bi[r]);
+                (words, shape, relu)
+            };
+            let (wa, sa, ra) = layer_words(a_rows, n, &mut rng);
+            let (wb, sb, rb) = layer_words(b_rows, a_rows, &mut rng);
+            let mode = if case % 2 == 0 {
+                InputQuantization::Asymmetric
+            } else {
+                InputQuantization::Symmetric
+            };
+            let a = HybridLayer {
+                words: &wa,
+                shape: sa,
+                in_dim: n,
+                out_dim: a_rows,
+                mode,
+                activation: FloatActivation::Relu,
+                relu_bits_below: ra,
+            };
+            let b = HybridLayer {
+                words: &wb,
+                shape: sb,
+                in_dim: a_rows,
+                out_dim: b_rows,
+                mode,
+                activation: FloatActivation::None,
+                relu_bits_below: rb,
+            };
+            let x: Vec<f32> = (0..n)
+                .map(|_| rng.range(-9999, 9999) as f32 * 1e-3)
+                .collect();
+            let mut lanes = vec![0i16; 64];
+            // Padded output (one call) on even cases, exact rows (the partial path) on odd.
+            let len = if case % 4 < 2 {
+                sa.output_len()
+            } else {
+                a_rows
+            };
+            let mut ya = vec![0f32; len];
+            let max = fully_connected_hybrid_stream_ranged(&x, &mut lanes, &mut ya, &a, None);
+            if let Some(m) = max {
+                fast += 1;
+                let real = ya[..a_rows].iter().map(|v| v.to_bits()).max().unwrap();
+                assert_eq!(m, real, "case {case}: the maximum of the rows");
+                assert!(ya[..a_rows]
+                    .iter()
+                    .all(|v| v.to_bits() >> 31 == 0 && !v.is_nan()));
+            }
+            let (mut y1, mut y2) = (vec![0f32; b_rows], vec![0f32; b_rows]);
+            fully_connected_hybrid_stream_ranged(&ya, &mut lanes, &mut y1, &b, max);
+            fully_connected_hybrid_stream_ranged(&ya, &mut lanes, &mut y2, &b, None);
+            let bits = |v: &[f32]| v.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&y1), bits(&y2), "case {case}");
+        }
+        assert!(fast > 250, "only {fast} cases passed a maximum on");
     }
 }
