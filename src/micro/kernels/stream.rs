@@ -819,8 +819,9 @@ mod asm {
 
     /// The int8 layer: each group's chunks (four per loop turn), then the requantization
     /// of its four rows (SMMLA, ASR, SSAT; the clamp on packed lanes with SSUB16/SEL) and
-    /// one STRD of the four 16-bit outputs. Naked: it needs all 14 usable registers (r7,
-    /// the Thumb frame pointer, included).
+    /// one STRD of the four 16-bit outputs (the clamp's code reached through an address the
+    /// prologue stored). Naked: it needs all 14 usable registers (r7, the Thumb frame
+    /// pointer, included).
     ///
     /// # Safety
     /// `a.w .. a.w_end` must hold whole int8 groups for the chunk count
@@ -830,6 +831,16 @@ mod asm {
     pub(super) unsafe extern "C" fn fc_stream(a: *mut Args) {
         core::arch::naked_asm!(
             prologue!(),
+            // The epilogue's way for the clamp, at [sp+20] (Thumb bit set): straight to the
+            // store (2), or through the clamp (13).
+            "ldr r2, [sp, #20]",
+            "adr.w r8, 2f",
+            "adr.w r9, 13f",
+            "cmp r2, #0",
+            "it ne",
+            "movne r8, r9",
+            "orr r8, r8, #1",
+            "str r8, [sp, #20]",
             group_loop!(),
             // Requantize the four rows.
             "ldm r0!, {{r8-r11}}",
@@ -849,8 +860,8 @@ mod asm {
             "ssat r7, #8, r7",
             "pkhbt r4, r4, r5, lsl #16",
             "pkhbt r6, r6, r7, lsl #16",
-            "ldr r2, [sp, #20]",
-            "cbz r2, 2f",
+            "ldr pc, [sp, #20]",
+            "13:",
             "ldr r8, [sp, #12]",
             "ssub16 r9, r4, r8",
             "sel r4, r4, r8",
@@ -873,7 +884,8 @@ mod asm {
     /// per row `bias + (f32)acc · (scale · s_w)` (VCVT, VMUL, VMLA: VFPv4's VMLA rounds the
     /// product before the sum, as the separate operations of the reference do), the clamp
     /// (`v < lo → lo`, then `v > hi → hi`; NaN passes both) and one VSTM of the four floats.
-    /// s12-s14 hold scale, lo and hi (caller-saved registers: no VPUSH).
+    /// s12-s14 hold scale, lo and hi (caller-saved registers: no VPUSH). Each group's
+    /// epilogue jumps to its clamp's code through an address the prologue stored.
     ///
     /// # Safety
     /// As [`fc_stream`], with hybrid groups and `a.y` writable for 4 floats per group.
@@ -886,6 +898,21 @@ mod asm {
             "vldr s13, [r0, #24]",
             "vldr s14, [r0, #28]",
             prologue!(),
+            // The epilogue's way for the clamp mode, at [sp+20] (Thumb bit set): 0 the store
+            // (2), 1 the lower bound (13), 2 both bounds (14), 3 RELU on the bits (9).
+            "ldr r2, [sp, #20]",
+            "adr.w r8, 2f",
+            "cmp r2, #1",
+            "it eq",
+            "adreq.w r8, 13f",
+            "cmp r2, #2",
+            "it eq",
+            "adreq.w r8, 14f",
+            "cmp r2, #3",
+            "it eq",
+            "adreq.w r8, 9f",
+            "orr r8, r8, #1",
+            "str r8, [sp, #20]",
             group_loop!(),
             "vmov s0, s1, r4, r5",
             "vmov s2, s3, r6, r7",
@@ -902,10 +929,8 @@ mod asm {
             "vmla.f32 s9, s1, s5",
             "vmla.f32 s10, s2, s6",
             "vmla.f32 s11, s3, s7",
-            "ldr r2, [sp, #20]",
-            "cbz r2, 2f",
-            "cmp r2, #3",
-            "beq 9f",
+            "ldr pc, [sp, #20]",
+            "13:",
             "vcmp.f32 s8, s13",
             "vmrs APSR_nzcv, fpscr",
             "it mi",
@@ -922,8 +947,24 @@ mod asm {
             "vmrs APSR_nzcv, fpscr",
             "it mi",
             "vmovmi.f32 s11, s13",
-            "cmp r2, #1",
-            "beq 2f",
+            "b 2f",
+            "14:",
+            "vcmp.f32 s8, s13",
+            "vmrs APSR_nzcv, fpscr",
+            "it mi",
+            "vmovmi.f32 s8, s13",
+            "vcmp.f32 s9, s13",
+            "vmrs APSR_nzcv, fpscr",
+            "it mi",
+            "vmovmi.f32 s9, s13",
+            "vcmp.f32 s10, s13",
+            "vmrs APSR_nzcv, fpscr",
+            "it mi",
+            "vmovmi.f32 s10, s13",
+            "vcmp.f32 s11, s13",
+            "vmrs APSR_nzcv, fpscr",
+            "it mi",
+            "vmovmi.f32 s11, s13",
             "vcmp.f32 s8, s14",
             "vmrs APSR_nzcv, fpscr",
             "it gt",
