@@ -279,6 +279,7 @@ pub fn row_requantization(requantize: Requantize<'_>, r: usize) -> Option<(i32, 
 /// receives the int8 outputs as i16, `shape.output_len()` lanes (those past the layer's rows
 /// hold the clamp of a zero accumulator). A layer whose words do not match its shape, or
 /// buffers too short, leave `y` untouched.
+#[inline(always)]
 pub fn fully_connected_i8_stream(x: &[i16], y: &mut [i16], layer: &StreamLayer<'_>) {
     let s = layer.shape;
     if s.groups == 0
@@ -497,6 +498,7 @@ pub fn fully_connected_hybrid_stream(
 /// previous call returned for exactly this `x`), the quantizer skips its pass over the row;
 /// the result is the largest output's bits when the RELU ran on the bits (every output,
 /// padding rows included, is then +0.0 or more, no NaN), else `None`.
+#[inline(always)]
 pub fn fully_connected_hybrid_stream_ranged(
     x: &[f32],
     lanes: &mut [i16],
