@@ -65,6 +65,79 @@ pub(super) fn signed_unsigned_max(x: &[f32]) -> (i32, u32) {
     })
 }
 
+/// The head of the quantizers' loops (label 2): `inv` into s4, four values into s0-s3 by
+/// VLDM, times `inv`, and VCVT to fixed point with one fraction bit (`F = trunc(2y)`,
+/// saturating, NaN → 0).
+#[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
+macro_rules! scaled_four {
+    () => {
+        concat!(
+            "vmov s4, {inv}\n",
+            "2:\n",
+            "vldmia {x}!, {{s0-s3}}\n",
+            "vmul.f32 s0, s0, s4\n",
+            "vmul.f32 s1, s1, s4\n",
+            "vmul.f32 s2, s2, s4\n",
+            "vmul.f32 s3, s3, s4\n",
+            "vcvt.s32.f32 s0, s0, #1\n",
+            "vcvt.s32.f32 s1, s1, #1\n",
+            "vcvt.s32.f32 s2, s2, #1\n",
+            "vcvt.s32.f32 s3, s3, #1\n",
+        )
+    };
+}
+
+/// The loop of [`quantize_i8`] and [`quantize_i16`]'s word-by-word path: four values a pass
+/// (VLDM, VMUL by `inv`, VCVT to fixed point with one fraction bit: `F = trunc(2y)`,
+/// saturating, NaN → 0), then per value in integers `F − trunc(F / 2)`, plus zp, SSAT to
+/// [-128, 127] and the store (`$store_a` / `$store_b` for the values in `a` / `b`).
+#[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
+macro_rules! quantize_loop {
+    ($x:ident, $q:ident, $groups:ident, $inv:ident, $zp:ident, $store_a:literal, $store_b:literal) => {
+        core::arch::asm!(
+            scaled_four!(),
+            "vmov {a}, {b}, s0, s1",
+            "add {t}, {a}, {a}, lsr #31",
+            "sub {a}, {a}, {t}, asr #1",
+            "add {a}, {a}, {zp}",
+            "ssat {a}, #8, {a}",
+            $store_a,
+            "add {t}, {b}, {b}, lsr #31",
+            "sub {b}, {b}, {t}, asr #1",
+            "add {b}, {b}, {zp}",
+            "ssat {b}, #8, {b}",
+            $store_b,
+            "vmov {a}, {b}, s2, s3",
+            "add {t}, {a}, {a}, lsr #31",
+            "sub {a}, {a}, {t}, asr #1",
+            "add {a}, {a}, {zp}",
+            "ssat {a}, #8, {a}",
+            $store_a,
+            "add {t}, {b}, {b}, lsr #31",
+            "sub {b}, {b}, {t}, asr #1",
+            "add {b}, {b}, {zp}",
+            "ssat {b}, #8, {b}",
+            $store_b,
+            "subs {k}, {k}, #1",
+            "bne 2b",
+            x = inout(reg) $x.as_ptr() => _,
+            q = inout(reg) $q.as_mut_ptr() => _,
+            k = inout(reg) $groups => _,
+            inv = in(reg) $inv.to_bits(),
+            zp = in(reg) $zp,
+            a = out(reg) _,
+            b = out(reg) _,
+            t = out(reg) _,
+            out("s0") _,
+            out("s1") _,
+            out("s2") _,
+            out("s3") _,
+            out("s4") _,
+            options(nostack),
+        )
+    };
+}
+
 /// `round_half_away(y)` for `|y| < 2^30` (or NaN: 0), as the module header derives.
 #[inline(always)]
 pub(super) fn round_bounded(y: f32) -> i32 {
@@ -88,56 +161,14 @@ pub(super) fn quantize_i8(x: &[f32], q: &mut [i8], inv: f32, zp: i32) {
             // writes `4 · groups ≤ q.len()` bytes of `q`; only the named registers and the
             // flags change (SSAT may set the sticky Q flag, which nothing reads).
             unsafe {
-                core::arch::asm!(
-                    "vmov s4, {inv}",
-                    "2:",
-                    "vldmia {x}!, {{s0-s3}}",
-                    "vmul.f32 s0, s0, s4",
-                    "vmul.f32 s1, s1, s4",
-                    "vmul.f32 s2, s2, s4",
-                    "vmul.f32 s3, s3, s4",
-                    "vcvt.s32.f32 s0, s0, #1",
-                    "vcvt.s32.f32 s1, s1, #1",
-                    "vcvt.s32.f32 s2, s2, #1",
-                    "vcvt.s32.f32 s3, s3, #1",
-                    "vmov {a}, {b}, s0, s1",
-                    "add {t}, {a}, {a}, lsr #31",
-                    "sub {a}, {a}, {t}, asr #1",
-                    "add {a}, {a}, {zp}",
-                    "ssat {a}, #8, {a}",
+                quantize_loop!(
+                    x,
+                    q,
+                    groups,
+                    inv,
+                    zp,
                     "strb {a}, [{q}], #1",
-                    "add {t}, {b}, {b}, lsr #31",
-                    "sub {b}, {b}, {t}, asr #1",
-                    "add {b}, {b}, {zp}",
-                    "ssat {b}, #8, {b}",
-                    "strb {b}, [{q}], #1",
-                    "vmov {a}, {b}, s2, s3",
-                    "add {t}, {a}, {a}, lsr #31",
-                    "sub {a}, {a}, {t}, asr #1",
-                    "add {a}, {a}, {zp}",
-                    "ssat {a}, #8, {a}",
-                    "strb {a}, [{q}], #1",
-                    "add {t}, {b}, {b}, lsr #31",
-                    "sub {b}, {b}, {t}, asr #1",
-                    "add {b}, {b}, {zp}",
-                    "ssat {b}, #8, {b}",
-                    "strb {b}, [{q}], #1",
-                    "subs {k}, {k}, #1",
-                    "bne 2b",
-                    x = inout(reg) x.as_ptr() => _,
-                    q = inout(reg) q.as_mut_ptr() => _,
-                    k = inout(reg) groups => _,
-                    inv = in(reg) inv.to_bits(),
-                    zp = in(reg) zp,
-                    a = out(reg) _,
-                    b = out(reg) _,
-                    t = out(reg) _,
-                    out("s0") _,
-                    out("s1") _,
-                    out("s2") _,
-                    out("s3") _,
-                    out("s4") _,
-                    options(nostack),
+                    "strb {b}, [{q}], #1"
                 );
             }
         }
@@ -166,17 +197,7 @@ pub(super) fn quantize_i16(x: &[f32], q: &mut [i16], inv: f32, zp: i32, small: b
             // registers and the flags change.
             unsafe {
                 core::arch::asm!(
-                    "vmov s4, {inv}",
-                    "2:",
-                    "vldmia {x}!, {{s0-s3}}",
-                    "vmul.f32 s0, s0, s4",
-                    "vmul.f32 s1, s1, s4",
-                    "vmul.f32 s2, s2, s4",
-                    "vmul.f32 s3, s3, s4",
-                    "vcvt.s32.f32 s0, s0, #1",
-                    "vcvt.s32.f32 s1, s1, #1",
-                    "vcvt.s32.f32 s2, s2, #1",
-                    "vcvt.s32.f32 s3, s3, #1",
+                    scaled_four!(),
                     "vmov {a}, {t}, s0, s1",
                     "pkhbt {a}, {a}, {t}, lsl #16",
                     "vmov {c}, {t}, s2, s3",
@@ -219,60 +240,14 @@ pub(super) fn quantize_i16(x: &[f32], q: &mut [i16], inv: f32, zp: i32, small: b
             // groups ≤ q.len()` halfwords of `q` (aligned); only the named registers and the
             // flags change.
             unsafe {
-                core::arch::asm!(
-                    "vmov s4, {inv}",
-                    "2:",
-                    "vldmia {x}!, {{s0-s3}}",
-                    "vmul.f32 s0, s0, s4",
-                    "vmul.f32 s1, s1, s4",
-                    "vmul.f32 s2, s2, s4",
-                    "vmul.f32 s3, s3, s4",
-                    "vcvt.s32.f32 s0, s0, #1",
-                    "vcvt.s32.f32 s1, s1, #1",
-                    "vcvt.s32.f32 s2, s2, #1",
-                    "vcvt.s32.f32 s3, s3, #1",
-                    "vmov {a}, {b}, s0, s1",
-                    "add {t}, {a}, {a}, lsr #31",
-                    "sub {a}, {a}, {t}, asr #1",
-                    "add {a}, {a}, {zp}",
-                    "ssat {a}, #8, {a}",
-                    "sub {a}, {a}, {zp}",
-                    "strh {a}, [{q}], #2",
-                    "add {t}, {b}, {b}, lsr #31",
-                    "sub {b}, {b}, {t}, asr #1",
-                    "add {b}, {b}, {zp}",
-                    "ssat {b}, #8, {b}",
-                    "sub {b}, {b}, {zp}",
-                    "strh {b}, [{q}], #2",
-                    "vmov {a}, {b}, s2, s3",
-                    "add {t}, {a}, {a}, lsr #31",
-                    "sub {a}, {a}, {t}, asr #1",
-                    "add {a}, {a}, {zp}",
-                    "ssat {a}, #8, {a}",
-                    "sub {a}, {a}, {zp}",
-                    "strh {a}, [{q}], #2",
-                    "add {t}, {b}, {b}, lsr #31",
-                    "sub {b}, {b}, {t}, asr #1",
-                    "add {b}, {b}, {zp}",
-                    "ssat {b}, #8, {b}",
-                    "sub {b}, {b}, {zp}",
-                    "strh {b}, [{q}], #2",
-                    "subs {k}, {k}, #1",
-                    "bne 2b",
-                    x = inout(reg) x.as_ptr() => _,
-                    q = inout(reg) q.as_mut_ptr() => _,
-                    k = inout(reg) groups => _,
-                    inv = in(reg) inv.to_bits(),
-                    zp = in(reg) zp,
-                    a = out(reg) _,
-                    b = out(reg) _,
-                    t = out(reg) _,
-                    out("s0") _,
-                    out("s1") _,
-                    out("s2") _,
-                    out("s3") _,
-                    out("s4") _,
-                    options(nostack),
+                quantize_loop!(
+                    x,
+                    q,
+                    groups,
+                    inv,
+                    zp,
+                    "sub {a}, {a}, {zp}\nstrh {a}, [{q}], #2",
+                    "sub {b}, {b}, {zp}\nstrh {b}, [{q}], #2"
                 );
             }
         }

@@ -819,6 +819,31 @@ mod asm {
         };
     }
 
+    /// The hybrid epilogue's lower bound: `v < lo → lo` for s8-s11 (lo in s13; a NaN fails
+    /// the compare and passes).
+    macro_rules! lower_clamp {
+        () => {
+            concat!(
+                "vcmp.f32 s8, s13\n",
+                "vmrs APSR_nzcv, fpscr\n",
+                "it mi\n",
+                "vmovmi.f32 s8, s13\n",
+                "vcmp.f32 s9, s13\n",
+                "vmrs APSR_nzcv, fpscr\n",
+                "it mi\n",
+                "vmovmi.f32 s9, s13\n",
+                "vcmp.f32 s10, s13\n",
+                "vmrs APSR_nzcv, fpscr\n",
+                "it mi\n",
+                "vmovmi.f32 s10, s13\n",
+                "vcmp.f32 s11, s13\n",
+                "vmrs APSR_nzcv, fpscr\n",
+                "it mi\n",
+                "vmovmi.f32 s11, s13\n",
+            )
+        };
+    }
+
     /// The int8 layer: each group's chunks (four per loop turn), then the requantization
     /// of its four rows (SMMLA, ASR, SSAT; the clamp on packed lanes with SSUB16/SEL) and
     /// one STRD of the four 16-bit outputs (the clamp's code reached through an address the
@@ -933,40 +958,10 @@ mod asm {
             "vmla.f32 s11, s3, s7",
             "ldr pc, [sp, #20]",
             "13:",
-            "vcmp.f32 s8, s13",
-            "vmrs APSR_nzcv, fpscr",
-            "it mi",
-            "vmovmi.f32 s8, s13",
-            "vcmp.f32 s9, s13",
-            "vmrs APSR_nzcv, fpscr",
-            "it mi",
-            "vmovmi.f32 s9, s13",
-            "vcmp.f32 s10, s13",
-            "vmrs APSR_nzcv, fpscr",
-            "it mi",
-            "vmovmi.f32 s10, s13",
-            "vcmp.f32 s11, s13",
-            "vmrs APSR_nzcv, fpscr",
-            "it mi",
-            "vmovmi.f32 s11, s13",
+            lower_clamp!(),
             "b 2f",
             "14:",
-            "vcmp.f32 s8, s13",
-            "vmrs APSR_nzcv, fpscr",
-            "it mi",
-            "vmovmi.f32 s8, s13",
-            "vcmp.f32 s9, s13",
-            "vmrs APSR_nzcv, fpscr",
-            "it mi",
-            "vmovmi.f32 s9, s13",
-            "vcmp.f32 s10, s13",
-            "vmrs APSR_nzcv, fpscr",
-            "it mi",
-            "vmovmi.f32 s10, s13",
-            "vcmp.f32 s11, s13",
-            "vmrs APSR_nzcv, fpscr",
-            "it mi",
-            "vmovmi.f32 s11, s13",
+            lower_clamp!(),
             "vcmp.f32 s8, s14",
             "vmrs APSR_nzcv, fpscr",
             "it gt",
