@@ -207,3 +207,61 @@ fn bias_scale_limit_on_a_two_layer_network() {
     let y = load_and_run(&bytes, &[-0.005], "per-channel w = 1e35").unwrap();
     assert!(y[0].abs() < 0.05 && y[1].abs() < 0.05, "{y:?}");
 }
+
+/// Found by the 30 s CI-style fuzz run of this stop (113,930 executions of `model_json`): a
+/// 5-16-2 network whose input scaler has one `scale` of 5.1·10⁻⁸⁹. Converted without folding
+/// the scalers, the file takes standardised inputs, so full int8's calibrated range of the
+/// input is near 10⁸⁹ and its scale, `(max − min) / 255` as float32, is infinite: the
+/// converter used to write that file and our reader refused it ("scale is not a positive finite
+/// number"). Now the converter refuses with `Unquantizable` naming the tensor; every other
+/// mode either converts to a file that loads and runs or refuses with its own error.
+#[test]
+fn an_int8_scale_that_is_not_finite_is_refused_by_the_converter() {
+    let text = seed("model_json", "crash-2b37b1dd-unfolded-tiny-scaler.json");
+    let model = MlpModel::from_json_str(&text).unwrap();
+    assert_eq!(
+        model.input_scaler.as_ref().unwrap().scale[4],
+        5.107114750076118e-89
+    );
+    let (x, calibration) = target_rows(model.input_width());
+    let (mut refused, mut ran) = (0, 0);
+    for opts in all_options(&calibration) {
+        let what = format!("{opts:?}");
+        match convert(&model, &opts) {
+            Err(ConvertError::Unquantizable {
+                tensor,
+                scale,
+                range,
+                ..
+            }) => {
+                assert_eq!(opts.quantize, Quantize::Int8, "{what}");
+                assert!(!opts.fold_scalers, "{what}");
+                assert!(!(scale.is_finite() && scale > 0.0), "{what}: {scale}");
+                let (lo, hi) = range.expect("an activation's range");
+                assert!(
+                    hi - lo > 1e38 || !(hi - lo).is_finite(),
+                    "{what}: [{lo}, {hi}]"
+                );
+                let msg = convert(&model, &opts).unwrap_err().to_string();
+                assert!(
+                    msg.starts_with(&format!("int8: tensor \"{tensor}\", scale 0 = "))
+                        && msg.contains("is not a positive finite float32"),
+                    "{msg}"
+                );
+                refused += 1;
+            }
+            Err(e) => {
+                // Another mode's own refusal (a folded 1/5e-89 weight is infinite).
+                assert!(
+                    matches!(e, ConvertError::Unrepresentable { .. }),
+                    "{what}: {e:?}"
+                );
+            }
+            Ok(bytes) => {
+                load_and_run(&bytes, &x, &what);
+                ran += 1;
+            }
+        }
+    }
+    assert!(refused >= 1 && ran >= 1, "refused {refused}, ran {ran}");
+}

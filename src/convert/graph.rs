@@ -279,12 +279,16 @@ pub(crate) fn lower(net: &FoldedNet, opts: &LowerOptions<'_>) -> Result<Graph, C
     } else {
         None
     };
-    let input_q = ranges
-        .as_ref()
-        .map(|r| quant::activation_quant(r.input.0, r.input.1));
+    let int8_io = int8 && opts.io == IoType::Int8;
+    let input_q = match &ranges {
+        Some(r) => {
+            let q = quant::activation_quant(r.input.0, r.input.1);
+            Some(finite(q, if int8_io { "input" } else { "input/int8" })?)
+        }
+        None => None,
+    };
 
     // The graph input.
-    let int8_io = int8 && opts.io == IoType::Int8;
     let input = g.tensor(
         "input".into(),
         vec![1, n_in],
@@ -447,7 +451,7 @@ pub(crate) fn lower(net: &FoldedNet, opts: &LowerOptions<'_>) -> Result<Graph, C
                 quant::fit_bias_range(&mut q, &l.weights, &l.bias, in_q.scale);
                 let (bq, bscales) = quant::quantize_bias(&l.bias, in_q.scale, &q.scales);
                 let (lo, hi) = ranges.fc_out[k];
-                let out_q = quant::activation_quant(lo, hi);
+                let out_q = finite(quant::activation_quant(lo, hi), &out_name)?;
                 check_bias_scale(k, in_q.scale, &q.scales, &bscales, out_q.scale)?;
                 let nz = q.scales.len();
                 let w = g.tensor(
@@ -550,7 +554,47 @@ pub(crate) fn lower(net: &FoldedNet, opts: &LowerOptions<'_>) -> Result<Graph, C
     g.outputs.push(x);
     g.metadata
         .push(("min_runtime_version".into(), min_runtime_version(&g.ops)));
+    check_scales(&g)?;
     Ok(g)
+}
+
+/// An activation's quantization, refused (naming `tensor`) unless its scale is a positive
+/// finite float32: before the layers' other checks, which would report the infinite scale
+/// less clearly.
+fn finite(q: quant::ActivationQuant, tensor: &str) -> Result<quant::ActivationQuant, ConvertError> {
+    if q.scale.is_finite() && q.scale > 0.0 {
+        return Ok(q);
+    }
+    Err(ConvertError::Unquantizable {
+        tensor: tensor.to_string(),
+        channel: 0,
+        scale: q.scale,
+        range: Some((q.min, q.max)),
+    })
+}
+
+/// Every quantization scale must be a positive finite float32 (TFLite's runtimes, ours
+/// included, refuse the file otherwise). A calibrated range or a weight row too wide for
+/// one (a scaler with a tiny `scale` left unfolded gives ranges near 10^89) is refused here,
+/// naming the tensor, so no such file is written.
+fn check_scales(g: &Graph) -> Result<(), ConvertError> {
+    for t in &g.tensors {
+        let Some(q) = &t.quant else { continue };
+        if let Some((channel, &scale)) = q
+            .scale
+            .iter()
+            .enumerate()
+            .find(|(_, s)| !(s.is_finite() && **s > 0.0))
+        {
+            return Err(ConvertError::Unquantizable {
+                tensor: t.name.clone(),
+                channel,
+                scale,
+                range: q.min_max,
+            });
+        }
+    }
+    Ok(())
 }
 
 /// The TensorFlow release that first runs every (op, version) used, as a 16-byte NUL-padded

@@ -176,6 +176,18 @@ pub enum ConvertError {
         /// The layer's output scale.
         output_scale: f32,
     },
+    /// A tensor whose int8 quantization scale is not a positive finite float32: its
+    /// calibrated range (or a weight row) is too wide, or degenerate, for one.
+    Unquantizable {
+        /// The tensor's name in the file.
+        tensor: String,
+        /// Which scale (the channel, for per-channel weights; 0 otherwise).
+        channel: usize,
+        /// The scale as computed.
+        scale: f32,
+        /// The calibrated range, for an activation.
+        range: Option<(f32, f32)>,
+    },
     /// A dimension does not fit the format's int32 fields.
     TooLarge {
         /// What.
@@ -211,6 +223,24 @@ impl fmt::Display for ConvertError {
                 f,
                 "deployed layer {layer}, {what} {index} = {value}: {reason}"
             ),
+            ConvertError::Unquantizable {
+                tensor,
+                channel,
+                scale,
+                range,
+            } => {
+                write!(
+                    f,
+                    "int8: tensor \"{tensor}\", scale {channel} = {scale} is not a positive finite \
+                     float32"
+                )?;
+                if let Some((lo, hi)) = range {
+                    write!(f, " (calibrated range [{lo}, {hi}])")?;
+                }
+                f.write_str(
+                    "; a range this wide does not fit int8 (an input scaler with a tiny scale?)",
+                )
+            }
             ConvertError::BiasScaleMismatch {
                 layer,
                 product,
