@@ -450,17 +450,7 @@ fn int8_case(
         act_min,
         act_max,
     };
-    let requantize = if per_channel {
-        Requantize::PerChannel {
-            multipliers: &b.multipliers[..rows],
-            shifts: &b.shifts[..rows],
-        }
-    } else {
-        Requantize::PerTensor {
-            multiplier: b.multipliers[0],
-            shift: i32::from(b.shifts[0]),
-        }
-    };
+    let requantize = requantization(&b.multipliers, &b.shifts, rows, per_channel);
     let total = rows * batches;
     let mut wants = [0i8; MAX_ROWS];
     b.outi.iter_mut().for_each(|v| *v = SENTINEL_I8);
@@ -527,6 +517,27 @@ fn int8_case(
     }
 }
 
+/// The case's requantization: the first `rows` multipliers and shifts, or the first pair for
+/// the whole tensor.
+fn requantization<'a>(
+    multipliers: &'a [i32],
+    shifts: &'a [i8],
+    rows: usize,
+    per_channel: bool,
+) -> Requantize<'a> {
+    if per_channel {
+        Requantize::PerChannel {
+            multipliers: &multipliers[..rows],
+            shifts: &shifts[..rows],
+        }
+    } else {
+        Requantize::PerTensor {
+            multiplier: multipliers[0],
+            shift: i32::from(shifts[0]),
+        }
+    }
+}
+
 /// The same int8 layer (batch 1) on the stream layout: `stream_words` folds it (or refuses a
 /// multiplier or bound it cannot fold exactly), `fully_connected_i8_stream` (the assembly)
 /// must give the reference loop's outputs, write nothing past its lanes and ignore whatever
@@ -552,17 +563,7 @@ fn stream_case(
         y16,
         ..
     } = b;
-    let requantize = if per_channel {
-        Requantize::PerChannel {
-            multipliers: &multipliers[..rows],
-            shifts: &shifts[..rows],
-        }
-    } else {
-        Requantize::PerTensor {
-            multiplier: multipliers[0],
-            shift: i32::from(shifts[0]),
-        }
-    };
+    let requantize = requantization(multipliers, shifts, rows, per_channel);
     let mut at = 0usize;
     let shape = stream_words(
         &wi[..n * rows],

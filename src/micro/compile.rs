@@ -151,6 +151,10 @@ struct Emitter<'x, 'm, const T: usize, const O: usize> {
     summary: Summary,
 }
 
+/// Writes a stream layout's words through its argument (`stream_words` or
+/// `stream_words_hybrid` with the layer's constants bound).
+type LayoutBuilder<'a> = dyn FnMut(&mut dyn FnMut(i32)) -> Result<StreamShape, StreamRefusal> + 'a;
+
 /// How an operator's input reaches the kernel.
 enum Operand {
     /// A field of `Buffers`.
@@ -405,6 +409,26 @@ impl<'x, 'm, const T: usize, const O: usize> Emitter<'x, 'm, T, O> {
             &mut |_| {},
         );
         shape.ok()
+    }
+
+    /// `static W{op}: [i32; words] = [...];` from the words `build` emits (a stream layout)
+    /// through its argument; its shape, or its refusal naming the operator.
+    fn words_static(
+        &mut self,
+        op: usize,
+        words: usize,
+        build: &mut LayoutBuilder<'_>,
+    ) -> Result<StreamShape, CompileError> {
+        write!(self.out, "static W{op}: [i32; {words}] = [")?;
+        let mut failed = false;
+        let out = &mut *self.out;
+        let built = build(&mut |w| failed |= write!(out, "{w},").is_err());
+        let shape = built.map_err(|e| self.unsupported(op, e.as_str()))?;
+        if failed {
+            return Err(CompileError::Write);
+        }
+        writeln!(self.out, "];")?;
+        Ok(shape)
     }
 
     /// The float values of a constant tensor (f32 or f16 data, or a folded float16 tensor).
@@ -867,27 +891,15 @@ impl<'x, 'm, const T: usize, const O: usize> Emitter<'x, 'm, T, O> {
                 self.operand(i, fc.input.into(), false)?;
                 let (in_dim, out_dim) = (fc.in_dim as usize, fc.out_dim as usize);
                 let words = StreamShape::new(in_dim, out_dim).hybrid_words();
-                write!(self.out, "static W{i}: [i32; {words}] = [")?;
-                let mut failed = false;
-                let out = &mut *self.out;
-                let shape = stream_words_hybrid(
-                    weights,
-                    &|r| scales.get(r),
-                    &|r| bias.map_or(0.0, |b| b.get(r)),
-                    in_dim,
-                    out_dim,
-                    &mut |w| failed |= write!(out, "{w},").is_err(),
-                )
-                .map_err(|e| self.unsupported(i, e.as_str()))?;
-                if failed {
-                    return Err(CompileError::Write);
-                }
-                let relu = relu_bits_bound(a, out_dim, &|r| scales.get(r), &|r| {
-                    bias.map_or(0.0, |b| b.get(r))
-                });
+                let scale = |r| scales.get(r);
+                let bias = |r| bias.map_or(0.0, |b: Floats<'_>| b.get(r));
+                let shape = self.words_static(i, words, &mut |emit| {
+                    stream_words_hybrid(weights, &scale, &bias, in_dim, out_dim, emit)
+                })?;
+                let relu = relu_bits_bound(a, out_dim, &scale, &bias);
                 writeln!(
                     self.out,
-                    "];\nstatic F{i}: kernels::HybridLayer<'static> = kernels::HybridLayer {{ \
+                    "static F{i}: kernels::HybridLayer<'static> = kernels::HybridLayer {{ \
                      words: &W{i}, shape: kernels::StreamShape {{ groups: {}, chunks: {} }}, \
                      in_dim: {in_dim}, out_dim: {out_dim}, mode: {}, activation: {}, \
                      relu_bits_below: {} }};",
@@ -931,30 +943,16 @@ impl<'x, 'm, const T: usize, const O: usize> Emitter<'x, 'm, T, O> {
             } if self.stream[i].is_some() => {
                 let requant = self.requantize(i, fc, requant)?;
                 let (weights, bias) = self.int8_constants(i, fc)?;
-                write!(
-                    self.out,
-                    "static W{i}: [i32; {}] = [",
-                    self.stream[i].map_or(0, |s| s.words())
-                )?;
-                let mut failed = false;
-                let out = &mut *self.out;
-                let shape = stream_words(
-                    weights,
-                    bias,
-                    fc.in_dim as usize,
-                    fc.out_dim as usize,
-                    params,
-                    &|r| row_requantization(requant, r),
-                    &mut |w| failed |= write!(out, "{w},").is_err(),
-                )
-                .map_err(|e| self.unsupported(i, e.as_str()))?;
-                if failed {
-                    return Err(CompileError::Write);
-                }
+                let words = self.stream[i].map_or(0, |s| s.words());
+                let (n, rows) = (fc.in_dim as usize, fc.out_dim as usize);
+                let per_row = |r| row_requantization(requant, r);
+                let shape = self.words_static(i, words, &mut |emit| {
+                    stream_words(weights, bias, n, rows, params, &per_row, emit)
+                })?;
                 let clamp = ClampExpr(params);
                 writeln!(
                     self.out,
-                    "];\nstatic F{i}: kernels::StreamLayer<'static> = kernels::StreamLayer {{ \
+                    "static F{i}: kernels::StreamLayer<'static> = kernels::StreamLayer {{ \
                      words: &W{i}, shape: kernels::StreamShape {{ groups: {}, chunks: {} }}, clamp: {clamp} }};",
                     shape.groups, shape.chunks
                 )?;
