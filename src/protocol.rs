@@ -413,6 +413,13 @@ fn field_name(field: usize) -> &'static str {
 /// add up on a board's stack.
 #[inline(never)]
 pub fn parse_request(line: &[u8]) -> Result<Option<Request>, ProtocolError> {
+    parse_request_inline(line)
+}
+
+/// [`parse_request`], inlined into the service's parse (one frame for the parse and its
+/// result, not two).
+#[inline(always)]
+fn parse_request_inline(line: &[u8]) -> Result<Option<Request>, ProtocolError> {
     if let Some(column) = line
         .iter()
         .position(|&b| !(b == b'\t' || b == b'\r' || (0x20..0x7f).contains(&b)))
@@ -700,14 +707,15 @@ impl<S: Solver> Service<S> {
 
     /// The request in the first `length` bytes of the line buffer; a refused line is answered
     /// here (`Err` holds that write's result), so the caller never holds a `ProtocolError`.
-    /// Inline into `answer_line`: one frame holds the request, not two.
-    #[inline(always)]
+    /// Out of line, with the parse inlined: the parse's result (a `ProtocolError` among its
+    /// cases) is in this frame, which is gone before the request is answered.
+    #[inline(never)]
     fn parse_line<W: Write + ?Sized>(
         &self,
         length: usize,
         out: &mut W,
     ) -> Result<Option<Request>, fmt::Result> {
-        parse_request(&self.lines.bytes[..length]).map_err(|e| write_error_line(out, &e))
+        parse_request_inline(&self.lines.bytes[..length]).map_err(|e| write_error_line(out, &e))
     }
 
     /// Answers one parsed request.

@@ -43,16 +43,17 @@ fn the_paper_network_compiles_in_every_mode() {
                 .map(|&(i, o): &(usize, usize)| 4 * o.div_ceil(4) * (12 + 8 * i.div_ceil(4)))
                 .sum(),
         ),
+        // Float layers with constant weights and bias: one static `FloatLayer` each.
         (
             "float32",
-            "fully_connected_f32",
+            "fully_connected_f32_layer",
             4,
             4 * weights + 4 * outputs,
         ),
         // float16 weights and biases, read as float16 (the DEQUANTIZEs are folded).
         (
             "float16",
-            "fully_connected_f32",
+            "fully_connected_f32_layer",
             4,
             2 * weights + 2 * outputs,
         ),
@@ -68,6 +69,14 @@ fn the_paper_network_compiles_in_every_mode() {
         assert_eq!(summary.kernel_calls, calls, "{mode}");
         assert_eq!(summary.constant_bytes, constants, "{mode}");
         assert!(source.contains("pub fn run(b: &mut Buffers, features: &[f32; 6]) -> [f32; 4]"));
+        if kernel == "fully_connected_f32_layer" {
+            assert_eq!(
+                source.matches(": kernels::FloatLayer<'static> = ").count(),
+                calls,
+                "{mode}"
+            );
+            assert_eq!(source.matches("kernels::fully_connected_f32(").count(), 0);
+        }
     }
     // Full int8: quantize in, four int8 FCs with per-channel multipliers, dequantize out.
     // Full int8: quantize in, four int8 FCs on the stream layout (16-bit weights, folded

@@ -200,6 +200,14 @@ enum FloatExpr {
     Half(usize),
 }
 
+impl FloatExpr {
+    /// Weights and bias both constant: the layer can be a static `kernels::FloatLayer`.
+    fn all_constant(weights: FloatExpr, bias: Option<FloatExpr>) -> bool {
+        let constant = |e: FloatExpr| !matches!(e, FloatExpr::Field(_));
+        constant(weights) && bias.is_none_or(constant)
+    }
+}
+
 impl fmt::Display for FloatExpr {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match *self {
@@ -873,11 +881,24 @@ impl<'x, 'm, const T: usize, const O: usize> Emitter<'x, 'm, T, O> {
     /// First pass: the statics operator `i` needs.
     fn statics(&mut self, i: usize, kernel: &Kernel) -> Result<(), CompileError> {
         match *kernel {
-            Kernel::FcF32 { fc, .. } => {
+            Kernel::FcF32 { fc, activation: a } => {
                 self.operand(i, fc.input.into(), false)?;
-                self.float_data(i, fc.weights.into())?;
-                if let Some(b) = fc.bias {
-                    self.float_data(i, b.into())?;
+                let weights = self.float_data(i, fc.weights.into())?;
+                let bias = match fc.bias {
+                    Some(b) => Some(self.float_data(i, b.into())?),
+                    None => None,
+                };
+                if FloatExpr::all_constant(weights, bias) {
+                    // Constant weights and bias: the layer is a static, passed by one pointer.
+                    writeln!(
+                        self.out,
+                        "static F{i}: kernels::FloatLayer<'static> = kernels::FloatLayer {{ \
+                         weights: {weights}, bias: {}, in_dim: {}, out_dim: {}, activation: {} }};",
+                        OptionExpr(bias),
+                        fc.in_dim,
+                        fc.out_dim,
+                        activation(a),
+                    )?;
                 }
             }
             Kernel::FcHybrid {
@@ -1057,15 +1078,23 @@ impl<'x, 'm, const T: usize, const O: usize> Emitter<'x, 'm, T, O> {
                     None => None,
                 };
                 let y = self.field(i, out_of(fc.output))?;
-                writeln!(
-                    self.out,
-                    "    kernels::fully_connected_f32(&b.t{}, {weights}, {}, &mut b.t{y}, {}, {}, {});",
-                    fc.input,
-                    OptionExpr(bias),
-                    fc.in_dim,
-                    fc.out_dim,
-                    activation(a)
-                )?;
+                if !FloatExpr::all_constant(weights, bias) {
+                    writeln!(
+                        self.out,
+                        "    kernels::fully_connected_f32(&b.t{}, {weights}, {}, &mut b.t{y}, {}, {}, {});",
+                        fc.input,
+                        OptionExpr(bias),
+                        fc.in_dim,
+                        fc.out_dim,
+                        activation(a)
+                    )?;
+                } else {
+                    writeln!(
+                        self.out,
+                        "    kernels::fully_connected_f32_layer(&b.t{}, &mut b.t{y}, &F{i});",
+                        fc.input,
+                    )?;
+                }
             }
             Kernel::FcHybrid { fc, .. } if self.hybrid[i].is_some() => {
                 let y = self.field(i, out_of(fc.output))?;

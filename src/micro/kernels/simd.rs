@@ -1009,15 +1009,16 @@ impl<'w> Fc<'w> {
         // have n and rows values, f32 slices 4-aligned.
         unsafe { (self.kernel)(&self.a) };
         if let Some((wo, bo)) = self.overlap {
-            let mut a = FcF32 {
-                groups: 1,
-                ..self.a
-            };
-            a.w = a.w.wrapping_add(wo);
-            a.bias = a.bias.wrapping_add(bo);
-            a.y = a.y.wrapping_add(self.rows - 4);
+            // The arguments moved to the last four rows in place (not copied: the copy
+            // would be one more block on the stack) and put back.
+            let (w, bias, groups) = (self.a.w, self.a.bias, self.a.groups);
+            self.a.w = w.wrapping_add(wo);
+            self.a.bias = bias.wrapping_add(bo);
+            self.a.y = self.a.y.wrapping_add(self.rows - 4);
+            self.a.groups = 1;
             // SAFETY: as above, for the last four rows (rows ≥ 4 for float16).
-            unsafe { (self.kernel)(&a) };
+            unsafe { (self.kernel)(&self.a) };
+            (self.a.w, self.a.bias, self.a.groups) = (w, bias, groups);
         }
     }
 }
