@@ -229,6 +229,29 @@ impl FloatActivation {
     }
 }
 
+/// The batch rows of a layer: `(x, y)` for each of the `min(input / in_dim, output /
+/// out_dim)` rows, by index. (A zip of two chunk iterators, the obvious loop, keeps both
+/// iterators' state on the kernel's frame, under everything the kernel calls.)
+#[inline(always)]
+fn for_each_batch<X, Y>(
+    input: &[X],
+    output: &mut [Y],
+    in_dim: usize,
+    out_dim: usize,
+    mut each: impl FnMut(&[X], &mut [Y]),
+) {
+    if in_dim == 0 || out_dim == 0 {
+        return;
+    }
+    let batches = (input.len() / in_dim).min(output.len() / out_dim);
+    for r in 0..batches {
+        each(
+            &input[r * in_dim..(r + 1) * in_dim],
+            &mut output[r * out_dim..(r + 1) * out_dim],
+        );
+    }
+}
+
 /// Float FULLY_CONNECTED: `out[b, c] = act(Σ_d in[b, d] · W[c, d] + bias[c])`, W row-major
 /// `[out_dim, in_dim]`. `input.len()` must be `batches · in_dim`, `output.len()` `batches · out_dim`.
 #[inline(never)]
@@ -311,15 +334,7 @@ fn fc_f32(
             _ => None,
         };
         if let Some(mut fc) = fc {
-            // Row by row by index: a zip of two chunk iterators costs a block of the
-            // stack of its own here, under the assembly's frame.
-            let batches = (input.len() / in_dim).min(output.len() / out_dim);
-            for r in 0..batches {
-                fc.run(
-                    &input[r * in_dim..(r + 1) * in_dim],
-                    &mut output[r * out_dim..(r + 1) * out_dim],
-                );
-            }
+            for_each_batch(input, output, in_dim, out_dim, |x, y| fc.run(x, y));
             return;
         }
     }
@@ -339,10 +354,7 @@ fn fully_connected_f32_rows(
     clamp: (u32, f32, f32),
 ) {
     let (lo, hi) = (clamp.1, clamp.2);
-    for (x, y) in input
-        .chunks_exact(in_dim)
-        .zip(output.chunks_exact_mut(out_dim))
-    {
+    for_each_batch(input, output, in_dim, out_dim, |x, y| {
         let mut store = |c: usize, total: f32| {
             let v = total + bias.map_or(0.0, |b| b.get(c));
             y[c] = if v < lo {
@@ -369,7 +381,7 @@ fn fully_connected_f32_rows(
         // code; only other converters' unaligned files and tiny layers get here).
         #[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
         (0..out_dim).for_each(|c| store(c, weights.dot(c * in_dim, x)));
-    }
+    });
 }
 
 /// The values as a native f32 slice, when they are f32 aligned for it.
@@ -849,10 +861,7 @@ pub fn fully_connected_hybrid<'a>(
         let s = aligned::<f32>(s)?;
         Some((b.get(..out_dim)?, s.get(..out_dim)?))
     });
-    for (x, y) in input
-        .chunks_exact(in_dim)
-        .zip(output.chunks_exact_mut(out_dim))
-    {
+    for_each_batch(input, output, in_dim, out_dim, |x, y| {
         let (sf, zp) = first
             .take()
             .unwrap_or_else(|| RowQuant::new(x, mode))
@@ -904,7 +913,7 @@ pub fn fully_connected_hybrid<'a>(
             hybrid_store(rows, scale, channel, per_channel, lo, hi);
             c = end;
         }
-    }
+    });
 }
 
 /// `y[r] = act(y[r] + acc[r] · (scale · s_w[c + r]))`, `y` holding the bias (per tensor:
@@ -1027,10 +1036,7 @@ pub fn fully_connected_i8(
         },
         _ => None,
     };
-    for (x, y) in input
-        .chunks_exact(in_dim)
-        .zip(output.chunks_exact_mut(out_dim))
-    {
+    for_each_batch(input, output, in_dim, out_dim, |x, y| {
         let x: &[u8] = bytemuck::cast_slice(x);
         let mut rows = Rows::new(w, out_dim, x, params.input_offset);
         let mut c = 0;
@@ -1063,7 +1069,7 @@ pub fn fully_connected_i8(
             );
             c = end;
         }
-    }
+    });
 }
 
 /// `y = clamp(MBQM(acc + bias, M, shift) + output_offset, act_min, act_max)` for a few rows.
