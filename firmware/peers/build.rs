@@ -38,6 +38,17 @@ const MICROFLOW_MODELS: [(&str, &str); 4] = [
     ),
 ];
 
+/// Every peer feature, as cargo passes it to build scripts (`CARGO_FEATURE_<name>`).
+const PEER_FEATURES: [&str; 7] = [
+    "NAIVE",
+    "MICROFLOW_OURS_INT8",
+    "MICROFLOW_OFFICIAL_INT8",
+    "MICROFLOW_OFFICIAL_INT8_IO",
+    "MICROFLOW_OURS_INT8_IO_PER_TENSOR",
+    "TFLITE_RS_COMPILED",
+    "TFLITE_RS_GENERIC",
+];
+
 const DEFAULT_FLOAT_MODEL: &str = "../../fixtures/models/ours/kinematics_float32.tflite";
 
 fn main() {
@@ -66,6 +77,34 @@ fn run() -> Result<(), String> {
         tflite_rs::protocol::BENCH_TARGETS.len(),
         tflite_rs::protocol::BENCH_TARGETS
     );
+
+    // At most one peer; none is the bare harness (cfg `peer_harness` for src/peer.rs).
+    let chosen: Vec<&str> = PEER_FEATURES
+        .iter()
+        .copied()
+        .filter(|f| env::var_os(format!("CARGO_FEATURE_{f}")).is_some())
+        .collect();
+    println!("cargo::rustc-check-cfg=cfg(peer_harness)");
+    match chosen.as_slice() {
+        [] => println!("cargo::rustc-cfg=peer_harness"),
+        [_] => {}
+        more => {
+            return Err(format!(
+                "choose at most one peer feature, not {}",
+                more.iter()
+                    .map(|f| f.to_lowercase().replace('_', "-"))
+                    .collect::<Vec<_>>()
+                    .join(" and ")
+            ))
+        }
+    }
+    let tflite_rs = ["TFLITE_RS_COMPILED", "TFLITE_RS_GENERIC"]
+        .into_iter()
+        .find(|f| chosen.contains(f));
+    if let Some(feature) = tflite_rs {
+        code.push_str(&tflite_rs_code(feature == "TFLITE_RS_COMPILED", &out)?);
+        return write_if_changed(&out.join("peer.rs"), &code);
+    }
 
     let naive = env::var_os("CARGO_FEATURE_NAIVE").is_some();
     let microflow: Vec<_> = MICROFLOW_MODELS
@@ -117,6 +156,60 @@ fn run() -> Result<(), String> {
         _ => return Err("choose at most one peer feature".into()),
     }
     write_if_changed(&out.join("peer.rs"), &code)
+}
+
+/// tflite-rs on `PEERS_TFLITE_RS_MODEL`: the compiled plan (`compiled.rs`, as the firmware's
+/// build.rs writes it) or the file itself for the generic interpreter (`model.tflite`, with
+/// the view's capacity and the arena size). `PARAMETER_BYTES` is the model part of the image:
+/// the plan's constant data, or the whole embedded file.
+fn tflite_rs_code(compiled: bool, out: &Path) -> Result<String, String> {
+    println!("cargo:rerun-if-env-changed=PEERS_TFLITE_RS_MODEL");
+    let path = match env::var_os("PEERS_TFLITE_RS_MODEL") {
+        Some(p) if !p.is_empty() => PathBuf::from(p),
+        _ => {
+            return Err(
+                "the tflite-rs peers need PEERS_TFLITE_RS_MODEL=<file.tflite> (firmware/peers/measure sets it)"
+                    .into(),
+            )
+        }
+    };
+    println!("cargo:rerun-if-changed={}", path.display());
+    let bytes = fs::read(&path).map_err(|e| format!("{}: {e}", path.display()))?;
+    let model = Model::from_bytes(&bytes).map_err(|e| format!("{}: {e}", path.display()))?;
+    let mut code = String::new();
+    if compiled {
+        let mut arena = vec![0u8; model.arena_size()];
+        let mut source = String::new();
+        let summary = tflite_rs::micro::compile::emit_rust(&model, &mut arena, &mut source)
+            .map_err(|e| format!("{}: {e}", path.display()))?;
+        write_if_changed(&out.join("compiled.rs"), &source)?;
+        let _ = writeln!(
+            code,
+            "/// Bytes of constant data in the compiled plan.
+             pub const PARAMETER_BYTES: usize = {};
+             /// The image's peer.
+pub const PEER: &str = \"tflite-rs-compiled\";",
+            summary.constant_bytes
+        );
+    } else {
+        fs::write(out.join("model.tflite"), &bytes).map_err(|e| e.to_string())?;
+        let _ = writeln!(
+            code,
+            "/// Bytes of the embedded model file.
+             pub const PARAMETER_BYTES: usize = {};
+             /// The image's peer.
+pub const PEER: &str = \"tflite-rs-generic\";
+             /// The model view's capacity and the arena, sized to the file.
+             pub const MODEL_TENSORS: usize = {};
+pub const MODEL_OPERATORS: usize = {};
+             pub const ARENA_SIZE: usize = {};",
+            bytes.len(),
+            model.tensor_count(),
+            model.operator_count(),
+            model.arena_size()
+        );
+    }
+    Ok(code)
 }
 
 /// Bytes of all constant tensors.

@@ -10,42 +10,12 @@
 //! | `x,y,z,B,D,H` | `t0,t1,t2,t3`, shortest round-trip `f32` |
 //! | `bench N` | `bench n=N instructions_per_inference=V inference_stack=S` |
 //!
-//! Nothing here is part of the product firmware; this crate exists to measure others' code.
+//! Nothing here is part of the product firmware; this crate exists to measure others' code,
+//! and tflite-rs's own runtime in the same harness (features `tflite-rs-*`).
 #![no_std]
 #![no_main]
 
-#[cfg(any(
-    all(
-        feature = "naive",
-        any(
-            feature = "microflow-ours-int8",
-            feature = "microflow-official-int8",
-            feature = "microflow-official-int8-io",
-            feature = "microflow-ours-int8-io-per-tensor"
-        )
-    ),
-    all(
-        feature = "microflow-ours-int8",
-        any(
-            feature = "microflow-official-int8",
-            feature = "microflow-official-int8-io",
-            feature = "microflow-ours-int8-io-per-tensor"
-        )
-    ),
-    all(
-        feature = "microflow-official-int8",
-        any(
-            feature = "microflow-official-int8-io",
-            feature = "microflow-ours-int8-io-per-tensor"
-        )
-    ),
-    all(
-        feature = "microflow-official-int8-io",
-        feature = "microflow-ours-int8-io-per-tensor"
-    )
-))]
-compile_error!("choose at most one peer feature");
-
+// At most one peer feature: build.rs refuses more.
 mod harness;
 mod peer;
 
@@ -65,6 +35,7 @@ const MAX_RUNS: u32 = 100_000;
 #[entry]
 fn main() -> ! {
     let (mut uart, board) = harness::init();
+    peer::setup();
     let _ = writeln!(
         uart,
         "ready peer={PEER} parameter_bytes={PARAMETER_BYTES} {}",

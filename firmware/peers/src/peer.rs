@@ -14,16 +14,108 @@ pub mod generated {
 }
 
 /// The bare harness: no model, just enough that the call cannot be removed.
-#[cfg(not(any(
-    feature = "naive",
-    feature = "microflow-ours-int8",
-    feature = "microflow-official-int8",
-    feature = "microflow-official-int8-io",
-    feature = "microflow-ours-int8-io-per-tensor"
-)))]
+#[cfg(peer_harness)]
 #[inline(never)]
 pub fn infer(x: &[f32; 6]) -> [f32; 4] {
     [x[0], x[1], x[2], x[3]]
+}
+
+/// Start-up work before the first request: none, except for tflite-rs's generic interpreter.
+#[cfg(not(feature = "tflite-rs-generic"))]
+pub fn setup() {}
+
+/// tflite-rs's compiled plan, as the firmware's `compiled` feature embeds it.
+#[cfg(feature = "tflite-rs-compiled")]
+mod compiled {
+    /// The plan build.rs wrote (`Buffers`, `run`, the constant statics).
+    #[allow(dead_code, clippy::all)]
+    pub mod plan {
+        include!(concat!(env!("OUT_DIR"), "/compiled.rs"));
+    }
+
+    /// The plan's activations, in `.bss`.
+    pub static mut BUFFERS: plan::Buffers = plan::Buffers::new();
+}
+
+/// One inference of the compiled plan.
+#[cfg(feature = "tflite-rs-compiled")]
+#[inline(never)]
+pub fn infer(x: &[f32; 6]) -> [f32; 4] {
+    // SAFETY: one thread, no interrupts, and `infer` never re-enters itself: this is the only
+    // reference to BUFFERS while it lives.
+    let buffers = unsafe { &mut *core::ptr::addr_of_mut!(compiled::BUFFERS) };
+    compiled::plan::run(buffers, x)
+}
+
+/// tflite-rs's generic interpreter on the embedded file, as the firmware without `compiled`.
+#[cfg(feature = "tflite-rs-generic")]
+mod generic {
+    use core::mem::MaybeUninit;
+
+    use super::generated::{ARENA_SIZE, MODEL_OPERATORS, MODEL_TENSORS, PARAMETER_BYTES};
+    use tflite_rs::micro::{Interpreter, Model};
+
+    /// Bytes with the alignment the interpreter wants.
+    #[repr(C, align(16))]
+    pub struct Aligned<T: ?Sized>(pub T);
+
+    /// The model file build.rs copied.
+    pub static MODEL: Aligned<[u8; PARAMETER_BYTES]> =
+        Aligned(*include_bytes!(concat!(env!("OUT_DIR"), "/model.tflite")));
+    pub static mut ARENA: Aligned<[u8; ARENA_SIZE]> = Aligned([0; ARENA_SIZE]);
+    pub static mut VIEW: MaybeUninit<Model<'static, MODEL_TENSORS, MODEL_OPERATORS>> =
+        MaybeUninit::uninit();
+    pub static mut INTERPRETER: Option<
+        Interpreter<'static, 'static, MODEL_TENSORS, MODEL_OPERATORS>,
+    > = None;
+}
+
+/// Validates the embedded file and builds the interpreter (build.rs loaded the same bytes).
+#[cfg(feature = "tflite-rs-generic")]
+pub fn setup() {
+    use core::ptr::addr_of_mut;
+    // SAFETY: called once, from `main`, before any `infer`: the only references ever made to
+    // VIEW, ARENA and INTERPRETER are these, each made once.
+    unsafe {
+        let view = (*addr_of_mut!(generic::VIEW)).write(tflite_rs::micro::Model::empty());
+        if view.load(&generic::MODEL.0).is_err() {
+            return;
+        }
+        let arena: &'static mut [u8] = &mut (*addr_of_mut!(generic::ARENA)).0;
+        *addr_of_mut!(generic::INTERPRETER) = tflite_rs::micro::Interpreter::new(view, arena).ok();
+    }
+}
+
+/// One inference of the interpreter: the six features in, the four outputs out (float I/O;
+/// zeros when the set-up failed or the model's I/O is not float).
+#[cfg(feature = "tflite-rs-generic")]
+#[inline(never)]
+pub fn infer(x: &[f32; 6]) -> [f32; 4] {
+    // SAFETY: one thread, no interrupts, `infer` never re-enters itself, and `setup` has
+    // returned: this is the only reference to INTERPRETER while it lives.
+    let Some(it) = (unsafe { &mut *core::ptr::addr_of_mut!(generic::INTERPRETER) }) else {
+        return [0.0; 4];
+    };
+    let mut y = [0f32; 4];
+    let ok = match it.input_f32_mut(0) {
+        Ok(i) if i.len() == x.len() => {
+            i.copy_from_slice(x);
+            true
+        }
+        _ => false,
+    } && it.invoke().is_ok()
+        && match it.output_f32(0) {
+            Ok(o) if o.len() == y.len() => {
+                y.copy_from_slice(o);
+                true
+            }
+            _ => false,
+        };
+    if ok {
+        y
+    } else {
+        [0.0; 4]
+    }
 }
 
 /// The plainest correct forward pass: f32, one multiply-add at a time, TFLite's weight layout.
