@@ -19,6 +19,8 @@
 
 use core::fmt::{self, Write};
 use core::hint::black_box;
+use core::mem::MaybeUninit;
+use core::ptr::addr_of_mut;
 
 use crate::kinematics::{Axis, Frame, KinematicsError, Position, Robot, PAPER_DRUM_RADIUS};
 use crate::micro::{
@@ -667,6 +669,31 @@ impl<S: Solver> Service<S> {
             inference_stack: None,
             ik_bench: None,
         }
+    }
+
+    /// [`without_ik_bench`](Self::without_ik_bench) built directly in `slot` (a board's
+    /// `static`), field by field: the 128-byte line buffer is cleared where it lives instead of
+    /// being built on the start-up stack and copied (which put 140 bytes under the loader).
+    pub fn init_without_ik_bench(slot: &mut MaybeUninit<Self>, solver: S) -> &mut Self {
+        let p = slot.as_mut_ptr();
+        // SAFETY: `p` points to `slot`, valid for writes and aligned for `Self`; each field is
+        // written exactly once through a raw pointer (no reference to uninitialised memory is
+        // made), so after the four writes the whole value is initialised.
+        unsafe {
+            addr_of_mut!((*p).solver).write(solver);
+            addr_of_mut!((*p).lines).write(LineBuffer::new());
+            addr_of_mut!((*p).inference_stack).write(None);
+            addr_of_mut!((*p).ik_bench).write(None);
+            slot.assume_init_mut()
+        }
+    }
+
+    /// [`new`](Self::new) built directly in `slot`, as
+    /// [`init_without_ik_bench`](Self::init_without_ik_bench).
+    pub fn init(slot: &mut MaybeUninit<Self>, solver: S) -> &mut Self {
+        let service = Self::init_without_ik_bench(slot, solver);
+        service.ik_bench = Some(bench_ik);
+        service
     }
 
     /// The model.

@@ -575,3 +575,29 @@ fn the_f32_target_check_agrees_with_the_analytic_kinematics() {
         "{accepted} / {refused}"
     );
 }
+
+/// A service built in place (the firmware's start-up, `Service::init*` into a static) answers
+/// byte for byte as one built by value, `bench ik` included or refused alike.
+#[test]
+fn a_service_built_in_place_answers_as_one_built_by_value() {
+    let requests: &[u8] = b"1,1,1,3,3,3\n0.5,2,0.5,1.5,4,2;bench 3\nbench ik 2\nnope\n";
+    let serve = |service: &mut Service<Analytic>| {
+        let mut board = FakeBoard {
+            counter: true,
+            stack_probes: 0,
+        };
+        let mut out = String::new();
+        serve_bytes(service, requests, &mut board, &mut out).unwrap();
+        out
+    };
+    let solver = || Analytic { calls: 0 };
+    let mut slot = Box::new(std::mem::MaybeUninit::uninit());
+    let with_ik = serve(Service::init(&mut slot, solver()));
+    assert_eq!(with_ik, serve(&mut Service::new(solver())));
+    assert!(with_ik.contains("bench ik n=2 "), "{with_ik}");
+    let mut slot = Box::new(std::mem::MaybeUninit::uninit());
+    let without = serve(Service::init_without_ik_bench(&mut slot, solver()));
+    assert_eq!(without, serve(&mut Service::without_ik_bench(solver())));
+    assert_ne!(without, with_ik);
+    assert_eq!(without.lines().count(), with_ik.lines().count());
+}

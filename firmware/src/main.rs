@@ -89,14 +89,16 @@ static mut SERVICE: MaybeUninit<EmbeddedService> = MaybeUninit::uninit();
 #[allow(clippy::mut_from_ref)]
 fn start(uart: &mut board::Uart) -> &'static mut EmbeddedService {
     let solver = solver(uart);
-    // `bench ik` (the measurement's analytic-IK floor) only in builds that ask for it.
-    #[cfg(feature = "ik-bench")]
-    let service = Service::new(solver);
-    #[cfg(not(feature = "ik-bench"))]
-    let service = Service::without_ik_bench(solver);
     // SAFETY: `start` runs once, from `main`, before any other use of SERVICE; the only
     // reference ever made to it is this one, which `main` keeps.
-    unsafe { (*addr_of_mut!(SERVICE)).write(service) }
+    let slot = unsafe { &mut *addr_of_mut!(SERVICE) };
+    // `bench ik` (the measurement's analytic-IK floor) only in builds that ask for it. Built
+    // in place: the line buffer is never on this frame.
+    #[cfg(feature = "ik-bench")]
+    let init = Service::init;
+    #[cfg(not(feature = "ik-bench"))]
+    let init = Service::init_without_ik_bench;
+    init(slot, solver)
 }
 
 #[entry]

@@ -1285,7 +1285,7 @@ mod tests {
     #[test]
     fn float_layer_equals_the_interpreters_call() {
         let mut rng = Rng(0x2545_f491_4f6c_dd1d);
-        let mut f = |rng: &mut Rng| (rng.next() % 2001) as f32 / 250.0 - 4.0;
+        let f = |rng: &mut Rng| (rng.next() % 2001) as f32 / 250.0 - 4.0;
         for (in_dim, out_dim) in [(1usize, 1usize), (6, 100), (5, 4), (7, 9)] {
             let w32: Vec<f32> = (0..in_dim * out_dim).map(|_| f(&mut rng)).collect();
             let b32: Vec<f32> = (0..out_dim).map(|_| f(&mut rng)).collect();
