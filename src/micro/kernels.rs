@@ -254,7 +254,8 @@ fn for_each_batch<X, Y>(
 
 /// Float FULLY_CONNECTED: `out[b, c] = act(Σ_d in[b, d] · W[c, d] + bias[c])`, W row-major
 /// `[out_dim, in_dim]`. `input.len()` must be `batches · in_dim`, `output.len()` `batches · out_dim`.
-#[inline(never)]
+/// The same kernel as [`fully_connected_f32_layer`], the layer built on the caller's frame.
+#[inline]
 pub fn fully_connected_f32(
     input: &[f32],
     weights: FloatData<'_>,
@@ -264,12 +265,19 @@ pub fn fully_connected_f32(
     out_dim: usize,
     activation: FloatActivation,
 ) {
-    fc_f32(input, weights, bias, output, in_dim, out_dim, activation);
+    let layer = FloatLayer {
+        weights,
+        bias,
+        in_dim,
+        out_dim,
+        activation,
+    };
+    fully_connected_f32_layer(input, output, &layer);
 }
 
-/// A float FULLY_CONNECTED layer whose weights, bias, shape and activation are fixed at
-/// build time: a compiled plan's `static`, so a call passes one pointer for all of them (the
-/// enums and sizes are not copied onto the caller's frame for every call).
+/// A float FULLY_CONNECTED layer: its weights, bias, shape and activation. A compiled plan
+/// makes each of its layers a `static` of this, so a call passes one pointer for all of them
+/// (the enums and sizes are not copied onto the caller's frame for every call).
 #[derive(Debug, Clone, Copy)]
 pub struct FloatLayer<'w> {
     /// `[out_dim, in_dim]`, row-major.
@@ -284,33 +292,16 @@ pub struct FloatLayer<'w> {
     pub activation: FloatActivation,
 }
 
-/// [`fully_connected_f32`] on a [`FloatLayer`]: the same sums, bit for bit.
+/// [`fully_connected_f32`] on a [`FloatLayer`].
 #[inline(never)]
 pub fn fully_connected_f32_layer(input: &[f32], output: &mut [f32], layer: &FloatLayer<'_>) {
-    let l = *layer;
-    fc_f32(
-        input,
-        l.weights,
-        l.bias,
-        output,
-        l.in_dim,
-        l.out_dim,
-        l.activation,
-    );
-}
-
-/// The body of [`fully_connected_f32`] and [`fully_connected_f32_layer`] (a firmware links
-/// one of the two).
-#[inline(always)]
-fn fc_f32(
-    input: &[f32],
-    weights: FloatData<'_>,
-    bias: Option<FloatData<'_>>,
-    output: &mut [f32],
-    in_dim: usize,
-    out_dim: usize,
-    activation: FloatActivation,
-) {
+    let FloatLayer {
+        weights,
+        bias,
+        in_dim,
+        out_dim,
+        activation,
+    } = *layer;
     if in_dim == 0 || out_dim == 0 {
         return;
     }
@@ -1277,52 +1268,6 @@ mod tests {
                 each(c0 + r, a);
             }
             c = c0 + k;
-        }
-    }
-
-    /// A compiled plan's static layer gives the bits the interpreter's call gives, for
-    /// float32 and float16 weights, with and without bias, every activation, two batches.
-    #[test]
-    fn float_layer_equals_the_interpreters_call() {
-        let mut rng = Rng(0x2545_f491_4f6c_dd1d);
-        let f = |rng: &mut Rng| (rng.next() % 2001) as f32 / 250.0 - 4.0;
-        for (in_dim, out_dim) in [(1usize, 1usize), (6, 100), (5, 4), (7, 9)] {
-            let w32: Vec<f32> = (0..in_dim * out_dim).map(|_| f(&mut rng)).collect();
-            let b32: Vec<f32> = (0..out_dim).map(|_| f(&mut rng)).collect();
-            let half = |v: &[f32]| -> Vec<u8> {
-                v.iter()
-                    .flat_map(|&x| half::f16::from_f32(x).to_le_bytes())
-                    .collect()
-            };
-            let (w16, b16) = (half(&w32), half(&b32));
-            let x: Vec<f32> = (0..2 * in_dim).map(|_| f(&mut rng)).collect();
-            let cases = [
-                (FloatData::Native(&w32), Some(FloatData::Native(&b32[..]))),
-                (FloatData::Native(&w32), None),
-                (FloatData::Half(&w16), Some(FloatData::Half(&b16[..]))),
-            ];
-            for (weights, bias) in cases {
-                for activation in [
-                    FloatActivation::None,
-                    FloatActivation::Relu,
-                    FloatActivation::ReluN1To1,
-                    FloatActivation::Relu6,
-                ] {
-                    let mut want = vec![0f32; 2 * out_dim];
-                    fully_connected_f32(&x, weights, bias, &mut want, in_dim, out_dim, activation);
-                    let layer = FloatLayer {
-                        weights,
-                        bias,
-                        in_dim,
-                        out_dim,
-                        activation,
-                    };
-                    let mut got = vec![f32::NAN; 2 * out_dim];
-                    fully_connected_f32_layer(&x, &mut got, &layer);
-                    let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-                    assert_eq!(bits(&got), bits(&want), "{in_dim}x{out_dim} {activation:?}");
-                }
-            }
         }
     }
 
