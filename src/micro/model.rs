@@ -453,8 +453,8 @@ struct ArenaBuffers<'x, 'a> {
     tensors: &'x mut [TensorMeta<'a>],
     inputs: &'x [u16],
     outputs: &'x [u16],
-    producer: &'x [Option<u16>],
-    last_use: &'x [Option<u16>],
+    producer: &'x [u16],
+    last_use: &'x [u16],
     scratch_sizes: &'x [u32],
     scratch_at: &'x mut [u32],
     n_ops: usize,
@@ -462,6 +462,14 @@ struct ArenaBuffers<'x, 'a> {
 
 /// Marks a buffer the planner has not placed yet.
 const UNPLACED: u32 = u32::MAX;
+
+/// No operator (no producer, no reader) in the loader's per-tensor operator indices.
+const NO_OP: u16 = u16::MAX;
+
+/// The operator index `i`, `None` for [`NO_OP`].
+fn op_index(i: u16) -> Option<usize> {
+    (i != NO_OP).then_some(usize::from(i))
+}
 
 impl planner::Buffers for ArenaBuffers<'_, '_> {
     fn count(&self) -> usize {
@@ -475,11 +483,11 @@ impl planner::Buffers for ArenaBuffers<'_, '_> {
             }
             let t = k as u16;
             let is_io = self.inputs.contains(&t) || self.outputs.contains(&t);
-            let first = self.producer[k].map_or(0, usize::from);
+            let first = op_index(self.producer[k]).unwrap_or(0);
             let last = if is_io {
                 self.n_ops
             } else {
-                self.last_use[k].map_or(first, usize::from).max(first)
+                op_index(self.last_use[k]).unwrap_or(first).max(first)
             };
             return Some(Request {
                 size: meta.bytes as usize,
@@ -645,11 +653,13 @@ impl<'a, const T: usize, const O: usize> Model<'a, T, O> {
             .vector(SUBGRAPH_OPERATORS, 4)
             .map_err(fb("SubGraph.operators"))?;
         let n_ops = ops_v.map_or(0, |v| v.len());
-        if n_ops > O {
+        // Operator indices are u16 below NO_OP.
+        let max_ops = O.min(usize::from(NO_OP));
+        if n_ops > max_ops {
             return Err(ModelError::TooMany {
                 what: "operators",
                 count: n_ops,
-                max: O,
+                max: max_ops,
             });
         }
         // Each operator goes into the view at once, its kernel chosen below; the kernel pass
@@ -671,8 +681,10 @@ impl<'a, const T: usize, const O: usize> Model<'a, T, O> {
         }
 
         // Data flow: every read after its write, one write per tensor.
-        let mut producer: [Option<u16>; T] = [None; T];
-        let mut last_use: [Option<u16>; T] = [None; T];
+        // Operator indices, NO_OP for none (u16, not Option<u16>: half the loader's frame for
+        // these two arrays, which are on the start-up stack).
+        let mut producer = [NO_OP; T];
+        let mut last_use = [NO_OP; T];
         for (i, op) in self.ops.iter().enumerate() {
             for &t in op.inputs() {
                 if t < 0 {
@@ -681,7 +693,7 @@ impl<'a, const T: usize, const O: usize> Model<'a, T, O> {
                 let t = t as usize;
                 let ok = is_constant(&self.tensors, t)
                     || inputs.contains(&(t as u16))
-                    || producer[t].is_some();
+                    || producer[t] != NO_OP;
                 if !ok {
                     return Err(ModelError::Dataflow {
                         op: i,
@@ -689,14 +701,14 @@ impl<'a, const T: usize, const O: usize> Model<'a, T, O> {
                         reason: "read before any operator writes it",
                     });
                 }
-                last_use[t] = Some(i as u16);
+                last_use[t] = i as u16;
             }
             let t = op.output as usize;
             let reason = if is_constant(&self.tensors, t) {
                 Some("an operator writes a constant tensor")
             } else if inputs.contains(&(t as u16)) {
                 Some("an operator writes a graph input")
-            } else if producer[t].is_some() {
+            } else if producer[t] != NO_OP {
                 Some("written by two operators")
             } else if op.inputs().contains(&(t as i32)) {
                 Some("an operator reads its own output")
@@ -710,11 +722,11 @@ impl<'a, const T: usize, const O: usize> Model<'a, T, O> {
                     reason,
                 });
             }
-            producer[t] = Some(i as u16);
+            producer[t] = i as u16;
         }
         for &t in outputs.iter() {
             let t = t as usize;
-            if producer[t].is_none() && !inputs.contains(&(t as u16)) {
+            if producer[t] == NO_OP && !inputs.contains(&(t as u16)) {
                 return Err(ModelError::Dataflow {
                     op: n_ops,
                     tensor: t,
@@ -765,7 +777,7 @@ impl<'a, const T: usize, const O: usize> Model<'a, T, O> {
 
         // Arena tensors: graph inputs and everything an operator writes; not placed yet.
         for (t, meta) in self.tensors.iter_mut().enumerate() {
-            let used = inputs.contains(&(t as u16)) || producer[t].is_some();
+            let used = inputs.contains(&(t as u16)) || producer[t] != NO_OP;
             if matches!(meta.location, Location::Unused) && used {
                 meta.location = Location::Arena { offset: UNPLACED };
             }
