@@ -799,11 +799,12 @@ pub enum WeightScales<'a> {
 /// each input row is quantized to int8 (`scratch`, `in_dim` bytes), multiplied in integers
 /// by the weights, and scaled back: `out = bias + (f32)(Σ W·q − rowsum·zp) · (sf · s_w)`,
 /// then the activation. An input that is zero everywhere gives `act(bias)`.
+/// The layer is built on the caller's frame and passed by one pointer (see [`HybridFc`]).
 #[allow(clippy::too_many_arguments)]
-#[inline(never)]
+#[inline]
 pub fn fully_connected_hybrid<'a>(
     input: &[f32],
-    weights: &[i8],
+    weights: &'a [i8],
     scales: WeightScales<'a>,
     bias: Option<FloatData<'a>>,
     output: &mut [f32],
@@ -813,6 +814,55 @@ pub fn fully_connected_hybrid<'a>(
     mode: InputQuantization,
     activation: FloatActivation,
 ) {
+    let layer = HybridFc {
+        weights,
+        scales,
+        bias,
+        in_dim,
+        out_dim,
+        mode,
+        activation,
+    };
+    fully_connected_hybrid_layer(input, output, scratch, &layer);
+}
+
+/// A hybrid FULLY_CONNECTED layer (int8 weights, float activations) as
+/// [`fully_connected_hybrid_layer`] takes it.
+#[derive(Clone, Copy, Debug)]
+pub struct HybridFc<'a> {
+    /// `[out_dim, in_dim]`, row-major.
+    pub weights: &'a [i8],
+    /// The weights' scales.
+    pub scales: WeightScales<'a>,
+    /// `out_dim` float values, or none.
+    pub bias: Option<FloatData<'a>>,
+    /// Inputs per batch row.
+    pub in_dim: usize,
+    /// Outputs per batch row.
+    pub out_dim: usize,
+    /// How each input row is quantized.
+    pub mode: InputQuantization,
+    /// The fused activation.
+    pub activation: FloatActivation,
+}
+
+/// [`fully_connected_hybrid`] on a [`HybridFc`]; `scratch` holds one quantized input row.
+#[inline(never)]
+pub fn fully_connected_hybrid_layer(
+    input: &[f32],
+    output: &mut [f32],
+    scratch: &mut [i8],
+    layer: &HybridFc<'_>,
+) {
+    let HybridFc {
+        weights,
+        scales,
+        bias,
+        in_dim,
+        out_dim,
+        mode,
+        activation,
+    } = *layer;
     if in_dim == 0 || out_dim == 0 || scratch.len() < in_dim {
         return;
     }
