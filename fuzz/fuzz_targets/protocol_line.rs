@@ -34,6 +34,9 @@ fn models() -> &'static [Model<'static>] {
     })
 }
 
+/// Most inferences (model or analytic IK) one input may ask `bench` to run for real.
+const RUN_BUDGET: u64 = 2_000;
+
 /// How the host platform answers the instruction counter.
 #[derive(Clone, Copy, PartialEq)]
 enum Counter {
@@ -79,17 +82,6 @@ fuzz_target!(|data: &[u8]| {
         return;
     };
     let model = &models()[usize::from(mode & 3) % MODELS.len()];
-    let counter = match (mode >> 2) % 3 {
-        0 => Counter::Absent,
-        1 => Counter::Runs,
-        _ => Counter::Skips,
-    };
-    let mut arena = vec![0u8; model.arena_size()];
-    let interp = Interpreter::new(model, &mut arena).expect("arena_size() suffices");
-    let solver = MicroSolver::new(interp, "fuzz").expect("a 6-in 4-out fixture");
-    let mut service = Service::new(solver);
-    let mut out = String::new();
-    serve_bytes(&mut service, stream, &mut Host { counter }, &mut out).expect("String never fails");
 
     // The independent view of the stream: lines end at ';' or '\n'; a trailing partial line
     // is still buffered and gets no answer.
@@ -107,6 +99,34 @@ fuzz_target!(|data: &[u8]| {
             Err(_) => expected.push(None),
         }
     }
+
+    let mut counter = match (mode >> 2) % 3 {
+        0 => Counter::Absent,
+        1 => Counter::Runs,
+        _ => Counter::Skips,
+    };
+    // `bench N` / `bench ik N` with a counter that runs the work does N real calls (N up to
+    // MAX_BENCH_RUNS, as the board allows): over a budget the counter skips the work instead,
+    // so one valid but long input cannot take the whole run (a 10 s timeout found
+    // `bench 86200`, fuzz/seeds/protocol_line/timeout-bench-86200). The answers are checked
+    // the same way either way.
+    let runs: u64 = expected
+        .iter()
+        .map(|r| match r {
+            Some(Request::Bench { runs } | Request::BenchIk { runs }) => u64::from(*runs),
+            _ => 0,
+        })
+        .sum();
+    if counter == Counter::Runs && runs > RUN_BUDGET {
+        counter = Counter::Skips;
+    }
+
+    let mut arena = vec![0u8; model.arena_size()];
+    let interp = Interpreter::new(model, &mut arena).expect("arena_size() suffices");
+    let solver = MicroSolver::new(interp, "fuzz").expect("a 6-in 4-out fixture");
+    let mut service = Service::new(solver);
+    let mut out = String::new();
+    serve_bytes(&mut service, stream, &mut Host { counter }, &mut out).expect("String never fails");
     assert!(
         out.is_empty() || out.ends_with('\n'),
         "unterminated answer {out:?}"
