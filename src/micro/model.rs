@@ -785,7 +785,6 @@ impl<'a, const T: usize, const O: usize> Model<'a, T, O> {
 
         // Kernels.
         let mut scratch_sizes = [0u32; O];
-        let mut per_channel = [0u32; O];
         if let Some(ops_v) = ops_v {
             for i in 0..n_ops {
                 if folded[i] {
@@ -814,14 +813,8 @@ impl<'a, const T: usize, const O: usize> Model<'a, T, O> {
                     tensors: &self.tensors,
                 };
                 let kernel = select_kernel(&p, i, &op)?;
-                match kernel {
-                    Kernel::FcHybrid { fc, .. } => scratch_sizes[i] = fc.in_dim,
-                    Kernel::FcI8 {
-                        fc,
-                        requant: Requant::PerChannel { .. },
-                        ..
-                    } => per_channel[i] = fc.out_dim,
-                    _ => {}
+                if let Kernel::FcHybrid { fc, .. } = kernel {
+                    scratch_sizes[i] = fc.in_dim;
                 }
                 if let Some(plan) = self.ops.get_mut(i) {
                     plan.kernel = kernel;
@@ -854,12 +847,17 @@ impl<'a, const T: usize, const O: usize> Model<'a, T, O> {
                 cursor += 256;
             }
         }
-        for (i, &n) in per_channel.iter().enumerate().take(n_ops) {
-            if n == 0 {
+        for op in self.ops.iter_mut() {
+            let Kernel::FcI8 {
+                fc,
+                requant: requant @ Requant::PerChannel { .. },
+                ..
+            } = &mut op.kernel
+            else {
                 continue;
-            }
-            let n = n as usize;
-            if let Kernel::FcI8 { requant, .. } = &mut self.ops[i].kernel {
+            };
+            let n = fc.out_dim as usize;
+            if n > 0 {
                 let multipliers_at = cursor as u32;
                 let shifts_at = (cursor + 4 * n) as u32;
                 *requant = Requant::PerChannel {
