@@ -87,6 +87,23 @@ macro_rules! scaled_four {
     };
 }
 
+/// One value of [`quantize_loop`], in register `$r` (an operand such as `"{a}"`) holding
+/// `F = trunc(2y)`: `F − trunc(F / 2)` (round half away), plus `{zp}`, saturated to int8;
+/// `{t}` is scratch.
+#[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
+// One instruction a line (rustfmt would put each piece of the `concat!` on its own).
+#[rustfmt::skip]
+macro_rules! round_offset_sat8 {
+    ($r:literal) => {
+        concat!(
+            "add {t}, ", $r, ", ", $r, ", lsr #31\n",
+            "sub ", $r, ", ", $r, ", {t}, asr #1\n",
+            "add ", $r, ", ", $r, ", {zp}\n",
+            "ssat ", $r, ", #8, ", $r,
+        )
+    };
+}
+
 /// The loop of [`quantize_i8`] and [`quantize_i16`]'s word-by-word path: four values a pass
 /// (VLDM, VMUL by `inv`, VCVT to fixed point with one fraction bit: `F = trunc(2y)`,
 /// saturating, NaN → 0), then per value in integers `F − trunc(F / 2)`, plus zp, SSAT to
@@ -97,26 +114,14 @@ macro_rules! quantize_loop {
         core::arch::asm!(
             scaled_four!(),
             "vmov {a}, {b}, s0, s1",
-            "add {t}, {a}, {a}, lsr #31",
-            "sub {a}, {a}, {t}, asr #1",
-            "add {a}, {a}, {zp}",
-            "ssat {a}, #8, {a}",
+            round_offset_sat8!("{a}"),
             $store_a,
-            "add {t}, {b}, {b}, lsr #31",
-            "sub {b}, {b}, {t}, asr #1",
-            "add {b}, {b}, {zp}",
-            "ssat {b}, #8, {b}",
+            round_offset_sat8!("{b}"),
             $store_b,
             "vmov {a}, {b}, s2, s3",
-            "add {t}, {a}, {a}, lsr #31",
-            "sub {a}, {a}, {t}, asr #1",
-            "add {a}, {a}, {zp}",
-            "ssat {a}, #8, {a}",
+            round_offset_sat8!("{a}"),
             $store_a,
-            "add {t}, {b}, {b}, lsr #31",
-            "sub {b}, {b}, {t}, asr #1",
-            "add {b}, {b}, {zp}",
-            "ssat {b}, #8, {b}",
+            round_offset_sat8!("{b}"),
             $store_b,
             "subs {k}, {k}, #1",
             "bne 2b",
