@@ -38,12 +38,35 @@ pub fn round_half_away_f64(x: f64) -> f64 {
 /// Splits a positive real multiplier into a Q31 mantissa and a power-of-two exponent
 /// (`M ≈ multiplier · 2^(shift − 31)`), as TFLite's `QuantizeMultiplier` does.
 /// A positive shift is a left shift. Zero, and multipliers below 2^-32, give `(0, 0)`.
+///
+/// TFLite computes `round(frexp(real).q · 2^31)` in `double`. Both steps are exact on the
+/// IEEE fields (`q` is the 53-bit significand over 2^53, the product a shift by 2^31), so
+/// this takes them from the bits in integer arithmetic: the same results, with no software
+/// floating point on a board without a double-precision FPU (a model's loader calls this
+/// once per quantized operator).
 pub fn quantize_multiplier(real: f64) -> (i32, i32) {
     if real == 0.0 || !real.is_finite() {
         return (0, 0);
     }
-    let (q, mut shift) = libm::frexp(real);
-    let mut q_fixed = round_half_away_f64(q * (1u64 << 31) as f64) as i64;
+    let bits = real.to_bits();
+    let biased = ((bits >> 52) & 0x7ff) as i32;
+    let fraction = bits & ((1u64 << 52) - 1);
+    // |real| = significand · 2^(shift − 53) with the significand in [2^52, 2^53), which is
+    // frexp's q = significand / 2^53 in [0.5, 1) and exponent `shift`.
+    let (significand, mut shift) = if biased == 0 {
+        // Subnormal (fraction ≠ 0, as real ≠ 0): normalised, as frexp does.
+        let lead = fraction.leading_zeros() - 11;
+        (fraction << lead, -1021 - lead as i32)
+    } else {
+        (fraction | 1u64 << 52, biased - 1022)
+    };
+    // q · 2^31 = significand / 2^22, rounded half away from zero (the sign applied after).
+    let magnitude = ((significand + (1u64 << 21)) >> 22) as i64;
+    let mut q_fixed = if bits >> 63 == 0 {
+        magnitude
+    } else {
+        -magnitude
+    };
     if q_fixed == 1i64 << 31 {
         q_fixed /= 2;
         shift += 1;
@@ -150,6 +173,78 @@ mod tests {
         assert_eq!(quantize_multiplier(0.0), (0, 0));
         // Below 2^-32 the multiplier flushes to zero.
         assert_eq!(quantize_multiplier(1e-12), (0, 0));
+    }
+
+    /// TFLite's `QuantizeMultiplier` as written there, in `double`: `frexp`, then
+    /// `round(q · 2^31)`, then the same renormalising and clamping.
+    fn quantize_multiplier_in_f64(real: f64) -> (i32, i32) {
+        if real == 0.0 || !real.is_finite() {
+            return (0, 0);
+        }
+        let (q, mut shift) = libm::frexp(real);
+        let mut q_fixed = libm::round(q * (1u64 << 31) as f64) as i64;
+        if q_fixed == 1i64 << 31 {
+            q_fixed /= 2;
+            shift += 1;
+        }
+        if shift < -31 {
+            shift = 0;
+            q_fixed = 0;
+        }
+        if shift > 30 {
+            shift = 30;
+            q_fixed = (1i64 << 31) - 1;
+        }
+        (q_fixed as i32, shift)
+    }
+
+    #[test]
+    fn multiplier_from_the_bits_equals_the_double_arithmetic() {
+        let mut cases: std::vec::Vec<f64> = std::vec![
+            f64::MIN_POSITIVE,
+            f64::MIN_POSITIVE / 3.0,
+            f64::from_bits(1),
+            f64::MAX,
+            2f64.powi(-32),
+            2f64.powi(-33),
+            2f64.powi(-32) * (1.0 - 2f64.powi(-30)),
+            2f64.powi(30),
+            2f64.powi(31),
+            1.0 - 2f64.powi(-33),
+            1.0 - 2f64.powi(-32),
+            1.0 - 2f64.powi(-31),
+            -0.75,
+            -(1.0 - 2f64.powi(-40)),
+        ];
+        // Significands whose 22 dropped bits are exactly a tie, one below and one above,
+        // at exponents across the whole range; and pseudo-random bit patterns.
+        for e in [-1100, -1060, -40, -33, -31, -8, -1, 0, 1, 29, 30, 31, 40] {
+            for low in [(1u64 << 21) - 1, 1 << 21, (1 << 21) + 1, (1 << 22) - 1] {
+                for high in [0u64, 1, 0x5_5555_5555, (1 << 30) - 1] {
+                    let m = (1u64 << 52) | (high << 22) | low;
+                    let v = m as f64 * 2f64.powi(e - 52);
+                    cases.push(v);
+                    cases.push(-v);
+                }
+            }
+        }
+        let mut x = 0x9e37_79b9_7f4a_7c15u64;
+        for _ in 0..200_000 {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            cases.push(f64::from_bits(x));
+            // And ordinary multipliers (s_x · s_w / s_y lies near 2^-10 .. 1).
+            cases.push(f64::from_bits((x >> 12) | (1013u64 << 52)));
+        }
+        for v in cases {
+            assert_eq!(
+                quantize_multiplier(v),
+                quantize_multiplier_in_f64(v),
+                "{v:e} ({:#x})",
+                v.to_bits()
+            );
+        }
     }
 
     #[test]
