@@ -39,8 +39,17 @@ impl Solver for CompiledSolver {
 /// This build's solver type.
 pub type EmbeddedSolver = CompiledSolver;
 
-/// The compiled plan, wrapped for the protocol. Called once, from `main`.
-pub fn solver(_uart: &mut board::Uart) -> CompiledSolver {
+/// Nothing to validate on the board: build.rs compiled the model.
+#[derive(Clone, Copy)]
+pub struct Prepared;
+
+/// Nothing to do before `start` (the generic build validates its model here).
+pub fn prepare(_uart: &mut board::Uart) -> Prepared {
+    Prepared
+}
+
+/// The compiled plan, wrapped for the protocol. Called once, from `start`.
+pub fn solver(_uart: &mut board::Uart, _prepared: Prepared) -> CompiledSolver {
     // SAFETY: `main` calls this once and never returns, so this is the only reference to
     // BUFFERS ever made.
     let buffers = unsafe { &mut *addr_of_mut!(BUFFERS) };

@@ -26,9 +26,14 @@ type EmbeddedModel = Model<'static, MODEL_TENSORS, MODEL_OPERATORS>;
 /// `Model::load` fills it in place, so it is never built on the stack and copied.
 static mut MODEL_VIEW: MaybeUninit<EmbeddedModel> = MaybeUninit::uninit();
 
+/// What `main` hands from [`prepare`] to [`solver`]: the validated model view.
+pub type Prepared = &'static EmbeddedModel;
+
 /// Validates the embedded model (build.rs already did, with the same code) into `MODEL_VIEW`.
+/// Called once, from `main`, before `start`: the loader's frames lie directly under `main`'s,
+/// not under `start`'s too (which holds the solver it builds).
 #[inline(never)]
-fn load_model(uart: &mut board::Uart) -> &'static EmbeddedModel {
+pub fn prepare(uart: &mut board::Uart) -> Prepared {
     // SAFETY: called once, from `main`, before any other use of MODEL_VIEW; the only
     // reference ever made to it is this one, shared from here on.
     let view = unsafe { (*addr_of_mut!(MODEL_VIEW)).write(Model::empty()) };
@@ -50,11 +55,10 @@ fn load_model(uart: &mut board::Uart) -> &'static EmbeddedModel {
 /// This build's solver type.
 pub type EmbeddedSolver = MicroSolver<'static, 'static, MODEL_TENSORS, MODEL_OPERATORS>;
 
-/// The interpreter on the embedded model, wrapped for the protocol. Called once, from `main`.
-/// Validation and the interpreter's set-up are separate out-of-line calls, so their frames
-/// never add up.
-pub fn solver(uart: &mut board::Uart) -> EmbeddedSolver {
-    let model = load_model(uart);
+/// The interpreter on the validated model, wrapped for the protocol. Called once, from
+/// `start`. Validation ([`prepare`]) and the interpreter's set-up are separate out-of-line
+/// calls, so their frames never add up.
+pub fn solver(uart: &mut board::Uart, model: Prepared) -> EmbeddedSolver {
     build(model, uart)
 }
 

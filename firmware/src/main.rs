@@ -25,16 +25,17 @@ use cortex_m_rt::entry;
 use tflite_rs::protocol::Service;
 
 // The model's solver for the protocol: the generic interpreter on the embedded .tflite, or
-// (feature `compiled`) the plan build.rs compiled from it. Each gives `solver` and `MODEL_NAME`.
+// (feature `compiled`) the plan build.rs compiled from it. Each gives `prepare` (run first, from
+// `main`), `solver` and `MODEL_NAME`.
 #[cfg(not(feature = "compiled"))]
 mod generic;
 #[cfg(not(feature = "compiled"))]
-use generic::{solver, EmbeddedSolver, MODEL_NAME};
+use generic::{prepare, solver, EmbeddedSolver, Prepared, MODEL_NAME};
 
 #[cfg(feature = "compiled")]
 mod compiled;
 #[cfg(feature = "compiled")]
-use compiled::{solver, EmbeddedSolver, MODEL_NAME};
+use compiled::{prepare, solver, EmbeddedSolver, Prepared, MODEL_NAME};
 
 /// `ready board=… model=… <calibration>`, written without `core::fmt` (out of line: not on
 /// `main`'s frame while serving).
@@ -87,8 +88,8 @@ static mut SERVICE: MaybeUninit<EmbeddedService> = MaybeUninit::uninit();
 #[inline(never)]
 // The `&'static mut` is SERVICE's, not borrowed from `uart`.
 #[allow(clippy::mut_from_ref)]
-fn start(uart: &mut board::Uart) -> &'static mut EmbeddedService {
-    let solver = solver(uart);
+fn start(uart: &mut board::Uart, prepared: Prepared) -> &'static mut EmbeddedService {
+    let solver = solver(uart, prepared);
     // SAFETY: `start` runs once, from `main`, before any other use of SERVICE; the only
     // reference ever made to it is this one, which `main` keeps.
     let slot = unsafe { &mut *addr_of_mut!(SERVICE) };
@@ -104,7 +105,8 @@ fn start(uart: &mut board::Uart) -> &'static mut EmbeddedService {
 #[entry]
 fn main() -> ! {
     let (mut uart, mut platform) = board::init();
-    let service = start(&mut uart);
+    let prepared = prepare(&mut uart);
+    let service = start(&mut uart, prepared);
     memory::start_up_done();
 
     let _ = banner(&mut uart, &platform);

@@ -455,9 +455,9 @@ struct ArenaBuffers<'x, 'a> {
     outputs: &'x [u16],
     producer: &'x [u16],
     last_use: &'x [u16],
-    scratch_sizes: &'x [u32],
-    scratch_at: &'x mut [u32],
-    n_ops: usize,
+    /// The operators: a hybrid FC's scratch row (its input length) is a buffer, placed into
+    /// the kernel's `scratch` (UNPLACED until then).
+    ops: &'x mut [OpPlan],
 }
 
 /// Marks a buffer the planner has not placed yet.
@@ -473,7 +473,7 @@ fn op_index(i: u16) -> Option<usize> {
 
 impl planner::Buffers for ArenaBuffers<'_, '_> {
     fn count(&self) -> usize {
-        self.tensors.len() + self.n_ops
+        self.tensors.len() + self.ops.len()
     }
 
     fn request(&self, k: usize) -> Option<Request> {
@@ -485,7 +485,7 @@ impl planner::Buffers for ArenaBuffers<'_, '_> {
             let is_io = self.inputs.contains(&t) || self.outputs.contains(&t);
             let first = op_index(self.producer[k]).unwrap_or(0);
             let last = if is_io {
-                self.n_ops
+                self.ops.len()
             } else {
                 op_index(self.last_use[k]).unwrap_or(first).max(first)
             };
@@ -496,13 +496,13 @@ impl planner::Buffers for ArenaBuffers<'_, '_> {
             });
         }
         let i = k - self.tensors.len();
-        match self.scratch_sizes[i] {
-            0 => None,
-            size => Some(Request {
-                size: size as usize,
+        match self.ops.get(i)?.kernel {
+            Kernel::FcHybrid { fc, .. } if fc.in_dim > 0 => Some(Request {
+                size: fc.in_dim as usize,
                 first: i,
                 last: i,
             }),
+            _ => None,
         }
     }
 
@@ -512,7 +512,10 @@ impl planner::Buffers for ArenaBuffers<'_, '_> {
                 Location::Arena { offset } => offset,
                 _ => UNPLACED,
             },
-            None => self.scratch_at[k - self.tensors.len()],
+            None => match self.ops.get(k - self.tensors.len()).map(|op| op.kernel) {
+                Some(Kernel::FcHybrid { scratch, .. }) => scratch,
+                _ => UNPLACED,
+            },
         };
         (at != UNPLACED).then_some(at as usize)
     }
@@ -525,7 +528,13 @@ impl planner::Buffers for ArenaBuffers<'_, '_> {
                     offset: offset as u32,
                 }
             }
-            None => self.scratch_at[k - n] = offset as u32,
+            None => {
+                if let Some(Kernel::FcHybrid { scratch, .. }) =
+                    self.ops.get_mut(k - n).map(|op| &mut op.kernel)
+                {
+                    *scratch = offset as u32;
+                }
+            }
         }
     }
 }
@@ -567,39 +576,43 @@ impl<'a, const T: usize, const O: usize> Model<'a, T, O> {
                 found: [bytes[4], bytes[5], bytes[6], bytes[7]],
             });
         }
-        let root = Table::root(bytes).map_err(fb("Model"))?;
-        let version = root.u32(MODEL_VERSION, 0).map_err(fb("Model.version"))?;
-        if version != 3 {
-            return Err(ModelError::UnsupportedVersion { found: version });
-        }
-        self.bytes = bytes;
-        self.description = root
-            .str(MODEL_DESCRIPTION)
-            .map_err(fb("Model.description"))?;
-        let codes = root
-            .vector(MODEL_OPERATOR_CODES, 4)
-            .map_err(fb("Model.operator_codes"))?;
-        let subgraphs = root
-            .vector(MODEL_SUBGRAPHS, 4)
-            .map_err(fb("Model.subgraphs"))?
-            .ok_or(ModelError::Missing {
-                field: "Model.subgraphs",
-            })?;
-        if subgraphs.len() == 0 {
-            return Err(ModelError::Missing {
-                field: "Model.subgraphs[0]",
-            });
-        }
-        let sg = subgraphs.table(0).map_err(fb("Model.subgraphs[0]"))?;
-        let buffers = root.vector(MODEL_BUFFERS, 4).map_err(fb("Model.buffers"))?;
-        // Every buffer must lie inside the file, also those no tensor uses (metadata): a
-        // truncated or damaged file is refused as a whole, as a FlatBuffers verifier would.
-        if let Some(bv) = &buffers {
-            for i in 0..bv.len() {
-                let b = bv.table(i).map_err(fb("Model.buffers[]"))?;
-                b.vector(BUFFER_DATA, 1).map_err(fb("Buffer.data"))?;
+        // The root's tables live only in this block (a board's start-up stack holds this
+        // frame): the loops below find the operator codes and buffers again from `bytes`.
+        let sg = {
+            let root = Table::root(bytes).map_err(fb("Model"))?;
+            let version = root.u32(MODEL_VERSION, 0).map_err(fb("Model.version"))?;
+            if version != 3 {
+                return Err(ModelError::UnsupportedVersion { found: version });
             }
-        }
+            self.bytes = bytes;
+            self.description = root
+                .str(MODEL_DESCRIPTION)
+                .map_err(fb("Model.description"))?;
+            root.vector(MODEL_OPERATOR_CODES, 4)
+                .map_err(fb("Model.operator_codes"))?;
+            let subgraphs = root
+                .vector(MODEL_SUBGRAPHS, 4)
+                .map_err(fb("Model.subgraphs"))?
+                .ok_or(ModelError::Missing {
+                    field: "Model.subgraphs",
+                })?;
+            if subgraphs.len() == 0 {
+                return Err(ModelError::Missing {
+                    field: "Model.subgraphs[0]",
+                });
+            }
+            let sg = subgraphs.table(0).map_err(fb("Model.subgraphs[0]"))?;
+            // Every buffer must lie inside the file, also those no tensor uses (metadata): a
+            // truncated or damaged file is refused as a whole, as a FlatBuffers verifier
+            // would.
+            if let Some(bv) = root.vector(MODEL_BUFFERS, 4).map_err(fb("Model.buffers"))? {
+                for i in 0..bv.len() {
+                    let b = bv.table(i).map_err(fb("Model.buffers[]"))?;
+                    b.vector(BUFFER_DATA, 1).map_err(fb("Buffer.data"))?;
+                }
+            }
+            sg
+        };
 
         if let Some(tv) = sg
             .vector(SUBGRAPH_TENSORS, 4)
@@ -612,6 +625,7 @@ impl<'a, const T: usize, const O: usize> Model<'a, T, O> {
                     max: T,
                 });
             }
+            let buffers = root_vector(bytes, MODEL_BUFFERS, "Model.buffers")?;
             for i in 0..tv.len() {
                 let t = tv.table(i).map_err(fb("SubGraph.tensors[]"))?;
                 let meta = parse_tensor(i, &t, buffers.as_ref())?;
@@ -666,6 +680,7 @@ impl<'a, const T: usize, const O: usize> Model<'a, T, O> {
         // reads the operator's options again rather than keep every parse on the stack
         // (about 50 bytes per operator).
         if let Some(ops_v) = ops_v {
+            let codes = root_vector(bytes, MODEL_OPERATOR_CODES, "Model.operator_codes")?;
             for i in 0..n_ops {
                 let t = ops_v.table(i).map_err(fb("SubGraph.operators[]"))?;
                 let op = parse_operator(i, &t, codes.as_ref(), n_tensors)?;
@@ -784,10 +799,9 @@ impl<'a, const T: usize, const O: usize> Model<'a, T, O> {
         }
 
         // Kernels.
-        let mut scratch_sizes = [0u32; O];
         if let Some(ops_v) = ops_v {
-            for i in 0..n_ops {
-                if folded[i] {
+            for (i, &is_folded) in folded.iter().enumerate().take(n_ops) {
+                if is_folded {
                     continue; // stays Kernel::Folded
                 }
                 // Read above already, without error: the same bytes give the same result.
@@ -813,32 +827,21 @@ impl<'a, const T: usize, const O: usize> Model<'a, T, O> {
                     tensors: &self.tensors,
                 };
                 let kernel = select_kernel(&p, i, &op)?;
-                if let Kernel::FcHybrid { fc, .. } = kernel {
-                    scratch_sizes[i] = fc.in_dim;
-                }
                 if let Some(plan) = self.ops.get_mut(i) {
                     plan.kernel = kernel;
                 }
             }
         }
 
-        // Lifetimes and the plan.
-        let mut scratch_at = [UNPLACED; O];
+        // Lifetimes and the plan (a hybrid FC's scratch row placed into its kernel).
         let planned = planner::plan_buffers(&mut ArenaBuffers {
             tensors: &mut self.tensors,
             inputs: &self.inputs,
             outputs: &self.outputs,
             producer: &producer,
             last_use: &last_use,
-            scratch_sizes: &scratch_sizes,
-            scratch_at: &mut scratch_at,
-            n_ops,
+            ops: &mut self.ops,
         });
-        for (op, &at) in self.ops.iter_mut().zip(scratch_at.iter()) {
-            if let Kernel::FcHybrid { scratch, .. } = &mut op.kernel {
-                *scratch = at;
-            }
-        }
         // Persistent data after the planned region.
         let mut cursor = planned.div_ceil(ARENA_ALIGN) * ARENA_ALIGN;
         for op in self.ops.iter_mut() {
@@ -950,6 +953,19 @@ impl Parsed<'_> {
     }
 }
 
+/// A vector field of the model's root table (already read once without error).
+fn root_vector<'a>(
+    bytes: &'a [u8],
+    slot: usize,
+    field: &'static str,
+) -> Result<Option<Vector<'a>>, ModelError> {
+    Table::root(bytes)
+        .map_err(fb("Model"))?
+        .vector(slot, 4)
+        .map_err(fb(field))
+}
+
+#[inline(always)]
 fn parse_tensor<'a>(
     index: usize,
     t: &Table<'a>,
@@ -1260,7 +1276,18 @@ fn parse_operator<'a>(
     })
 }
 
+/// The kernel of operator `i`, or why there is none. Each family is chosen out of line, so the
+/// loader's stack holds one family's frame (a fully connected operator's, usually).
 fn select_kernel(p: &Parsed<'_>, i: usize, op: &RawOp<'_>) -> Result<Kernel, ModelError> {
+    match op.code {
+        op::FULLY_CONNECTED => select_fc(p, i, op),
+        _ => select_other(p, i, op),
+    }
+}
+
+/// The kernel of an operator other than FULLY_CONNECTED.
+#[inline(never)]
+fn select_other(p: &Parsed<'_>, i: usize, op: &RawOp<'_>) -> Result<Kernel, ModelError> {
     let code = op.code;
     let bad = |reason: &'static str| ModelError::BadOperator {
         op: i,
@@ -1312,7 +1339,6 @@ fn select_kernel(p: &Parsed<'_>, i: usize, op: &RawOp<'_>) -> Result<Kernel, Mod
         }
     };
     match code {
-        op::FULLY_CONNECTED => select_fc(p, i, op),
         op::RELU | op::RELU6 | op::RELU_N1_TO_1 | op::LOGISTIC | op::TANH => {
             if ins.len() != 1 {
                 return Err(bad("must have exactly one input"));
@@ -1495,6 +1521,7 @@ fn int8_activation_range(a: FloatActivation, scale: f32, zp: i32) -> (i32, i32) 
     }
 }
 
+#[inline(never)]
 fn select_fc(p: &Parsed<'_>, i: usize, op: &RawOp<'_>) -> Result<Kernel, ModelError> {
     let code = op.code;
     let bad = |reason: &'static str| ModelError::BadOperator {
@@ -1607,7 +1634,8 @@ fn select_fc(p: &Parsed<'_>, i: usize, op: &RawOp<'_>) -> Result<Kernel, ModelEr
                     InputQuantization::Symmetric
                 },
                 per_channel,
-                scratch: 0,
+                // Placed by the planner.
+                scratch: UNPLACED,
             })
         }
         (I8, Some(I8), None | Some(I32), I8) => {
