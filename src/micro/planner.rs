@@ -47,6 +47,7 @@ pub trait Buffers {
 ///
 /// Buffers are taken largest first, ties in slot order, by selection rather than a sort: a
 /// plan has at most about a hundred buffers, and no sort routine is linked into firmware.
+#[inline(never)]
 pub fn plan_buffers(buffers: &mut impl Buffers) -> usize {
     let n = buffers.count();
     let mut total = 0usize;
