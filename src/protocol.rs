@@ -11,7 +11,7 @@
 //! | request | answer |
 //! |---|---|
 //! | `x,y,z,B,D,H` (metres: target, then frame breadth, depth, height) | `t0,t1,t2,t3` drum rotations in radians, shortest round-trip `f32` |
-//! | `info` | `info board=… model_bytes=… ops=… input=… output=… arena=… flash=… ram=… stack_peak=…` |
+//! | `info` | `info board=… model_bytes=… ops=… input=… output=… arena=… flash=… ram=… stack_peak=… stack_start_up=… stack_serving=…` |
 //! | `bench N` | `bench n=N instructions_per_inference=V` (the embedded model, N runs) |
 //! | `bench ik N` | `bench ik n=N instructions_per_call=V` (the analytic IK, the floor) |
 //!
@@ -621,6 +621,8 @@ pub struct MemoryReport {
     pub ram_static: u32,
     /// Deepest stack use since reset (stack painting), start-up (model validation) included.
     pub stack_peak: u32,
+    /// Deepest stack use during start-up (model validation and set-up), before serving.
+    pub stack_start_up: u32,
     /// Deepest stack use since start-up finished: what serving requests needs.
     pub stack_serving: u32,
 }
@@ -833,6 +835,7 @@ impl<S: Solver> Service<S> {
             (" flash=", memory.flash),
             (" ram_static=", memory.ram_static),
             (" stack_peak=", memory.stack_peak),
+            (" stack_start_up=", memory.stack_start_up),
             (" stack_serving=", memory.stack_serving),
             (" ram=", memory.ram_static.saturating_add(memory.stack_peak)),
         ] {

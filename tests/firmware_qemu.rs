@@ -50,6 +50,7 @@ impl Platform for Host {
             flash: 0,
             ram_static: 0,
             stack_peak: 0,
+            stack_start_up: 0,
             stack_serving: 0,
         }
     }
@@ -429,6 +430,15 @@ fn check(model_path: &Path, compiled: bool, allowance: f64) {
     );
     let inference_stack: u64 = field(&info, "inference_stack").unwrap().parse().unwrap();
     assert!(inference_stack > 0, "{info}");
+    // The peak since reset is the deeper of start-up and serving; serving holds an inference.
+    let stack = |key: &str| -> u64 { field(&info, key).unwrap().parse().unwrap() };
+    let (peak, start_up, serving) = (
+        stack("stack_peak"),
+        stack("stack_start_up"),
+        stack("stack_serving"),
+    );
+    assert!(start_up > 0 && serving > inference_stack, "{info}");
+    assert_eq!(peak, start_up.max(serving), "{info}");
 }
 
 /// The compiled firmware's other kernel calls: the authors' network with TANH and LOGISTIC

@@ -82,6 +82,7 @@ impl Platform for FakeBoard {
             flash: 30_000,
             ram_static: 4_000,
             stack_peak: 1_200,
+            stack_start_up: 1_200,
             stack_serving: 900,
         }
     }

@@ -111,6 +111,7 @@ pub fn report() -> MemoryReport {
         flash: (flash_end - flash_start) as u32,
         ram_static: (euninit - sdata) as u32,
         stack_peak: (stack_top - serving.min(start_up)) as u32,
+        stack_start_up: (stack_top - start_up.min(stack_top)) as u32,
         stack_serving: (stack_top - serving) as u32,
     }
 }

@@ -72,6 +72,7 @@ impl Platform for Host {
             flash: 1,
             ram_static: u32::MAX,
             stack_peak: u32::MAX,
+            stack_start_up: u32::MAX,
             stack_serving: u32::MAX,
         }
     }
