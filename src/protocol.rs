@@ -857,9 +857,12 @@ impl<S: Solver> Service<S> {
         platform: &mut dyn Platform,
     ) -> Result<Option<u64>, SolveError> {
         // One inference outside the counter: it must succeed, and it gives the stack probe.
-        let mut first = Ok([0f32; 4]);
+        // Only its error is kept (the answer is not needed, and this frame is above it).
+        let mut first = Ok(());
         let solver = &mut self.solver;
-        let stack = platform.stack_use(&mut || first = solver.solve(black_box(&BENCH_TARGETS[0])));
+        let stack = platform.stack_use(&mut || {
+            first = solver.solve(black_box(&BENCH_TARGETS[0])).map(|_| ());
+        });
         first?;
         if stack.is_some() {
             self.inference_stack = stack;
