@@ -69,48 +69,6 @@ fn carve<'x, const N: usize>(
     Some(slots.map(|s| s.unwrap_or_default()))
 }
 
-/// [`carve`] for three ranges: the third cut out first, the other two from the part before or
-/// after it ([`split2`] where both lie on one side).
-fn split3(
-    arena: &mut [u8],
-    a: Range<usize>,
-    b: Range<usize>,
-    c: Range<usize>,
-) -> Option<[&mut [u8]; 3]> {
-    if c.is_empty() {
-        let [a, b] = split2(arena, a, b)?;
-        return Some([a, b, &mut []]);
-    }
-    let (lo, rest) = arena.split_at_mut_checked(c.start)?;
-    let (mid, hi) = rest.split_at_mut_checked(c.len())?;
-    let side = |r: &Range<usize>| -> Option<bool> {
-        if r.is_empty() || r.end <= c.start {
-            Some(false)
-        } else if r.start >= c.end {
-            Some(true)
-        } else {
-            None
-        }
-    };
-    let shift = |r: Range<usize>| r.start - c.end..r.end - c.end;
-    let [a, b] = match (side(&a)?, side(&b)?) {
-        (false, false) => split2(lo, a, b)?,
-        (true, true) => split2(hi, shift(a), shift(b))?,
-        (false, true) => [slot(lo, a)?, slot(hi, shift(b))?],
-        (true, false) => [slot(hi, shift(a))?, slot(lo, b)?],
-    };
-    Some([a, b, mid])
-}
-
-/// `arena[r]`, empty for an empty range.
-fn slot(arena: &mut [u8], r: Range<usize>) -> Option<&mut [u8]> {
-    if r.is_empty() {
-        Some(&mut [])
-    } else {
-        arena.get_mut(r)
-    }
-}
-
 /// [`carve`] for two ranges, without sorting (`None` if both are non-empty and overlap, or
 /// one runs past the end).
 #[inline(always)]
@@ -522,10 +480,9 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
             self.range(fc.output as usize),
         );
         let sr = scratch as usize..scratch as usize + fc.in_dim as usize;
-        // A constant bias (the usual case) is not in the arena: x, y and the scratch row are
-        // three disjoint views, cut without the general carve's sort.
+        // A constant bias (the usual case) is not in the arena: x, y and the scratch row only.
         let [x, b, y, s] = if br.is_empty() {
-            let [x, y, s] = split3(&mut *self.arena, xr, yr, sr).ok_or(internal)?;
+            let [x, y, s] = carve(&mut *self.arena, [xr, yr, sr]).ok_or(internal)?;
             [x, &mut [][..], y, s]
         } else {
             carve(&mut *self.arena, [xr, br, yr, sr]).ok_or(internal)?
@@ -818,47 +775,5 @@ mod tests {
                 }
             }
         }
-    }
-
-    #[test]
-    fn split3_gives_what_carve_gives() {
-        let ranges = [
-            0..0,
-            0..4,
-            2..6,
-            4..8,
-            8..8,
-            5..5,
-            6..10,
-            9..12,
-            12..13,
-            0..12,
-            3..4,
-            10..12,
-            13..13,
-        ];
-        let mut compared = 0;
-        for a in ranges.iter() {
-            for b in ranges.iter() {
-                for c in ranges.iter() {
-                    let (mut m1, mut m2) = ([0u8; 12], [0u8; 12]);
-                    for (i, v) in m1.iter_mut().enumerate() {
-                        *v = i as u8;
-                    }
-                    m2.copy_from_slice(&m1);
-                    let r = carve(&mut m1, [a.clone(), b.clone(), c.clone()]);
-                    let s = split3(&mut m2, a.clone(), b.clone(), c.clone());
-                    match (r, s) {
-                        (Some([r0, r1, r2]), Some([s0, s1, s2])) => {
-                            assert_eq!((&*r0, &*r1, &*r2), (&*s0, &*s1, &*s2), "{a:?} {b:?} {c:?}");
-                            compared += 1;
-                        }
-                        (None, None) => {}
-                        (r, s) => panic!("{a:?} {b:?} {c:?}: carve {r:?}, split3 {s:?}"),
-                    }
-                }
-            }
-        }
-        assert!(compared > 100, "{compared}");
     }
 }
