@@ -53,7 +53,7 @@ pub fn quantize_multiplier(real: f64) -> (i32, i32) {
     let fraction = bits & ((1u64 << 52) - 1);
     // |real| = significand · 2^(shift − 53) with the significand in [2^52, 2^53), which is
     // frexp's q = significand / 2^53 in [0.5, 1) and exponent `shift`.
-    let (significand, mut shift) = if biased == 0 {
+    let (significand, shift) = if biased == 0 {
         // Subnormal (fraction ≠ 0, as real ≠ 0): normalised, as frexp does.
         let lead = fraction.leading_zeros() - 11;
         (fraction << lead, -1021 - lead as i32)
@@ -62,11 +62,18 @@ pub fn quantize_multiplier(real: f64) -> (i32, i32) {
     };
     // q · 2^31 = significand / 2^22, rounded half away from zero (the sign applied after).
     let magnitude = ((significand + (1u64 << 21)) >> 22) as i64;
-    let mut q_fixed = if bits >> 63 == 0 {
+    let q_fixed = if bits >> 63 == 0 {
         magnitude
     } else {
         -magnitude
     };
+    renormalise(q_fixed, shift)
+}
+
+/// The end of `QuantizeMultiplier`: a mantissa rounded up to 2^31 is halved (shift + 1), a
+/// multiplier below 2^-32 flushes to zero, and the shift is clamped to the 30 the
+/// single-rounding multiply supports.
+fn renormalise(mut q_fixed: i64, mut shift: i32) -> (i32, i32) {
     if q_fixed == 1i64 << 31 {
         q_fixed /= 2;
         shift += 1;
@@ -75,7 +82,6 @@ pub fn quantize_multiplier(real: f64) -> (i32, i32) {
         shift = 0;
         q_fixed = 0;
     }
-    // The single-rounding multiply supports left shifts up to 30.
     if shift > 30 {
         shift = 30;
         q_fixed = (1i64 << 31) - 1;
@@ -176,26 +182,14 @@ mod tests {
     }
 
     /// TFLite's `QuantizeMultiplier` as written there, in `double`: `frexp`, then
-    /// `round(q · 2^31)`, then the same renormalising and clamping.
+    /// `round(q · 2^31)`; the renormalising and clamping after are shared
+    /// ([`renormalise`], checked by the other tests here).
     fn quantize_multiplier_in_f64(real: f64) -> (i32, i32) {
         if real == 0.0 || !real.is_finite() {
             return (0, 0);
         }
-        let (q, mut shift) = libm::frexp(real);
-        let mut q_fixed = libm::round(q * (1u64 << 31) as f64) as i64;
-        if q_fixed == 1i64 << 31 {
-            q_fixed /= 2;
-            shift += 1;
-        }
-        if shift < -31 {
-            shift = 0;
-            q_fixed = 0;
-        }
-        if shift > 30 {
-            shift = 30;
-            q_fixed = (1i64 << 31) - 1;
-        }
-        (q_fixed as i32, shift)
+        let (q, shift) = libm::frexp(real);
+        renormalise(libm::round(q * (1u64 << 31) as f64) as i64, shift)
     }
 
     #[test]
