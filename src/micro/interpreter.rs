@@ -29,19 +29,18 @@ fn carve<'x, const N: usize>(
     arena: &'x mut [u8],
     ranges: [Range<usize>; N],
 ) -> Option<[&'x mut [u8]; N]> {
+    // The ranges' indices by start (insertion sort: N is at most four, and no sort routine
+    // gets linked), then one pass that cuts each non-empty range off the rest.
     let mut order = [0usize; N];
-    for (i, o) in order.iter_mut().enumerate() {
-        *o = i;
-    }
-    // Insertion sort by start: N is two or three, and no sort routine gets linked.
-    for k in 1..N {
+    for k in 0..N {
         let mut j = k;
-        while j > 0 && ranges[order[j - 1]].start > ranges[order[j]].start {
-            order.swap(j - 1, j);
+        while j > 0 && ranges[order[j - 1]].start > ranges[k].start {
+            order[j] = order[j - 1];
             j -= 1;
         }
+        order[j] = k;
     }
-    let mut slots: [Option<&'x mut [u8]>; N] = core::array::from_fn(|_| None);
+    let mut out: [&'x mut [u8]; N] = core::array::from_fn(|_| <&mut [u8]>::default());
     let mut rest: &'x mut [u8] = arena;
     let mut pos = 0usize;
     for &i in order.iter() {
@@ -49,24 +48,14 @@ fn carve<'x, const N: usize>(
         if r.is_empty() {
             continue;
         }
-        if r.start < pos {
-            return None;
-        }
-        let tail = core::mem::take(&mut rest);
-        let skip = r.start - pos;
-        if skip > tail.len() {
-            return None;
-        }
-        let (_, after) = tail.split_at_mut(skip);
-        if r.len() > after.len() {
-            return None;
-        }
-        let (mine, after) = after.split_at_mut(r.len());
-        slots[i] = Some(mine);
+        let skip = r.start.checked_sub(pos)?;
+        let (_, after) = core::mem::take(&mut rest).split_at_mut_checked(skip)?;
+        let (mine, after) = after.split_at_mut_checked(r.len())?;
+        out[i] = mine;
         rest = after;
         pos = r.end;
     }
-    Some(slots.map(|s| s.unwrap_or_default()))
+    Some(out)
 }
 
 /// [`carve`] for two ranges, without sorting (`None` if both are non-empty and overlap, or
@@ -775,5 +764,67 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// `carve` of three ranges against the definition: every non-empty range inside the
+    /// arena and no two of them overlapping give those slices (empty ranges empty ones);
+    /// anything else gives `None`.
+    #[test]
+    fn carve_of_three_is_the_definition() {
+        let ranges = [
+            0..0,
+            0..4,
+            2..6,
+            4..8,
+            8..8,
+            5..5,
+            6..10,
+            9..12,
+            12..13,
+            0..12,
+            3..4,
+            10..12,
+            13..13,
+        ];
+        let mut cut = 0;
+        for a in ranges.iter() {
+            for b in ranges.iter() {
+                for c in ranges.iter() {
+                    let rs = [a.clone(), b.clone(), c.clone()];
+                    let inside = rs.iter().all(|r| r.is_empty() || r.end <= 12);
+                    let disjoint = (0..3).all(|i| {
+                        (0..i).all(|j| {
+                            let (p, q) = (&rs[i], &rs[j]);
+                            p.is_empty() || q.is_empty() || p.end <= q.start || q.end <= p.start
+                        })
+                    });
+                    let mut m = [0u8; 12];
+                    for (i, v) in m.iter_mut().enumerate() {
+                        *v = i as u8;
+                    }
+                    let expected: std::vec::Vec<std::vec::Vec<u8>> = rs
+                        .iter()
+                        .map(|r| {
+                            if r.is_empty() {
+                                std::vec![]
+                            } else {
+                                m.get(r.clone()).map_or(std::vec![], |s| s.to_vec())
+                            }
+                        })
+                        .collect();
+                    match carve(&mut m, rs.clone()) {
+                        Some(got) => {
+                            assert!(inside && disjoint, "{rs:?}");
+                            for (g, e) in got.iter().zip(&expected) {
+                                assert_eq!(&g[..], &e[..], "{rs:?}");
+                            }
+                            cut += 1;
+                        }
+                        None => assert!(!(inside && disjoint), "{rs:?}"),
+                    }
+                }
+            }
+        }
+        assert!(cut > 100, "{cut}");
     }
 }
