@@ -732,27 +732,34 @@ impl<'m> ModelView<'m> {
 mod tests {
     use super::*;
 
+    /// Ranges over a 12-byte arena: empty ones (inside, at its end, past it), overlapping
+    /// and adjacent pairs, one running past the end, the whole arena.
+    const RANGES: [Range<usize>; 13] = [
+        0..0,
+        0..4,
+        2..6,
+        4..8,
+        8..8,
+        5..5,
+        6..10,
+        9..12,
+        12..13,
+        0..12,
+        3..4,
+        10..12,
+        13..13,
+    ];
+
+    /// A 12-byte arena whose byte `i` is `i`.
+    fn numbered() -> [u8; 12] {
+        core::array::from_fn(|i| i as u8)
+    }
+
     #[test]
     fn split2_gives_what_carve_gives() {
-        let ranges = [
-            0..0,
-            0..4,
-            2..6,
-            4..8,
-            8..8,
-            5..5,
-            6..10,
-            9..12,
-            12..13,
-            0..12,
-        ];
-        for a in ranges.iter() {
-            for b in ranges.iter() {
-                let (mut m1, mut m2) = ([0u8; 12], [0u8; 12]);
-                for (i, v) in m1.iter_mut().enumerate() {
-                    *v = i as u8;
-                }
-                m2.copy_from_slice(&m1);
+        for a in RANGES.iter() {
+            for b in RANGES.iter() {
+                let (mut m1, mut m2) = (numbered(), numbered());
                 let c = carve(&mut m1, [a.clone(), b.clone()]);
                 let s = split2(&mut m2, a.clone(), b.clone());
                 match (c, s) {
@@ -771,25 +778,10 @@ mod tests {
     /// anything else gives `None`.
     #[test]
     fn carve_of_three_is_the_definition() {
-        let ranges = [
-            0..0,
-            0..4,
-            2..6,
-            4..8,
-            8..8,
-            5..5,
-            6..10,
-            9..12,
-            12..13,
-            0..12,
-            3..4,
-            10..12,
-            13..13,
-        ];
         let mut cut = 0;
-        for a in ranges.iter() {
-            for b in ranges.iter() {
-                for c in ranges.iter() {
+        for a in RANGES.iter() {
+            for b in RANGES.iter() {
+                for c in RANGES.iter() {
                     let rs = [a.clone(), b.clone(), c.clone()];
                     let inside = rs.iter().all(|r| r.is_empty() || r.end <= 12);
                     let disjoint = (0..3).all(|i| {
@@ -798,10 +790,7 @@ mod tests {
                             p.is_empty() || q.is_empty() || p.end <= q.start || q.end <= p.start
                         })
                     });
-                    let mut m = [0u8; 12];
-                    for (i, v) in m.iter_mut().enumerate() {
-                        *v = i as u8;
-                    }
+                    let mut m = numbered();
                     let expected: std::vec::Vec<std::vec::Vec<u8>> = rs
                         .iter()
                         .map(|r| {
