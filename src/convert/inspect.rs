@@ -307,29 +307,37 @@ pub fn inspect(bytes: &[u8]) -> Result<Report, InspectError> {
     let description = Ctx::get("description", model.description())?.map(str::to_string);
 
     let buffers = Ctx::get("buffers", model.buffers())?;
-    let mut buffer_sizes: Vec<usize> = Vec::new();
+    // Each buffer's bytes: its `data` vector, or, where that is empty, the file-relative
+    // `offset`/`size` range (TF's layout for models over 2 GB; "valid only if > 1").
+    let mut buffer_bytes: Vec<&[u8]> = Vec::new();
     if let Some(bufs) = buffers {
         for (i, b) in bufs.iter().enumerate() {
             let b = Ctx::get(format!("buffers[{i}]"), b)?;
-            let data = Ctx::get(format!("buffers[{i}].data"), b.data())?;
+            let data = Ctx::get(format!("buffers[{i}].data"), b.data())?.unwrap_or(&[]);
+            let offset = Ctx::get(format!("buffers[{i}].offset"), b.offset())?;
             let size = Ctx::get(format!("buffers[{i}].size"), b.size())?;
-            let n = data.map_or(0, |d| d.len());
-            if n == 0 && size > 1 {
-                return Err(Ctx::invalid(
-                    format!("buffers[{i}]"),
-                    format!(
-                        "data stored outside the FlatBuffer (offset/size, {size} bytes): files over 2 GB are not supported"
-                    ),
-                ));
-            }
-            buffer_sizes.push(n);
+            let data = if data.is_empty() && offset > 1 && size > 0 {
+                let range = usize::try_from(offset)
+                    .ok()
+                    .zip(usize::try_from(size).ok())
+                    .and_then(|(o, n)| bytes.get(o..o.checked_add(n)?));
+                range.ok_or_else(|| {
+                    Ctx::invalid(
+                        format!("buffers[{i}]"),
+                        format!(
+                            "data outside the FlatBuffer (offset {offset}, size {size}) lies past the end of the file ({} bytes)",
+                            bytes.len()
+                        ),
+                    )
+                })?
+            } else {
+                data
+            };
+            buffer_bytes.push(data);
         }
     }
-    let buffer_data = |i: usize| -> Option<&[u8]> {
-        let bufs = model.buffers().ok()??;
-        let b = bufs.get(i)?.ok()?;
-        b.data().ok()?
-    };
+    let buffer_sizes: Vec<usize> = buffer_bytes.iter().map(|d| d.len()).collect();
+    let buffer_data = |i: usize| -> Option<&[u8]> { buffer_bytes.get(i).copied() };
 
     let mut metadata = Vec::new();
     let mut min_runtime_version = None;

@@ -56,6 +56,11 @@ pub struct Table<'a> {
 }
 
 impl<'a> Table<'a> {
+    /// The length of the whole buffer the table lies in (the file).
+    pub fn file_len(&self) -> usize {
+        self.buf.len()
+    }
+
     /// The root table of a finished buffer.
     pub fn root(buf: &'a [u8]) -> Result<Table<'a>> {
         let pos = follow(buf, 0)?;

@@ -37,6 +37,7 @@ const QUANT_DETAILS_TYPE: usize = 4;
 const QUANT_DIMENSION: usize = 6;
 const BUFFER_DATA: usize = 0;
 const BUFFER_OFFSET: usize = 1;
+const BUFFER_SIZE: usize = 2;
 const OPCODE_DEPRECATED_BUILTIN: usize = 0;
 const OPCODE_CUSTOM_CODE: usize = 1;
 const OPCODE_VERSION: usize = 2;
@@ -608,7 +609,10 @@ impl<'a, const T: usize, const O: usize> Model<'a, T, O> {
             if let Some(bv) = root.vector(MODEL_BUFFERS, 4).map_err(fb("Model.buffers"))? {
                 for i in 0..bv.len() {
                     let b = bv.table(i).map_err(fb("Model.buffers[]"))?;
-                    b.vector(BUFFER_DATA, 1).map_err(fb("Buffer.data"))?;
+                    let data = b.vector(BUFFER_DATA, 1).map_err(fb("Buffer.data"))?;
+                    if data.is_none_or(|d| d.len() == 0) {
+                        external_range(&b, i)?;
+                    }
                 }
             }
             sg
@@ -965,6 +969,31 @@ fn root_vector<'a>(
         .map_err(fb(field))
 }
 
+/// Where buffer `index`'s data lies when its `data` vector is absent or empty: `(start,
+/// len)`, `len` 0 for none. As TFLite reads models over 2 GB, `offset` and `size` place the
+/// data after the FlatBuffer, file-relative, "valid only if > 1" (`offset` 0 or 1, or `size`
+/// 0: no data). That range must lie inside the file (and its first 4 GiB). Out of line, with
+/// a small result: the loader's frame holds it.
+#[inline(never)]
+fn external_range(b: &Table<'_>, index: usize) -> Result<(u32, u32), ModelError> {
+    let offset = b.u64(BUFFER_OFFSET, 0).map_err(fb("Buffer.offset"))?;
+    let size = b.u64(BUFFER_SIZE, 0).map_err(fb("Buffer.size"))?;
+    if offset <= 1 || size == 0 {
+        return Ok((0, 0));
+    }
+    match offset.checked_add(size) {
+        // Positions are kept as u32 (a 4 GiB file is far beyond any microcontroller).
+        Some(end) if end <= b.file_len() as u64 && end <= u64::from(u32::MAX) => {
+            Ok((offset as u32, size as u32))
+        }
+        _ => Err(ModelError::ExternalBuffer {
+            buffer: index,
+            offset,
+            size,
+        }),
+    }
+}
+
 #[inline(always)]
 fn parse_tensor<'a>(
     index: usize,
@@ -1030,26 +1059,20 @@ fn parse_tensor<'a>(
     if (buffer as usize) < n_buffers {
         if let Some(bv) = buffers {
             let b = bv.table(buffer as usize).map_err(fb("Model.buffers[]"))?;
-            if b.u64(BUFFER_OFFSET, 0).map_err(fb("Buffer.offset"))? > 1 {
-                return Err(ModelError::ExternalBuffer {
-                    buffer: buffer as usize,
-                });
-            }
-            if let Some(data) = b.vector(BUFFER_DATA, 1).map_err(fb("Buffer.data"))? {
-                if data.len() > 0 {
-                    if data.len() as u64 != size {
-                        return Err(ModelError::BufferSize {
-                            tensor: index,
-                            buffer: buffer as usize,
-                            expected: size as usize,
-                            found: data.len(),
-                        });
-                    }
-                    location = Location::Constant {
-                        start: data.start() as u32,
-                        len: data.len() as u32,
-                    };
+            let (start, len) = match b.vector(BUFFER_DATA, 1).map_err(fb("Buffer.data"))? {
+                Some(data) if data.len() > 0 => (data.start() as u32, data.len() as u32),
+                _ => external_range(&b, buffer as usize)?,
+            };
+            if len > 0 {
+                if u64::from(len) != size {
+                    return Err(ModelError::BufferSize {
+                        tensor: index,
+                        buffer: buffer as usize,
+                        expected: size as usize,
+                        found: len as usize,
+                    });
                 }
+                location = Location::Constant { start, len };
             }
         }
     } else if buffer != 0 {

@@ -217,10 +217,15 @@ pub enum ModelError {
         /// Bytes the buffer has.
         found: usize,
     },
-    /// A buffer keeps its data outside the FlatBuffer (`Buffer.offset/size`, files over 2 GB).
+    /// A buffer's data outside the FlatBuffer (`Buffer.offset/size`, file-relative, as TF
+    /// writes models over 2 GB) does not lie inside the file (or its first 4 GiB).
     ExternalBuffer {
         /// Buffer index.
         buffer: usize,
+        /// `Buffer.offset`.
+        offset: u64,
+        /// `Buffer.size`.
+        size: u64,
     },
     /// A tensor's quantization parameters are unusable.
     BadQuantization {
@@ -321,9 +326,13 @@ impl fmt::Display for ModelError {
                 f,
                 "tensor {tensor}: buffer {buffer} holds {found} bytes, shape and type need {expected}"
             ),
-            ModelError::ExternalBuffer { buffer } => write!(
+            ModelError::ExternalBuffer {
+                buffer,
+                offset,
+                size,
+            } => write!(
                 f,
-                "buffer {buffer} stores its data outside the FlatBuffer (offset/size), not supported"
+                "buffer {buffer}: its data (Buffer.offset {offset}, Buffer.size {size}) lies past the end of the file (or past 4 GiB)"
             ),
             ModelError::BadQuantization { tensor, reason } => {
                 write!(f, "tensor {tensor}: quantization {reason}")
