@@ -9,24 +9,8 @@ mod convert_support;
 
 use std::path::Path;
 
-use convert_support::{litert_batch, root};
-use planus::ReadAsRoot;
+use convert_support::{litert_batch, read_owned, root, write_owned};
 use tflite_rs::micro::{ElementType, Interpreter, Model, ModelError};
-use tflite_rs::schema;
-
-fn read_owned(bytes: &[u8]) -> schema::Model {
-    schema::Model::try_from(schema::ModelRef::read_as_root(bytes).unwrap()).unwrap()
-}
-
-fn write_owned(model: &schema::Model) -> Vec<u8> {
-    let mut b = planus::Builder::new();
-    let mut bytes = b.finish(model, Some(schema::FILE_IDENTIFIER)).to_vec();
-    // planus 1.3 writes [identifier][root offset]; TFLite wants them the other way round.
-    let off = u32::from_le_bytes([bytes[4], bytes[5], bytes[6], bytes[7]]) + 4;
-    bytes[0..4].copy_from_slice(&off.to_le_bytes());
-    bytes[4..8].copy_from_slice(&schema::FILE_IDENTIFIER);
-    bytes
-}
 
 /// `bytes` with every non-empty `Buffer.data` moved after the FlatBuffer (each payload at a
 /// 16-byte aligned file offset, `pad` extra bytes between them), `offset`/`size` set.

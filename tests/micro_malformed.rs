@@ -5,9 +5,11 @@
 
 use std::path::{Path, PathBuf};
 
-use planus::ReadAsRoot;
+use convert_support::{read_owned, write_owned};
 use tflite_rs::micro::{ElementType, Interpreter, Model, ModelError};
 use tflite_rs::schema;
+
+mod convert_support;
 
 fn fixtures() -> Vec<PathBuf> {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/models");
@@ -109,20 +111,6 @@ fn every_flipped_byte_errors_or_runs() {
         }
     }
     assert!(errors > 0 && runs > 0, "errors {errors}, runs {runs}");
-}
-
-fn read_owned(bytes: &[u8]) -> schema::Model {
-    schema::Model::try_from(schema::ModelRef::read_as_root(bytes).unwrap()).unwrap()
-}
-
-fn write_owned(model: &schema::Model) -> Vec<u8> {
-    let mut b = planus::Builder::new();
-    let mut bytes = b.finish(model, Some(schema::FILE_IDENTIFIER)).to_vec();
-    // planus 1.3 writes [identifier][root offset]; TFLite wants them the other way round.
-    let off = u32::from_le_bytes([bytes[4], bytes[5], bytes[6], bytes[7]]) + 4;
-    bytes[0..4].copy_from_slice(&off.to_le_bytes());
-    bytes[4..8].copy_from_slice(&schema::FILE_IDENTIFIER);
-    bytes
 }
 
 fn base() -> schema::Model {

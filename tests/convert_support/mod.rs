@@ -279,3 +279,22 @@ pub fn litert_batch(jobs: &[(Vec<u8>, Vec<Vec<f64>>)]) -> Vec<LiteRtRun> {
         })
         .collect()
 }
+
+/// A .tflite file as planus's owned object tree (for tests that edit real models).
+pub fn read_owned(bytes: &[u8]) -> tflite_rs::schema::Model {
+    use planus::ReadAsRoot;
+    let root = tflite_rs::schema::ModelRef::read_as_root(bytes).unwrap();
+    tflite_rs::schema::Model::try_from(root).unwrap()
+}
+
+/// The owned tree written back as a .tflite file.
+pub fn write_owned(model: &tflite_rs::schema::Model) -> Vec<u8> {
+    let id = tflite_rs::schema::FILE_IDENTIFIER;
+    let mut b = planus::Builder::new();
+    let mut bytes = b.finish(model, Some(id)).to_vec();
+    // planus 1.3 writes [identifier][root offset]; TFLite wants them the other way round.
+    let off = u32::from_le_bytes([bytes[4], bytes[5], bytes[6], bytes[7]]) + 4;
+    bytes[0..4].copy_from_slice(&off.to_le_bytes());
+    bytes[4..8].copy_from_slice(&id);
+    bytes
+}
