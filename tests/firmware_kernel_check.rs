@@ -11,9 +11,10 @@ use std::time::{Duration, Instant};
 
 use firmware_support::{build_bin, field, require_tool};
 
-/// The check covers 42 cases per shape over 594 shapes, twice, and 2,804 cases of the hybrid
-/// quantization and epilogue: fewer means a part was lost.
-const MIN_CASES: u64 = 52_700;
+/// The check covers 44 cases per shape over 594 shapes, twice (2 of them the fused in-range
+/// int8 kernel), and 2,804 cases of the hybrid quantization and epilogue: fewer means a part
+/// was lost.
+const MIN_CASES: u64 = 55_076;
 /// Cases on the compiled firmware's stream layouts: of the int8 cases with batch 1 (3,564),
 /// the 2,835 that `stream_words` folds (the others have a shift below −23 or a bias near 2^31
 /// with a left shift, which it refuses), and every hybrid case with batch 1 (2,376).

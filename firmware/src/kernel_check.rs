@@ -8,9 +8,13 @@
 //! f32 at byte offsets 0..=3, float16 at byte offsets 0..=2) times every bias (none, native
 //! f32, little-endian f32 at an odd offset, float16), the activations rotating; int8 FC with
 //! per-tensor and per-channel requantization, with and without bias, random zero points and
-//! clamps; hybrid FC with per-tensor and per-channel scales, symmetric and asymmetric input
-//! quantization: 42 cases per shape, 49,896 in all, and 2,804 cases of the hybrid
-//! quantization and epilogue (`quantize_checks`): 52,700 (about 5 s in QEMU). Each int8 case with
+//! clamps; the fused per-channel int8 kernel the interpreter uses when every multiplier and
+//! shift is in the single-word range (`fully_connected_i8_in_range`: shifts −31..=−1, the
+//! extremes often, multipliers up to i32::MAX and down to i32::MIN + 2, with and without
+//! bias, from a generator of its own); hybrid FC with per-tensor and per-channel scales,
+//! symmetric and asymmetric input quantization: 44 cases per shape, 52,272 in all, and 2,804
+//! cases of the hybrid quantization and epilogue (`quantize_checks`): 55,076 (about 5 s in
+//! QEMU). Each int8 case with
 //! batch 1 also runs on the compiled firmware's stream layout (`stream_words` then the
 //! `fully_connected_i8_stream` assembly) against the same reference outputs: 2,835 cases, the
 //! other 729 being layers `stream_words` refuses (shift below −23, bound near 2^31); each hybrid
@@ -40,9 +44,10 @@ use cortex_m_rt::entry;
 use cortex_m_semihosting::debug;
 use tflite_rs::micro::kernels::{
     fully_connected_f32, fully_connected_hybrid, fully_connected_hybrid_stream, fully_connected_i8,
-    fully_connected_i8_stream, quantize_row, quantize_row_offset, relu_bits_bound,
-    row_requantization, stream_words, stream_words_hybrid, FloatActivation, FloatData, HybridLayer,
-    InputQuantization, Int8FcParams, Requantize, StreamLayer, StreamShape, WeightScales,
+    fully_connected_i8_in_range, fully_connected_i8_stream, quantize_row, quantize_row_offset,
+    relu_bits_bound, row_requantization, stream_words, stream_words_hybrid, FloatActivation,
+    FloatData, HybridLayer, InputQuantization, Int8FcParams, Requantize, StreamLayer, StreamShape,
+    WeightScales,
 };
 
 extern "C" {
@@ -401,7 +406,7 @@ fn int8_case(
     rng: &mut Rng,
     b: &mut Buffers,
     (n, rows, batches): (usize, usize, usize),
-    (per_channel, with_bias, clamp): (bool, bool, u32),
+    (per_channel, with_bias, clamp, in_range): (bool, bool, u32, bool),
 ) {
     let seed = rng.0;
     let extremes = rng.below(2) == 0;
@@ -411,22 +416,34 @@ fn int8_case(
     for v in &mut b.wi[..n * rows] {
         *v = rng.int8(extremes);
     }
-    let mut bias_bytes = [0u8; 4 * MAX_ROWS];
+    // Aligned as a bias read in place from an aligned model is (the fused kernel needs it).
+    let mut bias_bytes = Aligned([0u8; 4 * MAX_ROWS]);
     for (c, v) in b.biasi[..rows].iter_mut().enumerate() {
         *v = match rng.below(16) {
             0 => i32::MAX - rng.range(0, 1000),
             1 => i32::MIN + rng.range(0, 1000),
             _ => rng.range(-(1 << 20), 1 << 20),
         };
-        bias_bytes[4 * c..4 * c + 4].copy_from_slice(&v.to_le_bytes());
+        bias_bytes.0[4 * c..4 * c + 4].copy_from_slice(&v.to_le_bytes());
     }
     for (m, s) in b.multipliers[..rows].iter_mut().zip(&mut b.shifts[..rows]) {
         *m = match rng.below(16) {
             0 => 0,
             1 => i32::MAX,
+            // The most negative multiplier the single-word range admits.
+            2 if in_range => i32::MIN + 2,
             _ => (1 << 30) | (rng.next() >> 2) as i32,
         };
-        *s = rng.range(-24, 3) as i8;
+        // In range: every shift −31..=−1, the extremes often.
+        *s = if in_range {
+            match rng.below(8) {
+                0 => -31,
+                1 => -1,
+                _ => rng.range(-31, -1),
+            }
+        } else {
+            rng.range(-24, 3)
+        } as i8;
     }
     let input_offset = match rng.below(8) {
         0 => -128,
@@ -455,23 +472,36 @@ fn int8_case(
     let mut wants = [0i8; MAX_ROWS];
     b.outi.iter_mut().for_each(|v| *v = SENTINEL_I8);
     let bias: &[u8] = if with_bias {
-        &bias_bytes[..4 * rows]
+        &bias_bytes.0[..4 * rows]
     } else {
         &[]
     };
-    fully_connected_i8(
-        &b.xi[..n * batches],
-        &b.wi[..n * rows],
-        bias,
-        &mut b.outi[..total],
-        n,
-        rows,
-        params,
-        requantize,
-    );
+    if in_range {
+        fully_connected_i8_in_range(
+            &b.xi[..n * batches],
+            &b.wi[..n * rows],
+            bias,
+            &mut b.outi[..total],
+            n,
+            rows,
+            params,
+            (&b.multipliers[..rows], &b.shifts[..rows]),
+        );
+    } else {
+        fully_connected_i8(
+            &b.xi[..n * batches],
+            &b.wi[..n * rows],
+            bias,
+            &mut b.outi[..total],
+            n,
+            rows,
+            params,
+            requantize,
+        );
+    }
     check.cases += 1;
     let case = Case {
-        kernel: "int8",
+        kernel: if in_range { "int8_in_range" } else { "int8" },
         in_dim: n,
         rows,
         batches,
@@ -512,7 +542,7 @@ fn int8_case(
     for i in total..total + GUARD {
         check.compare(&case, i, b.outi[i] as u8 as u32, SENTINEL_I8 as u8 as u32);
     }
-    if batches == 1 {
+    if batches == 1 && !in_range {
         stream_case(check, b, (n, rows), bias, params, per_channel, &wants, case);
     }
 }
@@ -834,6 +864,9 @@ fn hybrid_stream_case(
 
 fn run(check: &mut Check, b: &mut Buffers) {
     let mut rng = Rng(0x2545_f491);
+    // The fused in-range int8 cases draw from their own generator, so the other cases (and
+    // the stream-layout counts the test expects) are the same with or without them.
+    let mut rng_in_range = Rng(0x9e37_79b9);
     let mut k = 0usize;
     for _round in 0..ROUNDS {
         for &n in &IN_DIMS {
@@ -851,7 +884,20 @@ fn run(check: &mut Check, b: &mut Buffers) {
                         let per_channel = v & 1 == 1;
                         let with_bias = (v >> 1) & 1 == 1 || v == 4;
                         let clamp = (v + k as u32) % 3;
-                        int8_case(check, &mut rng, b, shape, (per_channel, with_bias, clamp));
+                        int8_case(
+                            check,
+                            &mut rng,
+                            b,
+                            shape,
+                            (per_channel, with_bias, clamp, false),
+                        );
+                    }
+                    // The fused per-channel kernel for in-range requantization (the
+                    // interpreter's usual int8 path), with and without bias.
+                    for with_bias in [true, false] {
+                        let clamp = (k as u32 + u32::from(with_bias)) % 3;
+                        let r = &mut rng_in_range;
+                        int8_case(check, r, b, shape, (true, with_bias, clamp, true));
                     }
                     for v in 0..4usize {
                         let per_channel = v & 1 == 1;

@@ -114,6 +114,15 @@ pub fn rounding_divide_by_pot(x: i32, exponent: i32) -> i32 {
     (x >> exponent) + i32::from(remainder > threshold)
 }
 
+/// Whether [`multiply_by_quantized_multiplier`] takes its single-word arm for this
+/// multiplier and shift (shift in −31..=−1, a real multiplier below 0.5; multiplier above
+/// i32::MIN + 1): every per-channel pair TFLite's converters produce for a layer whose
+/// output scale exceeds twice its input and weight scales' product.
+#[inline(always)]
+pub fn single_word_range(multiplier: i32, shift: i32) -> bool {
+    (-31..0).contains(&shift) && multiplier > i32::MIN + 1
+}
+
 /// `x · M` for a quantized multiplier from [`quantize_multiplier`]: TFLite's
 /// `MultiplyByQuantizedMultiplier` as LiteRT builds it (single rounding):
 /// `(x · multiplier + 2^(30 − shift)) >> (31 − shift)` in 64 bits.
@@ -123,7 +132,7 @@ pub fn rounding_divide_by_pot(x: i32, exponent: i32) -> i32 {
 /// monotonic: every out-of-range value clamps at the output's int8 bounds afterwards.
 #[inline(always)]
 pub fn multiply_by_quantized_multiplier(x: i32, multiplier: i32, shift: i32) -> i32 {
-    if (-31..0).contains(&shift) && multiplier > i32::MIN + 1 {
+    if single_word_range(multiplier, shift) {
         // The usual case (real multiplier < 0.5, total shift s = 31 − shift in 32..=62),
         // without 64-bit shifts: ⌊(p + 2^(s−1)) / 2^s⌋ = ⌊(⌊p / 2^(s−1)⌋ + 1) / 2⌋ and
         // ⌊p / 2^(s−1)⌋ = ⌊p / 2^31⌋ >> (−1 − shift), for any integer p. With |multiplier| ≤

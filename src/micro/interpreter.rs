@@ -2,7 +2,7 @@
 
 use core::ops::Range;
 
-use super::fixed_point::quantize_multiplier;
+use super::fixed_point::{quantize_multiplier, single_word_range};
 use super::kernels::{
     self, FloatActivation, FloatData, FloatUnary, InputQuantization, Int8ClampParams, Int8FcParams,
     Requantize, WeightScales,
@@ -21,6 +21,9 @@ use super::types::{ElementType, InterpreterError, MAX_OPERATORS, MAX_TENSORS};
 pub struct Interpreter<'m, 'a, const T: usize = MAX_TENSORS, const O: usize = MAX_OPERATORS> {
     model: &'m Model<'m, T, O>,
     pub(crate) arena: &'a mut [u8],
+    /// Bit i: operator i (< 64) is a per-channel int8 FC whose every multiplier and shift
+    /// lies in the single-word range ([`kernels::fully_connected_i8_in_range`]).
+    in_range: u64,
 }
 
 /// Splits `arena` into disjoint mutable regions, one per range (empty ranges give empty
@@ -115,6 +118,7 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
         }
         let arena = &mut arena[pad..pad + plan];
         arena.fill(0);
+        let mut in_range = 0u64;
         for (i, op) in model.ops.iter().enumerate() {
             if let Kernel::LutI8 {
                 input,
@@ -163,9 +167,11 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
                     .tensor(fc.weights as usize)
                     .and_then(|t| t.quantization())
                     .ok_or(InterpreterError::Internal { op: i })?;
+                let mut all = i < 64;
                 for c in 0..n {
                     let s_w = f64::from(w.channel_scale(c).unwrap_or(0.0));
                     let (m, s) = quantize_multiplier(s_x * s_w / s_y);
+                    all &= single_word_range(m, s);
                     let at = multipliers_at as usize + 4 * c;
                     arena
                         .get_mut(at..at + 4)
@@ -175,9 +181,16 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
                         .get_mut(shifts_at as usize + c)
                         .ok_or(InterpreterError::Internal { op: i })? = s as i8 as u8;
                 }
+                if all {
+                    in_range |= 1 << i;
+                }
             }
         }
-        Ok(Interpreter { model, arena })
+        Ok(Interpreter {
+            model,
+            arena,
+            in_range,
+        })
     }
 
     /// The model this interpreter runs.
@@ -537,6 +550,23 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
             }
         };
         let (m, s) = (tail(mr).ok_or(internal)?, tail(sr).ok_or(internal)?);
+        let this = view(model);
+        let (x, w) = (
+            bytemuck::cast_slice(&*x),
+            bytemuck::cast_slice(this.constant(fc.weights as usize)),
+        );
+        let bias = fc.bias.map_or(&[][..], |b| this.constant(b as usize));
+        let (y, in_dim) = (bytemuck::cast_slice_mut(y), fc.in_dim as usize);
+        if self
+            .in_range
+            .checked_shr(i as u32)
+            .is_some_and(|b| b & 1 == 1)
+        {
+            let m = bytemuck::try_cast_slice(m).map_err(|_| internal)?;
+            let s = bytemuck::cast_slice(s);
+            kernels::fully_connected_i8_in_range(x, w, bias, y, in_dim, n, params, (m, s));
+            return Ok(());
+        }
         let requantize = match requant {
             Requant::PerTensor { multiplier, shift } => Requantize::PerTensor { multiplier, shift },
             Requant::PerChannel { .. } => Requantize::PerChannel {
@@ -544,17 +574,7 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
                 shifts: bytemuck::cast_slice(s),
             },
         };
-        let this = view(model);
-        kernels::fully_connected_i8(
-            bytemuck::cast_slice(&*x),
-            bytemuck::cast_slice(this.constant(fc.weights as usize)),
-            fc.bias.map_or(&[][..], |b| this.constant(b as usize)),
-            bytemuck::cast_slice_mut(y),
-            fc.in_dim as usize,
-            n,
-            params,
-            requantize,
-        );
+        kernels::fully_connected_i8(x, w, bias, y, in_dim, n, params, requantize);
         Ok(())
     }
 

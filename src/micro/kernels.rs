@@ -6,6 +6,7 @@
 
 use super::fixed_point::{
     multiply_by_quantized_multiplier, round_half_away_f32, round_half_away_to_i32,
+    single_word_range,
 };
 
 #[allow(unsafe_code)]
@@ -1111,6 +1112,62 @@ pub fn fully_connected_i8(
             c = end;
         }
     });
+}
+
+/// [`fully_connected_i8`] with per-channel requantization whose every (multiplier, shift)
+/// the caller has checked with [`single_word_range`] (the interpreter does, once, when it
+/// computes them). The same bits as [`fully_connected_i8`]. On the Cortex-M4F, with a
+/// native i32 bias and shapes of at least 4 × 4, each input row is one assembly call: the
+/// four-row dot products with the requantization fused after each pass (no per-pass return
+/// to Rust, no accumulators through memory); otherwise it is [`fully_connected_i8`].
+#[allow(clippy::too_many_arguments)]
+#[inline(never)]
+pub fn fully_connected_i8_in_range(
+    input: &[i8],
+    weights: &[i8],
+    bias: &[u8],
+    output: &mut [i8],
+    in_dim: usize,
+    out_dim: usize,
+    params: Int8FcParams,
+    (multipliers, shifts): (&[i32], &[i8]),
+) {
+    debug_assert!(multipliers
+        .iter()
+        .zip(shifts)
+        .all(|(&m, &s)| single_word_range(m, i32::from(s))));
+    #[cfg(tflite_arm_dsp)]
+    if let Some(b) = aligned::<i32>(bias) {
+        let w: &[u8] = bytemuck::cast_slice(weights);
+        let mut fused = true;
+        for_each_batch(input, output, in_dim, out_dim, |x, y| {
+            fused = fused
+                && simd::fc_i8_rows(
+                    w,
+                    bytemuck::cast_slice(x),
+                    params.input_offset,
+                    (b, multipliers, shifts),
+                    y,
+                    (params.output_offset, params.act_min, params.act_max),
+                );
+        });
+        if fused {
+            return;
+        }
+    }
+    fully_connected_i8(
+        input,
+        weights,
+        bias,
+        output,
+        in_dim,
+        out_dim,
+        params,
+        Requantize::PerChannel {
+            multipliers,
+            shifts,
+        },
+    );
 }
 
 /// `y = clamp(MBQM(acc + bias, M, shift) + output_offset, act_min, act_max)` for a few rows.

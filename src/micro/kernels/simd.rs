@@ -117,6 +117,44 @@ pub(crate) fn smlad(a: u32, b: u32, acc: i32) -> i32 {
     }
 }
 
+/// The int8 dot product's loop (label 1): one input word (r2, advancing to r3) widened with
+/// the packed offset (r5) against one weight word of each of four rows (r0 for row 0, which
+/// advances, rows 1..3 at r0 + r1, r0 + 2·r1, r0 + r4), summed into r6..r9 (rows 0..3) by
+/// SMLAD; r10..r12 and lr are scratch. 25 instructions per 16 multiply-accumulates.
+#[cfg(tflite_arm_dsp)]
+macro_rules! dot4_loop {
+    () => {
+        concat!(
+            "1:\n",
+            "ldr lr, [r2], #4\n",
+            "sxtab16 r10, r5, lr\n",
+            "sxtab16 r11, r5, lr, ror #8\n",
+            "ldr r12, [r0, r1]\n",
+            "sxtb16 lr, r12\n",
+            "sxtb16 r12, r12, ror #8\n",
+            "smlad r7, lr, r10, r7\n",
+            "smlad r7, r12, r11, r7\n",
+            "ldr r12, [r0, r1, lsl #1]\n",
+            "sxtb16 lr, r12\n",
+            "sxtb16 r12, r12, ror #8\n",
+            "smlad r8, lr, r10, r8\n",
+            "smlad r8, r12, r11, r8\n",
+            "ldr r12, [r0, r4]\n",
+            "sxtb16 lr, r12\n",
+            "sxtb16 r12, r12, ror #8\n",
+            "smlad r9, lr, r10, r9\n",
+            "smlad r9, r12, r11, r9\n",
+            "ldr r12, [r0], #4\n",
+            "sxtb16 lr, r12\n",
+            "sxtb16 r12, r12, ror #8\n",
+            "smlad r6, lr, r10, r6\n",
+            "smlad r6, r12, r11, r6\n",
+            "cmp r2, r3\n",
+            "bne 1b\n",
+        )
+    };
+}
+
 /// Arguments and results of [`dot4_words`].
 #[cfg(tflite_arm_dsp)]
 #[repr(C)]
@@ -172,32 +210,7 @@ pub(crate) unsafe extern "C" fn dot4_words(a: *mut Dot4) {
         "mov r9, #0",
         "cmp r2, r3",
         "beq 2f",
-        "1:",
-        "ldr lr, [r2], #4",
-        "sxtab16 r10, r5, lr",
-        "sxtab16 r11, r5, lr, ror #8",
-        "ldr r12, [r0, r1]",
-        "sxtb16 lr, r12",
-        "sxtb16 r12, r12, ror #8",
-        "smlad r7, lr, r10, r7",
-        "smlad r7, r12, r11, r7",
-        "ldr r12, [r0, r1, lsl #1]",
-        "sxtb16 lr, r12",
-        "sxtb16 r12, r12, ror #8",
-        "smlad r8, lr, r10, r8",
-        "smlad r8, r12, r11, r8",
-        "ldr r12, [r0, r4]",
-        "sxtb16 lr, r12",
-        "sxtb16 r12, r12, ror #8",
-        "smlad r9, lr, r10, r9",
-        "smlad r9, r12, r11, r9",
-        "ldr r12, [r0], #4",
-        "sxtb16 lr, r12",
-        "sxtb16 r12, r12, ror #8",
-        "smlad r6, lr, r10, r6",
-        "smlad r6, r12, r11, r6",
-        "cmp r2, r3",
-        "bne 1b",
+        dot4_loop!(),
         "2:",
         "ldr r12, [sp]",
         "ldr lr, [r12, #24]",
@@ -215,6 +228,228 @@ pub(crate) unsafe extern "C" fn dot4_words(a: *mut Dot4) {
         "stm r0, {{r6-r9}}",
         "pop {{r4-r11, pc}}",
     )
+}
+
+/// Arguments of [`fc_i8_layer`]: a whole int8 FULLY_CONNECTED row block (one input row),
+/// the dot products of [`dot4_words`] and the per-channel requantization after each pass.
+#[cfg(tflite_arm_dsp)]
+#[repr(C)]
+struct FcI8Layer {
+    /// Row 0's first weight; row r at `w + r · stride`.
+    w: *const u8,
+    /// Bytes per row (`n`, the input length).
+    stride: usize,
+    /// The input row.
+    x: *const u8,
+    /// Whole input words, `n / 4`.
+    words: usize,
+    /// The input offset in both 16-bit lanes ([`pack2`]).
+    off: u32,
+    /// The tail word ([`tail_word`]).
+    tail: u32,
+    /// 0, or `4 − n mod 4` (see [`Dot4::back`]).
+    back: usize,
+    /// Rows, at least 4.
+    rows: usize,
+    /// One i32 bias per row.
+    bias: *const i32,
+    /// One Q31 multiplier per row.
+    multipliers: *const i32,
+    /// One shift per row, each in −31..=−1.
+    shifts: *const i8,
+    /// One output per row.
+    y: *mut i8,
+    /// `zp_output`.
+    output_offset: i32,
+    /// The clamp's bounds.
+    act_min: i32,
+    act_max: i32,
+}
+
+/// One row's requantization in [`fc_i8_layer`]: the accumulator register plus the bias
+/// (r2 advancing), TFLite's single-rounding `MultiplyByQuantizedMultiplier` for a shift s in
+/// −31..=−1 as `⌊(⌊acc·M / 2^31⌋ >> (−1 − s)) + 1) / 2⌋` (SMULL, the high 33 bits' low word,
+/// ASR, the rounding step; [`multiply_by_quantized_multiplier`]'s fast arm, which shows that
+/// no step wraps for a multiplier above i32::MIN + 1), the output offset saturating (QADD,
+/// r10), the clamp (r11, lr) and the byte store (r5 advancing). Multipliers at r3, shifts at
+/// r4, both advancing; r0, r1 and r12 scratch.
+///
+/// [`multiply_by_quantized_multiplier`]: crate::micro::fixed_point::multiply_by_quantized_multiplier
+#[cfg(tflite_arm_dsp)]
+macro_rules! requantize_row {
+    ($acc:literal) => {
+        concat!(
+            "ldr r0, [r2], #4\n",
+            "add ",
+            $acc,
+            ", ",
+            $acc,
+            ", r0\n",
+            "ldr r12, [r3], #4\n",
+            "smull r0, r1, ",
+            $acc,
+            ", r12\n",
+            "lsr r0, r0, #31\n",
+            "orr r0, r0, r1, lsl #1\n",
+            "ldrsb r1, [r4], #1\n",
+            "mvn r1, r1\n",
+            "asr r0, r0, r1\n",
+            "adds r0, r0, #1\n",
+            "asr r0, r0, #1\n",
+            "qadd r0, r0, r10\n",
+            "cmp r0, r11\n",
+            "it lt\n",
+            "movlt r0, r11\n",
+            "cmp r0, lr\n",
+            "it gt\n",
+            "movgt r0, lr\n",
+            "strb r0, [r5], #1\n",
+        )
+    };
+}
+
+/// The whole layer for one input row: four-row passes (rows c0..c0 + 4, c0 = min(c, rows −
+/// 4), so when `rows` is not a multiple of 4 the last pass overlaps the one before and
+/// writes its shared rows again, with the same values), each the loop of [`dot4_words`]
+/// and its tail word, then the four rows requantized ([`requantize_row`]) and stored. Frame:
+/// [sp] the arguments, [sp+4] c0, [sp+8] the tail step still to take.
+///
+/// # Safety
+/// For every r < `a.rows` (at least 4): row r's `n = a.stride` weights at `a.w + r · n`
+/// readable (`n ≥ 4`, `a.words = n / 4`, `a.back` as for [`dot4_words`]), `a.bias`,
+/// `a.multipliers` and `a.shifts` readable and `a.y` writable for `a.rows` entries, `a.x`
+/// readable for `4 · a.words` bytes; every shift in −31..=−1.
+#[cfg(tflite_arm_dsp)]
+#[unsafe(naked)]
+unsafe extern "C" fn fc_i8_layer(a: *const FcI8Layer) {
+    core::arch::naked_asm!(
+        "push {{r4-r11, lr}}",
+        "sub sp, sp, #12",
+        "str r0, [sp]",
+        "movs r1, #0",
+        "str r1, [sp, #4]",
+        "10:",
+        "ldr r12, [sp]",
+        "ldr r1, [sp, #4]",
+        "ldr r2, [r12, #28]",
+        "subs r2, r2, #4",
+        "cmp r1, r2",
+        "it hi",
+        "movhi r1, r2",
+        "str r1, [sp, #4]",
+        "ldr r3, [r12, #4]",
+        "ldr r0, [r12, #0]",
+        "mla r0, r1, r3, r0",
+        "mov r1, r3",
+        "ldr r2, [r12, #8]",
+        "ldr r3, [r12, #12]",
+        "ldr r5, [r12, #16]",
+        "ldr r6, [r12, #24]",
+        "str r6, [sp, #8]",
+        "add r4, r1, r1, lsl #1",
+        "add r3, r2, r3, lsl #2",
+        "movs r6, #0",
+        "movs r7, #0",
+        "mov r8, #0",
+        "mov r9, #0",
+        "cmp r2, r3",
+        "beq 2f",
+        dot4_loop!(),
+        "2:",
+        "ldr lr, [sp, #8]",
+        "cmp lr, #0",
+        "beq 3f",
+        "sub r0, r0, lr",
+        "mov r10, #0",
+        "str r10, [sp, #8]",
+        "ldr r12, [sp]",
+        "add r2, r12, #20",
+        "add r3, r12, #24",
+        "b 1b",
+        "3:",
+        "ldr r12, [sp]",
+        "ldr r1, [sp, #4]",
+        "ldr r2, [r12, #32]",
+        "add r2, r2, r1, lsl #2",
+        "ldr r3, [r12, #36]",
+        "add r3, r3, r1, lsl #2",
+        "ldr r4, [r12, #40]",
+        "add r4, r4, r1",
+        "ldr r5, [r12, #44]",
+        "add r5, r5, r1",
+        "ldr r10, [r12, #48]",
+        "ldr r11, [r12, #52]",
+        "ldr lr, [r12, #56]",
+        requantize_row!("r6"),
+        requantize_row!("r7"),
+        requantize_row!("r8"),
+        requantize_row!("r9"),
+        "ldr r12, [sp]",
+        "ldr r1, [sp, #4]",
+        "adds r1, r1, #4",
+        "str r1, [sp, #4]",
+        "ldr r2, [r12, #28]",
+        "cmp r1, r2",
+        "blo 10b",
+        "add sp, sp, #12",
+        "pop {{r4-r11, pc}}",
+    )
+}
+
+/// `y[r] = clamp(MBQM(Σ_d W[r, d] · (x[d] + offset) + bias[r], m[r], s[r]) + zp_out)` for
+/// every row r of the `[rows, n]` int8 matrix `w` and one input row `x` (n = `x.len()`),
+/// in one call of [`fc_i8_layer`]. `false` (nothing written) unless rows ≥ 4, n ≥ 4, the
+/// offset has a [`tail_word`], `w` holds `rows · n` bytes, `bias`, `multipliers`, `shifts`
+/// and `y` hold `rows` entries. The caller has checked that every (multiplier, shift) lies
+/// in the single-word range (shift −31..=−1, multiplier > i32::MIN + 1; outside it the
+/// results are wrong, though nothing outside `y` is written).
+#[cfg(tflite_arm_dsp)]
+#[inline(always)]
+pub(crate) fn fc_i8_rows(
+    w: &[u8],
+    x: &[u8],
+    offset: i32,
+    (bias, multipliers, shifts): (&[i32], &[i32], &[i8]),
+    y: &mut [i8],
+    (output_offset, act_min, act_max): (i32, i32, i32),
+) -> bool {
+    let (n, rows) = (x.len(), y.len());
+    let Some(tail) = tail_word(x, offset) else {
+        return false;
+    };
+    if rows < 4
+        || n < 4
+        || w.len() / n < rows
+        || bias.len() < rows
+        || multipliers.len() < rows
+        || shifts.len() < rows
+    {
+        return false;
+    }
+    let a = FcI8Layer {
+        w: w.as_ptr(),
+        stride: n,
+        x: x.as_ptr(),
+        words: n / 4,
+        off: pack2(offset),
+        tail,
+        back: if n.is_multiple_of(4) { 0 } else { 4 - n % 4 },
+        rows,
+        bias: bias.as_ptr(),
+        multipliers: multipliers.as_ptr(),
+        shifts: shifts.as_ptr(),
+        y: y.as_mut_ptr(),
+        output_offset,
+        act_min,
+        act_max,
+    };
+    // SAFETY: checked above: rows ≥ 4, n ≥ 4 and rows·n ≤ w.len(), so each row r < rows
+    // spans w[r·n .. (r + 1)·n] (the words read its first 4·(n/4) bytes, the tail word its
+    // last 4); x holds n bytes; bias, multipliers and shifts hold ≥ rows entries and y
+    // exactly rows; `a` outlives the call, which writes only y (a shift outside −31..=−1
+    // only gives a wrong value: ASR takes any amount).
+    unsafe { fc_i8_layer(&a) };
+    true
 }
 
 /// Four-row passes over one `[rows, n]` int8 matrix against one input: the call's
