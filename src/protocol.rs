@@ -1130,25 +1130,27 @@ impl<const T: usize, const O: usize> Solver for MicroSolver<'_, '_, T, O> {
 
     #[inline(never)]
     fn describe(&self, out: &mut dyn Write) -> fmt::Result {
+        // The lean writers, not `write!`: no `core::fmt` machinery in the firmware.
         let model = self.interpreter.model();
-        write!(
-            out,
-            "model={} model_bytes={} ops=",
-            self.name,
-            model.bytes().len()
-        )?;
+        out.write_str("model=")?;
+        out.write_str(self.name)?;
+        out.write_str(" model_bytes=")?;
+        write_u64(out, model.bytes().len() as u64)?;
+        out.write_str(" ops=")?;
         describe_ops(model, out)?;
         // One tensor at a time: a `TensorInfo` is about 100 bytes.
         describe_io(out, "input", model.input(0).as_ref())?;
         describe_io(out, "output", model.output(0).as_ref())?;
         let layout = model.arena_layout();
-        write!(
-            out,
-            " arena={} arena_planned={} arena_persistent={}",
-            model.arena_size(),
-            layout.planned,
-            layout.persistent
-        )
+        for (key, value) in [
+            (" arena=", model.arena_size()),
+            (" arena_planned=", layout.planned),
+            (" arena_persistent=", layout.persistent),
+        ] {
+            out.write_str(key)?;
+            write_u64(out, value as u64)?;
+        }
+        Ok(())
     }
 }
 
@@ -1172,7 +1174,8 @@ fn describe_ops<const T: usize, const O: usize>(
                     first = false;
                     out.write_str(current)?;
                     if n > 1 {
-                        write!(out, "*{n}")?;
+                        out.write_char('*')?;
+                        write_u64(out, n as u64)?;
                     }
                 }
                 run = Some((name, 1));
@@ -1191,20 +1194,27 @@ fn describe_io(out: &mut dyn Write, which: &str, tensor: Option<&TensorInfo<'_>>
     let Some(t) = tensor else {
         return Ok(());
     };
-    write!(out, " {which}={}", t.element_type())?;
+    out.write_char(' ')?;
+    out.write_str(which)?;
+    out.write_char('=')?;
+    out.write_str(t.element_type().name())?;
     let mut sep = '[';
-    for d in t.shape() {
-        write!(out, "{sep}{d}")?;
+    for &d in t.shape() {
+        out.write_char(sep)?;
+        write_u64(out, u64::from(d))?;
         sep = ',';
     }
     out.write_str(if sep == '[' { "[]" } else { "]" })?;
     if let (ElementType::I8, Some(q)) = (t.element_type(), t.quantization()) {
-        write!(
-            out,
-            "(scale={},zero_point={})",
-            ShortestF32(q.scale()),
-            q.zero_point()
-        )?;
+        out.write_str("(scale=")?;
+        write_f32(out, q.scale())?;
+        out.write_str(",zero_point=")?;
+        let zp = q.zero_point();
+        if zp < 0 {
+            out.write_char('-')?;
+        }
+        write_u64(out, u64::from(zp.unsigned_abs()))?;
+        out.write_char(')')?;
     }
     Ok(())
 }

@@ -20,6 +20,10 @@ const MIN_CASES: u64 = 55_076;
 /// with a left shift, which it refuses), and every hybrid case with batch 1 (2,376).
 const MIN_STREAM_CASES: u64 = 2_835 + 2_376;
 
+/// In-range int8 cases the fused kernel takes: those with a bias, at least 4 inputs and 4
+/// rows and an input offset other than −128 (the others go to the general kernel).
+const MIN_FUSED_CASES: u64 = 662;
+
 /// QEMU needs about 5 s; a hang fails the test rather than blocking it.
 const TIMEOUT: Duration = Duration::from_secs(180);
 
@@ -85,6 +89,11 @@ fn kernels_match_the_reference_loops_on_the_cortex_m4f() {
     assert!(
         stream >= MIN_STREAM_CASES,
         "only {stream} stream-layout cases ran (expected ≥ {MIN_STREAM_CASES}): {line}"
+    );
+    let fused = number("fused_cases");
+    assert!(
+        fused >= MIN_FUSED_CASES,
+        "only {fused} cases ran on the fused int8 kernel (expected ≥ {MIN_FUSED_CASES}): {line}"
     );
     assert!(status.success(), "QEMU exited with {status} after: {line}");
 }

@@ -44,10 +44,12 @@ pub fn prepare(uart: &mut board::Uart) -> Prepared {
         // every validation message (several KB of text) out of the firmware.
         Err(_) => board::fail(
             uart,
-            format_args!(
-                "embedded model {MODEL_NAME} fails validation on the board although build.rs \
-                 accepted it: the flash image is damaged; reflash"
-            ),
+            &[
+                "embedded model ",
+                MODEL_NAME,
+                " fails validation on the board although build.rs accepted it: the flash \
+                 image is damaged; reflash",
+            ],
         ),
     }
 }
@@ -74,14 +76,18 @@ fn build(model: &'static EmbeddedModel, uart: &mut board::Uart) -> EmbeddedSolve
         // error in full), so these failures, too, mean a damaged image; no messages kept.
         Err(_) => board::fail(
             uart,
-            format_args!("interpreter: refused although build.rs accepted it; reflash"),
+            &["interpreter: refused although build.rs accepted it; reflash"],
         ),
     };
     match MicroSolver::new(interpreter, MODEL_NAME) {
         Ok(solver) => solver,
         Err(_) => board::fail(
             uart,
-            format_args!("model {MODEL_NAME}: refused although build.rs accepted it; reflash"),
+            &[
+                "model ",
+                MODEL_NAME,
+                ": refused although build.rs accepted it; reflash",
+            ],
         ),
     }
 }

@@ -249,6 +249,9 @@ struct Check {
     /// Int8 cases also run on the stream layout, and those `stream_words` refused.
     stream_cases: u32,
     stream_refused: u32,
+    /// In-range int8 cases the fused kernel took (it leaves an input offset of −128, and
+    /// shapes below 4 × 4 or without bias, to the general kernel).
+    fused_cases: u32,
 }
 
 impl Check {
@@ -476,8 +479,10 @@ fn int8_case(
     } else {
         &[]
     };
-    if in_range {
-        fully_connected_i8_in_range(
+    // The fused kernel takes every case with a bias and at least 4 × 4 (it says whether it
+    // did; the others run the general kernel, as in the interpreter).
+    let fused = in_range
+        && fully_connected_i8_in_range(
             &b.xi[..n * batches],
             &b.wi[..n * rows],
             bias,
@@ -487,7 +492,8 @@ fn int8_case(
             params,
             (&b.multipliers[..rows], &b.shifts[..rows]),
         );
-    } else {
+    check.fused_cases += u32::from(fused);
+    if !fused {
         fully_connected_i8(
             &b.xi[..n * batches],
             &b.wi[..n * rows],
@@ -919,8 +925,8 @@ fn run(check: &mut Check, b: &mut Buffers) {
 fn report(out: &mut impl Write, check: &Check) -> fmt::Result {
     write!(
         out,
-        "kernel-check cases={} mismatches={} stream_cases={} stream_refused={}",
-        check.cases, check.mismatches, check.stream_cases, check.stream_refused
+        "kernel-check cases={} mismatches={} stream_cases={} stream_refused={} fused_cases={}",
+        check.cases, check.mismatches, check.stream_cases, check.stream_refused, check.fused_cases
     )?;
     if let Some(m) = check.first {
         let c = m.case;
@@ -966,6 +972,7 @@ fn main() -> ! {
         first: None,
         stream_cases: 0,
         stream_refused: 0,
+        fused_cases: 0,
     };
     run(&mut check, &mut buffers);
     quantize_checks(&mut check, &mut buffers);

@@ -48,22 +48,6 @@ fn banner(uart: &mut board::Uart, platform: &board::Board) -> core::fmt::Result 
     uart.write_char('\n')
 }
 
-/// `error: panic at FILE:LINE:COLUMN`, the panic report of the compiled firmware (which keeps
-/// `core::fmt`, and so the panic message, out).
-#[cfg(feature = "compiled")]
-fn write_panic(out: &mut board::Uart, info: &core::panic::PanicInfo<'_>) -> core::fmt::Result {
-    out.write_str("error: panic")?;
-    if let Some(at) = info.location() {
-        out.write_str(" at ")?;
-        out.write_str(at.file())?;
-        for n in [at.line(), at.column()] {
-            out.write_char(':')?;
-            tflite_rs::protocol::write_u64(out, u64::from(n))?;
-        }
-    }
-    out.write_char('\n')
-}
-
 extern "C" {
     /// cortex-m-rt's handler for any exception or interrupt without one of its own.
     fn DefaultHandler();

@@ -564,8 +564,9 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
         {
             let m = bytemuck::try_cast_slice(m).map_err(|_| internal)?;
             let s = bytemuck::cast_slice(s);
-            kernels::fully_connected_i8_in_range(x, w, bias, y, in_dim, n, params, (m, s));
-            return Ok(());
+            if kernels::fully_connected_i8_in_range(x, w, bias, y, in_dim, n, params, (m, s)) {
+                return Ok(());
+            }
         }
         let requantize = match requant {
             Requant::PerTensor { multiplier, shift } => Requantize::PerTensor { multiplier, shift },

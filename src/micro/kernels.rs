@@ -10,6 +10,7 @@ use super::fixed_point::{
 };
 
 #[allow(unsafe_code)]
+#[macro_use]
 mod simd;
 #[allow(unsafe_code)]
 mod stream;
@@ -848,6 +849,9 @@ pub struct HybridFc<'a> {
 }
 
 /// [`fully_connected_hybrid`] on a [`HybridFc`]; `scratch` holds one quantized input row.
+/// The usual layer on the Cortex-M4F takes [`hybrid_fused`], any other [`hybrid_general`]:
+/// two out-of-line functions under a small one, so that the usual path's stack is not under
+/// the general one's frame.
 #[inline(never)]
 pub fn fully_connected_hybrid_layer(
     input: &[f32],
@@ -855,6 +859,68 @@ pub fn fully_connected_hybrid_layer(
     scratch: &mut [i8],
     layer: &HybridFc<'_>,
 ) {
+    #[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
+    if hybrid_fused(input, output, scratch, layer) {
+        return;
+    }
+    hybrid_general(input, output, scratch, layer);
+}
+
+/// The usual hybrid layer on the Cortex-M4F: one input row, an f32 bias and per-channel
+/// scales (both native f32, or little-endian f32 aligned in place, as an aligned model's
+/// are), at least 4 × 4, an input that is not all zero: the row's quantization, then one
+/// assembly call, the four-row dot products with the float epilogue fused after each pass,
+/// the bias read where it is. `false` (the output untouched) for any other layer.
+#[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
+#[inline(never)]
+fn hybrid_fused(
+    input: &[f32],
+    output: &mut [f32],
+    scratch: &mut [i8],
+    layer: &HybridFc<'_>,
+) -> bool {
+    let HybridFc {
+        weights,
+        scales,
+        bias,
+        in_dim,
+        out_dim,
+        mode,
+        activation,
+    } = *layer;
+    let (b, s) = match (bias, scales) {
+        (Some(FloatData::Native(b)), WeightScales::PerChannel(s)) => (b, s),
+        (Some(FloatData::LittleEndian(b)), WeightScales::PerChannel(s)) => {
+            match aligned::<f32>(b) {
+                Some(b) => (b, s),
+                None => return false,
+            }
+        }
+        _ => return false,
+    };
+    let (Some(s), Some(q)) = (aligned::<f32>(s), scratch.get_mut(..in_dim)) else {
+        return false;
+    };
+    if input.len() != in_dim || output.len() != out_dim {
+        return false;
+    }
+    let (flags, lo, hi) = activation.clamp();
+    let w: &[u8] = bytemuck::cast_slice(weights);
+    let bounds = (lo, hi, flags & 2 != 0);
+    let Some(mut rows) = quant_asm::FcHybridRows::new((w, in_dim, out_dim), (b, s), bounds) else {
+        return false;
+    };
+    let p = RowQuant::new(input, mode);
+    if p.all_zero {
+        return false;
+    }
+    let (sf, zp) = p.write(input, q);
+    rows.run(bytemuck::cast_slice(&*q), output, sf, zp)
+}
+
+/// Every hybrid layer: any batch, bias and scale kind, TFLite's all-zero shortcut.
+#[inline(never)]
+fn hybrid_general(input: &[f32], output: &mut [f32], scratch: &mut [i8], layer: &HybridFc<'_>) {
     let HybridFc {
         weights,
         scales,
@@ -884,25 +950,11 @@ pub fn fully_connected_hybrid_layer(
         WeightScales::PerChannel(b) => (b, true),
         WeightScales::PerTensor(_) => (&[][..], false),
     };
-    let (flags, lo, hi) = activation.clamp();
+    let (_, lo, hi) = activation.clamp();
     let w: &[u8] = bytemuck::cast_slice(weights);
     if w.len() < out_dim * in_dim {
         return;
     }
-    // The usual case (an f32 bias, per-channel scales, both native f32 and long enough:
-    // the model's are aligned in place): the epilogue inline after each pass, over
-    // pre-sliced rows, the bias read where it is (no copy into the output first).
-    let fast = match (bias, scales) {
-        (Some(FloatData::Native(b)), WeightScales::PerChannel(s)) => Some((b, s)),
-        (Some(FloatData::LittleEndian(b)), WeightScales::PerChannel(s)) => {
-            aligned::<f32>(b).map(|b| (b, s))
-        }
-        _ => None,
-    }
-    .and_then(|(b, s)| {
-        let s = aligned::<f32>(s)?;
-        Some((b.get(..out_dim)?, s.get(..out_dim)?))
-    });
     for_each_batch(input, output, in_dim, out_dim, |x, y| {
         let (sf, zp) = first
             .take()
@@ -915,42 +967,25 @@ pub fn fully_connected_hybrid_layer(
             WeightScales::PerTensor(s) => sf * s,
             WeightScales::PerChannel(_) => sf,
         };
-        // Otherwise the output starts at the bias, as TFLite's (0.0 without one).
-        if fast.is_none() {
-            match bias {
-                Some(FloatData::LittleEndian(b)) => {
-                    for (o, b) in y.iter_mut().zip(b.chunks_exact(4)) {
-                        *o = f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
-                    }
+        // The output starts at the bias, as TFLite's (0.0 without one).
+        match bias {
+            Some(FloatData::LittleEndian(b)) => {
+                for (o, b) in y.iter_mut().zip(b.chunks_exact(4)) {
+                    *o = f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
                 }
-                Some(b) => {
-                    for (c, o) in y.iter_mut().enumerate() {
-                        *o = b.get(c);
-                    }
-                }
-                None => y.iter_mut().for_each(|o| *o = 0.0),
             }
+            Some(b) => {
+                for (c, o) in y.iter_mut().enumerate() {
+                    *o = b.get(c);
+                }
+            }
+            None => y.iter_mut().for_each(|o| *o = 0.0),
         }
-        let params = [sf, lo, hi];
         let mut rows = Rows::new(w, out_dim, qb, zp.wrapping_neg());
         let mut c = 0;
         while c < out_dim {
             let (c0, k, acc) = rows.pass(c);
             let end = c0 + k;
-            if let Some((b, s)) = fast {
-                if let (Some(acc), Some(y), Some(b), Some(s)) = (
-                    acc.get(c - c0..k),
-                    y.get_mut(c..end),
-                    b.get(c..end),
-                    s.get(c..end),
-                ) {
-                    // TFLite's operations: bias + (f32)acc · (sf · s_w), then the clamp
-                    // (NaN passes; an absent bound is ∓∞, which no value passes).
-                    quant_asm::hybrid_epilogue(acc, y, b, s, &params, flags & 2 != 0);
-                }
-                c = end;
-                continue;
-            }
             let rows = (&acc[c - c0..k], &mut y[c..end], c);
             hybrid_store(rows, scale, channel, per_channel, lo, hi);
             c = end;
@@ -1061,6 +1096,11 @@ pub fn fully_connected_i8(
     let bias_words: Option<&[i32]> = aligned(bias);
     // The usual case (aligned bias, per-channel multipliers, all of them long enough): the
     // epilogue inline after each pass, over pre-sliced rows (no per-row call or lookup).
+    // Not on the Cortex-M4F, where the interpreter's usual layers take
+    // [`fully_connected_i8_in_range`] and this copy would only cost flash.
+    #[cfg(tflite_arm_dsp)]
+    let fast: Option<(&[i32], &[i32], &[i8])> = None;
+    #[cfg(not(tflite_arm_dsp))]
     let fast = match (bias_words, requantize) {
         (
             Some(b),
@@ -1116,10 +1156,11 @@ pub fn fully_connected_i8(
 
 /// [`fully_connected_i8`] with per-channel requantization whose every (multiplier, shift)
 /// the caller has checked with [`single_word_range`] (the interpreter does, once, when it
-/// computes them). The same bits as [`fully_connected_i8`]. On the Cortex-M4F, with a
-/// native i32 bias and shapes of at least 4 × 4, each input row is one assembly call: the
-/// four-row dot products with the requantization fused after each pass (no per-pass return
-/// to Rust, no accumulators through memory); otherwise it is [`fully_connected_i8`].
+/// computes them), where a faster path exists: on the Cortex-M4F, with a native i32 bias
+/// and shapes of at least 4 × 4, each input row is one assembly call, the four-row dot
+/// products with the requantization fused after each pass (no per-pass return to Rust, no
+/// accumulators through memory). `true`: done, the same bits as [`fully_connected_i8`];
+/// `false` (always on other targets): the caller runs [`fully_connected_i8`].
 #[allow(clippy::too_many_arguments)]
 #[inline(never)]
 pub fn fully_connected_i8_in_range(
@@ -1131,43 +1172,35 @@ pub fn fully_connected_i8_in_range(
     out_dim: usize,
     params: Int8FcParams,
     (multipliers, shifts): (&[i32], &[i8]),
-) {
+) -> bool {
     debug_assert!(multipliers
         .iter()
         .zip(shifts)
         .all(|(&m, &s)| single_word_range(m, i32::from(s))));
     #[cfg(tflite_arm_dsp)]
-    if let Some(b) = aligned::<i32>(bias) {
-        let w: &[u8] = bytemuck::cast_slice(weights);
-        let mut fused = true;
+    {
+        let Some(b) = aligned::<i32>(bias) else {
+            return false;
+        };
+        let Some(mut rows) = simd::FcI8Rows::new(
+            (bytemuck::cast_slice(weights), in_dim, out_dim),
+            params.input_offset,
+            (b, multipliers, shifts),
+            (params.output_offset, params.act_min, params.act_max),
+        ) else {
+            return false;
+        };
+        let mut done = true;
         for_each_batch(input, output, in_dim, out_dim, |x, y| {
-            fused = fused
-                && simd::fc_i8_rows(
-                    w,
-                    bytemuck::cast_slice(x),
-                    params.input_offset,
-                    (b, multipliers, shifts),
-                    y,
-                    (params.output_offset, params.act_min, params.act_max),
-                );
+            done &= rows.run(bytemuck::cast_slice(x), y);
         });
-        if fused {
-            return;
-        }
+        done
     }
-    fully_connected_i8(
-        input,
-        weights,
-        bias,
-        output,
-        in_dim,
-        out_dim,
-        params,
-        Requantize::PerChannel {
-            multipliers,
-            shifts,
-        },
-    );
+    #[cfg(not(tflite_arm_dsp))]
+    {
+        let _ = (input, weights, bias, output, in_dim, out_dim, params);
+        false
+    }
 }
 
 /// `y = clamp(MBQM(acc + bias, M, shift) + output_offset, act_min, act_max)` for a few rows.

@@ -183,8 +183,14 @@ impl Calibration<'_> {
 
 /// Reports `message` on the UART, lights the red LED and halts.
 #[cfg_attr(feature = "compiled", allow(dead_code))]
-pub fn fail(uart: &mut Uart, message: fmt::Arguments<'_>) -> ! {
-    stop(uart, |u| writeln!(u, "error: {message}"))
+pub fn fail(uart: &mut Uart, message: &[&str]) -> ! {
+    stop(uart, |u| {
+        u.write_str("error: ")?;
+        for part in message {
+            u.write_str(part)?;
+        }
+        u.write_char('\n')
+    })
 }
 
 /// Writes a report with `write`, lights the red LED and halts.
@@ -204,9 +210,6 @@ fn panic(info: &PanicInfo<'_>) -> ! {
         syst: None,
         led_on: false,
     };
-    #[cfg(not(feature = "compiled"))]
-    fail(uart, format_args!("panic: {info}"));
-    // The compiled firmware keeps `core::fmt` out: the location only.
-    #[cfg(feature = "compiled")]
-    stop(uart, |u| crate::write_panic(u, info))
+    // The location only: formatting the message would link `core::fmt` (about 3 KB).
+    stop(uart, |u| super::write_panic(u, info))
 }

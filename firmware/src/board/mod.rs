@@ -15,3 +15,20 @@ mod qemu;
 #[cfg(feature = "qemu")]
 #[cfg_attr(feature = "compiled", allow(unused_imports))] // `fail`: the generic solver's
 pub use qemu::{fail, init, Board, Calibration, Uart};
+
+use core::fmt::Write;
+
+/// `error: panic at FILE:LINE:COLUMN`, the firmware's panic report (without the message, so
+/// that `core::fmt` stays out of the image).
+fn write_panic(out: &mut Uart, info: &core::panic::PanicInfo<'_>) -> core::fmt::Result {
+    out.write_str("error: panic")?;
+    if let Some(at) = info.location() {
+        out.write_str(" at ")?;
+        out.write_str(at.file())?;
+        for n in [at.line(), at.column()] {
+            out.write_char(':')?;
+            tflite_rs::protocol::write_u64(out, u64::from(n))?;
+        }
+    }
+    out.write_char('\n')
+}

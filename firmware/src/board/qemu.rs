@@ -179,8 +179,14 @@ impl Calibration<'_> {
 
 /// Reports `message` on the UART and ends the emulation with a failure status.
 #[cfg_attr(feature = "compiled", allow(dead_code))]
-pub fn fail(uart: &mut Uart, message: fmt::Arguments<'_>) -> ! {
-    stop(uart, |u| writeln!(u, "error: {message}"))
+pub fn fail(uart: &mut Uart, message: &[&str]) -> ! {
+    stop(uart, |u| {
+        u.write_str("error: ")?;
+        for part in message {
+            u.write_str(part)?;
+        }
+        u.write_char('\n')
+    })
 }
 
 /// Writes a report with `write`, then ends the emulation with a failure status.
@@ -196,9 +202,6 @@ fn stop(uart: &mut Uart, write: impl FnOnce(&mut Uart) -> fmt::Result) -> ! {
 fn panic(info: &PanicInfo<'_>) -> ! {
     // The main loop's UART handle is out of reach here; UART0 has no state to share.
     let uart = &mut Uart(());
-    #[cfg(not(feature = "compiled"))]
-    fail(uart, format_args!("panic: {info}"));
-    // The compiled firmware keeps `core::fmt` out: the location only.
-    #[cfg(feature = "compiled")]
-    stop(uart, |u| crate::write_panic(u, info))
+    // The location only: formatting the message would link `core::fmt` (about 3 KB).
+    stop(uart, |u| super::write_panic(u, info))
 }

@@ -268,152 +268,274 @@ pub(super) fn quantize_i16(x: &[f32], q: &mut [i16], inv: f32, zp: i32, small: b
     }
 }
 
-/// The hybrid kernel's epilogue for a few rows: `y[r] = clamp(b[r] + (f32)acc[r] · (sf ·
-/// s[r]))` with `p = [sf, lo, hi]`, the clamp `v < lo → lo`, then (when `upper`) `v > hi
-/// → hi`; NaN passes, −0.0 stays. The f32 operations of TFLite's, one rounding each
-/// (VMUL, VMUL, VADD: no fused multiply-add). Rows up to the shortest slice.
-#[inline(always)]
-pub(super) fn hybrid_epilogue(
-    acc: &[i32],
-    y: &mut [f32],
-    b: &[f32],
-    s: &[f32],
-    p: &[f32; 3],
-    upper: bool,
-) {
-    let n = acc.len().min(y.len()).min(b.len()).min(s.len());
-    #[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
-    if n == 4 {
-        // A whole pass of four rows: three VLDM of four words, then each step on the four:
-        // VCVT, VMUL (sf · s), VMUL, VADD, the clamp (VCMP; `mi` is ordered less, `gt`
-        // ordered greater: NaN takes neither, −0.0 equals 0), VSTM.
-        // SAFETY: reads four words from each of `acc`, `s` and `b` and three from `p`,
-        // writes four of `y` (all f32/i32 aligned, each slice at least four long); only the
-        // named registers and the flags change.
-        unsafe {
-            core::arch::asm!(
-                "vldmia {p}, {{s8-s10}}",
-                "vldmia {acc}, {{s0-s3}}",
-                "vldmia {s}, {{s4-s7}}",
-                "vcvt.f32.s32 s0, s0",
-                "vcvt.f32.s32 s1, s1",
-                "vcvt.f32.s32 s2, s2",
-                "vcvt.f32.s32 s3, s3",
-                "vmul.f32 s4, s8, s4",
-                "vmul.f32 s5, s8, s5",
-                "vmul.f32 s6, s8, s6",
-                "vmul.f32 s7, s8, s7",
-                "vmul.f32 s0, s0, s4",
-                "vmul.f32 s1, s1, s5",
-                "vmul.f32 s2, s2, s6",
-                "vmul.f32 s3, s3, s7",
-                "vldmia {b}, {{s4-s7}}",
-                "vadd.f32 s0, s4, s0",
-                "vadd.f32 s1, s5, s1",
-                "vadd.f32 s2, s6, s2",
-                "vadd.f32 s3, s7, s3",
-                "vcmp.f32 s0, s9",
-                "vmrs APSR_nzcv, fpscr",
-                "it mi",
-                "vmovmi.f32 s0, s9",
-                "vcmp.f32 s1, s9",
-                "vmrs APSR_nzcv, fpscr",
-                "it mi",
-                "vmovmi.f32 s1, s9",
-                "vcmp.f32 s2, s9",
-                "vmrs APSR_nzcv, fpscr",
-                "it mi",
-                "vmovmi.f32 s2, s9",
-                "vcmp.f32 s3, s9",
-                "vmrs APSR_nzcv, fpscr",
-                "it mi",
-                "vmovmi.f32 s3, s9",
-                "cmp {upper}, #0",
-                "beq 3f",
-                "vcmp.f32 s0, s10",
-                "vmrs APSR_nzcv, fpscr",
-                "it gt",
-                "vmovgt.f32 s0, s10",
-                "vcmp.f32 s1, s10",
-                "vmrs APSR_nzcv, fpscr",
-                "it gt",
-                "vmovgt.f32 s1, s10",
-                "vcmp.f32 s2, s10",
-                "vmrs APSR_nzcv, fpscr",
-                "it gt",
-                "vmovgt.f32 s2, s10",
-                "vcmp.f32 s3, s10",
-                "vmrs APSR_nzcv, fpscr",
-                "it gt",
-                "vmovgt.f32 s3, s10",
-                "3:",
-                "vstmia {y}, {{s0-s3}}",
-                p = in(reg) p.as_ptr(),
-                acc = in(reg) acc.as_ptr(),
-                s = in(reg) s.as_ptr(),
-                b = in(reg) b.as_ptr(),
-                y = in(reg) y.as_mut_ptr(),
-                upper = in(reg) u32::from(upper),
-                out("s0") _, out("s1") _, out("s2") _, out("s3") _,
-                out("s4") _, out("s5") _, out("s6") _, out("s7") _,
-                out("s8") _, out("s9") _, out("s10") _,
-                options(nostack),
-            );
+/// The hybrid epilogue on four rows, first part: the sums s0-s3 to f32 (VCVT), each times
+/// (sf · s_w) (s8 = sf, s4-s7 the rows' weight scales; two VMULs, no fused multiply-add).
+#[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
+macro_rules! scale4 {
+    () => {
+        concat!(
+            "vcvt.f32.s32 s0, s0\n",
+            "vcvt.f32.s32 s1, s1\n",
+            "vcvt.f32.s32 s2, s2\n",
+            "vcvt.f32.s32 s3, s3\n",
+            "vmul.f32 s4, s8, s4\n",
+            "vmul.f32 s5, s8, s5\n",
+            "vmul.f32 s6, s8, s6\n",
+            "vmul.f32 s7, s8, s7\n",
+            "vmul.f32 s0, s0, s4\n",
+            "vmul.f32 s1, s1, s5\n",
+            "vmul.f32 s2, s2, s6\n",
+            "vmul.f32 s3, s3, s7\n",
+        )
+    };
+}
+
+/// Second part: plus the bias (s4-s7), then the lower clamp `v < lo → lo` (s9; `mi` is
+/// ordered less, so NaN passes and −0.0 equals 0).
+#[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
+macro_rules! add_lower4 {
+    () => {
+        concat!(
+            "vadd.f32 s0, s4, s0\n",
+            "vadd.f32 s1, s5, s1\n",
+            "vadd.f32 s2, s6, s2\n",
+            "vadd.f32 s3, s7, s3\n",
+            "vcmp.f32 s0, s9\n",
+            "vmrs APSR_nzcv, fpscr\n",
+            "it mi\n",
+            "vmovmi.f32 s0, s9\n",
+            "vcmp.f32 s1, s9\n",
+            "vmrs APSR_nzcv, fpscr\n",
+            "it mi\n",
+            "vmovmi.f32 s1, s9\n",
+            "vcmp.f32 s2, s9\n",
+            "vmrs APSR_nzcv, fpscr\n",
+            "it mi\n",
+            "vmovmi.f32 s2, s9\n",
+            "vcmp.f32 s3, s9\n",
+            "vmrs APSR_nzcv, fpscr\n",
+            "it mi\n",
+            "vmovmi.f32 s3, s9\n",
+        )
+    };
+}
+
+/// The upper clamp `v > hi → hi` (s10; `gt` is ordered greater) of the four rows.
+#[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
+macro_rules! upper4 {
+    () => {
+        concat!(
+            "vcmp.f32 s0, s10\n",
+            "vmrs APSR_nzcv, fpscr\n",
+            "it gt\n",
+            "vmovgt.f32 s0, s10\n",
+            "vcmp.f32 s1, s10\n",
+            "vmrs APSR_nzcv, fpscr\n",
+            "it gt\n",
+            "vmovgt.f32 s1, s10\n",
+            "vcmp.f32 s2, s10\n",
+            "vmrs APSR_nzcv, fpscr\n",
+            "it gt\n",
+            "vmovgt.f32 s2, s10\n",
+            "vcmp.f32 s3, s10\n",
+            "vmrs APSR_nzcv, fpscr\n",
+            "it gt\n",
+            "vmovgt.f32 s3, s10\n",
+        )
+    };
+}
+
+/// Arguments of [`fc_hybrid_layer`]: a hybrid FULLY_CONNECTED layer for one quantized input
+/// row, the int8 dot products of [`fc_i8_layer`](super::simd) and the float epilogue after
+/// each four-row pass.
+#[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
+#[repr(C)]
+struct FcHybridLayer {
+    /// Row 0's first weight; row r at `w + r · stride`.
+    w: *const u8,
+    /// Bytes per row (`n`).
+    stride: usize,
+    /// The quantized input row.
+    x: *const u8,
+    /// `n / 4`.
+    words: usize,
+    /// The input offset (−zero point) in both 16-bit lanes.
+    off: u32,
+    /// The tail word.
+    tail: u32,
+    /// 0, or `4 − n mod 4`.
+    back: usize,
+    /// Rows, at least 4.
+    rows: usize,
+    /// One f32 bias per row.
+    bias: *const f32,
+    /// One f32 weight scale per row.
+    scales: *const f32,
+    /// One f32 output per row.
+    y: *mut f32,
+    /// The input row's scaling factor, then the clamp's bounds (`[sf, lo, hi]`).
+    params: [f32; 3],
+    /// Whether the upper bound applies.
+    upper: u32,
+}
+
+/// The hybrid layer for one quantized input row: four-row passes as in `fc_i8_layer` (the
+/// last overlapping the one before when `rows` is not a multiple of 4; its shared rows are
+/// written again with the same values), each followed by the float epilogue on its four rows
+/// ([`scale4`], the bias, [`add_lower4`], [`upper4`]: TFLite's `bias + (f32)acc · (sf ·
+/// s_w)`, one rounding each, then the clamp; NaN passes, −0.0 stays) and one VSTM. Frame: [sp] the arguments, [sp+4] c0, [sp+8] the tail step still to take.
+///
+/// # Safety
+/// For every r < `a.rows` (at least 4): row r's `n = a.stride` weights at `a.w + r · n`
+/// readable (`n ≥ 4`, `a.words = n / 4`, `a.back` 0 or `4 − n mod 4`), `a.bias` and
+/// `a.scales` readable and `a.y` writable for `a.rows` f32 (aligned), `a.x` readable for
+/// `4 · a.words` bytes.
+#[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
+#[unsafe(naked)]
+unsafe extern "C" fn fc_hybrid_layer(a: *const FcHybridLayer) {
+    core::arch::naked_asm!(
+        "push {{r4-r11, lr}}",
+        "sub sp, sp, #12",
+        "str r0, [sp]",
+        "movs r1, #0",
+        "str r1, [sp, #4]",
+        "10:",
+        "ldr r12, [sp]",
+        "ldr r1, [sp, #4]",
+        "ldr r2, [r12, #28]",
+        "subs r2, r2, #4",
+        "cmp r1, r2",
+        "it hi",
+        "movhi r1, r2",
+        "str r1, [sp, #4]",
+        "ldr r3, [r12, #4]",
+        "ldr r0, [r12, #0]",
+        "mla r0, r1, r3, r0",
+        "mov r1, r3",
+        "ldr r2, [r12, #8]",
+        "ldr r3, [r12, #12]",
+        "ldr r5, [r12, #16]",
+        "ldr r6, [r12, #24]",
+        "str r6, [sp, #8]",
+        "add r4, r1, r1, lsl #1",
+        "add r3, r2, r3, lsl #2",
+        "movs r6, #0",
+        "movs r7, #0",
+        "mov r8, #0",
+        "mov r9, #0",
+        "cmp r2, r3",
+        "beq 2f",
+        dot4_loop!(),
+        "2:",
+        "ldr lr, [sp, #8]",
+        "cmp lr, #0",
+        "beq 3f",
+        "sub r0, r0, lr",
+        "mov r10, #0",
+        "str r10, [sp, #8]",
+        "ldr r12, [sp]",
+        "add r2, r12, #20",
+        "add r3, r12, #24",
+        "b 1b",
+        "3:",
+        "ldr r12, [sp]",
+        "ldr r1, [sp, #4]",
+        "add r0, r12, #44",
+        "vldmia r0, {{s8-s10}}",
+        "vmov s0, s1, r6, r7",
+        "vmov s2, s3, r8, r9",
+        "ldr r2, [r12, #36]",
+        "add r2, r2, r1, lsl #2",
+        "vldmia r2, {{s4-s7}}",
+        scale4!(),
+        "ldr r2, [r12, #32]",
+        "add r2, r2, r1, lsl #2",
+        "vldmia r2, {{s4-s7}}",
+        add_lower4!(),
+        "ldr r0, [r12, #56]",
+        "cmp r0, #0",
+        "beq 4f",
+        upper4!(),
+        "4:",
+        "ldr r2, [r12, #40]",
+        "add r2, r2, r1, lsl #2",
+        "vstmia r2, {{s0-s3}}",
+        "adds r1, r1, #4",
+        "str r1, [sp, #4]",
+        "ldr r2, [r12, #28]",
+        "cmp r1, r2",
+        "blo 10b",
+        "add sp, sp, #12",
+        "pop {{r4-r11, pc}}",
+    )
+}
+
+/// One hybrid layer for [`fc_hybrid_layer`], its shapes checked once: `y[r] = clamp(b[r] +
+/// (f32)(Σ_d W[r, d] · (q[d] − zp)) · (sf · s[r]))` for every row r of the `[rows, n]` int8
+/// matrix, quantized input row by row ([`Self::run`]).
+#[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
+pub(super) struct FcHybridRows<'a> {
+    a: FcHybridLayer,
+    /// The weights, bias and scales `a` points into.
+    _borrows: core::marker::PhantomData<&'a [u8]>,
+}
+
+#[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
+impl<'a> FcHybridRows<'a> {
+    /// `None` unless rows ≥ 4, n ≥ 4, `w` holds `rows · n` bytes and `bias` and `scales`
+    /// `rows` values. `(lo, hi, upper)`: the clamp `v < lo → lo`, then (when `upper`) `v >
+    /// hi → hi`.
+    #[inline(always)]
+    pub(super) fn new(
+        (w, n, rows): (&'a [u8], usize, usize),
+        (bias, scales): (&'a [f32], &'a [f32]),
+        (lo, hi, upper): (f32, f32, bool),
+    ) -> Option<Self> {
+        if rows < 4 || n < 4 || w.len() / n < rows || bias.len() < rows || scales.len() < rows {
+            return None;
         }
-    } else if n > 0 {
-        // One row a turn, the same steps.
-        // SAFETY: reads `n` words from each of `acc`, `s` and `b` and three from `p`,
-        // writes `n` of `y` (all f32/i32 aligned, `n` no longer than any slice); only the
-        // named registers and the flags change.
-        unsafe {
-            core::arch::asm!(
-                "vldmia {p}, {{s4-s6}}",
-                "2:",
-                "vldmia {acc}!, {{s0}}",
-                "vldmia {s}!, {{s1}}",
-                "vldmia {b}!, {{s2}}",
-                "vcvt.f32.s32 s0, s0",
-                "vmul.f32 s1, s4, s1",
-                "vmul.f32 s0, s0, s1",
-                "vadd.f32 s0, s2, s0",
-                "vcmp.f32 s0, s5",
-                "vmrs APSR_nzcv, fpscr",
-                "it mi",
-                "vmovmi.f32 s0, s5",
-                "cmp {upper}, #0",
-                "beq 3f",
-                "vcmp.f32 s0, s6",
-                "vmrs APSR_nzcv, fpscr",
-                "it gt",
-                "vmovgt.f32 s0, s6",
-                "3:",
-                "vstmia {y}!, {{s0}}",
-                "subs {n}, {n}, #1",
-                "bne 2b",
-                p = in(reg) p.as_ptr(),
-                acc = inout(reg) acc.as_ptr() => _,
-                s = inout(reg) s.as_ptr() => _,
-                b = inout(reg) b.as_ptr() => _,
-                y = inout(reg) y.as_mut_ptr() => _,
-                n = inout(reg) n => _,
-                upper = in(reg) u32::from(upper),
-                out("s0") _, out("s1") _, out("s2") _, out("s4") _, out("s5") _, out("s6") _,
-                options(nostack),
-            );
-        }
+        Some(FcHybridRows {
+            a: FcHybridLayer {
+                w: w.as_ptr(),
+                stride: n,
+                x: core::ptr::null(),
+                words: n / 4,
+                off: 0,
+                tail: 0,
+                back: if n.is_multiple_of(4) { 0 } else { 4 - n % 4 },
+                rows,
+                bias: bias.as_ptr(),
+                scales: scales.as_ptr(),
+                y: core::ptr::null_mut(),
+                params: [0.0, lo, hi],
+                upper: u32::from(upper),
+            },
+            _borrows: core::marker::PhantomData,
+        })
     }
-    #[cfg(not(all(tflite_arm_dsp, target_abi = "eabihf")))]
-    {
-        let [sf, lo, hi] = *p;
-        for (((y, &a), &b), &s) in y[..n].iter_mut().zip(acc).zip(b).zip(s) {
-            let v = b + a as f32 * (sf * s);
-            *y = if v < lo {
-                lo
-            } else if upper && v > hi {
-                hi
-            } else {
-                v
-            };
+
+    /// One quantized input row `q` (n bytes, zero point `zp`, scaling factor `sf`) into `y`
+    /// (rows outputs); `false`, nothing written, for other lengths or a zero point outside
+    /// the int8 range.
+    #[inline(always)]
+    pub(super) fn run(&mut self, q: &[u8], y: &mut [f32], sf: f32, zp: i32) -> bool {
+        let offset = zp.wrapping_neg();
+        let Some(tail) = super::simd::tail_word(q, offset) else {
+            return false;
+        };
+        if q.len() != self.a.stride || y.len() != self.a.rows {
+            return false;
         }
+        self.a.x = q.as_ptr();
+        self.a.y = y.as_mut_ptr();
+        self.a.off = super::simd::pack2(offset);
+        self.a.tail = tail;
+        self.a.params[0] = sf;
+        // SAFETY: `new` checked rows ≥ 4, n ≥ 4 and rows·n ≤ w.len(), so each row r < rows
+        // spans w[r·n .. (r + 1)·n] (the words read its first 4·(n/4) bytes, the tail word
+        // its last 4); bias and scales hold ≥ rows f32, borrowed for 'a; q holds n bytes and
+        // y exactly rows f32 (checked here); the call writes only y.
+        unsafe { fc_hybrid_layer(&self.a) };
+        true
     }
 }

@@ -396,60 +396,85 @@ unsafe extern "C" fn fc_i8_layer(a: *const FcI8Layer) {
     )
 }
 
+/// One int8 FULLY_CONNECTED layer for [`fc_i8_layer`], its shapes checked once:
 /// `y[r] = clamp(MBQM(Σ_d W[r, d] · (x[d] + offset) + bias[r], m[r], s[r]) + zp_out)` for
-/// every row r of the `[rows, n]` int8 matrix `w` and one input row `x` (n = `x.len()`),
-/// in one call of [`fc_i8_layer`]. `false` (nothing written) unless rows ≥ 4, n ≥ 4, the
-/// offset has a [`tail_word`], `w` holds `rows · n` bytes, `bias`, `multipliers`, `shifts`
-/// and `y` hold `rows` entries. The caller has checked that every (multiplier, shift) lies
-/// in the single-word range (shift −31..=−1, multiplier > i32::MIN + 1; outside it the
-/// results are wrong, though nothing outside `y` is written).
+/// every row r of the `[rows, n]` int8 matrix, input row by input row ([`Self::run`]).
 #[cfg(tflite_arm_dsp)]
-#[inline(always)]
-pub(crate) fn fc_i8_rows(
-    w: &[u8],
-    x: &[u8],
+pub(crate) struct FcI8Rows<'a> {
+    a: FcI8Layer,
     offset: i32,
-    (bias, multipliers, shifts): (&[i32], &[i32], &[i8]),
-    y: &mut [i8],
-    (output_offset, act_min, act_max): (i32, i32, i32),
-) -> bool {
-    let (n, rows) = (x.len(), y.len());
-    let Some(tail) = tail_word(x, offset) else {
-        return false;
-    };
-    if rows < 4
-        || n < 4
-        || w.len() / n < rows
-        || bias.len() < rows
-        || multipliers.len() < rows
-        || shifts.len() < rows
-    {
-        return false;
+    /// The weights, bias, multipliers and shifts `a` points into.
+    _borrows: core::marker::PhantomData<&'a [u8]>,
+}
+
+#[cfg(tflite_arm_dsp)]
+impl<'a> FcI8Rows<'a> {
+    /// `None` unless rows ≥ 4, n ≥ 4, the offset is in −127..=128 (it then has a
+    /// [`tail_word`]), `w` holds `rows · n` bytes and `bias`, `multipliers` and `shifts`
+    /// `rows` entries. The caller has checked that every (multiplier, shift) lies in the
+    /// single-word range (shift −31..=−1, multiplier > i32::MIN + 1; outside it the results
+    /// are wrong, though nothing outside the output row is written).
+    #[inline(always)]
+    pub(crate) fn new(
+        (w, n, rows): (&'a [u8], usize, usize),
+        offset: i32,
+        (bias, multipliers, shifts): (&'a [i32], &'a [i32], &'a [i8]),
+        (output_offset, act_min, act_max): (i32, i32, i32),
+    ) -> Option<Self> {
+        if rows < 4
+            || n < 4
+            || !(-127..=128).contains(&offset)
+            || w.len() / n < rows
+            || bias.len() < rows
+            || multipliers.len() < rows
+            || shifts.len() < rows
+        {
+            return None;
+        }
+        Some(FcI8Rows {
+            a: FcI8Layer {
+                w: w.as_ptr(),
+                stride: n,
+                x: core::ptr::null(),
+                words: n / 4,
+                off: pack2(offset),
+                tail: 0,
+                back: if n.is_multiple_of(4) { 0 } else { 4 - n % 4 },
+                rows,
+                bias: bias.as_ptr(),
+                multipliers: multipliers.as_ptr(),
+                shifts: shifts.as_ptr(),
+                y: core::ptr::null_mut(),
+                output_offset,
+                act_min,
+                act_max,
+            },
+            offset,
+            _borrows: core::marker::PhantomData,
+        })
     }
-    let a = FcI8Layer {
-        w: w.as_ptr(),
-        stride: n,
-        x: x.as_ptr(),
-        words: n / 4,
-        off: pack2(offset),
-        tail,
-        back: if n.is_multiple_of(4) { 0 } else { 4 - n % 4 },
-        rows,
-        bias: bias.as_ptr(),
-        multipliers: multipliers.as_ptr(),
-        shifts: shifts.as_ptr(),
-        y: y.as_mut_ptr(),
-        output_offset,
-        act_min,
-        act_max,
-    };
-    // SAFETY: checked above: rows ≥ 4, n ≥ 4 and rows·n ≤ w.len(), so each row r < rows
-    // spans w[r·n .. (r + 1)·n] (the words read its first 4·(n/4) bytes, the tail word its
-    // last 4); x holds n bytes; bias, multipliers and shifts hold ≥ rows entries and y
-    // exactly rows; `a` outlives the call, which writes only y (a shift outside −31..=−1
-    // only gives a wrong value: ASR takes any amount).
-    unsafe { fc_i8_layer(&a) };
-    true
+
+    /// One input row `x` (n bytes) into `y` (rows outputs); `false`, nothing written, for
+    /// other lengths.
+    #[inline(always)]
+    pub(crate) fn run(&mut self, x: &[u8], y: &mut [i8]) -> bool {
+        let Some(tail) = tail_word(x, self.offset) else {
+            return false;
+        };
+        if x.len() != self.a.stride || y.len() != self.a.rows {
+            return false;
+        }
+        self.a.x = x.as_ptr();
+        self.a.y = y.as_mut_ptr();
+        self.a.tail = tail;
+        // SAFETY: `new` checked rows ≥ 4, n ≥ 4 and rows·n ≤ w.len(), so each row r < rows
+        // spans w[r·n .. (r + 1)·n] (the words read its first 4·(n/4) bytes, the tail word
+        // its last 4); bias, multipliers and shifts hold ≥ rows entries, all borrowed for
+        // 'a; x holds n bytes and y exactly rows (checked here); the call writes only y (a
+        // shift outside −31..=−1 only gives a wrong value: ASR takes any amount).
+        unsafe { fc_i8_layer(&self.a) };
+        true
+    }
 }
 
 /// Four-row passes over one `[rows, n]` int8 matrix against one input: the call's
