@@ -394,6 +394,7 @@ struct FcHybridLayer {
 #[unsafe(naked)]
 unsafe extern "C" fn fc_hybrid_layer(a: *const FcHybridLayer) {
     core::arch::naked_asm!(
+        ".fpu fpv4-sp-d16",
         "push {{r4-r11, lr}}",
         "sub sp, sp, #12",
         "str r0, [sp]",
