@@ -304,3 +304,52 @@ fn dataflow_errors_are_named() {
         "{r:?}"
     );
 }
+
+/// `load_unexplained` (the board's loader, zero-sized errors) refuses exactly what `load`
+/// refuses and builds the same view otherwise: every fixture truncated at many offsets and
+/// with bytes flipped.
+#[test]
+fn load_unexplained_refuses_exactly_what_load_refuses() {
+    let (mut refused, mut loaded) = (0, 0);
+    for path in fixtures() {
+        let bytes = std::fs::read(&path).unwrap();
+        let mut variants: Vec<Vec<u8>> = (0..bytes.len())
+            .step_by(13)
+            .map(|n| bytes[..n].to_vec())
+            .collect();
+        for at in (0..bytes.len()).step_by(29) {
+            let mut v = bytes.clone();
+            v[at] ^= 0x5a;
+            variants.push(v);
+        }
+        variants.push(bytes.clone());
+        for v in &variants {
+            let mut a: Model<'_> = Model::empty();
+            let mut b: Model<'_> = Model::empty();
+            let (ra, rb) = (a.load(v), b.load_unexplained(v));
+            assert_eq!(
+                ra.is_err(),
+                rb.is_err(),
+                "{}: {ra:?} vs {rb:?}",
+                path.display()
+            );
+            if ra.is_ok() {
+                loaded += 1;
+                assert_eq!(a.arena_size(), b.arena_size(), "{}", path.display());
+                assert_eq!(a.tensor_count(), b.tensor_count());
+                assert_eq!(a.operator_count(), b.operator_count());
+                for i in 0..a.operator_count() {
+                    let (x, y) = (a.operator(i).unwrap(), b.operator(i).unwrap());
+                    assert_eq!(x.kernel(), y.kernel(), "{}: op {i}", path.display());
+                }
+            } else {
+                refused += 1;
+                assert_eq!(b.tensor_count(), 0, "a refused load leaves the view empty");
+            }
+        }
+    }
+    assert!(
+        refused > 100 && loaded > 10,
+        "refused {refused}, loaded {loaded}"
+    );
+}

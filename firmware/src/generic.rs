@@ -37,7 +37,7 @@ pub fn prepare(uart: &mut board::Uart) -> Prepared {
     // SAFETY: called once, from `main`, before any other use of MODEL_VIEW; the only
     // reference ever made to it is this one, shared from here on.
     let view = unsafe { (*addr_of_mut!(MODEL_VIEW)).write(Model::empty()) };
-    match view.load(&MODEL.0) {
+    match view.load_unexplained(&MODEL.0) {
         Ok(()) => view,
         // build.rs ran this same validation on these same bytes and printed any error in full,
         // so a failure here means the flash image is damaged. Not rendering the error keeps

@@ -26,6 +26,6 @@ pub use model::{
     ArenaLayout, Model, OperatorInfo, Quantization, TensorInfo, ARENA_ALIGN, MAX_OP_INPUTS,
 };
 pub use types::{
-    builtin_name, ElementType, InterpreterError, ModelError, MAX_GRAPH_IO, MAX_OPERATORS, MAX_RANK,
-    MAX_TENSORS, MAX_TENSOR_BYTES,
+    builtin_name, ElementType, InterpreterError, ModelError, Refused, MAX_GRAPH_IO, MAX_OPERATORS,
+    MAX_RANK, MAX_TENSORS, MAX_TENSOR_BYTES,
 };

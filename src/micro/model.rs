@@ -560,64 +560,91 @@ impl<'a, const T: usize, const O: usize> Model<'a, T, O> {
     /// Validates `bytes` as a TFLite model and plans it into this view, in place (the view is
     /// never built on the stack and copied). On an error the view is left empty.
     pub fn load(&mut self, bytes: &'a [u8]) -> Result<(), ModelError> {
-        let result = self.load_checked(bytes);
+        self.load_as(bytes)
+    }
+
+    /// [`load`](Self::load) without the reason of a refusal: for a board that validated the
+    /// same bytes at build time (with `load`, printing any error) and has no use for the
+    /// message. It refuses exactly what `load` refuses, but every error value inside the
+    /// loader's phases is zero-sized, so neither its construction nor its texts are linked
+    /// (4.6 KB of the int8-weights firmware).
+    pub fn load_unexplained(&mut self, bytes: &'a [u8]) -> Result<(), Refused> {
+        self.load_as(bytes)
+    }
+
+    fn load_as<E: From<ModelError>>(&mut self, bytes: &'a [u8]) -> Result<(), E> {
+        let result = self.load_checked::<E>(bytes);
         if result.is_err() {
             *self = Model::empty();
         }
         result
     }
 
-    fn load_checked(&mut self, bytes: &'a [u8]) -> Result<(), ModelError> {
+    /// The loader in phases, each out of line under this thin driver: a phase's locals live
+    /// only in its own frame, so the deepest one (kernel selection) does not sit under the
+    /// others' (this is the board's start-up stack). Each phase finds what it needs again
+    /// from `bytes` or from the view filled so far; the first error, in this order, wins.
+    /// The phases return `E` itself (named: `?` would otherwise infer `ModelError` for them
+    /// and convert only here), so that with [`Refused`] no error value survives inside them.
+    fn load_checked<E: From<ModelError>>(&mut self, bytes: &'a [u8]) -> Result<(), E> {
         *self = Model::empty();
+        let sg = self.load_header::<E>(bytes)?;
+        self.load_tensors::<E>(bytes, &sg)?;
+        self.load_graph_io::<E>(&sg)?;
+        self.load_operators::<E>(bytes, &sg)?;
+        self.check_dataflow::<E>()?;
+        self.fold_half_dequantize();
+        self.mark_arena_tensors();
+        self.select_kernels::<E>(bytes, &sg)?;
+        self.plan();
+        Ok(())
+    }
+
+    /// Identifier, version, description, the root's vectors, subgraph 0, every buffer's
+    /// range (also those no tensor uses, such as metadata: a truncated or damaged file is
+    /// refused as a whole, as a FlatBuffers verifier would). Returns subgraph 0.
+    #[inline(never)]
+    fn load_header<E: From<ModelError>>(&mut self, bytes: &'a [u8]) -> Result<Table<'a>, E> {
         if bytes.len() < 8 {
-            return Err(ModelError::TooShort { len: bytes.len() });
+            return Err(ModelError::TooShort { len: bytes.len() }.into());
         }
         if &bytes[4..8] != b"TFL3" {
             return Err(ModelError::BadIdentifier {
                 found: [bytes[4], bytes[5], bytes[6], bytes[7]],
-            });
+            }
+            .into());
         }
-        // The root's tables live only in this block (a board's start-up stack holds this
-        // frame): the loops below find the operator codes and buffers again from `bytes`.
-        let sg = {
-            let root = Table::root(bytes).map_err(fb("Model"))?;
-            let version = root.u32(MODEL_VERSION, 0).map_err(fb("Model.version"))?;
-            if version != 3 {
-                return Err(ModelError::UnsupportedVersion { found: version });
-            }
-            self.bytes = bytes;
-            self.description = root
-                .str(MODEL_DESCRIPTION)
-                .map_err(fb("Model.description"))?;
-            root.vector(MODEL_OPERATOR_CODES, 4)
-                .map_err(fb("Model.operator_codes"))?;
-            let subgraphs = root
-                .vector(MODEL_SUBGRAPHS, 4)
-                .map_err(fb("Model.subgraphs"))?
-                .ok_or(ModelError::Missing {
-                    field: "Model.subgraphs",
-                })?;
-            if subgraphs.len() == 0 {
-                return Err(ModelError::Missing {
-                    field: "Model.subgraphs[0]",
-                });
-            }
-            let sg = subgraphs.table(0).map_err(fb("Model.subgraphs[0]"))?;
-            // Every buffer must lie inside the file, also those no tensor uses (metadata): a
-            // truncated or damaged file is refused as a whole, as a FlatBuffers verifier
-            // would.
-            if let Some(bv) = root.vector(MODEL_BUFFERS, 4).map_err(fb("Model.buffers"))? {
-                for i in 0..bv.len() {
-                    let b = bv.table(i).map_err(fb("Model.buffers[]"))?;
-                    let data = b.vector(BUFFER_DATA, 1).map_err(fb("Buffer.data"))?;
-                    if data.is_none_or(|d| d.len() == 0) {
-                        external_range(&b, i)?;
-                    }
+        let root = Table::root(bytes).map_err(fb("Model"))?;
+        let version = root.u32(MODEL_VERSION, 0).map_err(fb("Model.version"))?;
+        if version != 3 {
+            return Err(ModelError::UnsupportedVersion { found: version }.into());
+        }
+        self.bytes = bytes;
+        self.description = root
+            .str(MODEL_DESCRIPTION)
+            .map_err(fb("Model.description"))?;
+        root.vector(MODEL_OPERATOR_CODES, 4)
+            .map_err(fb("Model.operator_codes"))?;
+        let sg = subgraph0(bytes)?;
+        if let Some(bv) = root.vector(MODEL_BUFFERS, 4).map_err(fb("Model.buffers"))? {
+            for i in 0..bv.len() {
+                let b = bv.table(i).map_err(fb("Model.buffers[]"))?;
+                let data = b.vector(BUFFER_DATA, 1).map_err(fb("Buffer.data"))?;
+                if data.is_none_or(|d| d.len() == 0) {
+                    external_range(&b, i)?;
                 }
             }
-            sg
-        };
+        }
+        Ok(sg)
+    }
 
+    /// Every tensor of subgraph 0 ([`parse_tensor`]).
+    #[inline(never)]
+    fn load_tensors<E: From<ModelError>>(
+        &mut self,
+        bytes: &'a [u8],
+        sg: &Table<'a>,
+    ) -> Result<(), E> {
         if let Some(tv) = sg
             .vector(SUBGRAPH_TENSORS, 4)
             .map_err(fb("SubGraph.tensors"))?
@@ -627,7 +654,8 @@ impl<'a, const T: usize, const O: usize> Model<'a, T, O> {
                     what: "tensors",
                     count: tv.len(),
                     max: T,
-                });
+                }
+                .into());
             }
             let buffers = root_vector(bytes, MODEL_BUFFERS, "Model.buffers")?;
             for i in 0..tv.len() {
@@ -636,37 +664,49 @@ impl<'a, const T: usize, const O: usize> Model<'a, T, O> {
                 let _ = self.tensors.push(meta);
             }
         }
-        let n_tensors = self.tensors.len();
-        let is_constant = |tensors: &[TensorMeta<'_>], t: usize| {
-            matches!(tensors[t].location, Location::Constant { .. })
-        };
+        Ok(())
+    }
 
+    /// The graph's inputs and outputs; no input may be a constant.
+    #[inline(never)]
+    fn load_graph_io<E: From<ModelError>>(&mut self, sg: &Table<'a>) -> Result<(), E> {
+        let n_tensors = self.tensors.len();
         graph_io(
-            &sg,
+            sg,
             SUBGRAPH_INPUTS,
             "SubGraph.inputs",
             n_tensors,
             &mut self.inputs,
         )?;
         graph_io(
-            &sg,
+            sg,
             SUBGRAPH_OUTPUTS,
             "SubGraph.outputs",
             n_tensors,
             &mut self.outputs,
         )?;
-        let (inputs, outputs) = (&self.inputs, &self.outputs);
-        for &t in inputs.iter() {
+        for &t in self.inputs.iter() {
             if is_constant(&self.tensors, t as usize) {
                 return Err(ModelError::Dataflow {
                     op: 0,
                     tensor: t as usize,
                     reason: "a graph input is a constant tensor",
-                });
+                }
+                .into());
             }
         }
+        Ok(())
+    }
 
-        // Operators: codes and tensor lists first, kernels once the data flow is known.
+    /// Every operator's code and tensor lists into the view (its kernel chosen later, by
+    /// [`Self::select_kernels`], which reads the options again rather than keep every parse
+    /// on the stack).
+    #[inline(never)]
+    fn load_operators<E: From<ModelError>>(
+        &mut self,
+        bytes: &'a [u8],
+        sg: &Table<'a>,
+    ) -> Result<(), E> {
         let ops_v = sg
             .vector(SUBGRAPH_OPERATORS, 4)
             .map_err(fb("SubGraph.operators"))?;
@@ -678,13 +718,12 @@ impl<'a, const T: usize, const O: usize> Model<'a, T, O> {
                 what: "operators",
                 count: n_ops,
                 max: max_ops,
-            });
+            }
+            .into());
         }
-        // Each operator goes into the view at once, its kernel chosen below; the kernel pass
-        // reads the operator's options again rather than keep every parse on the stack
-        // (about 50 bytes per operator).
         if let Some(ops_v) = ops_v {
             let codes = root_vector(bytes, MODEL_OPERATOR_CODES, "Model.operator_codes")?;
+            let n_tensors = self.tensors.len();
             for i in 0..n_ops {
                 let t = ops_v.table(i).map_err(fb("SubGraph.operators[]"))?;
                 let op = parse_operator(i, &t, codes.as_ref(), n_tensors)?;
@@ -698,12 +737,16 @@ impl<'a, const T: usize, const O: usize> Model<'a, T, O> {
                 });
             }
         }
+        Ok(())
+    }
 
-        // Data flow: every read after its write, one write per tensor.
-        // Operator indices, NO_OP for none (u16, not Option<u16>: half the loader's frame for
-        // these two arrays, which are on the start-up stack).
+    /// Data flow: every read after its write, one write per tensor, every graph output
+    /// written.
+    #[inline(never)]
+    fn check_dataflow<E: From<ModelError>>(&self) -> Result<(), E> {
+        let inputs = &self.inputs;
+        // Operator indices, NO_OP for none.
         let mut producer = [NO_OP; T];
-        let mut last_use = [NO_OP; T];
         for (i, op) in self.ops.iter().enumerate() {
             for &t in op.inputs() {
                 if t < 0 {
@@ -718,9 +761,9 @@ impl<'a, const T: usize, const O: usize> Model<'a, T, O> {
                         op: i,
                         tensor: t,
                         reason: "read before any operator writes it",
-                    });
+                    }
+                    .into());
                 }
-                last_use[t] = i as u16;
             }
             let t = op.output as usize;
             let reason = if is_constant(&self.tensors, t) {
@@ -739,25 +782,33 @@ impl<'a, const T: usize, const O: usize> Model<'a, T, O> {
                     op: i,
                     tensor: t,
                     reason,
-                });
+                }
+                .into());
             }
             producer[t] = i as u16;
         }
-        for &t in outputs.iter() {
+        for &t in self.outputs.iter() {
             let t = t as usize;
             if producer[t] == NO_OP && !inputs.contains(&(t as u16)) {
                 return Err(ModelError::Dataflow {
-                    op: n_ops,
+                    op: self.ops.len(),
                     tensor: t,
                     reason: "a graph output is never written",
-                });
+                }
+                .into());
             }
         }
+        Ok(())
+    }
 
-        // DEQUANTIZE of a float16 constant whose every reader is a float FC's weights or
-        // bias: the FC reads the float16 data directly and the float32 copy never exists.
-        let mut folded = [false; O];
-        for (d, op) in self.ops.iter().enumerate() {
+    /// DEQUANTIZE of a float16 constant whose every reader is a float FC's weights or bias:
+    /// the FC reads the float16 data directly and the float32 copy never exists. The
+    /// DEQUANTIZE's output becomes [`Location::FoldedHalf`], which marks the operator as
+    /// folded (no other operator writes that tensor).
+    #[inline(never)]
+    fn fold_half_dequantize(&mut self) {
+        for d in 0..self.ops.len() {
+            let op = self.ops[d];
             if op.code != op::DEQUANTIZE || op.inputs().len() != 1 || op.inputs()[0] < 0 {
                 continue;
             }
@@ -766,7 +817,7 @@ impl<'a, const T: usize, const O: usize> Model<'a, T, O> {
             if !is_constant(tensors, src)
                 || tensors[src].ty != ElementType::F16
                 || tensors[dst].ty != ElementType::F32
-                || outputs.contains(&(dst as u16))
+                || self.outputs.contains(&(dst as u16))
                 || tensors[src].elements != tensors[dst].elements
             {
                 continue;
@@ -789,55 +840,93 @@ impl<'a, const T: usize, const O: usize> Model<'a, T, O> {
                 }
             }
             if foldable && readers > 0 {
-                folded[d] = true;
                 self.tensors[dst].location = Location::FoldedHalf { source: src as u16 };
             }
         }
+    }
 
-        // Arena tensors: graph inputs and everything an operator writes; not placed yet.
-        for (t, meta) in self.tensors.iter_mut().enumerate() {
-            let used = inputs.contains(&(t as u16)) || producer[t] != NO_OP;
+    /// Whether operator `i` is a DEQUANTIZE that [`Self::fold_half_dequantize`] folded.
+    fn is_folded(&self, i: usize) -> bool {
+        self.ops.get(i).is_some_and(|op| {
+            op.code == op::DEQUANTIZE
+                && matches!(
+                    self.tensors[op.output as usize].location,
+                    Location::FoldedHalf { .. }
+                )
+        })
+    }
+
+    /// Arena tensors: graph inputs and everything an operator writes; not placed yet.
+    #[inline(never)]
+    fn mark_arena_tensors(&mut self) {
+        for t in 0..self.tensors.len() {
+            let used = self.inputs.contains(&(t as u16))
+                || self.ops.iter().any(|op| op.output as usize == t);
+            let meta = &mut self.tensors[t];
             if matches!(meta.location, Location::Unused) && used {
                 meta.location = Location::Arena { offset: UNPLACED };
             }
         }
+    }
 
-        // Kernels.
-        if let Some(ops_v) = ops_v {
-            for (i, &is_folded) in folded.iter().enumerate().take(n_ops) {
-                if is_folded {
-                    continue; // stays Kernel::Folded
-                }
-                // Read above already, without error: the same bytes give the same result.
-                let t = ops_v.table(i).map_err(fb("SubGraph.operators[]"))?;
-                let Some(&plan) = self.ops.get(i) else {
-                    continue;
-                };
-                let op = RawOp {
-                    code: plan.code,
-                    version: plan.version,
-                    inputs: plan.inputs,
-                    input_count: plan.input_count,
-                    output: plan.output,
-                    options_type: t
-                        .u8(OPERATOR_OPTIONS_TYPE, 0)
-                        .map_err(fb("Operator.builtin_options_type"))?,
-                    options: t
-                        .table(OPERATOR_OPTIONS)
-                        .map_err(fb("Operator.builtin_options"))?,
-                };
-                let p = Parsed {
-                    bytes,
-                    tensors: &self.tensors,
-                };
-                let kernel = select_kernel(&p, i, &op)?;
-                if let Some(plan) = self.ops.get_mut(i) {
-                    plan.kernel = kernel;
+    /// Each operator's kernel ([`select_kernel`]), the operator's options read again from
+    /// `bytes` (read before without error: the same bytes give the same result).
+    #[inline(never)]
+    fn select_kernels<E: From<ModelError>>(
+        &mut self,
+        bytes: &'a [u8],
+        sg: &Table<'a>,
+    ) -> Result<(), E> {
+        let Some(ops_v) = sg
+            .vector(SUBGRAPH_OPERATORS, 4)
+            .map_err(fb("SubGraph.operators"))?
+        else {
+            return Ok(());
+        };
+        for i in 0..self.ops.len() {
+            if self.is_folded(i) {
+                continue; // stays Kernel::Folded
+            }
+            let t = ops_v.table(i).map_err(fb("SubGraph.operators[]"))?;
+            let plan = self.ops[i];
+            let op = RawOp {
+                code: plan.code,
+                version: plan.version,
+                inputs: plan.inputs,
+                input_count: plan.input_count,
+                output: plan.output,
+                options_type: t
+                    .u8(OPERATOR_OPTIONS_TYPE, 0)
+                    .map_err(fb("Operator.builtin_options_type"))?,
+                options: t
+                    .table(OPERATOR_OPTIONS)
+                    .map_err(fb("Operator.builtin_options"))?,
+            };
+            let p = Parsed {
+                bytes,
+                tensors: &self.tensors,
+            };
+            let kernel = select_kernel(&p, i, &op)?;
+            self.ops[i].kernel = kernel;
+        }
+        Ok(())
+    }
+
+    /// Lifetimes and the plan (a hybrid FC's scratch row placed into its kernel), then the
+    /// persistent data after the planned region.
+    #[inline(never)]
+    fn plan(&mut self) {
+        // Operator indices, NO_OP for none: the writer and the last reader of each tensor.
+        let mut producer = [NO_OP; T];
+        let mut last_use = [NO_OP; T];
+        for (i, op) in self.ops.iter().enumerate() {
+            for &t in op.inputs() {
+                if t >= 0 {
+                    last_use[t as usize] = i as u16;
                 }
             }
+            producer[op.output as usize] = i as u16;
         }
-
-        // Lifetimes and the plan (a hybrid FC's scratch row placed into its kernel).
         let planned = planner::plan_buffers(&mut ArenaBuffers {
             tensors: &mut self.tensors,
             inputs: &self.inputs,
@@ -876,7 +965,6 @@ impl<'a, const T: usize, const O: usize> Model<'a, T, O> {
         }
         self.planned_bytes = planned;
         self.plan_bytes = cursor;
-        Ok(())
     }
 }
 
@@ -957,7 +1045,28 @@ impl Parsed<'_> {
     }
 }
 
+/// Subgraph 0 of the model in `bytes` (the only one that runs).
+#[inline(always)]
+fn subgraph0(bytes: &[u8]) -> Result<Table<'_>, ModelError> {
+    let subgraphs =
+        root_vector(bytes, MODEL_SUBGRAPHS, "Model.subgraphs")?.ok_or(ModelError::Missing {
+            field: "Model.subgraphs",
+        })?;
+    if subgraphs.len() == 0 {
+        return Err(ModelError::Missing {
+            field: "Model.subgraphs[0]",
+        });
+    }
+    subgraphs.table(0).map_err(fb("Model.subgraphs[0]"))
+}
+
+/// Whether tensor `t` holds constant data.
+fn is_constant(tensors: &[TensorMeta<'_>], t: usize) -> bool {
+    matches!(tensors[t].location, Location::Constant { .. })
+}
+
 /// A vector field of the model's root table (already read once without error).
+#[inline(always)]
 fn root_vector<'a>(
     bytes: &'a [u8],
     slot: usize,
@@ -1150,6 +1259,7 @@ fn parse_tensor<'a>(
     })
 }
 
+#[inline(always)]
 fn graph_io(
     sg: &Table<'_>,
     slot: usize,
@@ -1197,6 +1307,7 @@ impl RawOp<'_> {
     }
 }
 
+#[inline(always)]
 fn parse_operator<'a>(
     i: usize,
     t: &Table<'a>,

@@ -272,6 +272,24 @@ pub enum ModelError {
     },
 }
 
+/// A model [`Model::load_unexplained`](super::Model::load_unexplained) refused;
+/// [`Model::load`](super::Model::load) on the same bytes says why.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Refused;
+
+impl From<ModelError> for Refused {
+    #[inline(always)]
+    fn from(_: ModelError) -> Self {
+        Refused
+    }
+}
+
+impl fmt::Display for Refused {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str("the model is refused (`Model::load` says why)")
+    }
+}
+
 impl fmt::Display for ModelError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
