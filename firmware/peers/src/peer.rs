@@ -78,7 +78,7 @@ pub fn setup() {
     // VIEW, ARENA and INTERPRETER are these, each made once.
     unsafe {
         let view = (*addr_of_mut!(generic::VIEW)).write(tflite_rs::micro::Model::empty());
-        if view.load(&generic::MODEL.0).is_err() {
+        if view.load_unexplained(&generic::MODEL.0).is_err() {
             return;
         }
         let arena: &'static mut [u8] = &mut (*addr_of_mut!(generic::ARENA)).0;
