@@ -481,29 +481,16 @@ fn int8_case(
     };
     // The fused kernel takes every case with a bias and at least 4 × 4 (it says whether it
     // did; the others run the general kernel, as in the interpreter).
-    let fused = in_range
-        && fully_connected_i8_in_range(
-            &b.xi[..n * batches],
-            &b.wi[..n * rows],
-            bias,
-            &mut b.outi[..total],
-            n,
-            rows,
-            params,
-            (&b.multipliers[..rows], &b.shifts[..rows]),
-        );
+    let (x, w, y) = (
+        &b.xi[..n * batches],
+        &b.wi[..n * rows],
+        &mut b.outi[..total],
+    );
+    let per_row = (&b.multipliers[..rows], &b.shifts[..rows]);
+    let fused = in_range && fully_connected_i8_in_range(x, w, bias, y, n, rows, params, per_row);
     check.fused_cases += u32::from(fused);
     if !fused {
-        fully_connected_i8(
-            &b.xi[..n * batches],
-            &b.wi[..n * rows],
-            bias,
-            &mut b.outi[..total],
-            n,
-            rows,
-            params,
-            requantize,
-        );
+        fully_connected_i8(x, w, bias, y, n, rows, params, requantize);
     }
     check.cases += 1;
     let case = Case {

@@ -879,16 +879,8 @@ fn hybrid_fused(
     scratch: &mut [i8],
     layer: &HybridFc<'_>,
 ) -> bool {
-    let HybridFc {
-        weights,
-        scales,
-        bias,
-        in_dim,
-        out_dim,
-        mode,
-        activation,
-    } = *layer;
-    let (b, s) = match (bias, scales) {
+    let (in_dim, out_dim) = (layer.in_dim, layer.out_dim);
+    let (b, s) = match (layer.bias, layer.scales) {
         (Some(FloatData::Native(b)), WeightScales::PerChannel(s)) => (b, s),
         (Some(FloatData::LittleEndian(b)), WeightScales::PerChannel(s)) => {
             match aligned::<f32>(b) {
@@ -904,13 +896,13 @@ fn hybrid_fused(
     if input.len() != in_dim || output.len() != out_dim {
         return false;
     }
-    let (flags, lo, hi) = activation.clamp();
-    let w: &[u8] = bytemuck::cast_slice(weights);
+    let (flags, lo, hi) = layer.activation.clamp();
+    let w: &[u8] = bytemuck::cast_slice(layer.weights);
     let bounds = (lo, hi, flags & 2 != 0);
     let Some(mut rows) = quant_asm::FcHybridRows::new((w, in_dim, out_dim), (b, s), bounds) else {
         return false;
     };
-    let p = RowQuant::new(input, mode);
+    let p = RowQuant::new(input, layer.mode);
     if p.all_zero {
         return false;
     }

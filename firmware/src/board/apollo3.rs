@@ -184,13 +184,7 @@ impl Calibration<'_> {
 /// Reports `message` on the UART, lights the red LED and halts.
 #[cfg_attr(feature = "compiled", allow(dead_code))]
 pub fn fail(uart: &mut Uart, message: &[&str]) -> ! {
-    stop(uart, |u| {
-        u.write_str("error: ")?;
-        for part in message {
-            u.write_str(part)?;
-        }
-        u.write_char('\n')
-    })
+    stop(uart, |u| super::write_error(u, message))
 }
 
 /// Writes a report with `write`, lights the red LED and halts.

@@ -32,3 +32,13 @@ fn write_panic(out: &mut Uart, info: &core::panic::PanicInfo<'_>) -> core::fmt::
     }
     out.write_char('\n')
 }
+
+/// `error: ` and the parts of a message, then a newline: each board's `fail` report.
+#[cfg_attr(feature = "compiled", allow(dead_code))]
+fn write_error(out: &mut Uart, message: &[&str]) -> core::fmt::Result {
+    out.write_str("error: ")?;
+    for part in message {
+        out.write_str(part)?;
+    }
+    out.write_char('\n')
+}

@@ -180,13 +180,7 @@ impl Calibration<'_> {
 /// Reports `message` on the UART and ends the emulation with a failure status.
 #[cfg_attr(feature = "compiled", allow(dead_code))]
 pub fn fail(uart: &mut Uart, message: &[&str]) -> ! {
-    stop(uart, |u| {
-        u.write_str("error: ")?;
-        for part in message {
-            u.write_str(part)?;
-        }
-        u.write_char('\n')
-    })
+    stop(uart, |u| super::write_error(u, message))
 }
 
 /// Writes a report with `write`, then ends the emulation with a failure status.

@@ -379,11 +379,12 @@ struct FcHybridLayer {
     upper: u32,
 }
 
-/// The hybrid layer for one quantized input row: four-row passes as in `fc_i8_layer` (the
-/// last overlapping the one before when `rows` is not a multiple of 4; its shared rows are
-/// written again with the same values), each followed by the float epilogue on its four rows
-/// ([`scale4`], the bias, [`add_lower4`], [`upper4`]: TFLite's `bias + (f32)acc · (sf ·
-/// s_w)`, one rounding each, then the clamp; NaN passes, −0.0 stays) and one VSTM. Frame: [sp] the arguments, [sp+4] c0, [sp+8] the tail step still to take.
+/// The hybrid layer for one quantized input row: four-row passes as in `fc_i8_layer`
+/// (`layer_passes`, `layer_next`; the last pass overlapping the one before when `rows` is not
+/// a multiple of 4, its shared rows written again with the same values), each followed by
+/// the float epilogue on its four rows ([`scale4`], the bias, [`add_lower4`], [`upper4`]:
+/// TFLite's `bias + (f32)acc · (sf · s_w)`, one rounding each, then the clamp; NaN passes,
+/// −0.0 stays) and one VSTM.
 ///
 /// # Safety
 /// For every r < `a.rows` (at least 4): row r's `n = a.stride` weights at `a.w + r · n`
@@ -395,52 +396,7 @@ struct FcHybridLayer {
 unsafe extern "C" fn fc_hybrid_layer(a: *const FcHybridLayer) {
     core::arch::naked_asm!(
         ".fpu fpv4-sp-d16",
-        "push {{r4-r11, lr}}",
-        "sub sp, sp, #12",
-        "str r0, [sp]",
-        "movs r1, #0",
-        "str r1, [sp, #4]",
-        "10:",
-        "ldr r12, [sp]",
-        "ldr r1, [sp, #4]",
-        "ldr r2, [r12, #28]",
-        "subs r2, r2, #4",
-        "cmp r1, r2",
-        "it hi",
-        "movhi r1, r2",
-        "str r1, [sp, #4]",
-        "ldr r3, [r12, #4]",
-        "ldr r0, [r12, #0]",
-        "mla r0, r1, r3, r0",
-        "mov r1, r3",
-        "ldr r2, [r12, #8]",
-        "ldr r3, [r12, #12]",
-        "ldr r5, [r12, #16]",
-        "ldr r6, [r12, #24]",
-        "str r6, [sp, #8]",
-        "add r4, r1, r1, lsl #1",
-        "add r3, r2, r3, lsl #2",
-        "movs r6, #0",
-        "movs r7, #0",
-        "mov r8, #0",
-        "mov r9, #0",
-        "cmp r2, r3",
-        "beq 2f",
-        dot4_loop!(),
-        "2:",
-        "ldr lr, [sp, #8]",
-        "cmp lr, #0",
-        "beq 3f",
-        "sub r0, r0, lr",
-        "mov r10, #0",
-        "str r10, [sp, #8]",
-        "ldr r12, [sp]",
-        "add r2, r12, #20",
-        "add r3, r12, #24",
-        "b 1b",
-        "3:",
-        "ldr r12, [sp]",
-        "ldr r1, [sp, #4]",
+        layer_passes!(),
         "add r0, r12, #44",
         "vldmia r0, {{s8-s10}}",
         "vmov s0, s1, r6, r7",
@@ -461,13 +417,7 @@ unsafe extern "C" fn fc_hybrid_layer(a: *const FcHybridLayer) {
         "ldr r2, [r12, #40]",
         "add r2, r2, r1, lsl #2",
         "vstmia r2, {{s0-s3}}",
-        "adds r1, r1, #4",
-        "str r1, [sp, #4]",
-        "ldr r2, [r12, #28]",
-        "cmp r1, r2",
-        "blo 10b",
-        "add sp, sp, #12",
-        "pop {{r4-r11, pc}}",
+        layer_next!(),
     )
 }
 

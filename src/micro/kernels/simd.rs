@@ -155,6 +155,27 @@ macro_rules! dot4_loop {
     };
 }
 
+/// Four sums over the input words from r2 to r3 words (r3 the word count on entry): r4 =
+/// 3·stride (r1), r3 the input's end, r6-r9 zero, then [`dot4_loop`] unless there is no
+/// word; label 2 follows.
+#[cfg(tflite_arm_dsp)]
+macro_rules! dot4_run {
+    () => {
+        concat!(
+            "add r4, r1, r1, lsl #1\n",
+            "add r3, r2, r3, lsl #2\n",
+            "movs r6, #0\n",
+            "movs r7, #0\n",
+            "mov r8, #0\n",
+            "mov r9, #0\n",
+            "cmp r2, r3\n",
+            "beq 2f\n",
+            dot4_loop!(),
+            "2:\n",
+        )
+    };
+}
+
 /// Arguments and results of [`dot4_words`].
 #[cfg(tflite_arm_dsp)]
 #[repr(C)]
@@ -202,16 +223,7 @@ pub(crate) unsafe extern "C" fn dot4_words(a: *mut Dot4) {
         "ldr r3, [r0, #12]",
         "ldr r5, [r0, #16]",
         "ldr r0, [r0, #0]",
-        "add r4, r1, r1, lsl #1",
-        "add r3, r2, r3, lsl #2",
-        "movs r6, #0",
-        "movs r7, #0",
-        "mov r8, #0",
-        "mov r9, #0",
-        "cmp r2, r3",
-        "beq 2f",
-        dot4_loop!(),
-        "2:",
+        dot4_run!(),
         "ldr r12, [sp]",
         "ldr lr, [r12, #24]",
         "cmp lr, #0",
@@ -228,6 +240,74 @@ pub(crate) unsafe extern "C" fn dot4_words(a: *mut Dot4) {
         "stm r0, {{r6-r9}}",
         "pop {{r4-r11, pc}}",
     )
+}
+
+/// The frame and the passes of a whole-layer routine ([`fc_i8_layer`] and the hybrid
+/// `fc_hybrid_layer`, whose arguments begin with the same eight words: w, stride, x,
+/// words, off, tail, back, rows): saves the registers; [sp] the arguments, [sp+4] the pass's
+/// first row c0, [sp+8] the tail step still to take. Label 10 starts a pass at c0 = min(c,
+/// rows − 4), runs [`dot4_loop`] and the tail word's turn as [`dot4_words`] does; at label 3
+/// the four sums are in r6-r9, r12 holds the arguments' address and r1 c0, for the epilogue.
+#[cfg(tflite_arm_dsp)]
+macro_rules! layer_passes {
+    () => {
+        concat!(
+            "push {{r4-r11, lr}}\n",
+            "sub sp, sp, #12\n",
+            "str r0, [sp]\n",
+            "movs r1, #0\n",
+            "str r1, [sp, #4]\n",
+            "10:\n",
+            "ldr r12, [sp]\n",
+            "ldr r1, [sp, #4]\n",
+            "ldr r2, [r12, #28]\n",
+            "subs r2, r2, #4\n",
+            "cmp r1, r2\n",
+            "it hi\n",
+            "movhi r1, r2\n",
+            "str r1, [sp, #4]\n",
+            "ldr r3, [r12, #4]\n",
+            "ldr r0, [r12, #0]\n",
+            "mla r0, r1, r3, r0\n",
+            "mov r1, r3\n",
+            "ldr r2, [r12, #8]\n",
+            "ldr r3, [r12, #12]\n",
+            "ldr r5, [r12, #16]\n",
+            "ldr r6, [r12, #24]\n",
+            "str r6, [sp, #8]\n",
+            dot4_run!(),
+            "ldr lr, [sp, #8]\n",
+            "cmp lr, #0\n",
+            "beq 3f\n",
+            "sub r0, r0, lr\n",
+            "mov r10, #0\n",
+            "str r10, [sp, #8]\n",
+            "ldr r12, [sp]\n",
+            "add r2, r12, #20\n",
+            "add r3, r12, #24\n",
+            "b 1b\n",
+            "3:\n",
+            "ldr r12, [sp]\n",
+            "ldr r1, [sp, #4]\n",
+        )
+    };
+}
+
+/// After a pass's epilogue of a [`layer_passes`] routine (r1 = c0, r12 the arguments): the
+/// next pass at c0 + 4, or the end.
+#[cfg(tflite_arm_dsp)]
+macro_rules! layer_next {
+    () => {
+        concat!(
+            "adds r1, r1, #4\n",
+            "str r1, [sp, #4]\n",
+            "ldr r2, [r12, #28]\n",
+            "cmp r1, r2\n",
+            "blo 10b\n",
+            "add sp, sp, #12\n",
+            "pop {{r4-r11, pc}}\n",
+        )
+    };
 }
 
 /// Arguments of [`fc_i8_layer`]: a whole int8 FULLY_CONNECTED row block (one input row),
@@ -323,52 +403,7 @@ macro_rules! requantize_row {
 #[unsafe(naked)]
 unsafe extern "C" fn fc_i8_layer(a: *const FcI8Layer) {
     core::arch::naked_asm!(
-        "push {{r4-r11, lr}}",
-        "sub sp, sp, #12",
-        "str r0, [sp]",
-        "movs r1, #0",
-        "str r1, [sp, #4]",
-        "10:",
-        "ldr r12, [sp]",
-        "ldr r1, [sp, #4]",
-        "ldr r2, [r12, #28]",
-        "subs r2, r2, #4",
-        "cmp r1, r2",
-        "it hi",
-        "movhi r1, r2",
-        "str r1, [sp, #4]",
-        "ldr r3, [r12, #4]",
-        "ldr r0, [r12, #0]",
-        "mla r0, r1, r3, r0",
-        "mov r1, r3",
-        "ldr r2, [r12, #8]",
-        "ldr r3, [r12, #12]",
-        "ldr r5, [r12, #16]",
-        "ldr r6, [r12, #24]",
-        "str r6, [sp, #8]",
-        "add r4, r1, r1, lsl #1",
-        "add r3, r2, r3, lsl #2",
-        "movs r6, #0",
-        "movs r7, #0",
-        "mov r8, #0",
-        "mov r9, #0",
-        "cmp r2, r3",
-        "beq 2f",
-        dot4_loop!(),
-        "2:",
-        "ldr lr, [sp, #8]",
-        "cmp lr, #0",
-        "beq 3f",
-        "sub r0, r0, lr",
-        "mov r10, #0",
-        "str r10, [sp, #8]",
-        "ldr r12, [sp]",
-        "add r2, r12, #20",
-        "add r3, r12, #24",
-        "b 1b",
-        "3:",
-        "ldr r12, [sp]",
-        "ldr r1, [sp, #4]",
+        layer_passes!(),
         "ldr r2, [r12, #32]",
         "add r2, r2, r1, lsl #2",
         "ldr r3, [r12, #36]",
@@ -386,13 +421,7 @@ unsafe extern "C" fn fc_i8_layer(a: *const FcI8Layer) {
         requantize_row!("r9"),
         "ldr r12, [sp]",
         "ldr r1, [sp, #4]",
-        "adds r1, r1, #4",
-        "str r1, [sp, #4]",
-        "ldr r2, [r12, #28]",
-        "cmp r1, r2",
-        "blo 10b",
-        "add sp, sp, #12",
-        "pop {{r4-r11, pc}}",
+        layer_next!(),
     )
 }
 
