@@ -12,9 +12,9 @@ use std::time::{Duration, Instant};
 use firmware_support::{build_bin, field, require_tool};
 
 /// The check covers 44 cases per shape over 594 shapes, twice (2 of them the fused in-range
-/// int8 kernel), and 2,804 cases of the hybrid quantization and epilogue: fewer means a part
-/// was lost.
-const MIN_CASES: u64 = 55_076;
+/// int8 kernel), 792 hybrid cases on arena offsets and 2,804 cases of the hybrid quantization
+/// and epilogue: fewer means a part was lost.
+const MIN_CASES: u64 = 55_868;
 /// Cases on the compiled firmware's stream layouts: of the int8 cases with batch 1 (3,564),
 /// the 2,835 that `stream_words` folds (the others have a shift below −23 or a bias near 2^31
 /// with a left shift, which it refuses), and every hybrid case with batch 1 (2,376).
@@ -23,6 +23,11 @@ const MIN_STREAM_CASES: u64 = 2_835 + 2_376;
 /// In-range int8 cases the fused kernel takes: those with a bias, at least 4 inputs and 4
 /// rows and an input offset other than −128 (the others go to the general kernel).
 const MIN_FUSED_CASES: u64 = 662;
+
+/// Hybrid cases the arena-offset kernel (`fully_connected_hybrid_at`, the interpreter's usual
+/// hybrid path) takes: of the 396 batch-1 per-channel cases with an f32 bias (each run with
+/// an aligned and a misaligned output), the aligned ones of at least 4 inputs and 4 rows.
+const MIN_ARENA_CASES: u64 = 256;
 
 /// QEMU needs about 5 s; a hang fails the test rather than blocking it.
 const TIMEOUT: Duration = Duration::from_secs(180);
@@ -94,6 +99,11 @@ fn kernels_match_the_reference_loops_on_the_cortex_m4f() {
     assert!(
         fused >= MIN_FUSED_CASES,
         "only {fused} cases ran on the fused int8 kernel (expected ≥ {MIN_FUSED_CASES}): {line}"
+    );
+    let arena = number("arena_cases");
+    assert!(
+        arena >= MIN_ARENA_CASES,
+        "only {arena} hybrid cases ran on arena offsets (expected ≥ {MIN_ARENA_CASES}): {line}"
     );
     assert!(status.success(), "QEMU exited with {status} after: {line}");
 }

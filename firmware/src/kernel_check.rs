@@ -43,11 +43,11 @@ use core::fmt::{self, Write};
 use cortex_m_rt::entry;
 use cortex_m_semihosting::debug;
 use tflite_rs::micro::kernels::{
-    fully_connected_f32, fully_connected_hybrid, fully_connected_hybrid_stream, fully_connected_i8,
-    fully_connected_i8_in_range, fully_connected_i8_stream, quantize_row, quantize_row_offset,
-    relu_bits_bound, row_requantization, stream_words, stream_words_hybrid, FloatActivation,
-    FloatData, HybridLayer, InputQuantization, Int8FcParams, Requantize, StreamLayer, StreamShape,
-    WeightScales,
+    fully_connected_f32, fully_connected_hybrid, fully_connected_hybrid_at,
+    fully_connected_hybrid_stream, fully_connected_i8, fully_connected_i8_in_range,
+    fully_connected_i8_stream, quantize_row, quantize_row_offset, relu_bits_bound,
+    row_requantization, stream_words, stream_words_hybrid, FloatActivation, FloatData, HybridLayer,
+    InputQuantization, Int8FcParams, Requantize, StreamLayer, StreamShape, WeightScales,
 };
 
 extern "C" {
@@ -76,6 +76,9 @@ const MAX_OUT: usize = MAX_ROWS * MAX_BATCHES;
 const STREAM_WORDS: usize = StreamShape::new(MAX_IN, MAX_ROWS).words();
 /// Output values past the slice handed to the kernel, which must stay untouched.
 const GUARD: usize = 4;
+/// The arena of the arena-offset hybrid cases: input, output and scratch row with gaps.
+const ARENA_BYTES: usize = 4 * MAX_IN + 4 * MAX_ROWS + MAX_IN + 64;
+const ARENA_FILL: u8 = 0xa5;
 const SENTINEL_F32: u32 = 0x7fa5_a5a5;
 const SENTINEL_I8: i8 = 0x5a;
 
@@ -218,6 +221,7 @@ struct Buffers {
     words: [i32; STREAM_WORDS],
     x16: Aligned<[i16; MAX_IN + 8]>,
     y16: Aligned<[i16; MAX_ROWS + 4 + GUARD]>,
+    arena: Aligned<[u8; ARENA_BYTES]>,
 }
 
 /// The parameters of one case, for the report of the first mismatch.
@@ -252,6 +256,10 @@ struct Check {
     /// In-range int8 cases the fused kernel took (it leaves an input offset of −128, and
     /// shapes below 4 × 4 or without bias, to the general kernel).
     fused_cases: u32,
+    /// Hybrid cases run on arena offsets (`fully_connected_hybrid_at`), and those it
+    /// declined (as it must: below 4 × 4, a misaligned output, a row it does not quantize).
+    arena_cases: u32,
+    arena_declined: u32,
 }
 
 impl Check {
@@ -769,6 +777,9 @@ fn hybrid_case(
         check.compare(&case, i, b.out[i].to_bits(), SENTINEL_F32);
     }
     if batches == 1 {
+        if per_channel && bk == 1 {
+            hybrid_arena_case(check, b, (n, rows), (mode, act), &wants, case);
+        }
         hybrid_stream_case(
             check,
             b,
@@ -777,6 +788,105 @@ fn hybrid_case(
             &wants,
             case,
         );
+    }
+}
+
+/// The same hybrid layer (batch 1, per-channel scales, f32 bias) as the interpreter runs it
+/// on the Cortex-M4F, from offsets into an arena (`fully_connected_hybrid_at`): input, output
+/// and scratch row placed in one of three orders, with gaps, the scratch row at any byte
+/// offset; the weights, bias and scales in place as a model holds them. When it takes the
+/// layer: the reference loop's outputs bit for bit, the input intact, no byte outside the
+/// output and the scratch row touched. When it declines (it must for fewer than 4 rows or
+/// inputs and for an output 2 bytes off alignment; it may for rows its assembly quantizer does
+/// not take): nothing touched at all.
+fn hybrid_arena_case(
+    check: &mut Check,
+    b: &mut Buffers,
+    (n, rows): (usize, usize),
+    (mode, act): (InputQuantization, FloatActivation),
+    wants: &[f32; MAX_ROWS],
+    case: Case,
+) {
+    let Buffers {
+        x,
+        wi,
+        scales,
+        bias32,
+        wbytes,
+        bbytes,
+        arena,
+        ..
+    } = b;
+    let case = Case {
+        kernel: "hybrid_arena",
+        ..case
+    };
+    // The model's constants: int8 weights, then f32 bias and scales, each aligned.
+    for (d, &w) in wbytes.0.iter_mut().zip(wi[..n * rows].iter()) {
+        *d = w as u8;
+    }
+    for (c, (&bv, &sv)) in bias32[..rows].iter().zip(scales[..rows].iter()).enumerate() {
+        bbytes.0[4 * c..4 * c + 4].copy_from_slice(&bv.to_le_bytes());
+        wbytes.0[4 * MAX_W - 4 * MAX_ROWS + 4 * c..][..4].copy_from_slice(&sv.to_le_bytes());
+    }
+    let (w, bias) = (&wbytes.0[..n * rows], &bbytes.0[..4 * rows]);
+    let scale_bytes = &wbytes.0[4 * MAX_W - 4 * MAX_ROWS..][..4 * rows];
+    // Offsets: 4-byte gaps, the scratch row at any byte, the regions in one of three orders.
+    let (xb, yb, qb) = (4 * n, 4 * rows, n);
+    let skew = case.seed as usize % 4;
+    let (xa, ya, qa) = match (n + rows + case.seed as usize) % 3 {
+        0 => (4, 8 + xb, 12 + xb + yb + skew),
+        1 => {
+            let ya = 4;
+            let xa = 8 + yb;
+            (xa, ya, xa + xb + 4 + skew)
+        }
+        _ => {
+            let qa = 4 + skew;
+            let ya = (qa + qb + 7) / 4 * 4;
+            (ya + yb + 4, ya, qa)
+        }
+    };
+    for misaligned in [false, true] {
+        let ya = ya + if misaligned { 2 } else { 0 };
+        arena.0.iter_mut().for_each(|v| *v = ARENA_FILL);
+        for (d, v) in x[..n].iter().enumerate() {
+            arena.0[xa + 4 * d..xa + 4 * d + 4].copy_from_slice(&v.to_le_bytes());
+        }
+        let took = fully_connected_hybrid_at(
+            &mut arena.0,
+            [xa, ya, qa],
+            (w, n, rows),
+            (bias, scale_bytes),
+            mode,
+            act,
+        );
+        check.cases += 1;
+        let must_decline = misaligned || n < 4 || rows < 4;
+        if took {
+            check.arena_cases += 1;
+            check.compare(&case, usize::MAX - 1, u32::from(must_decline), 0);
+            for (c, want) in wants[..rows].iter().enumerate() {
+                let got = &arena.0[ya + 4 * c..ya + 4 * c + 4];
+                let got = u32::from_le_bytes([got[0], got[1], got[2], got[3]]);
+                check.compare(&case, c, got, want.to_bits());
+            }
+        } else {
+            check.arena_declined += 1;
+        }
+        // Outside the output (when taken) and the scratch row (when taken), every byte as it
+        // was: the input intact, the gaps and the rest of the arena untouched.
+        for (i, &v) in arena.0.iter().enumerate() {
+            let written = took && ((ya..ya + yb).contains(&i) || (qa..qa + qb).contains(&i));
+            let want = if (xa..xa + xb).contains(&i) {
+                x[(i - xa) / 4].to_le_bytes()[(i - xa) % 4]
+            } else {
+                ARENA_FILL
+            };
+            if !written {
+                check.compare(&case, ARENA_BYTES + i, u32::from(v), u32::from(want));
+            }
+        }
     }
 }
 
@@ -912,8 +1022,15 @@ fn run(check: &mut Check, b: &mut Buffers) {
 fn report(out: &mut impl Write, check: &Check) -> fmt::Result {
     write!(
         out,
-        "kernel-check cases={} mismatches={} stream_cases={} stream_refused={} fused_cases={}",
-        check.cases, check.mismatches, check.stream_cases, check.stream_refused, check.fused_cases
+        "kernel-check cases={} mismatches={} stream_cases={} stream_refused={} fused_cases={} \
+         arena_cases={} arena_declined={}",
+        check.cases,
+        check.mismatches,
+        check.stream_cases,
+        check.stream_refused,
+        check.fused_cases,
+        check.arena_cases,
+        check.arena_declined
     )?;
     if let Some(m) = check.first {
         let c = m.case;
@@ -952,6 +1069,7 @@ fn main() -> ! {
         words: [0; STREAM_WORDS],
         x16: Aligned([0; MAX_IN + 8]),
         y16: Aligned([0; MAX_ROWS + 4 + GUARD]),
+        arena: Aligned([0; ARENA_BYTES]),
     };
     let mut check = Check {
         cases: 0,
@@ -960,6 +1078,8 @@ fn main() -> ! {
         stream_cases: 0,
         stream_refused: 0,
         fused_cases: 0,
+        arena_cases: 0,
+        arena_declined: 0,
     };
     run(&mut check, &mut buffers);
     quantize_checks(&mut check, &mut buffers);

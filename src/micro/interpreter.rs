@@ -311,13 +311,7 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
         match *kernel {
             Kernel::Folded => Ok(()),
             Kernel::FcF32 { fc, activation } => self.fc_f32(i, fc, activation),
-            Kernel::FcHybrid {
-                fc,
-                activation,
-                mode,
-                per_channel,
-                scratch,
-            } => self.fc_hybrid(i, fc, activation, mode, per_channel, scratch),
+            Kernel::FcHybrid { .. } => self.fc_hybrid_dispatch(i, kernel),
             Kernel::FcI8 {
                 fc,
                 params,
@@ -364,6 +358,81 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
             Kernel::Reshape { input, output } => self.reshape(i, input, output),
             _ => Err(InterpreterError::Internal { op: i }),
         }
+    }
+
+    /// A hybrid FULLY_CONNECTED: the usual layer straight from its offsets
+    /// ([`fc_hybrid_fast`](Self::fc_hybrid_fast), on the Cortex-M4F), any other through its
+    /// resolved operands ([`fc_hybrid`](Self::fc_hybrid)). Out of line with the kernel by
+    /// reference, so the dispatch loop's frame stays as small as before.
+    #[inline(never)]
+    fn fc_hybrid_dispatch(&mut self, i: usize, kernel: &Kernel) -> Result<(), InterpreterError> {
+        let Kernel::FcHybrid {
+            fc,
+            activation,
+            mode,
+            per_channel,
+            scratch,
+        } = *kernel
+        else {
+            return Err(InterpreterError::Internal { op: i });
+        };
+        #[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
+        if per_channel && self.fc_hybrid_fast(fc, activation, mode, scratch) {
+            return Ok(());
+        }
+        self.fc_hybrid(i, fc, activation, mode, per_channel, scratch)
+    }
+
+    /// Where tensor `t` lies in the arena, if it is an arena tensor of exactly `bytes` bytes
+    /// (one batch row of a layer).
+    #[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
+    #[inline(always)]
+    fn row_at(&self, t: u16, bytes: usize) -> Option<usize> {
+        let meta = &self.model.tensors[t as usize];
+        match meta.location {
+            Location::Arena { offset } if meta.bytes as usize == bytes => Some(offset as usize),
+            _ => None,
+        }
+    }
+
+    /// The usual hybrid layer (one input row, per-channel scales, a constant f32 bias)
+    /// straight from the arena offsets and the model's constants: `false` for any other,
+    /// which then takes [`fc_hybrid`](Self::fc_hybrid).
+    #[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
+    #[inline(never)]
+    fn fc_hybrid_fast(
+        &mut self,
+        fc: Fc,
+        activation: FloatActivation,
+        mode: InputQuantization,
+        scratch: u32,
+    ) -> bool {
+        let model = self.model;
+        let (n_in, n_out) = (fc.in_dim as usize, fc.out_dim as usize);
+        let (Some(x), Some(y), Some(b)) = (
+            self.row_at(fc.input, 4 * n_in),
+            self.row_at(fc.output, 4 * n_out),
+            fc.bias,
+        ) else {
+            return false;
+        };
+        if model.tensors[b as usize].ty != ElementType::F32 {
+            return false;
+        }
+        let w = &model.tensors[fc.weights as usize];
+        let at = w.quant.scales_at as usize;
+        let Some(scales) = model.bytes().get(at..at + 4 * w.quant.channels as usize) else {
+            return false;
+        };
+        let this = view(model);
+        kernels::fully_connected_hybrid_at(
+            self.arena,
+            [x, y, scratch as usize],
+            (this.constant(fc.weights as usize), n_in, n_out),
+            (this.constant(b as usize), scales),
+            mode,
+            activation,
+        )
     }
 
     #[inline(never)]
@@ -437,17 +506,16 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
     ) -> Result<(), InterpreterError> {
         let (x, weights, scales, bias, y, s) =
             self.fc_hybrid_operands(i, fc, per_channel, scratch)?;
-        kernels::fully_connected_hybrid(
+        // On the Cortex-M4F the usual layer took `fc_hybrid_fast` before this.
+        kernels::fully_connected_hybrid_general(
             x,
             weights,
             scales,
             bias,
             y,
             s,
-            fc.in_dim as usize,
-            fc.out_dim as usize,
-            mode,
-            activation,
+            (fc.in_dim as usize, fc.out_dim as usize),
+            (mode, activation),
         );
         Ok(())
     }

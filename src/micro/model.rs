@@ -888,7 +888,8 @@ impl<'a, const T: usize, const O: usize> Model<'a, T, O> {
                 continue; // stays Kernel::Folded
             }
             let t = ops_v.table(i).map_err(fb("SubGraph.operators[]"))?;
-            let plan = self.ops[i];
+            // The plan's fields, not a copy of the whole record (its kernel too) on the frame.
+            let plan = &self.ops[i];
             let op = RawOp {
                 code: plan.code,
                 version: plan.version,
@@ -906,8 +907,7 @@ impl<'a, const T: usize, const O: usize> Model<'a, T, O> {
                 bytes,
                 tensors: &self.tensors,
             };
-            let kernel = select_kernel(&p, i, &op)?;
-            self.ops[i].kernel = kernel;
+            self.ops[i].kernel = select_kernel(&p, i, &op)?;
         }
         Ok(())
     }

@@ -421,6 +421,114 @@ unsafe extern "C" fn fc_hybrid_layer(a: *const FcHybridLayer) {
     )
 }
 
+/// The usual hybrid FULLY_CONNECTED layer (int8 weights, float activations, one input row)
+/// on operands given as byte offsets into an arena, as the interpreter holds them (Cortex-M4F
+/// only): the f32 input (`n` values at `at[0]`), the f32 output (`rows` at `at[1]`) and the
+/// scratch row for the quantized input (`n` bytes at `at[2]`); the `[rows, n]` weights, the
+/// f32 bias and the per-channel f32 weight scales (`rows` each, little-endian in place,
+/// aligned) from the model. The result is [`fully_connected_hybrid`]'s bit for bit (the row
+/// quantized as TFLite does, `bias + (f32)(Σ W·(q − zp)) · (sf · s_w)`, the activation; an
+/// input of ±0 only gives the activation of the bias).
+///
+/// Every range is checked with a few compares and no slices are cut but the input's and the
+/// scratch row's, which is what makes it cheaper than resolving the operands as slices.
+/// Returns `false`, with nothing written, for any other layer: fewer than 4 rows or inputs,
+/// a range outside the arena, misaligned f32 data, an output overlapping the input or the
+/// scratch row, an input and a scratch row that overlap, or a row the assembly quantizer
+/// does not take (no range, or values beyond 2^30 quantization steps); run
+/// [`fully_connected_hybrid`] then.
+///
+/// [`fully_connected_hybrid`]: super::fully_connected_hybrid
+#[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
+#[inline(always)]
+pub fn fully_connected_hybrid_at(
+    arena: &mut [u8],
+    [x, y, q]: [usize; 3],
+    (w, n, rows): (&[u8], usize, usize),
+    (bias, scales): (&[u8], &[u8]),
+    mode: super::InputQuantization,
+    activation: super::FloatActivation,
+) -> bool {
+    use super::simd::{fits, tail_word};
+    let len = arena.len();
+    let base = arena.as_ptr() as usize;
+    let aligned4 = |b: &[u8]| b.len() / 4 >= rows && (b.as_ptr() as usize).is_multiple_of(4);
+    if rows < 4
+        || n < 4
+        || w.len() / n < rows
+        || !aligned4(bias)
+        || !aligned4(scales)
+        || !fits(len, x, 4 * n)
+        || !fits(len, y, 4 * rows)
+        || !base.wrapping_add(y).is_multiple_of(4)
+        || !fits(len, q, n)
+        || !(y + 4 * rows <= x || x + 4 * n <= y)
+        || !(y + 4 * rows <= q || q + n <= y)
+    {
+        return false;
+    }
+    // The input and the scratch row, apart (checked here).
+    let (input, row) = if x + 4 * n <= q {
+        let (lo, hi) = arena.split_at_mut(q);
+        (&lo[x..x + 4 * n], &mut hi[..n])
+    } else if q + n <= x {
+        let (lo, hi) = arena.split_at_mut(x);
+        (&hi[..4 * n], &mut lo[q..q + n])
+    } else {
+        return false;
+    };
+    let Ok(input) = bytemuck::try_cast_slice::<u8, f32>(input) else {
+        return false;
+    };
+    let quant = super::RowQuant::new(input, mode);
+    if quant.all_zero {
+        // TFLite's shortcut: every output is the activation of its bias.
+        let Ok(out) = bytemuck::try_cast_slice_mut::<u8, f32>(&mut arena[y..y + 4 * rows]) else {
+            return false;
+        };
+        for (o, b) in out.iter_mut().zip(bias.chunks_exact(4)) {
+            *o = activation.apply(f32::from_le_bytes([b[0], b[1], b[2], b[3]]));
+        }
+        return true;
+    }
+    // A row without range, or with values beyond 2^30 steps (infinities, huge ratios), takes
+    // the general path's exact loop; the usual one the assembly quantizer.
+    if quant.zero || !quant.bounded {
+        return false;
+    }
+    let row: &mut [i8] = bytemuck::cast_slice_mut(row);
+    quantize_i8(input, row, quant.inv, quant.zp);
+    let (sf, offset) = (quant.sf, quant.zp.wrapping_neg());
+    let Some(tail) = tail_word(bytemuck::cast_slice(&*row), offset) else {
+        return false;
+    };
+    let (flags, lo, hi) = activation.clamp();
+    let p = arena.as_mut_ptr();
+    let a = FcHybridLayer {
+        w: w.as_ptr(),
+        stride: n,
+        x: p.wrapping_add(q).cast_const(),
+        words: n / 4,
+        off: super::simd::pack2(offset),
+        tail,
+        back: if n.is_multiple_of(4) { 0 } else { 4 - n % 4 },
+        rows,
+        bias: bias.as_ptr().cast(),
+        scales: scales.as_ptr().cast(),
+        y: p.wrapping_add(y).cast(),
+        params: [sf, lo, hi],
+        upper: u32::from(flags & 2 != 0),
+    };
+    // SAFETY: rows ≥ 4, n ≥ 4 and rows·n ≤ w.len() (checked), so every row r < rows spans
+    // w[r·n .. (r + 1)·n] (the words read its first 4·(n/4) bytes, the tail word its last 4);
+    // the bias and scales hold ≥ rows aligned f32 (checked); in the arena, borrowed
+    // exclusively for the call and not otherwise touched during it, the scratch row spans n
+    // bytes and the output 4·rows aligned bytes apart from it and from the input, each
+    // checked to lie inside it; the call writes only the output.
+    unsafe { fc_hybrid_layer(&a) };
+    true
+}
+
 /// One hybrid layer for [`fc_hybrid_layer`], its shapes checked once: `y[r] = clamp(b[r] +
 /// (f32)(Σ_d W[r, d] · (q[d] − zp)) · (sf · s[r]))` for every row r of the `[rows, n]` int8
 /// matrix, quantized input row by row ([`Self::run`]).

@@ -506,6 +506,13 @@ impl<'a> FcI8Rows<'a> {
     }
 }
 
+/// `start..start + bytes` lies inside `0..len` (no overflow).
+#[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
+#[inline(always)]
+pub(crate) fn fits(len: usize, start: usize, bytes: usize) -> bool {
+    start <= len && bytes <= len - start
+}
+
 /// Four-row passes over one `[rows, n]` int8 matrix against one input: the call's
 /// arguments are set up once, each pass only moves the weight pointer.
 #[cfg(tflite_arm_dsp)]
