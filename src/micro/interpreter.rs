@@ -4,8 +4,8 @@ use core::ops::Range;
 
 use super::fixed_point::{quantize_multiplier, single_word_range};
 use super::kernels::{
-    self, FloatActivation, FloatData, FloatUnary, InputQuantization, Int8ClampParams, Int8FcParams,
-    Requantize, WeightScales,
+    self, FloatActivation, FloatData, FloatUnary, Int8ClampParams, Int8FcParams, Requantize,
+    WeightScales,
 };
 use super::model::{Fc, Kernel, Location, LutFunction, Model, Requant, TensorMeta, ARENA_ALIGN};
 use super::types::{ElementType, InterpreterError, MAX_OPERATORS, MAX_TENSORS};
@@ -366,21 +366,12 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
     /// reference, so the dispatch loop's frame stays as small as before.
     #[inline(never)]
     fn fc_hybrid_dispatch(&mut self, i: usize, kernel: &Kernel) -> Result<(), InterpreterError> {
-        let Kernel::FcHybrid {
-            fc,
-            activation,
-            mode,
-            per_channel,
-            scratch,
-        } = *kernel
-        else {
-            return Err(InterpreterError::Internal { op: i });
-        };
         #[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
-        if per_channel && self.fc_hybrid_fast(fc, activation, mode, scratch) {
+        if self.fc_hybrid_fast(kernel) {
             return Ok(());
         }
-        self.fc_hybrid(i, fc, activation, mode, per_channel, scratch)
+        // A tail call: the general path's frames are not under this one.
+        self.fc_hybrid(i, kernel)
     }
 
     /// Where tensor `t` lies in the arena, if it is an arena tensor of exactly `bytes` bytes
@@ -400,13 +391,17 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
     /// which then takes [`fc_hybrid`](Self::fc_hybrid).
     #[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
     #[inline(never)]
-    fn fc_hybrid_fast(
-        &mut self,
-        fc: Fc,
-        activation: FloatActivation,
-        mode: InputQuantization,
-        scratch: u32,
-    ) -> bool {
+    fn fc_hybrid_fast(&mut self, kernel: &Kernel) -> bool {
+        let Kernel::FcHybrid {
+            fc,
+            activation,
+            mode,
+            per_channel: true,
+            scratch,
+        } = *kernel
+        else {
+            return false;
+        };
         let model = self.model;
         let (n_in, n_out) = (fc.in_dim as usize, fc.out_dim as usize);
         let (Some(x), Some(y), Some(b)) = (
@@ -495,28 +490,30 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
     }
 
     #[inline(never)]
-    fn fc_hybrid(
-        &mut self,
-        i: usize,
-        fc: Fc,
-        activation: FloatActivation,
-        mode: InputQuantization,
-        per_channel: bool,
-        scratch: u32,
-    ) -> Result<(), InterpreterError> {
+    fn fc_hybrid(&mut self, i: usize, kernel: &Kernel) -> Result<(), InterpreterError> {
+        let Kernel::FcHybrid {
+            fc,
+            activation,
+            mode,
+            per_channel,
+            scratch,
+        } = *kernel
+        else {
+            return Err(InterpreterError::Internal { op: i });
+        };
         let (x, weights, scales, bias, y, s) =
             self.fc_hybrid_operands(i, fc, per_channel, scratch)?;
-        // On the Cortex-M4F the usual layer took `fc_hybrid_fast` before this.
-        kernels::fully_connected_hybrid_general(
-            x,
+        let layer = kernels::HybridFc {
             weights,
             scales,
             bias,
-            y,
-            s,
-            (fc.in_dim as usize, fc.out_dim as usize),
-            (mode, activation),
-        );
+            in_dim: fc.in_dim as usize,
+            out_dim: fc.out_dim as usize,
+            mode,
+            activation,
+        };
+        // On the Cortex-M4F the usual layer took `fc_hybrid_fast` before this.
+        kernels::hybrid_general(x, y, s, &layer);
         Ok(())
     }
 

@@ -913,35 +913,16 @@ fn hybrid_fused(
 #[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
 pub use quant_asm::fully_connected_hybrid_at;
 
-/// [`fully_connected_hybrid`] without its fused path: the interpreter's fallback after
-/// `fully_connected_hybrid_at` declined the layer (on the Cortex-M4F; elsewhere the same as
-/// [`fully_connected_hybrid`]).
-#[allow(clippy::too_many_arguments)]
-pub(crate) fn fully_connected_hybrid_general<'a>(
+/// Every hybrid layer: any batch, bias and scale kind, TFLite's all-zero shortcut
+/// ([`fully_connected_hybrid_layer`] without its fused path: the interpreter's fallback after
+/// `fully_connected_hybrid_at` declined the layer, on the Cortex-M4F).
+#[inline(never)]
+pub(crate) fn hybrid_general(
     input: &[f32],
-    weights: &'a [i8],
-    scales: WeightScales<'a>,
-    bias: Option<FloatData<'a>>,
     output: &mut [f32],
     scratch: &mut [i8],
-    (in_dim, out_dim): (usize, usize),
-    (mode, activation): (InputQuantization, FloatActivation),
+    layer: &HybridFc<'_>,
 ) {
-    let layer = HybridFc {
-        weights,
-        scales,
-        bias,
-        in_dim,
-        out_dim,
-        mode,
-        activation,
-    };
-    hybrid_general(input, output, scratch, &layer);
-}
-
-/// Every hybrid layer: any batch, bias and scale kind, TFLite's all-zero shortcut.
-#[inline(never)]
-fn hybrid_general(input: &[f32], output: &mut [f32], scratch: &mut [i8], layer: &HybridFc<'_>) {
     let HybridFc {
         weights,
         scales,
