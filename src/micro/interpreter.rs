@@ -414,12 +414,10 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
         if model.tensors[b as usize].ty != ElementType::F32 {
             return false;
         }
-        let w = &model.tensors[fc.weights as usize];
-        let at = w.quant.scales_at as usize;
-        let Some(scales) = model.bytes().get(at..at + 4 * w.quant.channels as usize) else {
+        let this = view(model);
+        let Some(scales) = this.channel_scales(fc.weights as usize) else {
             return false;
         };
-        let this = view(model);
         kernels::fully_connected_hybrid_at(
             self.arena,
             [x, y, scratch as usize],
@@ -559,12 +557,10 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
             Some(t) => Some(this.float_data(t, b, i)?),
             None => None,
         };
-        let w = &model.tensors[fc.weights as usize];
         let scales = if per_channel {
-            let at = w.quant.scales_at as usize;
-            WeightScales::PerChannel(&model.bytes()[at..at + 4 * w.quant.channels as usize])
+            WeightScales::PerChannel(this.channel_scales(fc.weights as usize).ok_or(internal)?)
         } else {
-            WeightScales::PerTensor(w.quant.scale)
+            WeightScales::PerTensor(model.tensors[fc.weights as usize].quant.scale)
         };
         Ok((
             f32s(i, x)?,
@@ -802,6 +798,13 @@ impl<'m> ModelView<'m> {
             },
             Location::Unused => return Err(InterpreterError::Internal { op }),
         })
+    }
+
+    /// Tensor `t`'s per-channel scales: little-endian f32 bytes in place in the model.
+    fn channel_scales(&self, t: usize) -> Option<&'m [u8]> {
+        let q = &self.tensors[t].quant;
+        let at = q.scales_at as usize;
+        self.bytes.get(at..at + 4 * q.channels as usize)
     }
 
     fn constant(&self, t: usize) -> &'m [u8] {
