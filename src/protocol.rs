@@ -606,8 +606,15 @@ fn write_solve_error<W: Write + ?Sized>(f: &mut W, e: &SolveError) -> fmt::Resul
 
 /// The model behind the protocol: six inputs in, four drum rotations out.
 pub trait Solver {
-    /// Runs one inference.
-    fn solve(&mut self, features: &[f32; 6]) -> Result<[f32; 4], SolveError>;
+    /// Runs one inference, writing the four outputs to `answer` (on error its contents are
+    /// unspecified). The protocol calls this one: its result fits in registers and the answer
+    /// lives in the service, so no frame under the inference holds a copy.
+    fn solve_into(&mut self, features: &[f32; 6], answer: &mut [f32; 4]) -> Result<(), SolveError>;
+    /// Runs one inference and returns the four outputs.
+    fn solve(&mut self, features: &[f32; 6]) -> Result<[f32; 4], SolveError> {
+        let mut answer = [0.0; 4];
+        self.solve_into(features, &mut answer).map(|()| answer)
+    }
     /// Writes the model part of the `info` answer (`key=value` pairs separated by spaces).
     fn describe(&self, out: &mut dyn Write) -> fmt::Result;
 }
@@ -631,12 +638,22 @@ pub struct MemoryReport {
 pub trait Platform {
     /// A short board name for `info`.
     fn name(&self) -> &'static str;
-    /// Runs `work` once and returns the calibrated number of instructions it executed
-    /// (timer ticks × instructions per tick); `None` where the board has no instruction counter.
-    fn count_instructions(&mut self, work: &mut dyn FnMut()) -> Option<u64>;
-    /// Runs `work` once and returns the bytes of stack it used below the caller's frame;
-    /// `None` where the board cannot paint its stack.
-    fn stack_use(&mut self, work: &mut dyn FnMut()) -> Option<u32>;
+    /// Starts an instruction count: the counter's reading now, for
+    /// [`count_since`](Self::count_since); `None` where the board has no instruction counter.
+    ///
+    /// A reading and a mark (below) instead of a closure to run: the measured work is then
+    /// called from the measuring frame itself, with no closure frames under it.
+    fn count_start(&mut self) -> Option<u32>;
+    /// The calibrated number of instructions executed since `start` (a reading from
+    /// [`count_start`](Self::count_start)): timer ticks × instructions per tick.
+    fn count_since(&mut self, start: u32) -> u64;
+    /// Repaints the free stack below the caller's frame and returns the mark
+    /// [`stack_since`](Self::stack_since) measures from; `None` where the board cannot paint
+    /// its stack.
+    fn stack_mark(&mut self) -> Option<u32>;
+    /// The bytes of stack used below `mark` (from [`stack_mark`](Self::stack_mark)) since it
+    /// was taken.
+    fn stack_since(&mut self, mark: u32) -> u32;
     /// Flash, static RAM and the stack high-water mark so far.
     fn memory(&mut self) -> MemoryReport;
 }
@@ -648,8 +665,23 @@ pub type IkBench = fn(u32, &mut dyn Platform) -> Result<u64, ProtocolError>;
 pub struct Service<S: Solver> {
     solver: S,
     lines: LineBuffer,
+    /// The last parsed target line's features: kept here, not in the answering frames, which
+    /// are on the stack under every inference.
+    target: [f32; 6],
+    /// The last answer's four outputs, for the same reason.
+    answer: [f32; 4],
     inference_stack: Option<u32>,
     ik_bench: Option<IkBench>,
+}
+
+/// A parsed request as [`Service`] dispatches it: a target's features are in
+/// `Service::target`, so this fits in registers.
+#[derive(Clone, Copy)]
+enum Pending {
+    Solve,
+    Info,
+    Bench { runs: u32 },
+    BenchIk { runs: u32 },
 }
 
 impl<S: Solver> Service<S> {
@@ -668,6 +700,8 @@ impl<S: Solver> Service<S> {
         Service {
             solver,
             lines: LineBuffer::new(),
+            target: [0.0; 6],
+            answer: [0.0; 4],
             inference_stack: None,
             ik_bench: None,
         }
@@ -680,10 +714,12 @@ impl<S: Solver> Service<S> {
         let p = slot.as_mut_ptr();
         // SAFETY: `p` points to `slot`, valid for writes and aligned for `Self`; each field is
         // written exactly once through a raw pointer (no reference to uninitialised memory is
-        // made), so after the four writes the whole value is initialised.
+        // made), so after the six writes the whole value is initialised.
         unsafe {
             addr_of_mut!((*p).solver).write(solver);
             addr_of_mut!((*p).lines).write(LineBuffer::new());
+            addr_of_mut!((*p).target).write([0.0; 6]);
+            addr_of_mut!((*p).answer).write([0.0; 4]);
             addr_of_mut!((*p).inference_stack).write(None);
             addr_of_mut!((*p).ik_bench).write(None);
             slot.assume_init_mut()
@@ -728,29 +764,40 @@ impl<S: Solver> Service<S> {
         out: &mut W,
     ) -> fmt::Result {
         match self.parse_line(length, out) {
-            Ok(Some(request)) => self.answer(request, platform, out),
+            Ok(Some(Pending::Solve)) => self.answer_solve(out),
+            Ok(Some(Pending::Info)) => self.info(platform, out),
+            Ok(Some(Pending::Bench { runs })) => self.answer_bench(runs, platform, out),
+            Ok(Some(Pending::BenchIk { runs })) => self.answer_bench_ik(runs, platform, out),
             Ok(None) => Ok(()),
             Err(written) => written,
         }
     }
 
-    /// The request in the first `length` bytes of the line buffer; a refused line is answered
-    /// here (`Err` holds that write's result), so the caller never holds a `ProtocolError`.
-    /// Out of line, with the parse inlined: the parse's result (a `ProtocolError` among its
-    /// cases) is in this frame, which is gone before the request is answered.
+    /// The request in the first `length` bytes of the line buffer (a target's features stored
+    /// in `self.target`); a refused line is answered here (`Err` holds that write's result),
+    /// so the caller never holds a `ProtocolError`. Out of line, with the parse inlined: the
+    /// parse's result (a `ProtocolError` among its cases) is in this frame, which is gone
+    /// before the request is answered.
     #[inline(never)]
     fn parse_line<W: Write + ?Sized>(
-        &self,
+        &mut self,
         length: usize,
         out: &mut W,
-    ) -> Result<Option<Request>, fmt::Result> {
-        parse_request_inline(&self.lines.bytes[..length]).map_err(|e| write_error_line(out, &e))
+    ) -> Result<Option<Pending>, fmt::Result> {
+        let request = parse_request_inline(&self.lines.bytes[..length])
+            .map_err(|e| write_error_line(out, &e))?;
+        Ok(request.map(|request| match request {
+            Request::Solve(target) => {
+                self.target = target.features;
+                Pending::Solve
+            }
+            Request::Info => Pending::Info,
+            Request::Bench { runs } => Pending::Bench { runs },
+            Request::BenchIk { runs } => Pending::BenchIk { runs },
+        }))
     }
 
     /// Answers one parsed request.
-    ///
-    /// Each kind of request is answered out of line, so that only the frame of the one being
-    /// answered is on the stack (the inference under `bench` the deepest).
     pub fn answer<W: Write + ?Sized>(
         &mut self,
         request: Request,
@@ -758,25 +805,34 @@ impl<S: Solver> Service<S> {
         out: &mut W,
     ) -> fmt::Result {
         match request {
-            Request::Solve(target) => self.answer_solve(&target.features, out),
+            Request::Solve(target) => {
+                self.target = target.features;
+                self.answer_solve(out)
+            }
             Request::Info => self.info(platform, out),
             Request::Bench { runs } => self.answer_bench(runs, platform, out),
             Request::BenchIk { runs } => self.answer_bench_ik(runs, platform, out),
         }
     }
 
+    /// Each kind of request is answered out of line, so that only the frame of the one being
+    /// answered is on the stack (the inference under `bench` the deepest).
     #[inline(never)]
-    fn answer_solve<W: Write + ?Sized>(&mut self, features: &[f32; 6], out: &mut W) -> fmt::Result {
-        match self.solve_checked(features) {
-            Ok(t) => {
-                for (i, v) in t.into_iter().enumerate() {
-                    if i > 0 {
-                        out.write_char(',')?;
-                    }
-                    write_f32(out, v)?;
-                }
-                out.write_char('\n')
+    fn answer_solve<W: Write + ?Sized>(&mut self, out: &mut W) -> fmt::Result {
+        let Service {
+            solver,
+            target,
+            answer,
+            ..
+        } = self;
+        let solved = solver.solve_into(target, answer).and_then(|()| {
+            match answer.iter().position(|v| !v.is_finite()) {
+                Some(index) => Err(SolveError::NonFiniteOutput { index }),
+                None => Ok(()),
             }
+        });
+        match solved {
+            Ok(()) => write_answer(out, answer),
             Err(e) => write_solve_error_line(out, e),
         }
     }
@@ -816,14 +872,6 @@ impl<S: Solver> Service<S> {
         }
     }
 
-    fn solve_checked(&mut self, features: &[f32; 6]) -> Result<[f32; 4], SolveError> {
-        let t = self.solver.solve(features)?;
-        match t.iter().position(|v| !v.is_finite()) {
-            Some(index) => Err(SolveError::NonFiniteOutput { index }),
-            None => Ok(t),
-        }
-    }
-
     #[inline(never)]
     fn info<W: Write + ?Sized>(&mut self, platform: &mut dyn Platform, out: &mut W) -> fmt::Result {
         let memory = platform.memory();
@@ -858,19 +906,20 @@ impl<S: Solver> Service<S> {
     ) -> Result<Option<u64>, SolveError> {
         // One inference outside the counter: it must succeed, and it gives the stack probe.
         // Only its error is kept (the answer is not needed, and this frame is above it).
-        let mut first = Ok(());
-        let solver = &mut self.solver;
-        let stack = platform.stack_use(&mut || {
-            first = solver.solve(black_box(&BENCH_TARGETS[0])).map(|_| ());
-        });
-        first?;
-        if stack.is_some() {
-            self.inference_stack = stack;
+        let Service {
+            solver,
+            answer,
+            inference_stack,
+            ..
+        } = self;
+        let mark = platform.stack_mark();
+        solver.solve_into(black_box(&BENCH_TARGETS[0]), answer)?;
+        if let Some(mark) = mark {
+            *inference_stack = Some(platform.stack_since(mark));
         }
-        let solver = &mut self.solver;
-        Ok(per_call(runs, platform, &mut |i| {
-            let r = solver.solve(black_box(&BENCH_TARGETS[i as usize % BENCH_TARGETS.len()]));
-            black_box(r).is_ok()
+        Ok(per_call(runs, platform, |i| {
+            let features = black_box(&BENCH_TARGETS[i as usize % BENCH_TARGETS.len()]);
+            black_box(solver.solve_into(features, answer)).is_ok()
         }))
     }
 }
@@ -881,6 +930,19 @@ impl<S: Solver> Service<S> {
 fn write_error_line<W: Write + ?Sized>(out: &mut W, e: &ProtocolError) -> fmt::Result {
     out.write_str("error: ")?;
     write_error(out, e)?;
+    out.write_char('\n')
+}
+
+/// A solved target's answer, `t1,t2,t3,t4` and a newline (out of line: not in the frame
+/// under the inference).
+#[inline(never)]
+fn write_answer<W: Write + ?Sized>(out: &mut W, t: &[f32; 4]) -> fmt::Result {
+    for (i, &v) in t.iter().enumerate() {
+        if i > 0 {
+            out.write_char(',')?;
+        }
+        write_f32(out, v)?;
+    }
     out.write_char('\n')
 }
 
@@ -919,24 +981,32 @@ fn write_solve_error_line<W: Write + ?Sized>(out: &mut W, e: SolveError) -> fmt:
 
 /// Instructions per call of `work`, with the cost of the loop itself (timed with a `work`
 /// that only touches the same input) subtracted; `None` without an instruction counter.
-fn per_call(
+fn per_call(runs: u32, platform: &mut dyn Platform, work: impl FnMut(u32) -> bool) -> Option<u64> {
+    let loop_only = |i: u32| black_box(&BENCH_TARGETS[i as usize % BENCH_TARGETS.len()])[0] > 0.0;
+    let total = time_loop(runs, platform, work)?;
+    let overhead = time_loop(runs, platform, loop_only)?;
+    Some(per_run(total, overhead, runs))
+}
+
+/// `(total − overhead) / runs`, rounded. Out of line: the division's 16-byte result is then
+/// not in the frame the timed inferences run under.
+#[inline(never)]
+fn per_run(total: u64, overhead: u64, runs: u32) -> u64 {
+    let runs = u64::from(runs);
+    div_rem_u64(total.saturating_sub(overhead) + runs / 2, runs).0
+}
+
+/// Instructions for `runs` calls of `f` (the loop included), `None` without a counter.
+fn time_loop(
     runs: u32,
     platform: &mut dyn Platform,
-    work: &mut dyn FnMut(u32) -> bool,
+    mut f: impl FnMut(u32) -> bool,
 ) -> Option<u64> {
-    let mut loop_only =
-        |i: u32| black_box(&BENCH_TARGETS[i as usize % BENCH_TARGETS.len()])[0] > 0.0;
-    let time = |f: &mut dyn FnMut(u32) -> bool, platform: &mut dyn Platform| {
-        platform.count_instructions(&mut || {
-            for i in 0..runs {
-                black_box(f(black_box(i)));
-            }
-        })
-    };
-    let total = time(work, platform)?;
-    let overhead = time(&mut loop_only, platform)?;
-    let runs = u64::from(runs);
-    Some(div_rem_u64(total.saturating_sub(overhead) + runs / 2, runs).0)
+    let start = platform.count_start()?;
+    for i in 0..runs {
+        black_box(f(black_box(i)));
+    }
+    Some(platform.count_since(start))
 }
 
 fn bench_ik(runs: u32, platform: &mut dyn Platform) -> Result<u64, ProtocolError> {
@@ -949,10 +1019,8 @@ fn bench_ik(runs: u32, platform: &mut dyn Platform) -> Result<u64, ProtocolError
             *features,
         ));
     }
-    per_call(
-        runs,
-        platform,
-        &mut |i| match black_box(&robots[i as usize % robots.len()]) {
+    per_call(runs, platform, |i| {
+        match black_box(&robots[i as usize % robots.len()]) {
             Some((robot, f)) => robot
                 .inverse(Position {
                     x: f64::from(f[0]),
@@ -961,8 +1029,8 @@ fn bench_ik(runs: u32, platform: &mut dyn Platform) -> Result<u64, ProtocolError
                 })
                 .is_ok(),
             None => false,
-        },
-    )
+        }
+    })
     .ok_or(ProtocolError::NoInstructionCounter)
 }
 
@@ -1098,7 +1166,7 @@ impl<'m, 'a, const T: usize, const O: usize> MicroSolver<'m, 'a, T, O> {
         })
     }
 
-    fn run(&mut self, features: &[f32; 6]) -> Result<[f32; 4], InterpreterError> {
+    fn run(&mut self, features: &[f32; 6], out: &mut [f32; 4]) -> Result<(), InterpreterError> {
         match self.input {
             Io::F32 => self.interpreter.input_f32_mut(0)?.copy_from_slice(features),
             Io::I8 { scale, zero_point } => {
@@ -1108,7 +1176,6 @@ impl<'m, 'a, const T: usize, const O: usize> MicroSolver<'m, 'a, T, O> {
             }
         }
         self.interpreter.invoke()?;
-        let mut out = [0f32; 4];
         match self.output {
             Io::F32 => out.copy_from_slice(self.interpreter.output_f32(0)?),
             Io::I8 { scale, zero_point } => {
@@ -1117,15 +1184,16 @@ impl<'m, 'a, const T: usize, const O: usize> MicroSolver<'m, 'a, T, O> {
                 }
             }
         }
-        Ok(out)
+        Ok(())
     }
 }
 
 impl<const T: usize, const O: usize> Solver for MicroSolver<'_, '_, T, O> {
-    fn solve(&mut self, features: &[f32; 6]) -> Result<[f32; 4], SolveError> {
+    fn solve_into(&mut self, features: &[f32; 6], answer: &mut [f32; 4]) -> Result<(), SolveError> {
         // Element counts were checked in `new`, so the slices above have the right lengths;
         // any interpreter error is reported, not unwrapped.
-        self.run(features).map_err(|_| SolveError::Interpreter)
+        self.run(features, answer)
+            .map_err(|_| SolveError::Interpreter)
     }
 
     #[inline(never)]

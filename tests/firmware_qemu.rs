@@ -38,12 +38,17 @@ impl Platform for Host {
     fn name(&self) -> &'static str {
         "host"
     }
-    fn count_instructions(&mut self, _: &mut dyn FnMut()) -> Option<u64> {
+    fn count_start(&mut self) -> Option<u32> {
         None
     }
-    fn stack_use(&mut self, work: &mut dyn FnMut()) -> Option<u32> {
-        work();
+    fn count_since(&mut self, _: u32) -> u64 {
+        0
+    }
+    fn stack_mark(&mut self) -> Option<u32> {
         None
+    }
+    fn stack_since(&mut self, _: u32) -> u32 {
+        0
     }
     fn memory(&mut self) -> MemoryReport {
         MemoryReport {

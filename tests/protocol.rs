@@ -18,7 +18,7 @@ struct Analytic {
 }
 
 impl Solver for Analytic {
-    fn solve(&mut self, f: &[f32; 6]) -> Result<[f32; 4], SolveError> {
+    fn solve_into(&mut self, f: &[f32; 6], answer: &mut [f32; 4]) -> Result<(), SolveError> {
         self.calls += 1;
         let frame = Frame::new(f[3].into(), f[4].into(), f[5].into())
             .map_err(|_| SolveError::Interpreter)?;
@@ -30,7 +30,8 @@ impl Solver for Analytic {
                 z: f[2].into(),
             })
             .map_err(|_| SolveError::Interpreter)?;
-        Ok(t.0.map(|v| v as f32))
+        *answer = t.0.map(|v| v as f32);
+        Ok(())
     }
 
     fn describe(&self, out: &mut dyn Write) -> fmt::Result {
@@ -42,8 +43,9 @@ impl Solver for Analytic {
 struct Broken;
 
 impl Solver for Broken {
-    fn solve(&mut self, _: &[f32; 6]) -> Result<[f32; 4], SolveError> {
-        Ok([1.0, f32::NAN, 0.0, 0.0])
+    fn solve_into(&mut self, _: &[f32; 6], answer: &mut [f32; 4]) -> Result<(), SolveError> {
+        *answer = [1.0, f32::NAN, 0.0, 0.0];
+        Ok(())
     }
     fn describe(&self, out: &mut dyn Write) -> fmt::Result {
         out.write_str("model=broken")
@@ -61,21 +63,21 @@ impl Platform for FakeBoard {
     fn name(&self) -> &'static str {
         "host-test"
     }
-    fn count_instructions(&mut self, work: &mut dyn FnMut()) -> Option<u64> {
-        if !self.counter {
-            return None;
-        }
+    fn count_start(&mut self) -> Option<u32> {
         // Time by solver calls: the loop-only closure makes none, so the per-inference figure
         // must come out as exactly COST_PER_CALL.
-        let before = CALLS.with(|c| c.get());
-        work();
-        let after = CALLS.with(|c| c.get());
-        Some((after - before) * COST_PER_CALL + 17)
+        self.counter.then(|| CALLS.with(|c| c.get()) as u32)
     }
-    fn stack_use(&mut self, work: &mut dyn FnMut()) -> Option<u32> {
+    fn count_since(&mut self, start: u32) -> u64 {
+        let calls = CALLS.with(|c| c.get()) - u64::from(start);
+        calls * COST_PER_CALL + 17
+    }
+    fn stack_mark(&mut self) -> Option<u32> {
         self.stack_probes += 1;
-        work();
-        Some(640)
+        Some(0)
+    }
+    fn stack_since(&mut self, _: u32) -> u32 {
+        640
     }
     fn memory(&mut self) -> MemoryReport {
         MemoryReport {
@@ -98,9 +100,9 @@ thread_local! {
 struct Counted(Analytic);
 
 impl Solver for Counted {
-    fn solve(&mut self, f: &[f32; 6]) -> Result<[f32; 4], SolveError> {
+    fn solve_into(&mut self, f: &[f32; 6], answer: &mut [f32; 4]) -> Result<(), SolveError> {
         CALLS.with(|c| c.set(c.get() + 1));
-        self.0.solve(f)
+        self.0.solve_into(f, answer)
     }
     fn describe(&self, out: &mut dyn Write) -> fmt::Result {
         self.0.describe(out)

@@ -27,8 +27,9 @@ pub struct CompiledSolver {
 }
 
 impl Solver for CompiledSolver {
-    fn solve(&mut self, features: &[f32; 6]) -> Result<[f32; 4], SolveError> {
-        Ok(plan::run(self.buffers, features))
+    fn solve_into(&mut self, features: &[f32; 6], answer: &mut [f32; 4]) -> Result<(), SolveError> {
+        *answer = plan::run(self.buffers, features);
+        Ok(())
     }
 
     fn describe(&self, out: &mut dyn Write) -> fmt::Result {

@@ -2,7 +2,8 @@
 //!
 //! cortex-m-rt's `paint-stack` feature fills the whole stack (`_stack_end` up to `_stack_start`)
 //! with [`PAINT`] before `main`. The deepest word no longer holding it is the high-water mark.
-//! [`stack_use`] repaints the free stack below its caller and measures one piece of work.
+//! [`stack_mark`] repaints the free stack below its caller; [`stack_since`] then measures what
+//! the caller's work used below that mark.
 
 use core::ptr::{addr_of, read_volatile, write_volatile};
 
@@ -25,7 +26,7 @@ fn addr(symbol: *const u32) -> usize {
     symbol as usize
 }
 
-/// Deepest stack address seen so far by [`stack_use`] before it repainted.
+/// Deepest stack address seen so far by [`stack_mark`] before it repainted.
 static mut DEEPEST: usize = usize::MAX;
 /// Deepest stack address reached during start-up (set by [`start_up_done`]).
 static mut DEEPEST_START_UP: usize = usize::MAX;
@@ -71,6 +72,8 @@ pub fn start_up_done() {
     repaint_below(stack_pointer());
 }
 
+// Inlined: a call would put its own frame in the region it paints.
+#[inline(always)]
 fn repaint_below(sp: usize) {
     let mut p = addr(addr_of!(_stack_end));
     while p < sp {
@@ -81,15 +84,21 @@ fn repaint_below(sp: usize) {
     }
 }
 
-/// Repaints the free stack below the caller, runs `work` and returns the bytes it used.
+/// Repaints the free stack below the caller (keeping the high-water mark so far) and returns
+/// the stack pointer there: the mark [`stack_since`] measures from.
 #[inline(never)]
-pub fn stack_use(work: &mut dyn FnMut()) -> u32 {
+pub fn stack_mark() -> u32 {
     let keep = deepest();
     // SAFETY: single-threaded, no interrupts touch DEEPEST.
     unsafe { *core::ptr::addr_of_mut!(DEEPEST) = keep };
     let sp = stack_pointer();
     repaint_below(sp);
-    work();
+    sp as u32
+}
+
+/// The bytes of stack used below `mark` (from [`stack_mark`]) since it was taken.
+pub fn stack_since(mark: u32) -> u32 {
+    let sp = mark as usize;
     (sp - lowest_used().min(sp)) as u32
 }
 

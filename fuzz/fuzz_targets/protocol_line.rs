@@ -2,8 +2,8 @@
 //! `MicroSolver` on a fixture model and a host `Platform`.
 //!
 //! The first byte picks the model (float32 / int8 weights / int8 in and out) and how the
-//! platform behaves (instruction counter absent, present, or present without running the
-//! work); the rest is the stream. Besides "no panic", the answers are checked against an
+//! platform behaves (instruction counter absent, present, or present and saturated); the rest
+//! is the stream. Besides "no panic", the answers are checked against an
 //! independent split of the stream into lines: exactly one answer line per non-blank line,
 //! `error: ...` exactly for the lines `parse_request` refuses or that are too long, and a
 //! solve answer is four finite `f32` values.
@@ -42,7 +42,8 @@ const RUN_BUDGET: u64 = 2_000;
 enum Counter {
     Absent,
     Runs,
-    Skips,
+    /// Counts `u64::MAX` instructions for any work.
+    Saturates,
 }
 
 struct Host {
@@ -53,19 +54,21 @@ impl Platform for Host {
     fn name(&self) -> &'static str {
         "fuzz"
     }
-    fn count_instructions(&mut self, work: &mut dyn FnMut()) -> Option<u64> {
+    fn count_start(&mut self) -> Option<u32> {
+        (self.counter != Counter::Absent).then_some(0)
+    }
+    fn count_since(&mut self, _: u32) -> u64 {
         match self.counter {
-            Counter::Absent => None,
-            Counter::Runs => {
-                work();
-                Some(1_000)
-            }
-            Counter::Skips => Some(u64::MAX),
+            Counter::Absent => 0,
+            Counter::Runs => 1_000,
+            Counter::Saturates => u64::MAX,
         }
     }
-    fn stack_use(&mut self, work: &mut dyn FnMut()) -> Option<u32> {
-        work();
-        (self.counter != Counter::Absent).then_some(512)
+    fn stack_mark(&mut self) -> Option<u32> {
+        (self.counter != Counter::Absent).then_some(0)
+    }
+    fn stack_since(&mut self, _: u32) -> u32 {
+        512
     }
     fn memory(&mut self) -> MemoryReport {
         MemoryReport {
@@ -104,13 +107,13 @@ fuzz_target!(|data: &[u8]| {
     let mut counter = match (mode >> 2) % 3 {
         0 => Counter::Absent,
         1 => Counter::Runs,
-        _ => Counter::Skips,
+        _ => Counter::Saturates,
     };
-    // `bench N` / `bench ik N` with a counter that runs the work does N real calls (N up to
-    // MAX_BENCH_RUNS, as the board allows): over a budget the counter skips the work instead,
-    // so one valid but long input cannot take the whole run (a 10 s timeout found
-    // `bench 86200`, fuzz/seeds/protocol_line/timeout-bench-86200). The answers are checked
-    // the same way either way.
+    // `bench N` / `bench ik N` with a counter does N real calls (N up to MAX_BENCH_RUNS, as
+    // the board allows): over a budget the platform has no counter instead, so one valid but
+    // long input cannot take the whole run (a 10 s timeout found `bench 86200`,
+    // fuzz/seeds/protocol_line/timeout-bench-86200). The answers are checked the same way
+    // either way.
     let runs: u64 = expected
         .iter()
         .map(|r| match r {
@@ -118,8 +121,8 @@ fuzz_target!(|data: &[u8]| {
             _ => 0,
         })
         .sum();
-    if counter == Counter::Runs && runs > RUN_BUDGET {
-        counter = Counter::Skips;
+    if runs > RUN_BUDGET {
+        counter = Counter::Absent;
     }
 
     let mut arena = vec![0u8; model.arena_size()];

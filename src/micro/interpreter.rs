@@ -314,7 +314,7 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
             Kernel::FcHybrid { .. } => self.fc_hybrid_dispatch(i, kernel),
             Kernel::FcI8 {
                 fc,
-                params,
+                ref params,
                 requant,
             } => self.fc_i8(i, fc, params, requant),
             _ => self.elementwise(i, kernel),
@@ -577,9 +577,10 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
         &mut self,
         i: usize,
         fc: Fc,
-        params: Int8FcParams,
+        params: &Int8FcParams,
         requant: Requant,
     ) -> Result<(), InterpreterError> {
+        let params = *params;
         let internal = InterpreterError::Internal { op: i };
         let model = self.model;
         let n = fc.out_dim as usize;

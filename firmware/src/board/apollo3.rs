@@ -157,12 +157,20 @@ impl Platform for Board {
         "sparkfun-edge-apollo3"
     }
 
-    fn count_instructions(&mut self, _work: &mut dyn FnMut()) -> Option<u64> {
+    fn count_start(&mut self) -> Option<u32> {
         None
     }
 
-    fn stack_use(&mut self, work: &mut dyn FnMut()) -> Option<u32> {
-        Some(memory::stack_use(work))
+    fn count_since(&mut self, _start: u32) -> u64 {
+        0
+    }
+
+    fn stack_mark(&mut self) -> Option<u32> {
+        Some(memory::stack_mark())
+    }
+
+    fn stack_since(&mut self, mark: u32) -> u32 {
+        memory::stack_since(mark)
     }
 
     fn memory(&mut self) -> MemoryReport {

@@ -139,13 +139,25 @@ impl Platform for Board {
         "qemu-mps2-an386"
     }
 
-    fn count_instructions(&mut self, work: &mut dyn FnMut()) -> Option<u64> {
-        let t = ticks(work);
-        Some(div_rem_u64(t * self.calibration_instructions, self.calibration_ticks).0)
+    fn count_start(&mut self) -> Option<u32> {
+        Some(read_reg(TIMER_VALUE))
     }
 
-    fn stack_use(&mut self, work: &mut dyn FnMut()) -> Option<u32> {
-        Some(memory::stack_use(work))
+    // Out of line: the division's 16-byte result then stays out of the frame that runs the
+    // timed inferences.
+    #[inline(never)]
+    fn count_since(&mut self, start: u32) -> u64 {
+        // The timer counts down and wraps at 2^32 ticks (171 G instructions).
+        let t = u64::from(start.wrapping_sub(read_reg(TIMER_VALUE)));
+        div_rem_u64(t * self.calibration_instructions, self.calibration_ticks).0
+    }
+
+    fn stack_mark(&mut self) -> Option<u32> {
+        Some(memory::stack_mark())
+    }
+
+    fn stack_since(&mut self, mark: u32) -> u32 {
+        memory::stack_since(mark)
     }
 
     fn memory(&mut self) -> MemoryReport {
