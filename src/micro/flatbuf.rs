@@ -56,6 +56,11 @@ pub struct Table<'a> {
 }
 
 impl<'a> Table<'a> {
+    /// The table's byte offset in the buffer ([`Table::at`] reads it again from there).
+    pub fn position(&self) -> usize {
+        self.pos
+    }
+
     /// The length of the whole buffer the table lies in (the file).
     pub fn file_len(&self) -> usize {
         self.buf.len()
@@ -100,6 +105,7 @@ impl<'a> Table<'a> {
     }
 
     /// Position of field `slot`'s inline value, if the field is present.
+    #[inline(always)]
     fn field(&self, slot: usize, size: usize) -> Result<Option<usize>> {
         let entry = 4 + 2 * slot;
         if entry + 2 > self.vtable_len {

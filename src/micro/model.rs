@@ -194,6 +194,10 @@ pub(crate) struct OpPlan {
     pub version: i32,
     pub inputs: [i32; MAX_OP_INPUTS],
     pub input_count: u8,
+    /// `builtin_options_type`, and where the options table is in the file (0: none), so that
+    /// the kernel selection reads the options without walking the operator vector again.
+    pub options_type: u8,
+    pub options_at: usize,
     pub output: i32,
     pub kernel: Kernel,
 }
@@ -595,7 +599,7 @@ impl<'a, const T: usize, const O: usize> Model<'a, T, O> {
         self.check_dataflow::<E>()?;
         self.fold_half_dequantize();
         self.mark_arena_tensors();
-        self.select_kernels::<E>(bytes, &sg)?;
+        self.select_kernels::<E>(bytes)?;
         self.plan();
         Ok(())
     }
@@ -732,6 +736,8 @@ impl<'a, const T: usize, const O: usize> Model<'a, T, O> {
                     version: op.version,
                     inputs: op.inputs,
                     input_count: op.input_count,
+                    options_type: op.options_type,
+                    options_at: op.options.map_or(0, |o| o.position()),
                     output: op.output,
                     kernel: Kernel::Folded,
                 });
@@ -872,42 +878,16 @@ impl<'a, const T: usize, const O: usize> Model<'a, T, O> {
     /// Each operator's kernel ([`select_kernel`]), the operator's options read again from
     /// `bytes` (read before without error: the same bytes give the same result).
     #[inline(never)]
-    fn select_kernels<E: From<ModelError>>(
-        &mut self,
-        bytes: &'a [u8],
-        sg: &Table<'a>,
-    ) -> Result<(), E> {
-        let Some(ops_v) = sg
-            .vector(SUBGRAPH_OPERATORS, 4)
-            .map_err(fb("SubGraph.operators"))?
-        else {
-            return Ok(());
-        };
+    fn select_kernels<E: From<ModelError>>(&mut self, bytes: &'a [u8]) -> Result<(), E> {
         for i in 0..self.ops.len() {
             if self.is_folded(i) {
                 continue; // stays Kernel::Folded
             }
-            let t = ops_v.table(i).map_err(fb("SubGraph.operators[]"))?;
-            // The plan's fields, not a copy of the whole record (its kernel too) on the frame.
-            let plan = &self.ops[i];
-            let op = RawOp {
-                code: plan.code,
-                version: plan.version,
-                inputs: plan.inputs,
-                input_count: plan.input_count,
-                output: plan.output,
-                options_type: t
-                    .u8(OPERATOR_OPTIONS_TYPE, 0)
-                    .map_err(fb("Operator.builtin_options_type"))?,
-                options: t
-                    .table(OPERATOR_OPTIONS)
-                    .map_err(fb("Operator.builtin_options"))?,
-            };
             let p = Parsed {
                 bytes,
                 tensors: &self.tensors,
             };
-            self.ops[i].kernel = select_kernel(&p, i, &op)?;
+            self.ops[i].kernel = select_kernel(&p, i, &self.ops[i])?;
         }
         Ok(())
     }
@@ -1301,12 +1281,6 @@ struct RawOp<'a> {
     options: Option<Table<'a>>,
 }
 
-impl RawOp<'_> {
-    fn inputs(&self) -> &[i32] {
-        &self.inputs[..self.input_count as usize]
-    }
-}
-
 #[inline(always)]
 fn parse_operator<'a>(
     i: usize,
@@ -1412,7 +1386,7 @@ fn parse_operator<'a>(
 
 /// The kernel of operator `i`, or why there is none. Each family is chosen out of line, so the
 /// loader's stack holds one family's frame (a fully connected operator's, usually).
-fn select_kernel(p: &Parsed<'_>, i: usize, op: &RawOp<'_>) -> Result<Kernel, ModelError> {
+fn select_kernel(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelError> {
     match op.code {
         op::FULLY_CONNECTED => select_fc(p, i, op),
         _ => select_other(p, i, op),
@@ -1421,7 +1395,7 @@ fn select_kernel(p: &Parsed<'_>, i: usize, op: &RawOp<'_>) -> Result<Kernel, Mod
 
 /// The kernel of an operator other than FULLY_CONNECTED.
 #[inline(never)]
-fn select_other(p: &Parsed<'_>, i: usize, op: &RawOp<'_>) -> Result<Kernel, ModelError> {
+fn select_other(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelError> {
     let code = op.code;
     let bad = |reason: &'static str| ModelError::BadOperator {
         op: i,
@@ -1656,7 +1630,7 @@ fn int8_activation_range(a: FloatActivation, scale: f32, zp: i32) -> (i32, i32) 
 }
 
 #[inline(never)]
-fn select_fc(p: &Parsed<'_>, i: usize, op: &RawOp<'_>) -> Result<Kernel, ModelError> {
+fn select_fc(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelError> {
     let code = op.code;
     let bad = |reason: &'static str| ModelError::BadOperator {
         op: i,
@@ -1681,7 +1655,12 @@ fn select_fc(p: &Parsed<'_>, i: usize, op: &RawOp<'_>) -> Result<Kernel, ModelEr
         return Err(bad("input, weights and bias must be distinct tensors"));
     }
     let (mut fused, mut weights_format, mut asymmetric) = (0i8, 0i8, false);
-    match (op.options_type, op.options) {
+    // The loader found the options table at `options_at`; read it again from there.
+    let options = match op.options_at {
+        0 => None,
+        at => Some(Table::at(p.bytes, at).map_err(fb("Operator.builtin_options"))?),
+    };
+    match (op.options_type, options) {
         (0, _) => {}
         (FC_OPTIONS_TAG, Some(o)) => {
             fused = o
