@@ -89,6 +89,142 @@ fn renormalise(mut q_fixed: i64, mut shift: i32) -> (i32, i32) {
     (q_fixed as i32, shift)
 }
 
+/// Sign, significand and exponent of a finite, nonzero `f32`: `|x| = m · 2^e`, `m < 2^24`.
+fn unpack_f32(x: f32) -> (bool, u64, i32) {
+    let bits = x.to_bits();
+    let biased = ((bits >> 23) & 0xff) as i32;
+    let fraction = u64::from(bits & 0x7f_ffff);
+    let (m, e) = if biased == 0 {
+        (fraction, -149)
+    } else {
+        (fraction | 1 << 23, biased - 150)
+    };
+    (bits >> 31 != 0, m, e)
+}
+
+/// The `f64` with sign `negative`, significand `m` in `[2^52, 2^53)` and value `m · 2^e`, for
+/// an `e` that keeps it a normal number.
+fn pack_f64(negative: bool, m: u64, e: i32) -> f64 {
+    let biased = e + 52 + 1023;
+    debug_assert!((1..2047).contains(&biased) && m >> 52 == 1);
+    f64::from_bits(u64::from(negative) << 63 | (biased as u64) << 52 | (m & ((1 << 52) - 1)))
+}
+
+/// `m · 2^-drop` rounded to nearest, ties to even (`sticky`: nonzero bits below `m`'s).
+fn round_shift(m: u64, drop: u32, sticky: bool) -> u64 {
+    if drop == 0 {
+        return m;
+    }
+    let kept = m >> drop;
+    let rest = m & ((1 << drop) - 1);
+    let half = 1 << (drop - 1);
+    if rest > half || (rest == half && (sticky || kept & 1 == 1)) {
+        kept + 1
+    } else {
+        kept
+    }
+}
+
+/// `f64::from(x)`, exactly, from the bits: no software floating point on a board whose FPU is
+/// single precision.
+pub fn widen_f32(x: f32) -> f64 {
+    if x.is_nan() {
+        return f64::NAN;
+    }
+    if x.is_infinite() || x == 0.0 {
+        let sign = u64::from(x.is_sign_negative()) << 63;
+        let magnitude = if x == 0.0 { 0 } else { f64::INFINITY.to_bits() };
+        return f64::from_bits(sign | magnitude);
+    }
+    let (negative, m, e) = unpack_f32(x);
+    let lead = m.leading_zeros() - 11; // to [2^52, 2^53)
+    pack_f64(negative, m << lead, e - lead as i32)
+}
+
+/// `f64::from(a) * f64::from(b) / f64::from(c)` as IEEE `double` computes it (the product is
+/// exact, the quotient rounded once to nearest even), in integer arithmetic: the multiplier
+/// ratio TFLite forms from three scales. NaN, infinities and zeros follow IEEE.
+pub fn product_ratio(a: f32, b: f32, c: f32) -> f64 {
+    let negative = a.is_sign_negative() ^ b.is_sign_negative() ^ c.is_sign_negative();
+    let special = |bits: u64| f64::from_bits(u64::from(negative) << 63 | bits);
+    let inf = f64::INFINITY.to_bits();
+    if a.is_nan() || b.is_nan() || c.is_nan() {
+        return f64::NAN;
+    }
+    let (zero, infinite) = (a == 0.0 || b == 0.0, a.is_infinite() || b.is_infinite());
+    match (zero, infinite, c == 0.0, c.is_infinite()) {
+        (true, true, _, _) | (true, _, true, _) | (_, true, _, true) => return f64::NAN,
+        (_, true, _, _) | (_, _, true, _) => return special(inf),
+        (true, _, _, _) | (_, _, _, true) => return special(0),
+        _ => {}
+    }
+    let ((_, ma, ea), (_, mb, eb), (_, mc, ec)) = (unpack_f32(a), unpack_f32(b), unpack_f32(c));
+    // value = p / d · 2^e with p in [2^47, 2^48) and d in [2^23, 2^24).
+    let p = ma * mb;
+    let lp = p.leading_zeros() - 16;
+    let ld = mc.leading_zeros() - 40;
+    let (p, d) = (p << lp, mc << ld);
+    let mut e = ea + eb - lp as i32 - (ec - ld as i32);
+    // Long division of p · 2^32 by d: q in [2^55, 2^57), the remainder for the sticky bit.
+    let (mut q, mut r) = (0u64, 0u64);
+    for i in (0..80).rev() {
+        let bit = if i >= 32 { (p >> (i - 32)) & 1 } else { 0 };
+        r = (r << 1) | bit;
+        q <<= 1;
+        if r >= d {
+            r -= d;
+            q |= 1;
+        }
+    }
+    e -= 32;
+    let drop = (64 - q.leading_zeros()) - 53;
+    let mut m = round_shift(q, drop, r != 0);
+    e += drop as i32;
+    if m == 1 << 53 {
+        m >>= 1;
+        e += 1;
+    }
+    // Finite nonzero f32 operands keep the quotient within [2^-426, 2^405]: normal in f64.
+    pack_f64(negative, m, e)
+}
+
+/// `(f64::from(scale) * f64::from(d)) as f32`, as TFLite's DEQUANTIZE computes it (the
+/// product rounded to `double`, then to `float`), in integer arithmetic, for `|d| > 2^24`
+/// (below, one `f32` multiply gives the same result, see `quant::dequantize_i8`).
+pub fn widened_product_f32(scale: f32, d: i32) -> f32 {
+    if scale == 0.0 || !scale.is_finite() || d.unsigned_abs() <= 1 << 24 {
+        // Zeros, infinities, NaN and small d: the f32 product is the same value.
+        return scale * d as f32;
+    }
+    let (negative, ms, es) = unpack_f32(scale);
+    let negative = negative ^ (d < 0);
+    // |value| = p · 2^e exactly; p ≥ 2^24 (d > 2^24, ms ≥ 1), p < 2^55.
+    let p = ms * u64::from(d.unsigned_abs());
+    let mut e = es;
+    // Rounded to double's 53 bits...
+    let bits = 64 - p.leading_zeros();
+    let (mut m, drop) = if bits > 53 {
+        (round_shift(p, bits - 53, false), bits - 53)
+    } else {
+        (p, 0)
+    };
+    e += drop as i32;
+    // ... then to float's 24 (|value| ≥ 2^-125: never subnormal).
+    let bits = 64 - m.leading_zeros();
+    m = round_shift(m, bits - 24, false);
+    e += (bits - 24) as i32;
+    if m == 1 << 24 {
+        m >>= 1;
+        e += 1;
+    }
+    let biased = e + 23 + 127;
+    let sign = u32::from(negative) << 31;
+    if biased >= 255 {
+        return f32::from_bits(sign | f32::INFINITY.to_bits());
+    }
+    f32::from_bits(sign | (biased as u32) << 23 | (m as u32 & 0x7f_ffff))
+}
+
 /// `(a · b · 2) >> 32` with rounding to nearest, saturating the one overflowing case
 /// (`a = b = i32::MIN`); gemmlowp's `SaturatingRoundingDoublingHighMul`.
 pub fn saturating_rounding_doubling_high_mul(a: i32, b: i32) -> i32 {
@@ -174,6 +310,124 @@ pub fn multiply_by_quantized_multiplier_double_rounding(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Random `f32` bit patterns with the exponent spread over the whole range, subnormals,
+    /// zeros, infinities and NaN included, plus values near powers of two.
+    fn spread_f32(rng: &mut u64) -> f32 {
+        *rng ^= *rng << 13;
+        *rng ^= *rng >> 7;
+        *rng ^= *rng << 17;
+        let r = *rng;
+        match r % 16 {
+            0 => [
+                0.0,
+                -0.0,
+                f32::INFINITY,
+                f32::NEG_INFINITY,
+                f32::NAN,
+                f32::MIN_POSITIVE,
+            ][(r >> 8) as usize % 6],
+            1 => f32::from_bits((r >> 32) as u32 & 0x807f_ffff), // subnormal
+            2 => f32::from_bits(((r >> 20) as u32 & 0xff80_0000) | (r as u32 & 3)), // near 2^k
+            3 => f32::from_bits(((r >> 20) as u32 & 0xff80_0000) | 0x7f_fffc | (r as u32 & 3)),
+            _ => f32::from_bits((r >> 16) as u32),
+        }
+    }
+
+    fn same_f64(a: f64, b: f64) -> bool {
+        a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan())
+    }
+
+    #[test]
+    fn product_ratio_is_the_f64_expression() {
+        let mut rng = 0x9e37_79b9_7f4a_7c15u64;
+        for _ in 0..2_000_000 {
+            let (a, b, c) = (
+                spread_f32(&mut rng),
+                spread_f32(&mut rng),
+                spread_f32(&mut rng),
+            );
+            let want = f64::from(a) * f64::from(b) / f64::from(c);
+            let got = product_ratio(a, b, c);
+            assert!(
+                same_f64(got, want),
+                "{a:e} {b:e} {c:e}: {got:e} vs {want:e}"
+            );
+            let got1 = product_ratio(a, 1.0, c);
+            assert!(same_f64(got1, f64::from(a) / f64::from(c)), "{a:e} / {c:e}");
+        }
+        // Typical quantization scales, ties of the quotient's rounding among them.
+        for (a, b, c) in [
+            (0.5f32, 0.25f32, 3.0f32),
+            (1e-3, 2e-3, 0.0371),
+            (3.0, 1.0, 3.0),
+        ] {
+            let want = f64::from(a) * f64::from(b) / f64::from(c);
+            assert_eq!(product_ratio(a, b, c).to_bits(), want.to_bits());
+        }
+    }
+
+    #[test]
+    fn widen_f32_is_from() {
+        let mut rng = 0x2545_f491_4f6c_dd1du64;
+        for _ in 0..1_000_000 {
+            let x = spread_f32(&mut rng);
+            assert!(same_f64(widen_f32(x), f64::from(x)), "{x:e}");
+        }
+        for x in [
+            0.0f32,
+            -0.0,
+            f32::MAX,
+            f32::MIN_POSITIVE,
+            f32::from_bits(1),
+            -1.5,
+        ] {
+            assert_eq!(widen_f32(x).to_bits(), f64::from(x).to_bits());
+        }
+    }
+
+    #[test]
+    fn widened_product_f32_rounds_twice_as_tflite() {
+        let mut rng = 0xdead_beef_cafe_f00du64;
+        let mut ds = vec![
+            i32::MIN,
+            i32::MAX,
+            (1 << 24) + 1,
+            -(1 << 24) - 1,
+            1 << 30,
+            0,
+            1,
+            -7,
+        ];
+        for _ in 0..1_000_000 {
+            let x = spread_f32(&mut rng);
+            rng ^= rng << 13;
+            rng ^= rng >> 7;
+            rng ^= rng << 17;
+            let d = if rng.is_multiple_of(4) {
+                ds[(rng >> 8) as usize % ds.len()]
+            } else {
+                (rng >> 16) as i32
+            };
+            let want = (f64::from(x) * f64::from(d)) as f32;
+            let got = widened_product_f32(x, d);
+            assert!(
+                got.to_bits() == want.to_bits() || (got.is_nan() && want.is_nan()),
+                "{x:e} × {d}: {got:e} vs {want:e}"
+            );
+            if ds.len() < 64 {
+                ds.push(d);
+            }
+        }
+        // A product whose double rounding differs from a single rounding to f32: the exact
+        // value lies just above a tie of f32's rounding and f64's rounding lands on the tie.
+        let s = f32::from_bits(0x3f80_0001); // 1 + 2^-23
+        let d = (1 << 29) + 1;
+        assert_eq!(
+            widened_product_f32(s, d).to_bits(),
+            ((f64::from(s) * f64::from(d)) as f32).to_bits()
+        );
+    }
 
     #[test]
     fn multiplier_of_powers_of_two_and_halves() {

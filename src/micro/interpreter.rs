@@ -2,7 +2,7 @@
 
 use core::ops::Range;
 
-use super::fixed_point::{quantize_multiplier, single_word_range};
+use super::fixed_point::{product_ratio, quantize_multiplier, single_word_range};
 use super::kernels::{
     self, FloatActivation, FloatData, FloatUnary, Int8ClampParams, Int8FcParams, Requantize,
     WeightScales,
@@ -160,8 +160,8 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
             {
                 let n = fc.out_dim as usize;
                 let (s_x, s_y) = (
-                    f64::from(model.tensors[fc.input as usize].quant.scale),
-                    f64::from(model.tensors[fc.output as usize].quant.scale),
+                    model.tensors[fc.input as usize].quant.scale,
+                    model.tensors[fc.output as usize].quant.scale,
                 );
                 let w = model
                     .tensor(fc.weights as usize)
@@ -169,8 +169,9 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
                     .ok_or(InterpreterError::Internal { op: i })?;
                 let mut all = i < 64;
                 for c in 0..n {
-                    let s_w = f64::from(w.channel_scale(c).unwrap_or(0.0));
-                    let (m, s) = quantize_multiplier(s_x * s_w / s_y);
+                    let s_w = w.channel_scale(c).unwrap_or(0.0);
+                    // TFLite: `double(s_x) · double(s_w) / double(s_y)`, here from the bits.
+                    let (m, s) = quantize_multiplier(product_ratio(s_x, s_w, s_y));
                     all &= single_word_range(m, s);
                     let at = multipliers_at as usize + 4 * c;
                     arena

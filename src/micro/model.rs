@@ -3,7 +3,7 @@
 
 use heapless::Vec;
 
-use super::fixed_point::{quantize_multiplier, round_half_away_f32};
+use super::fixed_point::{product_ratio, quantize_multiplier, round_half_away_f32, widen_f32};
 use super::flatbuf::{FbError, Table, Vector};
 use super::kernels::{
     FloatActivation, FloatUnary, InputQuantization, Int8ClampParams, Int8FcParams,
@@ -1492,9 +1492,9 @@ fn select_other(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelEr
                     // multiplier saturates rather than collapsing to zero.
                     let ratio = s_in / s_out;
                     let ratio = if ratio.is_finite() {
-                        f64::from(ratio)
+                        widen_f32(ratio)
                     } else {
-                        f64::from(s_in) / f64::from(s_out)
+                        product_ratio(s_in, 1.0, s_out)
                     };
                     let (multiplier, shift) = quantize_multiplier(ratio);
                     let (min, max) = int8_activation_range(a, s_out, zp_out);
@@ -1771,17 +1771,18 @@ fn select_fc(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelError
                     shifts_at: 0,
                 }
             } else {
-                let product = f64::from(s_x) * f64::from(s_w);
                 if let Some(b) = bias {
                     let bq = &p.tensors[b].quant;
-                    if bq.channels >= 1 {
-                        let diff = libm::fabs(product - f64::from(bq.scale));
-                        if diff / f64::from(s_y) > 0.02 {
-                            return Err(bad("bias scale differs from input scale × weight scale"));
-                        }
+                    // |s_x·s_w − s_b| / s_y, in f32 as the two ratios to s_y (the scales
+                    // are checked finite and positive; an overflowing ratio is refused).
+                    let off = s_x * (s_w / s_y) - bq.scale / s_y;
+                    let within = off.abs() <= 0.02; // false for NaN
+                    if bq.channels >= 1 && !within {
+                        return Err(bad("bias scale differs from input scale × weight scale"));
                     }
                 }
-                let (multiplier, shift) = quantize_multiplier(product / f64::from(s_y));
+                // TFLite: `double(s_x) · double(s_w) / double(s_y)`, here from the bits.
+                let (multiplier, shift) = quantize_multiplier(product_ratio(s_x, s_w, s_y));
                 Requant::PerTensor { multiplier, shift }
             };
             let (act_min, act_max) = int8_activation_range(activation, s_y, zp_y);

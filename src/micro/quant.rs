@@ -1,6 +1,6 @@
 //! Quantize and dequantize helpers for int8 inputs and outputs, with TFLite's rounding.
 
-use super::fixed_point::round_half_away_f32;
+use super::fixed_point::{round_half_away_f32, widened_product_f32};
 
 /// `clamp(round_half_away(x / scale) + zero_point, -128, 127)`, the division in f32, as
 /// TFLite's QUANTIZE kernel does. NaN maps to the zero point.
@@ -28,12 +28,13 @@ pub fn dequantize_i8(q: i8, scale: f32, zero_point: i32) -> f32 {
     // the product of 24 and 25 significant bits is exact in f64 (49 ≤ 53), so TFLite's
     // result is the exact product rounded once to f32 (subnormal and infinite results
     // included: f64 reaches past f32's range both ways), which is what an f32 multiply
-    // gives. Other d (zero points far outside int8) keep the f64 product.
+    // gives. Other d (zero points far outside int8) take the f64 product's two roundings,
+    // computed from the bits.
     let d = i32::from(q) - zero_point;
     if d.unsigned_abs() <= 1 << 24 {
         scale * d as f32
     } else {
-        (f64::from(scale) * f64::from(d)) as f32
+        widened_product_f32(scale, d)
     }
 }
 
