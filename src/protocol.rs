@@ -23,6 +23,7 @@ use core::mem::MaybeUninit;
 use core::ptr::addr_of_mut;
 
 use crate::kinematics::{Axis, Frame, KinematicsError, Position, Robot, PAPER_DRUM_RADIUS};
+use crate::micro::double::widen_f32;
 use crate::micro::{
     quant, ElementType, Interpreter, InterpreterError, Model, TensorInfo, MAX_OPERATORS,
     MAX_TENSORS,
@@ -534,7 +535,8 @@ fn robot_for(target: &Target) -> Result<Robot, ProtocolError> {
 /// The checks `Frame::new`, `Robot::point` and `Robot::inverse` make of a target line, in
 /// their order and with their errors, done on the `f32` fields: widening to `f64` changes no
 /// comparison, and the firmware needs no `f64` arithmetic to answer a line (the M4F's FPU is
-/// single precision). `tests/protocol.rs` checks the two agree.
+/// single precision; the error's values are widened from the bits). `tests/protocol.rs` checks
+/// the two agree.
 #[inline(never)]
 fn check_target(target: &Target) -> Result<(), ProtocolError> {
     let [x, y, z, b, d, h] = target.features;
@@ -542,7 +544,7 @@ fn check_target(target: &Target) -> Result<(), ProtocolError> {
         if !(value.is_finite() && value > 0.0) {
             return Err(ProtocolError::Frame(KinematicsError::InvalidFrame {
                 axis,
-                value: f64::from(value),
+                value: widen_f32(value),
             }));
         }
     }
@@ -550,15 +552,15 @@ fn check_target(target: &Target) -> Result<(), ProtocolError> {
         if !value.is_finite() {
             return Err(ProtocolError::Target(KinematicsError::NonFiniteTarget {
                 axis,
-                value: f64::from(value),
+                value: widen_f32(value),
             }));
         }
         if !(0.0..=max).contains(&value) {
             return Err(ProtocolError::Target(KinematicsError::TargetOutsideFrame {
                 axis,
-                value: f64::from(value),
+                value: widen_f32(value),
                 min: 0.0,
-                max: f64::from(max),
+                max: widen_f32(max),
             }));
         }
     }

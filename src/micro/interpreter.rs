@@ -2,7 +2,8 @@
 
 use core::ops::Range;
 
-use super::fixed_point::{product_ratio, quantize_multiplier, single_word_range};
+use super::double::product_ratio;
+use super::fixed_point::{quantize_multiplier, single_word_range};
 use super::kernels::{
     self, FloatActivation, FloatData, FloatUnary, Int8ClampParams, Int8FcParams, Requantize,
     WeightScales,

@@ -727,7 +727,9 @@ impl RowQuant {
 
 /// TFLite's asymmetric zero point of the range `[rmin, rmax]` (rmin ≤ 0 ≤ rmax, not both
 /// 0), in f64 as `AsymmetricQuantizeFloats` computes it: the candidate from `rmin` or from
-/// `rmax` with the smaller error, clamped, rounded half away.
+/// `rmax` with the smaller error, clamped, rounded half away. The reference the tests hold
+/// [`asymmetric_zero_point`] to; the board computes it with `double::asymmetric_zero_point`.
+#[cfg(test)]
 fn asymmetric_zero_point_f64(rmin: f32, rmax: f32) -> i32 {
     let (qmin, qmax) = (-128.0f64, 127.0f64);
     let scale = (f64::from(rmax) - f64::from(rmin)) / (qmax - qmin);
@@ -760,7 +762,8 @@ fn asymmetric_zero_point_f64(rmin: f32, rmax: f32) -> i32 {
 /// value lie strictly on the same side of the same half-integer, so both round to −128 +
 /// nearest(v), which lies in [−128, 127] (TFLite's clamp then changes nothing). a = 0
 /// gives −128 in both (V = 0 exactly; TFLite picks the candidate from rmin, error 128).
-/// Any other range (near ties, infinities, extreme exponents) takes the f64 formula.
+/// Any other range (near ties, infinities, extreme exponents) takes the `double` formula,
+/// computed exactly from the bits (`double::asymmetric_zero_point`).
 /// `zero_point_fast_path_equals_f64` checks this over millions of ranges, ties included.
 #[inline]
 fn asymmetric_zero_point(rmin: f32, rmax: f32) -> i32 {
@@ -785,7 +788,7 @@ fn asymmetric_zero_point(rmin: f32, rmax: f32) -> i32 {
             }
         }
     }
-    asymmetric_zero_point_f64(rmin, rmax)
+    super::double::asymmetric_zero_point(rmin, rmax)
 }
 
 /// Weight scales of an int8 weight tensor: one for the tensor or one per output channel.

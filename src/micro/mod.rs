@@ -17,6 +17,7 @@ mod planner;
 mod types;
 
 pub mod compile;
+pub mod double;
 pub mod fixed_point;
 pub mod kernels;
 pub mod quant;

@@ -3,7 +3,8 @@
 
 use heapless::Vec;
 
-use super::fixed_point::{product_ratio, quantize_multiplier, round_half_away_f32, widen_f32};
+use super::double::{product_ratio, widen_f32};
+use super::fixed_point::{quantize_multiplier, round_half_away_f32};
 use super::flatbuf::{FbError, Table, Vector};
 use super::kernels::{
     FloatActivation, FloatUnary, InputQuantization, Int8ClampParams, Int8FcParams,

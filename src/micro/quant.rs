@@ -1,6 +1,7 @@
 //! Quantize and dequantize helpers for int8 inputs and outputs, with TFLite's rounding.
 
-use super::fixed_point::{round_half_away_f32, widened_product_f32};
+use super::double::widened_product_f32;
+use super::fixed_point::round_half_away_f32;
 
 /// `clamp(round_half_away(x / scale) + zero_point, -128, 127)`, the division in f32, as
 /// TFLite's QUANTIZE kernel does. NaN maps to the zero point.
