@@ -182,6 +182,7 @@ impl<'a> Table<'a> {
     }
 
     /// A string field, checked to be UTF-8.
+    #[inline(always)]
     pub fn str(&self, slot: usize) -> Result<Option<&'a str>> {
         match self.vector(slot, 1)? {
             Some(v) => match core::str::from_utf8(v.bytes()) {
