@@ -416,13 +416,25 @@ fn field_name(field: usize) -> &'static str {
 /// add up on a board's stack.
 #[inline(never)]
 pub fn parse_request(line: &[u8]) -> Result<Option<Request>, ProtocolError> {
-    parse_request_inline(line)
+    let mut features = [0f32; 6];
+    Ok(
+        parse_request_into(line, &mut features)?.map(|pending| match pending {
+            Pending::Solve => Request::Solve(Target { features }),
+            Pending::Info => Request::Info,
+            Pending::Bench { runs } => Request::Bench { runs },
+            Pending::BenchIk { runs } => Request::BenchIk { runs },
+        }),
+    )
 }
 
-/// [`parse_request`], inlined into the service's parse (one frame for the parse and its
-/// result, not two).
+/// [`parse_request`] with a target's features written straight into `features` (on a refusal
+/// they are unspecified), inlined into the service's parse: one frame for the parse and its
+/// result, and no request value holding a copy of the target.
 #[inline(always)]
-fn parse_request_inline(line: &[u8]) -> Result<Option<Request>, ProtocolError> {
+fn parse_request_into(
+    line: &[u8],
+    features: &mut [f32; 6],
+) -> Result<Option<Pending>, ProtocolError> {
     if let Some(column) = line
         .iter()
         .position(|&b| !(b == b'\t' || b == b'\r' || (0x20..0x7f).contains(&b)))
@@ -438,9 +450,16 @@ fn parse_request_inline(line: &[u8]) -> Result<Option<Request>, ProtocolError> {
         return Ok(None);
     };
     if first.is_ascii_alphabetic() && !text.contains(&b',') {
-        return parse_command(text).map(Some);
+        return parse_command(text).map(|request| {
+            Some(match request {
+                Request::Info => Pending::Info,
+                Request::Bench { runs } => Pending::Bench { runs },
+                Request::BenchIk { runs } => Pending::BenchIk { runs },
+                Request::Solve(_) => Pending::Solve, // parse_command makes none
+            })
+        });
     }
-    parse_fields(text).map(|t| Some(Request::Solve(t)))
+    parse_fields_into(text, features).map(|()| Some(Pending::Solve))
 }
 
 fn parse_command(text: &[u8]) -> Result<Request, ProtocolError> {
@@ -496,15 +515,20 @@ pub fn parse_target(text: &str) -> Result<Target, ProtocolError> {
     parse_fields(text.trim().as_bytes())
 }
 
-// Inline into `parse_request`: the target is built in its result, not copied up a frame.
-#[inline(always)]
 fn parse_fields(text: &[u8]) -> Result<Target, ProtocolError> {
+    let mut features = [0f32; 6];
+    parse_fields_into(text, &mut features)?;
+    Ok(Target { features })
+}
+
+// Inline into the request parse: the features are written where they are kept.
+#[inline(always)]
+fn parse_fields_into(text: &[u8], features: &mut [f32; 6]) -> Result<(), ProtocolError> {
     let found = 1 + text.iter().filter(|&&b| b == b',').count();
     if found != 6 {
         return Err(ProtocolError::FieldCount { found });
     }
     // The fields by position (no iterator state kept across the number parser's frames).
-    let mut features = [0f32; 6];
     let mut rest = text;
     for (field, slot) in features.iter_mut().enumerate() {
         let end = rest.iter().position(|&b| b == b',').unwrap_or(rest.len());
@@ -519,9 +543,7 @@ fn parse_fields(text: &[u8]) -> Result<Target, ProtocolError> {
         }
         *slot = value;
     }
-    let target = Target { features };
-    check_target(&target)?;
-    Ok(target)
+    check_target(features)
 }
 
 /// The analytic robot for a target line's frame (point robot, the paper's drum radius).
@@ -538,8 +560,8 @@ fn robot_for(target: &Target) -> Result<Robot, ProtocolError> {
 /// single precision; the error's values are widened from the bits). `tests/protocol.rs` checks
 /// the two agree.
 #[inline(never)]
-fn check_target(target: &Target) -> Result<(), ProtocolError> {
-    let [x, y, z, b, d, h] = target.features;
+fn check_target(features: &[f32; 6]) -> Result<(), ProtocolError> {
+    let [x, y, z, b, d, h] = *features;
     for (axis, value) in [(Axis::X, b), (Axis::Y, d), (Axis::Z, h)] {
         if !(value.is_finite() && value > 0.0) {
             return Err(ProtocolError::Frame(KinematicsError::InvalidFrame {
@@ -786,17 +808,8 @@ impl<S: Solver> Service<S> {
         length: usize,
         out: &mut W,
     ) -> Result<Option<Pending>, fmt::Result> {
-        let request = parse_request_inline(&self.lines.bytes[..length])
-            .map_err(|e| write_error_line(out, &e))?;
-        Ok(request.map(|request| match request {
-            Request::Solve(target) => {
-                self.target = target.features;
-                Pending::Solve
-            }
-            Request::Info => Pending::Info,
-            Request::Bench { runs } => Pending::Bench { runs },
-            Request::BenchIk { runs } => Pending::BenchIk { runs },
-        }))
+        let Service { lines, target, .. } = self;
+        parse_request_into(&lines.bytes[..length], target).map_err(|e| write_error_line(out, &e))
     }
 
     /// Answers one parsed request.
