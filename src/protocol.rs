@@ -450,14 +450,7 @@ fn parse_request_into(
         return Ok(None);
     };
     if first.is_ascii_alphabetic() && !text.contains(&b',') {
-        return parse_command(text).map(|request| {
-            Some(match request {
-                Request::Info => Pending::Info,
-                Request::Bench { runs } => Pending::Bench { runs },
-                Request::BenchIk { runs } => Pending::BenchIk { runs },
-                Request::Solve(_) => Pending::Solve, // parse_command makes none
-            })
-        });
+        return parse_command(text).map(|request| Some(Pending::of(&request)));
     }
     parse_fields_into(text, features).map(|()| Some(Pending::Solve))
 }
@@ -708,6 +701,18 @@ enum Pending {
     BenchIk { runs: u32 },
 }
 
+impl Pending {
+    /// The request's kind (its target, if any, kept elsewhere).
+    fn of(request: &Request) -> Pending {
+        match *request {
+            Request::Solve(_) => Pending::Solve,
+            Request::Info => Pending::Info,
+            Request::Bench { runs } => Pending::Bench { runs },
+            Request::BenchIk { runs } => Pending::BenchIk { runs },
+        }
+    }
+}
+
 impl<S: Solver> Service<S> {
     /// A service around a model, answering every request including `bench ik N`.
     pub fn new(solver: S) -> Self {
@@ -788,10 +793,7 @@ impl<S: Solver> Service<S> {
         out: &mut W,
     ) -> fmt::Result {
         match self.parse_line(length, out) {
-            Ok(Some(Pending::Solve)) => self.answer_solve(out),
-            Ok(Some(Pending::Info)) => self.info(platform, out),
-            Ok(Some(Pending::Bench { runs })) => self.answer_bench(runs, platform, out),
-            Ok(Some(Pending::BenchIk { runs })) => self.answer_bench_ik(runs, platform, out),
+            Ok(Some(pending)) => self.answer_pending(pending, platform, out),
             Ok(None) => Ok(()),
             Err(written) => written,
         }
@@ -819,14 +821,25 @@ impl<S: Solver> Service<S> {
         platform: &mut dyn Platform,
         out: &mut W,
     ) -> fmt::Result {
-        match request {
-            Request::Solve(target) => {
-                self.target = target.features;
-                self.answer_solve(out)
-            }
-            Request::Info => self.info(platform, out),
-            Request::Bench { runs } => self.answer_bench(runs, platform, out),
-            Request::BenchIk { runs } => self.answer_bench_ik(runs, platform, out),
+        if let Request::Solve(target) = &request {
+            self.target = target.features;
+        }
+        self.answer_pending(Pending::of(&request), platform, out)
+    }
+
+    /// Answers a parsed request whose target, if any, is in `self.target`.
+    #[inline(always)]
+    fn answer_pending<W: Write + ?Sized>(
+        &mut self,
+        pending: Pending,
+        platform: &mut dyn Platform,
+        out: &mut W,
+    ) -> fmt::Result {
+        match pending {
+            Pending::Solve => self.answer_solve(out),
+            Pending::Info => self.info(platform, out),
+            Pending::Bench { runs } => self.answer_bench(runs, platform, out),
+            Pending::BenchIk { runs } => self.answer_bench_ik(runs, platform, out),
         }
     }
 

@@ -367,6 +367,31 @@ pub fn asymmetric_zero_point(rmin: f32, rmax: f32) -> i32 {
     }
 }
 
+/// The `double` formula itself, as TFLite writes it: the reference the tests hold
+/// [`asymmetric_zero_point`] and the kernels' fast path to.
+#[cfg(test)]
+pub(crate) fn asymmetric_zero_point_f64(rmin: f32, rmax: f32) -> i32 {
+    let (qmin, qmax) = (-128.0f64, 127.0f64);
+    let scale = (f64::from(rmax) - f64::from(rmin)) / (qmax - qmin);
+    let (rmin, rmax) = (f64::from(rmin), f64::from(rmax));
+    let zp_from_min = qmin - rmin / scale;
+    let zp_from_max = qmax - rmax / scale;
+    let err_min = qmin.abs() + (rmin / scale).abs();
+    let err_max = qmax.abs() + (rmax / scale).abs();
+    let zp_real = if err_min < err_max {
+        zp_from_min
+    } else {
+        zp_from_max
+    };
+    if zp_real <= qmin {
+        -128
+    } else if zp_real >= qmax {
+        127
+    } else {
+        zp_real.round() as i32
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -489,36 +514,13 @@ mod tests {
         );
     }
 
-    /// The `double` formula itself, as TFLite writes it.
-    fn zero_point_in_f64(rmin: f32, rmax: f32) -> i32 {
-        let (qmin, qmax) = (-128.0f64, 127.0f64);
-        let scale = (f64::from(rmax) - f64::from(rmin)) / (qmax - qmin);
-        let (rmin, rmax) = (f64::from(rmin), f64::from(rmax));
-        let zp_from_min = qmin - rmin / scale;
-        let zp_from_max = qmax - rmax / scale;
-        let err_min = qmin.abs() + (rmin / scale).abs();
-        let err_max = qmax.abs() + (rmax / scale).abs();
-        let zp_real = if err_min < err_max {
-            zp_from_min
-        } else {
-            zp_from_max
-        };
-        if zp_real <= qmin {
-            -128
-        } else if zp_real >= qmax {
-            127
-        } else {
-            zp_real.round() as i32
-        }
-    }
-
     #[test]
     fn asymmetric_zero_point_is_the_f64_formula() {
         let check = |a: f32, b: f32| {
             if a >= 0.0 && b >= 0.0 && !(a == 0.0 && b == 0.0) {
                 assert_eq!(
                     asymmetric_zero_point(-a, b),
-                    zero_point_in_f64(-a, b),
+                    asymmetric_zero_point_f64(-a, b),
                     "a {a:e} ({:#x}) b {b:e} ({:#x})",
                     a.to_bits(),
                     b.to_bits()

@@ -725,34 +725,8 @@ impl RowQuant {
     }
 }
 
-/// TFLite's asymmetric zero point of the range `[rmin, rmax]` (rmin ≤ 0 ≤ rmax, not both
-/// 0), in f64 as `AsymmetricQuantizeFloats` computes it: the candidate from `rmin` or from
-/// `rmax` with the smaller error, clamped, rounded half away. The reference the tests hold
-/// [`asymmetric_zero_point`] to; the board computes it with `double::asymmetric_zero_point`.
-#[cfg(test)]
-fn asymmetric_zero_point_f64(rmin: f32, rmax: f32) -> i32 {
-    let (qmin, qmax) = (-128.0f64, 127.0f64);
-    let scale = (f64::from(rmax) - f64::from(rmin)) / (qmax - qmin);
-    let (rmin, rmax) = (f64::from(rmin), f64::from(rmax));
-    let zp_from_min = qmin - rmin / scale;
-    let zp_from_max = qmax - rmax / scale;
-    let err_min = libm::fabs(qmin) + libm::fabs(rmin / scale);
-    let err_max = libm::fabs(qmax) + libm::fabs(rmax / scale);
-    let zp_real = if err_min < err_max {
-        zp_from_min
-    } else {
-        zp_from_max
-    };
-    if zp_real <= qmin {
-        -128
-    } else if zp_real >= qmax {
-        127
-    } else {
-        libm::round(zp_real) as i32
-    }
-}
-
-/// [`asymmetric_zero_point_f64`] without f64 arithmetic on all but a few ranges.
+/// TFLite's asymmetric zero point (`double::asymmetric_zero_point`) without its exact
+/// `double` arithmetic on all but a few ranges.
 ///
 /// With a = −rmin, b = rmax, both candidates are exactly −128 + V, V = 255·a / (a + b) ∈
 /// [0, 255] (127 − 255·b/(a+b) = −128 + 255·a/(a+b)); TFLite's f64 value is within 2e-13 of
@@ -1376,6 +1350,7 @@ pub fn dequantize_f16_to_f32(input: FloatData<'_>, output: &mut [f32]) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::micro::double::asymmetric_zero_point_f64;
 
     struct Rng(u64);
     impl Rng {
