@@ -687,9 +687,16 @@ pub struct Service<S: Solver> {
     target: [f32; 6],
     /// The last answer's four outputs, for the same reason.
     answer: [f32; 4],
+    /// Why the last refused line was refused, kept here from the parse to the error line, so
+    /// that neither the parse's frame nor a `ProtocolError` is on the stack under the write
+    /// (the formatting of a refused target's coordinates is the deepest write there is).
+    refused: Option<ProtocolError>,
     inference_stack: Option<u32>,
     ik_bench: Option<IkBench>,
 }
+
+/// A line [`Service::parse_line`] refused; the reason is in `Service::refused`.
+struct Refused;
 
 /// A parsed request as [`Service`] dispatches it: a target's features are in
 /// `Service::target`, so this fits in registers.
@@ -731,6 +738,7 @@ impl<S: Solver> Service<S> {
             lines: LineBuffer::new(),
             target: [0.0; 6],
             answer: [0.0; 4],
+            refused: None,
             inference_stack: None,
             ik_bench: None,
         }
@@ -743,12 +751,13 @@ impl<S: Solver> Service<S> {
         let p = slot.as_mut_ptr();
         // SAFETY: `p` points to `slot`, valid for writes and aligned for `Self`; each field is
         // written exactly once through a raw pointer (no reference to uninitialised memory is
-        // made), so after the six writes the whole value is initialised.
+        // made), so after the seven writes the whole value is initialised.
         unsafe {
             addr_of_mut!((*p).solver).write(solver);
             addr_of_mut!((*p).lines).write(LineBuffer::new());
             addr_of_mut!((*p).target).write([0.0; 6]);
             addr_of_mut!((*p).answer).write([0.0; 4]);
+            addr_of_mut!((*p).refused).write(None);
             addr_of_mut!((*p).inference_stack).write(None);
             addr_of_mut!((*p).ik_bench).write(None);
             slot.assume_init_mut()
@@ -792,26 +801,39 @@ impl<S: Solver> Service<S> {
         platform: &mut dyn Platform,
         out: &mut W,
     ) -> fmt::Result {
-        match self.parse_line(length, out) {
+        match self.parse_line(length) {
             Ok(Some(pending)) => self.answer_pending(pending, platform, out),
             Ok(None) => Ok(()),
-            Err(written) => written,
+            Err(Refused) => self.answer_refused(out),
         }
     }
 
     /// The request in the first `length` bytes of the line buffer (a target's features stored
-    /// in `self.target`); a refused line is answered here (`Err` holds that write's result),
-    /// so the caller never holds a `ProtocolError`. Out of line, with the parse inlined: the
-    /// parse's result (a `ProtocolError` among its cases) is in this frame, which is gone
-    /// before the request is answered.
+    /// in `self.target`, a refusal's reason in `self.refused`), so the caller never holds a
+    /// `ProtocolError`. Out of line, with the parse inlined: the parse's frame is gone before
+    /// the request (or the refusal) is answered.
     #[inline(never)]
-    fn parse_line<W: Write + ?Sized>(
-        &mut self,
-        length: usize,
-        out: &mut W,
-    ) -> Result<Option<Pending>, fmt::Result> {
-        let Service { lines, target, .. } = self;
-        parse_request_into(&lines.bytes[..length], target).map_err(|e| write_error_line(out, &e))
+    fn parse_line(&mut self, length: usize) -> Result<Option<Pending>, Refused> {
+        let Service {
+            lines,
+            target,
+            refused,
+            ..
+        } = self;
+        parse_request_into(&lines.bytes[..length], target).map_err(|e| {
+            *refused = Some(e);
+            Refused
+        })
+    }
+
+    /// The error line of the refusal [`parse_line`](Self::parse_line) stored.
+    #[inline(never)]
+    fn answer_refused<W: Write + ?Sized>(&mut self, out: &mut W) -> fmt::Result {
+        // Written from where it is (a copy would be in this frame).
+        match &self.refused {
+            Some(e) => write_error_line(out, e),
+            None => Ok(()),
+        }
     }
 
     /// Answers one parsed request.

@@ -31,6 +31,14 @@ const QUANTIZATION_ALLOWANCE_SIGMA: f64 = 0.05;
 /// a broken kernel.
 const FULL_INT8_ALLOWANCE_SIGMA: f64 = 0.6;
 
+/// Issue #7's stack target for the paper's network: the peak since reset (start-up and
+/// serving), every build. Measured 496–504 B generic, 388 B compiled (README, firmware/measure).
+const STACK_PEAK_TARGET: u64 = 512;
+/// Issue #7's instruction targets per inference, met by the compiled builds (`bench 200`
+/// under `-icount shift=0` counts instructions, the same on every run of the same image).
+const INT8_WEIGHTS_INSTRUCTIONS_TARGET: u64 = 9_000;
+const FULL_INT8_INSTRUCTIONS_TARGET: u64 = 7_500;
+
 /// The host: no instruction counter, no stack painting, no memory figures.
 struct Host;
 
@@ -179,7 +187,7 @@ fn parse_answer(line: &str) -> [f64; 4] {
 #[test]
 fn qemu_firmware_serves_the_kinematics_model_like_the_host() {
     let model_path = default_model();
-    check(&model_path, false, QUANTIZATION_ALLOWANCE_SIGMA);
+    check(&model_path, false, QUANTIZATION_ALLOWANCE_SIGMA, None);
 }
 
 /// The `compiled` firmware (the model compiled at build time, no interpreter on the board)
@@ -187,7 +195,12 @@ fn qemu_firmware_serves_the_kinematics_model_like_the_host() {
 #[test]
 fn qemu_compiled_firmware_serves_the_kinematics_model_like_the_host() {
     let model_path = default_model();
-    check(&model_path, true, QUANTIZATION_ALLOWANCE_SIGMA);
+    check(
+        &model_path,
+        true,
+        QUANTIZATION_ALLOWANCE_SIGMA,
+        Some(INT8_WEIGHTS_INSTRUCTIONS_TARGET),
+    );
 }
 
 /// The full int8 network compiled: its four FCs run on the stream layout (16-bit weights,
@@ -199,12 +212,14 @@ fn qemu_compiled_full_int8_firmware_serves_like_the_host() {
         &root().join("fixtures/models/ours/kinematics_int8.tflite"),
         true,
         FULL_INT8_ALLOWANCE_SIGMA,
+        Some(FULL_INT8_INSTRUCTIONS_TARGET),
     );
 }
 
 /// `allowance`: how far (in output σ) a device answer may be from the analytic IK beyond the
-/// float network's own error: the quantization's cost.
-fn check(model_path: &Path, compiled: bool, allowance: f64) {
+/// float network's own error: the quantization's cost. `instructions`: the most instructions
+/// per inference `bench` may report (issue #7's target for this build), where there is one.
+fn check(model_path: &Path, compiled: bool, allowance: f64, instructions: Option<u64>) {
     let elf = if compiled {
         build_firmware_with("qemu", &["compiled"], model_path)
     } else {
@@ -337,6 +352,9 @@ fn check(model_path: &Path, compiled: bool, allowance: f64) {
     );
     // 5,870 multiply-accumulates cannot take fewer instructions than that.
     assert!(per > 5_870, "{first}");
+    if let Some(target) = instructions {
+        assert!(per <= target, "issue #7's target is {target}: {first}");
+    }
     // The shipped firmware leaves the f64 analytic IK out (firmware/measure builds it with
     // feature ik-bench for the floor); it says so.
     let ik = qemu.ask("bench ik 200", "\n");
@@ -444,6 +462,10 @@ fn check(model_path: &Path, compiled: bool, allowance: f64) {
     );
     assert!(start_up > 0 && serving > inference_stack, "{info}");
     assert_eq!(peak, start_up.max(serving), "{info}");
+    assert!(
+        peak <= STACK_PEAK_TARGET,
+        "issue #7's stack target is {STACK_PEAK_TARGET} B: {info}"
+    );
 }
 
 /// The compiled firmware's other kernel calls: the authors' network with TANH and LOGISTIC

@@ -195,28 +195,22 @@ impl Soft {
 
     /// `w · 2^e` (plus a nonzero amount below `w`'s last bit when `sticky`), rounded to 53
     /// bits, to nearest even.
-    fn round(negative: bool, w: u128, e: i32, sticky: bool) -> Soft {
+    fn round(negative: bool, w: u64, e: i32, sticky: bool) -> Soft {
         if w == 0 {
             return Soft::ZERO;
         }
-        let bits = 128 - w.leading_zeros();
+        let bits = 64 - w.leading_zeros();
         if bits <= 53 {
             // Exact (no bits were lost where this happens: see `add`).
             let up = 53 - bits;
             return Soft {
                 negative,
-                m: (w as u64) << up,
+                m: w << up,
                 e: e - up as i32,
             };
         }
         let drop = bits - 53;
-        let kept = (w >> drop) as u64;
-        let rest = w & ((1u128 << drop) - 1);
-        let half = 1u128 << (drop - 1);
-        let mut m = kept;
-        if rest > half || (rest == half && (sticky || kept & 1 == 1)) {
-            m += 1;
-        }
+        let mut m = round_shift(w, drop, sticky);
         let mut e = e + drop as i32;
         if m == 1 << 53 {
             m >>= 1;
@@ -234,22 +228,26 @@ impl Soft {
             return x;
         }
         let (x, y) = if x.e >= y.e { (x, y) } else { (y, x) };
-        // 64 guard bits: x's significand at bit 64 and up, y's shifted down into them.
+        // GUARD bits below x's significand (63 bits in all), y's shifted down into them; what
+        // falls below them only sets the sticky flag.
+        const GUARD: u32 = 10;
         let d = (x.e - y.e) as u32;
-        let xw = u128::from(x.m) << 64;
-        let yw = u128::from(y.m) << 64;
-        let (yw, sticky) = if d < 117 {
-            (yw >> d, d > 64 && yw & ((1u128 << d) - 1) != 0)
+        let xw = x.m << GUARD;
+        let yw = y.m << GUARD;
+        let (yw, sticky) = if d < 64 {
+            (yw >> d, d > GUARD && yw & ((1u64 << d) - 1) != 0)
         } else {
             (0, true)
         };
-        let e = x.e - 64;
+        let e = x.e - GUARD as i32;
         if x.negative == y.negative {
+            // Both below 2^63: the sum fits.
             return Soft::round(x.negative, xw + yw, e, sticky);
         }
-        // Opposite signs. With lost bits (d > 64) x is far larger than y: the exact difference
-        // lies strictly between xw − yw − 1 and xw − yw. Without (d ≤ 64), it is exact, and
-        // a cancellation down to 53 bits or fewer is exact too.
+        // Opposite signs. With lost bits (d > GUARD) x is far larger than y: the exact
+        // difference lies strictly between xw − yw − 1 and xw − yw, and keeps at least 61
+        // bits, so the rounding to 53 sees it whole through the sticky flag. Without
+        // (d ≤ GUARD), it is exact, and a cancellation down to 53 bits or fewer is exact too.
         if xw > yw {
             let w = if sticky { xw - yw - 1 } else { xw - yw };
             Soft::round(x.negative, w, e, sticky)
@@ -276,12 +274,7 @@ impl Soft {
                 q |= 1;
             }
         }
-        Soft::round(
-            x.negative != y.negative,
-            u128::from(q),
-            x.e - y.e - 55,
-            r != 0,
-        )
+        Soft::round(x.negative != y.negative, q, x.e - y.e - 55, r != 0)
     }
 
     /// `x < y`.
