@@ -595,4 +595,49 @@ mod tests {
             assert_eq!(Soft::lt(sx, sy), fx < fy, "{x:e} < {y:e}");
         }
     }
+
+    /// `Soft::add` on full 53-bit significands at every exponent distance around its guard
+    /// bits (0 to 70: exact alignment, sticky bits, cancellation of one operand by the
+    /// other), both signs, against `f64`.
+    #[test]
+    fn soft_add_rounds_53_bit_operands_as_f64() {
+        let mut rng = 0x2468_ace0_1357_9bdfu64;
+        let mut next = move || {
+            rng ^= rng << 13;
+            rng ^= rng >> 7;
+            rng ^= rng << 17;
+            rng
+        };
+        let soft = |v: f64| {
+            let bits = v.to_bits();
+            Soft {
+                negative: bits >> 63 != 0,
+                m: (bits & ((1 << 52) - 1)) | 1 << 52,
+                e: ((bits >> 52) & 0x7ff) as i32 - 1075,
+            }
+        };
+        let to_f64 = |v: Soft| {
+            if v.m == 0 {
+                0.0
+            } else {
+                pack_f64(v.negative, v.m, v.e)
+            }
+        };
+        for i in 0..1_000_000u64 {
+            let d = i % 71;
+            let r = next();
+            // Significands with runs of ones and zeros now and then (carries, exact halves).
+            let m = match r % 4 {
+                0 => (1 << 52) - 1,
+                1 => 1 << 51 | (r >> 12) & 0xff,
+                _ => r >> 12,
+            };
+            let x = f64::from_bits((1023 + 20) << 52 | m & ((1 << 52) - 1));
+            let ym = next() >> 12;
+            let y = f64::from_bits((1023 + 20 - d) << 52 | ym & ((1 << 52) - 1));
+            for (a, b) in [(x, y), (x, -y), (-x, y), (y, -x)] {
+                assert_eq!(to_f64(Soft::add(soft(a), soft(b))), a + b, "{a:e} + {b:e}");
+            }
+        }
+    }
 }
