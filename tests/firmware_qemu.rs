@@ -32,7 +32,8 @@ const QUANTIZATION_ALLOWANCE_SIGMA: f64 = 0.05;
 const FULL_INT8_ALLOWANCE_SIGMA: f64 = 0.6;
 
 /// Issue #7's stack target for the paper's network: the peak since reset (start-up and
-/// serving), every build. Measured 496–504 B generic, 388 B compiled (README, firmware/measure).
+/// serving), every build. Measured 496–504 B generic, 376–392 B compiled (README,
+/// firmware/measure).
 const STACK_PEAK_TARGET: u64 = 512;
 /// Issue #7's instruction targets per inference, met by the compiled builds (`bench 200`
 /// under `-icount shift=0` counts instructions, the same on every run of the same image).
