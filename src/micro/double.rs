@@ -389,13 +389,27 @@ pub(crate) fn asymmetric_zero_point_f64(rmin: f32, rmax: f32) -> i32 {
 mod tests {
     use super::*;
 
-    /// Random `f32` bit patterns with the exponent spread over the whole range, subnormals,
-    /// zeros, infinities and NaN included, plus values near powers of two.
-    fn spread_f32(rng: &mut u64) -> f32 {
+    /// The next xorshift64 state.
+    fn xorshift(rng: &mut u64) -> u64 {
         *rng ^= *rng << 13;
         *rng ^= *rng >> 7;
         *rng ^= *rng << 17;
-        let r = *rng;
+        *rng
+    }
+
+    /// A `Soft` as the `f64` it stands for (normal or zero).
+    fn soft_to_f64(v: Soft) -> f64 {
+        if v.m == 0 {
+            0.0
+        } else {
+            pack_f64(v.negative, v.m, v.e)
+        }
+    }
+
+    /// Random `f32` bit patterns with the exponent spread over the whole range, subnormals,
+    /// zeros, infinities and NaN included, plus values near powers of two.
+    fn spread_f32(rng: &mut u64) -> f32 {
+        let r = xorshift(rng);
         match r % 16 {
             0 => [
                 0.0,
@@ -479,9 +493,7 @@ mod tests {
         ];
         for _ in 0..1_000_000 {
             let x = spread_f32(&mut rng);
-            rng ^= rng << 13;
-            rng ^= rng >> 7;
-            rng ^= rng << 17;
+            xorshift(&mut rng);
             let d = if rng.is_multiple_of(4) {
                 ds[(rng >> 8) as usize % ds.len()]
             } else {
@@ -565,13 +577,6 @@ mod tests {
     #[test]
     fn soft_add_and_div_round_as_f64() {
         let mut rng = 0x1357_9bdf_2468_ace0u64;
-        let to_f64 = |v: Soft| {
-            if v.m == 0 {
-                0.0
-            } else {
-                pack_f64(v.negative, v.m, v.e)
-            }
-        };
         for _ in 0..1_000_000 {
             let (x, y) = (spread_f32(&mut rng), spread_f32(&mut rng));
             if !x.is_finite() || !y.is_finite() {
@@ -579,17 +584,21 @@ mod tests {
             }
             let (sx, sy) = (Soft::from_f32(x), Soft::from_f32(y));
             let (fx, fy) = (f64::from(x), f64::from(y));
-            assert_eq!(to_f64(Soft::add(sx, sy)), fx + fy, "{x:e} + {y:e}");
-            assert_eq!(to_f64(Soft::add(sx, sy.neg())), fx - fy, "{x:e} - {y:e}");
+            assert_eq!(soft_to_f64(Soft::add(sx, sy)), fx + fy, "{x:e} + {y:e}");
+            assert_eq!(
+                soft_to_f64(Soft::add(sx, sy.neg())),
+                fx - fy,
+                "{x:e} - {y:e}"
+            );
             if y != 0.0 {
                 let q = Soft::div(sx, sy);
-                assert_eq!(to_f64(q), fx / fy, "{x:e} / {y:e}");
+                assert_eq!(soft_to_f64(q), fx / fy, "{x:e} / {y:e}");
                 // And on 53-bit operands: the quotient's own sum and quotient.
                 let (fq, fs) = (fx / fy, fx + fy);
                 if fs != 0.0 && fs.is_finite() && fq.is_finite() && fq != 0.0 {
                     let ss = Soft::add(sx, sy);
-                    assert_eq!(to_f64(Soft::add(q, ss)), fq + fs, "{fq:e} + {fs:e}");
-                    assert_eq!(to_f64(Soft::div(q, ss)), fq / fs, "{fq:e} / {fs:e}");
+                    assert_eq!(soft_to_f64(Soft::add(q, ss)), fq + fs, "{fq:e} + {fs:e}");
+                    assert_eq!(soft_to_f64(Soft::div(q, ss)), fq / fs, "{fq:e} / {fs:e}");
                 }
             }
             assert_eq!(Soft::lt(sx, sy), fx < fy, "{x:e} < {y:e}");
@@ -602,25 +611,13 @@ mod tests {
     #[test]
     fn soft_add_rounds_53_bit_operands_as_f64() {
         let mut rng = 0x2468_ace0_1357_9bdfu64;
-        let mut next = move || {
-            rng ^= rng << 13;
-            rng ^= rng >> 7;
-            rng ^= rng << 17;
-            rng
-        };
+        let mut next = || xorshift(&mut rng);
         let soft = |v: f64| {
             let bits = v.to_bits();
             Soft {
                 negative: bits >> 63 != 0,
                 m: (bits & ((1 << 52) - 1)) | 1 << 52,
                 e: ((bits >> 52) & 0x7ff) as i32 - 1075,
-            }
-        };
-        let to_f64 = |v: Soft| {
-            if v.m == 0 {
-                0.0
-            } else {
-                pack_f64(v.negative, v.m, v.e)
             }
         };
         for i in 0..1_000_000u64 {
@@ -636,7 +633,11 @@ mod tests {
             let ym = next() >> 12;
             let y = f64::from_bits((1023 + 20 - d) << 52 | ym & ((1 << 52) - 1));
             for (a, b) in [(x, y), (x, -y), (-x, y), (y, -x)] {
-                assert_eq!(to_f64(Soft::add(soft(a), soft(b))), a + b, "{a:e} + {b:e}");
+                assert_eq!(
+                    soft_to_f64(Soft::add(soft(a), soft(b))),
+                    a + b,
+                    "{a:e} + {b:e}"
+                );
             }
         }
     }
