@@ -96,7 +96,7 @@ impl LineBuffer {
                     length: len.saturating_add(dropped),
                 }
             } else {
-                Line::Text(&self.bytes[..len])
+                Line::Text(self.bytes.get(..len).unwrap_or_default())
             });
         }
         match self.bytes.get_mut(self.len) {
@@ -212,8 +212,16 @@ impl fmt::Display for ProtocolError {
 /// Writes `v` in decimal. With [`write_error`] and [`write_f32`], the service's answers need
 /// no `core::fmt` machinery (formatter, padding, integer tables: about 3 KB on a Cortex-M4).
 pub fn write_u64<W: Write + ?Sized>(out: &mut W, v: u64) -> fmt::Result {
+    // At most 20 digits, filled from the end. `get_mut` and `get` instead of indexing: the
+    // index never leaves the buffer, and no panic path (with its `core::fmt`) is linked.
     let mut digits = [0u8; 20];
     let mut i = digits.len();
+    let mut put = |d: u8| {
+        i -= 1;
+        if let Some(slot) = digits.get_mut(i) {
+            *slot = d;
+        }
+    };
     // Nine digits at a time in 32-bit arithmetic (no 64-bit division per digit).
     let split = |v: u64| {
         let (q, r) = div_rem_u64(v, 1_000_000_000);
@@ -223,8 +231,7 @@ pub fn write_u64<W: Write + ?Sized>(out: &mut W, v: u64) -> fmt::Result {
     loop {
         let mut n = 0;
         while n < 9 && (low != 0 || high != 0 || n == 0) {
-            i -= 1;
-            digits[i] = b'0' + (low % 10) as u8;
+            put(b'0' + (low % 10) as u8);
             low /= 10;
             n += 1;
         }
@@ -232,14 +239,15 @@ pub fn write_u64<W: Write + ?Sized>(out: &mut W, v: u64) -> fmt::Result {
             break;
         }
         while n < 9 {
-            i -= 1;
-            digits[i] = b'0';
+            put(b'0');
             n += 1;
         }
         (high, low) = split(high);
     }
     // Digit by digit: no UTF-8 validation (and its 256-byte table) for what is ASCII anyway.
-    digits[i..]
+    digits
+        .get(i..)
+        .unwrap_or_default()
         .iter()
         .try_for_each(|&d| out.write_char(char::from(d)))
 }
@@ -820,7 +828,7 @@ impl<S: Solver> Service<S> {
             refused,
             ..
         } = self;
-        parse_request_into(&lines.bytes[..length], target).map_err(|e| {
+        parse_request_into(lines.bytes.get(..length).unwrap_or_default(), target).map_err(|e| {
             *refused = Some(e);
             Refused
         })
@@ -1577,11 +1585,11 @@ pub fn write_f32<W: Write + ?Sized>(out: &mut W, v: f32) -> fmt::Result {
     if k <= 0 {
         out.write_str("0.")?;
         zeros(out, -k)?;
-        for &d in &digits[..len] {
+        for &d in digits.iter().take(len) {
             out.write_char(digit(d))?;
         }
     } else {
-        for (i, &d) in digits[..len].iter().enumerate() {
+        for (i, &d) in digits.iter().take(len).enumerate() {
             if i as i32 == k {
                 out.write_char('.')?;
             }
@@ -1639,6 +1647,8 @@ fn shortest_digits(v: f32, digits: &mut [u8; 9]) -> (usize, i32) {
         down.mul_small_assign(10);
         k -= 1;
     }
+    // `len` stays below 9 (the loop returns at the ninth digit); `get_mut` instead of
+    // indexing links no panic path.
     let mut len = 0;
     loop {
         r.mul_small_assign(10);
@@ -1654,12 +1664,14 @@ fn shortest_digits(v: f32, digits: &mut [u8; 9]) -> (usize, i32) {
         if low || high || len + 1 == digits.len() {
             // 2r ≥ s: at least half-way to the next digit.
             let round_up = high && (!low || Big::sum_reaches(&r, &r, 1, &s, true));
-            digits[len] = d;
+            if let Some(slot) = digits.get_mut(len) {
+                *slot = d;
+            }
             len += 1;
             if round_up {
                 // Carry through trailing nines: 0.999 → 1.000 is 0.1 × 10^(k+1).
                 let mut i = len;
-                while i > 0 && digits[i - 1] == 9 {
+                while i > 0 && digits.get(i - 1) == Some(&9) {
                     i -= 1;
                 }
                 if i == 0 {
@@ -1667,13 +1679,17 @@ fn shortest_digits(v: f32, digits: &mut [u8; 9]) -> (usize, i32) {
                     len = 1;
                     k += 1;
                 } else {
-                    digits[i - 1] += 1;
+                    if let Some(last) = digits.get_mut(i - 1) {
+                        *last += 1;
+                    }
                     len = i;
                 }
             }
             return (len, k);
         }
-        digits[len] = d;
+        if let Some(slot) = digits.get_mut(len) {
+            *slot = d;
+        }
         len += 1;
     }
 }
@@ -1702,8 +1718,10 @@ impl Big {
     #[inline(always)]
     fn shifted_word(&self, n: u32, i: usize) -> u32 {
         let (words, bits) = ((n / 32) as usize, n % 32);
-        let lo = i.checked_sub(words).map_or(0, |j| self.0[j]);
-        let below = i.checked_sub(words + 1).map_or(0, |j| self.0[j]);
+        // `get`: j ≤ i is always in range, and no panic path (with its `core::fmt`) is linked.
+        let word = |j: Option<usize>| j.and_then(|j| self.0.get(j)).copied().unwrap_or(0);
+        let lo = word(i.checked_sub(words));
+        let below = word(i.checked_sub(words + 1));
         if bits == 0 {
             lo
         } else {

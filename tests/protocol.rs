@@ -535,6 +535,44 @@ fn shortest_f32_matches_core_display() {
     }
 }
 
+/// `write_u64` (the firmware's integers: counts, bytes, instructions) against core's `{}`:
+/// every power of ten and its neighbours (where the nine-digit groups split and zero-pad),
+/// the extremes and a million random values of every length.
+#[test]
+fn write_u64_matches_core_display() {
+    use tflite_rs::protocol::write_u64;
+    let check = |v: u64| {
+        let mut ours = String::new();
+        write_u64(&mut ours, v).unwrap();
+        assert_eq!(ours, v.to_string());
+    };
+    let mut p = 1u64;
+    loop {
+        for v in [p - 1, p, p + 1, p.wrapping_mul(9)] {
+            check(v);
+        }
+        match p.checked_mul(10) {
+            Some(next) => p = next,
+            None => break,
+        }
+    }
+    for v in [
+        0,
+        u64::MAX,
+        u64::MAX - 1,
+        u32::MAX.into(),
+        1 << 32,
+        1_000_000_000_000_000_001,
+    ] {
+        check(v);
+    }
+    let mut rng = Rng(0x5eed_0064_0000_0002);
+    for _ in 0..1_000_000 {
+        let v = rng.next();
+        check(v >> (v % 64));
+    }
+}
+
 /// The protocol's own `f32` frame-and-target check (which keeps `f64` arithmetic out of the
 /// firmware) gives exactly the analytic kinematics' verdict and error, in `f64`, on targets
 /// inside, on the edge of and outside frames, and on invalid frames.
