@@ -25,9 +25,10 @@ const MIN_STREAM_CASES: u64 = 2_835 + 2_376;
 const MIN_FUSED_CASES: u64 = 662;
 
 /// Hybrid cases the arena-offset kernel (`fully_connected_hybrid_at`, the interpreter's usual
-/// hybrid path) takes: of the 396 batch-1 per-channel cases with an f32 bias (each run with
-/// an aligned and a misaligned output), the aligned ones of at least 4 inputs and 4 rows.
-const MIN_ARENA_CASES: u64 = 256;
+/// hybrid path) takes: of the 792 batch-1 cases with an f32 bias (per-channel and per-tensor
+/// scales, each run with an aligned and a misaligned output), the aligned ones of at least 4
+/// inputs and 4 rows.
+const MIN_ARENA_CASES: u64 = 512;
 
 /// QEMU needs about 5 s; a hang fails the test rather than blocking it.
 const TIMEOUT: Duration = Duration::from_secs(180);

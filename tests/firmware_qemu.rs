@@ -30,6 +30,10 @@ const QUANTIZATION_ALLOWANCE_SIGMA: f64 = 0.05;
 /// interpreter gives too (the answers are compared byte for byte first); 0.6 σ still catches
 /// a broken kernel.
 const FULL_INT8_ALLOWANCE_SIGMA: f64 = 0.6;
+/// The same for int8 weights with one scale per layer (`--per-tensor`): coarser weights, up to
+/// 0.053 σ beyond the float network on these rows (the host interpreter's answers, which the
+/// device's equal byte for byte); 0.08 σ still catches a broken kernel.
+const PER_TENSOR_ALLOWANCE_SIGMA: f64 = 0.08;
 
 /// Issue #7's stack target for the paper's network: the peak since reset (start-up and
 /// serving), every build. Measured 496–504 B generic, 376–392 B compiled (README,
@@ -189,6 +193,27 @@ fn parse_answer(line: &str) -> [f64; 4] {
 fn qemu_firmware_serves_the_kinematics_model_like_the_host() {
     let model_path = default_model();
     check(&model_path, false, QUANTIZATION_ALLOWANCE_SIGMA, None);
+}
+
+/// A per-tensor int8-weights file (one weight scale per layer, as TensorFlow's dynamic-range
+/// quantization made them before per-channel scales, and makes them with those disabled) on
+/// the generic firmware: its hybrid layers take the arena path in windows of rows, so it is
+/// served like the host, as accurately, and within #7's stack target (720 B for the
+/// official converter's such file before that path took it, 496 B now).
+#[test]
+fn qemu_firmware_serves_a_per_tensor_int8_weights_model_like_the_host() {
+    let dir = tempfile::tempdir().unwrap();
+    let model_path = dir.path().join("kinematics_int8_weights_per_tensor.tflite");
+    let status = std::process::Command::new(env!("CARGO_BIN_EXE_tflite-rs"))
+        .arg("convert")
+        .arg(root().join("fixtures/models/kinematics_authors.json"))
+        .arg("-o")
+        .arg(&model_path)
+        .args(["--quantize", "int8-weights", "--per-tensor"])
+        .status()
+        .expect("tflite-rs convert");
+    assert!(status.success(), "convert --per-tensor");
+    check(&model_path, false, PER_TENSOR_ALLOWANCE_SIGMA, None);
 }
 
 /// The `compiled` firmware (the model compiled at build time, no interpreter on the board)

@@ -777,8 +777,8 @@ fn hybrid_case(
         check.compare(&case, i, b.out[i].to_bits(), SENTINEL_F32);
     }
     if batches == 1 {
-        if per_channel && bk == 1 {
-            hybrid_arena_case(check, b, (n, rows), (mode, act), &wants, case);
+        if bk == 1 {
+            hybrid_arena_case(check, b, (n, rows), (per_channel, mode, act), &wants, case);
         }
         hybrid_stream_case(
             check,
@@ -791,10 +791,11 @@ fn hybrid_case(
     }
 }
 
-/// The same hybrid layer (batch 1, per-channel scales, f32 bias) as the interpreter runs it
-/// on the Cortex-M4F, from offsets into an arena (`fully_connected_hybrid_at`): input, output
-/// and scratch row placed in one of three orders, with gaps, the scratch row at any byte
-/// offset; the weights, bias and scales in place as a model holds them. When it takes the
+/// The same hybrid layer (batch 1, per-channel or per-tensor scales, f32 bias) as the
+/// interpreter runs it on the Cortex-M4F, from offsets into an arena
+/// (`fully_connected_hybrid_at`; a per-tensor layer of more than 32 rows in windows): input,
+/// output and scratch row placed in one of three orders, with gaps, the scratch row at any
+/// byte offset; the weights, bias and scales in place as a model holds them. When it takes the
 /// layer: the reference loop's outputs bit for bit, the input intact, no byte outside the
 /// output and the scratch row touched. When it declines (it must for fewer than 4 rows or
 /// inputs and for an output 2 bytes off alignment; it may for rows its assembly quantizer does
@@ -803,7 +804,7 @@ fn hybrid_arena_case(
     check: &mut Check,
     b: &mut Buffers,
     (n, rows): (usize, usize),
-    (mode, act): (InputQuantization, FloatActivation),
+    (per_channel, mode, act): (bool, InputQuantization, FloatActivation),
     wants: &[f32; MAX_ROWS],
     case: Case,
 ) {
@@ -831,6 +832,12 @@ fn hybrid_arena_case(
     }
     let (w, bias) = (&wbytes.0[..n * rows], &bbytes.0[..4 * rows]);
     let scale_bytes = &wbytes.0[4 * MAX_W - 4 * MAX_ROWS..][..4 * rows];
+    // Per tensor: the one scale's bytes, as the interpreter passes them.
+    let scales = if per_channel {
+        scale_bytes
+    } else {
+        &scale_bytes[..4]
+    };
     // Offsets: 4-byte gaps, the scratch row at any byte, the regions in one of three orders.
     let (xb, yb, qb) = (4 * n, 4 * rows, n);
     let skew = case.seed as usize % 4;
@@ -853,14 +860,26 @@ fn hybrid_arena_case(
         for (d, v) in x[..n].iter().enumerate() {
             arena.0[xa + 4 * d..xa + 4 * d + 4].copy_from_slice(&v.to_le_bytes());
         }
-        let took = fully_connected_hybrid_at(
-            &mut arena.0,
-            [xa, ya, qa],
-            (w, n, rows),
-            (bias, scale_bytes),
-            mode,
-            act,
-        );
+        let at = [xa, ya, qa];
+        let took = if per_channel {
+            fully_connected_hybrid_at::<false>(
+                &mut arena.0,
+                at,
+                (w, n, rows),
+                (bias, scales),
+                mode,
+                act,
+            )
+        } else {
+            fully_connected_hybrid_at::<true>(
+                &mut arena.0,
+                at,
+                (w, n, rows),
+                (bias, scales),
+                mode,
+                act,
+            )
+        };
         check.cases += 1;
         let must_decline = misaligned || n < 4 || rows < 4;
         if took {

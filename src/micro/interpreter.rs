@@ -369,7 +369,7 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
     #[inline(never)]
     fn fc_hybrid_dispatch(&mut self, i: usize, kernel: &Kernel) -> Result<(), InterpreterError> {
         #[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
-        if self.fc_hybrid_fast(kernel) {
+        if self.fc_hybrid_fast::<false>(kernel) || self.fc_hybrid_fast::<true>(kernel) {
             return Ok(());
         }
         // A tail call: the general path's frames are not under this one.
@@ -388,22 +388,25 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
         }
     }
 
-    /// The usual hybrid layer (one input row, per-channel scales, a constant f32 bias)
-    /// straight from the arena offsets and the model's constants: `false` for any other,
-    /// which then takes [`fc_hybrid`](Self::fc_hybrid).
+    /// The usual hybrid layer (one input row, a constant f32 bias, per-channel scales or with
+    /// `PER_TENSOR` one scale for the tensor) straight from the arena offsets and the model's
+    /// constants: `false` for any other, which then takes [`fc_hybrid`](Self::fc_hybrid).
     #[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
     #[inline(never)]
-    fn fc_hybrid_fast(&mut self, kernel: &Kernel) -> bool {
+    fn fc_hybrid_fast<const PER_TENSOR: bool>(&mut self, kernel: &Kernel) -> bool {
         let Kernel::FcHybrid {
             fc,
             activation,
             mode,
-            per_channel: true,
+            per_channel,
             scratch,
         } = *kernel
         else {
             return false;
         };
+        if per_channel == PER_TENSOR {
+            return false;
+        }
         let model = self.model;
         let (n_in, n_out) = (fc.in_dim as usize, fc.out_dim as usize);
         let (Some(x), Some(y), Some(b)) = (
@@ -417,10 +420,11 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
             return false;
         }
         let this = view(model);
+        // Per tensor: the one scale's 4 bytes.
         let Some(scales) = this.channel_scales(fc.weights as usize) else {
             return false;
         };
-        kernels::fully_connected_hybrid_at(
+        kernels::fully_connected_hybrid_at::<PER_TENSOR>(
             self.arena,
             [x, y, scratch as usize],
             (this.constant(fc.weights as usize), n_in, n_out),

@@ -425,10 +425,15 @@ unsafe extern "C" fn fc_hybrid_layer(a: *const FcHybridLayer) {
 /// on operands given as byte offsets into an arena, as the interpreter holds them (Cortex-M4F
 /// only): the f32 input (`n` values at `at[0]`), the f32 output (`rows` at `at[1]`) and the
 /// scratch row for the quantized input (`n` bytes at `at[2]`); the `[rows, n]` weights, the
-/// f32 bias and the per-channel f32 weight scales (`rows` each, little-endian in place,
-/// aligned) from the model. The result is [`fully_connected_hybrid`]'s bit for bit (the row
+/// f32 bias (`rows`, little-endian in place, aligned) and the weight scales from the model:
+/// per channel (`rows` f32, the same), or with `PER_TENSOR` the tensor's one scale (its 4
+/// bytes, any alignment). The result is [`fully_connected_hybrid`]'s bit for bit (the row
 /// quantized as TFLite does, `bias + (f32)(Σ W·(q − zp)) · (sf · s_w)`, the activation; an
 /// input of ±0 only gives the activation of the bias).
+///
+/// A per-tensor layer runs as per-channel scales of 1.0 with the scaling factor `sf · s_w`
+/// (TFLite's per-tensor product, rounded once; times 1.0 it stays exact), on windows of at
+/// most 32 rows. Two instantiations, so that the usual per-channel one has no code of it.
 ///
 /// Every range is checked with a few compares and no slices are cut but the input's and the
 /// scratch row's, which is what makes it cheaper than resolving the operands as slices.
@@ -441,7 +446,7 @@ unsafe extern "C" fn fc_hybrid_layer(a: *const FcHybridLayer) {
 /// [`fully_connected_hybrid`]: super::fully_connected_hybrid
 #[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
 #[inline(always)]
-pub fn fully_connected_hybrid_at(
+pub fn fully_connected_hybrid_at<const PER_TENSOR: bool>(
     arena: &mut [u8],
     [x, y, q]: [usize; 3],
     (w, n, rows): (&[u8], usize, usize),
@@ -457,7 +462,11 @@ pub fn fully_connected_hybrid_at(
         || n < 4
         || w.len() / n < rows
         || !aligned4(bias)
-        || !aligned4(scales)
+        || !(if PER_TENSOR {
+            scales.len() == 4
+        } else {
+            aligned4(scales)
+        })
         || !fits(len, x, 4 * n)
         || !fits(len, y, 4 * rows)
         || !base.wrapping_add(y).is_multiple_of(4)
@@ -504,7 +513,7 @@ pub fn fully_connected_hybrid_at(
     };
     let (flags, lo, hi) = activation.clamp();
     let p = arena.as_mut_ptr();
-    let a = FcHybridLayer {
+    let mut a = FcHybridLayer {
         w: w.as_ptr(),
         stride: n,
         x: p.wrapping_add(q).cast_const(),
@@ -519,6 +528,30 @@ pub fn fully_connected_hybrid_at(
         params: [sf, lo, hi],
         upper: u32::from(flags & 2 != 0),
     };
+    if PER_TENSOR {
+        a.params[0] = sf * f32::from_le_bytes([scales[0], scales[1], scales[2], scales[3]]);
+        a.scales = ONES.as_ptr();
+        // Windows of rows: half of ONES while more than ONES remain, then the rest (more
+        // than half of ONES, or all rows when there are no more than ONES): each ≥ 4 rows.
+        let mut done = 0;
+        while done < rows {
+            let left = rows - done;
+            let k = if left > ONES.len() {
+                ONES.len() / 2
+            } else {
+                left
+            };
+            a.w = w.as_ptr().wrapping_add(done * n);
+            a.bias = bias.as_ptr().wrapping_add(4 * done).cast();
+            a.y = p.wrapping_add(y + 4 * done).cast();
+            a.rows = k;
+            // SAFETY: as below, for rows done .. done + k of the layer (k ≥ 4: see the
+            // windows), the scales ONES (k ≤ ONES.len() aligned f32).
+            unsafe { fc_hybrid_layer(&a) };
+            done += k;
+        }
+        return true;
+    }
     // SAFETY: rows ≥ 4, n ≥ 4 and rows·n ≤ w.len() (checked), so every row r < rows spans
     // w[r·n .. (r + 1)·n] (the words read its first 4·(n/4) bytes, the tail word its last 4);
     // the bias and scales hold ≥ rows aligned f32 (checked); in the arena, borrowed
@@ -528,6 +561,11 @@ pub fn fully_connected_hybrid_at(
     unsafe { fc_hybrid_layer(&a) };
     true
 }
+
+/// The per-channel scales of a per-tensor layer's row window (see
+/// [`fully_connected_hybrid_at`]).
+#[cfg(all(tflite_arm_dsp, target_abi = "eabihf"))]
+static ONES: [f32; 32] = [1.0; 32];
 
 /// One hybrid layer for [`fc_hybrid_layer`], its shapes checked once: `y[r] = clamp(b[r] +
 /// (f32)(Σ_d W[r, d] · (q[d] − zp)) · (sf · s[r]))` for every row r of the `[rows, n]` int8
