@@ -67,9 +67,23 @@ fn classic_failures_have_specific_errors() {
     let e = inspect(&bad).unwrap_err();
     assert!(matches!(e, InspectError::Malformed { .. }), "{e}");
     assert!(e.to_string().starts_with("Model (root): "), "{e}");
-    // Cut in the middle of the weights: the error names a table or field.
-    let e = inspect(&good[..good.len() / 2]).unwrap_err();
-    assert!(e.to_string().contains(':'), "{e}");
+    // Cut in the middle of the weights: the error names the field, the byte (in decimal) and
+    // what is wrong there, in the file's terms rather than the reader's.
+    let cut = &good[..good.len() / 2];
+    let e = inspect(cut).unwrap_err();
+    let text = e.to_string();
+    let at = text
+        .split("malformed FlatBuffer at byte ")
+        .nth(1)
+        .and_then(|rest| rest.split(':').next())
+        .and_then(|n| n.parse::<usize>().ok())
+        .unwrap_or_else(|| panic!("no decimal byte offset: {text}"));
+    assert!(at < good.len(), "{text}");
+    assert!(
+        text.ends_with(": an offset points outside the file"),
+        "{text}"
+    );
+    assert!(!text.contains("In <"), "{text}");
 }
 
 /// Re-serialises a file after editing its object tree (planus owned API), for files whose

@@ -276,7 +276,7 @@ impl Ctx {
     fn get<T>(field: impl Into<String>, r: Result<T, planus::Error>) -> Result<T, InspectError> {
         r.map_err(|e| InspectError::Malformed {
             field: field.into(),
-            message: e.to_string(),
+            message: malformed_message(&e),
         })
     }
 
@@ -285,6 +285,22 @@ impl Ctx {
             field: field.into(),
             message: message.into(),
         }
+    }
+}
+
+/// The reader's error in the file's terms: the byte offset in decimal (planus prints it in
+/// hex, unmarked, after its own type and method names) and what is wrong there.
+fn malformed_message(e: &planus::Error) -> String {
+    use planus::errors::ErrorKind;
+    let what = match e.error_kind {
+        ErrorKind::InvalidOffset => "an offset points outside the file".to_string(),
+        ErrorKind::InvalidLength => "a length runs past the end of the file".to_string(),
+        ErrorKind::MissingRequired => "a required field is missing".to_string(),
+        other => other.to_string(),
+    };
+    match e.source_location.byte_offset {
+        usize::MAX => format!("malformed FlatBuffer: {what}"),
+        at => format!("malformed FlatBuffer at byte {at}: {what}"),
     }
 }
 
