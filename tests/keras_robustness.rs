@@ -54,10 +54,23 @@ fn truncated_files_are_rejected_or_import_unchanged() {
                 Err(e) => {
                     rejected += 1;
                     assert!(!e.to_string().is_empty());
+                    // Past its superblock a cut HDF5 file is named truncated, with both
+                    // lengths, whichever object the cut went through.
+                    if name.ends_with(".h5") && cut >= 512 {
+                        assert!(
+                            matches!(e, KerasError::Truncated { len, end, .. }
+                                if len == cut as u64 && end == full.len() as u64),
+                            "{case}: {e}"
+                        );
+                    }
                 }
-                // HDF5 readers need only the objects they visit: a cut inside data nobody
-                // reads (an optimizer's state) may leave the model whole, never altered.
-                Ok(m) => assert_eq!(m, whole, "{case}: imported a different model"),
+                // A zip reader needs only the members it visits: a cut inside data nobody
+                // reads may leave the model whole, never altered. (An HDF5 file is refused
+                // whole, as the HDF5 library does, by its superblock's end-of-file address.)
+                Ok(m) => {
+                    assert!(!name.ends_with(".h5"), "{case}: a cut HDF5 file imported");
+                    assert_eq!(m, whole, "{case}: imported a different model");
+                }
             }
         }
         assert!(

@@ -144,6 +144,16 @@ pub enum KerasError {
         /// The HDF5 reader's error.
         source: hdf5_pure::Error,
     },
+    /// An HDF5 file shorter than its superblock says it is (cut short in a copy or a
+    /// download): the HDF5 library refuses such a file too ("truncated file").
+    Truncated {
+        /// Which HDF5 file (`model.h5`, `model.weights.h5 in the archive`).
+        file: &'static str,
+        /// Its length in bytes.
+        len: u64,
+        /// Where the superblock says it ends (base address plus end-of-file address).
+        end: u64,
+    },
     /// A legacy `.h5` file without a `model_config` attribute (a weights-only file written
     /// by `save_weights`, which has no architecture to import).
     NoModelConfig {
@@ -253,6 +263,11 @@ impl fmt::Display for KerasError {
                 object,
                 source,
             } => write!(f, "{file}: HDF5 object {object}: {source}"),
+            KerasError::Truncated { file, len, end } => write!(
+                f,
+                "{file}: truncated: {len} bytes, but its HDF5 superblock says the file ends at \
+                 byte {end}"
+            ),
             KerasError::NoModelConfig { attributes } => write!(
                 f,
                 "no model_config attribute at the HDF5 root (attributes: {}): this looks like a \
@@ -368,11 +383,13 @@ fn import_archive(bytes: Vec<u8>) -> Result<Imported, KerasError> {
         None => None,
     };
     let weights_bytes = read_entry(&mut zip, "model.weights.h5", MAX_WEIGHTS_BYTES)?;
+    let len = weights_bytes.len();
     let h5 = hdf5_pure::File::from_bytes(weights_bytes).map_err(|source| KerasError::Hdf5 {
         file: weights::ARCHIVE_WEIGHTS,
         object: "/".into(),
         source,
     })?;
+    check_complete(&h5, len, weights::ARCHIVE_WEIGHTS)?;
     let root = config::parse_json(&config_text, ConfigSource::ArchiveConfig)?;
     let topology = config::Topology::from_json(&root, ConfigSource::ArchiveConfig)?;
     let store = weights::Store::keras3(h5)?;
@@ -433,11 +450,13 @@ fn read_entry(
 }
 
 fn import_legacy_h5(bytes: Vec<u8>) -> Result<Imported, KerasError> {
+    let len = bytes.len();
     let h5 = hdf5_pure::File::from_bytes(bytes).map_err(|source| KerasError::Hdf5 {
         file: weights::LEGACY_FILE,
         object: "/".into(),
         source,
     })?;
+    check_complete(&h5, len, weights::LEGACY_FILE)?;
     let attrs = h5.root().attrs().map_err(|source| KerasError::Hdf5 {
         file: weights::LEGACY_FILE,
         object: "/ (attributes)".into(),
@@ -453,6 +472,19 @@ fn import_legacy_h5(bytes: Vec<u8>) -> Result<Imported, KerasError> {
     let topology = config::Topology::from_json(&root, ConfigSource::ModelConfigAttr)?;
     let store = weights::Store::legacy(h5)?;
     finish(topology, &store, KerasFormat::LegacyHdf5, keras_version)
+}
+
+/// Refuses an HDF5 file shorter than its superblock's end-of-file address (relative to the
+/// base address), as the HDF5 library does: a cut file may otherwise read, the objects it
+/// still holds, as a different model.
+fn check_complete(h5: &hdf5_pure::File, len: usize, file: &'static str) -> Result<(), KerasError> {
+    let sb = h5.superblock();
+    let end = sb.base_address.get().saturating_add(sb.eof_address);
+    let len = len as u64;
+    if len < end {
+        return Err(KerasError::Truncated { file, len, end });
+    }
+    Ok(())
 }
 
 fn finish(
