@@ -861,25 +861,13 @@ fn hybrid_arena_case(
             arena.0[xa + 4 * d..xa + 4 * d + 4].copy_from_slice(&v.to_le_bytes());
         }
         let at = [xa, ya, qa];
-        let took = if per_channel {
-            fully_connected_hybrid_at::<false>(
-                &mut arena.0,
-                at,
-                (w, n, rows),
-                (bias, scales),
-                mode,
-                act,
-            )
+        // The interpreter's two instantiations, per channel or per tensor.
+        let kernel = if per_channel {
+            fully_connected_hybrid_at::<false>
         } else {
-            fully_connected_hybrid_at::<true>(
-                &mut arena.0,
-                at,
-                (w, n, rows),
-                (bias, scales),
-                mode,
-                act,
-            )
+            fully_connected_hybrid_at::<true>
         };
+        let took = kernel(&mut arena.0, at, (w, n, rows), (bias, scales), mode, act);
         check.cases += 1;
         let must_decline = misaligned || n < 4 || rows < 4;
         if took {
