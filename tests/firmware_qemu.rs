@@ -216,6 +216,18 @@ fn qemu_firmware_serves_a_per_tensor_int8_weights_model_like_the_host() {
     check(&model_path, false, PER_TENSOR_ALLOWANCE_SIGMA, None);
 }
 
+/// Another converter's file: AI Edge Quantizer's weight-only int8 recipe on our float32 file
+/// of the authors' network (fixtures/make_quantizer.py), its weights behind per-channel
+/// DEQUANTIZE operators that the generic firmware runs into its arena (the compiled one into
+/// its static buffers); served like the host, as accurately as our own int8-weights file.
+#[test]
+fn qemu_firmware_serves_the_quantizers_weight_only_file_like_the_host() {
+    let path =
+        root().join("fixtures/models/quantizer/ours_kinematics_weight_only_wi8_afp32.tflite");
+    check(&path, false, QUANTIZATION_ALLOWANCE_SIGMA, None);
+    check(&path, true, QUANTIZATION_ALLOWANCE_SIGMA, None);
+}
+
 /// The `compiled` firmware (the model compiled at build time, no interpreter on the board)
 /// answers exactly as the interpreter on the host does, too.
 #[test]

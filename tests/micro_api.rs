@@ -21,7 +21,7 @@ fn fixture(name: &str) -> Vec<u8> {
 fn all_fixtures() -> Vec<PathBuf> {
     let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/models");
     let mut out = Vec::new();
-    for sub in ["official", "reference", "ours"] {
+    for sub in ["official", "reference", "ours", "quantizer"] {
         if let Ok(rd) = std::fs::read_dir(root.join(sub)) {
             for e in rd.flatten() {
                 if e.path().extension().is_some_and(|x| x == "tflite") {

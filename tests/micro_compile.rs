@@ -109,7 +109,11 @@ fn the_paper_network_compiles_in_every_mode() {
 #[test]
 fn fixture_models_compile_or_are_refused_by_operator() {
     let mut compiled = 0;
-    for dir in ["fixtures/models/ours", "fixtures/models/official"] {
+    for dir in [
+        "fixtures/models/ours",
+        "fixtures/models/official",
+        "fixtures/models/quantizer",
+    ] {
         for entry in std::fs::read_dir(root().join(dir)).unwrap() {
             let path = entry.unwrap().path();
             if path.extension().and_then(|e| e.to_str()) != Some("tflite") {

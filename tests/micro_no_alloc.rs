@@ -51,7 +51,7 @@ fn counted<R>(f: impl FnOnce() -> R) -> (R, usize) {
 fn fixture_models() -> Vec<std::path::PathBuf> {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/models");
     let mut out = Vec::new();
-    for sub in ["official", "reference", "ours"] {
+    for sub in ["official", "reference", "ours", "quantizer"] {
         if let Ok(rd) = std::fs::read_dir(root.join(sub)) {
             for e in rd.flatten() {
                 if e.path().extension().is_some_and(|x| x == "tflite") {

@@ -547,7 +547,7 @@ fn hostile_header_fields_are_named() {
 fn arena_one_byte_short_is_refused_for_every_fixture() {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/models");
     let mut files = Vec::new();
-    for sub in ["official", "reference", "ours"] {
+    for sub in ["official", "reference", "ours", "quantizer"] {
         let Ok(rd) = std::fs::read_dir(dir.join(sub)) else {
             continue;
         };

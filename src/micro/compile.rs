@@ -1047,6 +1047,20 @@ impl<'x, 'm, const T: usize, const O: usize> Emitter<'x, 'm, T, O> {
             Kernel::DequantizeI8 { input, .. } | Kernel::Reshape { input, .. } => {
                 self.operand(i, input.into(), true)?;
             }
+            Kernel::DequantizeI8Channels { input, .. } => {
+                self.operand(i, input.into(), true)?;
+                let q = self.meta(input.into()).quant;
+                let bytes = self.model.bytes();
+                let (at, zat) = (q.scales_at as usize, q.zero_points_at as usize);
+                let scales = bytes.get(at..at + 4 * q.channels as usize);
+                let zero_points = bytes.get(zat..zat + 8 * q.zero_points as usize);
+                let (Some(scales), Some(zero_points)) = (scales, zero_points) else {
+                    return Err(self.unsupported(i, "quantization outside the model"));
+                };
+                self.bytes_static(&Name('S', i), scales)?;
+                self.bytes_static(&Name('Z', i), zero_points)?;
+                self.summary.constant_bytes += scales.len() + zero_points.len();
+            }
             Kernel::DequantizeF16 { input, .. } => {
                 if let Operand::Field(_) = self.operand(i, input.into(), true)? {
                     return Err(self.unsupported(i, "a float16 activation"));
@@ -1265,6 +1279,20 @@ impl<'x, 'm, const T: usize, const O: usize> Emitter<'x, 'm, T, O> {
                     self.out,
                     "    kernels::dequantize_i8_to_f32({x}, &mut b.t{y}, {}, {zero_point});",
                     Bits(scale)
+                )?;
+            }
+            Kernel::DequantizeI8Channels {
+                input,
+                output,
+                inner,
+            } => {
+                let y = self.field(i, out_of(output))?;
+                let x = self.operand(i, input.into(), true)?;
+                let x = self.slice(&x);
+                writeln!(
+                    self.out,
+                    "    kernels::dequantize_i8_channels_to_f32({x}, &mut b.t{y}, &S{i}.0, \
+                     &Z{i}.0, {inner});"
                 )?;
             }
             Kernel::DequantizeF16 { input, output } => {

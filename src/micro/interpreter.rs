@@ -29,7 +29,14 @@ pub struct Interpreter<'m, 'a, const T: usize = MAX_TENSORS, const O: usize = MA
 
 /// Splits `arena` into disjoint mutable regions, one per range (empty ranges give empty
 /// slices); `None` if two non-empty ranges overlap or one runs past the end.
-fn carve<'x, const N: usize>(
+fn carve<const N: usize>(arena: &mut [u8], ranges: [Range<usize>; N]) -> Option<[&mut [u8]; N]> {
+    carve_inline(arena, ranges)
+}
+
+/// [`carve`] in its caller's frame: for the float FC whose weights are in the arena (a
+/// DEQUANTIZE's output), where a frame of its own made the deepest stack of the inference.
+#[inline(always)]
+fn carve_inline<'x, const N: usize>(
     arena: &'x mut [u8],
     ranges: [Range<usize>; N],
 ) -> Option<[&'x mut [u8]; N]> {
@@ -350,12 +357,15 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
                 scale,
                 zero_point,
             } => self.quantize(i, input, output, scale, zero_point),
-            Kernel::DequantizeI8 {
+            // One scale and zero point: a single channel spanning the whole tensor.
+            Kernel::DequantizeI8 { input, output, .. } => {
+                self.dequantize_i8(i, input, output, u32::MAX)
+            }
+            Kernel::DequantizeI8Channels {
                 input,
                 output,
-                scale,
-                zero_point,
-            } => self.dequantize_i8(i, input, output, scale, zero_point),
+                inner,
+            } => self.dequantize_i8(i, input, output, inner),
             Kernel::DequantizeF16 { input, output } => self.dequantize_f16(i, input, output),
             Kernel::Reshape { input, output } => self.reshape(i, input, output),
             _ => Err(InterpreterError::Internal { op: i }),
@@ -481,7 +491,7 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
                 br,
                 self.range(fc.output as usize),
             ];
-            carve(&mut *self.arena, ranges).ok_or(internal)?
+            carve_inline(&mut *self.arena, ranges).ok_or(internal)?
         };
         let (x, w, b) = (&*x, &*w, &*b);
         let this = view(model);
@@ -714,19 +724,29 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
         Ok(())
     }
 
+    /// DEQUANTIZE int8 → float32 with the input's scales and zero points, read in place
+    /// from the model (`inner` elements per channel in turn).
     fn dequantize_i8(
         &mut self,
         i: usize,
         input: u16,
         output: u16,
-        scale: f32,
-        zero_point: i32,
+        inner: u32,
     ) -> Result<(), InterpreterError> {
         let internal = InterpreterError::Internal { op: i };
-        let constant = self.constant(input as usize);
+        let m = view(self.model);
+        let constant = m.constant(input as usize);
+        let scales = m.channel_scales(input as usize).ok_or(internal)?;
+        let zero_points = m.channel_zero_points(input as usize);
         let [x, y] = self.pair(input, output).ok_or(internal)?;
         let x: &[u8] = if x.is_empty() { constant } else { x };
-        kernels::dequantize_i8_to_f32(bytemuck::cast_slice(x), f32s_mut(i, y)?, scale, zero_point);
+        kernels::dequantize_i8_channels_to_f32(
+            bytemuck::cast_slice(x),
+            f32s_mut(i, y)?,
+            scales,
+            zero_points,
+            inner as usize,
+        );
         Ok(())
     }
 
@@ -812,6 +832,16 @@ impl<'m> ModelView<'m> {
         let q = &self.tensors[t].quant;
         let at = q.scales_at as usize;
         self.bytes.get(at..at + 4 * q.channels as usize)
+    }
+
+    /// Tensor `t`'s per-channel zero points: little-endian i64 bytes in place in the
+    /// model, or nothing when the file lists none.
+    fn channel_zero_points(&self, t: usize) -> &'m [u8] {
+        let q = &self.tensors[t].quant;
+        let at = q.zero_points_at as usize;
+        self.bytes
+            .get(at..at + 8 * q.zero_points as usize)
+            .unwrap_or(&[])
     }
 
     fn constant(&self, t: usize) -> &'m [u8] {

@@ -1340,6 +1340,41 @@ pub fn dequantize_i8_to_f32(input: &[i8], output: &mut [f32], scale: f32, zero_p
     }
 }
 
+/// Per-channel DEQUANTIZE int8 → float32: element `i` of channel `c = (i / inner) %
+/// channels` becomes `scale[c] · (q − zero_point[c])`, as LiteRT's per-channel kernel
+/// computes it (an f32 product, exact before its one rounding for int8 zero points).
+/// `scales` holds `channels` little-endian f32 values and `zero_points` as many
+/// little-endian i64 values, or nothing for zero points of 0, both read in place from the
+/// model; `inner` is the number of elements one step along the quantized dimension spans.
+/// Zero points must lie in the int8 range (checked at load).
+#[inline(always)]
+pub fn dequantize_i8_channels_to_f32(
+    input: &[i8],
+    output: &mut [f32],
+    scales: &[u8],
+    zero_points: &[u8],
+    inner: usize,
+) {
+    let channels = scales.len() / 4;
+    if inner == 0 || channels == 0 {
+        return;
+    }
+    let mut c = 0;
+    for (x, y) in input.chunks(inner).zip(output.chunks_mut(inner)) {
+        let s = scales
+            .get(4 * c..4 * c + 4)
+            .map_or(0.0, |b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]));
+        // The low 32 bits of the little-endian i64: the value, for int8 zero points.
+        let zp = zero_points
+            .get(8 * c..8 * c + 4)
+            .map_or(0, |b| i32::from_le_bytes([b[0], b[1], b[2], b[3]]));
+        for (q, v) in x.iter().zip(y.iter_mut()) {
+            *v = s * (i32::from(*q) - zp) as f32;
+        }
+        c = if c + 1 == channels { 0 } else { c + 1 };
+    }
+}
+
 /// DEQUANTIZE float16 → float32 (exact).
 pub fn dequantize_f16_to_f32(input: FloatData<'_>, output: &mut [f32]) {
     for (i, y) in output.iter_mut().enumerate() {

@@ -170,6 +170,13 @@ pub(crate) enum Kernel {
         scale: f32,
         zero_point: i32,
     },
+    /// DEQUANTIZE with one scale and zero point per channel, read in place from the
+    /// input's quantization; `inner` elements share a channel in turn.
+    DequantizeI8Channels {
+        input: u16,
+        output: u16,
+        inner: u32,
+    },
     DequantizeF16 {
         input: u16,
         output: u16,
@@ -426,6 +433,7 @@ impl OperatorInfo {
             Kernel::LutI8 { .. } => "LutI8 (256-entry table)",
             Kernel::Quantize { .. } => "QuantizeF32ToI8",
             Kernel::DequantizeI8 { .. } => "DequantizeI8ToF32",
+            Kernel::DequantizeI8Channels { .. } => "DequantizeI8ToF32 (per-channel)",
             Kernel::DequantizeF16 { .. } => "DequantizeF16ToF32",
             Kernel::Reshape { .. } => "Reshape (copy)",
             Kernel::Folded => "folded (consumers read the float16 constant)",
@@ -1195,7 +1203,8 @@ fn parse_tensor<'a>(
         if let Some(s) = scales.filter(|s| s.len() > 0) {
             let n = s.len();
             let nz = zps.map_or(0, |z| z.len());
-            if nz != 0 && nz != n {
+            // LiteRT refuses these files at load, an absent zero point vector included.
+            if nz != n {
                 return Err(ModelError::BadQuantization {
                     tensor: index,
                     reason: "lists a different number of zero points than scales",
@@ -1542,6 +1551,14 @@ fn select_other(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelEr
             let x = first_input()?;
             same_count(x, out)?;
             match (p.tensors[x].ty, p.tensors[out].ty) {
+                (ElementType::I8, ElementType::F32) if p.tensors[x].quant.channels > 1 => {
+                    let inner = channel_stride(p, x)?;
+                    Ok(Kernel::DequantizeI8Channels {
+                        input: x as u16,
+                        output: out as u16,
+                        inner,
+                    })
+                }
                 (ElementType::I8, ElementType::F32) => {
                     let (scale, zero_point) = per_tensor_int8(p, i, code, x)?;
                     Ok(Kernel::DequantizeI8 {
@@ -1607,6 +1624,70 @@ fn per_tensor_int8(
     }
     let _ = op;
     Ok((q.scale, q.zero_point))
+}
+
+/// A per-channel int8 tensor for DEQUANTIZE: its scales and zero points checked
+/// ([`channel_problem`]), the number of elements one step along its quantized dimension
+/// spans (the scale count already equals that dimension's size, checked when the tensor
+/// was read).
+#[inline(always)]
+fn channel_stride(p: &Parsed<'_>, t: usize) -> Result<u32, ModelError> {
+    let meta = &p.tensors[t];
+    let zp = "zero point is outside the int8 range";
+    if let Some(reason) = channel_problem(p.bytes, &meta.quant, -128, 127, zp) {
+        return Err(ModelError::BadQuantization { tensor: t, reason });
+    }
+    // Saturating: with a zero dimension before them (no elements) the others are unbounded.
+    let inner = meta.dims.iter().take(meta.rank.into());
+    let inner = inner.skip(meta.quant.dimension as usize + 1);
+    Ok(inner.fold(1u32, |n, &d| n.saturating_mul(d)))
+}
+
+/// What is wrong with a tensor's quantization, scale by scale, if anything: custom details,
+/// a scale that is not finite and positive, a zero point the file lists outside
+/// `zp_min..=zp_max` (`zp_reason`). Out of line for DEQUANTIZE; inlined into
+/// [`weight_scales`], which stays a leaf on the load path's deepest chain of frames.
+#[inline(never)]
+fn channel_problem(
+    bytes: &[u8],
+    q: &QuantMeta,
+    zp_min: i64,
+    zp_max: i64,
+    zp_reason: &'static str,
+) -> Option<&'static str> {
+    channel_problem_inline(bytes, q, zp_min, zp_max, zp_reason)
+}
+
+#[inline(always)]
+fn channel_problem_inline(
+    bytes: &[u8],
+    q: &QuantMeta,
+    zp_min: i64,
+    zp_max: i64,
+    zp_reason: &'static str,
+) -> Option<&'static str> {
+    if q.has_details {
+        return Some("uses custom quantization details");
+    }
+    for c in 0..q.channels as usize {
+        let at = q.scales_at as usize + 4 * c;
+        let s = bytes
+            .get(at..at + 4)
+            .map_or(f32::NAN, |b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]));
+        if !(s.is_finite() && s > 0.0) {
+            return Some("scale is not a positive finite number");
+        }
+        if (c as u32) < q.zero_points {
+            let at = q.zero_points_at as usize + 8 * c;
+            let zp = bytes.get(at..at + 8).map_or(i64::MIN, |b| {
+                i64::from_le_bytes([b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]])
+            });
+            if !(zp_min..=zp_max).contains(&zp) {
+                return Some(zp_reason);
+            }
+        }
+    }
+    None
 }
 
 fn check_scale(t: usize, s: f32) -> Result<(), ModelError> {
@@ -1811,12 +1892,6 @@ fn weight_scales(p: &Parsed<'_>, w: usize, out_dim: u32) -> Result<bool, ModelEr
             reason: "is missing: int8 weights need a scale",
         });
     }
-    if q.has_details {
-        return Err(ModelError::BadQuantization {
-            tensor: w,
-            reason: "uses custom quantization details",
-        });
-    }
     let per_channel = q.channels > 1;
     if per_channel && (q.dimension != 0 || q.channels != out_dim) {
         return Err(ModelError::BadQuantization {
@@ -1824,24 +1899,9 @@ fn weight_scales(p: &Parsed<'_>, w: usize, out_dim: u32) -> Result<bool, ModelEr
             reason: "per-channel scales must run along dimension 0 (one per unit)",
         });
     }
-    let bytes_scales = |c: usize| -> f32 {
-        let at = q.scales_at as usize + 4 * c;
-        let b = &p.bytes[at..at + 4];
-        f32::from_le_bytes([b[0], b[1], b[2], b[3]])
-    };
-    let bytes_zp = |c: usize| -> i64 {
-        let at = q.zero_points_at as usize + 8 * c;
-        let b = &p.bytes[at..at + 8];
-        i64::from_le_bytes([b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]])
-    };
-    for c in 0..q.channels as usize {
-        check_scale(w, bytes_scales(c))?;
-        if (c as u32) < q.zero_points && bytes_zp(c) != 0 {
-            return Err(ModelError::BadQuantization {
-                tensor: w,
-                reason: "int8 weights must be symmetric (zero point 0)",
-            });
-        }
+    let zp = "int8 weights must be symmetric (zero point 0)";
+    match channel_problem_inline(p.bytes, q, 0, 0, zp) {
+        Some(reason) => Err(ModelError::BadQuantization { tensor: w, reason }),
+        None => Ok(per_channel),
     }
-    Ok(per_channel)
 }
