@@ -1,4 +1,5 @@
-//! `inspect` on every fixture .tflite (official converter, the authors' 2019 file, ours):
+//! `inspect` on every fixture .tflite (official converter, the authors' 2019 file, ours, AI Edge
+//! Quantizer's):
 //! insta snapshots of the text report, and checks of the report against the file itself.
 
 use std::path::{Path, PathBuf};
@@ -15,6 +16,7 @@ fn fixtures() -> Vec<PathBuf> {
         "fixtures/models/official",
         "fixtures/models/reference",
         "fixtures/models/ours",
+        "fixtures/models/quantizer",
     ] {
         let Ok(entries) = std::fs::read_dir(root().join(dir)) else {
             continue;

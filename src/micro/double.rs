@@ -109,7 +109,6 @@ pub fn product_ratio(a: f32, b: f32, c: f32) -> f64 {
 /// `(f64::from(scale) * f64::from(d)) as f32`, as TFLite's DEQUANTIZE computes it (the
 /// product rounded to `double`, then to `float`), in integer arithmetic, for `|d| > 2^24`
 /// (below, one `f32` multiply gives the same result, see `quant::dequantize_i8`).
-#[inline(never)] // the rare path: out of its callers' frames
 pub fn widened_product_f32(scale: f32, d: i32) -> f32 {
     if scale == 0.0 || !scale.is_finite() || d.unsigned_abs() <= 1 << 24 {
         // Zeros, infinities, NaN and small d: the f32 product is the same value.

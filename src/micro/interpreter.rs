@@ -357,15 +357,17 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
                 scale,
                 zero_point,
             } => self.quantize(i, input, output, scale, zero_point),
-            // One scale and zero point: a single channel spanning the whole tensor.
-            Kernel::DequantizeI8 { input, output, .. } => {
-                self.dequantize_i8(i, input, output, u32::MAX)
-            }
+            Kernel::DequantizeI8 {
+                input,
+                output,
+                scale,
+                zero_point,
+            } => self.dequantize_i8(i, input, output, scale, zero_point),
             Kernel::DequantizeI8Channels {
                 input,
                 output,
                 inner,
-            } => self.dequantize_i8(i, input, output, inner),
+            } => self.dequantize_i8_channels(i, input, output, inner),
             Kernel::DequantizeF16 { input, output } => self.dequantize_f16(i, input, output),
             Kernel::Reshape { input, output } => self.reshape(i, input, output),
             _ => Err(InterpreterError::Internal { op: i }),
@@ -724,9 +726,26 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
         Ok(())
     }
 
-    /// DEQUANTIZE int8 → float32 with the input's scales and zero points, read in place
-    /// from the model (`inner` elements per channel in turn).
     fn dequantize_i8(
+        &mut self,
+        i: usize,
+        input: u16,
+        output: u16,
+        scale: f32,
+        zero_point: i32,
+    ) -> Result<(), InterpreterError> {
+        let internal = InterpreterError::Internal { op: i };
+        let constant = self.constant(input as usize);
+        let [x, y] = self.pair(input, output).ok_or(internal)?;
+        let x: &[u8] = if x.is_empty() { constant } else { x };
+        kernels::dequantize_i8_to_f32(bytemuck::cast_slice(x), f32s_mut(i, y)?, scale, zero_point);
+        Ok(())
+    }
+
+    /// Per-channel DEQUANTIZE with the input's scales and zero points, read in place from
+    /// the model (`inner` elements per channel in turn).
+    #[inline(never)]
+    fn dequantize_i8_channels(
         &mut self,
         i: usize,
         input: u16,
