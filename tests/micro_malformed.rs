@@ -277,6 +277,25 @@ fn wrong_version_identifier_and_types_are_named() {
         e.to_string(),
         "op 0 (FULLY_CONNECTED = 9): type combination inputs (FLOAT32, INT16, FLOAT32) → FLOAT32 not supported"
     );
+    // A type the interpreter does not know (INT4, as AI Edge Quantizer's weight-only int4
+    // recipe writes weights) is named as the schema names it, with its code.
+    let r = edited(|m| {
+        let w = weights_tensor(m);
+        sg(m).tensors.as_mut().unwrap()[w].type_ = schema::TensorType::Int4;
+    });
+    let e = r.unwrap_err();
+    let w = weights_tensor(&mut base());
+    assert_eq!(
+        e,
+        ModelError::UnsupportedTensorType {
+            tensor: w,
+            type_code: 17
+        }
+    );
+    assert_eq!(
+        e.to_string(),
+        format!("tensor {w}: TensorType INT4 (17) is not supported")
+    );
     // An operator we do not implement.
     let r = edited(|m| {
         let codes = m.operator_codes.as_mut().unwrap();

@@ -290,6 +290,39 @@ impl fmt::Display for Refused {
     }
 }
 
+/// The TFLite schema's name of a `TensorType` code (schema/tflite.fbs's enum), for error
+/// messages.
+fn tensor_type_name(code: i32) -> Option<&'static str> {
+    const NAMES: [&str; 23] = [
+        "FLOAT32",
+        "FLOAT16",
+        "INT32",
+        "UINT8",
+        "INT64",
+        "STRING",
+        "BOOL",
+        "INT16",
+        "COMPLEX64",
+        "INT8",
+        "FLOAT64",
+        "COMPLEX128",
+        "UINT64",
+        "RESOURCE",
+        "VARIANT",
+        "UINT32",
+        "UINT16",
+        "INT4",
+        "BFLOAT16",
+        "INT2",
+        "UINT4",
+        "FLOAT8_E4M3FN",
+        "FLOAT8_E5M2",
+    ];
+    usize::try_from(code)
+        .ok()
+        .and_then(|c| NAMES.get(c).copied())
+}
+
 impl fmt::Display for ModelError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
@@ -323,10 +356,19 @@ impl fmt::Display for ModelError {
                 f,
                 "{field} of entry {owner} is {index}, out of range (0..{len})"
             ),
-            ModelError::UnsupportedTensorType { tensor, type_code } => write!(
-                f,
-                "tensor {tensor}: TensorType code {type_code} is not supported"
-            ),
+            ModelError::UnsupportedTensorType { tensor, type_code } => {
+                match tensor_type_name(i32::from(*type_code)) {
+                    Some(name) => write!(
+                        f,
+                        "tensor {tensor}: TensorType {name} ({type_code}) is not supported"
+                    ),
+                    None => write!(
+                        f,
+                        "tensor {tensor}: TensorType code {type_code} is not supported \
+                         (not a type of the TFLite schema)"
+                    ),
+                }
+            }
             ModelError::BadShape { tensor, reason } => write!(f, "tensor {tensor}: {reason}"),
             ModelError::UnsupportedTensor { tensor, reason } => {
                 write!(f, "tensor {tensor}: {reason} not supported")
@@ -477,3 +519,22 @@ impl fmt::Display for InterpreterError {
 
 #[cfg(feature = "std")]
 impl std::error::Error for InterpreterError {}
+
+#[cfg(all(test, feature = "std"))]
+mod tests {
+    use super::tensor_type_name;
+
+    /// The names in errors are the schema's (schema/tflite.fbs, as planus generated it), code
+    /// for code, and nothing past its last code has one.
+    #[test]
+    fn tensor_type_names_follow_the_schema() {
+        use crate::schema::TensorType;
+        let plain = |s: &str| s.replace('_', "").to_uppercase();
+        for t in TensorType::ENUM_VALUES {
+            let name = tensor_type_name(t as i32).unwrap();
+            assert_eq!(plain(name), plain(&format!("{t:?}")), "code {}", t as i32);
+        }
+        assert_eq!(tensor_type_name(TensorType::ENUM_VALUES.len() as i32), None);
+        assert_eq!(tensor_type_name(-1), None);
+    }
+}
