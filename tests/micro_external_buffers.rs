@@ -9,8 +9,8 @@ mod convert_support;
 
 use std::path::Path;
 
-use convert_support::{litert_batch, read_owned, root, write_owned};
-use tflite_rs::micro::{ElementType, Interpreter, Model, ModelError};
+use convert_support::{litert_batch, micro_outputs, read_owned, root, write_owned};
+use tflite_rs::micro::{ElementType, Model, ModelError};
 
 /// `bytes` with every non-empty `Buffer.data` moved after the FlatBuffer (each payload at a
 /// 16-byte aligned file offset, `pad` extra bytes between them), `offset`/`size` set.
@@ -75,44 +75,6 @@ fn rows_for(bytes: &[u8]) -> Vec<Vec<f64>> {
                 .collect()
         })
         .collect()
-}
-
-/// Output values of output 0 for each row (floats, or int8 values).
-fn micro_outputs(bytes: &[u8], rows: &[Vec<f64>]) -> Result<Vec<Vec<f64>>, ModelError> {
-    let model = Model::from_bytes(bytes)?;
-    let mut arena = vec![0u8; model.arena_size()];
-    let mut interp = Interpreter::new(&model, &mut arena).unwrap();
-    let mut out = Vec::new();
-    for row in rows {
-        match model.input(0).unwrap().element_type() {
-            ElementType::I8 => {
-                for (d, &v) in interp.input_i8_mut(0).unwrap().iter_mut().zip(row) {
-                    *d = v as i8;
-                }
-            }
-            _ => {
-                for (d, &v) in interp.input_f32_mut(0).unwrap().iter_mut().zip(row) {
-                    *d = v as f32;
-                }
-            }
-        }
-        interp.invoke().unwrap();
-        out.push(match model.output(0).unwrap().element_type() {
-            ElementType::I8 => interp
-                .output_i8(0)
-                .unwrap()
-                .iter()
-                .map(|&v| f64::from(v))
-                .collect(),
-            _ => interp
-                .output_f32(0)
-                .unwrap()
-                .iter()
-                .map(|&v| f64::from(v))
-                .collect(),
-        });
-    }
-    Ok(out)
 }
 
 const FIXTURES: [&str; 6] = [

@@ -13,8 +13,8 @@ mod convert_support;
 
 use std::path::PathBuf;
 
-use convert_support::{litert_batch, read_owned, root, write_owned, Rng};
-use tflite_rs::micro::{Interpreter, Model, ModelError};
+use convert_support::{litert_batch, micro_outputs, read_owned, root, write_owned, Rng};
+use tflite_rs::micro::{Model, ModelError};
 use tflite_rs::schema;
 
 const DEQUANTIZE: i32 = 6;
@@ -30,29 +30,6 @@ fn kernels(bytes: &[u8]) -> Vec<&'static str> {
     (0..model.operator_count())
         .map(|i| model.operator(i).unwrap().kernel())
         .collect()
-}
-
-/// Float rows in, output 0 per row out, as f64 (exact for f32 values).
-fn micro_outputs(bytes: &[u8], rows: &[Vec<f64>]) -> Result<Vec<Vec<f64>>, ModelError> {
-    let model = Model::from_bytes(bytes)?;
-    let mut arena = vec![0u8; model.arena_size()];
-    let mut interp = Interpreter::new(&model, &mut arena).unwrap();
-    let mut out = Vec::new();
-    for row in rows {
-        for (d, &v) in interp.input_f32_mut(0).unwrap().iter_mut().zip(row) {
-            *d = v as f32;
-        }
-        interp.invoke().unwrap();
-        out.push(
-            interp
-                .output_f32(0)
-                .unwrap()
-                .iter()
-                .map(|&v| f64::from(v))
-                .collect(),
-        );
-    }
-    Ok(out)
 }
 
 /// Targets on the authors' grid and between its points, as the network's six inputs.

@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 
 use tflite_rs::convert::{Activation, DenseLayer, MlpModel, Scaler};
+use tflite_rs::micro::{ElementType, Interpreter, Model, ModelError};
 
 /// The repository root.
 pub fn root() -> &'static Path {
@@ -297,4 +298,42 @@ pub fn write_owned(model: &tflite_rs::schema::Model) -> Vec<u8> {
     bytes[0..4].copy_from_slice(&off.to_le_bytes());
     bytes[4..8].copy_from_slice(&id);
     bytes
+}
+
+/// `tflite_rs::micro`'s output 0 for each row of input 0 (floats, or int8 values), as f64.
+pub fn micro_outputs(bytes: &[u8], rows: &[Vec<f64>]) -> Result<Vec<Vec<f64>>, ModelError> {
+    let model = Model::from_bytes(bytes)?;
+    let mut arena = vec![0u8; model.arena_size()];
+    let mut interp = Interpreter::new(&model, &mut arena).unwrap();
+    let mut out = Vec::new();
+    for row in rows {
+        match model.input(0).unwrap().element_type() {
+            ElementType::I8 => {
+                for (d, &v) in interp.input_i8_mut(0).unwrap().iter_mut().zip(row) {
+                    *d = v as i8;
+                }
+            }
+            _ => {
+                for (d, &v) in interp.input_f32_mut(0).unwrap().iter_mut().zip(row) {
+                    *d = v as f32;
+                }
+            }
+        }
+        interp.invoke().unwrap();
+        out.push(match model.output(0).unwrap().element_type() {
+            ElementType::I8 => interp
+                .output_i8(0)
+                .unwrap()
+                .iter()
+                .map(|&v| f64::from(v))
+                .collect(),
+            _ => interp
+                .output_f32(0)
+                .unwrap()
+                .iter()
+                .map(|&v| f64::from(v))
+                .collect(),
+        });
+    }
+    Ok(out)
 }
