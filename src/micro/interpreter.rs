@@ -735,9 +735,7 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
         zero_point: i32,
     ) -> Result<(), InterpreterError> {
         let internal = InterpreterError::Internal { op: i };
-        let constant = self.constant(input as usize);
-        let [x, y] = self.pair(input, output).ok_or(internal)?;
-        let x: &[u8] = if x.is_empty() { constant } else { x };
+        let (x, y) = self.read_write(input, output).ok_or(internal)?;
         kernels::dequantize_i8_to_f32(bytemuck::cast_slice(x), f32s_mut(i, y)?, scale, zero_point);
         Ok(())
     }
@@ -754,11 +752,9 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
     ) -> Result<(), InterpreterError> {
         let internal = InterpreterError::Internal { op: i };
         let m = view(self.model);
-        let constant = m.constant(input as usize);
+        let (x, y) = self.read_write(input, output).ok_or(internal)?;
         let scales = m.channel_scales(input as usize).ok_or(internal)?;
         let zero_points = m.channel_zero_points(input as usize);
-        let [x, y] = self.pair(input, output).ok_or(internal)?;
-        let x: &[u8] = if x.is_empty() { constant } else { x };
         kernels::dequantize_i8_channels_to_f32(
             bytemuck::cast_slice(x),
             f32s_mut(i, y)?,
@@ -776,18 +772,14 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
         output: u16,
     ) -> Result<(), InterpreterError> {
         let internal = InterpreterError::Internal { op: i };
-        let constant = self.constant(input as usize);
-        let [x, y] = self.pair(input, output).ok_or(internal)?;
-        let x: &[u8] = if x.is_empty() { constant } else { x };
+        let (x, y) = self.read_write(input, output).ok_or(internal)?;
         kernels::dequantize_f16_to_f32(FloatData::Half(x), f32s_mut(i, y)?);
         Ok(())
     }
 
     fn reshape(&mut self, i: usize, input: u16, output: u16) -> Result<(), InterpreterError> {
         let internal = InterpreterError::Internal { op: i };
-        let constant = self.constant(input as usize);
-        let [x, y] = self.pair(input, output).ok_or(internal)?;
-        let x: &[u8] = if x.is_empty() { constant } else { x };
+        let (x, y) = self.read_write(input, output).ok_or(internal)?;
         if x.len() != y.len() {
             return Err(internal);
         }
@@ -798,6 +790,15 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
     fn pair(&mut self, input: u16, output: u16) -> Option<[&mut [u8]; 2]> {
         let (a, b) = (self.range(input as usize), self.range(output as usize));
         split2(&mut *self.arena, a, b)
+    }
+
+    /// A one-input operator's operands: the input's bytes (in the arena, or a constant in
+    /// place in the model) and the output's arena bytes.
+    #[inline(always)]
+    fn read_write(&mut self, input: u16, output: u16) -> Option<(&[u8], &mut [u8])> {
+        let constant = self.constant(input as usize);
+        let [x, y] = self.pair(input, output)?;
+        Some((if x.is_empty() { constant } else { x }, y))
     }
 }
 
@@ -854,7 +855,7 @@ impl<'m> ModelView<'m> {
     }
 
     /// Tensor `t`'s per-channel zero points: little-endian i64 bytes in place in the
-    /// model, or nothing when the file lists none.
+    /// model (as many as its scales: loading checks it).
     fn channel_zero_points(&self, t: usize) -> &'m [u8] {
         let q = &self.tensors[t].quant;
         let at = q.zero_points_at as usize;
