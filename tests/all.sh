@@ -23,7 +23,7 @@ step "no_std library for thumbv7em-none-eabihf" \
 step "cargo clippy, library for thumbv7em-none-eabihf" \
   cargo clippy --locked --lib --no-default-features --target thumbv7em-none-eabihf -- -D warnings
 step "firmware cargo fmt --check" bash -c 'cd firmware && cargo fmt -- --check'
-for features in qemu apollo3 qemu,compiled apollo3,compiled qemu,ik-bench qemu,kernel-check; do
+for features in qemu apollo3 qemu,compiled apollo3,compiled qemu,ik-bench qemu,kernel-check qemu,elementwise; do
   step "firmware cargo clippy --features $features" bash -c "cd firmware && \
     cargo clippy --locked --features $features --target thumbv7em-none-eabihf --all-targets -- -D warnings"
 done

@@ -415,10 +415,7 @@ fn check(model_path: &Path, compiled: bool, allowance: f64, instructions: Option
         // Its buffers: every tensor the planner placed in the arena, and one scratch row as
         // long as the longest input of a hybrid kernel. In a full int8 network of FCs every
         // int8 activation is held as 16-bit lanes, rounded up to 4 (the stream layout).
-        let kernels: Vec<&str> = (0..model.operator_count())
-            .filter_map(|i| model.operator(i))
-            .map(|op| op.kernel())
-            .collect();
+        let kernels = kernel_names(&model);
         let stream = kernels.iter().any(|k| k.starts_with("FcI8"))
             && kernels.iter().all(|k| {
                 k.starts_with("FcI8") || k.starts_with("Quantize") || k.starts_with("Dequantize")
@@ -545,10 +542,7 @@ fn qemu_compiled_firmware_runs_tanh_and_logistic_networks_like_the_host() {
         assert!(status.success(), "convert {name}");
         let bytes = std::fs::read(&model_path).unwrap();
         let model = Model::from_bytes(&bytes).unwrap();
-        let kernels: Vec<&str> = (0..model.operator_count())
-            .filter_map(|i| model.operator(i))
-            .map(|op| op.kernel())
-            .collect();
+        let kernels = kernel_names(&model);
         let expected = if name == "float32" {
             "UnaryF32"
         } else {
@@ -559,20 +553,93 @@ fn qemu_compiled_firmware_runs_tanh_and_logistic_networks_like_the_host() {
             2,
             "{name}: {kernels:?}"
         );
-        let mut arena = vec![0u8; model.arena_size()];
-        let interpreter = Interpreter::new(&model, &mut arena).unwrap();
-        let mut host = Service::new(MicroSolver::new(interpreter, "").unwrap());
-
-        let elf = build_firmware_with("qemu", &["compiled"], &model_path);
-        let mut qemu = Qemu::boot(&elf);
-        for case in &cases {
-            let got = qemu.ask(case, "\n");
-            assert_eq!(got, host_answer(&mut host, case), "{name}: {case:?}");
-        }
-        let bench = qemu.ask("bench 20", "\n");
-        assert!(
-            bench.starts_with("bench n=20 instructions_per_inference="),
-            "{name}: {bench}"
-        );
+        serve_like_the_host(&model_path, &["compiled"], &cases, name);
     }
+}
+
+/// The official converter's mlp_c files (Rescaling and Normalization on the input, a residual
+/// Add with ReLU, a gated Multiply, a Subtract: element-wise ADD, SUB and MUL beside the FCs)
+/// on the generic firmware built with its `elementwise` feature, float32 and full int8. Every
+/// answer, refusal and `bench` line is the host interpreter's, the stack stays within #7's
+/// target, and the same model without the feature fails the build naming it.
+#[test]
+fn qemu_firmware_with_elementwise_serves_the_official_mlp_c_files_like_the_host() {
+    let mut cases: Vec<String> = golden_cases()
+        .into_iter()
+        .map(|c| c.text)
+        .take(30)
+        .collect();
+    cases.extend(off_grid_cases(30).into_iter().map(|c| c.text));
+    cases.push("1.5,0.2,-0.4,2,2,2".into()); // outside the frame: refused the same way
+    for name in ["mlp_c_float32", "mlp_c_int8"] {
+        let model_path = root().join(format!("fixtures/models/official/{name}.tflite"));
+        let bytes = std::fs::read(&model_path).unwrap();
+        let model = Model::from_bytes(&bytes).unwrap();
+        let kernels = kernel_names(&model);
+        for k in ["Add", "Sub", "Mul"] {
+            assert!(
+                kernels.iter().any(|n| n.starts_with(k)),
+                "{name}: {kernels:?}"
+            );
+        }
+        let mut qemu = serve_like_the_host(&model_path, &["elementwise"], &cases, name);
+        let info = qemu.ask("info", "\n");
+        println!("{name}: {info}");
+        let peak: u64 = field(&info, "stack_peak").unwrap().parse().unwrap();
+        assert!(peak <= STACK_PEAK_TARGET, "{name}: {info}");
+    }
+    // Without the feature the build refuses the model and says which feature runs it.
+    let output = std::process::Command::new(std::env::var("CARGO").unwrap_or("cargo".into()))
+        .current_dir(root().join("firmware"))
+        .args(["build", "--release", "--locked", "--features", "qemu"])
+        .env(
+            "CARGO_TARGET_DIR",
+            root().join("firmware/target/test-qemu-no-elementwise"),
+        )
+        .env(
+            "FIRMWARE_MODEL",
+            root().join("fixtures/models/official/mlp_c_int8.tflite"),
+        )
+        .env_remove("RUSTFLAGS")
+        .env_remove("CARGO_ENCODED_RUSTFLAGS")
+        .env_remove("CARGO_BUILD_TARGET")
+        .output()
+        .expect("cargo");
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(!output.status.success());
+    assert!(
+        stderr.contains("op 1 (MUL = 18): element-wise ADD, SUB and MUL are not built in (tflite-rs feature `elementwise`)"),
+        "{stderr}"
+    );
+}
+
+/// The kernel chosen for each operator of `model`, in order.
+fn kernel_names(model: &Model<'_>) -> Vec<&'static str> {
+    (0..model.operator_count())
+        .filter_map(|i| model.operator(i))
+        .map(|op| op.kernel())
+        .collect()
+}
+
+/// Boots the QEMU firmware built with `features` for `model_path`, checks that each of `cases`
+/// is answered as the host interpreter answers it and that `bench` answers; returns the board.
+fn serve_like_the_host(model_path: &Path, features: &[&str], cases: &[String], name: &str) -> Qemu {
+    let bytes = std::fs::read(model_path).unwrap();
+    let model = Model::from_bytes(&bytes).unwrap();
+    let mut arena = vec![0u8; model.arena_size()];
+    let interpreter = Interpreter::new(&model, &mut arena).unwrap();
+    let mut host = Service::new(MicroSolver::new(interpreter, "").unwrap());
+    let elf = build_firmware_with("qemu", features, model_path);
+    let mut qemu = Qemu::boot(&elf);
+    for case in cases {
+        let got = qemu.ask(case, "\n");
+        assert_eq!(got, host_answer(&mut host, case), "{name}: {case:?}");
+    }
+    let bench = qemu.ask("bench 20", "\n");
+    assert!(
+        bench.starts_with("bench n=20 instructions_per_inference="),
+        "{name}: {bench}"
+    );
+    println!("{name}: {bench}");
+    qemu
 }

@@ -62,7 +62,15 @@ fn report_accounts_for_every_byte_and_every_tensor() {
             bytes.len(),
             "{name}"
         );
-        let constant: usize = r.tensors.iter().map(|t| t.data_bytes).sum();
+        // Tensors may share a buffer (TF's converter writes equal constants once: the two
+        // int8 scalars of mlp_c_int8), so each buffer's data counts once.
+        let mut buffers = std::collections::BTreeSet::new();
+        let constant: usize = r
+            .tensors
+            .iter()
+            .filter(|t| buffers.insert(t.buffer))
+            .map(|t| t.data_bytes)
+            .sum();
         assert!(constant <= r.sizes.weight_bytes, "{name}");
         for t in &r.tensors {
             if t.data_bytes > 0 {

@@ -259,6 +259,15 @@ pub fn op_name(code: i32) -> String {
     name.to_string()
 }
 
+/// The `fused_activation` option of operator path `p` (ADD, SUB, MUL).
+fn fused_activation(
+    p: &str,
+    a: Result<schema::ActivationFunctionType, planus::Error>,
+) -> Result<(String, String), InspectError> {
+    let a = Ctx::get(format!("{p}.builtin_options.fused_activation_function"), a)?;
+    Ok(("fused_activation".into(), activation_name(a).into()))
+}
+
 fn activation_name(a: schema::ActivationFunctionType) -> &'static str {
     match a {
         schema::ActivationFunctionType::None => "NONE",
@@ -582,11 +591,13 @@ pub fn inspect(bytes: &[u8]) -> Result<Report, InspectError> {
                     options.push(("beta".into(), format!("{beta:?}")));
                 }
                 Some(BuiltinOptionsRef::AddOptions(o)) => {
-                    let act = Ctx::get(
-                        format!("{p}.builtin_options.fused_activation_function"),
-                        o.fused_activation_function(),
-                    )?;
-                    options.push(("fused_activation".into(), activation_name(act).into()));
+                    options.push(fused_activation(&p, o.fused_activation_function())?)
+                }
+                Some(BuiltinOptionsRef::SubOptions(o)) => {
+                    options.push(fused_activation(&p, o.fused_activation_function())?)
+                }
+                Some(BuiltinOptionsRef::MulOptions(o)) => {
+                    options.push(fused_activation(&p, o.fused_activation_function())?)
                 }
                 Some(BuiltinOptionsRef::ReshapeOptions(o)) => {
                     let shape = int_vec(

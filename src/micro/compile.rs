@@ -1066,6 +1066,10 @@ impl<'x, 'm, const T: usize, const O: usize> Emitter<'x, 'm, T, O> {
                     return Err(self.unsupported(i, "a float16 activation"));
                 }
             }
+            #[cfg(feature = "elementwise")]
+            Kernel::BinaryF32 { .. } | Kernel::BinaryI8 { .. } => {
+                return Err(self.unsupported(i, "an element-wise ADD, SUB or MUL"));
+            }
             Kernel::Folded => {}
         }
         Ok(())
@@ -1317,6 +1321,10 @@ impl<'x, 'm, const T: usize, const O: usize> Emitter<'x, 'm, T, O> {
                         _ => return Err(self.unsupported(i, "a reshape of this type")),
                     },
                 }
+            }
+            #[cfg(feature = "elementwise")]
+            Kernel::BinaryF32 { .. } | Kernel::BinaryI8 { .. } => {
+                return Err(self.unsupported(i, "an element-wise ADD, SUB or MUL"));
             }
             Kernel::Folded => return Ok(()),
         }

@@ -4,6 +4,8 @@ use core::ops::Range;
 
 use super::double::product_ratio;
 use super::fixed_point::{quantize_multiplier, single_word_range};
+#[cfg(feature = "elementwise")]
+use super::kernels::Broadcast;
 use super::kernels::{
     self, FloatActivation, FloatData, FloatUnary, Int8ClampParams, Int8FcParams, Requantize,
     WeightScales,
@@ -370,6 +372,8 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
             } => self.dequantize_i8_channels(i, input, output, inner),
             Kernel::DequantizeF16 { input, output } => self.dequantize_f16(i, input, output),
             Kernel::Reshape { input, output } => self.reshape(i, input, output),
+            #[cfg(feature = "elementwise")]
+            Kernel::BinaryF32 { .. } | Kernel::BinaryI8 { .. } => self.binary(i, kernel),
             _ => Err(InterpreterError::Internal { op: i }),
         }
     }
@@ -785,6 +789,72 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
         }
         y.copy_from_slice(x);
         Ok(())
+    }
+
+    /// ADD, SUB or MUL: the broadcast from the operands' shapes (checked at load), both
+    /// inputs read (either may be a constant, or both the same tensor), the output written.
+    /// Out of line: its broadcast state is on no other operator's stack.
+    #[cfg(feature = "elementwise")]
+    #[inline(never)]
+    fn binary(&mut self, i: usize, kernel: &Kernel) -> Result<(), InterpreterError> {
+        let internal = InterpreterError::Internal { op: i };
+        let (a, b, output) = match *kernel {
+            Kernel::BinaryF32 { a, b, output, .. } | Kernel::BinaryI8 { a, b, output, .. } => {
+                (a, b, output)
+            }
+            _ => return Err(internal),
+        };
+        let model = self.model;
+        let shape = |t: u16| {
+            let m = &model.tensors[t as usize];
+            &m.dims[..m.rank as usize]
+        };
+        let broadcast = Broadcast::new(shape(a), shape(b), shape(output)).ok_or(internal)?;
+        let (x, y, z) = self.read2_write(a, b, output).ok_or(internal)?;
+        match *kernel {
+            Kernel::BinaryF32 { op, activation, .. } => {
+                kernels::binary_f32(op, activation, x, y, f32s_mut(i, z)?, &broadcast)
+            }
+            Kernel::BinaryI8 { ref params, .. } => kernels::binary_i8(
+                bytemuck::cast_slice(x),
+                bytemuck::cast_slice(y),
+                bytemuck::cast_slice_mut(z),
+                params,
+                &broadcast,
+            ),
+            _ => return Err(internal),
+        }
+        Ok(())
+    }
+
+    /// A two-input operator's operands: each input's bytes (in the arena, or a constant in
+    /// place in the model; the two may be the same tensor) and the output's arena bytes,
+    /// which must overlap neither.
+    #[cfg(feature = "elementwise")]
+    fn read2_write(&mut self, a: u16, b: u16, output: u16) -> Option<(&[u8], &[u8], &mut [u8])> {
+        let (ca, cb) = (self.constant(a as usize), self.constant(b as usize));
+        let (ra, rb, ro) = (
+            self.range(a as usize),
+            self.range(b as usize),
+            self.range(output as usize),
+        );
+        let overlaps = |r: &Range<usize>| !r.is_empty() && r.start < ro.end && ro.start < r.end;
+        if ro.is_empty() || overlaps(&ra) || overlaps(&rb) {
+            return None;
+        }
+        let (lo, rest) = self.arena.split_at_mut_checked(ro.start)?;
+        let (out, hi) = rest.split_at_mut_checked(ro.len())?;
+        let (lo, hi) = (&*lo, &*hi);
+        let pick = |r: Range<usize>, constant: &'m [u8]| -> Option<&[u8]> {
+            if r.is_empty() {
+                Some(constant)
+            } else if r.end <= ro.start {
+                lo.get(r)
+            } else {
+                hi.get(r.start - ro.end..r.end - ro.end)
+            }
+        };
+        Some((pick(ra.clone(), ca)?, pick(rb.clone(), cb)?, out))
     }
 
     fn pair(&mut self, input: u16, output: u16) -> Option<[&mut [u8]; 2]> {

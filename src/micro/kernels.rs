@@ -24,6 +24,12 @@ pub use stream::{
 #[allow(unsafe_code)]
 mod quant_asm;
 
+mod binary;
+pub use binary::{
+    binary_f32, binary_i8, BinaryOp, Broadcast, Int8BinaryParams, BROADCAST_RANK,
+    INT8_ADD_LEFT_SHIFT,
+};
+
 /// Output rows computed per pass of the dot-product cores: each input value is loaded once
 /// and used for this many rows.
 const ROWS: usize = 4;
@@ -218,6 +224,28 @@ impl FloatActivation {
         let (lo, hi) = match self {
             FloatActivation::None => return x,
             FloatActivation::Relu => (0.0, f32::INFINITY),
+            FloatActivation::ReluN1To1 => (-1.0, 1.0),
+            FloatActivation::Relu6 => (0.0, 6.0),
+        };
+        if x < lo {
+            lo
+        } else if x > hi {
+            hi
+        } else {
+            x
+        }
+    }
+}
+
+impl FloatActivation {
+    /// TFLite's `ActivationFunctionWithMinMax`, `min(max(x, lo), hi)`, with the bounds of
+    /// `CalculateActivationRange`: ±`FLT_MAX` where the activation has none, so an infinity
+    /// becomes the largest finite value; NaN passes through.
+    #[inline]
+    pub fn apply_bounded(self, x: f32) -> f32 {
+        let (lo, hi) = match self {
+            FloatActivation::None => (f32::MIN, f32::MAX),
+            FloatActivation::Relu => (0.0, f32::MAX),
             FloatActivation::ReluN1To1 => (-1.0, 1.0),
             FloatActivation::Relu6 => (0.0, 6.0),
         };

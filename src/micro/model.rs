@@ -6,6 +6,8 @@ use heapless::Vec;
 use super::double::{product_ratio, widen_f32};
 use super::fixed_point::{quantize_multiplier, round_half_away_f32};
 use super::flatbuf::{FbError, Table, Vector};
+#[cfg(feature = "elementwise")]
+use super::kernels::{BinaryOp, Broadcast, Int8BinaryParams, INT8_ADD_LEFT_SHIFT};
 use super::kernels::{
     FloatActivation, FloatUnary, InputQuantization, Int8ClampParams, Int8FcParams,
 };
@@ -191,6 +193,24 @@ pub(crate) enum Kernel {
         output: u16,
         func: LutFunction,
         table_at: u32,
+    },
+    /// float32 ADD, SUB or MUL, broadcasting by the operands' shapes.
+    #[cfg(feature = "elementwise")]
+    BinaryF32 {
+        a: u16,
+        b: u16,
+        output: u16,
+        op: BinaryOp,
+        activation: FloatActivation,
+    },
+    /// int8 ADD, SUB or MUL with TFLite's multipliers, computed at load.
+    #[cfg(feature = "elementwise")]
+    BinaryI8 {
+        a: u16,
+        b: u16,
+        output: u16,
+        params: Int8BinaryParams,
+        activation: FloatActivation,
     },
     /// A DEQUANTIZE of a float16 constant folded into its consumers.
     Folded,
@@ -436,6 +456,18 @@ impl OperatorInfo {
             Kernel::DequantizeI8Channels { .. } => "DequantizeI8ToF32 (per-channel)",
             Kernel::DequantizeF16 { .. } => "DequantizeF16ToF32",
             Kernel::Reshape { .. } => "Reshape (copy)",
+            #[cfg(feature = "elementwise")]
+            Kernel::BinaryF32 { op, .. } => match op {
+                BinaryOp::Add => "AddF32",
+                BinaryOp::Sub => "SubF32",
+                BinaryOp::Mul => "MulF32",
+            },
+            #[cfg(feature = "elementwise")]
+            Kernel::BinaryI8 { params, .. } => match params.op {
+                BinaryOp::Add => "AddI8",
+                BinaryOp::Sub => "SubI8",
+                BinaryOp::Mul => "MulI8",
+            },
             Kernel::Folded => "folded (consumers read the float16 constant)",
         }
     }
@@ -897,6 +929,8 @@ impl<'a, const T: usize, const O: usize> Model<'a, T, O> {
                 tensors: &self.tensors,
             };
             self.ops[i].kernel = select_kernel(&p, i, &self.ops[i])?;
+            #[cfg(feature = "elementwise")]
+            int8_binary_params(&p, i, &mut self.ops[i].kernel)?;
         }
         Ok(())
     }
@@ -1399,6 +1433,7 @@ fn parse_operator<'a>(
 fn select_kernel(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelError> {
     match op.code {
         op::FULLY_CONNECTED => select_fc(p, i, op),
+        op::ADD | op::SUB | op::MUL => select_binary(p, i, op),
         _ => select_other(p, i, op),
     }
 }
@@ -1596,6 +1631,200 @@ fn select_other(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelEr
     }
 }
 
+/// Without the `elementwise` feature, ADD, SUB and MUL are refused by name.
+#[cfg(not(feature = "elementwise"))]
+#[inline(never)]
+fn select_binary(_: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelError> {
+    Err(ModelError::BadOperator {
+        op: i,
+        code: op.code,
+        reason: "element-wise ADD, SUB and MUL are not built in (tflite-rs feature `elementwise`)",
+    })
+}
+
+/// The kernel of an ADD, SUB or MUL: two inputs (at most one of them constant) whose shapes
+/// broadcast to the output's, float32 or int8 throughout, a fused clamp activation.
+#[cfg(feature = "elementwise")]
+#[inline(never)]
+fn select_binary(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelError> {
+    let code = op.code;
+    let bad = |reason: &'static str| ModelError::BadOperator {
+        op: i,
+        code,
+        reason,
+    };
+    let (a, b, out) = match *op.inputs() {
+        [a, b] if a >= 0 && b >= 0 => (a as usize, b as usize, op.output as usize),
+        _ => return Err(bad("needs exactly two inputs")),
+    };
+    if p.is_constant(a) && p.is_constant(b) {
+        return Err(bad(
+            "both inputs are constant tensors; constant folding is not supported",
+        ));
+    }
+    for t in [a, b] {
+        if let Location::FoldedHalf { .. } = p.tensors[t].location {
+            return Err(bad("an input is folded"));
+        }
+    }
+    let shape = |t: usize| &p.tensors[t].dims[..p.tensors[t].rank as usize];
+    if Broadcast::new(shape(a), shape(b), shape(out)).is_none() {
+        return Err(bad(
+            "the input shapes do not broadcast to the output's shape",
+        ));
+    }
+    let (which, activation) = binary_options(p, i, op)?;
+    let (a16, b16, out16) = (a as u16, b as u16, out as u16);
+    match (p.tensors[a].ty, p.tensors[b].ty, p.tensors[out].ty) {
+        (ElementType::F32, ElementType::F32, ElementType::F32) => Ok(Kernel::BinaryF32 {
+            a: a16,
+            b: b16,
+            output: out16,
+            op: which,
+            activation,
+        }),
+        // The multipliers come after, from `select_kernels` ([`int8_binary_params`]), so
+        // that their frames are not under this one.
+        (ElementType::I8, ElementType::I8, ElementType::I8) => Ok(Kernel::BinaryI8 {
+            a: a16,
+            b: b16,
+            output: out16,
+            params: Int8BinaryParams::unset(which),
+            activation,
+        }),
+        (ta, tb, to) => Err(ModelError::UnsupportedTypes {
+            op: i,
+            code,
+            inputs: [Some(ta), Some(tb), None],
+            output: Some(to),
+        }),
+    }
+}
+
+/// Which element-wise operator, and its fused activation from its options table (out of
+/// line: the loader's deepest frames, under the int8 multipliers, do not hold these).
+#[cfg(feature = "elementwise")]
+#[inline(never)]
+fn binary_options(
+    p: &Parsed<'_>,
+    i: usize,
+    op: &OpPlan,
+) -> Result<(BinaryOp, FloatActivation), ModelError> {
+    // `BuiltinOptions` tags of ADD, MUL and SUB; `fused_activation_function` is field 0 of each.
+    const ADD_OPTIONS_TAG: u8 = 11;
+    const MUL_OPTIONS_TAG: u8 = 21;
+    const SUB_OPTIONS_TAG: u8 = 28;
+    const BINARY_FUSED_ACTIVATION: usize = 0;
+    let code = op.code;
+    let bad = |reason: &'static str| ModelError::BadOperator {
+        op: i,
+        code,
+        reason,
+    };
+    let (tag, which, options_reason, field) = match code {
+        op::ADD => (
+            ADD_OPTIONS_TAG,
+            BinaryOp::Add,
+            "builtin_options is not AddOptions",
+            "AddOptions.fused_activation_function",
+        ),
+        op::SUB => (
+            SUB_OPTIONS_TAG,
+            BinaryOp::Sub,
+            "builtin_options is not SubOptions",
+            "SubOptions.fused_activation_function",
+        ),
+        _ => (
+            MUL_OPTIONS_TAG,
+            BinaryOp::Mul,
+            "builtin_options is not MulOptions",
+            "MulOptions.fused_activation_function",
+        ),
+    };
+    let options = match op.options_at {
+        0 => None,
+        at => Some(Table::at(p.bytes, at).map_err(fb("Operator.builtin_options"))?),
+    };
+    let fused = match (op.options_type, options) {
+        (0, _) => 0,
+        (t, None) if t == tag => 0,
+        (t, Some(o)) if t == tag => o.i8(BINARY_FUSED_ACTIVATION, 0).map_err(fb(field))?,
+        _ => return Err(bad(options_reason)),
+    };
+    let Some(activation) = fused_activation(fused) else {
+        return Err(bad(FUSED_ACTIVATION_REASON));
+    };
+    Ok((which, activation))
+}
+
+/// TFLite's `Prepare` of int8 ADD and SUB (both inputs rescaled to twice the larger input
+/// scale, after a left shift of 20) and MUL (one multiplier `s_a·s_b / s_out`), the ratios as
+/// TFLite forms them, into a [`Kernel::BinaryI8`] that [`select_binary`] chose (any other
+/// kernel is left as it is). Called by `select_kernels` after the selection, so that these
+/// frames and the selection's are never on the stack together.
+#[cfg(feature = "elementwise")]
+#[inline(never)]
+fn int8_binary_params(p: &Parsed<'_>, i: usize, kernel: &mut Kernel) -> Result<(), ModelError> {
+    let Kernel::BinaryI8 {
+        a,
+        b,
+        output,
+        ref mut params,
+        activation,
+    } = *kernel
+    else {
+        return Ok(());
+    };
+    let (a, b, out) = (usize::from(a), usize::from(b), usize::from(output));
+    let which = params.op;
+    let code = p_code(which);
+    let (s_a, zp_a) = per_tensor_int8(p, i, code, a)?;
+    let (s_b, zp_b) = per_tensor_int8(p, i, code, b)?;
+    let (s_out, zp_out) = per_tensor_int8(p, i, code, out)?;
+    let (min, max) = int8_activation_range(activation, s_out, zp_out);
+    // Zero points are int8 (checked), so ±zp fits i16; the clamp bounds lie in int8.
+    params.a_offset = -zp_a as i16;
+    params.b_offset = -zp_b as i16;
+    params.output_offset = zp_out as i16;
+    params.min = min.clamp(-128, 127) as i8;
+    params.max = max.clamp(-128, 127) as i8;
+    // quantize_multiplier's shifts lie in −31..=30 (TFLite saturates larger multipliers).
+    let q = |real: f64| {
+        let (m, s) = quantize_multiplier(real);
+        (m, s.clamp(-31, 30) as i8)
+    };
+    if which == BinaryOp::Mul {
+        // `input1->params.scale * input2->params.scale / output->params.scale`: float
+        // arithmetic, widened to double only for QuantizeMultiplier.
+        (params.output_multiplier, params.output_shift) = q(widen_f32(s_a * s_b / s_out));
+        return Ok(());
+    }
+    // `2 * max(s_a, s_b)` and `(1 << 20) * s_out` are float products in TFLite.
+    let twice_max = 2.0 * s_a.max(s_b);
+    let out_scaled = (1u32 << INT8_ADD_LEFT_SHIFT) as f32 * s_out;
+    if !twice_max.is_finite() || !out_scaled.is_finite() {
+        return Err(ModelError::BadOperator {
+            op: i,
+            code,
+            reason: "a scale is too large for the int8 rescaling (2·scale or 2^20·scale overflows float)",
+        });
+    }
+    (params.a_multiplier, params.a_shift) = q(product_ratio(s_a, 1.0, twice_max));
+    (params.b_multiplier, params.b_shift) = q(product_ratio(s_b, 1.0, twice_max));
+    (params.output_multiplier, params.output_shift) = q(product_ratio(twice_max, 1.0, out_scaled));
+    Ok(())
+}
+
+/// The builtin code of an element-wise operator.
+#[cfg(feature = "elementwise")]
+fn p_code(which: BinaryOp) -> i32 {
+    match which {
+        BinaryOp::Add => op::ADD,
+        BinaryOp::Sub => op::SUB,
+        BinaryOp::Mul => op::MUL,
+    }
+}
+
 /// Per-tensor scale and zero point of an int8 activation tensor, validated.
 fn per_tensor_int8(
     p: &Parsed<'_>,
@@ -1700,6 +1929,21 @@ fn check_scale(t: usize, s: f32) -> Result<(), ModelError> {
     Ok(())
 }
 
+/// A `fused_activation_function` the kernels take (`ActivationFunctionType` NONE, RELU,
+/// RELU_N1_TO_1, RELU6), or `None` for the others.
+#[inline(always)]
+fn fused_activation(code: i8) -> Option<FloatActivation> {
+    match code {
+        0 => Some(FloatActivation::None),
+        1 => Some(FloatActivation::Relu),
+        2 => Some(FloatActivation::ReluN1To1),
+        3 => Some(FloatActivation::Relu6),
+        _ => None,
+    }
+}
+
+const FUSED_ACTIVATION_REASON: &str = "fused activation is not NONE, RELU, RELU_N1_TO_1 or RELU6";
+
 /// Clamp bounds of a fused activation on an int8 output: `zp + round(f / scale)`.
 fn int8_activation_range(a: FloatActivation, scale: f32, zp: i32) -> (i32, i32) {
     let q = |f: f32| zp.saturating_add(round_half_away_f32(f / scale) as i32);
@@ -1761,16 +2005,8 @@ fn select_fc(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelError
     if weights_format != 0 {
         return Err(bad("weights_format SHUFFLED4x16INT8 is not supported"));
     }
-    let activation = match fused {
-        0 => FloatActivation::None,
-        1 => FloatActivation::Relu,
-        2 => FloatActivation::ReluN1To1,
-        3 => FloatActivation::Relu6,
-        _ => {
-            return Err(bad(
-                "fused activation is not NONE, RELU, RELU_N1_TO_1 or RELU6",
-            ))
-        }
+    let Some(activation) = fused_activation(fused) else {
+        return Err(bad(FUSED_ACTIVATION_REASON));
     };
     let wt = &p.tensors[w];
     if wt.rank != 2 {

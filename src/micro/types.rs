@@ -112,15 +112,18 @@ pub fn builtin_name(code: i32) -> &'static str {
 
 /// Builtin codes the interpreter runs.
 pub(crate) mod op {
+    pub const ADD: i32 = 0;
     pub const DEQUANTIZE: i32 = 6;
     pub const FULLY_CONNECTED: i32 = 9;
     pub const LOGISTIC: i32 = 14;
+    pub const MUL: i32 = 18;
     pub const RELU: i32 = 19;
     pub const RELU_N1_TO_1: i32 = 20;
     pub const RELU6: i32 = 21;
     pub const RESHAPE: i32 = 22;
     pub const TANH: i32 = 28;
     pub const CUSTOM: i32 = 32;
+    pub const SUB: i32 = 41;
     pub const QUANTIZE: i32 = 114;
 }
 

@@ -1,0 +1,361 @@
+//! Element-wise ADD, SUB and MUL of two tensors with NumPy broadcasting, float32 and int8, as
+//! TFLite's reference kernels compute them. In the MLPs this crate serves they come from
+//! Keras layers the converter does not fold into a FULLY_CONNECTED: `Normalization` and
+//! `Rescaling` on the input (a tensor and a constant of the same shape, or a scalar), and
+//! `Add`, `Subtract`, `Multiply` of two activations (residual and gated layers).
+
+use super::FloatActivation;
+use crate::micro::fixed_point::multiply_by_quantized_multiplier_double_rounding as mbqm;
+
+/// Which element-wise operator.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum BinaryOp {
+    /// `a + b`.
+    Add,
+    /// `a − b`.
+    Sub,
+    /// `a · b`.
+    Mul,
+}
+
+/// The most dimensions a broadcast spans (the interpreter's rank limit).
+pub const BROADCAST_RANK: usize = 6;
+
+/// How the elements of two operands meet in their output, NumPy's rule: shapes right-aligned,
+/// each operand's size 1 (repeated) or the output's in every dimension. A view of the three
+/// shapes (no stride tables: the loader's and the kernel's frames stay small); the usual
+/// cases (equal shapes, a scalar or single element) take a direct path.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Broadcast<'s> {
+    a: &'s [u32],
+    b: &'s [u32],
+    out: &'s [u32],
+}
+
+/// Size of dimension `d` (counted from the last, 0-based) of `shape`; 1 past its rank.
+#[inline(always)]
+fn from_last(shape: &[u32], d: usize) -> u32 {
+    if d < shape.len() {
+        shape[shape.len() - 1 - d]
+    } else {
+        1
+    }
+}
+
+impl<'s> Broadcast<'s> {
+    /// The broadcast of shapes `a` and `b` onto `out`, or `None` where they do not broadcast
+    /// to exactly `out` or a shape has more than [`BROADCAST_RANK`] dimensions.
+    pub fn new(a: &'s [u32], b: &'s [u32], out: &'s [u32]) -> Option<Broadcast<'s>> {
+        if a.len() > out.len() || b.len() > out.len() || out.len() > BROADCAST_RANK {
+            return None;
+        }
+        for d in 0..out.len() {
+            let (n, x, y) = (from_last(out, d), from_last(a, d), from_last(b, d));
+            if !(x == n || x == 1) || !(y == n || y == 1) || n != x.max(y) {
+                return None;
+            }
+        }
+        Some(Broadcast { a, b, out })
+    }
+
+    /// Calls `f(o, ia, ib)` for the first `n` output elements in order, with the indices of
+    /// the operands' elements that meet there.
+    #[inline(always)]
+    fn for_each(&self, n: usize, mut f: impl FnMut(usize, usize, usize)) {
+        let single = |s: &[u32]| s.iter().all(|&d| d == 1);
+        let full = |s: &[u32]| s.len() == self.out.len() && s == self.out;
+        match (full(self.a), full(self.b)) {
+            (true, true) => (0..n).for_each(|o| f(o, o, o)),
+            (true, false) if single(self.b) => (0..n).for_each(|o| f(o, o, 0)),
+            (false, true) if single(self.a) => (0..n).for_each(|o| f(o, 0, o)),
+            _ => {
+                for o in 0..n {
+                    // o's coordinates, last dimension first, onto each operand's row-major
+                    // index (a dimension of size 1 contributes nothing).
+                    let (mut rest, mut ia, mut ib, mut sa, mut sb) = (o, 0, 0, 1, 1);
+                    for d in 0..self.out.len() {
+                        let size = from_last(self.out, d).max(1) as usize;
+                        let k = rest % size;
+                        rest /= size;
+                        let (x, y) = (from_last(self.a, d) as usize, from_last(self.b, d) as usize);
+                        if x != 1 {
+                            ia += k * sa;
+                            sa *= x;
+                        }
+                        if y != 1 {
+                            ib += k * sb;
+                            sb *= y;
+                        }
+                    }
+                    f(o, ia, ib);
+                }
+            }
+        }
+    }
+}
+
+/// float32 `out = act(a op b)`, TFLite's `ActivationFunctionWithMinMax` around the
+/// operation. `a` and `b` are little-endian f32 bytes (in the arena or, for a constant, in
+/// place in the model: no alignment needed). Elements past the shorter operand read as 0;
+/// the loader guarantees the shapes agree with `broadcast`.
+pub fn binary_f32(
+    op: BinaryOp,
+    activation: FloatActivation,
+    a: &[u8],
+    b: &[u8],
+    out: &mut [f32],
+    broadcast: &Broadcast<'_>,
+) {
+    let read = |x: &[u8], i: usize| {
+        x.get(4 * i..4 * i + 4)
+            .map_or(0.0, |v| f32::from_le_bytes([v[0], v[1], v[2], v[3]]))
+    };
+    let n = out.len();
+    broadcast.for_each(n, |o, ia, ib| {
+        let (x, y) = (read(a, ia), read(b, ib));
+        let v = match op {
+            BinaryOp::Add => x + y,
+            BinaryOp::Sub => x - y,
+            BinaryOp::Mul => x * y,
+        };
+        if let Some(slot) = out.get_mut(o) {
+            *slot = activation.apply_bounded(v);
+        }
+    });
+}
+
+/// Parameters of an int8 ADD, SUB or MUL, computed once at load as TFLite's `Prepare` does.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Int8BinaryParams {
+    /// Which operator.
+    pub op: BinaryOp,
+    /// `−zp_a`.
+    pub a_offset: i16,
+    /// `−zp_b`.
+    pub b_offset: i16,
+    /// `zp_out`.
+    pub output_offset: i16,
+    /// Lower clamp (fused activation folded in).
+    pub min: i8,
+    /// Upper clamp.
+    pub max: i8,
+    /// ADD and SUB: the exponents of `a`'s and `b`'s multipliers; MUL: unused.
+    pub a_shift: i8,
+    /// See `a_shift`.
+    pub b_shift: i8,
+    /// The output multiplier's exponent.
+    pub output_shift: i8,
+    /// ADD and SUB: `s_a / (2·max(s_a, s_b))` as a Q31 multiplier; MUL: unused.
+    pub a_multiplier: i32,
+    /// ADD and SUB: `s_b / (2·max(s_a, s_b))`; MUL: unused.
+    pub b_multiplier: i32,
+    /// ADD and SUB: `2·max(s_a, s_b) / (2^20·s_out)`; MUL: `s_a·s_b / s_out`.
+    pub output_multiplier: i32,
+}
+
+impl Int8BinaryParams {
+    /// Offsets, shifts and multipliers of 0 and the int8 range as the clamp: to be filled in
+    /// from the tensors' quantization.
+    pub const fn unset(op: BinaryOp) -> Int8BinaryParams {
+        Int8BinaryParams {
+            op,
+            a_offset: 0,
+            b_offset: 0,
+            output_offset: 0,
+            min: -128,
+            max: 127,
+            a_shift: 0,
+            b_shift: 0,
+            output_shift: 0,
+            a_multiplier: 0,
+            b_multiplier: 0,
+            output_multiplier: 0,
+        }
+    }
+}
+
+/// ADD and SUB scale both inputs up by 2^20 before rescaling them to a common scale (int8).
+pub const INT8_ADD_LEFT_SHIFT: i32 = 20;
+
+/// int8 `out = clamp(…)` of TFLite's reference integer ADD, SUB and MUL, element by element
+/// with `broadcast`:
+/// - ADD/SUB: `v_x = MBQM((q_x − zp_x)·2^20, M_x, shift_x)` for each input, then
+///   `zp_out + MBQM(v_a ± v_b, M_out, shift_out)`;
+/// - MUL: `zp_out + MBQM((q_a − zp_a)·(q_b − zp_b), M_out, shift_out)`.
+///
+/// `MBQM` here is the double-rounding form (`RDBPOT(SRDHM(x, M), −shift)`): LiteRT's
+/// element-wise kernels round that way, where its FULLY_CONNECTED rounds once (measured:
+/// of every int8 pair of 300 random scale sets, the pairs where the two forms differ all
+/// come out as the double-rounding form, for ADD, SUB and MUL alike). Shifts are at most 30
+/// (`QuantizeMultiplier` saturates there); a positive one scales `x` with a wrapping
+/// multiply, as TFLite's `x * (1 << shift)` does on two's-complement hardware.
+///
+/// Elements past the shorter operand read as the zero point.
+pub fn binary_i8(
+    a: &[i8],
+    b: &[i8],
+    out: &mut [i8],
+    p: &Int8BinaryParams,
+    broadcast: &Broadcast<'_>,
+) {
+    let n = out.len();
+    let (za, zb) = (i32::from(p.a_offset), i32::from(p.b_offset));
+    let (oa, ob, oo) = (
+        i32::from(p.a_shift),
+        i32::from(p.b_shift),
+        i32::from(p.output_shift),
+    );
+    broadcast.for_each(n, |o, ia, ib| {
+        let x = a.get(ia).map_or(0, |&v| i32::from(v) + za);
+        let y = b.get(ib).map_or(0, |&v| i32::from(v) + zb);
+        let raw = match p.op {
+            BinaryOp::Mul => x * y,
+            op => {
+                let x = mbqm(x << INT8_ADD_LEFT_SHIFT, p.a_multiplier, oa);
+                let y = mbqm(y << INT8_ADD_LEFT_SHIFT, p.b_multiplier, ob);
+                if op == BinaryOp::Add {
+                    x.wrapping_add(y)
+                } else {
+                    x.wrapping_sub(y)
+                }
+            }
+        };
+        let v = i32::from(p.output_offset).saturating_add(mbqm(raw, p.output_multiplier, oo));
+        if let Some(slot) = out.get_mut(o) {
+            *slot = v.clamp(i32::from(p.min), i32::from(p.max)) as i8;
+        }
+    });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn pairs(a: &[u32], b: &[u32], out: &[u32]) -> Vec<(usize, usize)> {
+        let bc = Broadcast::new(a, b, out).unwrap();
+        let n = out.iter().product::<u32>() as usize;
+        let mut v = Vec::new();
+        bc.for_each(n, |o, ia, ib| {
+            assert_eq!(o, v.len());
+            v.push((ia, ib));
+        });
+        v
+    }
+
+    #[test]
+    fn broadcast_follows_numpy() {
+        // Same shape: element for element.
+        assert_eq!(pairs(&[1, 3], &[1, 3], &[1, 3]), [(0, 0), (1, 1), (2, 2)]);
+        // A scalar repeats.
+        assert_eq!(
+            pairs(&[2, 2], &[], &[2, 2]),
+            [(0, 0), (1, 0), (2, 0), (3, 0)]
+        );
+        // A row repeats down the rows, a column across the columns.
+        assert_eq!(
+            pairs(&[2, 3], &[3], &[2, 3]),
+            [(0, 0), (1, 1), (2, 2), (3, 0), (4, 1), (5, 2)]
+        );
+        assert_eq!(
+            pairs(&[2, 1], &[1, 3], &[2, 3]),
+            [(0, 0), (0, 1), (0, 2), (1, 0), (1, 1), (1, 2)]
+        );
+        // Against an index computed the long way for a rank-4 case.
+        let (a, b, out) = ([3u32, 1, 4, 1], [2u32, 1, 5], [3u32, 2, 4, 5]);
+        let got = pairs(&a, &b, &out);
+        let mut k = 0;
+        for i in 0..3 {
+            for j in 0..2 {
+                for l in 0..4 {
+                    for m in 0..5 {
+                        let ia = (i * 4 + l) as usize;
+                        let ib = (j * 5 + m) as usize;
+                        assert_eq!(got[k], (ia, ib), "at {i},{j},{l},{m}");
+                        k += 1;
+                        let _ = m;
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn broadcast_refuses_what_numpy_refuses() {
+        assert!(Broadcast::new(&[2, 3], &[2], &[2, 3]).is_none());
+        // The output must be the broadcast shape, not a larger one.
+        assert!(Broadcast::new(&[1, 3], &[1, 3], &[2, 3]).is_none());
+        assert!(Broadcast::new(&[1, 3], &[1, 3], &[3]).is_none());
+        assert!(Broadcast::new(&[1; 7], &[1], &[1; 7]).is_none());
+        assert!(Broadcast::new(&[2, 3], &[1, 1, 3], &[2, 3]).is_none());
+    }
+
+    #[test]
+    fn float_ops_and_clamps() {
+        let bytes = |v: &[f32]| v.iter().flat_map(|x| x.to_le_bytes()).collect::<Vec<u8>>();
+        let (a, b) = (bytes(&[1.0, -2.0, 3.5]), bytes(&[0.5]));
+        let bc = Broadcast::new(&[1, 3], &[1], &[1, 3]).unwrap();
+        let mut out = [0f32; 3];
+        binary_f32(BinaryOp::Add, FloatActivation::None, &a, &b, &mut out, &bc);
+        assert_eq!(out, [1.5, -1.5, 4.0]);
+        binary_f32(BinaryOp::Sub, FloatActivation::Relu, &a, &b, &mut out, &bc);
+        assert_eq!(out, [0.5, 0.0, 3.0]);
+        binary_f32(
+            BinaryOp::Mul,
+            FloatActivation::ReluN1To1,
+            &a,
+            &b,
+            &mut out,
+            &bc,
+        );
+        assert_eq!(out, [0.5, -1.0, 1.0]);
+        // TFLite's NONE clamps to ±FLT_MAX, so an overflow is the largest finite value.
+        let big = bytes(&[f32::MAX]);
+        let bc1 = Broadcast::new(&[1], &[1], &[1]).unwrap();
+        let mut one = [0f32; 1];
+        binary_f32(
+            BinaryOp::Add,
+            FloatActivation::None,
+            &big,
+            &big,
+            &mut one,
+            &bc1,
+        );
+        assert_eq!(one, [f32::MAX]);
+    }
+
+    #[test]
+    fn int8_add_and_mul_by_hand() {
+        // s_a = s_b = s_out = 0.5, zero points 0: ADD is q_a + q_b, saturating at the bounds.
+        // M_a = M_b = 0.5 (2^30, shift 0); M_out = 2·0.5 / (2^20·0.5) = 2^-19 (2^30, −18).
+        let p = Int8BinaryParams {
+            output_shift: -18,
+            a_multiplier: 1 << 30,
+            b_multiplier: 1 << 30,
+            output_multiplier: 1 << 30,
+            ..Int8BinaryParams::unset(BinaryOp::Add)
+        };
+        let bc = Broadcast::new(&[4], &[4], &[4]).unwrap();
+        let mut out = [0i8; 4];
+        binary_i8(&[1, -5, 100, -100], &[2, 3, 100, -100], &mut out, &p, &bc);
+        assert_eq!(out, [3, -2, 127, -128]);
+        let sub = Int8BinaryParams {
+            op: BinaryOp::Sub,
+            ..p
+        };
+        binary_i8(&[1, -5, 100, -100], &[2, 3, -100, 100], &mut out, &sub, &bc);
+        assert_eq!(out, [-1, -8, 127, -128]);
+        // MUL with s_a·s_b / s_out = 0.25 (2^30, shift −1), input zero points 1 and −2.
+        let mul = Int8BinaryParams {
+            op: BinaryOp::Mul,
+            a_offset: -1,
+            b_offset: 2,
+            output_shift: -1,
+            ..p
+        };
+        // (3 − 1)(6 + 2)/4 = 4; (−7)(−2 + 2) = 0; (9)(1 + 2)/4 = 6.75 → 7; (−11)(2)/4 = −5.5
+        // → −6: the double rounding takes halves away from zero (the single rounding of the
+        // FC would give −5).
+        binary_i8(&[3, -6, 10, -10], &[6, -2, 1, 0], &mut out, &mul, &bc);
+        assert_eq!(out, [4, 0, 7, -6]);
+    }
+}
