@@ -106,5 +106,12 @@ fn kernels_match_the_reference_loops_on_the_cortex_m4f() {
         arena >= MIN_ARENA_CASES,
         "only {arena} hybrid cases ran on arena offsets (expected ≥ {MIN_ARENA_CASES}): {line}"
     );
+    // Huge inputs and weights overflow some float sums: the kernels clamp those to
+    // ±FLT_MAX as TFLite's float FC does (checked above, bit for bit), so some must occur.
+    let overflows = number("fc_overflows");
+    assert!(
+        overflows > 0,
+        "no float FC sum overflowed, so the ±FLT_MAX clamp went unchecked: {line}"
+    );
     assert!(status.success(), "QEMU exited with {status} after: {line}");
 }

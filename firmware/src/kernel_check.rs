@@ -188,6 +188,25 @@ fn activate(act: FloatActivation, v: f32) -> f32 {
     }
 }
 
+/// The float FULLY_CONNECTED's clamp in TFLite's reference kernel: `CalculateActivationRange`
+/// gives NONE and RELU an upper bound of `FLT_MAX` (and NONE a lower one of `−FLT_MAX`), so
+/// an overflow to ±∞ comes out as ±`FLT_MAX`; NaN passes. (The hybrid kernel clamps as
+/// [`activate`] does, like TFLite's `ApplyActivationToVector`.)
+fn activate_fc(act: FloatActivation, v: f32) -> f32 {
+    let (lo, hi) = match act {
+        FloatActivation::None => (f32::MIN, f32::MAX),
+        FloatActivation::Relu => (0.0, f32::MAX),
+        FloatActivation::ReluN1To1 => (-1.0, 1.0),
+        FloatActivation::Relu6 => (0.0, 6.0),
+    };
+    let v = if v < lo { lo } else { v };
+    if v > hi {
+        hi
+    } else {
+        v
+    }
+}
+
 /// TFLite's `MultiplyByQuantizedMultiplier` (single rounding), in 64 bits, saturated.
 fn requantize_ref(x: i32, multiplier: i32, shift: i32) -> i32 {
     let total = 31 - shift;
@@ -260,6 +279,9 @@ struct Check {
     /// declined (as it must: below 4 × 4, a misaligned output, a row it does not quantize).
     arena_cases: u32,
     arena_declined: u32,
+    /// Float FC outputs whose reference sum overflowed (±∞ before the clamp), so that
+    /// the clamp to ±`FLT_MAX` decided them.
+    fc_overflows: u32,
 }
 
 impl Check {
@@ -393,7 +415,10 @@ fn float_case(
                 3 => half_to_f32(b.bias16[c]),
                 _ => 0.0,
             };
-            let want = activate(act, acc + bias);
+            let want = activate_fc(act, acc + bias);
+            if (acc + bias).is_infinite() && want.is_finite() {
+                check.fc_overflows += 1;
+            }
             let i = batch * rows + c;
             check.compare(&case, i, b.out[i].to_bits(), want.to_bits());
         }
@@ -1030,14 +1055,15 @@ fn report(out: &mut impl Write, check: &Check) -> fmt::Result {
     write!(
         out,
         "kernel-check cases={} mismatches={} stream_cases={} stream_refused={} fused_cases={} \
-         arena_cases={} arena_declined={}",
+         arena_cases={} arena_declined={} fc_overflows={}",
         check.cases,
         check.mismatches,
         check.stream_cases,
         check.stream_refused,
         check.fused_cases,
         check.arena_cases,
-        check.arena_declined
+        check.arena_declined,
+        check.fc_overflows
     )?;
     if let Some(m) = check.first {
         let c = m.case;
@@ -1087,6 +1113,7 @@ fn main() -> ! {
         fused_cases: 0,
         arena_cases: 0,
         arena_declined: 0,
+        fc_overflows: 0,
     };
     run(&mut check, &mut buffers);
     quantize_checks(&mut check, &mut buffers);

@@ -238,17 +238,43 @@ impl FloatActivation {
 }
 
 impl FloatActivation {
-    /// TFLite's `ActivationFunctionWithMinMax`, `min(max(x, lo), hi)`, with the bounds of
-    /// `CalculateActivationRange`: ±`FLT_MAX` where the activation has none, so an infinity
-    /// becomes the largest finite value; NaN passes through.
-    #[inline]
-    pub fn apply_bounded(self, x: f32) -> f32 {
-        let (lo, hi) = match self {
+    /// The bounds TFLite's `CalculateActivationRange` gives this activation where it is fused
+    /// into a float FULLY_CONNECTED, ADD, SUB or MUL: ±`FLT_MAX` where it has none.
+    #[inline(always)]
+    fn bounds(self) -> (f32, f32) {
+        match self {
             FloatActivation::None => (f32::MIN, f32::MAX),
             FloatActivation::Relu => (0.0, f32::MAX),
             FloatActivation::ReluN1To1 => (-1.0, 1.0),
             FloatActivation::Relu6 => (0.0, 6.0),
+        }
+    }
+
+    /// The float FULLY_CONNECTED's clamp, both bounds always ([`bounds`](Self::bounds)): an
+    /// overflow to ±∞ becomes ±`FLT_MAX` there, as in TFLite's reference kernel. (The
+    /// hybrid kernel applies [`clamp`](Self::clamp), as TFLite's `ApplyActivationToVector`
+    /// does: no bound where the activation has none.)
+    /// Flags as [`clamp`](Self::clamp)'s, plus bit 3 where `hi` is `FLT_MAX` (NONE, RELU):
+    /// the assembly then tests a group of four results for finiteness instead of comparing
+    /// each with `FLT_MAX` (only an overflow or NaN can pass it); the Rust loop compares
+    /// with both bounds always.
+    #[inline]
+    pub(crate) fn fc_clamp(self) -> (u32, f32, f32) {
+        let (lo, hi) = self.bounds();
+        let flags = match self {
+            FloatActivation::None => 8,
+            FloatActivation::Relu => 1 | 8,
+            FloatActivation::ReluN1To1 | FloatActivation::Relu6 => 3,
         };
+        (flags, lo, hi)
+    }
+
+    /// TFLite's `ActivationFunctionWithMinMax`, `min(max(x, lo), hi)`, with the bounds of
+    /// `CalculateActivationRange` ([`bounds`](Self::bounds)), so an infinity becomes the
+    /// largest finite value; NaN passes through.
+    #[inline]
+    pub fn apply_bounded(self, x: f32) -> f32 {
+        let (lo, hi) = self.bounds();
         if x < lo {
             lo
         } else if x > hi {
@@ -335,7 +361,7 @@ pub fn fully_connected_f32_layer(input: &[f32], output: &mut [f32], layer: &Floa
     if in_dim == 0 || out_dim == 0 {
         return;
     }
-    let clamp = activation.clamp();
+    let clamp = activation.fc_clamp();
     // Weights and bias in place in the model are aligned there (16-byte buffers, aligned
     // model): the assembly kernel on the Cortex-M4F. Any other placement takes the
     // byte-wise path, with the same sums.
@@ -1545,7 +1571,30 @@ mod tests {
         for (v, w) in x.iter().zip(w) {
             acc += v * w;
         }
-        act.apply(acc + bias)
+        act.apply_bounded(acc + bias)
+    }
+
+    /// TFLite's float FC clamps every result to `CalculateActivationRange`'s bounds: an
+    /// overflow is ±FLT_MAX for NONE and FLT_MAX for RELU (not ∞), a NaN passes.
+    #[test]
+    fn float_fc_overflow_is_clamped_to_flt_max() {
+        let m = f32::MAX;
+        // Rows: +∞, −∞, ∞ − ∞ = NaN, finite.
+        let w = [m, m, 0.0, -m, -m, 0.0, m, -m, 0.0, 1.0, 2.0, 3.0];
+        let x = [2.0f32, 2.0, 1.0];
+        let cases = [
+            (FloatActivation::None, [m, -m]),
+            (FloatActivation::Relu, [m, 0.0]),
+            (FloatActivation::Relu6, [6.0, 0.0]),
+            (FloatActivation::ReluN1To1, [1.0, -1.0]),
+        ];
+        for (act, [pos, neg]) in cases {
+            let mut y = [0f32; 4];
+            fully_connected_f32(&x, FloatData::Native(&w), None, &mut y, 3, 4, act);
+            assert_eq!([y[0], y[1]], [pos, neg], "{act:?}");
+            assert!(y[2].is_nan(), "{act:?}: {}", y[2]);
+            assert_eq!(y[3], act.apply_bounded(9.0), "{act:?}");
+        }
     }
 
     #[test]

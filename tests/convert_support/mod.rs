@@ -217,15 +217,16 @@ pub fn litert(bytes: &[u8], rows: &[Vec<f64>]) -> LiteRtRun {
             .as_array()
             .unwrap()
             .iter()
-            .map(|r| {
-                r.as_array()
-                    .unwrap()
-                    .iter()
-                    .map(|x| x.as_f64().unwrap())
-                    .collect()
-            })
+            .map(|r| r.as_array().unwrap().iter().map(output_value).collect())
             .collect(),
     }
+}
+
+/// One output value of run_tflite.py: a number, or "nan", "inf", "-inf" for the non-finite.
+fn output_value(x: &serde_json::Value) -> f64 {
+    x.as_f64()
+        .or_else(|| x.as_str().and_then(|s| s.parse().ok()))
+        .unwrap_or_else(|| panic!("not an output value: {x}"))
 }
 
 /// Runs many models in one LiteRT process (`run_tflite.py --batch`).
@@ -269,13 +270,7 @@ pub fn litert_batch(jobs: &[(Vec<u8>, Vec<Vec<f64>>)]) -> Vec<LiteRtRun> {
                 .as_array()
                 .unwrap()
                 .iter()
-                .map(|row| {
-                    row.as_array()
-                        .unwrap()
-                        .iter()
-                        .map(|x| x.as_f64().unwrap())
-                        .collect()
-                })
+                .map(|row| row.as_array().unwrap().iter().map(output_value).collect())
                 .collect(),
         })
         .collect()

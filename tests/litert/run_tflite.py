@@ -6,17 +6,27 @@ Usage: run_tflite.py MODEL.tflite < rows.json
   stdin:  a JSON array of input rows (each row flattened, raw tensor values: floats for a
           float32 input, integers for an int8 input), one inference per row.
   stdout: {"input_dtype", "output_dtype", "input_shape", "output_shape", "outputs": [[...], ...]}
-          with output values printed with repr() precision (float32 values round-trip).
+          with output values printed with repr() precision (float32 values round-trip); a NaN
+          or infinite output as the string "nan", "inf" or "-inf".
 With --batch, stdin is a JSON array of {"model": PATH, "rows": [...]} and stdout a JSON array
 of the results above, one per job (one interpreter start-up for many models).
 The reference op resolver (OpResolverType.BUILTIN_REF) is used so that results do not
 depend on XNNPACK or optimised kernels. Errors go to stderr with exit status 1.
 """
 import json
+import math
 import sys
 
 import numpy as np
 from ai_edge_litert.interpreter import Interpreter, OpResolverType
+
+
+def json_value(v):
+    """A number as JSON has it; a float NaN or infinity (which JSON lacks) as the string
+    "nan", "inf" or "-inf"."""
+    if isinstance(v, float) and not math.isfinite(v):
+        return "nan" if math.isnan(v) else ("inf" if v > 0 else "-inf")
+    return v
 
 
 def run(model_path, rows):
@@ -33,7 +43,7 @@ def run(model_path, rows):
         interp.set_tensor(inp["index"], x)
         interp.invoke()
         y = interp.get_tensor(out["index"]).reshape(-1)
-        outputs.append([v.item() for v in y])
+        outputs.append([json_value(v.item()) for v in y])
     return {
         "input_dtype": np.dtype(inp["dtype"]).name,
         "output_dtype": np.dtype(out["dtype"]).name,

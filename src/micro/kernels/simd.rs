@@ -665,7 +665,12 @@ struct FcF32 {
     /// 16 (8 for a float16 bias), or 0 to add the same four values (zeros) to every group.
     bias_step: usize,
     /// Bit 0: clamp below at `lo`; bit 1: clamp above at `hi`; bit 2 (float16 weights
-    /// only): the bias is float16.
+    /// only): the bias is float16; bit 3 (with bit 1 clear, `hi` = `FLT_MAX` and `lo` =
+    /// `−FLT_MAX` or 0): clamp to `[lo, hi]` where a result is not finite, tested once per
+    /// group (`|y0 + y1 + y2 + y3| ≤ FLT_MAX` only when all four are finite), so that an
+    /// overflow becomes `±FLT_MAX` as in TFLite's float FC for about 2 instructions a row
+    /// instead of 4; after a group that fails the test the rest of the layer takes both
+    /// exact clamps.
     clamp: u32,
     lo: f32,
     hi: f32,
@@ -676,8 +681,9 @@ struct FcF32 {
 /// from +0.0 in ascending input order (eight inputs per VLDM, then blocks of 4, 2 and 1),
 /// VMLA after VMLA, which rounds after the multiply and after the add (not fused), so each
 /// sum is bit for bit the reference `acc += x[d] · w[d]`; then `+ bias` (VADD) and the
-/// clamp `x < lo → lo`, then `x > hi → hi` (VCMP: a NaN compares false and passes), four
-/// stores. 39 instructions per 32 multiply-accumulates in the main loop.
+/// clamp `x < lo → lo`, then `x > hi → hi` (VCMP: a NaN compares false and passes; with
+/// clamp bit 3, only for a group that is not all finite), four stores. 39 instructions per
+/// 32 multiply-accumulates in the main loop.
 ///
 /// # Safety
 /// With `rows = 4 · groups + (clamp >> 8)`: `x` readable for `n ≥ 1` floats, `w` for
@@ -816,6 +822,7 @@ unsafe extern "C" fn fc4_f32_groups(a: *const FcF32) {
         "vadd.f32 s3, s3, s7",
         "tst lr, #1",
         "beq 7f",
+        "71:",
         "vcmp.f32 s0, s20",
         "vmrs APSR_nzcv, fpscr",
         "it mi",
@@ -834,7 +841,21 @@ unsafe extern "C" fn fc4_f32_groups(a: *const FcF32) {
         "vmovmi.f32 s3, s20",
         "7:",
         "tst lr, #2",
+        "bne 72f",
+        "tst lr, #8",
         "beq 8f",
+        "vadd.f32 s8, s0, s1",
+        "vadd.f32 s9, s2, s3",
+        "vadd.f32 s8, s8, s9",
+        "vabs.f32 s8, s8",
+        "vcmp.f32 s8, s21",
+        "vmrs APSR_nzcv, fpscr",
+        "bls 8f",
+        // Not all finite: both exact clamps, for this group and (bits 0 and 1 set
+        // from here on) the rest of the layer.
+        "orr lr, lr, #3",
+        "b 71b",
+        "72:",
         "vcmp.f32 s0, s21",
         "vmrs APSR_nzcv, fpscr",
         "it gt",
@@ -911,8 +932,12 @@ unsafe extern "C" fn fc4_f32_groups(a: *const FcF32) {
         "it mi",
         "vmovmi.f32 s0, s20",
         "17:",
-        "tst lr, #2",
+        "tst lr, #10",
         "beq 18f",
+        "vcmp.f32 s0, s20",
+        "vmrs APSR_nzcv, fpscr",
+        "it mi",
+        "vmovmi.f32 s0, s20",
         "vcmp.f32 s0, s21",
         "vmrs APSR_nzcv, fpscr",
         "it gt",
@@ -1128,6 +1153,7 @@ unsafe extern "C" fn fc4_f16_groups(a: *const FcF32) {
         "vadd.f32 s3, s3, s7",
         "tst lr, #1",
         "beq 8f",
+        "81:",
         "vcmp.f32 s0, s24",
         "vmrs APSR_nzcv, fpscr",
         "it mi",
@@ -1146,7 +1172,21 @@ unsafe extern "C" fn fc4_f16_groups(a: *const FcF32) {
         "vmovmi.f32 s3, s24",
         "8:",
         "tst lr, #2",
+        "bne 82f",
+        "tst lr, #8",
         "beq 9f",
+        "vadd.f32 s8, s0, s1",
+        "vadd.f32 s9, s2, s3",
+        "vadd.f32 s8, s8, s9",
+        "vabs.f32 s8, s8",
+        "vcmp.f32 s8, s25",
+        "vmrs APSR_nzcv, fpscr",
+        "bls 9f",
+        // Not all finite: both exact clamps, for this group and (bits 0 and 1 set
+        // from here on) the rest of the layer.
+        "orr lr, lr, #3",
+        "b 81b",
+        "82:",
         "vcmp.f32 s0, s25",
         "vmrs APSR_nzcv, fpscr",
         "it gt",
