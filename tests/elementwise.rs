@@ -291,6 +291,66 @@ fn int8_constant(shape: &[i32], scale: f32, zero_point: i64) -> Spec {
     s
 }
 
+/// One tensor as both operands (`x · x`, `x + x`, `x − x`), float32 and int8: the two reads
+/// of the same arena tensor, against LiteRT run live.
+#[test]
+fn the_same_tensor_as_both_operands_matches_litert() {
+    let mut cases = Vec::new();
+    for code in [ADD, SUB, MUL] {
+        for int8 in [false, true] {
+            let spec = |scale: f32, zp: i64| {
+                if int8 {
+                    i8_spec(&[1, 64], scale, zp)
+                } else {
+                    f32_spec(&[1, 64])
+                }
+            };
+            let out_scale = if code == MUL { 0.25 } else { 0.07 };
+            let bytes = model(
+                code,
+                Some(options(code, Act::None)),
+                [spec(0.05, 3), spec(0.05, 3), spec(out_scale, -5)],
+            );
+            // Operator inputs [0, 0]: tensor 1 is left unread.
+            let mut m = convert_support::read_owned(&bytes);
+            let sg = &mut m.subgraphs.as_mut().unwrap()[0];
+            sg.operators.as_mut().unwrap()[0].inputs = Some(vec![0, 0]);
+            cases.push((format!("{} int8={int8}", name(code)), write_owned(&m), int8));
+        }
+    }
+    let rows = |int8: bool| -> Vec<Vec<f64>> {
+        (0..4)
+            .map(|r| {
+                (0..64)
+                    .map(|k| {
+                        let v = (k * 37 + r * 11) % 256;
+                        if int8 {
+                            v as f64 - 128.0
+                        } else {
+                            (v as f64 - 128.0) / 16.0
+                        }
+                    })
+                    .collect()
+            })
+            .collect()
+    };
+    let jobs: Vec<(Vec<u8>, Vec<Vec<f64>>)> = cases
+        .iter()
+        .map(|(_, b, int8)| (b.clone(), rows(*int8)))
+        .collect();
+    let litert = litert_batch(&jobs);
+    for (((what, bytes, _), (_, rows)), want) in cases.iter().zip(&jobs).zip(litert) {
+        let got = micro_outputs(bytes, rows).unwrap_or_else(|e| panic!("{what}: {e}"));
+        let bits = |rows: &[Vec<f64>]| -> Vec<u32> {
+            rows.iter()
+                .flatten()
+                .map(|&v| (v as f32).to_bits())
+                .collect()
+        };
+        assert_eq!(bits(&got), bits(&want.outputs), "{what}");
+    }
+}
+
 fn refused(bytes: &[u8]) -> String {
     match Model::from_bytes(bytes) {
         Ok(_) => panic!(

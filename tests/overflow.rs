@@ -8,8 +8,8 @@
 //!
 //! Not compared: int8-weights (hybrid) files. Once a hybrid layer's input row holds ±∞ (an
 //! earlier layer overflowed), TFLite's row quantization divides by an infinite scale and
-//! casts NaN to int8, which C++ leaves undefined; LiteRT's result there is whatever its
-//! build does (NaN on the paper's network), ours a value of the same garbage.
+//! casts NaN to an integer, which C++ leaves undefined (`INT_MIN` on x86, where LiteRT runs
+//! here; 0 on the Cortex-M4's `VCVT`, which is what our kernels do).
 
 mod convert_support;
 
