@@ -6,7 +6,7 @@
 use std::path::{Path, PathBuf};
 
 use serde_json::Value;
-use tflite_rs::convert::{self, Activation, ConvertOptions, MlpModel, Quantize};
+use tflite_rs::convert::{self, Activation, ConvertOptions, DenseLayer, MlpModel, Quantize};
 use tflite_rs::keras::{self, KerasError, KerasFormat};
 use tflite_rs::micro::{Interpreter, Model};
 
@@ -21,6 +21,14 @@ struct Fixture {
     inputs: Vec<Vec<f32>>,
     outputs: Vec<Vec<f32>>,
     expect_error: Option<Value>,
+    /// The class of each layer, as Keras saved it.
+    classes: Vec<String>,
+}
+
+impl Fixture {
+    fn layers_of_class(&self, classes: &[&str]) -> bool {
+        self.classes.iter().any(|c| classes.contains(&c.as_str()))
+    }
 }
 
 fn json_rows(v: &Value) -> Vec<Vec<f32>> {
@@ -61,6 +69,12 @@ fn fixtures() -> Vec<Fixture> {
             inputs: json_rows(&v["inputs"]),
             outputs: json_rows(&v["outputs"]),
             expect_error: v.get("expect_error").cloned(),
+            classes: v["layers"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|l| l["class"].as_str().unwrap_or_default().to_string())
+                .collect(),
         });
     }
     assert!(
@@ -95,7 +109,13 @@ fn every_supported_fixture_predicts_what_keras_predicts() {
             };
             assert_eq!(imported.format, want_format, "{file}");
             let m = &imported.model;
-            assert!(m.input_scaler.is_none() && m.output_scaler.is_none());
+            // Scalers come only from Rescaling and Normalization layers.
+            let rescaled = fx.layers_of_class(&["Rescaling", "Normalization"]);
+            assert_eq!(
+                m.input_scaler.is_some() || m.output_scaler.is_some(),
+                rescaled,
+                "{file}"
+            );
             for (x, want) in fx.inputs.iter().zip(&fx.outputs) {
                 let got = m.try_predict(x).unwrap_or_else(|e| panic!("{file}: {e}"));
                 assert_eq!(got.len(), want.len(), "{file}");
@@ -396,12 +416,38 @@ fn typical_error(model: &MlpModel, mode: Quantize, steps: &[LayerSteps], x: &[f3
     var.into_iter().map(f64::sqrt).collect()
 }
 
+/// The network `convert` writes: the scalers folded into the first and last layers (its
+/// default), as a scaler-free model for the error bounds to walk on raw inputs.
+fn as_converted(model: &MlpModel) -> MlpModel {
+    let net = convert::fold(model, true);
+    let layers = net
+        .layers
+        .iter()
+        .map(|l| DenseLayer {
+            units: l.units,
+            activation: l.activation,
+            kernel: (0..l.fan_in)
+                .map(|i| (0..l.units).map(|u| l.weights[u * l.fan_in + i]).collect())
+                .collect(),
+            bias: l.bias.clone(),
+        })
+        .collect();
+    MlpModel {
+        inputs: model.inputs.clone(),
+        outputs: model.outputs.clone(),
+        layers,
+        input_scaler: None,
+        output_scaler: None,
+    }
+}
+
 #[test]
 fn import_convert_every_mode_and_run_in_micro_matches_keras() {
     let mut report = String::new();
     for fx in fixtures().iter().filter(|f| f.supported) {
         for file in &fx.files {
             let model = import(file).model;
+            let converted = as_converted(&model);
             for mode in [
                 Quantize::None,
                 Quantize::Float16,
@@ -419,8 +465,8 @@ fn import_convert_every_mode_and_run_in_micro_matches_keras() {
                 let outputs = run_micro(&tflite, &fx.inputs);
                 for ((x, want), got) in fx.inputs.iter().zip(&fx.outputs).zip(&outputs) {
                     assert_eq!(got.len(), want.len());
-                    let bound = error_bound(&model, mode, &st, x);
-                    let sigma = typical_error(&model, mode, &st, x);
+                    let bound = error_bound(&converted, mode, &st, x);
+                    let sigma = typical_error(&converted, mode, &st, x);
                     for (((g, w), b), sd) in got.iter().zip(want).zip(&bound).zip(&sigma) {
                         let err = f64::from((g - w).abs());
                         let float = 1e-5 * f64::from(w.abs().max(1.0));

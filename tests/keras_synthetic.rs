@@ -373,6 +373,42 @@ fn models_that_cannot_be_a_dense_chain_are_refused_with_the_layer_and_why() {
             &[],
         ),
     ));
+    // Rescaling and Normalization that do not make an input or output scaler.
+    let norm = |extra: Value| {
+        let mut c =
+            json!({"name": "norm", "axis": [-1], "mean": [0.0, 1.0], "variance": [1.0, 4.0]});
+        for (k, v) in extra.as_object().unwrap() {
+            c[k] = v.clone();
+        }
+        json!({"class_name": "Normalization", "config": c})
+    };
+    for (what, layer) in [
+        (
+            "Normalization with a negative variance",
+            norm(json!({"variance": [1.0, -4.0]})),
+        ),
+        (
+            "Normalization over the first axis",
+            norm(json!({"axis": [0]})),
+        ),
+        (
+            "Normalization with 3 means for 2 inputs",
+            norm(json!({"mean": [0.0, 1.0, 2.0], "variance": [1.0]})),
+        ),
+        (
+            "Rescaling by 0",
+            json!({"class_name": "Rescaling", "config": {"name": "rescale", "scale": 0.0, "offset": 1.0}}),
+        ),
+    ] {
+        cases.push((
+            what,
+            legacy_h5(
+                &seq(vec![layer, dense("d1", 2, "linear")]),
+                &["norm", "rescale", "d1"],
+                &ok_weights()[..1],
+            ),
+        ));
+    }
 
     let mut out = String::new();
     for (what, bytes) in cases {

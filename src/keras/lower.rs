@@ -2,15 +2,17 @@
 //!
 //! The chain is walked once with the shape of the value flowing through it: Dense layers take
 //! their weights, activation layers are fused into the Dense before them (where the two
-//! compose into one of the five activations), inference-time identities are dropped, and
-//! Flatten/Reshape only re-label the shape, which is exact because both keep row-major order.
+//! compose into one of the five activations), inference-time identities are dropped,
+//! Flatten/Reshape only re-label the shape, which is exact because both keep row-major order,
+//! and Rescaling/Normalization layers before the first Dense or after the last one compose into
+//! model.json's input and output scalers (per-value affine maps, exact up to f64 rounding).
 
 use serde_json::Value;
 
 use super::config::{kind, LayerSpec, ModelKind, Topology};
 use super::weights::Store;
 use super::KerasError;
-use crate::convert::{Activation, DenseLayer, MlpModel};
+use crate::convert::{Activation, DenseLayer, MlpModel, Scaler};
 
 /// The activation names the importer maps, as the messages list them.
 const SUPPORTED_ACTIVATIONS: &str = "linear, relu, relu6, tanh, sigmoid";
@@ -56,7 +58,7 @@ fn fmt_shape(shape: &[Option<usize>]) -> String {
 fn reason_for(layer: &LayerSpec) -> String {
     let c = layer.class.as_str();
     let hint = "this importer reads chains of InputLayer, Dense, Activation, ReLU, Dropout, \
-                Flatten and Reshape";
+                Flatten and Reshape, with Rescaling and Normalization on the inputs and outputs";
     if layer.custom {
         return format!("a custom layer class: not a Dense-family layer; {hint}");
     }
@@ -159,6 +161,188 @@ fn compose(inner: Activation, outer: Activation) -> Option<Activation> {
         (Sigmoid, Relu | Relu6) => Some(Sigmoid),
         _ => None,
     }
+}
+
+/// A map `x ↦ a·x + c` per value (f64), composed from Rescaling and Normalization layers on
+/// the model's inputs or outputs; a vector of one entry applies to every value.
+#[derive(Debug, Clone, PartialEq)]
+struct Affine {
+    a: Vec<f64>,
+    c: Vec<f64>,
+    /// The layers composed into it, in order: name and class.
+    from: Vec<(String, String)>,
+}
+
+impl Affine {
+    fn identity() -> Affine {
+        Affine {
+            a: vec![1.0],
+            c: vec![0.0],
+            from: Vec::new(),
+        }
+    }
+
+    /// `then ∘ self`: `x ↦ a2·(a·x + c) + c2`, element by element (one entry broadcasts);
+    /// `None` where the lengths differ and neither is 1.
+    fn then(&self, a2: &[f64], c2: &[f64]) -> Option<(Vec<f64>, Vec<f64>)> {
+        let n = [self.a.len(), a2.len(), c2.len()].into_iter().max()?;
+        let at = |v: &[f64], i: usize| -> Option<f64> {
+            match v.len() {
+                1 => Some(v[0]),
+                m if m == n => Some(v[i]),
+                _ => None,
+            }
+        };
+        let mut a = Vec::with_capacity(n);
+        let mut c = Vec::with_capacity(n);
+        for i in 0..n {
+            let (x, y, p, q) = (at(&self.a, i)?, at(&self.c, i)?, at(a2, i)?, at(c2, i)?);
+            a.push(p * x);
+            c.push(p * y + q);
+        }
+        Some((a, c))
+    }
+
+    /// The entries for `n` values.
+    fn expanded(&self, n: usize) -> Option<(Vec<f64>, Vec<f64>)> {
+        let grow = |v: &[f64]| match v.len() {
+            1 => Some(vec![v[0]; n]),
+            m if m == n => Some(v.to_vec()),
+            _ => None,
+        };
+        Some((grow(&self.a)?, grow(&self.c)?))
+    }
+}
+
+/// A number, or a list of numbers, of a layer's config (Rescaling's `scale` and `offset`,
+/// Normalization's `mean` and `variance`); `None` where the key is absent or null.
+fn numbers(t: &Topology, layer: &LayerSpec, key: &str) -> Result<Option<Vec<f64>>, KerasError> {
+    let bad = |what: &str| {
+        config_err(
+            t,
+            layer,
+            key,
+            format!("expected a number or a list of numbers, found {what}"),
+        )
+    };
+    let finite = |v: &Value| v.as_f64().filter(|x| x.is_finite());
+    match layer.config.get(key) {
+        None | Some(Value::Null) => Ok(None),
+        Some(v @ Value::Number(_)) => finite(v)
+            .map(|x| Some(vec![x]))
+            .ok_or_else(|| bad("a non-finite number")),
+        Some(Value::Array(items)) if !items.is_empty() => items
+            .iter()
+            .map(finite)
+            .collect::<Option<Vec<f64>>>()
+            .map(Some)
+            .ok_or_else(|| bad("a list with something other than finite numbers")),
+        Some(other) => Err(bad(kind(other))),
+    }
+}
+
+/// A Rescaling or Normalization layer as `x ↦ a·x + c` per value, as Keras computes it:
+/// Rescaling `x·scale + offset`; Normalization `(x − mean) / σ` with `σ = max(√variance,
+/// 1e-7)` (Keras's epsilon), or with `invert` `mean + x·σ`. The statistics are the config's
+/// (`mean=`, `variance=` given to the constructor) or, for an adapted layer, its weights.
+fn affine_of(
+    t: &Topology,
+    store: &Store,
+    layer: &LayerSpec,
+) -> Result<(Vec<f64>, Vec<f64>), KerasError> {
+    if layer.class == "Rescaling" {
+        let scale = numbers(t, layer, "scale")?.unwrap_or_else(|| vec![1.0]);
+        let offset = numbers(t, layer, "offset")?.unwrap_or_else(|| vec![0.0]);
+        if scale.contains(&0.0) {
+            return Err(unsupported(
+                layer,
+                "a scale of 0 maps every value to the offset: the inputs would be ignored",
+            ));
+        }
+        return Ok((scale, offset));
+    }
+    // Normalization: statistics along the last axis only (what a flat Dense input has).
+    let last_axis = match layer.config.get("axis") {
+        Some(Value::Number(n)) => n.as_i64() == Some(-1),
+        Some(Value::Array(a)) => a.len() == 1 && a[0].as_i64() == Some(-1),
+        _ => false,
+    };
+    let last_axis = last_axis
+        || matches!(layer.config.get("axis"), Some(Value::Array(a)) if a.len() == 1
+            && t.input_shape.as_ref().is_some_and(|s| s.len() == 1 && a[0].as_i64() == Some(1)));
+    if !last_axis {
+        return Err(unsupported(
+            layer,
+            format!(
+                "axis {}: only statistics along the last axis (axis=-1) are imported",
+                layer
+                    .config
+                    .get("axis")
+                    .map_or("(none)".into(), Value::to_string)
+            ),
+        ));
+    }
+    let invert = match layer.config.get("invert") {
+        None | Some(Value::Null) => false,
+        Some(Value::Bool(b)) => *b,
+        Some(other) => {
+            return Err(config_err(
+                t,
+                layer,
+                "invert",
+                format!("expected true or false, found {}", kind(other)),
+            ))
+        }
+    };
+    let (mean, variance, origin) =
+        match (numbers(t, layer, "mean")?, numbers(t, layer, "variance")?) {
+            (Some(m), Some(v)) => (m, v, format!("{}.config", layer.json_path)),
+            (None, None) => {
+                let [(m, mo), (v, _)] = store.normalization(layer)?;
+                let widen = |x: Vec<f32>| x.into_iter().map(f64::from).collect::<Vec<f64>>();
+                (widen(m), widen(v), mo)
+            }
+            _ => {
+                return Err(config_err(
+                    t,
+                    layer,
+                    "mean",
+                    "mean and variance must be given together",
+                ))
+            }
+        };
+    if mean.len() != variance.len() && mean.len() != 1 && variance.len() != 1 {
+        return Err(unsupported(
+            layer,
+            format!(
+                "{} means and {} variances ({origin})",
+                mean.len(),
+                variance.len()
+            ),
+        ));
+    }
+    if let Some(v) = variance.iter().find(|v| **v < 0.0) {
+        return Err(unsupported(
+            layer,
+            format!("variance {v} is negative ({origin})"),
+        ));
+    }
+    // Keras: `ops.maximum(ops.sqrt(variance), epsilon())`, epsilon 1e-7.
+    let sigma: Vec<f64> = variance.iter().map(|v| v.sqrt().max(1e-7)).collect();
+    let n = mean.len().max(sigma.len());
+    let at = |v: &[f64], i: usize| if v.len() == 1 { v[0] } else { v[i] };
+    let (mut a, mut c) = (Vec::with_capacity(n), Vec::with_capacity(n));
+    for i in 0..n {
+        let (m, s) = (at(&mean, i), at(&sigma, i));
+        if invert {
+            a.push(s);
+            c.push(m);
+        } else {
+            a.push(1.0 / s);
+            c.push(-m / s);
+        }
+    }
+    Ok((a, c))
 }
 
 fn number(t: &Topology, layer: &LayerSpec, key: &str, default: f64) -> Result<f64, KerasError> {
@@ -272,6 +456,9 @@ fn positive_int(t: &Topology, layer: &LayerSpec, key: &str) -> Result<usize, Ker
 pub(crate) fn lower(t: &Topology, store: &Store) -> Result<(MlpModel, Vec<String>), KerasError> {
     let mut notes = Vec::new();
     let mut layers: Vec<DenseLayer> = Vec::new();
+    // Rescaling/Normalization before the first Dense (the input scaler) and after the last
+    // one (the output scaler).
+    let (mut input_affine, mut output_affine) = (Affine::identity(), Affine::identity());
     let mut last_dense: Option<String> = None;
     // The value's shape without the batch axis; `None`: not declared (the first kernel says).
     let mut shape: Option<Vec<Option<usize>>> = t.input_shape.clone();
@@ -288,6 +475,16 @@ pub(crate) fn lower(t: &Topology, store: &Store) -> Result<(MlpModel, Vec<String
                 }
             }
             "Dense" => {
+                if let Some((after, _)) = output_affine.from.first() {
+                    return Err(unsupported(
+                        layer,
+                        format!(
+                            "it follows {after:?}, which rescales a Dense layer's output: \
+                             Rescaling and Normalization are imported on the model's inputs \
+                             and outputs only"
+                        ),
+                    ));
+                }
                 check_dense_dtype(layer)?;
                 let units = positive_int(t, layer, "units")?;
                 let activation = activation_of(t, layer, "activation")?;
@@ -383,6 +580,68 @@ pub(crate) fn lower(t: &Topology, store: &Store) -> Result<(MlpModel, Vec<String
                 });
                 last_dense = Some(layer.name.clone());
                 shape = Some(vec![Some(units)]);
+            }
+            "Rescaling" | "Normalization" => {
+                let (a2, c2) = affine_of(t, store, layer)?;
+                let width = match &shape {
+                    Some(s) if s.len() == 1 => s[0],
+                    Some(s) if a2.len() > 1 || c2.len() > 1 => {
+                        return Err(unsupported(
+                            layer,
+                            format!(
+                                "per-value statistics on an input of shape {}: put it after \
+                                 a Flatten",
+                                fmt_shape(s)
+                            ),
+                        ))
+                    }
+                    _ => None,
+                };
+                for v in [&a2, &c2] {
+                    if let (Some(n), m) = (width, v.len()) {
+                        if m != 1 && m != n {
+                            return Err(unsupported(
+                                layer,
+                                format!("{m} values for an input of {n}"),
+                            ));
+                        }
+                    }
+                }
+                let side = if layers.is_empty() {
+                    &mut input_affine
+                } else {
+                    &mut output_affine
+                };
+                let (a, c) = side.then(&a2, &c2).ok_or_else(|| {
+                    unsupported(
+                        layer,
+                        format!(
+                            "{} values do not match the {} of {:?} before it",
+                            a2.len().max(c2.len()),
+                            side.a.len(),
+                            side.from.last().map_or("", |(n, _)| n.as_str())
+                        ),
+                    )
+                })?;
+                side.a = a;
+                side.c = c;
+                side.from.push((layer.name.clone(), layer.class.clone()));
+                notes.push(format!(
+                    "{} {:?} folded into the {} scaler",
+                    layer.class,
+                    layer.name,
+                    if layers.is_empty() { "input" } else { "output" }
+                ));
+            }
+            "Activation" | "ReLU" if !output_affine.from.is_empty() => {
+                return Err(unsupported(
+                    layer,
+                    format!(
+                        "it follows {:?}, which rescales the last Dense layer's output: an \
+                         activation there is not imported",
+                        output_affine.from[0].0
+                    ),
+                ))
             }
             "Activation" | "ReLU" => {
                 let act = if layer.class == "ReLU" {
@@ -554,19 +813,75 @@ pub(crate) fn lower(t: &Topology, store: &Store) -> Result<(MlpModel, Vec<String
         );
     }
     let n_out = layers.last().map_or(0, |l| l.units);
+    // x' = a·x + c is model.json's (x − mean) / scale with scale = 1/a, mean = −c/a; the
+    // output's y = a·y' + c its y' · scale + mean.
+    let scaler = |affine: &Affine, n: usize, input: bool| -> Result<Option<Scaler>, KerasError> {
+        if affine.from.is_empty() {
+            return Ok(None);
+        }
+        let (layer, class) = affine.from[0].clone();
+        let (a, c) = affine.expanded(n).ok_or_else(|| KerasError::Unsupported {
+            layer: layer.clone(),
+            class: class.clone(),
+            reason: format!(
+                "{} values for {n} {}",
+                affine.a.len(),
+                if input { "inputs" } else { "outputs" }
+            ),
+        })?;
+        let (mean, scale): (Vec<f64>, Vec<f64>) = if input {
+            a.iter().zip(&c).map(|(a, c)| (-c / a, 1.0 / a)).unzip()
+        } else {
+            (c, a)
+        };
+        if mean.iter().chain(&scale).any(|v| !v.is_finite()) || scale.contains(&0.0) {
+            return Err(KerasError::Unsupported {
+                layer,
+                class,
+                reason: "the composed scaling is not finite and non-zero".into(),
+            });
+        }
+        Ok(Some(Scaler { mean, scale }))
+    };
+    let input_scaler = scaler(&input_affine, n_in, true)?;
+    let output_scaler = scaler(&output_affine, n_out, false)?;
     let model = MlpModel {
         inputs: (0..n_in).map(|i| format!("input{i}")).collect(),
         outputs: (0..n_out).map(|i| format!("output{i}")).collect(),
         layers,
-        input_scaler: None,
-        output_scaler: None,
+        input_scaler,
+        output_scaler,
     };
     Ok((model, notes))
 }
 
 #[cfg(test)]
 mod tests {
-    use super::compose;
+    use super::{compose, Affine};
+
+    #[test]
+    fn affine_maps_compose_in_order_and_broadcast_single_entries() {
+        // Rescaling(0.5, offset 0.25), then (x − m)/σ with m = (1, 2), σ = (2, 4).
+        let mut f = Affine::identity();
+        (f.a, f.c) = f.then(&[0.5], &[0.25]).unwrap();
+        (f.a, f.c) = f.then(&[0.5, 0.25], &[-0.5, -0.5]).unwrap();
+        for x in [-3.0f64, 0.0, 1.5, 10.0] {
+            let want = [
+                ((x * 0.5 + 0.25) - 1.0) / 2.0,
+                ((x * 0.5 + 0.25) - 2.0) / 4.0,
+            ];
+            let (a, c) = f.expanded(2).unwrap();
+            for k in 0..2 {
+                assert!((a[k] * x + c[k] - want[k]).abs() < 1e-15, "{x} {k}");
+            }
+        }
+        assert!(f.then(&[1.0, 2.0, 3.0], &[0.0]).is_none());
+        assert!(f.expanded(3).is_none());
+        assert_eq!(
+            Affine::identity().expanded(3).unwrap(),
+            (vec![1.0; 3], vec![0.0; 3])
+        );
+    }
     use crate::convert::Activation::{self, *};
 
     #[test]

@@ -157,6 +157,52 @@ impl Store {
         }
     }
 
+    /// An adapted Normalization layer's mean and variance vectors with their HDF5 paths:
+    /// Keras 3's `vars/0` and `vars/1` (`vars/2` is the sample count), the legacy layout's
+    /// weights named `mean` and `variance`.
+    pub(crate) fn normalization(
+        &self,
+        layer: &LayerSpec,
+    ) -> Result<[(Vec<f32>, String); 2], KerasError> {
+        match self {
+            Store::Legacy { file, root } => {
+                let (group, obj, names) = legacy_group(file, root, layer)?;
+                let read = |want: &str| {
+                    let name = names.iter().find(|n| leaf(n) == want).ok_or_else(|| {
+                        weights_err(
+                            layer,
+                            &obj,
+                            format!("no weight named {want} among [{}]", names.join(", ")),
+                        )
+                    })?;
+                    let object = format!("{obj}/{name}");
+                    let ds = group.dataset(name).map_err(|e| {
+                        weights_err(layer, &object, format!("listed in weight_names but {e}"))
+                    })?;
+                    read_float(&ds, LEGACY_FILE, &object, layer, 1).map(|(v, _)| (v, object))
+                };
+                Ok([read("mean")?, read("variance")?])
+            }
+            Store::Keras3 { file, .. } => {
+                let group = self
+                    .keras3_group_of(layer)
+                    .unwrap_or_else(|| layer.keras3_path.clone());
+                let obj = format!("/{group}/vars");
+                let vars = file.group(&format!("{group}/vars")).map_err(|e| {
+                    weights_err(layer, &obj, format!("no variables for this layer ({e})"))
+                })?;
+                let read = |name: &str| {
+                    let object = format!("{obj}/{name}");
+                    let ds = vars
+                        .dataset(name)
+                        .map_err(|e| weights_err(layer, &object, e.to_string()))?;
+                    read_float(&ds, ARCHIVE_WEIGHTS, &object, layer, 1).map(|(v, _)| (v, object))
+                };
+                Ok([read("0")?, read("1")?])
+            }
+        }
+    }
+
     /// A Dense layer's kernel and (optional) bias, checked to be float matrices/vectors.
     pub(crate) fn dense(&self, layer: &LayerSpec) -> Result<DenseWeights, KerasError> {
         match self {
@@ -171,11 +217,13 @@ impl Store {
     }
 }
 
-fn legacy_dense(
+/// A legacy layer group, its path for messages and the names its `weight_names` attribute
+/// lists (or `weight_names0`, `weight_names1`, ... when split).
+fn legacy_group(
     file: &hdf5_pure::File,
     root: &str,
     layer: &LayerSpec,
-) -> Result<DenseWeights, KerasError> {
+) -> Result<(hdf5_pure::Group, String, Vec<String>), KerasError> {
     let gpath = if root.is_empty() {
         layer.name.clone()
     } else {
@@ -214,12 +262,24 @@ fn legacy_dense(
             all
         }
     };
+    Ok((group, obj, names))
+}
+
+/// The last component of a legacy weight name without its `:0` suffix (`dense_1/kernel:0` →
+/// `kernel`).
+fn leaf(n: &str) -> String {
+    let last = n.rsplit('/').next().unwrap_or(n);
+    last.split(':').next().unwrap_or(last).to_string()
+}
+
+fn legacy_dense(
+    file: &hdf5_pure::File,
+    root: &str,
+    layer: &LayerSpec,
+) -> Result<DenseWeights, KerasError> {
+    let (group, obj, names) = legacy_group(file, root, layer)?;
     // Keras names them `.../kernel:0`, `.../bias:0` (Keras 1: `dense_1_W`, `dense_1_b`, in
     // that order); anything else is not a plain Dense.
-    let leaf = |n: &str| -> String {
-        let last = n.rsplit('/').next().unwrap_or(n);
-        last.split(':').next().unwrap_or(last).to_string()
-    };
     let (mut kernel, mut bias) = (None, None);
     for n in &names {
         match leaf(n).as_str() {
