@@ -269,12 +269,6 @@ fn float32_broadcasts_match_litert() {
     let mut saturated = 0;
     for (((what, bytes, _), (_, rows)), want) in cases.iter().zip(&jobs).zip(litert) {
         let got = micro_outputs(bytes, rows).unwrap_or_else(|e| panic!("{what}: {e}"));
-        let bits = |rows: &[Vec<f64>]| -> Vec<u32> {
-            rows.iter()
-                .flatten()
-                .map(|&v| (v as f32).to_bits())
-                .collect()
-        };
         assert_eq!(bits(&got), bits(&want.outputs), "{what}");
         saturated += got
             .iter()
@@ -283,6 +277,14 @@ fn float32_broadcasts_match_litert() {
             .count();
     }
     assert!(saturated > 0, "no overflow reached ±FLT_MAX");
+}
+
+/// Every value of `rows` as the bits of its f32 (outputs compare bit for bit).
+fn bits(rows: &[Vec<f64>]) -> Vec<u32> {
+    rows.iter()
+        .flatten()
+        .map(|&v| (v as f32).to_bits())
+        .collect()
 }
 
 fn int8_constant(shape: &[i32], scale: f32, zero_point: i64) -> Spec {
@@ -341,12 +343,6 @@ fn the_same_tensor_as_both_operands_matches_litert() {
     let litert = litert_batch(&jobs);
     for (((what, bytes, _), (_, rows)), want) in cases.iter().zip(&jobs).zip(litert) {
         let got = micro_outputs(bytes, rows).unwrap_or_else(|e| panic!("{what}: {e}"));
-        let bits = |rows: &[Vec<f64>]| -> Vec<u32> {
-            rows.iter()
-                .flatten()
-                .map(|&v| (v as f32).to_bits())
-                .collect()
-        };
         assert_eq!(bits(&got), bits(&want.outputs), "{what}");
     }
 }

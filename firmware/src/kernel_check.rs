@@ -180,6 +180,11 @@ fn activate(act: FloatActivation, v: f32) -> f32 {
         FloatActivation::ReluN1To1 => (-1.0, 1.0),
         FloatActivation::Relu6 => (0.0, 6.0),
     };
+    clamp_ref(v, lo, hi)
+}
+
+/// Lower bound first, then upper, by compares (a NaN passes).
+fn clamp_ref(v: f32, lo: f32, hi: f32) -> f32 {
     let v = if v < lo { lo } else { v };
     if v > hi {
         hi
@@ -199,12 +204,7 @@ fn activate_fc(act: FloatActivation, v: f32) -> f32 {
         FloatActivation::ReluN1To1 => (-1.0, 1.0),
         FloatActivation::Relu6 => (0.0, 6.0),
     };
-    let v = if v < lo { lo } else { v };
-    if v > hi {
-        hi
-    } else {
-        v
-    }
+    clamp_ref(v, lo, hi)
 }
 
 /// TFLite's `MultiplyByQuantizedMultiplier` (single rounding), in 64 bits, saturated.

@@ -227,17 +227,9 @@ impl FloatActivation {
             FloatActivation::ReluN1To1 => (-1.0, 1.0),
             FloatActivation::Relu6 => (0.0, 6.0),
         };
-        if x < lo {
-            lo
-        } else if x > hi {
-            hi
-        } else {
-            x
-        }
+        clamp_between(x, lo, hi)
     }
-}
 
-impl FloatActivation {
     /// The bounds TFLite's `CalculateActivationRange` gives this activation where it is fused
     /// into a float FULLY_CONNECTED, ADD, SUB or MUL: ±`FLT_MAX` where it has none.
     #[inline(always)]
@@ -254,10 +246,11 @@ impl FloatActivation {
     /// overflow to ±∞ becomes ±`FLT_MAX` there, as in TFLite's reference kernel. (The
     /// hybrid kernel applies [`clamp`](Self::clamp), as TFLite's `ApplyActivationToVector`
     /// does: no bound where the activation has none.)
-    /// Flags as [`clamp`](Self::clamp)'s, plus bit 3 where `hi` is `FLT_MAX` (NONE, RELU):
-    /// the assembly then tests a group of four results for finiteness instead of comparing
-    /// each with `FLT_MAX` (only an overflow or NaN can pass it); the Rust loop compares
-    /// with both bounds always.
+    ///
+    /// Flags as [`clamp`](Self::clamp)'s, but where `hi` is `FLT_MAX` (NONE, RELU) bit 3
+    /// instead of bit 1: the assembly then tests a group of four results for finiteness
+    /// instead of comparing each with `FLT_MAX` (only an overflow or NaN can pass it); the
+    /// Rust loop compares with both bounds always.
     #[inline]
     pub(crate) fn fc_clamp(self) -> (u32, f32, f32) {
         let (lo, hi) = self.bounds();
@@ -275,13 +268,19 @@ impl FloatActivation {
     #[inline]
     pub fn apply_bounded(self, x: f32) -> f32 {
         let (lo, hi) = self.bounds();
-        if x < lo {
-            lo
-        } else if x > hi {
-            hi
-        } else {
-            x
-        }
+        clamp_between(x, lo, hi)
+    }
+}
+
+/// `x < lo → lo`, then `x > hi → hi`: compares, so a NaN passes (TFLite's min/max clamp).
+#[inline(always)]
+fn clamp_between(x: f32, lo: f32, hi: f32) -> f32 {
+    if x < lo {
+        lo
+    } else if x > hi {
+        hi
+    } else {
+        x
     }
 }
 
