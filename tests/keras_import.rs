@@ -25,9 +25,24 @@ struct Fixture {
     classes: Vec<String>,
 }
 
+/// The layers that are per-value affine maps, which the importer folds.
+const AFFINE: [&str; 3] = ["Rescaling", "Normalization", "BatchNormalization"];
+
 impl Fixture {
-    fn layers_of_class(&self, classes: &[&str]) -> bool {
-        self.classes.iter().any(|c| classes.contains(&c.as_str()))
+    /// Whether an affine layer comes before the first Dense or after the last one: the
+    /// layers that become model.json's input and output scalers (those between Dense layers
+    /// are folded into weights).
+    fn affine_at_an_end(&self) -> bool {
+        let dense: Vec<usize> = (0..self.classes.len())
+            .filter(|&i| self.classes[i] == "Dense")
+            .collect();
+        let (Some(&first), Some(&last)) = (dense.first(), dense.last()) else {
+            return false;
+        };
+        self.classes
+            .iter()
+            .enumerate()
+            .any(|(i, c)| AFFINE.contains(&c.as_str()) && (i < first || i > last))
     }
 }
 
@@ -109,8 +124,8 @@ fn every_supported_fixture_predicts_what_keras_predicts() {
             };
             assert_eq!(imported.format, want_format, "{file}");
             let m = &imported.model;
-            // Scalers come only from Rescaling and Normalization layers.
-            let rescaled = fx.layers_of_class(&["Rescaling", "Normalization"]);
+            // Scalers come only from affine layers before the first or after the last Dense.
+            let rescaled = fx.affine_at_an_end();
             assert_eq!(
                 m.input_scaler.is_some() || m.output_scaler.is_some(),
                 rescaled,

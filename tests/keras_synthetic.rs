@@ -16,9 +16,21 @@ struct W<'a> {
     bias: Option<Vec<f32>>,
 }
 
+/// A non-Dense layer's stored vectors (a BatchNormalization's `gamma`, `beta`,
+/// `moving_mean`, `moving_variance`), by name, in the order Keras 2 lists them.
+struct V<'a> {
+    layer: &'a str,
+    vectors: Vec<(&'a str, Vec<f32>)>,
+}
+
 /// A Keras 2.x whole-model HDF5 file: `model_config`, `/model_weights` with `layer_names`,
 /// each layer group listing its `weight_names` as fixed-length strings.
 fn legacy_h5(config: &Value, layer_names: &[&str], weights: &[W]) -> Vec<u8> {
+    legacy_h5_with(config, layer_names, weights, &[])
+}
+
+/// [`legacy_h5`] with vector weights for other layers too.
+fn legacy_h5_with(config: &Value, layer_names: &[&str], weights: &[W], vectors: &[V]) -> Vec<u8> {
     let mut fb = FileBuilder::new();
     fb.set_attr("model_config", AttrValue::AsciiString(config.to_string()));
     fb.set_attr("keras_version", AttrValue::AsciiString("2.2.4".into()));
@@ -45,6 +57,16 @@ fn legacy_h5(config: &Value, layer_names: &[&str], weights: &[W]) -> Vec<u8> {
             if let Some(b) = &w.bias {
                 inner.create_dataset("bias:0").with_f32_data(b);
                 names.push(format!("{name}/bias:0"));
+            }
+            g.add_group(inner.finish());
+        }
+        if let Some(v) = vectors.iter().find(|v| v.layer == *name) {
+            let mut inner = g.create_group(name);
+            for (leaf, data) in &v.vectors {
+                inner
+                    .create_dataset(&format!("{leaf}:0"))
+                    .with_f32_data(data);
+                names.push(format!("{name}/{leaf}:0"));
             }
             g.add_group(inner.finish());
         }
@@ -161,6 +183,112 @@ fn keras2_functional_with_relu_layers_imports_and_computes_by_hand() {
     ReLU "re_lu_1" (relu6) fused into Dense "d1", which now applies relu6
     Dropout "drop" dropped: the identity at inference
     ReLU "re_lu_2" (relu) fused into Dense "d2", which now applies relu
+    "#);
+}
+
+/// A Keras 2 BatchNormalization config (`axis` as Keras 2 saves it after build: `[1]`).
+fn batch_norm(name: &str, extra: Value) -> Value {
+    let mut c = json!({"name": name, "axis": [1], "momentum": 0.99, "epsilon": 0.001,
+                       "center": true, "scale": true});
+    for (k, v) in extra.as_object().unwrap() {
+        c[k] = v.clone();
+    }
+    json!({"class_name": "BatchNormalization", "config": c})
+}
+
+#[test]
+fn keras2_batch_normalization_folds_into_the_dense_layers_and_computes_by_hand() {
+    // x (2) → d1 linear → bn1 → ReLU → d2 linear → bn2 (no gamma, ε 0.25): out (2). bn1
+    // folds into d1's outputs (a ReLU follows), bn2 becomes the output scaler.
+    let config = sequential(vec![
+        input_layer("in", &[Some(2)]),
+        dense("d1", 2, "linear"),
+        batch_norm("bn1", json!({})),
+        json!({"class_name": "Activation", "config": {"name": "act", "activation": "relu"}}),
+        dense("d2", 2, "linear"),
+        batch_norm("bn2", json!({"scale": false, "epsilon": 0.25, "axis": -1})),
+    ]);
+    let (gamma, beta, mean, var) = (
+        [2.0f32, -0.5],
+        [0.25f32, 1.0],
+        [1.0f32, -2.0],
+        [3.999f32, 0.249],
+    );
+    let bytes = legacy_h5_with(
+        &config,
+        &["d1", "bn1", "act", "d2", "bn2"],
+        &[
+            W {
+                layer: "d1",
+                kernel: w2x2(),
+                bias: Some(vec![0.5, 0.0]),
+            },
+            W {
+                layer: "d2",
+                kernel: vec![vec![1.0, 0.0], vec![-1.0, 1.0]],
+                bias: Some(vec![0.0, 0.5]),
+            },
+        ],
+        &[
+            V {
+                layer: "bn1",
+                vectors: vec![
+                    ("gamma", gamma.to_vec()),
+                    ("beta", beta.to_vec()),
+                    ("moving_mean", mean.to_vec()),
+                    ("moving_variance", var.to_vec()),
+                ],
+            },
+            V {
+                layer: "bn2",
+                vectors: vec![
+                    ("beta", vec![-1.0, 2.0]),
+                    ("moving_mean", vec![0.5, 0.0]),
+                    ("moving_variance", vec![0.75, 3.75]),
+                ],
+            },
+        ],
+    );
+    let imported = keras::import_bytes(bytes).unwrap();
+    let m = &imported.model;
+    assert_eq!(
+        m.layers.iter().map(|l| l.activation).collect::<Vec<_>>(),
+        [Activation::Relu, Activation::Linear]
+    );
+    assert!(m.input_scaler.is_none() && m.output_scaler.is_some());
+    let by_hand = |x: [f64; 2]| -> [f64; 2] {
+        // d1: kernel [inputs][units] = [[1, -2], [0.5, 4]], bias (0.5, 0)
+        let d1 = [x[0] + 0.5 * x[1] + 0.5, -2.0 * x[0] + 4.0 * x[1]];
+        let bn1: Vec<f64> = (0..2)
+            .map(|j| {
+                let a = f64::from(gamma[j]) / (f64::from(var[j]) + 0.001).sqrt();
+                (a * (d1[j] - f64::from(mean[j])) + f64::from(beta[j])).max(0.0)
+            })
+            .collect();
+        // d2: [[1, 0], [-1, 1]], bias (0, 0.5); bn2: (y − mean) / √(var + 0.25) + beta
+        let d2 = [bn1[0] - bn1[1], bn1[1] + 0.5];
+        [(d2[0] - 0.5) / 1.0 - 1.0, d2[1] / 2.0 + 2.0]
+    };
+    for x in [
+        [0.0f32, 0.0],
+        [1.0, 0.5],
+        [-2.0, 3.0],
+        [4.0, -1.0],
+        [0.3, 0.7],
+    ] {
+        let want = by_hand([f64::from(x[0]), f64::from(x[1])]);
+        let got = m.predict(&x);
+        for (g, w) in got.iter().zip(want) {
+            assert!(
+                (f64::from(*g) - w).abs() <= 1e-6 * w.abs().max(1.0),
+                "{x:?}: {g} vs {w}"
+            );
+        }
+    }
+    insta::assert_snapshot!(imported.notes.join("\n"), @r#"
+    BatchNormalization "bn1" folded into the weights of Dense "d1" (on its outputs)
+    Activation "act" (relu) fused into Dense "d1", which now applies relu
+    BatchNormalization "bn2" folded into the output scaler
     "#);
 }
 
@@ -409,6 +537,89 @@ fn models_that_cannot_be_a_dense_chain_are_refused_with_the_layer_and_why() {
             ),
         ));
     }
+
+    // BatchNormalization that cannot fold, or whose weights do not fit its config.
+    let bn_vectors = |vectors: Vec<(&'static str, Vec<f32>)>| V {
+        layer: "bn",
+        vectors,
+    };
+    let full = || {
+        vec![
+            ("gamma", vec![1.0, 2.0]),
+            ("beta", vec![0.0, 0.5]),
+            ("moving_mean", vec![0.0, 1.0]),
+            ("moving_variance", vec![1.0, 4.0]),
+        ]
+    };
+    for (what, layer, vectors) in [
+        (
+            "BatchNormalization with a variance below -epsilon",
+            batch_norm("bn", json!({})),
+            bn_vectors(vec![
+                ("gamma", vec![1.0, 2.0]),
+                ("beta", vec![0.0, 0.5]),
+                ("moving_mean", vec![0.0, 1.0]),
+                ("moving_variance", vec![1.0, -0.5]),
+            ]),
+        ),
+        (
+            "BatchNormalization over the first axis",
+            batch_norm("bn", json!({"axis": [0]})),
+            bn_vectors(full()),
+        ),
+        (
+            "BatchNormalization with scale but no gamma stored",
+            batch_norm("bn", json!({})),
+            bn_vectors(full().into_iter().skip(1).collect()),
+        ),
+        (
+            "BatchNormalization with 3 means for 2 values",
+            batch_norm("bn", json!({})),
+            bn_vectors(vec![
+                ("gamma", vec![1.0, 2.0]),
+                ("beta", vec![0.0, 0.5]),
+                ("moving_mean", vec![0.0, 1.0, 2.0]),
+                ("moving_variance", vec![1.0, 4.0]),
+            ]),
+        ),
+        (
+            "BatchNormalization with a virtual batch size",
+            batch_norm("bn", json!({"virtual_batch_size": 8})),
+            bn_vectors(full()),
+        ),
+    ] {
+        cases.push((
+            what,
+            legacy_h5_with(
+                &seq(vec![
+                    dense("d1", 2, "relu"),
+                    layer,
+                    dense("d2", 2, "linear"),
+                ]),
+                &["d1", "bn", "d2"],
+                &ok_weights(),
+                &[vectors],
+            ),
+        ));
+    }
+    cases.push((
+        "BatchNormalization whose fold overflows float32",
+        legacy_h5_with(
+            &seq(vec![
+                dense("d1", 2, "relu"),
+                batch_norm("bn", json!({"epsilon": 0.0})),
+                dense("d2", 2, "linear"),
+            ]),
+            &["d1", "bn", "d2"],
+            &ok_weights(),
+            &[bn_vectors(vec![
+                ("gamma", vec![1e30, 2.0]),
+                ("beta", vec![0.0, 0.5]),
+                ("moving_mean", vec![0.0, 1.0]),
+                ("moving_variance", vec![1e-30, 4.0]),
+            ])],
+        ),
+    ));
 
     let mut out = String::new();
     for (what, bytes) in cases {

@@ -4,8 +4,10 @@
 //! their weights, activation layers are fused into the Dense before them (where the two
 //! compose into one of the five activations), inference-time identities are dropped,
 //! Flatten/Reshape only re-label the shape, which is exact because both keep row-major order,
-//! and Rescaling/Normalization layers before the first Dense or after the last one compose into
-//! model.json's input and output scalers (per-value affine maps, exact up to f64 rounding).
+//! and Rescaling, Normalization and BatchNormalization layers (per-value affine maps) compose:
+//! before the first Dense or after the last one into model.json's input and output scalers
+//! (exact up to f64 rounding), between Dense layers into a Dense's weights (on the next
+//! Dense's inputs, or on the outputs of a linear Dense that an activation follows).
 
 use serde_json::Value;
 
@@ -58,7 +60,7 @@ fn fmt_shape(shape: &[Option<usize>]) -> String {
 fn reason_for(layer: &LayerSpec) -> String {
     let c = layer.class.as_str();
     let hint = "this importer reads chains of InputLayer, Dense, Activation, ReLU, Dropout, \
-                Flatten and Reshape, with Rescaling and Normalization on the inputs and outputs";
+                Flatten, Reshape, Rescaling, Normalization and BatchNormalization";
     if layer.custom {
         return format!("a custom layer class: not a Dense-family layer; {hint}");
     }
@@ -72,8 +74,8 @@ fn reason_for(layer: &LayerSpec) -> String {
         return "recurrent layer: not a Dense-family layer".into();
     }
     if c.ends_with("Normalization") {
-        return "not a Dense-family layer (a normalisation; fold it into the neighbouring Dense \
-                weights before saving to import the model)"
+        return "a normalisation by each sample's own statistics: not a fixed per-value map that \
+                folds into a Dense (Normalization and BatchNormalization are imported)"
             .into();
     }
     if [
@@ -212,6 +214,87 @@ impl Affine {
         };
         Some((grow(&self.a)?, grow(&self.c)?))
     }
+
+    /// The layers composed into it, for notes and messages: `BatchNormalization "bn"`, ...
+    fn names(&self) -> String {
+        let names: Vec<String> = self
+            .from
+            .iter()
+            .map(|(name, class)| format!("{class} {name:?}"))
+            .collect();
+        names.join(" and ")
+    }
+}
+
+/// Which side of a Dense layer an affine map is folded into.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Side {
+    /// `W·(a·x + c) + b = (W·diag a)·x + (W·c + b)`: a map between a Dense's activation and
+    /// the next Dense.
+    Inputs,
+    /// `a·(W·x + b) + c = (diag a·W)·x + (a·b + c)`: a map after a linear Dense, before an
+    /// activation.
+    Outputs,
+}
+
+/// Folds `affine` into `dense`'s weights and bias on `side`: computed in f64 from the f32
+/// weights, rounded once to f32 (the error of one float32 rounding per weight, as TF's
+/// converter has when it folds a batch normalisation). `dense_name` names the layer in errors.
+fn fold(
+    dense: &mut DenseLayer,
+    affine: &Affine,
+    side: Side,
+    dense_name: &str,
+) -> Result<(), KerasError> {
+    let (layer, class) = affine.from[0].clone();
+    let n = match side {
+        Side::Inputs => dense.kernel.len(),
+        Side::Outputs => dense.units,
+    };
+    let (a, c) = affine.expanded(n).ok_or_else(|| KerasError::Unsupported {
+        layer: layer.clone(),
+        class: class.clone(),
+        reason: format!(
+            "{} values, but Dense {dense_name:?} has {n} {}",
+            affine.a.len().max(affine.c.len()),
+            if side == Side::Inputs {
+                "inputs"
+            } else {
+                "units"
+            }
+        ),
+    })?;
+    let mut bias: Vec<f64> = dense.bias.iter().map(|&b| f64::from(b)).collect();
+    if side == Side::Outputs {
+        for ((b, a), c) in bias.iter_mut().zip(&a).zip(&c) {
+            *b = a * *b + c;
+        }
+    }
+    for (i, row) in dense.kernel.iter_mut().enumerate() {
+        for (j, w) in row.iter_mut().enumerate() {
+            let wf = f64::from(*w);
+            let scale = match side {
+                Side::Inputs => {
+                    bias[j] += c[i] * wf;
+                    a[i]
+                }
+                Side::Outputs => a[j],
+            };
+            *w = (scale * wf) as f32;
+        }
+    }
+    dense.bias = bias.into_iter().map(|b| b as f32).collect();
+    let finite = |v: &f32| v.is_finite();
+    if !(dense.bias.iter().all(finite) && dense.kernel.iter().flatten().all(finite)) {
+        return Err(KerasError::Unsupported {
+            layer,
+            class,
+            reason: format!(
+                "folded into Dense {dense_name:?} it gives a weight or bias beyond float32"
+            ),
+        });
+    }
+    Ok(())
 }
 
 /// A number, or a list of numbers, of a layer's config (Rescaling's `scale` and `offset`,
@@ -241,14 +324,133 @@ fn numbers(t: &Topology, layer: &LayerSpec, key: &str) -> Result<Option<Vec<f64>
     }
 }
 
-/// A Rescaling or Normalization layer as `x ↦ a·x + c` per value, as Keras computes it:
-/// Rescaling `x·scale + offset`; Normalization `(x − mean) / σ` with `σ = max(√variance,
-/// 1e-7)` (Keras's epsilon), or with `invert` `mean + x·σ`. The statistics are the config's
-/// (`mean=`, `variance=` given to the constructor) or, for an adapted layer, its weights.
+/// f32 weights as f64.
+fn widen(x: Vec<f32>) -> Vec<f64> {
+    x.into_iter().map(f64::from).collect()
+}
+
+/// Refuses statistics along any axis but the last one (the one a flat Dense input has):
+/// `axis` -1, or the last axis counted with the batch axis (`[1]` on a flat value, as Keras 2's
+/// BatchNormalization saves it).
+fn check_last_axis(layer: &LayerSpec, shape: Option<&[Option<usize>]>) -> Result<(), KerasError> {
+    let last = shape.map(|s| s.len() as i64);
+    let is_last = |v: &Value| v.as_i64().is_some_and(|a| a == -1 || Some(a) == last);
+    let ok = match layer.config.get("axis") {
+        Some(v @ Value::Number(_)) => is_last(v),
+        Some(Value::Array(a)) => a.len() == 1 && is_last(&a[0]),
+        _ => false,
+    };
+    if ok {
+        return Ok(());
+    }
+    Err(unsupported(
+        layer,
+        format!(
+            "axis {}: only statistics along the last axis (axis=-1) are imported",
+            layer
+                .config
+                .get("axis")
+                .map_or("(none)".into(), Value::to_string)
+        ),
+    ))
+}
+
+/// A boolean of a layer's config, `default` where absent or null.
+fn flag(t: &Topology, layer: &LayerSpec, key: &str, default: bool) -> Result<bool, KerasError> {
+    match layer.config.get(key) {
+        None | Some(Value::Null) => Ok(default),
+        Some(Value::Bool(b)) => Ok(*b),
+        Some(other) => Err(config_err(
+            t,
+            layer,
+            key,
+            format!("expected true or false, found {}", kind(other)),
+        )),
+    }
+}
+
+/// A BatchNormalization at inference, as `x ↦ a·x + c` per value: `γ·(x − moving_mean) /
+/// √(moving_variance + ε) + β`, with `γ` 1 without `scale` and `β` 0 without `center`.
+fn batch_norm_affine(
+    t: &Topology,
+    store: &Store,
+    layer: &LayerSpec,
+) -> Result<(Vec<f64>, Vec<f64>), KerasError> {
+    match layer.config.get("virtual_batch_size") {
+        None | Some(Value::Null) => {}
+        Some(v) => {
+            return Err(unsupported(
+                layer,
+                format!("virtual_batch_size {v}: ghost batch normalisation is not imported"),
+            ))
+        }
+    }
+    let epsilon = number(t, layer, "epsilon", 1e-3)?;
+    let (scale, center) = (
+        flag(t, layer, "scale", true)?,
+        flag(t, layer, "center", true)?,
+    );
+    let mut names = Vec::new();
+    if scale {
+        names.push("gamma");
+    }
+    if center {
+        names.push("beta");
+    }
+    names.extend(["moving_mean", "moving_variance"]);
+    let mut vectors = store.vectors(layer, &names)?;
+    let (variance, var_object) = vectors.pop().expect("moving_variance");
+    let (mean, _) = vectors.pop().expect("moving_mean");
+    let beta = if center { vectors.pop() } else { None };
+    let gamma = if scale { vectors.pop() } else { None };
+    let n = mean.len();
+    for (v, object) in [
+        Some((&variance, &var_object)),
+        gamma.as_ref().map(|(g, o)| (g, o)),
+    ]
+    .into_iter()
+    .chain([beta.as_ref().map(|(b, o)| (b, o))])
+    .flatten()
+    {
+        if v.len() != n {
+            return Err(KerasError::Weights {
+                layer: layer.name.clone(),
+                object: object.clone(),
+                message: format!("{} values, but moving_mean has {n}", v.len()),
+            });
+        }
+    }
+    let (mut a, mut c) = (Vec::with_capacity(n), Vec::with_capacity(n));
+    for j in 0..n {
+        let var = f64::from(variance[j]) + epsilon;
+        if var.is_nan() || var <= 0.0 {
+            return Err(unsupported(
+                layer,
+                format!(
+                    "moving_variance {} + epsilon {epsilon} is not positive ({var_object})",
+                    variance[j]
+                ),
+            ));
+        }
+        let g = gamma.as_ref().map_or(1.0, |(g, _)| f64::from(g[j]));
+        let b = beta.as_ref().map_or(0.0, |(b, _)| f64::from(b[j]));
+        let aj = g / var.sqrt();
+        a.push(aj);
+        c.push(b - f64::from(mean[j]) * aj);
+    }
+    Ok((a, c))
+}
+
+/// A Rescaling, Normalization or BatchNormalization layer as `x ↦ a·x + c` per value, as Keras
+/// computes it at inference: Rescaling `x·scale + offset`; Normalization `(x − mean) / σ` with
+/// `σ = max(√variance, 1e-7)` (Keras's epsilon), or with `invert` `mean + x·σ`, the statistics
+/// the config's (`mean=`, `variance=` given to the constructor) or, for an adapted layer, its
+/// weights; BatchNormalization from its moving statistics (`batch_norm_affine`).
 fn affine_of(
     t: &Topology,
     store: &Store,
     layer: &LayerSpec,
+    shape: Option<&[Option<usize>]>,
 ) -> Result<(Vec<f64>, Vec<f64>), KerasError> {
     if layer.class == "Rescaling" {
         let scale = numbers(t, layer, "scale")?.unwrap_or_else(|| vec![1.0]);
@@ -261,45 +463,19 @@ fn affine_of(
         }
         return Ok((scale, offset));
     }
-    // Normalization: statistics along the last axis only (what a flat Dense input has).
-    let last_axis = match layer.config.get("axis") {
-        Some(Value::Number(n)) => n.as_i64() == Some(-1),
-        Some(Value::Array(a)) => a.len() == 1 && a[0].as_i64() == Some(-1),
-        _ => false,
-    };
-    let last_axis = last_axis
-        || matches!(layer.config.get("axis"), Some(Value::Array(a)) if a.len() == 1
-            && t.input_shape.as_ref().is_some_and(|s| s.len() == 1 && a[0].as_i64() == Some(1)));
-    if !last_axis {
-        return Err(unsupported(
-            layer,
-            format!(
-                "axis {}: only statistics along the last axis (axis=-1) are imported",
-                layer
-                    .config
-                    .get("axis")
-                    .map_or("(none)".into(), Value::to_string)
-            ),
-        ));
+    check_last_axis(layer, shape)?;
+    if layer.class == "BatchNormalization" {
+        return batch_norm_affine(t, store, layer);
     }
-    let invert = match layer.config.get("invert") {
-        None | Some(Value::Null) => false,
-        Some(Value::Bool(b)) => *b,
-        Some(other) => {
-            return Err(config_err(
-                t,
-                layer,
-                "invert",
-                format!("expected true or false, found {}", kind(other)),
-            ))
-        }
-    };
+    let invert = flag(t, layer, "invert", false)?;
     let (mean, variance, origin) =
         match (numbers(t, layer, "mean")?, numbers(t, layer, "variance")?) {
             (Some(m), Some(v)) => (m, v, format!("{}.config", layer.json_path)),
             (None, None) => {
-                let [(m, mo), (v, _)] = store.normalization(layer)?;
-                let widen = |x: Vec<f32>| x.into_iter().map(f64::from).collect::<Vec<f64>>();
+                let mut stats = store.vectors(layer, &["mean", "variance"])?.into_iter();
+                let (Some((m, mo)), Some((v, _))) = (stats.next(), stats.next()) else {
+                    unreachable!("two names, two vectors")
+                };
                 (widen(m), widen(v), mo)
             }
             _ => {
@@ -456,9 +632,11 @@ fn positive_int(t: &Topology, layer: &LayerSpec, key: &str) -> Result<usize, Ker
 pub(crate) fn lower(t: &Topology, store: &Store) -> Result<(MlpModel, Vec<String>), KerasError> {
     let mut notes = Vec::new();
     let mut layers: Vec<DenseLayer> = Vec::new();
-    // Rescaling/Normalization before the first Dense (the input scaler) and after the last
-    // one (the output scaler).
-    let (mut input_affine, mut output_affine) = (Affine::identity(), Affine::identity());
+    // Rescaling/Normalization/BatchNormalization before the first Dense (the input scaler),
+    // and those after the last Dense so far (`pending`): folded into the next Dense's inputs,
+    // into the last Dense's outputs when an activation follows, or at the end the output
+    // scaler.
+    let (mut input_affine, mut pending) = (Affine::identity(), Affine::identity());
     let mut last_dense: Option<String> = None;
     // The value's shape without the batch axis; `None`: not declared (the first kernel says).
     let mut shape: Option<Vec<Option<usize>>> = t.input_shape.clone();
@@ -475,16 +653,6 @@ pub(crate) fn lower(t: &Topology, store: &Store) -> Result<(MlpModel, Vec<String
                 }
             }
             "Dense" => {
-                if let Some((after, _)) = output_affine.from.first() {
-                    return Err(unsupported(
-                        layer,
-                        format!(
-                            "it follows {after:?}, which rescales a Dense layer's output: \
-                             Rescaling and Normalization are imported on the model's inputs \
-                             and outputs only"
-                        ),
-                    ));
-                }
                 check_dense_dtype(layer)?;
                 let units = positive_int(t, layer, "units")?;
                 let activation = activation_of(t, layer, "activation")?;
@@ -572,17 +740,27 @@ pub(crate) fn lower(t: &Topology, store: &Store) -> Result<(MlpModel, Vec<String
                         })
                     }
                 };
-                layers.push(DenseLayer {
+                let mut dense = DenseLayer {
                     units,
                     activation,
                     kernel: w.kernel.chunks(cols).map(<[f32]>::to_vec).collect(),
                     bias,
-                });
+                };
+                if !pending.from.is_empty() {
+                    fold(&mut dense, &pending, Side::Inputs, &layer.name)?;
+                    notes.push(format!(
+                        "{} folded into the weights of Dense {:?} (on its inputs)",
+                        pending.names(),
+                        layer.name
+                    ));
+                    pending = Affine::identity();
+                }
+                layers.push(dense);
                 last_dense = Some(layer.name.clone());
                 shape = Some(vec![Some(units)]);
             }
-            "Rescaling" | "Normalization" => {
-                let (a2, c2) = affine_of(t, store, layer)?;
+            "Rescaling" | "Normalization" | "BatchNormalization" => {
+                let (a2, c2) = affine_of(t, store, layer, shape.as_deref())?;
                 let width = match &shape {
                     Some(s) if s.len() == 1 => s[0],
                     Some(s) if a2.len() > 1 || c2.len() > 1 => {
@@ -610,7 +788,7 @@ pub(crate) fn lower(t: &Topology, store: &Store) -> Result<(MlpModel, Vec<String
                 let side = if layers.is_empty() {
                     &mut input_affine
                 } else {
-                    &mut output_affine
+                    &mut pending
                 };
                 let (a, c) = side.then(&a2, &c2).ok_or_else(|| {
                     unsupported(
@@ -626,22 +804,14 @@ pub(crate) fn lower(t: &Topology, store: &Store) -> Result<(MlpModel, Vec<String
                 side.a = a;
                 side.c = c;
                 side.from.push((layer.name.clone(), layer.class.clone()));
-                notes.push(format!(
-                    "{} {:?} folded into the {} scaler",
-                    layer.class,
-                    layer.name,
-                    if layers.is_empty() { "input" } else { "output" }
-                ));
-            }
-            "Activation" | "ReLU" if !output_affine.from.is_empty() => {
-                return Err(unsupported(
-                    layer,
-                    format!(
-                        "it follows {:?}, which rescales the last Dense layer's output: an \
-                         activation there is not imported",
-                        output_affine.from[0].0
-                    ),
-                ))
+                // Where a map after a Dense goes is known at the next Dense, activation or
+                // the end; its note is written then.
+                if layers.is_empty() {
+                    notes.push(format!(
+                        "{} {:?} folded into the input scaler",
+                        layer.class, layer.name
+                    ));
+                }
             }
             "Activation" | "ReLU" => {
                 let act = if layer.class == "ReLU" {
@@ -649,6 +819,30 @@ pub(crate) fn lower(t: &Topology, store: &Store) -> Result<(MlpModel, Vec<String
                 } else {
                     activation_of(t, layer, "activation")?
                 };
+                if let (false, Some(prev), Some(prev_name)) = (
+                    pending.from.is_empty() || act == Activation::Linear,
+                    layers.last_mut(),
+                    &last_dense,
+                ) {
+                    if prev.activation != Activation::Linear {
+                        return Err(unsupported(
+                            layer,
+                            format!(
+                                "it applies {act} after {}, which rescales the output of Dense \
+                                 {prev_name:?} after its {}: a map between two activations \
+                                 cannot be folded into a Dense",
+                                pending.names(),
+                                prev.activation
+                            ),
+                        ));
+                    }
+                    fold(prev, &pending, Side::Outputs, prev_name)?;
+                    notes.push(format!(
+                        "{} folded into the weights of Dense {prev_name:?} (on its outputs)",
+                        pending.names()
+                    ));
+                    pending = Affine::identity();
+                }
                 match (layers.last_mut(), &last_dense) {
                     (Some(prev), Some(prev_name)) => match compose(prev.activation, act) {
                         Some(a) => {
@@ -844,7 +1038,10 @@ pub(crate) fn lower(t: &Topology, store: &Store) -> Result<(MlpModel, Vec<String
         Ok(Some(Scaler { mean, scale }))
     };
     let input_scaler = scaler(&input_affine, n_in, true)?;
-    let output_scaler = scaler(&output_affine, n_out, false)?;
+    if !pending.from.is_empty() {
+        notes.push(format!("{} folded into the output scaler", pending.names()));
+    }
+    let output_scaler = scaler(&pending, n_out, false)?;
     let model = MlpModel {
         inputs: (0..n_in).map(|i| format!("input{i}")).collect(),
         outputs: (0..n_out).map(|i| format!("output{i}")).collect(),

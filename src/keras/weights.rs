@@ -157,22 +157,25 @@ impl Store {
         }
     }
 
-    /// An adapted Normalization layer's mean and variance vectors with their HDF5 paths:
-    /// Keras 3's `vars/0` and `vars/1` (`vars/2` is the sample count), the legacy layout's
-    /// weights named `mean` and `variance`.
-    pub(crate) fn normalization(
+    /// A layer's vector weights named `names` (in the order the layer creates them), each
+    /// with its HDF5 path: the legacy layout's weights by their last name component, Keras 3's
+    /// `vars/0`, `vars/1`, ... by position. An adapted Normalization has `mean`, `variance`
+    /// (Keras 3's `vars/2` is the sample count, not read); a BatchNormalization `gamma` (if
+    /// `scale`), `beta` (if `center`), `moving_mean`, `moving_variance`.
+    pub(crate) fn vectors(
         &self,
         layer: &LayerSpec,
-    ) -> Result<[(Vec<f32>, String); 2], KerasError> {
+        names: &[&str],
+    ) -> Result<Vec<(Vec<f32>, String)>, KerasError> {
         match self {
             Store::Legacy { file, root } => {
-                let (group, obj, names) = legacy_group(file, root, layer)?;
+                let (group, obj, stored) = legacy_group(file, root, layer)?;
                 let read = |want: &str| {
-                    let name = names.iter().find(|n| leaf(n) == want).ok_or_else(|| {
+                    let name = stored.iter().find(|n| leaf(n) == want).ok_or_else(|| {
                         weights_err(
                             layer,
                             &obj,
-                            format!("no weight named {want} among [{}]", names.join(", ")),
+                            format!("no weight named {want} among [{}]", stored.join(", ")),
                         )
                     })?;
                     let object = format!("{obj}/{name}");
@@ -181,7 +184,7 @@ impl Store {
                     })?;
                     read_float(&ds, LEGACY_FILE, &object, layer, 1).map(|(v, _)| (v, object))
                 };
-                Ok([read("mean")?, read("variance")?])
+                names.iter().map(|n| read(n)).collect()
             }
             Store::Keras3 { file, .. } => {
                 let group = self
@@ -191,19 +194,18 @@ impl Store {
                 let vars = file.group(&format!("{group}/vars")).map_err(|e| {
                     weights_err(layer, &obj, format!("no variables for this layer ({e})"))
                 })?;
-                let read = |name: &str| {
-                    let object = format!("{obj}/{name}");
+                let read = |index: usize| {
+                    let object = format!("{obj}/{index}");
                     let ds = vars
-                        .dataset(name)
+                        .dataset(&index.to_string())
                         .map_err(|e| weights_err(layer, &object, e.to_string()))?;
                     read_float(&ds, ARCHIVE_WEIGHTS, &object, layer, 1).map(|(v, _)| (v, object))
                 };
-                Ok([read("0")?, read("1")?])
+                (0..names.len()).map(read).collect()
             }
         }
     }
 
-    /// A Dense layer's kernel and (optional) bias, checked to be float matrices/vectors.
     pub(crate) fn dense(&self, layer: &LayerSpec) -> Result<DenseWeights, KerasError> {
         match self {
             Store::Legacy { file, root } => legacy_dense(file, root, layer),
