@@ -613,6 +613,62 @@ fn qemu_firmware_with_elementwise_serves_the_official_mlp_c_files_like_the_host(
     );
 }
 
+/// The official converter's int16x8 files (int16 activations, int8 weights, int64 biases) on
+/// the generic firmware built with its `int16` feature: every answer, refusal and `bench` line
+/// is the host interpreter's (which tests/interpreter_fixtures.rs holds to LiteRT's); without
+/// the feature the build refuses the model, naming it.
+#[test]
+fn qemu_firmware_with_int16_serves_the_official_int16x8_files_like_the_host() {
+    let mut cases: Vec<String> = golden_cases()
+        .into_iter()
+        .map(|c| c.text)
+        .take(30)
+        .collect();
+    cases.extend(off_grid_cases(30).into_iter().map(|c| c.text));
+    cases.push("1.5,0.2,-0.4,2,2,2".into()); // outside the frame: refused the same way
+    for name in ["kinematics_int16x8", "kinematics_int16x8_per_tensor"] {
+        let model_path = root().join(format!("fixtures/models/official/{name}.tflite"));
+        let bytes = std::fs::read(&model_path).unwrap();
+        let model = Model::from_bytes(&bytes).unwrap();
+        let kernels = kernel_names(&model);
+        assert!(
+            kernels.iter().filter(|n| n.starts_with("FcI16")).count() == 4,
+            "{name}: {kernels:?}"
+        );
+        let mut qemu = serve_like_the_host(&model_path, &["int16"], &cases, name);
+        let info = qemu.ask("info", "\n");
+        println!("{name}: {info}");
+        // #7's 512 B is for the paper's four modes; this optional one is held to its
+        // measured peak (632 B, the loader with the int16 kernels selected) with a margin.
+        let peak: u64 = field(&info, "stack_peak").unwrap().parse().unwrap();
+        assert!(peak <= 704, "{name}: {info}");
+    }
+    let output = std::process::Command::new(std::env::var("CARGO").unwrap_or("cargo".into()))
+        .current_dir(root().join("firmware"))
+        .args(["build", "--release", "--locked", "--features", "qemu"])
+        .env(
+            "CARGO_TARGET_DIR",
+            root().join("firmware/target/test-qemu-no-int16"),
+        )
+        .env(
+            "FIRMWARE_MODEL",
+            root().join("fixtures/models/official/kinematics_int16x8.tflite"),
+        )
+        .env_remove("RUSTFLAGS")
+        .env_remove("CARGO_ENCODED_RUSTFLAGS")
+        .env_remove("CARGO_BUILD_TARGET")
+        .output()
+        .expect("cargo");
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(!output.status.success());
+    assert!(
+        stderr.contains(
+            "int16 activations (16x8 quantization) are not built in (tflite-rs feature `int16`)"
+        ),
+        "{stderr}"
+    );
+}
+
 /// The kernel chosen for each operator of `model`, in order.
 fn kernel_names(model: &Model<'_>) -> Vec<&'static str> {
     (0..model.operator_count())

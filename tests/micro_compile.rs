@@ -138,7 +138,10 @@ fn fixture_models_compile_or_are_refused_by_operator() {
                 Err(e) => panic!("{}: {e}", path.display()),
             }
             let name = path.file_name().unwrap().to_string_lossy();
-            if name.starts_with("kinematics_") && !name.contains("_io") {
+            if name.contains("int16x8") {
+                // int16 activations run on the generic interpreter only.
+                assert!(!source.contains("pub fn run("), "{name} compiled");
+            } else if name.starts_with("kinematics_") && !name.contains("_io") {
                 assert!(source.contains("pub fn run("), "{name} did not compile");
             }
         }

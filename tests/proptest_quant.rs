@@ -1,5 +1,6 @@
 //! Property tests of quantize → dequantize: the error is at most half a step inside the
-//! representable range, and values outside it saturate to the nearest end.
+//! representable range, and values outside it saturate to the nearest end (up to where
+//! `x / scale` leaves i32, past which LiteRT's conversion to INT_MIN decides).
 //!
 //! The truth is the definition `real = scale · (q − zero_point)` with `q ∈ [−128, 127]`;
 //! nothing here calls back into the code under test to compute an expected value.
@@ -38,7 +39,10 @@ proptest! {
             "x={x} s={s} zp={zp} q={q} back={back} err={err}");
     }
 
-    /// Beyond the range the code saturates at −128 or 127, however far out (±∞ included).
+    /// Beyond the range the code saturates at −128 or 127 while `x / scale` is within i32
+    /// (however far out the int8 range); past i32 (±∞, ±FLT_MAX) the conversion gives
+    /// INT_MIN, as LiteRT's on x86 does, and INT_MIN + zp wraps for a negative zero point, so
+    /// those give 127 for zp < 0 and −128 otherwise, whatever the sign.
     #[test]
     fn values_outside_the_range_saturate(
         s in scale(),
@@ -50,8 +54,10 @@ proptest! {
         let dir = if negative { -1.0 } else { 1.0 };
         let x = (f64::from(s) * (f64::from(edge) + dir * beyond)) as f32;
         prop_assert_eq!(quantize_i8(x, s, zp), q_edge, "x={} s={} zp={}", x, s, zp);
-        prop_assert_eq!(quantize_i8(dir as f32 * f32::INFINITY, s, zp), q_edge);
-        prop_assert_eq!(quantize_i8(dir as f32 * f32::MAX, s, zp), q_edge);
+        let past_i32 = if zp < 0 { 127 } else { -128 };
+        prop_assert_eq!(quantize_i8(dir as f32 * f32::INFINITY, s, zp), past_i32);
+        prop_assert_eq!(quantize_i8(dir as f32 * f32::MAX, s, zp), past_i32);
+        prop_assert_eq!(quantize_i8(f32::NAN, s, zp), past_i32);
     }
 
     /// Every int8 value survives dequantize → quantize unchanged.

@@ -1070,6 +1070,10 @@ impl<'x, 'm, const T: usize, const O: usize> Emitter<'x, 'm, T, O> {
             Kernel::BinaryF32 { .. } | Kernel::BinaryI8 { .. } => {
                 return Err(self.unsupported(i, "an element-wise ADD, SUB or MUL"));
             }
+            #[cfg(feature = "int16")]
+            Kernel::FcI16 { .. } | Kernel::QuantizeI16 { .. } | Kernel::DequantizeI16 { .. } => {
+                return Err(self.unsupported(i, "an int16 activation (16x8 quantization)"));
+            }
             Kernel::Folded => {}
         }
         Ok(())
@@ -1325,6 +1329,10 @@ impl<'x, 'm, const T: usize, const O: usize> Emitter<'x, 'm, T, O> {
             #[cfg(feature = "elementwise")]
             Kernel::BinaryF32 { .. } | Kernel::BinaryI8 { .. } => {
                 return Err(self.unsupported(i, "an element-wise ADD, SUB or MUL"));
+            }
+            #[cfg(feature = "int16")]
+            Kernel::FcI16 { .. } | Kernel::QuantizeI16 { .. } | Kernel::DequantizeI16 { .. } => {
+                return Err(self.unsupported(i, "an int16 activation (16x8 quantization)"));
             }
             Kernel::Folded => return Ok(()),
         }

@@ -158,16 +158,32 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
                     qo.zero_point,
                 );
             }
-            if let Kernel::FcI8 {
-                fc,
-                requant:
-                    Requant::PerChannel {
-                        multipliers_at,
-                        shifts_at,
-                    },
-                ..
-            } = op.kernel
-            {
+            let per_channel = match op.kernel {
+                Kernel::FcI8 {
+                    fc,
+                    requant:
+                        Requant::PerChannel {
+                            multipliers_at,
+                            shifts_at,
+                        },
+                    ..
+                } => Some((fc, multipliers_at, shifts_at, true)),
+                #[cfg(feature = "int16")]
+                Kernel::FcI16 {
+                    fc,
+                    requant:
+                        Requant::PerChannel {
+                            multipliers_at,
+                            shifts_at,
+                        },
+                    ..
+                } => Some((fc, multipliers_at, shifts_at, false)),
+                _ => None,
+            };
+            // The same multipliers for int8 and int16 layers (TFLite's
+            // `PopulateConvolutionQuantizationParams`); the single-word range is the int8
+            // assembly's.
+            if let Some((fc, multipliers_at, shifts_at, int8)) = per_channel {
                 let n = fc.out_dim as usize;
                 let (s_x, s_y) = (
                     model.tensors[fc.input as usize].quant.scale,
@@ -192,7 +208,7 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
                         .get_mut(shifts_at as usize + c)
                         .ok_or(InterpreterError::Internal { op: i })? = s as i8 as u8;
                 }
-                if all {
+                if all && int8 {
                     in_range |= 1 << i;
                 }
             }
@@ -372,6 +388,10 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
             } => self.dequantize_i8_channels(i, input, output, inner),
             Kernel::DequantizeF16 { input, output } => self.dequantize_f16(i, input, output),
             Kernel::Reshape { input, output } => self.reshape(i, input, output),
+            #[cfg(feature = "int16")]
+            Kernel::FcI16 { .. } | Kernel::QuantizeI16 { .. } | Kernel::DequantizeI16 { .. } => {
+                self.int16(i, kernel)
+            }
             #[cfg(feature = "elementwise")]
             Kernel::BinaryF32 { .. } | Kernel::BinaryI8 { .. } => self.binary(i, kernel),
             _ => Err(InterpreterError::Internal { op: i }),
@@ -660,6 +680,86 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
             },
         };
         kernels::fully_connected_i8(x, w, bias, y, in_dim, n, params, requantize);
+        Ok(())
+    }
+
+    /// The int16 operators (FULLY_CONNECTED, QUANTIZE, DEQUANTIZE), out of line together.
+    #[cfg(feature = "int16")]
+    #[inline(never)]
+    fn int16(&mut self, i: usize, kernel: &Kernel) -> Result<(), InterpreterError> {
+        let internal = InterpreterError::Internal { op: i };
+        match *kernel {
+            Kernel::QuantizeI16 {
+                input,
+                output,
+                scale,
+                zero_point,
+            } => {
+                let [x, y] = self.pair(input, output).ok_or(internal)?;
+                let y = bytemuck::try_cast_slice_mut(y).map_err(|_| internal)?;
+                kernels::quantize_f32_to_i16(f32s(i, x)?, y, scale, zero_point);
+            }
+            Kernel::DequantizeI16 {
+                input,
+                output,
+                scale,
+                zero_point,
+            } => {
+                let (x, y) = self.read_write(input, output).ok_or(internal)?;
+                let x = bytemuck::try_cast_slice(x).map_err(|_| internal)?;
+                kernels::dequantize_i16_to_f32(x, f32s_mut(i, y)?, scale, zero_point);
+            }
+            Kernel::FcI16 {
+                fc,
+                act_min,
+                act_max,
+                requant,
+            } => {
+                let n = fc.out_dim as usize;
+                let model = self.model;
+                let planned = model.arena_layout().planned;
+                let (xr, yr) = (
+                    self.range(fc.input as usize),
+                    self.range(fc.output as usize),
+                );
+                let (activations, persistent) =
+                    self.arena.split_at_mut_checked(planned).ok_or(internal)?;
+                let [x, y] = split2(activations, xr, yr).ok_or(internal)?;
+                let persistent = &*persistent;
+                let tail = |at: u32, len: usize| {
+                    let start = (at as usize).checked_sub(planned)?;
+                    persistent.get(start..start + len)
+                };
+                let requantize = match requant {
+                    Requant::PerTensor { multiplier, shift } => {
+                        Requantize::PerTensor { multiplier, shift }
+                    }
+                    Requant::PerChannel {
+                        multipliers_at,
+                        shifts_at,
+                    } => Requantize::PerChannel {
+                        multipliers: bytemuck::try_cast_slice(
+                            tail(multipliers_at, 4 * n).ok_or(internal)?,
+                        )
+                        .map_err(|_| internal)?,
+                        shifts: bytemuck::cast_slice(tail(shifts_at, n).ok_or(internal)?),
+                    },
+                };
+                let this = view(model);
+                let bias = fc.bias.map_or(&[][..], |b| this.constant(b as usize));
+                kernels::fully_connected_i16(
+                    bytemuck::try_cast_slice(&*x).map_err(|_| internal)?,
+                    bytemuck::cast_slice(this.constant(fc.weights as usize)),
+                    bias,
+                    bytemuck::try_cast_slice_mut(y).map_err(|_| internal)?,
+                    fc.in_dim as usize,
+                    n,
+                    (act_min, act_max),
+                    requantize,
+                );
+            }
+            _ => return Err(internal),
+        }
         Ok(())
     }
 

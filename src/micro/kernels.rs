@@ -24,6 +24,14 @@ pub use stream::{
 #[allow(unsafe_code)]
 mod quant_asm;
 
+#[cfg(feature = "int16")]
+mod int16;
+#[cfg(feature = "int16")]
+pub use int16::{
+    dequantize_i16_to_f32, fully_connected_i16, multiply_by_quantized_multiplier_i64,
+    quantize_f32_to_i16,
+};
+
 mod binary;
 pub use binary::{
     binary_f32, binary_i8, BinaryOp, Broadcast, Int8BinaryParams, BROADCAST_RANK,

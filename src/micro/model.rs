@@ -212,6 +212,31 @@ pub(crate) enum Kernel {
         params: Int8BinaryParams,
         activation: FloatActivation,
     },
+    /// int16 × int8 FULLY_CONNECTED (int64 or no bias), requantized with TFLite's 16-bit
+    /// multiplier; the clamp folds the fused activation in.
+    #[cfg(feature = "int16")]
+    FcI16 {
+        fc: Fc,
+        act_min: i32,
+        act_max: i32,
+        requant: Requant,
+    },
+    /// QUANTIZE float32 → int16.
+    #[cfg(feature = "int16")]
+    QuantizeI16 {
+        input: u16,
+        output: u16,
+        scale: f32,
+        zero_point: i32,
+    },
+    /// DEQUANTIZE int16 → float32.
+    #[cfg(feature = "int16")]
+    DequantizeI16 {
+        input: u16,
+        output: u16,
+        scale: f32,
+        zero_point: i32,
+    },
     /// A DEQUANTIZE of a float16 constant folded into its consumers.
     Folded,
 }
@@ -468,6 +493,17 @@ impl OperatorInfo {
                 BinaryOp::Sub => "SubI8",
                 BinaryOp::Mul => "MulI8",
             },
+            #[cfg(feature = "int16")]
+            Kernel::FcI16 {
+                requant: Requant::PerTensor { .. },
+                ..
+            } => "FcI16 (per-tensor, int16 × int8)",
+            #[cfg(feature = "int16")]
+            Kernel::FcI16 { .. } => "FcI16 (per-channel, int16 × int8)",
+            #[cfg(feature = "int16")]
+            Kernel::QuantizeI16 { .. } => "QuantizeF32ToI16",
+            #[cfg(feature = "int16")]
+            Kernel::DequantizeI16 { .. } => "DequantizeI16ToF32",
             Kernel::Folded => "folded (consumers read the float16 constant)",
         }
     }
@@ -967,13 +1003,19 @@ impl<'a, const T: usize, const O: usize> Model<'a, T, O> {
             }
         }
         for op in self.ops.iter_mut() {
-            let Kernel::FcI8 {
-                fc,
-                requant: requant @ Requant::PerChannel { .. },
-                ..
-            } = &mut op.kernel
-            else {
-                continue;
+            let (fc, requant) = match &mut op.kernel {
+                Kernel::FcI8 {
+                    fc,
+                    requant: requant @ Requant::PerChannel { .. },
+                    ..
+                } => (fc, requant),
+                #[cfg(feature = "int16")]
+                Kernel::FcI16 {
+                    fc,
+                    requant: requant @ Requant::PerChannel { .. },
+                    ..
+                } => (fc, requant),
+                _ => continue,
             };
             let n = fc.out_dim as usize;
             if n > 0 {
@@ -1576,6 +1618,18 @@ fn select_other(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelEr
                         zero_point,
                     })
                 }
+                #[cfg(feature = "int16")]
+                (ElementType::F32, ElementType::I16) => {
+                    let scale = per_tensor_int16(p, out)?;
+                    Ok(Kernel::QuantizeI16 {
+                        input: x as u16,
+                        output: out as u16,
+                        scale,
+                        zero_point: 0,
+                    })
+                }
+                #[cfg(not(feature = "int16"))]
+                (ElementType::F32, ElementType::I16) => Err(bad(INT16_NOT_BUILT)),
                 _ => Err(types_err()),
             }
         }
@@ -1607,6 +1661,18 @@ fn select_other(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelEr
                     input: x as u16,
                     output: out as u16,
                 }),
+                #[cfg(feature = "int16")]
+                (ElementType::I16, ElementType::F32) => {
+                    let scale = per_tensor_int16(p, x)?;
+                    Ok(Kernel::DequantizeI16 {
+                        input: x as u16,
+                        output: out as u16,
+                        scale,
+                        zero_point: 0,
+                    })
+                }
+                #[cfg(not(feature = "int16"))]
+                (ElementType::I16, ElementType::F32) => Err(bad(INT16_NOT_BUILT)),
                 _ => Err(types_err()),
             }
         }
@@ -1855,6 +1921,118 @@ fn per_tensor_int8(
     Ok((q.scale, q.zero_point))
 }
 
+/// Why an int16 model is refused by a build without the `int16` feature.
+#[cfg(not(feature = "int16"))]
+const INT16_NOT_BUILT: &str =
+    "int16 activations (16x8 quantization) are not built in (tflite-rs feature `int16`)";
+
+/// An int16 activation's one scale, checked; TFLite requires its zero point to be 0.
+#[cfg(feature = "int16")]
+fn per_tensor_int16(p: &Parsed<'_>, t: usize) -> Result<f32, ModelError> {
+    let q = &p.tensors[t].quant;
+    if q.channels != 1 {
+        return Err(ModelError::BadQuantization {
+            tensor: t,
+            reason: if q.channels == 0 {
+                "is missing: an int16 activation needs a scale"
+            } else {
+                "is per-channel where one scale is needed"
+            },
+        });
+    }
+    check_scale(t, q.scale)?;
+    if q.zero_point != 0 {
+        return Err(ModelError::BadQuantization {
+            tensor: t,
+            reason: "zero point is not 0, which TFLite requires of int16 activations",
+        });
+    }
+    Ok(q.scale)
+}
+
+/// The int16 activation clamp of a fused activation: TFLite's
+/// `CalculateActivationRangeQuantized` with the int16 limits and zero point 0.
+#[cfg(feature = "int16")]
+fn int16_activation_range(a: FloatActivation, scale: f32) -> (i32, i32) {
+    let q = |f: f32| round_half_away_f32(f / scale) as i32;
+    match a {
+        FloatActivation::None => (-32768, 32767),
+        FloatActivation::Relu => ((-32768).max(q(0.0)), 32767),
+        FloatActivation::Relu6 => ((-32768).max(q(0.0)), 32767.min(q(6.0))),
+        FloatActivation::ReluN1To1 => ((-32768).max(q(-1.0)), 32767.min(q(1.0))),
+    }
+}
+
+/// The int16 × int8 FULLY_CONNECTED of [`select_fc`]: int16 input and output with zero point
+/// 0, constant symmetric int8 weights, a constant int64 bias or none. Per-channel multipliers
+/// are computed at `Interpreter::new`; a per-tensor one here. Every multiplier's shift must be
+/// in `-63..=30` (TFLite's 64-bit requantization asks for `-31..=30`).
+#[cfg(feature = "int16")]
+#[inline(never)]
+fn select_fc_i16(
+    p: &Parsed<'_>,
+    i: usize,
+    code: i32,
+    fc: Fc,
+    activation: FloatActivation,
+) -> Result<Kernel, ModelError> {
+    let bad = |reason: &'static str| ModelError::BadOperator {
+        op: i,
+        code,
+        reason,
+    };
+    let (x, w, out) = (fc.input as usize, fc.weights as usize, fc.output as usize);
+    if !p.is_constant(w) {
+        return Err(bad("int8 weights must be constant"));
+    }
+    if let Some(b) = fc.bias {
+        if !p.is_constant(b as usize) {
+            return Err(bad("int64 bias must be constant"));
+        }
+    }
+    let s_x = per_tensor_int16(p, x)?;
+    let s_y = per_tensor_int16(p, out)?;
+    let per_channel = weight_scales(p, w, fc.out_dim)?;
+    let shift_ok = |s: i32| (-63..=30).contains(&s);
+    let requant = if per_channel {
+        let q = &p.tensors[w].quant;
+        for c in 0..fc.out_dim as usize {
+            let at = q.scales_at as usize + 4 * c;
+            let s_w = p
+                .bytes
+                .get(at..at + 4)
+                .map_or(f32::NAN, |b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]));
+            let (_, shift) = quantize_multiplier(product_ratio(s_x, s_w, s_y));
+            if !shift_ok(shift) {
+                return Err(bad(INT16_SCALE_REASON));
+            }
+        }
+        Requant::PerChannel {
+            multipliers_at: 0,
+            shifts_at: 0,
+        }
+    } else {
+        let (multiplier, shift) =
+            quantize_multiplier(product_ratio(s_x, p.tensors[w].quant.scale, s_y));
+        if !shift_ok(shift) {
+            return Err(bad(INT16_SCALE_REASON));
+        }
+        Requant::PerTensor { multiplier, shift }
+    };
+    let (act_min, act_max) = int16_activation_range(activation, s_y);
+    Ok(Kernel::FcI16 {
+        fc,
+        act_min,
+        act_max,
+        requant,
+    })
+}
+
+/// Why an int16 layer's scales are refused.
+#[cfg(feature = "int16")]
+const INT16_SCALE_REASON: &str = "input scale × weight scale / output scale is outside \
+     2^-64..2^30, beyond the int16 requantization's range";
+
 /// A per-channel int8 tensor for DEQUANTIZE: its scales and zero points checked
 /// ([`channel_problem`]), the number of elements one step along its quantized dimension
 /// spans (the scale count already equals that dimension's size, checked when the tensor
@@ -2048,8 +2226,12 @@ fn select_fc(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelError
         inputs: [Some(types.0), Some(wt.ty), bias.map(|b| p.tensors[b].ty)],
         output: Some(types.3),
     };
-    use ElementType::{F32, I32, I8};
+    use ElementType::{F32, I16, I32, I64, I8};
     match types {
+        #[cfg(feature = "int16")]
+        (I16, Some(I8), None | Some(I64), I16) => select_fc_i16(p, i, code, fc, activation),
+        #[cfg(not(feature = "int16"))]
+        (I16, Some(I8), None | Some(I64), I16) => Err(bad(INT16_NOT_BUILT)),
         (F32, Some(F32), None | Some(F32), F32) => Ok(Kernel::FcF32 { fc, activation }),
         (F32, Some(I8), None | Some(F32), F32) => {
             if !p.is_constant(w) {

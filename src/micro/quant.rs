@@ -3,19 +3,44 @@
 use super::double::widened_product_f32;
 use super::fixed_point::round_half_away_f32;
 
-/// `clamp(round_half_away(x / scale) + zero_point, -128, 127)`, the division in f32, as
-/// TFLite's QUANTIZE kernel does. NaN maps to the zero point.
+/// `round_half_away(x / scale)` (the division in f32) converted to i32 as TFLite's
+/// `static_cast<int32_t>` is where LiteRT runs (x86's `cvttss2si`): a quotient outside the
+/// i32 range, or NaN, becomes `i32::MIN`. C++ leaves that conversion undefined; this
+/// reproduces LiteRT's QUANTIZE bit for bit for such inputs too (measured on its int8 and
+/// int16 QUANTIZE: with zero point −128, −1e30, +1e30, ±∞ and NaN all give 127, because
+/// `INT_MIN + zp` wraps), where the Cortex-M4's saturating `VCVT` would give other values.
+///
+/// ```
+/// use tflite_rs::micro::quant::quantize_i32;
+/// assert_eq!(quantize_i32(0.25, 0.1), 3); // 2.5 rounds away from zero
+/// assert_eq!(quantize_i32(3e9, 1.0), i32::MIN);
+/// assert_eq!(quantize_i32(f32::NAN, 1.0), i32::MIN);
+/// assert_eq!(quantize_i32(-2147483648.0, 1.0), i32::MIN); // in range
+/// ```
+pub fn quantize_i32(x: f32, scale: f32) -> i32 {
+    let q = round_half_away_f32(x / scale);
+    // 2^31 is exact in f32; NaN fails both compares.
+    if (-2_147_483_648.0..2_147_483_648.0).contains(&q) {
+        q as i32
+    } else {
+        i32::MIN
+    }
+}
+
+/// `clamp(round_half_away(x / scale) + zero_point, -128, 127)`, the division in f32, the
+/// conversion and the wrapping addition of the zero point as LiteRT's QUANTIZE computes them
+/// ([`quantize_i32`]).
 ///
 /// ```
 /// use tflite_rs::micro::quant::quantize_i8;
 /// assert_eq!(quantize_i8(0.25, 0.1, -3), 0); // 2.5 rounds away from zero to 3
 /// assert_eq!(quantize_i8(100.0, 0.1, 0), 127);
+/// assert_eq!(quantize_i8(-1e30, 0.1, -128), 127); // INT_MIN − 128 wraps, as in LiteRT
 /// ```
 pub fn quantize_i8(x: f32, scale: f32, zero_point: i32) -> i8 {
-    let q = round_half_away_f32(x / scale);
-    // `as` saturates (and maps NaN to 0), so huge values clamp instead of wrapping.
-    let q = (q as i32).saturating_add(zero_point);
-    q.clamp(-128, 127) as i8
+    quantize_i32(x, scale)
+        .wrapping_add(zero_point)
+        .clamp(-128, 127) as i8
 }
 
 /// `scale · (q − zero_point)`, as TFLite's DEQUANTIZE kernel.
@@ -48,8 +73,36 @@ mod tests {
         assert_eq!(quantize_i8(0.05, 0.1, 0), 1); // 0.05/0.1 = 0.5 in f32 → 1
         assert_eq!(quantize_i8(-0.05, 0.1, 0), -1);
         assert_eq!(quantize_i8(-1000.0, 0.1, 5), -128);
-        assert_eq!(quantize_i8(f32::NAN, 0.1, 7), 7);
         assert_eq!(quantize_i8(1.0, 0.5, -128), -126);
+    }
+
+    /// What LiteRT's int8 QUANTIZE gave for these inputs on x86 (probed through its
+    /// intermediate tensors, scale 0.025490196, zero point −128): out-of-range quotients and
+    /// NaN convert to INT_MIN, and INT_MIN + zp wraps.
+    #[test]
+    fn out_of_range_quotients_convert_as_litert_does() {
+        let (s, zp) = (0.025_490_196_f32, -128);
+        let edge = 2147483648.0 * s; // the quotient 2^31
+        for (x, want) in [
+            (1e30, 127),
+            (-1e30, 127),
+            (f32::INFINITY, 127),
+            (f32::NEG_INFINITY, 127),
+            (f32::NAN, 127),
+            (3.4e38, 127),
+            (-3.4e38, 127),
+            (1e6, 127),
+            (-1e6, -128),
+            (edge, 127),
+            (-edge, 127),
+            (1e5, 127),
+            (-1e5, -128),
+        ] {
+            assert_eq!(quantize_i8(x, s, zp), want, "{x}");
+        }
+        // With zero point 0 the same inputs give −128 (INT_MIN clamps).
+        assert_eq!(quantize_i8(f32::NAN, 0.1, 0), -128);
+        assert_eq!(quantize_i8(1e30, 0.1, 0), -128);
     }
 
     #[test]
