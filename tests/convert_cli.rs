@@ -130,7 +130,7 @@ fn option_errors_leave_no_file() {
     for (args, want) in [
         (
             vec!["--quantize", "float16", "--per-tensor"],
-            "--per-tensor: applies to --quantize int8-weights and int8",
+            "--per-tensor: applies to --quantize int8-weights, int8 and int16x8",
         ),
         (
             vec!["--io", "int8"],
@@ -138,8 +138,12 @@ fn option_errors_leave_no_file() {
         ),
         (vec!["--quantize", "int8"], "needs --calibration FILE.csv"),
         (
+            vec!["--quantize", "int16x8"],
+            "--quantize int16x8 needs --calibration FILE.csv",
+        ),
+        (
             vec!["--quantize", "none", "--calibration", j],
-            "only --quantize int8 is calibrated",
+            "only --quantize int8 and int16x8 are calibrated",
         ),
     ] {
         let mut a = vec!["convert", j, "-o", o];

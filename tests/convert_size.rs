@@ -24,6 +24,8 @@ fn ours_are_no_larger_than_the_official_converters() {
         ("int8", Quantize::Int8, false, IoType::Float),
         ("int8_per_tensor", Quantize::Int8, true, IoType::Float),
         ("int8_io", Quantize::Int8, false, IoType::Int8),
+        ("int16x8", Quantize::Int16x8, false, IoType::Float),
+        ("int16x8_per_tensor", Quantize::Int16x8, true, IoType::Float),
     ];
     println!("| mode | official (TF 2.21) | tflite-rs | ratio |");
     println!("|---|---:|---:|---:|");
@@ -31,7 +33,7 @@ fn ours_are_no_larger_than_the_official_converters() {
         let mut o = ConvertOptions::new(q);
         o.per_tensor = per_tensor;
         o.io = io;
-        if q == Quantize::Int8 {
+        if q.is_calibrated() {
             o.calibration = Some(grid.clone());
         }
         let ours = convert::convert(&model, &o).unwrap().len();

@@ -315,7 +315,7 @@ fn error_bound(model: &MlpModel, mode: Quantize, steps: &[LayerSteps], x: &[f32]
     );
     let mut x: Vec<f64> = x.iter().map(|&v| f64::from(v)).collect();
     let mut e: Vec<f64> = match mode {
-        Quantize::Int8 => vec![steps[0].input / 2.0; x.len()],
+        Quantize::Int8 | Quantize::Int16x8 => vec![steps[0].input / 2.0; x.len()],
         _ => vec![0.0; x.len()],
     };
     for (layer, st) in model.layers.iter().zip(steps) {
@@ -338,7 +338,9 @@ fn error_bound(model: &MlpModel, mode: Quantize, steps: &[LayerSteps], x: &[f32]
                 let w = f64::from(row[j]);
                 let dw = match mode {
                     Quantize::Float16 => (w - f64::from(half::f16::from_f32(row[j]))).abs(),
-                    Quantize::Int8Weights | Quantize::Int8 => st.weight[j] / 2.0,
+                    Quantize::Int8Weights | Quantize::Int8 | Quantize::Int16x8 => {
+                        st.weight[j] / 2.0
+                    }
                     Quantize::None => 0.0,
                 };
                 acc += w * x[i];
@@ -349,7 +351,7 @@ fn error_bound(model: &MlpModel, mode: Quantize, steps: &[LayerSteps], x: &[f32]
                     let b = layer.bias[j];
                     f64::from((b - half::f16::from_f32(b).to_f32()).abs())
                 }
-                Quantize::Int8 => st.input * st.weight[j] / 2.0 + st.output,
+                Quantize::Int8 | Quantize::Int16x8 => st.input * st.weight[j] / 2.0 + st.output,
                 _ => 0.0,
             };
             *pj = acc;
@@ -378,7 +380,7 @@ fn error_bound(model: &MlpModel, mode: Quantize, steps: &[LayerSteps], x: &[f32]
 fn typical_error(model: &MlpModel, mode: Quantize, steps: &[LayerSteps], x: &[f32]) -> Vec<f64> {
     let mut x: Vec<f64> = x.iter().map(|&v| f64::from(v)).collect();
     let mut var: Vec<f64> = match mode {
-        Quantize::Int8 => vec![steps[0].input.powi(2) / 12.0; x.len()],
+        Quantize::Int8 | Quantize::Int16x8 => vec![steps[0].input.powi(2) / 12.0; x.len()],
         _ => vec![0.0; x.len()],
     };
     for (layer, st) in model.layers.iter().zip(steps) {
@@ -396,13 +398,15 @@ fn typical_error(model: &MlpModel, mode: Quantize, steps: &[LayerSteps], x: &[f3
                 let w = f64::from(row[j]);
                 let dw2 = match mode {
                     Quantize::Float16 => (w - f64::from(half::f16::from_f32(row[j]))).powi(2),
-                    Quantize::Int8Weights | Quantize::Int8 => st.weight[j].powi(2) / 12.0,
+                    Quantize::Int8Weights | Quantize::Int8 | Quantize::Int16x8 => {
+                        st.weight[j].powi(2) / 12.0
+                    }
                     Quantize::None => 0.0,
                 };
                 acc += w * x[i];
                 v += w * w * var[i] + dw2 * x[i] * x[i];
             }
-            if mode == Quantize::Int8 {
+            if mode.is_calibrated() {
                 v += (st.input * st.weight[j]).powi(2) / 12.0 + 2.0 * st.output.powi(2) / 12.0;
             }
             let sd = v.sqrt();
@@ -468,10 +472,22 @@ fn import_convert_every_mode_and_run_in_micro_matches_keras() {
                 Quantize::Float16,
                 Quantize::Int8Weights,
                 Quantize::Int8,
+                Quantize::Int16x8,
             ] {
                 let mut opts = ConvertOptions::new(mode);
-                if mode == Quantize::Int8 {
+                if mode.is_calibrated() {
                     opts.calibration = Some(fx.inputs.clone());
+                }
+                let separate = |a: &Activation| matches!(a, Activation::Tanh | Activation::Sigmoid);
+                if mode == Quantize::Int16x8 && model.layers.iter().any(|l| separate(&l.activation))
+                {
+                    // 16x8 takes relu, relu6 and linear layers only: refused, nothing written.
+                    let err = convert::convert(&model, &opts).unwrap_err().to_string();
+                    assert!(
+                        err.starts_with("--quantize int16x8: deployed layer"),
+                        "{err}"
+                    );
+                    continue;
                 }
                 let tflite = convert::convert(&model, &opts)
                     .unwrap_or_else(|e| panic!("{file} {}: {e}", mode.name()));
@@ -493,7 +509,10 @@ fn import_convert_every_mode_and_run_in_micro_matches_keras() {
                         );
                         // float16 rounding is not spread over a step but fixed per weight,
                         // so only the int8 modes get the statistical check.
-                        let statistical = matches!(mode, Quantize::Int8Weights | Quantize::Int8);
+                        let statistical = matches!(
+                            mode,
+                            Quantize::Int8Weights | Quantize::Int8 | Quantize::Int16x8
+                        );
                         assert!(
                             !statistical || err <= 6.0 * sd + float,
                             "{file} {}: got {g}, Keras {w}: error {err:.3e} over \

@@ -6,10 +6,9 @@ use std::process::Command;
 use tflite_rs::dataset;
 use tflite_rs::eval::{self, Evaluable};
 
-#[test]
-fn pipeline_writes_every_artefact_and_a_consistent_report() {
-    let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("out");
+/// `tflite-rs pipeline` on a small grid (3 epochs, 16-8 hidden, no firmware) into `out`,
+/// with `extra` arguments; asserts that it succeeded.
+fn pipeline(out: &std::path::Path, extra: &[&str]) -> std::process::Output {
     let run = Command::new(env!("CARGO_BIN_EXE_tflite-rs"))
         .args([
             "pipeline",
@@ -23,17 +22,26 @@ fn pipeline_writes_every_artefact_and_a_consistent_report() {
             "16,8",
             "--off-grid",
             "300",
-            "--out",
         ])
-        .arg(&out)
+        .args(extra)
+        .arg("--out")
+        .arg(out)
         .output()
         .unwrap();
-    let stdout = String::from_utf8_lossy(&run.stdout);
     assert!(
         run.status.success(),
         "{}",
         String::from_utf8_lossy(&run.stderr)
     );
+    run
+}
+
+#[test]
+fn pipeline_writes_every_artefact_and_a_consistent_report() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    let run = pipeline(&out, &[]);
+    let stdout = String::from_utf8_lossy(&run.stdout);
     for f in [
         "data.csv",
         "model.json",
@@ -55,6 +63,7 @@ fn pipeline_writes_every_artefact_and_a_consistent_report() {
         "NN int8 weights",
         "NN float16",
         "NN full int8",
+        "NN 16x8",
         "paper: NN weight-quantized (MCU)",
     ] {
         assert!(report.contains(row), "report lacks {row}");
@@ -64,6 +73,15 @@ fn pipeline_writes_every_artefact_and_a_consistent_report() {
         );
     }
     assert!(report.contains("skipped (--no-firmware)"));
+    // The default (accurate) preset is a tanh network: 16x8 is reported, not written.
+    assert!(
+        report.contains(
+            "NN 16x8 .tflite (int16 activations): not evaluated: no file written: --quantize \
+             int16x8: deployed layer 0 has a tanh activation"
+        ),
+        "{report}"
+    );
+    assert!(!out.join("model_int16x8.tflite").exists());
     // The firmware's model is the int8-weights file, byte for byte.
     assert_eq!(
         std::fs::read(out.join("firmware_model.tflite")).unwrap(),
@@ -88,6 +106,39 @@ fn pipeline_writes_every_artefact_and_a_consistent_report() {
             rj.r2,
             rt.r2
         );
+    }
+}
+
+/// The paper's ReLU network: every mode is written and evaluated, 16x8 included, and the
+/// integer files score like the model.json they came from. (Which of int8 and 16x8 is
+/// closer is not a property of so small a network: its int8 weights dominate the error.)
+#[test]
+fn pipeline_of_a_relu_network_writes_and_scores_16x8() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("out");
+    pipeline(&out, &["--no-plots", "--preset", "paper"]);
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(!report.contains("not evaluated"), "{report}");
+    let samples = dataset::read_csv(&out.join("data.csv")).unwrap();
+    let score = |f: &str| {
+        let m = Evaluable::load(&out.join(f)).unwrap();
+        eval::evaluate(&samples, &m.predict(&samples).unwrap()).unwrap()
+    };
+    let (json, int8, int16) = (
+        score("model.json"),
+        score("model_int8.tflite"),
+        score("model_int16x8.tflite"),
+    );
+    for c in 0..4 {
+        for (mode, r) in [("int8", &int8), ("16x8", &int16)] {
+            let d = (json.r2[c] - r.r2[c]).abs();
+            assert!(
+                d < 0.02,
+                "θ{c}: {mode} R² {} vs model.json {}",
+                r.r2[c],
+                json.r2[c]
+            );
+        }
     }
 }
 

@@ -78,15 +78,19 @@ fn network() -> impl Strategy<Value = MlpModel> {
 }
 
 fn options() -> impl Strategy<Value = ConvertOptions> {
-    (0usize..4, any::<bool>(), any::<bool>(), any::<bool>()).prop_map(
+    (0usize..5, any::<bool>(), any::<bool>(), any::<bool>()).prop_map(
         |(m, per_tensor, fold, io8)| {
             let quantize = [
                 Quantize::None,
                 Quantize::Int8Weights,
                 Quantize::Float16,
                 Quantize::Int8,
+                Quantize::Int16x8,
             ][m];
-            let int8_weights = matches!(quantize, Quantize::Int8Weights | Quantize::Int8);
+            let int8_weights = matches!(
+                quantize,
+                Quantize::Int8Weights | Quantize::Int8 | Quantize::Int16x8
+            );
             ConvertOptions {
                 quantize,
                 per_tensor: per_tensor && int8_weights,
@@ -105,9 +109,21 @@ fn options() -> impl Strategy<Value = ConvertOptions> {
 fn case() -> impl Strategy<Value = Case> {
     (network(), options()).prop_flat_map(|(model, opts)| {
         let n = model.inputs.len();
+        let mut model = model.clone();
+        if opts.quantize == Quantize::Int16x8 {
+            // 16x8 takes relu, relu6 and linear layers (a tanh or sigmoid is refused, tested
+            // below): the same networks with those in their place.
+            for l in &mut model.layers {
+                l.activation = match l.activation {
+                    Activation::Tanh => Activation::Relu6,
+                    Activation::Sigmoid => Activation::Relu,
+                    a => a,
+                };
+            }
+        }
         prop::collection::vec(prop::collection::vec(-2.0f32..2.0, n), 1..=6).prop_map(move |rows| {
             let mut opts = opts.clone();
-            if opts.quantize == Quantize::Int8 {
+            if opts.quantize.is_calibrated() {
                 // Calibrated on the rows it is tested on: no activation leaves its range.
                 opts.calibration = Some(rows.clone());
             }
@@ -126,7 +142,9 @@ fn weight_error(opts: &ConvertOptions, w: f32, group_max: f32) -> f64 {
         Quantize::None => f64::from(w.abs()) * f64::from(f32::EPSILON),
         // f16: relative 2^-11, and an absolute 2^-25 for the subnormals.
         Quantize::Float16 => f64::from(w.abs()) * 2f64.powi(-11) + 2f64.powi(-25),
-        Quantize::Int8Weights | Quantize::Int8 => f64::from(group_max) / 127.0 / 2.0,
+        Quantize::Int8Weights | Quantize::Int8 | Quantize::Int16x8 => {
+            f64::from(group_max) / 127.0 / 2.0
+        }
     }
 }
 
@@ -154,12 +172,19 @@ fn calibrated_magnitudes(net: &FoldedNet, rows: &[Vec<f64>]) -> Vec<f64> {
 /// The error bound on each output of the deployed network for one input row `x` (in the
 /// deployed network's units), and the deployed network's f64 output.
 fn bound(net: &FoldedNet, opts: &ConvertOptions, x: &[f64], calibrated: &[f64]) -> Vec<f64> {
-    let int8 = opts.quantize == Quantize::Int8;
+    let int8 = opts.quantize.is_calibrated();
     let hybrid = opts.quantize == Quantize::Int8Weights;
     let step = |v: &[f64]| 2.0 * max_abs(v) / 255.0;
+    // A calibrated step is at most 2·max|v| / levels: 255 for int8 (asymmetric), 65534 for
+    // int16 (symmetric, max|v| / 32767).
+    let levels = if opts.quantize == Quantize::Int16x8 {
+        65534.0
+    } else {
+        255.0
+    };
     let mut truth = x.to_vec();
     let mut err: Vec<f64> = if int8 {
-        vec![2.0 * calibrated[0] / 255.0 / 2.0; truth.len()]
+        vec![2.0 * calibrated[0] / levels / 2.0; truth.len()]
     } else {
         vec![0.0; truth.len()]
     };
@@ -169,7 +194,7 @@ fn bound(net: &FoldedNet, opts: &ConvertOptions, x: &[f64], calibrated: &[f64]) 
         let tensor_max = l.weights.iter().fold(0f32, |m, w| m.max(w.abs()));
         let next_truth = l.forward(&truth);
         let out_step = if int8 {
-            2.0 * calibrated[li + 1] / 255.0
+            2.0 * calibrated[li + 1] / levels
         } else {
             0.0
         };
@@ -187,7 +212,7 @@ fn bound(net: &FoldedNet, opts: &ConvertOptions, x: &[f64], calibrated: &[f64]) 
                 acc_mag += (f64::from(w.abs()) + dw) * mag[i];
             }
             if int8 {
-                // int32 bias at scale s_x·s_w: half a step; requantized output: one step
+                // int32 (int64) bias at scale s_x·s_w: half a step; requantized output: one step
                 // (half for rounding, half for the fused clamp's own rounding).
                 e += out_step * 1.0 + 1e-6;
             }
@@ -298,7 +323,7 @@ fn check(c: &Case) -> Result<(), TestCaseError> {
 
 /// The operators the converter must write for this deployed network and mode, by schema name.
 fn expected_ops(net: &FoldedNet, opts: &ConvertOptions) -> Vec<&'static str> {
-    let float_io_int8 = opts.quantize == Quantize::Int8 && opts.io == IoType::Float;
+    let float_io_int8 = opts.quantize.is_calibrated() && opts.io == IoType::Float;
     let mut ops = Vec::new();
     if float_io_int8 {
         ops.push("QUANTIZE");
@@ -407,14 +432,15 @@ fn check_structure(c: &Case) -> Result<(), TestCaseError> {
                     .collect();
                 prop_assert_eq!(bd, &want[..], "layer {}", k);
             }
-            Quantize::Int8Weights | Quantize::Int8 => {
+            Quantize::Int8Weights | Quantize::Int8 | Quantize::Int16x8 => {
                 prop_assert_eq!(w.element_type(), ElementType::I8);
                 let q = w.quantization().unwrap();
                 let groups = if c.opts.per_tensor { 1 } else { l.units };
                 prop_assert_eq!(q.channel_count(), groups, "layer {}", k);
                 let rows_per_group = l.units / groups;
-                let full_int8 = c.opts.quantize == Quantize::Int8;
-                // The input scale of a full-int8 layer (1 for the hybrid, where it is unused).
+                let full_int8 = c.opts.quantize.is_calibrated();
+                // The input scale of a full-int8 or 16x8 layer (1 for the hybrid, where it is
+                // unused).
                 let s_x = if full_int8 {
                     m.tensor(fc.inputs()[0] as usize)
                         .unwrap()
@@ -439,7 +465,10 @@ fn check_structure(c: &Case) -> Result<(), TestCaseError> {
                         .iter()
                         .fold(0.0f64, |a, &v| a.max(f64::from(v).abs()));
                     let need = bmax / (f64::from(s_x) * f64::from(i32::MAX)) * 1.0001;
-                    if full_int8 && f64::from(s) < need && (need as f32).is_finite() {
+                    if c.opts.quantize == Quantize::Int8
+                        && f64::from(s) < need
+                        && (need as f32).is_finite()
+                    {
                         s = need as f32;
                     }
                     prop_assert_eq!(q.channel_scale(g), Some(s), "layer {} group {}", k, g);
@@ -458,6 +487,19 @@ fn check_structure(c: &Case) -> Result<(), TestCaseError> {
                 if c.opts.quantize == Quantize::Int8Weights {
                     prop_assert_eq!(b.element_type(), ElementType::F32);
                     prop_assert_eq!(f32s(bd), l.bias.clone(), "layer {}", k);
+                } else if c.opts.quantize == Quantize::Int16x8 {
+                    // 16x8: int64 bias at s_x·s_w, never saturated for these weights.
+                    prop_assert_eq!(b.element_type(), ElementType::I64);
+                    let bq = b.quantization().unwrap();
+                    prop_assert_eq!(bq.channel_count(), groups);
+                    for (u, chunk) in bd.chunks_exact(8).enumerate() {
+                        let g = u / rows_per_group;
+                        let s_b = (f64::from(s_x) * f64::from(q.channel_scale(g).unwrap())) as f32;
+                        prop_assert_eq!(bq.channel_scale(g), Some(s_b), "layer {} bias {}", k, u);
+                        let want = (f64::from(l.bias[u]) / f64::from(s_b)).round();
+                        let got = i64::from_le_bytes(chunk.try_into().unwrap());
+                        prop_assert_eq!(got as f64, want, "layer {} bias {}", k, u);
+                    }
                 } else {
                     prop_assert_eq!(b.element_type(), ElementType::I32);
                     let bq = b.quantization().unwrap();
@@ -483,6 +525,24 @@ fn check_structure(c: &Case) -> Result<(), TestCaseError> {
     }
     prop_assert_eq!(fcs.len(), net.layers.len());
     Ok(())
+}
+
+/// 16x8 refuses a separate TANH or LOGISTIC (no int16 kernel in the interpreter), naming the
+/// layer, and writes nothing.
+#[test]
+fn int16x8_refuses_tanh_and_sigmoid_naming_the_layer() {
+    let model = MlpModel::from_json_str(MODEL).unwrap();
+    let opts = ConvertOptions {
+        quantize: Quantize::Int16x8,
+        calibration: Some(vec![vec![0.5]]),
+        ..Default::default()
+    };
+    let err = convert(&model, &opts).unwrap_err().to_string();
+    assert!(
+        err.starts_with("--quantize int16x8: deployed layer 0 has a sigmoid activation"),
+        "{err}"
+    );
+    assert!(err.contains("no int16 LOGISTIC kernel"), "{err}");
 }
 
 /// Found by this property test (shrunk case, also in the regressions file): a relu6 layer

@@ -147,6 +147,10 @@ fn per_tensor_int8_with_a_huge_weight_is_refused_by_the_converter() {
                 }
                 ran += 1;
             }
+            // This network has tanh layers, which 16x8 refuses by name.
+            (Err(ConvertError::InvalidOptions { option, .. }), Quantize::Int16x8, _) => {
+                assert_eq!(option, "--quantize int16x8", "{what}");
+            }
             (other, _, _) => panic!("{what}: unexpected {other:?}"),
         }
     }
@@ -244,16 +248,19 @@ fn an_int8_scale_that_is_not_finite_is_refused_by_the_converter() {
                 );
                 let msg = convert(&model, &opts).unwrap_err().to_string();
                 assert!(
-                    msg.starts_with(&format!("int8: tensor \"{tensor}\", scale 0 = "))
+                    msg.starts_with(&format!("quantization: tensor \"{tensor}\", scale 0 = "))
                         && msg.contains("is not a positive finite float32"),
                     "{msg}"
                 );
                 refused += 1;
             }
             Err(e) => {
-                // Another mode's own refusal (a folded 1/5e-89 weight is infinite).
+                // Another mode's own refusal (a folded 1/5e-89 weight is infinite; 16x8 of
+                // a tanh network).
                 assert!(
-                    matches!(e, ConvertError::Unrepresentable { .. }),
+                    matches!(e, ConvertError::Unrepresentable { .. })
+                        || (opts.quantize == Quantize::Int16x8
+                            && matches!(e, ConvertError::InvalidOptions { .. })),
                     "{what}: {e:?}"
                 );
             }

@@ -12,13 +12,16 @@ pub fn all_options(calibration: &[Vec<f32>]) -> Vec<ConvertOptions> {
         Quantize::Int8Weights,
         Quantize::Float16,
         Quantize::Int8,
+        Quantize::Int16x8,
     ] {
         for per_tensor in [false, true] {
             for fold_scalers in [true, false] {
                 for io in [IoType::Float, IoType::Int8] {
                     let int8 = quantize == Quantize::Int8;
-                    let quantized_weights =
-                        matches!(quantize, Quantize::Int8Weights | Quantize::Int8);
+                    let quantized_weights = matches!(
+                        quantize,
+                        Quantize::Int8Weights | Quantize::Int8 | Quantize::Int16x8
+                    );
                     if (per_tensor && !quantized_weights) || (io == IoType::Int8 && !int8) {
                         continue;
                     }
@@ -27,7 +30,7 @@ pub fn all_options(calibration: &[Vec<f32>]) -> Vec<ConvertOptions> {
                         per_tensor,
                         fold_scalers,
                         io,
-                        calibration: int8.then(|| calibration.to_vec()),
+                        calibration: quantize.is_calibrated().then(|| calibration.to_vec()),
                     });
                 }
             }

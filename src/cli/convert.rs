@@ -1,4 +1,4 @@
-//! `tflite-rs convert`: model.json → .tflite in one of four quantization modes.
+//! `tflite-rs convert`: model.json → .tflite in one of five quantization modes.
 
 use std::path::PathBuf;
 
@@ -20,6 +20,8 @@ pub enum QuantizeArg {
     Float16,
     /// Full integer: int8 activations and weights, int32 biases (calibrated).
     Int8,
+    /// 16x8: int16 activations, int8 weights, int64 biases (calibrated; relu/linear layers).
+    Int16x8,
 }
 
 /// `--io` values.
@@ -43,14 +45,15 @@ pub struct Args {
     /// How to store weights and activations.
     #[arg(long, value_enum, default_value = "none")]
     quantize: QuantizeArg,
-    /// One weight scale per tensor instead of per output channel (int8-weights, int8).
+    /// One weight scale per tensor instead of per output channel (int8-weights, int8,
+    /// int16x8).
     #[arg(long)]
     per_tensor: bool,
     /// Keep standardised units: do not fold the input/output scalers into the first/last
     /// layer. The scalers are then recorded in the file's metadata.
     #[arg(long)]
     no_fold_scalers: bool,
-    /// Calibration rows for --quantize int8: a CSV with a header naming the model's inputs
+    /// Calibration rows for --quantize int8 and int16x8: a CSV with a header naming the model's inputs
     /// (other columns are ignored). Default: the kinematics grid, for kinematics models.
     #[arg(long, value_name = "FILE.csv")]
     calibration: Option<PathBuf>,
@@ -71,6 +74,7 @@ pub fn run(args: Args) -> CliResult {
         QuantizeArg::Int8Weights => Quantize::Int8Weights,
         QuantizeArg::Float16 => Quantize::Float16,
         QuantizeArg::Int8 => Quantize::Int8,
+        QuantizeArg::Int16x8 => Quantize::Int16x8,
     };
     let mut opts = ConvertOptions::new(quantize);
     opts.per_tensor = args.per_tensor;
@@ -81,25 +85,26 @@ pub fn run(args: Args) -> CliResult {
     };
     let mut calibration_source = None;
     match (&args.calibration, quantize) {
-        (Some(path), Quantize::Int8) => {
+        (Some(path), q) if q.is_calibrated() => {
             opts.calibration = Some(calibration::read_calibration_csv(path, &model.inputs)?);
             calibration_source = Some(path.display().to_string());
         }
         (Some(_), _) => {
             return Err(format!(
-                "--calibration: only --quantize int8 is calibrated, not {}",
+                "--calibration: only --quantize int8 and int16x8 are calibrated, not {}",
                 quantize.name()
             )
             .into())
         }
-        (None, Quantize::Int8) => match calibration::kinematics_grid_rows(&model.inputs) {
+        (None, q) if q.is_calibrated() => match calibration::kinematics_grid_rows(&model.inputs) {
             Some(rows) => {
                 calibration_source = Some(format!("the kinematics grid ({} rows)", rows.len()));
                 opts.calibration = Some(rows);
             }
             None => {
                 return Err(format!(
-                    "--quantize int8 needs --calibration FILE.csv: the model's inputs ({}) are not the kinematics features, so the default grid does not apply",
+                    "--quantize {} needs --calibration FILE.csv: the model's inputs ({}) are not the kinematics features, so the default grid does not apply",
+                    quantize.name(),
                     model.inputs.join(", ")
                 )
                 .into())

@@ -113,7 +113,10 @@ pub fn run(args: Args) -> CliResult {
     tflite_rs::io::write_atomic(&model_path, trained.model.to_json_string().as_bytes())
         .map_err(|e| format!("writing {}: {e}", model_path.display()))?;
 
-    step(3, "conversion (float32, int8 weights, float16, int8)");
+    step(
+        3,
+        "conversion (float32, int8 weights, float16, int8, int16x8)",
+    );
     let calibration: Vec<Vec<f32>> = trained
         .split
         .train
@@ -122,17 +125,28 @@ pub fn run(args: Args) -> CliResult {
         .map(|&i| samples[i].features().iter().map(|&v| v as f32).collect())
         .collect();
     let mut files = Vec::new();
+    // A mode our converter or interpreter cannot do for this network (16x8 of a tanh
+    // network) is reported, not fatal: the other rows still count.
+    let mut unrunnable: Vec<(String, String)> = Vec::new();
     for q in [
         Quantize::None,
         Quantize::Int8Weights,
         Quantize::Float16,
         Quantize::Int8,
+        Quantize::Int16x8,
     ] {
         let mut opts = ConvertOptions::new(q);
-        if q == Quantize::Int8 {
+        if q.is_calibrated() {
             opts.calibration = Some(calibration.clone());
         }
-        let bytes = convert::convert(&trained.model, &opts)?;
+        let bytes = match convert::convert(&trained.model, &opts) {
+            Ok(b) => b,
+            Err(e) if q == Quantize::Int16x8 => {
+                unrunnable.push((row_name(q).into(), format!("no file written: {e}")));
+                continue;
+            }
+            Err(e) => return Err(e.into()),
+        };
         let path = out.join(format!("model_{}.tflite", q.mode_name()));
         tflite_rs::io::write_atomic(&path, &bytes)
             .map_err(|e| format!("writing {}: {e}", path.display()))?;
@@ -159,14 +173,8 @@ pub fn run(args: Args) -> CliResult {
         Evaluable::Json(trained.model.clone()),
     )];
     for (q, path, bytes) in &files {
-        let name = match q {
-            Quantize::None => "NN float32 .tflite (our interpreter)",
-            Quantize::Int8Weights => "NN int8 weights .tflite (firmware's mode)",
-            Quantize::Float16 => "NN float16 .tflite",
-            Quantize::Int8 => "NN full int8 .tflite",
-        };
         models.push((
-            name.into(),
+            row_name(*q).into(),
             path.file_name().map(|f| f.to_string_lossy().into_owned()),
             Some(bytes.len()),
             Evaluable::Tflite {
@@ -175,8 +183,6 @@ pub fn run(args: Args) -> CliResult {
             },
         ));
     }
-    // A mode our interpreter cannot run yet is reported, not fatal: the other rows still count.
-    let mut unrunnable: Vec<(String, String)> = Vec::new();
     let mut plotted: Vec<String> = Vec::new();
     for (name, file, bytes, m) in models {
         let (pt, po) = match m.predict(&test).and_then(|pt| Ok((pt, m.predict(&off)?))) {
@@ -414,5 +420,16 @@ fn build_firmware(model: &Path) -> String {
             format!("firmware build FAILED: {}", last.join(" / "))
         }
         Err(e) => format!("not built: cannot run cargo: {e}"),
+    }
+}
+
+/// The report's row for a converted file.
+fn row_name(q: Quantize) -> &'static str {
+    match q {
+        Quantize::None => "NN float32 .tflite (our interpreter)",
+        Quantize::Int8Weights => "NN int8 weights .tflite (firmware's mode)",
+        Quantize::Float16 => "NN float16 .tflite",
+        Quantize::Int8 => "NN full int8 .tflite",
+        Quantize::Int16x8 => "NN 16x8 .tflite (int16 activations)",
     }
 }

@@ -140,6 +140,10 @@ fn i32_bytes(v: &[i32]) -> Vec<u8> {
     v.iter().flat_map(|x| x.to_le_bytes()).collect()
 }
 
+fn i64_bytes(v: &[i64]) -> Vec<u8> {
+    v.iter().flat_map(|x| x.to_le_bytes()).collect()
+}
+
 fn dim(n: usize, what: &str) -> Result<i32, ConvertError> {
     i32::try_from(n).map_err(|_| ConvertError::TooLarge {
         what: format!("{what} has {n} elements"),
@@ -260,12 +264,37 @@ fn check_bias_scale(
     }
 }
 
+/// 16x8 takes ReLU, ReLU6 and linear layers (fused into FULLY_CONNECTED); a separate TANH or
+/// LOGISTIC would need int16 kernels that tflite-rs's interpreter does not have, so such a
+/// network is refused, naming the layer, rather than written as a file it cannot run.
+fn refuse_int16_activations(net: &FoldedNet) -> Result<(), ConvertError> {
+    for (layer, l) in net.layers.iter().enumerate() {
+        if let (_, Some(op)) = split_activation(l.activation) {
+            let name = if op == BuiltinOperator::Tanh {
+                "tanh"
+            } else {
+                "sigmoid"
+            };
+            return Err(ConvertError::InvalidOptions {
+                option: "--quantize int16x8",
+                message: format!(
+                    "deployed layer {layer} has a {name} activation, and tflite-rs's \
+                     interpreter has no int16 {} kernel; 16x8 takes relu, relu6 and linear \
+                     layers (use --quantize int8 for this network)",
+                    if name == "tanh" { "TANH" } else { "LOGISTIC" }
+                ),
+            });
+        }
+    }
+    Ok(())
+}
+
 /// Options the lowering needs (already validated by `convert`).
 pub(crate) struct LowerOptions<'a> {
     pub quantize: Quantize,
     pub per_tensor: bool,
     pub io: IoType,
-    /// Calibration rows in the deployed network's input units (int8 only).
+    /// Calibration rows in the deployed network's input units (int8 and int16x8 only).
     pub calibration: &'a [Vec<f64>],
 }
 
@@ -273,17 +302,39 @@ pub(crate) struct LowerOptions<'a> {
 pub(crate) fn lower(net: &FoldedNet, opts: &LowerOptions<'_>) -> Result<Graph, ConvertError> {
     let mut g = Graph::new();
     let n_in = dim(net.input_width(), "the input")?;
-    let int8 = opts.quantize == Quantize::Int8;
-    let ranges = if int8 {
+    // Integer activations: int8 (`int8`) or int16 with int8 weights (`int16x8`).
+    let int16 = opts.quantize == Quantize::Int16x8;
+    let integer = opts.quantize == Quantize::Int8 || int16;
+    if int16 {
+        refuse_int16_activations(net)?;
+    }
+    let (act_type, act_tag) = if int16 {
+        (TensorType::Int16, "int16")
+    } else {
+        (TensorType::Int8, "int8")
+    };
+    let activation_quant = |lo: f64, hi: f64| {
+        if int16 {
+            quant::activation_quant_i16(lo, hi)
+        } else {
+            quant::activation_quant(lo, hi)
+        }
+    };
+    let ranges = if integer {
         Some(calibrate(net, opts.calibration))
     } else {
         None
     };
-    let int8_io = int8 && opts.io == IoType::Int8;
+    let int8_io = integer && opts.io == IoType::Int8;
     let input_q = match &ranges {
         Some(r) => {
-            let q = quant::activation_quant(r.input.0, r.input.1);
-            Some(finite(q, if int8_io { "input" } else { "input/int8" })?)
+            let q = activation_quant(r.input.0, r.input.1);
+            let tensor = if int8_io {
+                "input".to_string()
+            } else {
+                format!("input/{act_tag}")
+            };
+            Some(finite(q, &tensor)?)
         }
         None => None,
     };
@@ -306,11 +357,11 @@ pub(crate) fn lower(net: &FoldedNet, opts: &LowerOptions<'_>) -> Result<Graph, C
     );
     g.inputs.push(input);
     let mut x = input;
-    if let (true, false, Some(q)) = (int8, int8_io, &input_q) {
+    if let (true, false, Some(q)) = (integer, int8_io, &input_q) {
         let xq = g.tensor(
-            "input/int8".into(),
+            format!("input/{act_tag}"),
             vec![1, n_in],
-            TensorType::Int8,
+            act_type,
             None,
             Some(act_quant(q)),
         );
@@ -332,7 +383,7 @@ pub(crate) fn lower(net: &FoldedNet, opts: &LowerOptions<'_>) -> Result<Graph, C
         dim(l.weights.len(), "a weight matrix")?;
         let (fused, separate) = split_activation(l.activation);
         let name = |s: &str| format!("dense_{k}/{s}");
-        let out_name = if k == last && separate.is_none() && !int8 {
+        let out_name = if k == last && separate.is_none() && !integer {
             "output".to_string()
         } else {
             name("out")
@@ -444,14 +495,22 @@ pub(crate) fn lower(net: &FoldedNet, opts: &LowerOptions<'_>) -> Result<Graph, C
                 );
                 x = y;
             }
-            Quantize::Int8 => {
+            Quantize::Int8 | Quantize::Int16x8 => {
                 let ranges = ranges.as_ref().ok_or(ConvertError::MissingCalibration)?;
                 let in_q = x_q.ok_or(ConvertError::MissingCalibration)?;
                 let mut q = quant::quantize_symmetric(&l.weights, l.units, !opts.per_tensor);
-                quant::fit_bias_range(&mut q, &l.weights, &l.bias, in_q.scale);
-                let (bq, bscales) = quant::quantize_bias(&l.bias, in_q.scale, &q.scales);
+                // int32 biases (int8) are stored as int32 and may need wider weight scales;
+                // int64 biases (16x8) hold any trained bias at the product scale.
+                let (bias_type, bias_bytes, bscales) = if int16 {
+                    let (bq, bscales) = quant::quantize_bias_i64(&l.bias, in_q.scale, &q.scales);
+                    (TensorType::Int64, i64_bytes(&bq), bscales)
+                } else {
+                    quant::fit_bias_range(&mut q, &l.weights, &l.bias, in_q.scale);
+                    let (bq, bscales) = quant::quantize_bias(&l.bias, in_q.scale, &q.scales);
+                    (TensorType::Int32, i32_bytes(&bq), bscales)
+                };
                 let (lo, hi) = ranges.fc_out[k];
-                let out_q = finite(quant::activation_quant(lo, hi), &out_name)?;
+                let out_q = finite(activation_quant(lo, hi), &out_name)?;
                 check_bias_scale(k, in_q.scale, &q.scales, &bscales, out_q.scale)?;
                 let nz = q.scales.len();
                 let w = g.tensor(
@@ -469,8 +528,8 @@ pub(crate) fn lower(net: &FoldedNet, opts: &LowerOptions<'_>) -> Result<Graph, C
                 let b = g.tensor(
                     name("bias"),
                     vec![units],
-                    TensorType::Int32,
-                    Some(i32_bytes(&bq)),
+                    bias_type,
+                    Some(bias_bytes),
                     Some(TensorQuant {
                         zero_point: vec![0; bscales.len()],
                         scale: bscales,
@@ -481,7 +540,7 @@ pub(crate) fn lower(net: &FoldedNet, opts: &LowerOptions<'_>) -> Result<Graph, C
                 let y = g.tensor(
                     name("out"),
                     vec![1, units],
-                    TensorType::Int8,
+                    act_type,
                     None,
                     Some(act_quant(&out_q)),
                 );
@@ -505,7 +564,7 @@ pub(crate) fn lower(net: &FoldedNet, opts: &LowerOptions<'_>) -> Result<Graph, C
             } else {
                 "sigmoid"
             };
-            if int8 {
+            if integer {
                 let q = fixed_output_quant(l.activation);
                 let y = g.tensor(
                     name(tag),
@@ -529,7 +588,7 @@ pub(crate) fn lower(net: &FoldedNet, opts: &LowerOptions<'_>) -> Result<Graph, C
             }
         }
     }
-    if int8 {
+    if integer {
         if int8_io {
             g.tensors[x as usize].name = "output".into();
         } else {

@@ -53,6 +53,10 @@ pub enum Quantize {
     Float16,
     /// Full integer: int8 activations and weights, int32 biases, calibrated ranges.
     Int8,
+    /// 16x8: int16 activations (symmetric, zero point 0), int8 weights, int64 biases,
+    /// calibrated ranges, float I/O (TF's `EXPERIMENTAL_TFLITE_BUILTINS_ACTIVATIONS_INT16_
+    /// WEIGHTS_INT8`). ReLU, ReLU6 and linear layers only.
+    Int16x8,
 }
 
 impl Quantize {
@@ -63,7 +67,13 @@ impl Quantize {
             Quantize::Int8Weights => "int8-weights",
             Quantize::Float16 => "float16",
             Quantize::Int8 => "int8",
+            Quantize::Int16x8 => "int16x8",
         }
+    }
+
+    /// Whether the mode calibrates activation ranges (integer activations).
+    pub fn is_calibrated(self) -> bool {
+        matches!(self, Quantize::Int8 | Quantize::Int16x8)
     }
 
     /// The mode as fixture file names and descriptions spell it (`float32`,
@@ -74,6 +84,7 @@ impl Quantize {
             Quantize::Int8Weights => "int8_weights",
             Quantize::Float16 => "float16",
             Quantize::Int8 => "int8",
+            Quantize::Int16x8 => "int16x8",
         }
     }
 }
@@ -138,7 +149,7 @@ pub enum ConvertError {
         /// Why.
         message: String,
     },
-    /// `Int8` needs calibration rows.
+    /// `Int8` and `Int16x8` need calibration rows.
     MissingCalibration,
     /// A calibration row is unusable.
     Calibration {
@@ -207,7 +218,7 @@ impl fmt::Display for ConvertError {
             ConvertError::MissingCalibration => {
                 write!(
                     f,
-                    "--quantize int8 needs calibration rows (--calibration FILE.csv)"
+                    "--quantize int8 and int16x8 need calibration rows (--calibration FILE.csv)"
                 )
             }
             ConvertError::Calibration { row, message } => {
@@ -231,14 +242,15 @@ impl fmt::Display for ConvertError {
             } => {
                 write!(
                     f,
-                    "int8: tensor \"{tensor}\", scale {channel} = {scale} is not a positive finite \
-                     float32"
+                    "quantization: tensor \"{tensor}\", scale {channel} = {scale} is not a \
+                     positive finite float32"
                 )?;
                 if let Some((lo, hi)) = range {
                     write!(f, " (calibrated range [{lo}, {hi}])")?;
                 }
                 f.write_str(
-                    "; a range this wide does not fit int8 (an input scaler with a tiny scale?)",
+                    "; a range this wide does not fit int8 or int16 (an input scaler with a tiny \
+                     scale?)",
                 )
             }
             ConvertError::BiasScaleMismatch {
@@ -264,11 +276,16 @@ impl fmt::Display for ConvertError {
 impl std::error::Error for ConvertError {}
 
 fn check_options(model: &MlpModel, opts: &ConvertOptions) -> Result<(), ConvertError> {
-    if opts.per_tensor && !matches!(opts.quantize, Quantize::Int8Weights | Quantize::Int8) {
+    if opts.per_tensor
+        && !matches!(
+            opts.quantize,
+            Quantize::Int8Weights | Quantize::Int8 | Quantize::Int16x8
+        )
+    {
         return Err(ConvertError::InvalidOptions {
             option: "--per-tensor",
             message: format!(
-                "applies to --quantize int8-weights and int8, not {}",
+                "applies to --quantize int8-weights, int8 and int16x8, not {}",
                 opts.quantize.name()
             ),
         });
@@ -282,11 +299,11 @@ fn check_options(model: &MlpModel, opts: &ConvertOptions) -> Result<(), ConvertE
             ),
         });
     }
-    if opts.quantize != Quantize::Int8 && opts.calibration.is_some() {
+    if !opts.quantize.is_calibrated() && opts.calibration.is_some() {
         return Err(ConvertError::InvalidOptions {
             option: "--calibration",
             message: format!(
-                "only --quantize int8 is calibrated, not {}",
+                "only --quantize int8 and int16x8 are calibrated, not {}",
                 opts.quantize.name()
             ),
         });
@@ -367,7 +384,7 @@ pub fn convert(model: &MlpModel, opts: &ConvertOptions) -> Result<Vec<u8>, Conve
     let net = fold::fold(model, opts.fold_scalers);
     check_representable(&net, opts.quantize)?;
     let calibration: Vec<Vec<f64>> = match (&opts.calibration, opts.quantize) {
-        (Some(rows), Quantize::Int8) => rows
+        (Some(rows), q) if q.is_calibrated() => rows
             .iter()
             .map(|r| {
                 let mut x: Vec<f64> = r.iter().map(|&v| f64::from(v)).collect();
@@ -379,7 +396,7 @@ pub fn convert(model: &MlpModel, opts: &ConvertOptions) -> Result<Vec<u8>, Conve
                 x
             })
             .collect(),
-        (None, Quantize::Int8) => return Err(ConvertError::MissingCalibration),
+        (None, q) if q.is_calibrated() => return Err(ConvertError::MissingCalibration),
         _ => Vec::new(),
     };
     let mut g = graph::lower(

@@ -1,6 +1,7 @@
 //! Quantization parameters as the TFLite converter chooses them: symmetric int8 weights
 //! (per channel or per tensor, zero point 0, range ±127), asymmetric int8 activations from a
-//! calibrated range that always contains 0, and int32 biases at scale `s_x · s_w[c]`.
+//! calibrated range that always contains 0, and int32 biases at scale `s_x · s_w[c]`; for
+//! 16x8 (int16 activations), symmetric int16 activations and int64 biases.
 
 /// Round half away from zero, in f64 (C's `round`).
 fn round_away(x: f64) -> f64 {
@@ -131,6 +132,21 @@ pub fn activation_quant(min: f64, max: f64) -> ActivationQuant {
     }
 }
 
+/// The bias scales `s_x · s_w[c]` as stored in the file (one per channel, or one for
+/// per-tensor weights) and each bias as a rounded (half away from zero) number of steps.
+fn bias_steps(bias: &[f32], input_scale: f32, weight_scales: &[f32]) -> (Vec<f64>, Vec<f32>) {
+    let scales: Vec<f32> = weight_scales.iter().map(|&sw| input_scale * sw).collect();
+    let steps = bias
+        .iter()
+        .enumerate()
+        .map(|(c, &b)| {
+            let s = scales[if scales.len() == 1 { 0 } else { c }];
+            round_away(f64::from(b) / f64::from(s))
+        })
+        .collect();
+    (steps, scales)
+}
+
 /// int32 biases: `q[c] = round(b[c] / (s_x · s_w[c]))`, saturated. Returns the values and
 /// their scales as stored in the file (one per channel, or one for per-tensor weights).
 pub fn quantize_bias(
@@ -138,18 +154,44 @@ pub fn quantize_bias(
     input_scale: f32,
     weight_scales: &[f32],
 ) -> (Vec<i32>, Vec<f32>) {
-    // Per-tensor weights give one bias scale, per-channel weights one per channel.
-    let scales: Vec<f32> = weight_scales.iter().map(|&sw| input_scale * sw).collect();
-    let values = bias
+    let (steps, scales) = bias_steps(bias, input_scale, weight_scales);
+    let values = steps
         .iter()
-        .enumerate()
-        .map(|(c, &b)| {
-            let s = scales[if scales.len() == 1 { 0 } else { c }];
-            round_away(f64::from(b) / f64::from(s)).clamp(f64::from(i32::MIN), f64::from(i32::MAX))
-                as i32
-        })
+        .map(|&q| q.clamp(f64::from(i32::MIN), f64::from(i32::MAX)) as i32)
         .collect();
     (values, scales)
+}
+
+/// Symmetric int16 parameters for an activation of the 16x8 mode, as TFLite's converter
+/// chooses them (TFLite's int16 kernels require zero point 0): `scale = max(|min|, |max|) /
+/// 32767`, the recorded range widened to contain 0. A tensor that is always 0 gets the range
+/// [0, 1], like [`activation_quant`]'s.
+pub fn activation_quant_i16(min: f64, max: f64) -> ActivationQuant {
+    let mut lo = min.min(0.0);
+    let mut hi = max.max(0.0);
+    let mut bound = (-lo).max(hi);
+    if bound <= f64::from(f32::MIN_POSITIVE) * 32767.0 {
+        (lo, hi, bound) = (0.0, 1.0, 1.0);
+    }
+    ActivationQuant {
+        scale: (bound / 32767.0) as f32,
+        zero_point: 0,
+        min: lo as f32,
+        max: hi as f32,
+    }
+}
+
+/// int64 biases of a 16x8 layer: `q[c] = round(b[c] / (s_x · s_w[c]))`, the scales as for
+/// [`quantize_bias`]. A quotient beyond ±2^63 (a bias some 10^13 times its layer's products:
+/// not a trained network) saturates (`as` does; NaN cannot occur, scales are checked finite
+/// and positive before any file is written).
+pub fn quantize_bias_i64(
+    bias: &[f32],
+    input_scale: f32,
+    weight_scales: &[f32],
+) -> (Vec<i64>, Vec<f32>) {
+    let (steps, scales) = bias_steps(bias, input_scale, weight_scales);
+    (steps.iter().map(|&q| q as i64).collect(), scales)
 }
 
 /// Quantizes one value with an activation's parameters (round half away, saturate).
@@ -216,6 +258,27 @@ mod tests {
         // Nothing to do: unchanged.
         let mut t = quantize_symmetric(&w, 2, false);
         assert!(!fit_bias_range(&mut t, &w, &[0.0, 0.0], 1e-6));
+    }
+
+    #[test]
+    fn int16_activations_are_symmetric_over_32767_steps() {
+        let q = activation_quant_i16(0.0, 6.5);
+        assert_eq!((q.scale, q.zero_point), ((6.5f64 / 32767.0) as f32, 0));
+        let q = activation_quant_i16(-2.875, 2.5);
+        assert_eq!(
+            (q.scale, q.min, q.max),
+            ((2.875f64 / 32767.0) as f32, -2.875, 2.5)
+        );
+        let q = activation_quant_i16(1.0, 2.0);
+        assert_eq!((q.min, q.max), (0.0, 2.0));
+        let dead = activation_quant_i16(0.0, 0.0);
+        assert_eq!((dead.scale, dead.max), ((1.0f64 / 32767.0) as f32, 1.0));
+        // Scales 2^-20 · 2^-20 = 2^-40: 0.5 is 2^39 steps, beyond int32 and exact in int64.
+        let tiny = 1.0 / 1_048_576.0;
+        let (v, s) = quantize_bias_i64(&[0.5, -0.25, 1e30], tiny, &[tiny]);
+        assert_eq!(s, vec![tiny * tiny]);
+        assert_eq!(&v[..2], &[1i64 << 39, -(1i64 << 38)]);
+        assert_eq!(v[2], i64::MAX);
     }
 
     #[test]
