@@ -12,39 +12,15 @@
 
 mod convert_support;
 
-use convert_support::{litert_batch, micro_outputs, write_owned, Rng};
+use convert_support::{
+    f32_spec, i8_spec, litert_batch, micro_outputs, op_model, write_owned, Rng, Spec,
+};
 use tflite_rs::micro::{Model, ModelError};
-use tflite_rs::schema::{self, ActivationFunctionType as Act, BuiltinOptions, TensorType};
+use tflite_rs::schema::{self, ActivationFunctionType as Act, BuiltinOptions};
 
 const ADD: i32 = 0;
 const MUL: i32 = 18;
 const SUB: i32 = 41;
-
-/// One tensor of a test model: shape, type, quantization (scale, zero point), constant data.
-struct Spec {
-    shape: Vec<i32>,
-    ty: TensorType,
-    quant: Option<(f32, i64)>,
-    data: Option<Vec<u8>>,
-}
-
-fn f32_spec(shape: &[i32]) -> Spec {
-    Spec {
-        shape: shape.to_vec(),
-        ty: TensorType::Float32,
-        quant: None,
-        data: None,
-    }
-}
-
-fn i8_spec(shape: &[i32], scale: f32, zero_point: i64) -> Spec {
-    Spec {
-        shape: shape.to_vec(),
-        ty: TensorType::Int8,
-        quant: Some((scale, zero_point)),
-        data: None,
-    }
-}
 
 fn options(code: i32, act: Act) -> BuiltinOptions {
     match code {
@@ -65,85 +41,14 @@ fn options(code: i32, act: Act) -> BuiltinOptions {
 /// A one-operator model: `out = op(t[0], t[1])`; tensors with data are constants, the one
 /// without (the first such) is the graph input.
 fn model(code: i32, opts: Option<BuiltinOptions>, tensors: [Spec; 3]) -> Vec<u8> {
-    let mut buffers = vec![schema::Buffer::default()];
-    let mut input = None;
-    let tensors: Vec<schema::Tensor> = tensors
-        .into_iter()
-        .enumerate()
-        .map(|(i, s)| {
-            let buffer = match s.data {
-                Some(d) => {
-                    buffers.push(schema::Buffer {
-                        data: Some(d),
-                        offset: 0,
-                        size: 0,
-                    });
-                    (buffers.len() - 1) as u32
-                }
-                None => {
-                    if i < 2 && input.is_none() {
-                        input = Some(i as i32);
-                    }
-                    0
-                }
-            };
-            schema::Tensor {
-                shape: Some(s.shape),
-                type_: s.ty,
-                buffer,
-                name: Some(format!("t{i}")),
-                quantization: s.quant.map(|(scale, zp)| {
-                    Box::new(schema::QuantizationParameters {
-                        min: None,
-                        max: None,
-                        scale: Some(vec![scale]),
-                        zero_point: Some(vec![zp]),
-                        details: None,
-                        quantized_dimension: 0,
-                    })
-                }),
-                is_variable: false,
-                sparsity: None,
-                shape_signature: None,
-                has_rank: false,
-            }
-        })
-        .collect();
-    let operator = schema::Operator {
-        opcode_index: 0,
-        inputs: Some(vec![0, 1]),
-        outputs: Some(vec![2]),
-        builtin_options: opts,
-        custom_options: None,
-        custom_options_format: schema::CustomOptionsFormat::Flexbuffers,
-        mutating_variable_inputs: None,
-        intermediates: None,
-        large_custom_options_offset: 0,
-        large_custom_options_size: 0,
-    };
-    let m = schema::Model {
-        version: 3,
-        operator_codes: Some(vec![schema::OperatorCode {
-            deprecated_builtin_code: code as i8,
-            custom_code: None,
-            version: 2,
-            builtin_code: code,
-        }]),
-        subgraphs: Some(vec![schema::SubGraph {
-            tensors: Some(tensors),
-            inputs: Some(vec![input.expect("one input")]),
-            outputs: Some(vec![2]),
-            operators: Some(vec![operator]),
-            name: Some("main".into()),
-            debug_metadata_index: -1,
-        }]),
-        description: Some("tests/elementwise.rs".into()),
-        buffers: Some(buffers),
-        metadata_buffer: None,
-        metadata: None,
-        signature_defs: None,
-    };
-    write_owned(&m)
+    op_model(
+        code,
+        2,
+        opts,
+        tensors.into(),
+        &[0, 1],
+        "tests/elementwise.rs",
+    )
 }
 
 fn name(code: i32) -> &'static str {

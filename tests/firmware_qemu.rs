@@ -613,7 +613,8 @@ fn qemu_firmware_with_elementwise_serves_the_official_mlp_c_files_like_the_host(
     );
 }
 
-/// The official converter's int16x8 files (int16 activations, int8 weights, int64 biases) on
+/// The official converter's int16x8 files (int16 activations, int8 weights, int64 biases;
+/// int16 TANH and LOGISTIC in mlp_a and mlp_b) on
 /// the generic firmware built with its `int16` feature: every answer, refusal and `bench` line
 /// is the host interpreter's (which tests/interpreter_fixtures.rs holds to LiteRT's); without
 /// the feature the build refuses the model, naming it.
@@ -626,13 +627,21 @@ fn qemu_firmware_with_int16_serves_the_official_int16x8_files_like_the_host() {
         .collect();
     cases.extend(off_grid_cases(30).into_iter().map(|c| c.text));
     cases.push("1.5,0.2,-0.4,2,2,2".into()); // outside the frame: refused the same way
-    for name in ["kinematics_int16x8", "kinematics_int16x8_per_tensor"] {
+
+    // The paper's network; mlp_a's int16 TANH and mlp_b's int16 LOGISTIC (table kernels).
+    for (name, fcs, table) in [
+        ("kinematics_int16x8", 4, None),
+        ("kinematics_int16x8_per_tensor", 4, None),
+        ("mlp_a_int16x8", 3, Some("TanhI16 (table)")),
+        ("mlp_b_int16x8_per_tensor", 3, Some("LogisticI16 (table)")),
+    ] {
         let model_path = root().join(format!("fixtures/models/official/{name}.tflite"));
         let bytes = std::fs::read(&model_path).unwrap();
         let model = Model::from_bytes(&bytes).unwrap();
         let kernels = kernel_names(&model);
         assert!(
-            kernels.iter().filter(|n| n.starts_with("FcI16")).count() == 4,
+            kernels.iter().filter(|n| n.starts_with("FcI16")).count() == fcs
+                && table.is_none_or(|t| kernels.contains(&t)),
             "{name}: {kernels:?}"
         );
         let mut qemu = serve_like_the_host(&model_path, &["int16"], &cases, name);

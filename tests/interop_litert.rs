@@ -5,7 +5,7 @@
 //! - float16: the f64 forward pass with every weight and bias rounded to float16, 1e-5;
 //! - int8-weights: the hybrid FULLY_CONNECTED arithmetic written out below from TFLite's
 //!   published semantics (asymmetric per-row input quantization), 1e-5;
-//! - int8 and 16x8 (int16 activations, relu networks): exactly equal to our
+//! - int8 and 16x8 (int16 activations, int8 weights): exactly equal to our
 //!   micro-interpreter's output, and near the float model.
 
 mod convert_support;
@@ -351,33 +351,22 @@ fn cases() -> Vec<Case> {
             });
         }
 
-        // 16x8 (int16 activations, int8 weights, int64 biases): networks of relu, relu6
-        // and linear layers (the others are refused, tested in proptest_roundtrip).
-        if folded
-            .layers
-            .iter()
-            .all(|l| !matches!(l.activation, Activation::Tanh | Activation::Sigmoid))
-        {
-            for (mode, per_tensor) in [("int16x8", false), ("int16x8_per_tensor", true)] {
-                let mut o = ConvertOptions::new(Quantize::Int16x8);
-                o.per_tensor = per_tensor;
-                o.calibration = Some(calibration.clone());
-                let bytes = convert::convert(&model, &o).unwrap();
-                cases.push(Case {
-                    model: name.clone(),
-                    mode,
-                    bytes,
-                    fed: raw.clone(),
-                    expected: reference.clone(),
-                    check: Check::Int8 { int8_io: false },
-                });
-            }
+        // 16x8 (int16 activations, int8 weights, int64 biases), per channel and per tensor.
+        for (mode, per_tensor) in [("int16x8", false), ("int16x8_per_tensor", true)] {
+            let mut o = ConvertOptions::new(Quantize::Int16x8);
+            o.per_tensor = per_tensor;
+            o.calibration = Some(calibration.clone());
+            let bytes = convert::convert(&model, &o).unwrap();
+            cases.push(Case {
+                model: name.clone(),
+                mode,
+                bytes,
+                fed: raw.clone(),
+                expected: reference.clone(),
+                check: Check::Int8 { int8_io: false },
+            });
         }
     }
-    assert!(
-        cases.iter().any(|c| c.mode == "int16x8"),
-        "no relu network among the fixtures for 16x8"
-    );
     cases
 }
 

@@ -364,6 +364,8 @@ fn error_bound(model: &MlpModel, mode: Quantize, steps: &[LayerSteps], x: &[f32]
         };
         let act_step = match (mode, st.activation) {
             (Quantize::Int8, Some(s)) => 2.0 * s,
+            // int16 TANH/LOGISTIC interpolate a table: within 3 output steps.
+            (Quantize::Int16x8, Some(s)) => 4.0 * s,
             _ => 0.0,
         };
         e = y_err.iter().map(|d| lipschitz * d + act_step).collect();
@@ -424,7 +426,7 @@ fn typical_error(model: &MlpModel, mode: Quantize, steps: &[LayerSteps], x: &[f3
             };
             out_var[j] = slope * slope * v
                 + match (mode, st.activation) {
-                    (Quantize::Int8, Some(s)) => 4.0 * s * s / 12.0,
+                    (Quantize::Int8 | Quantize::Int16x8, Some(s)) => 4.0 * s * s / 12.0,
                     _ => 0.0,
                 };
             pre[j] = acc;
@@ -477,17 +479,6 @@ fn import_convert_every_mode_and_run_in_micro_matches_keras() {
                 let mut opts = ConvertOptions::new(mode);
                 if mode.is_calibrated() {
                     opts.calibration = Some(fx.inputs.clone());
-                }
-                let separate = |a: &Activation| matches!(a, Activation::Tanh | Activation::Sigmoid);
-                if mode == Quantize::Int16x8 && model.layers.iter().any(|l| separate(&l.activation))
-                {
-                    // 16x8 takes relu, relu6 and linear layers only: refused, nothing written.
-                    let err = convert::convert(&model, &opts).unwrap_err().to_string();
-                    assert!(
-                        err.starts_with("--quantize int16x8: deployed layer"),
-                        "{err}"
-                    );
-                    continue;
                 }
                 let tflite = convert::convert(&model, &opts)
                     .unwrap_or_else(|e| panic!("{file} {}: {e}", mode.name()));

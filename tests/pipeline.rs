@@ -49,6 +49,7 @@ fn pipeline_writes_every_artefact_and_a_consistent_report() {
         "model_int8_weights.tflite",
         "model_float16.tflite",
         "model_int8.tflite",
+        "model_int16x8.tflite",
         "firmware_model.tflite",
         "report.md",
         "plots/model-error-histogram.png",
@@ -73,15 +74,8 @@ fn pipeline_writes_every_artefact_and_a_consistent_report() {
         );
     }
     assert!(report.contains("skipped (--no-firmware)"));
-    // The default (accurate) preset is a tanh network: 16x8 is reported, not written.
-    assert!(
-        report.contains(
-            "NN 16x8 .tflite (int16 activations): not evaluated: no file written: --quantize \
-             int16x8: deployed layer 0 has a tanh activation"
-        ),
-        "{report}"
-    );
-    assert!(!out.join("model_int16x8.tflite").exists());
+    // Every mode of the default (tanh) network is written and evaluated, 16x8 included.
+    assert!(!report.contains("not evaluated"), "{report}");
     // The firmware's model is the int8-weights file, byte for byte.
     assert_eq!(
         std::fs::read(out.join("firmware_model.tflite")).unwrap(),
@@ -109,11 +103,11 @@ fn pipeline_writes_every_artefact_and_a_consistent_report() {
     }
 }
 
-/// The paper's ReLU network: every mode is written and evaluated, 16x8 included, and the
-/// integer files score like the model.json they came from. (Which of int8 and 16x8 is
+/// The paper's ReLU network: every mode is written and evaluated, and the integer files
+/// score like the model.json they came from. (Which of int8 and 16x8 is
 /// closer is not a property of so small a network: its int8 weights dominate the error.)
 #[test]
-fn pipeline_of_a_relu_network_writes_and_scores_16x8() {
+fn pipeline_of_a_relu_network_scores_int8_and_16x8_like_its_model_json() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("out");
     pipeline(&out, &["--no-plots", "--preset", "paper"]);

@@ -109,18 +109,6 @@ fn options() -> impl Strategy<Value = ConvertOptions> {
 fn case() -> impl Strategy<Value = Case> {
     (network(), options()).prop_flat_map(|(model, opts)| {
         let n = model.inputs.len();
-        let mut model = model.clone();
-        if opts.quantize == Quantize::Int16x8 {
-            // 16x8 takes relu, relu6 and linear layers (a tanh or sigmoid is refused, tested
-            // below): the same networks with those in their place.
-            for l in &mut model.layers {
-                l.activation = match l.activation {
-                    Activation::Tanh => Activation::Relu6,
-                    Activation::Sigmoid => Activation::Relu,
-                    a => a,
-                };
-            }
-        }
         prop::collection::vec(prop::collection::vec(-2.0f32..2.0, n), 1..=6).prop_map(move |rows| {
             let mut opts = opts.clone();
             if opts.quantize.is_calibrated() {
@@ -221,8 +209,13 @@ fn bound(net: &FoldedNet, opts: &ConvertOptions, x: &[f64], calibrated: &[f64]) 
             }
             e += acc_mag * 8.0 * f64::from(f32::EPSILON);
             if int8 && matches!(l.activation, Activation::Tanh | Activation::Sigmoid) {
-                // Fixed output grids of int8 TANH (1/128) and LOGISTIC (1/256), ±1 step.
-                e += 2.0 / 128.0;
+                e += if opts.quantize == Quantize::Int16x8 {
+                    // int16 TANH/LOGISTIC: table interpolation, within 3 steps of 2^-15.
+                    4.0 / 32768.0
+                } else {
+                    // Fixed output grids of int8 TANH (1/128) and LOGISTIC (1/256), ±1 step.
+                    2.0 / 128.0
+                };
             }
             next_err.push(e);
         }
@@ -525,24 +518,6 @@ fn check_structure(c: &Case) -> Result<(), TestCaseError> {
     }
     prop_assert_eq!(fcs.len(), net.layers.len());
     Ok(())
-}
-
-/// 16x8 refuses a separate TANH or LOGISTIC (no int16 kernel in the interpreter), naming the
-/// layer, and writes nothing.
-#[test]
-fn int16x8_refuses_tanh_and_sigmoid_naming_the_layer() {
-    let model = MlpModel::from_json_str(MODEL).unwrap();
-    let opts = ConvertOptions {
-        quantize: Quantize::Int16x8,
-        calibration: Some(vec![vec![0.5]]),
-        ..Default::default()
-    };
-    let err = convert(&model, &opts).unwrap_err().to_string();
-    assert!(
-        err.starts_with("--quantize int16x8: deployed layer 0 has a sigmoid activation"),
-        "{err}"
-    );
-    assert!(err.contains("no int16 LOGISTIC kernel"), "{err}");
 }
 
 /// Found by this property test (shrunk case, also in the regressions file): a relu6 layer

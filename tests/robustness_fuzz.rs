@@ -91,7 +91,7 @@ fn per_tensor_int8_with_a_huge_weight_is_refused_by_the_converter() {
                     bias_scale,
                     output_scale,
                 }),
-                Quantize::Int8,
+                Quantize::Int8 | Quantize::Int16x8,
                 true,
             ) => {
                 assert_eq!(layer, 1, "{what}");
@@ -100,7 +100,7 @@ fn per_tensor_int8_with_a_huge_weight_is_refused_by_the_converter() {
                 assert!(product / f64::from(output_scale) > 1e20, "{what}");
                 let msg = convert(&model, &opts).unwrap_err().to_string();
                 assert!(
-                    msg.starts_with("deployed layer 1: per-tensor int8 cannot represent it")
+                    msg.starts_with("deployed layer 1: per-tensor weights cannot represent it")
                         && msg.contains("drop --per-tensor"),
                     "{msg}"
                 );
@@ -119,7 +119,7 @@ fn per_tensor_int8_with_a_huge_weight_is_refused_by_the_converter() {
             ) => assert_eq!(value, -0.27073e36, "{what}"),
             (Ok(bytes), _, per_tensor) => {
                 assert!(
-                    !(opts.quantize == Quantize::Int8 && per_tensor),
+                    !(opts.quantize.is_calibrated() && per_tensor),
                     "{what}: must be refused"
                 );
                 let input = if opts.fold_scalers {
@@ -147,17 +147,13 @@ fn per_tensor_int8_with_a_huge_weight_is_refused_by_the_converter() {
                 }
                 ran += 1;
             }
-            // This network has tanh layers, which 16x8 refuses by name.
-            (Err(ConvertError::InvalidOptions { option, .. }), Quantize::Int16x8, _) => {
-                assert_eq!(option, "--quantize int16x8", "{what}");
-            }
             (other, _, _) => panic!("{what}: unexpected {other:?}"),
         }
     }
-    // per-tensor int8: {fold, no fold} × {float, int8 I/O}.
-    assert_eq!(refused, 4);
-    // float32 ×2, int8 weights ×4, per-channel int8 ×4.
-    assert_eq!(ran, 10);
+    // per-tensor int8: {fold, no fold} × {float, int8 I/O}; per-tensor 16x8: {fold, no fold}.
+    assert_eq!(refused, 6);
+    // float32 ×2, int8 weights ×4, per-channel int8 ×4, per-channel 16x8 ×2.
+    assert_eq!(ran, 12);
 }
 
 /// The same limit on a network small enough to follow by hand: x ∈ [−0.01, 0.01] → linear
@@ -238,7 +234,7 @@ fn an_int8_scale_that_is_not_finite_is_refused_by_the_converter() {
                 range,
                 ..
             }) => {
-                assert_eq!(opts.quantize, Quantize::Int8, "{what}");
+                assert!(opts.quantize.is_calibrated(), "{what}");
                 assert!(!opts.fold_scalers, "{what}");
                 assert!(!(scale.is_finite() && scale > 0.0), "{what}: {scale}");
                 let (lo, hi) = range.expect("an activation's range");
@@ -255,12 +251,9 @@ fn an_int8_scale_that_is_not_finite_is_refused_by_the_converter() {
                 refused += 1;
             }
             Err(e) => {
-                // Another mode's own refusal (a folded 1/5e-89 weight is infinite; 16x8 of
-                // a tanh network).
+                // Another mode's own refusal (a folded 1/5e-89 weight is infinite).
                 assert!(
-                    matches!(e, ConvertError::Unrepresentable { .. })
-                        || (opts.quantize == Quantize::Int16x8
-                            && matches!(e, ConvertError::InvalidOptions { .. })),
+                    matches!(e, ConvertError::Unrepresentable { .. }),
                     "{what}: {e:?}"
                 );
             }

@@ -20,7 +20,7 @@ pub enum QuantizeArg {
     Float16,
     /// Full integer: int8 activations and weights, int32 biases (calibrated).
     Int8,
-    /// 16x8: int16 activations, int8 weights, int64 biases (calibrated; relu/linear layers).
+    /// 16x8: int16 activations, int8 weights, int64 biases (calibrated).
     Int16x8,
 }
 

@@ -125,8 +125,8 @@ pub fn run(args: Args) -> CliResult {
         .map(|&i| samples[i].features().iter().map(|&v| v as f32).collect())
         .collect();
     let mut files = Vec::new();
-    // A mode our converter or interpreter cannot do for this network (16x8 of a tanh
-    // network) is reported, not fatal: the other rows still count.
+    // A mode our converter or interpreter cannot do for this network is reported, not
+    // fatal: the other rows still count.
     let mut unrunnable: Vec<(String, String)> = Vec::new();
     for q in [
         Quantize::None,
@@ -141,7 +141,7 @@ pub fn run(args: Args) -> CliResult {
         }
         let bytes = match convert::convert(&trained.model, &opts) {
             Ok(b) => b,
-            Err(e) if q == Quantize::Int16x8 => {
+            Err(e) if q != Quantize::None => {
                 unrunnable.push((row_name(q).into(), format!("no file written: {e}")));
                 continue;
             }

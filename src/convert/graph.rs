@@ -159,6 +159,17 @@ fn act_quant(q: &ActivationQuant) -> TensorQuant {
     }
 }
 
+/// TFLite's fixed output quantization of int16 TANH and LOGISTIC: 2^-15, zero point 0 (the
+/// runtimes refuse any other).
+fn fixed_output_quant_i16(act: Activation) -> ActivationQuant {
+    ActivationQuant {
+        scale: 1.0 / 32768.0,
+        zero_point: 0,
+        min: if act == Activation::Tanh { -1.0 } else { 0.0 },
+        max: 32767.0 / 32768.0,
+    }
+}
+
 /// TFLite's fixed output quantization of int8 TANH (1/128, 0) and LOGISTIC (1/256, −128).
 fn fixed_output_quant(act: Activation) -> ActivationQuant {
     match act {
@@ -264,31 +275,6 @@ fn check_bias_scale(
     }
 }
 
-/// 16x8 takes ReLU, ReLU6 and linear layers (fused into FULLY_CONNECTED); a separate TANH or
-/// LOGISTIC would need int16 kernels that tflite-rs's interpreter does not have, so such a
-/// network is refused, naming the layer, rather than written as a file it cannot run.
-fn refuse_int16_activations(net: &FoldedNet) -> Result<(), ConvertError> {
-    for (layer, l) in net.layers.iter().enumerate() {
-        if let (_, Some(op)) = split_activation(l.activation) {
-            let name = if op == BuiltinOperator::Tanh {
-                "tanh"
-            } else {
-                "sigmoid"
-            };
-            return Err(ConvertError::InvalidOptions {
-                option: "--quantize int16x8",
-                message: format!(
-                    "deployed layer {layer} has a {name} activation, and tflite-rs's \
-                     interpreter has no int16 {} kernel; 16x8 takes relu, relu6 and linear \
-                     layers (use --quantize int8 for this network)",
-                    if name == "tanh" { "TANH" } else { "LOGISTIC" }
-                ),
-            });
-        }
-    }
-    Ok(())
-}
-
 /// Options the lowering needs (already validated by `convert`).
 pub(crate) struct LowerOptions<'a> {
     pub quantize: Quantize,
@@ -305,9 +291,6 @@ pub(crate) fn lower(net: &FoldedNet, opts: &LowerOptions<'_>) -> Result<Graph, C
     // Integer activations: int8 (`int8`) or int16 with int8 weights (`int16x8`).
     let int16 = opts.quantize == Quantize::Int16x8;
     let integer = opts.quantize == Quantize::Int8 || int16;
-    if int16 {
-        refuse_int16_activations(net)?;
-    }
     let (act_type, act_tag) = if int16 {
         (TensorType::Int16, "int16")
     } else {
@@ -565,11 +548,16 @@ pub(crate) fn lower(net: &FoldedNet, opts: &LowerOptions<'_>) -> Result<Graph, C
                 "sigmoid"
             };
             if integer {
-                let q = fixed_output_quant(l.activation);
+                // Version 2 for int8 and int16 alike, as TF 2.21 writes them.
+                let q = if int16 {
+                    fixed_output_quant_i16(l.activation)
+                } else {
+                    fixed_output_quant(l.activation)
+                };
                 let y = g.tensor(
                     name(tag),
                     vec![1, units],
-                    TensorType::Int8,
+                    act_type,
                     None,
                     Some(act_quant(&q)),
                 );

@@ -55,7 +55,7 @@ pub enum Quantize {
     Int8,
     /// 16x8: int16 activations (symmetric, zero point 0), int8 weights, int64 biases,
     /// calibrated ranges, float I/O (TF's `EXPERIMENTAL_TFLITE_BUILTINS_ACTIVATIONS_INT16_
-    /// WEIGHTS_INT8`). ReLU, ReLU6 and linear layers only.
+    /// WEIGHTS_INT8`); TANH and LOGISTIC at TFLite's fixed int16 output scale 2^-15.
     Int16x8,
 }
 
@@ -260,7 +260,7 @@ impl fmt::Display for ConvertError {
                 output_scale,
             } => write!(
                 f,
-                "deployed layer {layer}: per-tensor int8 cannot represent it: input scale × \
+                "deployed layer {layer}: per-tensor weights cannot represent it: input scale × \
                  weight scale = {product:e}, but the float32 bias scale {bias_scale:e} differs \
                  from it by {:.2e} output steps (of {output_scale:e}) where TFLite allows 0.02 \
                  (a weight is far beyond the layer's output range); use per-channel weights \

@@ -1071,7 +1071,10 @@ impl<'x, 'm, const T: usize, const O: usize> Emitter<'x, 'm, T, O> {
                 return Err(self.unsupported(i, "an element-wise ADD, SUB or MUL"));
             }
             #[cfg(feature = "int16")]
-            Kernel::FcI16 { .. } | Kernel::QuantizeI16 { .. } | Kernel::DequantizeI16 { .. } => {
+            Kernel::FcI16 { .. }
+            | Kernel::SigmoidI16 { .. }
+            | Kernel::QuantizeI16 { .. }
+            | Kernel::DequantizeI16 { .. } => {
                 return Err(self.unsupported(i, "an int16 activation (16x8 quantization)"));
             }
             Kernel::Folded => {}
@@ -1331,7 +1334,10 @@ impl<'x, 'm, const T: usize, const O: usize> Emitter<'x, 'm, T, O> {
                 return Err(self.unsupported(i, "an element-wise ADD, SUB or MUL"));
             }
             #[cfg(feature = "int16")]
-            Kernel::FcI16 { .. } | Kernel::QuantizeI16 { .. } | Kernel::DequantizeI16 { .. } => {
+            Kernel::FcI16 { .. }
+            | Kernel::SigmoidI16 { .. }
+            | Kernel::QuantizeI16 { .. }
+            | Kernel::DequantizeI16 { .. } => {
                 return Err(self.unsupported(i, "an int16 activation (16x8 quantization)"));
             }
             Kernel::Folded => return Ok(()),

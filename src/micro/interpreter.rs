@@ -290,6 +290,19 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
         Ok(bytemuck::cast_slice(&self.arena[r]))
     }
 
+    /// Input `i` as int16 values (a 16x8 file with int16 inputs; zero point 0).
+    pub fn input_i16_mut(&mut self, i: usize) -> Result<&mut [i16], InterpreterError> {
+        let r = self.io_tensor(i, false, ElementType::I16)?;
+        bytemuck::try_cast_slice_mut(&mut self.arena[r])
+            .map_err(|_| InterpreterError::Internal { op: 0 })
+    }
+
+    /// Output `i` as int16 values.
+    pub fn output_i16(&self, i: usize) -> Result<&[i16], InterpreterError> {
+        let r = self.io_tensor(i, true, ElementType::I16)?;
+        bytemuck::try_cast_slice(&self.arena[r]).map_err(|_| InterpreterError::Internal { op: 0 })
+    }
+
     /// Input `i` as raw bytes (any element type; native byte order).
     pub fn input_bytes_mut(&mut self, i: usize) -> Result<&mut [u8], InterpreterError> {
         let t = *self
@@ -389,9 +402,10 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
             Kernel::DequantizeF16 { input, output } => self.dequantize_f16(i, input, output),
             Kernel::Reshape { input, output } => self.reshape(i, input, output),
             #[cfg(feature = "int16")]
-            Kernel::FcI16 { .. } | Kernel::QuantizeI16 { .. } | Kernel::DequantizeI16 { .. } => {
-                self.int16(i, kernel)
-            }
+            Kernel::FcI16 { .. }
+            | Kernel::SigmoidI16 { .. }
+            | Kernel::QuantizeI16 { .. }
+            | Kernel::DequantizeI16 { .. } => self.int16(i, kernel),
             #[cfg(feature = "elementwise")]
             Kernel::BinaryF32 { .. } | Kernel::BinaryI8 { .. } => self.binary(i, kernel),
             _ => Err(InterpreterError::Internal { op: i }),
@@ -683,7 +697,8 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
         Ok(())
     }
 
-    /// The int16 operators (FULLY_CONNECTED, QUANTIZE, DEQUANTIZE), out of line together.
+    /// The int16 operators (FULLY_CONNECTED, TANH, LOGISTIC, QUANTIZE, DEQUANTIZE), out of
+    /// line together.
     #[cfg(feature = "int16")]
     #[inline(never)]
     fn int16(&mut self, i: usize, kernel: &Kernel) -> Result<(), InterpreterError> {
@@ -708,6 +723,18 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
                 let (x, y) = self.read_write(input, output).ok_or(internal)?;
                 let x = bytemuck::try_cast_slice(x).map_err(|_| internal)?;
                 kernels::dequantize_i16_to_f32(x, f32s_mut(i, y)?, scale, zero_point);
+            }
+            Kernel::SigmoidI16 {
+                input,
+                output,
+                func,
+                multiplier,
+                shift,
+            } => {
+                let (x, y) = self.read_write(input, output).ok_or(internal)?;
+                let x = bytemuck::try_cast_slice(x).map_err(|_| internal)?;
+                let y = bytemuck::try_cast_slice_mut(y).map_err(|_| internal)?;
+                kernels::sigmoid_i16(x, y, func, multiplier, u32::from(shift));
             }
             Kernel::FcI16 {
                 fc,

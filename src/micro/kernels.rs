@@ -29,7 +29,7 @@ mod int16;
 #[cfg(feature = "int16")]
 pub use int16::{
     dequantize_i16_to_f32, fully_connected_i16, multiply_by_quantized_multiplier_i64,
-    quantize_f32_to_i16,
+    quantize_f32_to_i16, sigmoid_i16, sigmoid_input_scaling, SigmoidFunction,
 };
 
 mod binary;

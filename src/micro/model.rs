@@ -6,6 +6,8 @@ use heapless::Vec;
 use super::double::{product_ratio, widen_f32};
 use super::fixed_point::{quantize_multiplier, round_half_away_f32};
 use super::flatbuf::{FbError, Table, Vector};
+#[cfg(feature = "int16")]
+use super::kernels::{sigmoid_input_scaling, SigmoidFunction};
 #[cfg(feature = "elementwise")]
 use super::kernels::{BinaryOp, Broadcast, Int8BinaryParams, INT8_ADD_LEFT_SHIFT};
 use super::kernels::{
@@ -212,14 +214,25 @@ pub(crate) enum Kernel {
         params: Int8BinaryParams,
         activation: FloatActivation,
     },
-    /// int16 × int8 FULLY_CONNECTED (int64 or no bias), requantized with TFLite's 16-bit
-    /// multiplier; the clamp folds the fused activation in.
+    /// int16 × int8 FULLY_CONNECTED (int64 or no bias), requantized with the whole Q31
+    /// multiplier in one rounding (as LiteRT builds it); the clamp folds the fused activation
+    /// in.
     #[cfg(feature = "int16")]
     FcI16 {
         fc: Fc,
         act_min: i32,
         act_max: i32,
         requant: Requant,
+    },
+    /// int16 TANH or LOGISTIC: TFLite's table interpolation, the input rescaling computed
+    /// at load.
+    #[cfg(feature = "int16")]
+    SigmoidI16 {
+        input: u16,
+        output: u16,
+        func: SigmoidFunction,
+        multiplier: i32,
+        shift: u8,
     },
     /// QUANTIZE float32 → int16.
     #[cfg(feature = "int16")]
@@ -500,6 +513,13 @@ impl OperatorInfo {
             } => "FcI16 (per-tensor, int16 × int8)",
             #[cfg(feature = "int16")]
             Kernel::FcI16 { .. } => "FcI16 (per-channel, int16 × int8)",
+            #[cfg(feature = "int16")]
+            Kernel::SigmoidI16 {
+                func: SigmoidFunction::Tanh,
+                ..
+            } => "TanhI16 (table)",
+            #[cfg(feature = "int16")]
+            Kernel::SigmoidI16 { .. } => "LogisticI16 (table)",
             #[cfg(feature = "int16")]
             Kernel::QuantizeI16 { .. } => "QuantizeF32ToI16",
             #[cfg(feature = "int16")]
@@ -1571,6 +1591,37 @@ fn select_other(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelEr
                         table_at: 0,
                     })
                 }
+                #[cfg(feature = "int16")]
+                (ElementType::I16, ElementType::I16, None) => {
+                    let s_in = per_tensor_int16(p, x)?;
+                    if per_tensor_int16(p, out)? != 1.0 / 32768.0 {
+                        return Err(ModelError::BadQuantization {
+                            tensor: out,
+                            reason: "scale is not 2^-15 (1/32768), which TFLite's int16 TANH \
+                                     and LOGISTIC require of their output",
+                        });
+                    }
+                    let (multiplier, shift) =
+                        sigmoid_input_scaling(s_in).ok_or(ModelError::BadQuantization {
+                            tensor: x,
+                            reason: "scale is outside what TFLite's int16 TANH and LOGISTIC \
+                                     rescale (their multiplier, scale · 3 · 4096 doubled \
+                                     to 2^14 or more, must fit in 1..2^31)",
+                        })?;
+                    Ok(Kernel::SigmoidI16 {
+                        input: x as u16,
+                        output: out as u16,
+                        func: if code == op::LOGISTIC {
+                            SigmoidFunction::Logistic
+                        } else {
+                            SigmoidFunction::Tanh
+                        },
+                        multiplier,
+                        shift: shift as u8,
+                    })
+                }
+                #[cfg(not(feature = "int16"))]
+                (ElementType::I16, ElementType::I16, None) => Err(bad(INT16_NOT_BUILT)),
                 (ElementType::I8, ElementType::I8, Some(a)) => {
                     let (s_in, zp_in) = per_tensor_int8(p, i, code, x)?;
                     let (s_out, zp_out) = per_tensor_int8(p, i, code, out)?;

@@ -7,6 +7,7 @@ use std::process::{Command, Stdio};
 
 use tflite_rs::convert::{Activation, DenseLayer, MlpModel, Scaler};
 use tflite_rs::micro::{ElementType, Interpreter, Model, ModelError};
+use tflite_rs::schema::{self, BuiltinOptions, TensorType};
 
 /// The repository root.
 pub fn root() -> &'static Path {
@@ -276,6 +277,125 @@ pub fn litert_batch(jobs: &[(Vec<u8>, Vec<Vec<f64>>)]) -> Vec<LiteRtRun> {
         .collect()
 }
 
+/// One tensor of a test model: shape, type, quantization (scale, zero point), constant data.
+pub struct Spec {
+    pub shape: Vec<i32>,
+    pub ty: TensorType,
+    pub quant: Option<(f32, i64)>,
+    pub data: Option<Vec<u8>>,
+}
+
+pub fn f32_spec(shape: &[i32]) -> Spec {
+    Spec {
+        shape: shape.to_vec(),
+        ty: TensorType::Float32,
+        quant: None,
+        data: None,
+    }
+}
+
+pub fn i8_spec(shape: &[i32], scale: f32, zero_point: i64) -> Spec {
+    Spec {
+        shape: shape.to_vec(),
+        ty: TensorType::Int8,
+        quant: Some((scale, zero_point)),
+        data: None,
+    }
+}
+
+/// A one-operator model (operator `code` at `version`) over `tensors`: the operator reads
+/// `op_inputs` and writes the last tensor, the graph's output; tensors with data are constants
+/// and the first input without data is the graph's input.
+pub fn op_model(
+    code: i32,
+    version: i32,
+    opts: Option<BuiltinOptions>,
+    tensors: Vec<Spec>,
+    op_inputs: &[i32],
+    description: &str,
+) -> Vec<u8> {
+    let output = tensors.len() as i32 - 1;
+    let mut buffers = vec![schema::Buffer::default()];
+    let mut input = None;
+    let tensors: Vec<schema::Tensor> = tensors
+        .into_iter()
+        .enumerate()
+        .map(|(i, s)| {
+            let buffer = match s.data {
+                Some(d) => {
+                    buffers.push(schema::Buffer {
+                        data: Some(d),
+                        offset: 0,
+                        size: 0,
+                    });
+                    (buffers.len() - 1) as u32
+                }
+                None => {
+                    if op_inputs.contains(&(i as i32)) && input.is_none() {
+                        input = Some(i as i32);
+                    }
+                    0
+                }
+            };
+            schema::Tensor {
+                shape: Some(s.shape),
+                type_: s.ty,
+                buffer,
+                name: Some(format!("t{i}")),
+                quantization: s.quant.map(|(scale, zp)| {
+                    Box::new(schema::QuantizationParameters {
+                        min: None,
+                        max: None,
+                        scale: Some(vec![scale]),
+                        zero_point: Some(vec![zp]),
+                        details: None,
+                        quantized_dimension: 0,
+                    })
+                }),
+                is_variable: false,
+                sparsity: None,
+                shape_signature: None,
+                has_rank: false,
+            }
+        })
+        .collect();
+    let operator = schema::Operator {
+        opcode_index: 0,
+        inputs: Some(op_inputs.to_vec()),
+        outputs: Some(vec![output]),
+        builtin_options: opts,
+        custom_options: None,
+        custom_options_format: schema::CustomOptionsFormat::Flexbuffers,
+        mutating_variable_inputs: None,
+        intermediates: None,
+        large_custom_options_offset: 0,
+        large_custom_options_size: 0,
+    };
+    let m = schema::Model {
+        version: 3,
+        operator_codes: Some(vec![schema::OperatorCode {
+            deprecated_builtin_code: code.min(127) as i8,
+            custom_code: None,
+            version,
+            builtin_code: code,
+        }]),
+        subgraphs: Some(vec![schema::SubGraph {
+            tensors: Some(tensors),
+            inputs: Some(vec![input.expect("one input")]),
+            outputs: Some(vec![output]),
+            operators: Some(vec![operator]),
+            name: Some("main".into()),
+            debug_metadata_index: -1,
+        }]),
+        description: Some(description.into()),
+        buffers: Some(buffers),
+        metadata_buffer: None,
+        metadata: None,
+        signature_defs: None,
+    };
+    write_owned(&m)
+}
+
 /// A .tflite file as planus's owned object tree (for tests that edit real models).
 pub fn read_owned(bytes: &[u8]) -> tflite_rs::schema::Model {
     use planus::ReadAsRoot;
@@ -295,7 +415,8 @@ pub fn write_owned(model: &tflite_rs::schema::Model) -> Vec<u8> {
     bytes
 }
 
-/// `tflite_rs::micro`'s output 0 for each row of input 0 (floats, or int8 values), as f64.
+/// `tflite_rs::micro`'s output 0 for each row of input 0 (floats, or int8 or int16 values), as
+/// f64.
 pub fn micro_outputs(bytes: &[u8], rows: &[Vec<f64>]) -> Result<Vec<Vec<f64>>, ModelError> {
     let model = Model::from_bytes(bytes)?;
     let mut arena = vec![0u8; model.arena_size()];
@@ -308,6 +429,11 @@ pub fn micro_outputs(bytes: &[u8], rows: &[Vec<f64>]) -> Result<Vec<Vec<f64>>, M
                     *d = v as i8;
                 }
             }
+            ElementType::I16 => {
+                for (d, &v) in interp.input_i16_mut(0).unwrap().iter_mut().zip(row) {
+                    *d = v as i16;
+                }
+            }
             _ => {
                 for (d, &v) in interp.input_f32_mut(0).unwrap().iter_mut().zip(row) {
                     *d = v as f32;
@@ -318,6 +444,12 @@ pub fn micro_outputs(bytes: &[u8], rows: &[Vec<f64>]) -> Result<Vec<Vec<f64>>, M
         out.push(match model.output(0).unwrap().element_type() {
             ElementType::I8 => interp
                 .output_i8(0)
+                .unwrap()
+                .iter()
+                .map(|&v| f64::from(v))
+                .collect(),
+            ElementType::I16 => interp
+                .output_i16(0)
                 .unwrap()
                 .iter()
                 .map(|&v| f64::from(v))

@@ -1,7 +1,8 @@
 //! int16 activations with int8 weights ("16x8": TF's converter with
 //! `EXPERIMENTAL_TFLITE_BUILTINS_ACTIVATIONS_INT16_WEIGHTS_INT8`), as TFLite's reference
-//! kernels compute them: FULLY_CONNECTED with an int64 accumulator and bias, QUANTIZE from and
-//! DEQUANTIZE to float32. TFLite requires the int16 zero points to be 0 (checked at load), so
+//! kernels compute them: FULLY_CONNECTED with an int64 accumulator and bias, TANH and
+//! LOGISTIC by interpolation in a 256-entry sigmoid table, QUANTIZE from and DEQUANTIZE to
+//! float32. TFLite requires the int16 zero points to be 0 (checked at load), so
 //! no kernel here has an input or output offset.
 
 use super::Requantize;
@@ -109,6 +110,144 @@ pub fn quantize_f32_to_i16(input: &[f32], output: &mut [i16], scale: f32, zero_p
 pub fn dequantize_i16_to_f32(input: &[i16], output: &mut [f32], scale: f32, zero_point: i32) {
     for (q, y) in input.iter().zip(output.iter_mut()) {
         *y = scale * (i32::from(*q) - zero_point) as f32;
+    }
+}
+
+/// The sigmoid table of TFLite's int16 TANH and LOGISTIC: entry `i` is about
+/// `65536 · sigmoid(i / 24)` (sigmoid(0) = 32768 … sigmoid(10.6) ≈ 65535), not the rounded
+/// values (212 of the 256 are; the others differ by up to 1.1, tuned for the interpolation).
+/// Recovered by measurement, not copied: every entry was solved, uniquely, from LiteRT's
+/// outputs for all 65,536 int16 inputs of one-operator TANH models at 16 input scales (an
+/// entry pair fixes the slope of a segment of 256 inputs), and the kernels below with this
+/// table then reproduce LiteRT at every input of TANH and LOGISTIC at every scale tried
+/// (`tests/int16_activations.rs` checks it live).
+const SIGMOID_TABLE: [u16; 256] = [
+    32768, 33451, 34133, 34813, 35493, 36169, 36843, 37513, 38180, 38841, 39498, 40149, 40794,
+    41432, 42064, 42688, 43304, 43912, 44511, 45102, 45683, 46255, 46817, 47369, 47911, 48443,
+    48964, 49475, 49975, 50464, 50942, 51409, 51865, 52311, 52745, 53169, 53581, 53983, 54374,
+    54755, 55125, 55485, 55834, 56174, 56503, 56823, 57133, 57433, 57724, 58007, 58280, 58544,
+    58800, 59048, 59288, 59519, 59743, 59959, 60168, 60370, 60565, 60753, 60935, 61110, 61279,
+    61441, 61599, 61750, 61896, 62036, 62172, 62302, 62428, 62549, 62666, 62778, 62886, 62990,
+    63090, 63186, 63279, 63368, 63454, 63536, 63615, 63691, 63765, 63835, 63903, 63968, 64030,
+    64090, 64148, 64204, 64257, 64308, 64357, 64405, 64450, 64494, 64536, 64576, 64614, 64652,
+    64687, 64721, 64754, 64786, 64816, 64845, 64873, 64900, 64926, 64950, 64974, 64997, 65019,
+    65039, 65060, 65079, 65097, 65115, 65132, 65149, 65164, 65179, 65194, 65208, 65221, 65234,
+    65246, 65258, 65269, 65280, 65291, 65301, 65310, 65319, 65328, 65337, 65345, 65352, 65360,
+    65367, 65374, 65381, 65387, 65393, 65399, 65404, 65410, 65415, 65420, 65425, 65429, 65433,
+    65438, 65442, 65445, 65449, 65453, 65456, 65459, 65462, 65465, 65468, 65471, 65474, 65476,
+    65479, 65481, 65483, 65485, 65488, 65489, 65491, 65493, 65495, 65497, 65498, 65500, 65501,
+    65503, 65504, 65505, 65507, 65508, 65509, 65510, 65511, 65512, 65513, 65514, 65515, 65516,
+    65517, 65517, 65518, 65519, 65520, 65520, 65521, 65522, 65522, 65523, 65523, 65524, 65524,
+    65525, 65525, 65526, 65526, 65526, 65527, 65527, 65528, 65528, 65528, 65529, 65529, 65529,
+    65529, 65530, 65530, 65530, 65530, 65531, 65531, 65531, 65531, 65531, 65532, 65532, 65532,
+    65532, 65532, 65532, 65533, 65533, 65533, 65533, 65533, 65533, 65533, 65533, 65534, 65534,
+    65534, 65534, 65534, 65534, 65534, 65534, 65534, 65534, 65535,
+];
+
+/// Which function an int16 table kernel computes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SigmoidFunction {
+    /// `tanh(x)`, output scale 2^-15: −32767..=32767.
+    Tanh,
+    /// `1 / (1 + e^−x)`, output scale 2^-15: 1..=32767.
+    Logistic,
+}
+
+/// TFLite's input rescaling for int16 TANH and LOGISTIC: the table wants inputs at 3·4096
+/// steps per unit, so the multiplier is `scale · 3 · 4096`, doubled (the shift counting the
+/// doublings, at most 31) until it exceeds 32767/2, then truncated to an integer. Computed
+/// exactly from the float's bits (the product has 26 significant bits), as TFLite's `double`
+/// arithmetic does; `None` for a scale that is not positive and finite, whose multiplier is
+/// 2^31 or more (a scale over 174,762) or truncates to 0 (under about 1.3·10⁻¹³), where
+/// TFLite's own arithmetic is undefined or takes another path.
+pub fn sigmoid_input_scaling(scale: f32) -> Option<(i32, u32)> {
+    if !(scale.is_finite() && scale > 0.0) {
+        return None;
+    }
+    let bits = scale.to_bits();
+    let (biased, frac) = ((bits >> 23) & 0xff, u64::from(bits & 0x7f_ffff));
+    // scale = m · 2^e exactly; the multiplier is v · 2^p with v = 3m (< 2^26).
+    let (m, e) = if biased == 0 {
+        (frac, -149)
+    } else {
+        (frac | 0x80_0000, biased as i32 - 150)
+    };
+    let v = 3 * m;
+    let mut p = e + 12;
+    // v · 2^p ≤ 16383.5, i.e. 2v · 2^p ≤ 32767, exactly.
+    let at_most_half = |p: i32| -> bool {
+        if p >= 0 {
+            p < 16 && (2 * v) << p <= 32767
+        } else {
+            -p >= 38 || 2 * v <= 32767u64 << -p
+        }
+    };
+    let mut shift = 0u32;
+    while at_most_half(p) && shift <= 30 {
+        shift += 1;
+        p += 1;
+    }
+    let multiplier = if p >= 0 {
+        if p > 31 {
+            return None;
+        }
+        v << p
+    } else if -p >= 64 {
+        0
+    } else {
+        v >> -p
+    };
+    match i32::try_from(multiplier) {
+        Ok(0) | Err(_) => None,
+        Ok(m) => Some((m, shift)),
+    }
+}
+
+/// int16 TANH or LOGISTIC as TFLite's reference kernels compute them: the input rescaled by
+/// `(x · multiplier + round) >> shift` (from [`sigmoid_input_scaling`]; 32-bit, wrapping
+/// as LiteRT's does on overflow), its magnitude split into a table index and a fraction
+/// (8 bits for tanh, which reads sigmoid at twice its argument; 9 for the logistic), linear
+/// interpolation between two [`SIGMOID_TABLE`] entries, saturation past the table's end,
+/// the negative side by symmetry with its own rounding constant, and the result at 2^-15
+/// per step.
+pub fn sigmoid_i16(
+    input: &[i16],
+    output: &mut [i16],
+    func: SigmoidFunction,
+    multiplier: i32,
+    shift: u32,
+) {
+    let round = if shift > 0 { 1i32 << (shift - 1) } else { 0 };
+    let frac_bits = match func {
+        SigmoidFunction::Tanh => 8,
+        SigmoidFunction::Logistic => 9,
+    };
+    for (x, y) in input.iter().zip(output.iter_mut()) {
+        let d = i32::from(*x).wrapping_mul(multiplier).wrapping_add(round) >> shift;
+        let a = d.unsigned_abs();
+        let index = (a >> frac_bits) as usize;
+        let sigmoid = match (SIGMOID_TABLE.get(index), SIGMOID_TABLE.get(index + 1)) {
+            (Some(&lo), Some(&hi)) if index < 255 => {
+                let t = a & ((1 << frac_bits) - 1);
+                // hi ≥ lo: the table rises.
+                (u32::from(lo) << frac_bits) + t * u32::from(hi - lo)
+            }
+            // Past the table: 1 − 2^-16 (tanh) or 1 − 2^-15 (logistic), as TFLite saturates.
+            _ => match func {
+                SigmoidFunction::Tanh => 0xFFFF << 8,
+                SigmoidFunction::Logistic => 0x7FFF << 10,
+            },
+        } as i32;
+        let r = match (func, d >= 0) {
+            // tanh = 2·sigmoid(2x) − 1; 2^24 per unit before the final shift by 8.
+            (SigmoidFunction::Tanh, true) => (sigmoid - (1 << 23) + (1 << 7)) >> 8,
+            (SigmoidFunction::Tanh, false) => (-sigmoid + (1 << 23) + (1 << 7) - 1) >> 8,
+            // 2^25 per unit before the final shift by 10.
+            (SigmoidFunction::Logistic, true) => (sigmoid + (1 << 9)) >> 10,
+            (SigmoidFunction::Logistic, false) => ((1 << 25) - sigmoid + (1 << 9) - 1) >> 10,
+        };
+        // In range by construction (−32767..=32767); the clamp only documents it.
+        *y = r.clamp(-32768, 32767) as i16;
     }
 }
 
@@ -245,5 +384,85 @@ mod tests {
         let mut f = [0f32; 3];
         dequantize_i16_to_f32(&[-32768, 0, 32767], &mut f, 0.5, 0);
         assert_eq!(f, [-16384.0, 0.0, 16383.5]);
+    }
+
+    #[test]
+    fn sigmoid_scaling_is_tflite_s_doubling_loop() {
+        // The reference: the same loop in f64 (exact here: 26 significant bits).
+        fn reference(scale: f32) -> (i64, u32) {
+            let mut m = f64::from(scale) * 4096.0 * 3.0;
+            let mut shift = 0;
+            while m <= 32767.0 / 2.0 && shift <= 30 {
+                shift += 1;
+                m *= 2.0;
+            }
+            (m as i64, shift)
+        }
+        let mut scales = vec![
+            1.0 / 4096.0,
+            1.0 / 2048.0,
+            1.0 / 32768.0,
+            3e-4,
+            1.125_582_7e-4,
+            1e-5,
+            0.01,
+            1.0,
+            1.333_333_4,
+            5.0,
+            1000.0,
+            1e-9,
+            f32::from_bits(1),
+        ];
+        let mut seed = 0x2545_F491_4F6C_DD1Du64;
+        for _ in 0..20_000 {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            // Positive floats from 2^-40 to 2^20.
+            let bits = (((seed >> 40) as u32 % 60 + 87) << 23) | (seed as u32 & 0x7f_ffff);
+            scales.push(f32::from_bits(bits));
+        }
+        for s in scales {
+            let (m, shift) = reference(s);
+            let want = (m > 0 && m <= i64::from(i32::MAX)).then_some((m as i32, shift));
+            assert_eq!(sigmoid_input_scaling(s), want, "scale {s:e}");
+        }
+        assert_eq!(sigmoid_input_scaling(1.0 / 4096.0), Some((24576, 13)));
+        assert_eq!(sigmoid_input_scaling(0.0), None);
+        assert_eq!(sigmoid_input_scaling(f32::INFINITY), None);
+        assert_eq!(sigmoid_input_scaling(2e5), None);
+    }
+
+    #[test]
+    fn sigmoid_kernels_are_monotone_odd_and_near_the_functions() {
+        let scale = 1.0 / 4096.0;
+        let (m, s) = sigmoid_input_scaling(scale).unwrap();
+        let x: std::vec::Vec<i16> = (i16::MIN..=i16::MAX).collect();
+        let mut t = std::vec![0i16; x.len()];
+        let mut l = std::vec![0i16; x.len()];
+        sigmoid_i16(&x, &mut t, SigmoidFunction::Tanh, m, s);
+        sigmoid_i16(&x, &mut l, SigmoidFunction::Logistic, m, s);
+        for k in 0..x.len() {
+            let v = f64::from(x[k]) * f64::from(scale);
+            // Table interpolation: within 2.5 steps of 2^-15.
+            assert!(
+                (f64::from(t[k]) - v.tanh() * 32768.0).abs() < 2.5,
+                "tanh {v}"
+            );
+            let sig = 1.0 / (1.0 + (-v).exp());
+            assert!(
+                (f64::from(l[k]) - sig * 32768.0).abs() < 2.5,
+                "logistic {v}"
+            );
+            if k > 0 {
+                assert!(t[k] >= t[k - 1] && l[k] >= l[k - 1], "monotone at {}", x[k]);
+            }
+        }
+        // tanh is odd where the input is exactly representable (scale 2^-12: d = 3x).
+        for k in 1..32768usize {
+            assert_eq!(t[32768 + k], -t[32768 - k], "x = {k}");
+        }
+        assert_eq!((t[32768], l[32768]), (0, 16384));
+        assert_eq!((t[0], t[65535], l[0], l[65535]), (-32767, 32767, 11, 32757));
     }
 }
