@@ -19,8 +19,9 @@ use super::fixed_point::round_half_away_f32;
 /// ```
 pub fn quantize_i32(x: f32, scale: f32) -> i32 {
     let q = round_half_away_f32(x / scale);
-    // 2^31 is exact in f32; NaN fails both compares.
-    if (-2_147_483_648.0..2_147_483_648.0).contains(&q) {
+    // One compare: |q| < 2^31 (exact in f32) is the range but for −2^31 itself, which
+    // converts to i32::MIN anyway; NaN fails it.
+    if q.abs() < 2_147_483_648.0 {
         q as i32
     } else {
         i32::MIN
