@@ -265,3 +265,96 @@ fn an_int8_scale_that_is_not_finite_is_refused_by_the_converter() {
     }
     assert!(refused >= 1 && ran >= 1, "refused {refused}, ran {ran}");
 }
+
+/// Found by the 30 s CI-style fuzz run of this stop (137,915 executions of `model_json`): a
+/// 3-4-3-3-2 network whose sigmoid layer has a weight of 5.6·10¹⁰. In 16x8 the FC feeding the
+/// int16 LOGISTIC was calibrated to a range near 10¹¹, a step over 10⁶, which TFLite's int16
+/// LOGISTIC cannot rescale (`scale · 3 · 4096` must stay under 2^31): the converter wrote the
+/// file and our reader refused it. An FC feeding an int16 TANH or LOGISTIC now keeps ±16 at
+/// most (both saturate past 10.7), so the file converts, loads and answers like the float
+/// model; every other mode still converts to a file that loads and runs.
+#[test]
+fn an_int16_sigmoid_input_is_bounded_where_the_kernels_saturate() {
+    let text = seed(
+        "model_json",
+        "crash-2c05643d-int16-sigmoid-input-scale.json",
+    );
+    let model = MlpModel::from_json_str(&text).unwrap();
+    assert_eq!(model.layers[2].kernel[2][0], 55_555_555_550.0);
+    let (x, calibration) = target_rows(model.input_width());
+    let reference = model.try_predict(&x).unwrap();
+    let mut int16 = 0;
+    for opts in all_options(&calibration) {
+        let what = format!("{opts:?}");
+        let bytes = match convert(&model, &opts) {
+            Ok(b) => b,
+            // float16 cannot hold 5.6e10: the converter's own clear error.
+            Err(ConvertError::Unrepresentable { .. }) if opts.quantize == Quantize::Float16 => {
+                continue
+            }
+            Err(e) => panic!("{what}: {e}"),
+        };
+        let y = load_and_run(&bytes, &x, &what);
+        if opts.quantize == Quantize::Int16x8 {
+            let m = Model::from_bytes(&bytes).unwrap();
+            let logistic = (0..m.operator_count())
+                .map(|i| m.operator(i).unwrap())
+                .find(|o| o.name() == "LOGISTIC")
+                .expect("an int16 LOGISTIC");
+            let s = m
+                .tensor(logistic.inputs()[0] as usize)
+                .unwrap()
+                .quantization()
+                .unwrap()
+                .scale();
+            assert!(s <= 16.0 / 32767.0, "{what}: LOGISTIC input scale {s}");
+            if opts.fold_scalers {
+                let y = y.expect("float output");
+                for (k, (a, b)) in y.iter().zip(&reference).enumerate() {
+                    // The output scaler's 1/0.01 magnifies the int8 weights' rounding.
+                    assert!(
+                        (a - b).abs() <= 0.05 * (1.0 + b.abs()),
+                        "{what}: output {k}: {a} vs {b}"
+                    );
+                }
+            }
+            int16 += 1;
+        }
+    }
+    assert_eq!(int16, 4);
+}
+
+/// Found by a 180 s run of `model_json` in this stop (911,887 executions): a 4-12-10-…
+/// network whose per-tensor full-int8 layers have `s_x·s_w / s_y` near 1.5·10⁶. The
+/// converter's bias-scale check (in `double`, as TFLite's) passed, LiteRT loaded and ran
+/// the file, but our reader refused it: it evaluated TFLite's `|s_x·s_w − s_b| / s_y ≤ 0.02`
+/// in float arithmetic, whose rounding at that magnitude is larger than the tolerance. The
+/// reader now computes it exactly as `double` does (`micro::double::bias_scale_within`), so
+/// every conversion of this model either is refused by the converter with its reason or
+/// loads and runs.
+#[test]
+fn the_bias_scale_check_is_computed_in_double_as_tflite_does() {
+    let text = seed(
+        "model_json",
+        "crash-3c883346-bias-scale-check-in-double.json",
+    );
+    let model = MlpModel::from_json_str(&text).unwrap();
+    let (x, calibration) = target_rows(model.input_width());
+    let mut per_tensor_int8 = 0;
+    for opts in all_options(&calibration) {
+        let what = format!("{opts:?}");
+        match convert(&model, &opts) {
+            Ok(bytes) => {
+                load_and_run(&bytes, &x, &what);
+                if opts.quantize == Quantize::Int8 && opts.per_tensor {
+                    per_tensor_int8 += 1;
+                }
+            }
+            Err(ConvertError::Unrepresentable { .. }) if opts.quantize == Quantize::Float16 => {}
+            Err(ConvertError::BiasScaleMismatch { .. }) if opts.per_tensor => {}
+            Err(e) => panic!("{what}: {e}"),
+        }
+    }
+    // {fold, no fold} × {float, int8 I/O}: the files the reader used to refuse.
+    assert_eq!(per_tensor_int8, 4);
+}

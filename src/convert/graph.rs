@@ -275,6 +275,9 @@ fn check_bias_scale(
     }
 }
 
+/// The largest magnitude a 16x8 FC output keeps when an int16 TANH or LOGISTIC reads it.
+const INT16_SIGMOID_INPUT_BOUND: f64 = 16.0;
+
 /// Options the lowering needs (already validated by `convert`).
 pub(crate) struct LowerOptions<'a> {
     pub quantize: Quantize,
@@ -492,7 +495,16 @@ pub(crate) fn lower(net: &FoldedNet, opts: &LowerOptions<'_>) -> Result<Graph, C
                     let (bq, bscales) = quant::quantize_bias(&l.bias, in_q.scale, &q.scales);
                     (TensorType::Int32, i32_bytes(&bq), bscales)
                 };
-                let (lo, hi) = ranges.fc_out[k];
+                let (mut lo, mut hi) = ranges.fc_out[k];
+                if int16 && separate.is_some() {
+                    // int16 TANH and LOGISTIC saturate past |x| = 10.7 (their table's end),
+                    // and TFLite's kernels cannot rescale an input step over about 1.7·10⁵:
+                    // the FC feeding one keeps ±16 at most, losing nothing of the output.
+                    (lo, hi) = (
+                        lo.max(-INT16_SIGMOID_INPUT_BOUND),
+                        hi.min(INT16_SIGMOID_INPUT_BOUND),
+                    );
+                }
                 let out_q = finite(activation_quant(lo, hi), &out_name)?;
                 check_bias_scale(k, in_q.scale, &q.scales, &bscales, out_q.scale)?;
                 let nz = q.scales.len();

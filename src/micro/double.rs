@@ -360,6 +360,35 @@ pub fn asymmetric_zero_point(rmin: f32, rmax: f32) -> i32 {
     }
 }
 
+/// TFLite's check of a per-tensor quantized FULLY_CONNECTED's bias scale at load:
+/// `|double(s_x) · double(s_w) − double(s_b)| / double(s_y) ≤ 0.02` (a bias step off the
+/// product by at most 2 % of an output step), as IEEE `double` computes it: the product
+/// exact, the difference and the quotient each rounded once. `false` for a scale that is not
+/// finite, or an input, weight or output scale that is not positive (the loader refuses
+/// those first).
+pub fn bias_scale_within(s_x: f32, s_w: f32, s_b: f32, s_y: f32) -> bool {
+    let positive = |v: f32| v.is_finite() && v > 0.0;
+    if !(positive(s_x) && positive(s_w) && positive(s_y) && s_b.is_finite()) {
+        return false;
+    }
+    let ((_, mx, ex), (_, mw, ew)) = (unpack_f32(s_x), unpack_f32(s_w));
+    // Below 2^48: exact.
+    let product = Soft::round(false, mx * mw, ex + ew, false);
+    let diff = Soft::add(product, Soft::from_f32(s_b).neg());
+    let magnitude = Soft {
+        negative: false,
+        ..diff
+    };
+    let ratio = Soft::div(magnitude, Soft::from_f32(s_y));
+    // 0.02 as a double (0x3F94_7AE1_47AE_147B).
+    let limit = Soft {
+        negative: false,
+        m: 1 << 52 | 0x4_7AE1_47AE_147B,
+        e: 0x3F9 - 1075,
+    };
+    !Soft::lt(limit, ratio)
+}
+
 /// The `double` formula itself, as TFLite writes it: the reference the tests hold
 /// [`asymmetric_zero_point`] and the kernels' fast path to.
 #[cfg(test)]
@@ -457,6 +486,48 @@ mod tests {
             let want = f64::from(a) * f64::from(b) / f64::from(c);
             assert_eq!(product_ratio(a, b, c).to_bits(), want.to_bits());
         }
+    }
+
+    #[test]
+    fn bias_scale_within_is_the_f64_check() {
+        let reference = |x: f32, w: f32, b: f32, y: f32| {
+            let d = (f64::from(x) * f64::from(w) - f64::from(b)).abs() / f64::from(y);
+            d <= 0.02
+        };
+        let mut rng = 0x0b1a_5c4e_d00d_f00du64;
+        let mut near = 0;
+        for _ in 0..1_000_000 {
+            let (x, w, y) = (
+                spread_f32(&mut rng),
+                spread_f32(&mut rng),
+                spread_f32(&mut rng),
+            );
+            let valid = |v: f32| v.is_finite() && v > 0.0;
+            // The bias scale as a converter writes it (the f32 product), or off it by a
+            // fraction of an output step, or anything.
+            let b = match xorshift(&mut rng) % 3 {
+                0 => x * w,
+                1 => {
+                    (f64::from(x) * f64::from(w)
+                        + f64::from(y) * ((xorshift(&mut rng) % 1000) as f64 / 25_000.0 - 0.02))
+                        as f32
+                }
+                _ => spread_f32(&mut rng),
+            };
+            let want = valid(x) && valid(w) && valid(y) && b.is_finite() && reference(x, w, b, y);
+            near += usize::from(want);
+            assert_eq!(
+                bias_scale_within(x, w, b, y),
+                want,
+                "{x:e} {w:e} {b:e} {y:e}"
+            );
+        }
+        assert!(near > 10_000, "{near}");
+        // A product about 1.5·10⁶ output steps (the fuzz finding's magnitude, see
+        // tests/robustness_fuzz.rs): the f32 product a converter stores is within, in double.
+        let (x, w, y) = (0.013_f32, 20_590.3_f32, 1.831_110_6e-4_f32);
+        assert!(bias_scale_within(x, w, x * w, y));
+        assert!(reference(x, w, x * w, y));
     }
 
     #[test]

@@ -3,7 +3,7 @@
 
 use heapless::Vec;
 
-use super::double::{product_ratio, widen_f32};
+use super::double::{bias_scale_within, product_ratio, widen_f32};
 use super::fixed_point::{quantize_multiplier, round_half_away_f32};
 use super::flatbuf::{FbError, Table, Vector};
 #[cfg(feature = "int16")]
@@ -2324,11 +2324,8 @@ fn select_fc(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelError
             } else {
                 if let Some(b) = bias {
                     let bq = &p.tensors[b].quant;
-                    // |s_x·s_w − s_b| / s_y, in f32 as the two ratios to s_y (the scales
-                    // are checked finite and positive; an overflowing ratio is refused).
-                    let off = s_x * (s_w / s_y) - bq.scale / s_y;
-                    let within = off.abs() <= 0.02; // false for NaN
-                    if bq.channels >= 1 && !within {
+                    // TFLite's |s_x·s_w − s_b| / s_y ≤ 0.02, in `double` as it computes it.
+                    if bq.channels >= 1 && !bias_scale_within(s_x, s_w, bq.scale, s_y) {
                         return Err(bad("bias scale differs from input scale × weight scale"));
                     }
                 }
