@@ -523,11 +523,22 @@ mod tests {
             );
         }
         assert!(near > 10_000, "{near}");
-        // A product about 1.5·10⁶ output steps (the fuzz finding's magnitude, see
-        // tests/robustness_fuzz.rs): the f32 product a converter stores is within, in double.
-        let (x, w, y) = (0.013_f32, 20_590.3_f32, 1.831_110_6e-4_f32);
-        assert!(bias_scale_within(x, w, x * w, y));
-        assert!(reference(x, w, x * w, y));
+        // Products about 1.5·10⁶ output steps (the fuzz finding's magnitude, see
+        // tests/robustness_fuzz.rs), where float arithmetic's rounding exceeds 0.02 steps.
+        let y = 1.831_110_6e-4_f32;
+        for k in 0..10_000u32 {
+            let (x, w) = (0.013_f32 + k as f32 * 1e-6, 20_590.3_f32);
+            for b in [
+                x * w,
+                (f64::from(x) * f64::from(w) + 0.019 * f64::from(y)) as f32,
+            ] {
+                assert_eq!(
+                    bias_scale_within(x, w, b, y),
+                    reference(x, w, b, y),
+                    "{x:e} {b:e}"
+                );
+            }
+        }
     }
 
     #[test]
