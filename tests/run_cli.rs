@@ -1,8 +1,13 @@
 //! `tflite-rs run`: CSV in, CSV out, checked against the LiteRT outputs stored with the
 //! fixtures; bad rows are errors naming the line and leave no output file.
 
+mod convert_support;
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
+
+use convert_support::{litert, op_model, Spec};
+use tflite_rs::schema::TensorType;
 
 fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/models/official")
@@ -146,6 +151,60 @@ fn int8_model_raw_and_real() {
         .map(|r| r.iter().map(|&v| v as f32 as f64).collect())
         .collect();
     assert_eq!(got, want);
+}
+
+/// int16 I/O (a 16x8 file whose inputs and outputs stay int16): a one-operator int16 TANH.
+/// `--raw` gives LiteRT's integers; real numbers are quantized and dequantized with the
+/// tensors' scales, and land within the table kernel's few steps of tanh.
+#[test]
+fn int16_model_raw_and_real() {
+    let dir = tempfile::tempdir().unwrap();
+    let spec = |scale: f32| Spec {
+        shape: vec![1, 4],
+        ty: TensorType::Int16,
+        quant: Some((scale, 0)),
+        data: None,
+    };
+    let bytes = op_model(
+        28,
+        2,
+        None,
+        vec![spec(1e-3), spec(1.0 / 32768.0)],
+        &[0],
+        "run_cli",
+    );
+    let model = dir.path().join("tanh16.tflite");
+    std::fs::write(&model, &bytes).unwrap();
+    let raw_in = vec![
+        vec![500.0, -1200.0, 3000.0, 0.0],
+        vec![-32768.0, 32767.0, 1.0, -7.0],
+    ];
+    let input = dir.path().join("raw.csv");
+    std::fs::write(&input, csv("a,b,c,d", &raw_in)).unwrap();
+    let (ok, stdout, stderr) = run(&[
+        model.to_str().unwrap(),
+        "--input",
+        input.to_str().unwrap(),
+        "--raw",
+    ]);
+    assert!(ok, "{stderr}");
+    let raw_out = parse_output(&stdout);
+    assert_eq!(raw_out, litert(&bytes, &raw_in).outputs);
+    // Real numbers: the same integers once quantized, the same outputs once dequantized.
+    let real_in: Vec<Vec<f64>> = raw_in
+        .iter()
+        .map(|r| r.iter().map(|&q| f64::from(1e-3f32 * q as f32)).collect())
+        .collect();
+    let input = dir.path().join("real.csv");
+    std::fs::write(&input, csv("a,b,c,d", &real_in)).unwrap();
+    let (ok, stdout, stderr) = run(&[model.to_str().unwrap(), "--input", input.to_str().unwrap()]);
+    assert!(ok, "{stderr}");
+    for ((got, want), x) in parse_output(&stdout).iter().zip(&raw_out).zip(&real_in) {
+        for ((g, w), x) in got.iter().zip(want).zip(x) {
+            assert_eq!(*g as f32, (*w / 32768.0) as f32);
+            assert!((g - x.tanh()).abs() < 3.0 / 32768.0, "tanh({x}) = {g}");
+        }
+    }
 }
 
 #[test]

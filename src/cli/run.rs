@@ -60,14 +60,15 @@ fn io_tensors<'a>(model: &Model<'a>, outputs: bool) -> Vec<TensorInfo<'a>> {
 fn check_io_type(t: &TensorInfo<'_>, what: &str) -> Result<(), String> {
     match t.element_type() {
         ElementType::F32 => Ok(()),
-        ElementType::I8 if t.quantization().is_some() => Ok(()),
-        ElementType::I8 => Err(format!(
-            "{what} tensor {} (\"{}\") is INT8 without a scale; use --raw",
+        ElementType::I8 | ElementType::I16 if t.quantization().is_some() => Ok(()),
+        ElementType::I8 | ElementType::I16 => Err(format!(
+            "{what} tensor {} (\"{}\") is {} without a scale; use --raw",
             t.index(),
-            t.name()
+            t.name(),
+            t.element_type()
         )),
         other => Err(format!(
-            "{what} tensor {} (\"{}\") is {other}; run supports FLOAT32 and INT8",
+            "{what} tensor {} (\"{}\") is {other}; run supports FLOAT32, INT8 and INT16",
             t.index(),
             t.name()
         )),
@@ -198,6 +199,16 @@ fn fill_input(
                 *d = quant::quantize_i8(*v as f32, q.scale(), q.zero_point());
             }
         }
+        // int16 (a 16x8 file with int16 I/O): QUANTIZE's arithmetic, as for int8.
+        ElementType::I16 if !raw => {
+            let q = t.quantization().ok_or("INT16 input without a scale")?;
+            let dst = interp.input_i16_mut(i).map_err(|e| e.to_string())?;
+            for (d, v) in dst.iter_mut().zip(row) {
+                *d = quant::quantize_i32(*v as f32, q.scale())
+                    .wrapping_add(q.zero_point())
+                    .clamp(-32768, 32767) as i16;
+            }
+        }
         other => {
             let size = other.size();
             let dst = interp.input_bytes_mut(i).map_err(|e| e.to_string())?;
@@ -253,6 +264,18 @@ fn write_output(
                         let _ = write!(out, "{v}");
                     }
                 }
+            }
+        }
+        ElementType::I16 if !raw => {
+            let q = t.quantization().ok_or("INT16 output without a scale")?;
+            for &v in interp.output_i16(i).map_err(|e| e.to_string())? {
+                sep(out);
+                // DEQUANTIZE's `scale · (q − zp)`, one f32 rounding of the exact product.
+                let _ = write!(
+                    out,
+                    "{}",
+                    q.scale() * (i32::from(v) - q.zero_point()) as f32
+                );
             }
         }
         other => {
