@@ -589,27 +589,11 @@ fn qemu_firmware_with_elementwise_serves_the_official_mlp_c_files_like_the_host(
         assert!(peak <= STACK_PEAK_TARGET, "{name}: {info}");
     }
     // Without the feature the build refuses the model and says which feature runs it.
-    let output = std::process::Command::new(std::env::var("CARGO").unwrap_or("cargo".into()))
-        .current_dir(root().join("firmware"))
-        .args(["build", "--release", "--locked", "--features", "qemu"])
-        .env(
-            "CARGO_TARGET_DIR",
-            root().join("firmware/target/test-qemu-no-elementwise"),
-        )
-        .env(
-            "FIRMWARE_MODEL",
-            root().join("fixtures/models/official/mlp_c_int8.tflite"),
-        )
-        .env_remove("RUSTFLAGS")
-        .env_remove("CARGO_ENCODED_RUSTFLAGS")
-        .env_remove("CARGO_BUILD_TARGET")
-        .output()
-        .expect("cargo");
-    let stderr = String::from_utf8_lossy(&output.stderr);
-    assert!(!output.status.success());
-    assert!(
-        stderr.contains("op 1 (MUL = 18): element-wise ADD, SUB and MUL are not built in (tflite-rs feature `elementwise`)"),
-        "{stderr}"
+    refused_without_feature(
+        "test-qemu-no-elementwise",
+        "mlp_c_int8.tflite",
+        "op 1 (MUL = 18): element-wise ADD, SUB and MUL are not built in (tflite-rs feature \
+         `elementwise`)",
     );
 }
 
@@ -652,16 +636,26 @@ fn qemu_firmware_with_int16_serves_the_official_int16x8_files_like_the_host() {
         let peak: u64 = field(&info, "stack_peak").unwrap().parse().unwrap();
         assert!(peak <= 704, "{name}: {info}");
     }
+    refused_without_feature(
+        "test-qemu-no-int16",
+        "kinematics_int16x8.tflite",
+        "int16 activations (16x8 quantization) are not built in (tflite-rs feature `int16`)",
+    );
+}
+
+/// Builds the plain `qemu` firmware (in `firmware/target/<target_dir>`) for the official
+/// `model`, which needs a feature it lacks: the build must fail, saying `message`.
+fn refused_without_feature(target_dir: &str, model: &str, message: &str) {
     let output = std::process::Command::new(std::env::var("CARGO").unwrap_or("cargo".into()))
         .current_dir(root().join("firmware"))
         .args(["build", "--release", "--locked", "--features", "qemu"])
         .env(
             "CARGO_TARGET_DIR",
-            root().join("firmware/target/test-qemu-no-int16"),
+            root().join("firmware/target").join(target_dir),
         )
         .env(
             "FIRMWARE_MODEL",
-            root().join("fixtures/models/official/kinematics_int16x8.tflite"),
+            root().join("fixtures/models/official").join(model),
         )
         .env_remove("RUSTFLAGS")
         .env_remove("CARGO_ENCODED_RUSTFLAGS")
@@ -670,12 +664,7 @@ fn qemu_firmware_with_int16_serves_the_official_int16x8_files_like_the_host() {
         .expect("cargo");
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(!output.status.success());
-    assert!(
-        stderr.contains(
-            "int16 activations (16x8 quantization) are not built in (tflite-rs feature `int16`)"
-        ),
-        "{stderr}"
-    );
+    assert!(stderr.contains(message), "{stderr}");
 }
 
 /// The kernel chosen for each operator of `model`, in order.

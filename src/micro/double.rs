@@ -8,7 +8,7 @@
 //! operands' bits, and is checked against `f64` on the host over millions of bit patterns.
 
 /// Sign, significand and exponent of a finite, nonzero `f32`: `|x| = m · 2^e`, `m < 2^24`.
-fn unpack_f32(x: f32) -> (bool, u64, i32) {
+pub(crate) fn unpack_f32(x: f32) -> (bool, u64, i32) {
     let bits = x.to_bits();
     let biased = ((bits >> 23) & 0xff) as i32;
     let fraction = u64::from(bits & 0x7f_ffff);

@@ -5,7 +5,9 @@
 //! float32. TFLite requires the int16 zero points to be 0 (checked at load), so
 //! no kernel here has an input or output offset.
 
+use super::stream::row_requantization;
 use super::Requantize;
+use crate::micro::double::unpack_f32;
 use crate::micro::quant::quantize_i32;
 
 /// TFLite's `MultiplyByQuantizedMultiplier(int64_t x, int32_t multiplier, int shift)` as
@@ -75,16 +77,7 @@ pub fn fully_connected_i16(
                 .zip(x)
                 .fold(0i64, |acc, (&w, &v)| acc + i64::from(w) * i64::from(v))
                 .wrapping_add(bias_i64(bias, c));
-            let (m, s) = match requantize {
-                Requantize::PerTensor { multiplier, shift } => (multiplier, shift),
-                Requantize::PerChannel {
-                    multipliers,
-                    shifts,
-                } => (
-                    multipliers.get(c).copied().unwrap_or(0),
-                    shifts.get(c).map_or(0, |&s| i32::from(s)),
-                ),
-            };
+            let (m, s) = row_requantization(requantize, c).unwrap_or((0, 0));
             let scaled = multiply_by_quantized_multiplier_i64(acc, m, s);
             *out = scaled.clamp(act_min, act_max) as i16;
         }
@@ -164,14 +157,8 @@ pub fn sigmoid_input_scaling(scale: f32) -> Option<(i32, u32)> {
     if !(scale.is_finite() && scale > 0.0) {
         return None;
     }
-    let bits = scale.to_bits();
-    let (biased, frac) = ((bits >> 23) & 0xff, u64::from(bits & 0x7f_ffff));
     // scale = m · 2^e exactly; the multiplier is v · 2^p with v = 3m (< 2^26).
-    let (m, e) = if biased == 0 {
-        (frac, -149)
-    } else {
-        (frac | 0x80_0000, biased as i32 - 150)
-    };
+    let (_, m, e) = unpack_f32(scale);
     let v = 3 * m;
     let mut p = e + 12;
     // v · 2^p ≤ 16383.5, i.e. 2v · 2^p ≤ 32767, exactly.
