@@ -2,6 +2,11 @@
 //! - int8, every pair of int8 values (an input row against a constant of 256 values, the row
 //!   rotated by one per inference) for random scales, zero points and fused activations: the
 //!   multipliers of TFLite's `Prepare` and its double-rounding requantization, bit for bit;
+//! - int16 (16x8 models: zero points 0, TFLite's general int16 rescaling with its left shift
+//!   of 15): 32,768 random pairs per case, extremes included, for random scales, fused
+//!   activations, `pot_scale_int16` false and true, a scalar and a row constant broadcast;
+//!   and TFLite's power-of-two path (`pot_scale_int16` with power-of-two scales), shifts 0
+//!   to 15;
 //! - float32 with NumPy broadcasting in both directions (a scalar, a row, a column, both
 //!   operands repeating), fused activations, and overflow to ±FLT_MAX, bit for bit;
 //! - malformed operators refused at load with the reason.
@@ -16,21 +21,26 @@ use convert_support::{
     f32_spec, i8_spec, litert_batch, micro_outputs, op_model, write_owned, Rng, Spec,
 };
 use tflite_rs::micro::{Model, ModelError};
-use tflite_rs::schema::{self, ActivationFunctionType as Act, BuiltinOptions};
+use tflite_rs::schema::{self, ActivationFunctionType as Act, BuiltinOptions, TensorType};
 
 const ADD: i32 = 0;
 const MUL: i32 = 18;
 const SUB: i32 = 41;
 
 fn options(code: i32, act: Act) -> BuiltinOptions {
+    options_pot(code, act, true)
+}
+
+/// The operator's options with `pot_scale_int16` (ADD and SUB; MUL has none).
+fn options_pot(code: i32, act: Act, pot_scale_int16: bool) -> BuiltinOptions {
     match code {
         ADD => BuiltinOptions::AddOptions(Box::new(schema::AddOptions {
             fused_activation_function: act,
-            pot_scale_int16: true,
+            pot_scale_int16,
         })),
         SUB => BuiltinOptions::SubOptions(Box::new(schema::SubOptions {
             fused_activation_function: act,
-            pot_scale_int16: true,
+            pot_scale_int16,
         })),
         _ => BuiltinOptions::MulOptions(Box::new(schema::MulOptions {
             fused_activation_function: act,
@@ -110,6 +120,274 @@ fn int8_every_pair_matches_litert() {
             got.iter().flatten().map(|&v| v as i64).collect();
         // RELU_N1_TO_1 and RELU6 clamp to a few steps of a coarse output scale.
         assert!(distinct.len() > 2, "{what}: {distinct:?} proves little");
+    }
+}
+
+fn i16_spec(shape: &[i32], scale: f32) -> Spec {
+    Spec {
+        shape: shape.to_vec(),
+        ty: TensorType::Int16,
+        quant: Some((scale, 0)),
+        data: None,
+    }
+}
+
+fn i16_constant(shape: &[i32], scale: f32) -> Spec {
+    let mut s = i16_spec(shape, scale);
+    s.data = Some(vec![0; 2 * shape.iter().product::<i32>() as usize]);
+    s
+}
+
+/// `n` int16 values: the extremes and small values first, then uniform ones.
+fn int16_values(rng: &mut Rng, n: usize) -> Vec<i64> {
+    let edges = [-32768, -32767, -16384, -2, -1, 0, 1, 2, 16384, 32766, 32767];
+    (0..n)
+        .map(|k| match edges.get(k) {
+            Some(&e) => e,
+            None => (rng.next_u64() % 65536) as i64 - 32768,
+        })
+        .collect()
+}
+
+#[test]
+fn int16_pairs_match_litert() {
+    let mut rng = Rng::new(0x16ad_d50b);
+    const N: usize = 4096;
+    let acts = [Act::None, Act::Relu, Act::Relu6, Act::ReluN1To1];
+    let mut cases = Vec::new();
+    for code in [ADD, SUB, MUL] {
+        for k in 0..12 {
+            // Log-uniform over what max|x|/32767 gives for |x| from 0.3 to 300.
+            let s_a = (10f64).powf(rng.uniform(-5.0, -2.0)) as f32;
+            let s_b = s_a * rng.uniform(0.05, 1.5) as f32;
+            let s_out = match code {
+                MUL => s_a * s_b * rng.uniform(3000.0, 40000.0) as f32,
+                _ => s_a.max(s_b) * rng.uniform(0.6, 3.0) as f32,
+            };
+            let act = acts[k % 4];
+            // pot_scale_int16 true with these (not power-of-two) scales takes the general
+            // path in TFLite as well.
+            let pot = k % 5 == 4;
+            // The constant: N values, or (k % 6 == 5) a scalar, or (k % 6 == 2) a row of
+            // 64 repeated down a [64, 64] input.
+            let (x_shape, c_shape, c_len): (&[i32], &[i32], usize) = match k % 6 {
+                5 => (&[1, N as i32], &[], 1),
+                2 => (&[64, 64], &[64], 64),
+                _ => (&[1, N as i32], &[N as i32], N),
+            };
+            let mut c = i16_spec(c_shape, s_b);
+            let values = match c_len {
+                // A scalar: not an extreme, which would saturate every sum.
+                1 => vec![(rng.next_u64() % 8000) as i64 - 4000],
+                n => int16_values(&mut rng, n),
+            };
+            c.data = Some(
+                values
+                    .iter()
+                    .flat_map(|&v| (v as i16).to_le_bytes())
+                    .collect(),
+            );
+            let x = i16_spec(x_shape, s_a);
+            let out = i16_spec(x_shape, s_out);
+            let t = if k % 3 == 0 { [c, x, out] } else { [x, c, out] };
+            let bytes = model(code, Some(options_pot(code, act, pot)), t);
+            cases.push((
+                format!("{} #{k} ({act:?}, pot_scale_int16 {pot})", name(code)),
+                bytes,
+            ));
+        }
+    }
+    let rows: Vec<Vec<f64>> = (0..8)
+        .map(|_| {
+            int16_values(&mut rng, N)
+                .into_iter()
+                .map(|v| v as f64)
+                .collect()
+        })
+        .collect();
+    let jobs: Vec<(Vec<u8>, Vec<Vec<f64>>)> = cases
+        .iter()
+        .map(|(_, b)| (b.clone(), rows.clone()))
+        .collect();
+    let litert = litert_batch(&jobs);
+    for ((what, bytes), want) in cases.iter().zip(litert) {
+        assert_eq!(want.output_dtype, "int16", "{what}");
+        let got = micro_outputs(bytes, &rows).unwrap_or_else(|e| panic!("{what}: {e}"));
+        let diff = got
+            .iter()
+            .flatten()
+            .zip(want.outputs.iter().flatten())
+            .filter(|(g, w)| g != w)
+            .count();
+        assert_eq!(
+            diff,
+            0,
+            "{what}: {diff} of {} values differ from LiteRT",
+            8 * N
+        );
+        let distinct: std::collections::BTreeSet<i64> =
+            got.iter().flatten().map(|&v| v as i64).collect();
+        assert!(distinct.len() > 2, "{what}: {distinct:?} proves little");
+    }
+}
+
+/// TFLite's power-of-two int16 ADD and SUB (`pot_scale_int16` true, absent included, and
+/// every scale within 10^-3 of a power of two in log2): one input rescaled by a rounding
+/// shift of 0 to 15, either operand, fused activations, SUB broadcasting a row; against
+/// LiteRT run live, bit for bit. A scale just outside the tolerance takes the general path
+/// (as TFLite's does); the shifts TFLite's `Prepare` refuses, shifts beyond 15 and a
+/// broadcasting ADD are refused with the reason.
+#[test]
+fn the_power_of_two_int16_path_matches_litert() {
+    let mut rng = Rng::new(0x0907_16ad);
+    let acts = [Act::None, Act::Relu, Act::ReluN1To1, Act::Relu6];
+    let mut cases = Vec::new();
+    let mut k = 0;
+    for code in [ADD, SUB] {
+        for shift in [0, 1, 3, 7, 12, 15] {
+            for shifted_first in [false, true] {
+                k += 1;
+                let e_out = 8 + (rng.next_u64() % 7) as i32; // s_out = 2^-e_out
+                let s_out = (2f32).powi(-e_out);
+                let s_small = (2f32).powi(-e_out - shift);
+                let (s_a, s_b) = if shifted_first {
+                    (s_small, s_out)
+                } else {
+                    (s_out, s_small)
+                };
+                let broadcast = code == SUB && k % 3 == 0;
+                let (x_shape, c_shape): (&[i32], &[i32]) = if broadcast {
+                    (&[64, 64], &[64])
+                } else {
+                    (&[1, 4096], &[1, 4096])
+                };
+                // Scales as a converter writes them: 1/32767 for 2^-15 (inside the tolerance).
+                let jitter = |s: f32| if k % 4 == 1 { s * 32768.0 / 32767.0 } else { s };
+                let mut c = i16_spec(c_shape, jitter(s_b));
+                let n: i32 = c_shape.iter().product();
+                c.data = Some(
+                    int16_values(&mut rng, n as usize)
+                        .iter()
+                        .flat_map(|&v| (v as i16).to_le_bytes())
+                        .collect(),
+                );
+                let act = acts[k % 4];
+                let bytes = model(
+                    code,
+                    Some(options_pot(code, act, true)),
+                    [i16_spec(x_shape, jitter(s_a)), c, i16_spec(x_shape, s_out)],
+                );
+                let what = format!("{} shift {shift} first {shifted_first} #{k}", name(code));
+                let kernel = Model::from_bytes(&bytes)
+                    .unwrap_or_else(|e| panic!("{what}: {e}"))
+                    .operator(0)
+                    .unwrap()
+                    .kernel();
+                assert!(kernel.ends_with("I16 (power of two)"), "{what}: {kernel}");
+                cases.push((what, bytes));
+            }
+        }
+    }
+    let rows: Vec<Vec<f64>> = (0..8)
+        .map(|_| {
+            int16_values(&mut rng, 4096)
+                .into_iter()
+                .map(|v| v as f64)
+                .collect()
+        })
+        .collect();
+    let jobs: Vec<(Vec<u8>, Vec<Vec<f64>>)> = cases
+        .iter()
+        .map(|(_, b)| (b.clone(), rows.clone()))
+        .collect();
+    let litert = litert_batch(&jobs);
+    for ((what, bytes), want) in cases.iter().zip(litert) {
+        let got = micro_outputs(bytes, &rows).unwrap_or_else(|e| panic!("{what}: {e}"));
+        let diff = got
+            .iter()
+            .flatten()
+            .zip(want.outputs.iter().flatten())
+            .filter(|(g, w)| g != w)
+            .count();
+        assert_eq!(diff, 0, "{what}: {diff} of 32768 values differ from LiteRT");
+    }
+
+    let m = |code: i32, s_a: f32, s_b: f32, s_out: f32, x: &[i32], c: &[i32]| {
+        model(
+            code,
+            Some(options_pot(code, Act::None, true)),
+            [i16_spec(x, s_a), i16_constant(c, s_b), i16_spec(x, s_out)],
+        )
+    };
+    let p = |e: i32| (2f32).powi(-e);
+    let row: &[i32] = &[1, 8];
+    // Off the tolerance (log2 off by 2·10^-3): the general path. Without an options table
+    // TFLite's zero-initialised parameters say pot_scale_int16 = false: the general path too
+    // (test `int16_without_options_takes_the_general_path_as_litert_does`).
+    let off = m(ADD, p(12) * 1.0014, p(10), p(10), row, row);
+    let general = Model::from_bytes(&off).unwrap();
+    assert_eq!(general.operator(0).unwrap().kernel(), "AddI16");
+    for (bytes, reason) in [
+        (
+            m(ADD, p(9), p(10), p(10), row, row),
+            "one input at the output's scale",
+        ),
+        (
+            m(SUB, p(11), p(12), p(10), row, row),
+            "one input at the output's scale",
+        ),
+        (
+            m(SUB, p(26), p(10), p(10), row, row),
+            "more than 2^15 below",
+        ),
+        (
+            m(ADD, p(12), p(10), p(10), &[2, 8], &[8]),
+            "TFLite's does not broadcast",
+        ),
+    ] {
+        let e = refused(&bytes);
+        assert!(e.contains(reason), "{e}");
+        assert!(e.contains("power-of-two int16"), "{e}");
+    }
+}
+
+/// An int16 ADD or SUB without an options table, power-of-two scales: LiteRT's parameters are
+/// zero-initialised (pot_scale_int16 false, not the schema's default), so it takes the general
+/// path, and so do we.
+#[test]
+fn int16_without_options_takes_the_general_path_as_litert_does() {
+    let mut rng = Rng::new(0x0e0e_16ad);
+    let mut cases = Vec::new();
+    for code in [ADD, SUB] {
+        let mut c = i16_spec(&[1, 4096], 1.0 / 8192.0);
+        c.data = Some(
+            int16_values(&mut rng, 4096)
+                .iter()
+                .flat_map(|&v| (v as i16).to_le_bytes())
+                .collect(),
+        );
+        let x = i16_spec(&[1, 4096], 1.0 / 1024.0);
+        let bytes = model(code, None, [x, c, i16_spec(&[1, 4096], 1.0 / 1024.0)]);
+        let kernel = Model::from_bytes(&bytes)
+            .unwrap()
+            .operator(0)
+            .unwrap()
+            .kernel();
+        assert!(!kernel.contains("power of two"), "{kernel}");
+        cases.push(bytes);
+    }
+    let rows: Vec<Vec<f64>> = (0..4)
+        .map(|_| {
+            int16_values(&mut rng, 4096)
+                .into_iter()
+                .map(|v| v as f64)
+                .collect()
+        })
+        .collect();
+    let jobs: Vec<_> = cases.iter().map(|b| (b.clone(), rows.clone())).collect();
+    for (bytes, want) in cases.iter().zip(litert_batch(&jobs)) {
+        let got = micro_outputs(bytes, &rows).unwrap();
+        assert_eq!(got, want.outputs);
     }
 }
 

@@ -598,8 +598,8 @@ fn qemu_firmware_with_elementwise_serves_the_official_mlp_c_files_like_the_host(
 }
 
 /// The official converter's int16x8 files (int16 activations, int8 weights, int64 biases;
-/// int16 TANH and LOGISTIC in mlp_a and mlp_b) on
-/// the generic firmware built with its `int16` feature: every answer, refusal and `bench` line
+/// int16 TANH and LOGISTIC in mlp_a and mlp_b; int16 ADD, SUB and MUL in mlp_c, with the
+/// `elementwise` feature too) on the generic firmware built with its `int16` feature: every answer, refusal and `bench` line
 /// is the host interpreter's (which tests/interpreter_fixtures.rs holds to LiteRT's); without
 /// the feature the build refuses the model, naming it.
 #[test]
@@ -636,6 +636,27 @@ fn qemu_firmware_with_int16_serves_the_official_int16x8_files_like_the_host() {
         let peak: u64 = field(&info, "stack_peak").unwrap().parse().unwrap();
         assert!(peak <= 704, "{name}: {info}");
     }
+    // mlp_c's int16 ADD, SUB and MUL (Rescaling, Normalization, the residual Add, the gate):
+    // both features.
+    let name = "mlp_c_int16x8";
+    let model_path = root().join(format!("fixtures/models/official/{name}.tflite"));
+    let bytes = std::fs::read(&model_path).unwrap();
+    let model = Model::from_bytes(&bytes).unwrap();
+    let kernels = kernel_names(&model);
+    for k in [
+        "AddI16",
+        "SubI16",
+        "MulI16",
+        "TanhI16 (table)",
+        "LogisticI16 (table)",
+    ] {
+        assert!(kernels.contains(&k), "{name}: {kernels:?}");
+    }
+    let mut qemu = serve_like_the_host(&model_path, &["elementwise", "int16"], &cases, name);
+    let info = qemu.ask("info", "\n");
+    println!("{name}: {info}");
+    let peak: u64 = field(&info, "stack_peak").unwrap().parse().unwrap();
+    assert!(peak <= 704, "{name}: {info}");
     refused_without_feature(
         "test-qemu-no-int16",
         "kinematics_int16x8.tflite",

@@ -268,6 +268,16 @@ fn fused_activation(
     Ok(("fused_activation".into(), activation_name(a).into()))
 }
 
+/// The `pot_scale_int16` option of an ADD or SUB at path `p`, shown only where it is `false`
+/// (its default is `true`; TFLite takes the general int16 rescaling when it is `false`).
+fn pot_scale_int16(
+    p: &str,
+    v: Result<bool, planus::Error>,
+) -> Result<Option<(String, String)>, InspectError> {
+    let v = Ctx::get(format!("{p}.builtin_options.pot_scale_int16"), v)?;
+    Ok((!v).then(|| ("pot_scale_int16".into(), "false".into())))
+}
+
 fn activation_name(a: schema::ActivationFunctionType) -> &'static str {
     match a {
         schema::ActivationFunctionType::None => "NONE",
@@ -591,10 +601,12 @@ pub fn inspect(bytes: &[u8]) -> Result<Report, InspectError> {
                     options.push(("beta".into(), format!("{beta:?}")));
                 }
                 Some(BuiltinOptionsRef::AddOptions(o)) => {
-                    options.push(fused_activation(&p, o.fused_activation_function())?)
+                    options.push(fused_activation(&p, o.fused_activation_function())?);
+                    options.extend(pot_scale_int16(&p, o.pot_scale_int16())?);
                 }
                 Some(BuiltinOptionsRef::SubOptions(o)) => {
-                    options.push(fused_activation(&p, o.fused_activation_function())?)
+                    options.push(fused_activation(&p, o.fused_activation_function())?);
+                    options.extend(pot_scale_int16(&p, o.pot_scale_int16())?);
                 }
                 Some(BuiltinOptionsRef::MulOptions(o)) => {
                     options.push(fused_activation(&p, o.fused_activation_function())?)

@@ -1070,6 +1070,10 @@ impl<'x, 'm, const T: usize, const O: usize> Emitter<'x, 'm, T, O> {
             Kernel::BinaryF32 { .. } | Kernel::BinaryI8 { .. } => {
                 return Err(self.unsupported(i, "an element-wise ADD, SUB or MUL"));
             }
+            #[cfg(all(feature = "elementwise", feature = "int16"))]
+            Kernel::BinaryI16 { .. } => {
+                return Err(self.unsupported(i, "an element-wise ADD, SUB or MUL"));
+            }
             #[cfg(feature = "int16")]
             Kernel::FcI16 { .. }
             | Kernel::SigmoidI16 { .. }
@@ -1331,6 +1335,10 @@ impl<'x, 'm, const T: usize, const O: usize> Emitter<'x, 'm, T, O> {
             }
             #[cfg(feature = "elementwise")]
             Kernel::BinaryF32 { .. } | Kernel::BinaryI8 { .. } => {
+                return Err(self.unsupported(i, "an element-wise ADD, SUB or MUL"));
+            }
+            #[cfg(all(feature = "elementwise", feature = "int16"))]
+            Kernel::BinaryI16 { .. } => {
                 return Err(self.unsupported(i, "an element-wise ADD, SUB or MUL"));
             }
             #[cfg(feature = "int16")]

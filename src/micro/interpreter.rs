@@ -408,6 +408,8 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
             | Kernel::DequantizeI16 { .. } => self.int16(i, kernel),
             #[cfg(feature = "elementwise")]
             Kernel::BinaryF32 { .. } | Kernel::BinaryI8 { .. } => self.binary(i, kernel),
+            #[cfg(all(feature = "elementwise", feature = "int16"))]
+            Kernel::BinaryI16 { .. } => self.binary(i, kernel),
             _ => Err(InterpreterError::Internal { op: i }),
         }
     }
@@ -929,6 +931,8 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
             Kernel::BinaryF32 { a, b, output, .. } | Kernel::BinaryI8 { a, b, output, .. } => {
                 (a, b, output)
             }
+            #[cfg(feature = "int16")]
+            Kernel::BinaryI16 { a, b, output, .. } => (a, b, output),
             _ => return Err(internal),
         };
         let model = self.model;
@@ -949,6 +953,18 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
                 params,
                 &broadcast,
             ),
+            // The inputs as bytes (a constant in place in the model need not be aligned).
+            #[cfg(feature = "int16")]
+            Kernel::BinaryI16 {
+                ref params, pot, ..
+            } => {
+                let z = bytemuck::try_cast_slice_mut(z).map_err(|_| internal)?;
+                if pot {
+                    kernels::binary_i16_pot(x, y, z, params, &broadcast)
+                } else {
+                    kernels::binary_i16(x, y, z, params, &broadcast)
+                }
+            }
             _ => return Err(internal),
         }
         Ok(())

@@ -34,9 +34,11 @@ pub use int16::{
 
 mod binary;
 pub use binary::{
-    binary_f32, binary_i8, BinaryOp, Broadcast, Int8BinaryParams, BROADCAST_RANK,
-    INT8_ADD_LEFT_SHIFT,
+    binary_f32, binary_i8, BinaryOp, Broadcast, QuantBinaryParams, BROADCAST_RANK,
+    INT16_ADD_LEFT_SHIFT, INT8_ADD_LEFT_SHIFT,
 };
+#[cfg(feature = "int16")]
+pub use binary::{binary_i16, binary_i16_pot};
 
 /// Output rows computed per pass of the dot-product cores: each input value is loaded once
 /// and used for this many rows.

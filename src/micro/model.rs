@@ -6,10 +6,12 @@ use heapless::Vec;
 use super::double::{bias_scale_within, product_ratio, widen_f32};
 use super::fixed_point::{quantize_multiplier, round_half_away_f32};
 use super::flatbuf::{FbError, Table, Vector};
+#[cfg(all(feature = "elementwise", feature = "int16"))]
+use super::kernels::INT16_ADD_LEFT_SHIFT;
 #[cfg(feature = "int16")]
 use super::kernels::{sigmoid_input_scaling, SigmoidFunction};
 #[cfg(feature = "elementwise")]
-use super::kernels::{BinaryOp, Broadcast, Int8BinaryParams, INT8_ADD_LEFT_SHIFT};
+use super::kernels::{BinaryOp, Broadcast, QuantBinaryParams, INT8_ADD_LEFT_SHIFT};
 use super::kernels::{
     FloatActivation, FloatUnary, InputQuantization, Int8ClampParams, Int8FcParams,
 };
@@ -211,8 +213,22 @@ pub(crate) enum Kernel {
         a: u16,
         b: u16,
         output: u16,
-        params: Int8BinaryParams,
+        params: QuantBinaryParams,
         activation: FloatActivation,
+    },
+    /// int16 ADD, SUB or MUL (zero points 0), with TFLite's general int16 rescaling computed
+    /// at load, or (`pot`) an ADD or SUB on its power-of-two path. [`select_binary`] sets
+    /// `pot` to the operator's `pot_scale_int16` (the schema's default `true` where the field
+    /// is absent, `false` where the whole options table is, as in TFLite); the load keeps it only
+    /// where every scale is a power of two, as TFLite's `Prepare` does.
+    #[cfg(all(feature = "elementwise", feature = "int16"))]
+    BinaryI16 {
+        a: u16,
+        b: u16,
+        output: u16,
+        params: QuantBinaryParams,
+        activation: FloatActivation,
+        pot: bool,
     },
     /// int16 × int8 FULLY_CONNECTED (int64 or no bias), requantized with the whole Q31
     /// multiplier in one rounding (as LiteRT builds it); the clamp folds the fused activation
@@ -505,6 +521,14 @@ impl OperatorInfo {
                 BinaryOp::Add => "AddI8",
                 BinaryOp::Sub => "SubI8",
                 BinaryOp::Mul => "MulI8",
+            },
+            #[cfg(all(feature = "elementwise", feature = "int16"))]
+            Kernel::BinaryI16 { params, pot, .. } => match (params.op, pot) {
+                (BinaryOp::Add, false) => "AddI16",
+                (BinaryOp::Sub, false) => "SubI16",
+                (BinaryOp::Add, true) => "AddI16 (power of two)",
+                (BinaryOp::Sub, true) => "SubI16 (power of two)",
+                (BinaryOp::Mul, _) => "MulI16",
             },
             #[cfg(feature = "int16")]
             Kernel::FcI16 {
@@ -986,7 +1010,7 @@ impl<'a, const T: usize, const O: usize> Model<'a, T, O> {
             };
             self.ops[i].kernel = select_kernel(&p, i, &self.ops[i])?;
             #[cfg(feature = "elementwise")]
-            int8_binary_params(&p, i, &mut self.ops[i].kernel)?;
+            quant_binary_params(&p, i, &mut self.ops[i].kernel)?;
         }
         Ok(())
     }
@@ -1760,7 +1784,8 @@ fn select_binary(_: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelE
 }
 
 /// The kernel of an ADD, SUB or MUL: two inputs (at most one of them constant) whose shapes
-/// broadcast to the output's, float32 or int8 throughout, a fused clamp activation.
+/// broadcast to the output's, float32, int8 or (feature `int16`) int16 throughout, a fused
+/// clamp activation.
 #[cfg(feature = "elementwise")]
 #[inline(never)]
 fn select_binary(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelError> {
@@ -1790,7 +1815,7 @@ fn select_binary(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelE
             "the input shapes do not broadcast to the output's shape",
         ));
     }
-    let (which, activation) = binary_options(p, i, op)?;
+    let (which, activation, pot_scale_int16) = binary_options(p, i, op)?;
     let (a16, b16, out16) = (a as u16, b as u16, out as u16);
     match (p.tensors[a].ty, p.tensors[b].ty, p.tensors[out].ty) {
         (ElementType::F32, ElementType::F32, ElementType::F32) => Ok(Kernel::BinaryF32 {
@@ -1800,15 +1825,31 @@ fn select_binary(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelE
             op: which,
             activation,
         }),
-        // The multipliers come after, from `select_kernels` ([`int8_binary_params`]), so
+        // The multipliers come after, from `select_kernels` ([`quant_binary_params`]), so
         // that their frames are not under this one.
-        (ElementType::I8, ElementType::I8, ElementType::I8) => Ok(Kernel::BinaryI8 {
+        (ElementType::I8, ElementType::I8, ElementType::I8) => {
+            let _ = pot_scale_int16;
+            Ok(Kernel::BinaryI8 {
+                a: a16,
+                b: b16,
+                output: out16,
+                params: QuantBinaryParams::unset(which),
+                activation,
+            })
+        }
+        #[cfg(feature = "int16")]
+        (ElementType::I16, ElementType::I16, ElementType::I16) => Ok(Kernel::BinaryI16 {
             a: a16,
             b: b16,
             output: out16,
-            params: Int8BinaryParams::unset(which),
+            params: QuantBinaryParams::unset(which),
             activation,
+            pot: pot_scale_int16 && which != BinaryOp::Mul,
         }),
+        #[cfg(not(feature = "int16"))]
+        (ElementType::I16, _, _) | (_, ElementType::I16, _) | (_, _, ElementType::I16) => {
+            Err(bad(INT16_NOT_BUILT))
+        }
         (ta, tb, to) => Err(ModelError::UnsupportedTypes {
             op: i,
             code,
@@ -1818,83 +1859,127 @@ fn select_binary(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelE
     }
 }
 
-/// Which element-wise operator, and its fused activation from its options table (out of
-/// line: the loader's deepest frames, under the int8 multipliers, do not hold these).
+/// Which element-wise operator, its fused activation and (ADD, SUB; `true` for MUL) its
+/// `pot_scale_int16` from its options table (out of line: the loader's deepest frames,
+/// under the int8 multipliers, do not hold these).
 #[cfg(feature = "elementwise")]
 #[inline(never)]
 fn binary_options(
     p: &Parsed<'_>,
     i: usize,
     op: &OpPlan,
-) -> Result<(BinaryOp, FloatActivation), ModelError> {
-    // `BuiltinOptions` tags of ADD, MUL and SUB; `fused_activation_function` is field 0 of each.
+) -> Result<(BinaryOp, FloatActivation, bool), ModelError> {
+    // `BuiltinOptions` tags of ADD, MUL and SUB; `fused_activation_function` is field 0 of
+    // each, `pot_scale_int16` (a bool, default true) field 1 of ADD's and SUB's.
     const ADD_OPTIONS_TAG: u8 = 11;
     const MUL_OPTIONS_TAG: u8 = 21;
     const SUB_OPTIONS_TAG: u8 = 28;
     const BINARY_FUSED_ACTIVATION: usize = 0;
+    const BINARY_POT_SCALE_INT16: usize = 1;
     let code = op.code;
     let bad = |reason: &'static str| ModelError::BadOperator {
         op: i,
         code,
         reason,
     };
-    let (tag, which, options_reason, field) = match code {
+    let (tag, which, options_reason, field, pot_field) = match code {
         op::ADD => (
             ADD_OPTIONS_TAG,
             BinaryOp::Add,
             "builtin_options is not AddOptions",
             "AddOptions.fused_activation_function",
+            "AddOptions.pot_scale_int16",
         ),
         op::SUB => (
             SUB_OPTIONS_TAG,
             BinaryOp::Sub,
             "builtin_options is not SubOptions",
             "SubOptions.fused_activation_function",
+            "SubOptions.pot_scale_int16",
         ),
         _ => (
             MUL_OPTIONS_TAG,
             BinaryOp::Mul,
             "builtin_options is not MulOptions",
             "MulOptions.fused_activation_function",
+            "",
         ),
     };
     let options = match op.options_at {
         0 => None,
         at => Some(Table::at(p.bytes, at).map_err(fb("Operator.builtin_options"))?),
     };
-    let fused = match (op.options_type, options) {
-        (0, _) => 0,
-        (t, None) if t == tag => 0,
-        (t, Some(o)) if t == tag => o.i8(BINARY_FUSED_ACTIVATION, 0).map_err(fb(field))?,
+    // Without an options table TFLite's parameters stay zero-initialised: pot_scale_int16 is
+    // then false, not the schema's default (measured against LiteRT).
+    let (fused, pot) = match (op.options_type, options) {
+        (0, _) => (0, false),
+        (t, None) if t == tag => (0, false),
+        (t, Some(o)) if t == tag => {
+            let fused = o.i8(BINARY_FUSED_ACTIVATION, 0).map_err(fb(field))?;
+            let pot = match which {
+                BinaryOp::Mul => true,
+                _ => o.u8(BINARY_POT_SCALE_INT16, 1).map_err(fb(pot_field))? != 0,
+            };
+            (fused, pot)
+        }
         _ => return Err(bad(options_reason)),
     };
     let Some(activation) = fused_activation(fused) else {
         return Err(bad(FUSED_ACTIVATION_REASON));
     };
-    Ok((which, activation))
+    Ok((which, activation, pot))
 }
 
-/// TFLite's `Prepare` of int8 ADD and SUB (both inputs rescaled to twice the larger input
-/// scale, after a left shift of 20) and MUL (one multiplier `s_a·s_b / s_out`), the ratios as
-/// TFLite forms them, into a [`Kernel::BinaryI8`] that [`select_binary`] chose (any other
-/// kernel is left as it is). Called by `select_kernels` after the selection, so that these
-/// frames and the selection's are never on the stack together.
+/// TFLite's `Prepare` of int8 and int16 ADD and SUB (both inputs rescaled to twice the
+/// larger input scale, after a left shift of 20 for int8, 15 for int16) and MUL (one
+/// multiplier `s_a·s_b / s_out`), the ratios as TFLite forms them, into a
+/// [`Kernel::BinaryI8`] or `BinaryI16` that [`select_binary`] chose (any other kernel is left
+/// as it is). Called by `select_kernels` after the selection, so that these frames and the
+/// selection's are never on the stack together.
 #[cfg(feature = "elementwise")]
 #[inline(never)]
-fn int8_binary_params(p: &Parsed<'_>, i: usize, kernel: &mut Kernel) -> Result<(), ModelError> {
-    let Kernel::BinaryI8 {
-        a,
-        b,
-        output,
-        ref mut params,
-        activation,
-    } = *kernel
-    else {
-        return Ok(());
+fn quant_binary_params(p: &Parsed<'_>, i: usize, kernel: &mut Kernel) -> Result<(), ModelError> {
+    let (a, b, out, params, activation) = match *kernel {
+        Kernel::BinaryI8 {
+            a,
+            b,
+            output,
+            ref mut params,
+            activation,
+        } => (a, b, output, params, activation),
+        #[cfg(feature = "int16")]
+        Kernel::BinaryI16 {
+            a,
+            b,
+            output,
+            ref mut params,
+            activation,
+            ref mut pot,
+        } => {
+            let (a, b, out) = (usize::from(a), usize::from(b), usize::from(output));
+            let code = p_code(params.op);
+            let (s_a, s_b, s_out) = (
+                per_tensor_int16(p, a)?,
+                per_tensor_int16(p, b)?,
+                per_tensor_int16(p, out)?,
+            );
+            let (min, max) = int16_activation_range(activation, s_out);
+            *params = QuantBinaryParams {
+                min: min as i16,
+                max: max as i16,
+                ..QuantBinaryParams::unset(params.op)
+            };
+            let logs = [s_a, s_b, s_out].map(checked_log2);
+            if let (true, [Some(la), Some(lb), Some(lo)]) = (*pot, logs) {
+                return int16_pot_shifts(p, i, code, params, (a, b, out), (la - lo, lb - lo));
+            }
+            *pot = false;
+            return binary_multipliers(i, code, params, (s_a, s_b, s_out), INT16_ADD_LEFT_SHIFT);
+        }
+        _ => return Ok(()),
     };
-    let (a, b, out) = (usize::from(a), usize::from(b), usize::from(output));
-    let which = params.op;
-    let code = p_code(which);
+    let (a, b, out) = (usize::from(a), usize::from(b), usize::from(out));
+    let code = p_code(params.op);
     let (s_a, zp_a) = per_tensor_int8(p, i, code, a)?;
     let (s_b, zp_b) = per_tensor_int8(p, i, code, b)?;
     let (s_out, zp_out) = per_tensor_int8(p, i, code, out)?;
@@ -1903,32 +1988,96 @@ fn int8_binary_params(p: &Parsed<'_>, i: usize, kernel: &mut Kernel) -> Result<(
     params.a_offset = -zp_a as i16;
     params.b_offset = -zp_b as i16;
     params.output_offset = zp_out as i16;
-    params.min = min.clamp(-128, 127) as i8;
-    params.max = max.clamp(-128, 127) as i8;
+    params.min = min.clamp(-128, 127) as i16;
+    params.max = max.clamp(-128, 127) as i16;
+    binary_multipliers(i, code, params, (s_a, s_b, s_out), INT8_ADD_LEFT_SHIFT)
+}
+
+/// The multipliers and shifts of an int8 or int16 ADD, SUB or MUL from the three scales;
+/// `left_shift` is the type's (ADD and SUB).
+#[cfg(feature = "elementwise")]
+fn binary_multipliers(
+    i: usize,
+    code: i32,
+    params: &mut QuantBinaryParams,
+    (s_a, s_b, s_out): (f32, f32, f32),
+    left_shift: i32,
+) -> Result<(), ModelError> {
     // quantize_multiplier's shifts lie in −31..=30 (TFLite saturates larger multipliers).
     let q = |real: f64| {
         let (m, s) = quantize_multiplier(real);
         (m, s.clamp(-31, 30) as i8)
     };
-    if which == BinaryOp::Mul {
+    if params.op == BinaryOp::Mul {
         // `input1->params.scale * input2->params.scale / output->params.scale`: float
         // arithmetic, widened to double only for QuantizeMultiplier.
         (params.output_multiplier, params.output_shift) = q(widen_f32(s_a * s_b / s_out));
         return Ok(());
     }
-    // `2 * max(s_a, s_b)` and `(1 << 20) * s_out` are float products in TFLite.
+    // `2 * max(s_a, s_b)` and `(1 << left_shift) * s_out` are float products in TFLite.
     let twice_max = 2.0 * s_a.max(s_b);
-    let out_scaled = (1u32 << INT8_ADD_LEFT_SHIFT) as f32 * s_out;
+    let out_scaled = (1u32 << left_shift) as f32 * s_out;
     if !twice_max.is_finite() || !out_scaled.is_finite() {
         return Err(ModelError::BadOperator {
             op: i,
             code,
-            reason: "a scale is too large for the int8 rescaling (2·scale or 2^20·scale overflows float)",
+            reason: "a scale is too large for the rescaling (2·scale or 2^L·scale overflows float)",
         });
     }
     (params.a_multiplier, params.a_shift) = q(product_ratio(s_a, 1.0, twice_max));
     (params.b_multiplier, params.b_shift) = q(product_ratio(s_b, 1.0, twice_max));
     (params.output_multiplier, params.output_shift) = q(product_ratio(twice_max, 1.0, out_scaled));
+    Ok(())
+}
+
+/// TFLite's `CheckedLog2`: `round(log2(scale))` where `log2(scale)`, computed in float as
+/// `logf(x) · (1 / logf(2))`, lies within 10^-3 of that integer, else `None` (the test that
+/// sends an int16 ADD or SUB with `pot_scale_int16` down its power-of-two path).
+#[cfg(all(feature = "elementwise", feature = "int16"))]
+fn checked_log2(scale: f32) -> Option<i32> {
+    let x_log2 = libm::logf(scale) * (1.0 / libm::logf(2.0));
+    let rounded = libm::roundf(x_log2);
+    (libm::fabsf(x_log2 - rounded) < 1e-3).then_some(rounded as i32)
+}
+
+/// The power-of-two int16 ADD or SUB: the inputs' shifts `log2(s_x) − log2(s_out)` as
+/// TFLite's `Prepare` requires them (both ≤ 0, one of them 0), at most 15 (beyond it gemmlowp's
+/// int16 rounding division is not a division), and for ADD operands of the output's shape
+/// (TFLite's power-of-two ADD does not broadcast).
+#[cfg(all(feature = "elementwise", feature = "int16"))]
+fn int16_pot_shifts(
+    p: &Parsed<'_>,
+    i: usize,
+    code: i32,
+    params: &mut QuantBinaryParams,
+    (a, b, out): (usize, usize, usize),
+    (shift_a, shift_b): (i32, i32),
+) -> Result<(), ModelError> {
+    let bad = |reason: &'static str| ModelError::BadOperator {
+        op: i,
+        code,
+        reason,
+    };
+    if shift_a > 0 || shift_b > 0 || (shift_a != 0 && shift_b != 0) {
+        return Err(bad(
+            "power-of-two int16 path (pot_scale_int16 with power-of-two scales): TFLite needs \
+             one input at the output's scale and the other at a smaller one",
+        ));
+    }
+    if shift_a < -15 || shift_b < -15 {
+        return Err(bad(
+            "power-of-two int16 path: an input scale is more than 2^15 below the output's",
+        ));
+    }
+    let shape = |t: usize| &p.tensors[t].dims[..p.tensors[t].rank as usize];
+    if params.op == BinaryOp::Add && (shape(a) != shape(out) || shape(b) != shape(out)) {
+        return Err(bad(
+            "power-of-two int16 ADD (pot_scale_int16 with power-of-two scales) with operands \
+             of different shapes: TFLite's does not broadcast",
+        ));
+    }
+    params.a_shift = shift_a as i8;
+    params.b_shift = shift_b as i8;
     Ok(())
 }
 

@@ -1,5 +1,5 @@
-//! Element-wise ADD, SUB and MUL of two tensors with NumPy broadcasting, float32 and int8, as
-//! TFLite's reference kernels compute them. In the MLPs this crate serves they come from
+//! Element-wise ADD, SUB and MUL of two tensors with NumPy broadcasting, float32, int8 and
+//! int16 (16x8 models), as TFLite's reference kernels compute them. In the MLPs this crate serves they come from
 //! Keras layers the converter does not fold into a FULLY_CONNECTED: `Normalization` and
 //! `Rescaling` on the input (a tensor and a constant of the same shape, or a scalar), and
 //! `Add`, `Subtract`, `Multiply` of two activations (residual and gated layers).
@@ -124,9 +124,10 @@ pub fn binary_f32(
     });
 }
 
-/// Parameters of an int8 ADD, SUB or MUL, computed once at load as TFLite's `Prepare` does.
+/// Parameters of an int8 or int16 ADD, SUB or MUL, computed once at load as TFLite's
+/// `Prepare` does (its general rescaling; int16 zero points are 0).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Int8BinaryParams {
+pub struct QuantBinaryParams {
     /// Which operator.
     pub op: BinaryOp,
     /// `−zp_a`.
@@ -135,10 +136,10 @@ pub struct Int8BinaryParams {
     pub b_offset: i16,
     /// `zp_out`.
     pub output_offset: i16,
-    /// Lower clamp (fused activation folded in).
-    pub min: i8,
+    /// Lower clamp (fused activation folded in), inside the element type's range.
+    pub min: i16,
     /// Upper clamp.
-    pub max: i8,
+    pub max: i16,
     /// ADD and SUB: the exponents of `a`'s and `b`'s multipliers; MUL: unused.
     pub a_shift: i8,
     /// See `a_shift`.
@@ -149,15 +150,16 @@ pub struct Int8BinaryParams {
     pub a_multiplier: i32,
     /// ADD and SUB: `s_b / (2·max(s_a, s_b))`; MUL: unused.
     pub b_multiplier: i32,
-    /// ADD and SUB: `2·max(s_a, s_b) / (2^20·s_out)`; MUL: `s_a·s_b / s_out`.
+    /// ADD and SUB: `2·max(s_a, s_b) / (2^L·s_out)` (`L` the type's left shift, 20 or 15);
+    /// MUL: `s_a·s_b / s_out`.
     pub output_multiplier: i32,
 }
 
-impl Int8BinaryParams {
+impl QuantBinaryParams {
     /// Offsets, shifts and multipliers of 0 and the int8 range as the clamp: to be filled in
     /// from the tensors' quantization.
-    pub const fn unset(op: BinaryOp) -> Int8BinaryParams {
-        Int8BinaryParams {
+    pub const fn unset(op: BinaryOp) -> QuantBinaryParams {
+        QuantBinaryParams {
             op,
             a_offset: 0,
             b_offset: 0,
@@ -176,6 +178,8 @@ impl Int8BinaryParams {
 
 /// ADD and SUB scale both inputs up by 2^20 before rescaling them to a common scale (int8).
 pub const INT8_ADD_LEFT_SHIFT: i32 = 20;
+/// The same for int16 (TFLite's general int16 path): `65535 · 2^15 < 2^31`.
+pub const INT16_ADD_LEFT_SHIFT: i32 = 15;
 
 /// int8 `out = clamp(…)` of TFLite's reference integer ADD, SUB and MUL, element by element
 /// with `broadcast`:
@@ -195,8 +199,101 @@ pub fn binary_i8(
     a: &[i8],
     b: &[i8],
     out: &mut [i8],
-    p: &Int8BinaryParams,
+    p: &QuantBinaryParams,
     broadcast: &Broadcast<'_>,
+) {
+    let (a, b) = (bytemuck::cast_slice(a), bytemuck::cast_slice(b));
+    binary_quantized(a, b, out, p, broadcast, INT8_ADD_LEFT_SHIFT);
+}
+
+/// int16 ADD, SUB and MUL (16x8 models): [`binary_i8`]'s arithmetic on int16 values with
+/// zero points 0, ADD and SUB shifting by 2^15 instead of 2^20 — TFLite's general int16 path,
+/// which it takes when the operator's `pot_scale_int16` is false (what the converter writes)
+/// or a scale is not a power of two. `a` and `b` are little-endian int16 bytes (in the arena
+/// or, for a constant, in place in the model: no alignment needed).
+#[cfg(feature = "int16")]
+pub fn binary_i16(
+    a: &[u8],
+    b: &[u8],
+    out: &mut [i16],
+    p: &QuantBinaryParams,
+    broadcast: &Broadcast<'_>,
+) {
+    binary_quantized(a, b, out, p, broadcast, INT16_ADD_LEFT_SHIFT);
+}
+
+/// int16 ADD and SUB on TFLite's power-of-two path (`pot_scale_int16` true and every scale a
+/// power of two, zero points 0): no multipliers, one input taken as it is and the other
+/// divided by `2^shift` with rounding (half away from zero, gemmlowp's `RoundingDivideByPOT`),
+/// then a saturating int16 sum or difference and the clamp. `p.a_shift` and `p.b_shift` are
+/// `log2(s_x) − log2(s_out)`: both ≤ 0, one of them 0, the other ≥ −15 (the loader checks).
+/// `a` and `b` are little-endian int16 bytes, as in [`binary_i16`].
+#[cfg(feature = "int16")]
+pub fn binary_i16_pot(
+    a: &[u8],
+    b: &[u8],
+    out: &mut [i16],
+    p: &QuantBinaryParams,
+    broadcast: &Broadcast<'_>,
+) {
+    use crate::micro::fixed_point::rounding_divide_by_pot;
+    let n = out.len();
+    let (sa, sb) = (-i32::from(p.a_shift), -i32::from(p.b_shift));
+    broadcast.for_each(n, |o, ia, ib| {
+        let x = rounding_divide_by_pot(i16::at(a, ia).unwrap_or(0), sa);
+        let y = rounding_divide_by_pot(i16::at(b, ib).unwrap_or(0), sb);
+        let v = match p.op {
+            BinaryOp::Sub => x - y,
+            _ => x + y,
+        };
+        if let Some(slot) = out.get_mut(o) {
+            let v = v.clamp(i32::from(i16::MIN), i32::from(i16::MAX));
+            *slot = v.clamp(i32::from(p.min), i32::from(p.max)) as i16;
+        }
+    });
+}
+
+/// An int8 or int16 element (the two integer types the element-wise kernels take).
+trait Lane: Copy {
+    /// Element `i` of little-endian `bytes`, or `None` past their end.
+    fn at(bytes: &[u8], i: usize) -> Option<i32>;
+    /// `v`, which the caller has clamped into the type's range.
+    fn from_clamped(v: i32) -> Self;
+}
+
+impl Lane for i8 {
+    #[inline(always)]
+    fn at(bytes: &[u8], i: usize) -> Option<i32> {
+        bytes.get(i).map(|&v| i32::from(v as i8))
+    }
+    #[inline(always)]
+    fn from_clamped(v: i32) -> Self {
+        v as i8
+    }
+}
+
+impl Lane for i16 {
+    #[inline(always)]
+    fn at(bytes: &[u8], i: usize) -> Option<i32> {
+        bytes
+            .get(2 * i..2 * i + 2)
+            .map(|v| i32::from(i16::from_le_bytes([v[0], v[1]])))
+    }
+    #[inline(always)]
+    fn from_clamped(v: i32) -> Self {
+        v as i16
+    }
+}
+
+/// The shared loop of [`binary_i8`] and [`binary_i16`]; `left_shift` is the type's.
+#[inline(always)]
+fn binary_quantized<T: Lane>(
+    a: &[u8],
+    b: &[u8],
+    out: &mut [T],
+    p: &QuantBinaryParams,
+    broadcast: &Broadcast<'_>,
+    left_shift: i32,
 ) {
     let n = out.len();
     let (za, zb) = (i32::from(p.a_offset), i32::from(p.b_offset));
@@ -206,13 +303,13 @@ pub fn binary_i8(
         i32::from(p.output_shift),
     );
     broadcast.for_each(n, |o, ia, ib| {
-        let x = a.get(ia).map_or(0, |&v| i32::from(v) + za);
-        let y = b.get(ib).map_or(0, |&v| i32::from(v) + zb);
+        let x = T::at(a, ia).map_or(0, |v| v + za);
+        let y = T::at(b, ib).map_or(0, |v| v + zb);
         let raw = match p.op {
             BinaryOp::Mul => x * y,
             op => {
-                let x = mbqm(x << INT8_ADD_LEFT_SHIFT, p.a_multiplier, oa);
-                let y = mbqm(y << INT8_ADD_LEFT_SHIFT, p.b_multiplier, ob);
+                let x = mbqm(x << left_shift, p.a_multiplier, oa);
+                let y = mbqm(y << left_shift, p.b_multiplier, ob);
                 if op == BinaryOp::Add {
                     x.wrapping_add(y)
                 } else {
@@ -222,7 +319,7 @@ pub fn binary_i8(
         };
         let v = i32::from(p.output_offset).saturating_add(mbqm(raw, p.output_multiplier, oo));
         if let Some(slot) = out.get_mut(o) {
-            *slot = v.clamp(i32::from(p.min), i32::from(p.max)) as i8;
+            *slot = T::from_clamped(v.clamp(i32::from(p.min), i32::from(p.max)));
         }
     });
 }
@@ -327,25 +424,25 @@ mod tests {
     fn int8_add_and_mul_by_hand() {
         // s_a = s_b = s_out = 0.5, zero points 0: ADD is q_a + q_b, saturating at the bounds.
         // M_a = M_b = 0.5 (2^30, shift 0); M_out = 2·0.5 / (2^20·0.5) = 2^-19 (2^30, −18).
-        let p = Int8BinaryParams {
+        let p = QuantBinaryParams {
             output_shift: -18,
             a_multiplier: 1 << 30,
             b_multiplier: 1 << 30,
             output_multiplier: 1 << 30,
-            ..Int8BinaryParams::unset(BinaryOp::Add)
+            ..QuantBinaryParams::unset(BinaryOp::Add)
         };
         let bc = Broadcast::new(&[4], &[4], &[4]).unwrap();
         let mut out = [0i8; 4];
         binary_i8(&[1, -5, 100, -100], &[2, 3, 100, -100], &mut out, &p, &bc);
         assert_eq!(out, [3, -2, 127, -128]);
-        let sub = Int8BinaryParams {
+        let sub = QuantBinaryParams {
             op: BinaryOp::Sub,
             ..p
         };
         binary_i8(&[1, -5, 100, -100], &[2, 3, -100, 100], &mut out, &sub, &bc);
         assert_eq!(out, [-1, -8, 127, -128]);
         // MUL with s_a·s_b / s_out = 0.25 (2^30, shift −1), input zero points 1 and −2.
-        let mul = Int8BinaryParams {
+        let mul = QuantBinaryParams {
             op: BinaryOp::Mul,
             a_offset: -1,
             b_offset: 2,
