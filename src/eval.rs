@@ -190,9 +190,15 @@ fn run_tflite(bytes: &[u8], name: &str, chunk: &[Sample]) -> Result<Vec<[f64; 4]
                     *d = quant::quantize_i8(v as f32, scale, zp);
                 }
             }
+            (ElementType::I16, Some((scale, zp))) => {
+                let x = interp.input_i16_mut(0).map_err(|e| err(e.to_string()))?;
+                for (d, &v) in x.iter_mut().zip(&f) {
+                    *d = quant::quantize_i16(v as f32, scale, zp);
+                }
+            }
             (t, _) => {
                 return Err(err(format!(
-                    "input type {t} is not supported by eval (FLOAT32 or quantized INT8)"
+                    "input type {t} is not supported by eval (FLOAT32, or quantized INT8 or INT16)"
                 )))
             }
         }
@@ -206,9 +212,13 @@ fn run_tflite(bytes: &[u8], name: &str, chunk: &[Sample]) -> Result<Vec<[f64; 4]
                 let y = interp.output_i8(0).map_err(|e| err(e.to_string()))?;
                 [0, 1, 2, 3].map(|c| f64::from(quant::dequantize_i8(y[c], scale, zp)))
             }
+            (ElementType::I16, Some((scale, zp))) => {
+                let y = interp.output_i16(0).map_err(|e| err(e.to_string()))?;
+                [0, 1, 2, 3].map(|c| f64::from(quant::dequantize_i16(y[c], scale, zp)))
+            }
             (t, _) => {
                 return Err(err(format!(
-                    "output type {t} is not supported by eval (FLOAT32 or quantized INT8)"
+                    "output type {t} is not supported by eval (FLOAT32, or quantized INT8 or INT16)"
                 )))
             }
         };

@@ -136,6 +136,14 @@ fn option_errors_leave_no_file() {
             vec!["--io", "int8"],
             "--io int8: int8 inputs and outputs need --quantize int8",
         ),
+        (
+            vec!["--io", "int16", "--quantize", "int8"],
+            "--io int16: int16 inputs and outputs need --quantize int16x8, not int8",
+        ),
+        (
+            vec!["--io", "int8", "--quantize", "int16x8"],
+            "--io int8: int8 inputs and outputs need --quantize int8, not int16x8",
+        ),
         (vec!["--quantize", "int8"], "needs --calibration FILE.csv"),
         (
             vec!["--quantize", "int16x8"],

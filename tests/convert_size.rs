@@ -26,6 +26,7 @@ fn ours_are_no_larger_than_the_official_converters() {
         ("int8_io", Quantize::Int8, false, IoType::Int8),
         ("int16x8", Quantize::Int16x8, false, IoType::Float),
         ("int16x8_per_tensor", Quantize::Int16x8, true, IoType::Float),
+        ("int16x8_io", Quantize::Int16x8, false, IoType::Int16),
     ];
     println!("| mode | official (TF 2.21) | tflite-rs | ratio |");
     println!("|---|---:|---:|---:|");

@@ -175,6 +175,67 @@ fn model_json_and_its_tflite_give_the_known_answers() {
     assert!((rj.r2[0] - eval::r2(&truth, &p0)).abs() < 1e-6);
 }
 
+/// A quantized file with integer input and output tensors evaluates exactly like its twin
+/// with float I/O (the eval's quantize and dequantize are the QUANTIZE and DEQUANTIZE the
+/// twin runs): the official converter's full int8 and 16x8 pairs, and ours in 16x8.
+#[test]
+fn integer_io_files_evaluate_like_their_float_io_twins() {
+    let samples = small_grid();
+    let official = |n: &str| {
+        let path = format!(
+            "{}/fixtures/models/official/{n}.tflite",
+            env!("CARGO_MANIFEST_DIR")
+        );
+        std::fs::read(path).unwrap()
+    };
+    let predict = |bytes: Vec<u8>, name: &str| {
+        Evaluable::Tflite {
+            bytes,
+            name: name.into(),
+        }
+        .predict(&samples)
+        .unwrap_or_else(|e| panic!("{name}: {e}"))
+    };
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("fixtures/models/kinematics_authors.json");
+    let model = MlpModel::from_file(&path).unwrap();
+    let ours = |io: convert::IoType| {
+        let mut o = ConvertOptions::new(Quantize::Int16x8);
+        o.io = io;
+        o.calibration = convert::calibration::kinematics_grid_rows(&model.inputs);
+        convert::convert(&model, &o).unwrap()
+    };
+    for (float_io, int_io, a, b) in [
+        (
+            "official int8",
+            "official int8_io",
+            official("kinematics_int8"),
+            official("kinematics_int8_io"),
+        ),
+        (
+            "official int16x8",
+            "official int16x8_io",
+            official("kinematics_int16x8"),
+            official("kinematics_int16x8_io"),
+        ),
+        (
+            "ours int16x8",
+            "ours int16x8 --io int16",
+            ours(convert::IoType::Float),
+            ours(convert::IoType::Int16),
+        ),
+    ] {
+        let (pa, pb) = (predict(a, float_io), predict(b, int_io));
+        assert_eq!(pa, pb, "{float_io} vs {int_io}");
+        let spread = pa.iter().map(|p| p[0]).fold(f64::NAN, f64::max)
+            - pa.iter().map(|p| p[0]).fold(f64::NAN, f64::min);
+        assert!(
+            spread > 0.1,
+            "{float_io}: predictions barely vary ({spread})"
+        );
+    }
+}
+
 fn cli() -> Command {
     Command::new(env!("CARGO_BIN_EXE_tflite-rs"))
 }

@@ -616,6 +616,8 @@ fn qemu_firmware_with_int16_serves_the_official_int16x8_files_like_the_host() {
     for (name, fcs, table) in [
         ("kinematics_int16x8", 4, None),
         ("kinematics_int16x8_per_tensor", 4, None),
+        // int16 input and output tensors: the firmware quantizes and dequantizes.
+        ("kinematics_int16x8_io", 4, None),
         ("mlp_a_int16x8", 3, Some("TanhI16 (table)")),
         ("mlp_b_int16x8_per_tensor", 3, Some("LogisticI16 (table)")),
     ] {

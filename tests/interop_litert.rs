@@ -122,18 +122,32 @@ fn micro(bytes: &[u8], rows: &[Vec<f64>]) -> Result<Vec<Vec<f64>>, String> {
     Ok(rows
         .iter()
         .map(|r| {
-            if in_ty == ElementType::F32 {
-                for (d, s) in it.input_f32_mut(0).unwrap().iter_mut().zip(r) {
-                    *d = *s as f32;
+            match in_ty {
+                ElementType::F32 => {
+                    for (d, s) in it.input_f32_mut(0).unwrap().iter_mut().zip(r) {
+                        *d = *s as f32;
+                    }
                 }
-            } else {
-                for (d, s) in it.input_i8_mut(0).unwrap().iter_mut().zip(r) {
-                    *d = *s as i8;
+                ElementType::I16 => {
+                    for (d, s) in it.input_i16_mut(0).unwrap().iter_mut().zip(r) {
+                        *d = *s as i16;
+                    }
+                }
+                _ => {
+                    for (d, s) in it.input_i8_mut(0).unwrap().iter_mut().zip(r) {
+                        *d = *s as i8;
+                    }
                 }
             }
             it.invoke().unwrap();
             if out_ty == ElementType::F32 {
                 it.output_f32(0)
+                    .unwrap()
+                    .iter()
+                    .map(|&v| f64::from(v))
+                    .collect()
+            } else if out_ty == ElementType::I16 {
+                it.output_i16(0)
                     .unwrap()
                     .iter()
                     .map(|&v| f64::from(v))
@@ -180,8 +194,9 @@ struct Case {
 enum Check {
     /// Float: LiteRT and micro within 1e-5 relative of `expected`.
     Float,
-    /// int8: LiteRT equals micro exactly; dequantized within `tol` of `expected`.
-    Int8 { int8_io: bool },
+    /// int8 or 16x8: LiteRT equals micro exactly; dequantized within `tol` of `expected`;
+    /// `io` says whether the file's input and output are float32, int8 or int16.
+    Int8 { io: IoType },
 }
 
 fn all_models() -> Vec<(String, MlpModel)> {
@@ -345,25 +360,42 @@ fn cases() -> Vec<Case> {
                 bytes,
                 fed,
                 expected: reference.clone(),
-                check: Check::Int8 {
-                    int8_io: io == IoType::Int8,
-                },
+                check: Check::Int8 { io },
             });
         }
 
-        // 16x8 (int16 activations, int8 weights, int64 biases), per channel and per tensor.
-        for (mode, per_tensor) in [("int16x8", false), ("int16x8_per_tensor", true)] {
+        // 16x8 (int16 activations, int8 weights, int64 biases), per channel and per tensor,
+        // float and int16 I/O.
+        for (mode, per_tensor, io) in [
+            ("int16x8", false, IoType::Float),
+            ("int16x8_per_tensor", true, IoType::Float),
+            ("int16x8_io", false, IoType::Int16),
+        ] {
             let mut o = ConvertOptions::new(Quantize::Int16x8);
             o.per_tensor = per_tensor;
+            o.io = io;
             o.calibration = Some(calibration.clone());
             let bytes = convert::convert(&model, &o).unwrap();
+            let fed = if io == IoType::Int16 {
+                let (s, zp) = io_quant(&bytes, false);
+                assert_eq!(zp, 0, "{name} {mode}: int16 input zero point");
+                raw.iter()
+                    .map(|r| {
+                        r.iter()
+                            .map(|&v| (v / f64::from(s)).round().clamp(-32768.0, 32767.0))
+                            .collect()
+                    })
+                    .collect()
+            } else {
+                raw.clone()
+            };
             cases.push(Case {
                 model: name.clone(),
                 mode,
                 bytes,
-                fed: raw.clone(),
+                fed,
                 expected: reference.clone(),
-                check: Check::Int8 { int8_io: false },
+                check: Check::Int8 { io },
             });
         }
     }
@@ -406,12 +438,14 @@ fn every_fixture_in_every_mode_runs_in_litert_like_the_same_math_in_rust() {
                     );
                 }
             }
-            Check::Int8 { int8_io } => {
-                assert_eq!(
-                    run.input_dtype,
-                    if int8_io { "int8" } else { "float32" },
-                    "{what}"
-                );
+            Check::Int8 { io } => {
+                let dtype = match io {
+                    IoType::Float => "float32",
+                    IoType::Int8 => "int8",
+                    IoType::Int16 => "int16",
+                };
+                assert_eq!(run.input_dtype, dtype, "{what}");
+                assert_eq!(run.output_dtype, dtype, "{what}");
                 // Compared as f32: both runtimes produce float32 (or int8) values; the
                 // JSON round trip through f64 text may differ in the last f64 digit.
                 let ours = ours.unwrap_or_else(|e| panic!("{what}: micro rejects our file: {e}"));
@@ -421,7 +455,7 @@ fn every_fixture_in_every_mode_runs_in_litert_like_the_same_math_in_rust() {
                     "{what}: LiteRT and tflite_rs::micro differ"
                 );
                 // Dequantize and compare with the float model: quantization error only.
-                let deq: Vec<Vec<f64>> = if int8_io {
+                let deq: Vec<Vec<f64>> = if io != IoType::Float {
                     let (s, zp) = io_quant(&c.bytes, true);
                     run.outputs
                         .iter()

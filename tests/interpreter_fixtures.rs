@@ -1,6 +1,6 @@
 //! Every `.tflite` in fixtures/ with a stored LiteRT result (`<name>.expected.json`, made by
 //! the official runtime with the reference kernels) runs in the micro-interpreter unchanged:
-//! float32 outputs within 1e-5 relative, int8 outputs exactly.
+//! float32 outputs within 1e-5 relative, int8 and int16 outputs exactly.
 
 use std::path::{Path, PathBuf};
 
@@ -85,6 +85,12 @@ fn run_case(case: &Case) -> Result<usize, String> {
                     *d = *s as i8;
                 }
             }
+            "int16" => {
+                let inp = interp.input_i16_mut(0).map_err(|e| e.to_string())?;
+                for (d, s) in inp.iter_mut().zip(x) {
+                    *d = *s as i16;
+                }
+            }
             other => return Err(format!("input dtype {other}")),
         }
         interp.invoke().map_err(|e| e.to_string())?;
@@ -101,6 +107,13 @@ fn run_case(case: &Case) -> Result<usize, String> {
             }
             "int8" => {
                 let got = interp.output_i8(0).map_err(|e| e.to_string())?;
+                let got: Vec<f64> = got.iter().map(|&v| v as f64).collect();
+                if &got != want {
+                    return Err(format!("row {row}: got {got:?}, LiteRT {want:?}"));
+                }
+            }
+            "int16" => {
+                let got = interp.output_i16(0).map_err(|e| e.to_string())?;
                 let got: Vec<f64> = got.iter().map(|&v| v as f64).collect();
                 if &got != want {
                     return Err(format!("row {row}: got {got:?}, LiteRT {want:?}"));

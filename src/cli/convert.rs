@@ -29,8 +29,10 @@ pub enum QuantizeArg {
 pub enum IoArg {
     /// float32 input and output (QUANTIZE/DEQUANTIZE at the edges).
     Float,
-    /// int8 input and output tensors.
+    /// int8 input and output tensors (--quantize int8).
     Int8,
+    /// int16 input and output tensors (--quantize int16x8).
+    Int16,
 }
 
 /// Arguments of `tflite-rs convert`.
@@ -57,7 +59,7 @@ pub struct Args {
     /// (other columns are ignored). Default: the kinematics grid, for kinematics models.
     #[arg(long, value_name = "FILE.csv")]
     calibration: Option<PathBuf>,
-    /// Input/output tensor type for --quantize int8.
+    /// Input/output tensor type: int8 for --quantize int8, int16 for --quantize int16x8.
     #[arg(long, value_enum, default_value = "float")]
     io: IoArg,
 }
@@ -82,7 +84,9 @@ pub fn run(args: Args) -> CliResult {
     opts.io = match args.io {
         IoArg::Float => IoType::Float,
         IoArg::Int8 => IoType::Int8,
+        IoArg::Int16 => IoType::Int16,
     };
+    convert::check_mode_options(&opts)?;
     let mut calibration_source = None;
     match (&args.calibration, quantize) {
         (Some(path), q) if q.is_calibrated() => {
@@ -122,10 +126,10 @@ pub fn run(args: Args) -> CliResult {
         bytes.len(),
         quantize.name(),
         if opts.per_tensor { " --per-tensor" } else { "" },
-        if quantize == Quantize::Int8 && opts.io == IoType::Int8 {
-            " --io int8"
-        } else {
-            ""
+        match opts.io {
+            IoType::Float => "",
+            IoType::Int8 => " --io int8",
+            IoType::Int16 => " --io int16",
         }
     );
     if let Some(src) = calibration_source {

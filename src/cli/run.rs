@@ -204,9 +204,7 @@ fn fill_input(
             let q = t.quantization().ok_or("INT16 input without a scale")?;
             let dst = interp.input_i16_mut(i).map_err(|e| e.to_string())?;
             for (d, v) in dst.iter_mut().zip(row) {
-                *d = quant::quantize_i32(*v as f32, q.scale())
-                    .wrapping_add(q.zero_point())
-                    .clamp(-32768, 32767) as i16;
+                *d = quant::quantize_i16(*v as f32, q.scale(), q.zero_point());
             }
         }
         other => {
@@ -270,11 +268,10 @@ fn write_output(
             let q = t.quantization().ok_or("INT16 output without a scale")?;
             for &v in interp.output_i16(i).map_err(|e| e.to_string())? {
                 sep(out);
-                // DEQUANTIZE's `scale · (q − zp)`, one f32 rounding of the exact product.
                 let _ = write!(
                     out,
                     "{}",
-                    q.scale() * (i32::from(v) - q.zero_point()) as f32
+                    quant::dequantize_i16(v, q.scale(), q.zero_point())
                 );
             }
         }

@@ -311,11 +311,13 @@ pub(crate) fn lower(net: &FoldedNet, opts: &LowerOptions<'_>) -> Result<Graph, C
     } else {
         None
     };
-    let int8_io = integer && opts.io == IoType::Int8;
+    // Integer input and output tensors (int8 for int8, int16 for int16x8): no QUANTIZE in
+    // front, no DEQUANTIZE behind.
+    let int_io = integer && opts.io != IoType::Float;
     let input_q = match &ranges {
         Some(r) => {
             let q = activation_quant(r.input.0, r.input.1);
-            let tensor = if int8_io {
+            let tensor = if int_io {
                 "input".to_string()
             } else {
                 format!("input/{act_tag}")
@@ -329,13 +331,13 @@ pub(crate) fn lower(net: &FoldedNet, opts: &LowerOptions<'_>) -> Result<Graph, C
     let input = g.tensor(
         "input".into(),
         vec![1, n_in],
-        if int8_io {
-            TensorType::Int8
+        if int_io {
+            act_type
         } else {
             TensorType::Float32
         },
         None,
-        if int8_io {
+        if int_io {
             input_q.as_ref().map(act_quant)
         } else {
             None
@@ -343,7 +345,7 @@ pub(crate) fn lower(net: &FoldedNet, opts: &LowerOptions<'_>) -> Result<Graph, C
     );
     g.inputs.push(input);
     let mut x = input;
-    if let (true, false, Some(q)) = (integer, int8_io, &input_q) {
+    if let (true, false, Some(q)) = (integer, int_io, &input_q) {
         let xq = g.tensor(
             format!("input/{act_tag}"),
             vec![1, n_in],
@@ -589,7 +591,7 @@ pub(crate) fn lower(net: &FoldedNet, opts: &LowerOptions<'_>) -> Result<Graph, C
         }
     }
     if integer {
-        if int8_io {
+        if int_io {
             g.tensors[x as usize].name = "output".into();
         } else {
             let n_out = dim(net.output_width(), "the output")?;

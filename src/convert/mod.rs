@@ -95,8 +95,22 @@ pub enum IoType {
     /// float32 I/O: QUANTIZE at the input, DEQUANTIZE at the output.
     #[default]
     Float,
-    /// int8 I/O: the caller quantizes with the input tensor's scale and zero point.
+    /// int8 I/O (`--quantize int8`): the caller quantizes with the input tensor's scale and
+    /// zero point.
     Int8,
+    /// int16 I/O (`--quantize int16x8`): the same with int16 tensors (zero point 0).
+    Int16,
+}
+
+impl IoType {
+    /// The CLI's name (`--io NAME`).
+    pub fn name(self) -> &'static str {
+        match self {
+            IoType::Float => "float",
+            IoType::Int8 => "int8",
+            IoType::Int16 => "int16",
+        }
+    }
 }
 
 /// Conversion options; the default is float32, per-channel, scalers folded, float I/O.
@@ -275,7 +289,9 @@ impl fmt::Display for ConvertError {
 
 impl std::error::Error for ConvertError {}
 
-fn check_options(model: &MlpModel, opts: &ConvertOptions) -> Result<(), ConvertError> {
+/// The checks of the options among themselves (`--per-tensor` and `--io` against
+/// `--quantize`), which need no model: the CLI runs them before it looks for calibration data.
+pub fn check_mode_options(opts: &ConvertOptions) -> Result<(), ConvertError> {
     if opts.per_tensor
         && !matches!(
             opts.quantize,
@@ -290,15 +306,27 @@ fn check_options(model: &MlpModel, opts: &ConvertOptions) -> Result<(), ConvertE
             ),
         });
     }
-    if opts.io == IoType::Int8 && opts.quantize != Quantize::Int8 {
+    let io_mode = match opts.io {
+        IoType::Float => None,
+        IoType::Int8 => Some(("--io int8", Quantize::Int8)),
+        IoType::Int16 => Some(("--io int16", Quantize::Int16x8)),
+    };
+    if let Some((option, needs)) = io_mode.filter(|&(_, q)| q != opts.quantize) {
         return Err(ConvertError::InvalidOptions {
-            option: "--io int8",
+            option,
             message: format!(
-                "int8 inputs and outputs need --quantize int8, not {}",
+                "{} inputs and outputs need --quantize {}, not {}",
+                opts.io.name(),
+                needs.name(),
                 opts.quantize.name()
             ),
         });
     }
+    Ok(())
+}
+
+fn check_options(model: &MlpModel, opts: &ConvertOptions) -> Result<(), ConvertError> {
+    check_mode_options(opts)?;
     if !opts.quantize.is_calibrated() && opts.calibration.is_some() {
         return Err(ConvertError::InvalidOptions {
             option: "--calibration",
@@ -419,8 +447,8 @@ pub fn convert(model: &MlpModel, opts: &ConvertOptions) -> Result<Vec<u8>, Conve
         opts.quantize.mode_name(),
         if opts.per_tensor { " per-tensor" } else { "" }
     );
-    if opts.quantize == Quantize::Int8 && opts.io == IoType::Int8 {
-        description.push_str(", int8 I/O");
+    if opts.io != IoType::Float {
+        description.push_str(&format!(", {} I/O", opts.io.name()));
     }
     if !opts.fold_scalers {
         if let Some(sc) = &model.input_scaler {

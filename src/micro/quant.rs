@@ -1,4 +1,5 @@
-//! Quantize and dequantize helpers for int8 inputs and outputs, with TFLite's rounding.
+//! Quantize and dequantize helpers for int8 and int16 inputs and outputs, with TFLite's
+//! rounding.
 
 use super::double::widened_product_f32;
 use super::fixed_point::round_half_away_f32;
@@ -63,6 +64,33 @@ pub fn dequantize_i8(q: i8, scale: f32, zero_point: i32) -> f32 {
     } else {
         widened_product_f32(scale, d)
     }
+}
+
+/// `clamp(round_half_away(x / scale) + zero_point, -32768, 32767)`: [`quantize_i8`] for an
+/// int16 tensor (int16 QUANTIZE, a 16x8 file's int16 input).
+///
+/// ```
+/// use tflite_rs::micro::quant::quantize_i16;
+/// assert_eq!(quantize_i16(0.25, 0.1, 0), 3);
+/// assert_eq!(quantize_i16(1e6, 1.0 / 32768.0, 0), 32767);
+/// ```
+pub fn quantize_i16(x: f32, scale: f32, zero_point: i32) -> i16 {
+    quantize_i32(x, scale)
+        .wrapping_add(zero_point)
+        .clamp(-32768, 32767) as i16
+}
+
+/// `scale · (q − zero_point)`, as TFLite's int16 DEQUANTIZE. TFLite multiplies in f64 and
+/// rounds to f32; `q − zp` is exact in f32 (|q − zp| < 2^17 for the int16 zero points the
+/// loader accepts) and the product of 24 and 17 significant bits is exact in f64, so one f32
+/// multiply rounds the same exact product once.
+///
+/// ```
+/// use tflite_rs::micro::quant::dequantize_i16;
+/// assert_eq!(dequantize_i16(-3, 0.5, 0), -1.5);
+/// ```
+pub fn dequantize_i16(q: i16, scale: f32, zero_point: i32) -> f32 {
+    scale * (i32::from(q) - zero_point) as f32
 }
 
 #[cfg(test)]

@@ -8,7 +8,7 @@
 use super::stream::row_requantization;
 use super::Requantize;
 use crate::micro::double::unpack_f32;
-use crate::micro::quant::quantize_i32;
+use crate::micro::quant::{dequantize_i16, quantize_i16};
 
 /// TFLite's `MultiplyByQuantizedMultiplier(int64_t x, int32_t multiplier, int shift)` as
 /// LiteRT builds it (single rounding), the requantization of int16 layers: `(x·m +
@@ -86,23 +86,19 @@ pub fn fully_connected_i16(
 
 /// QUANTIZE float → int16: `clamp(round(x / scale) + zp, -32768, 32767)`, the division in
 /// f32, the rounding half away from zero, the conversion and the zero point's addition as
-/// LiteRT computes them ([`quantize_i32`]: with zero point 0, NaN and every quotient beyond
+/// LiteRT computes them ([`quantize_i32`](crate::micro::quant::quantize_i32): with zero point 0, NaN and every quotient beyond
 /// i32 give −32768).
 pub fn quantize_f32_to_i16(input: &[f32], output: &mut [i16], scale: f32, zero_point: i32) {
     for (x, y) in input.iter().zip(output.iter_mut()) {
-        *y = quantize_i32(*x, scale)
-            .wrapping_add(zero_point)
-            .clamp(-32768, 32767) as i16;
+        *y = quantize_i16(*x, scale, zero_point);
     }
 }
 
-/// DEQUANTIZE int16 → float: `scale · (q − zp)`. TFLite multiplies in f64 and rounds to f32;
-/// `q − zp` is exact in f32 (|q − zp| < 2^17 for the int16 zero points the loader accepts) and
-/// the product of 24 and 17 significant bits is exact in f64, so one f32 multiply rounds the
-/// same exact product once.
+/// DEQUANTIZE int16 → float: `scale · (q − zp)` ([`dequantize_i16`]: one f32 multiply is
+/// TFLite's f64 product rounded once).
 pub fn dequantize_i16_to_f32(input: &[i16], output: &mut [f32], scale: f32, zero_point: i32) {
     for (q, y) in input.iter().zip(output.iter_mut()) {
-        *y = scale * (i32::from(*q) - zero_point) as f32;
+        *y = dequantize_i16(*q, scale, zero_point);
     }
 }
 
