@@ -26,7 +26,7 @@ step "cargo clippy, library for thumbv7em-none-eabihf with elementwise and int16
   cargo clippy --locked --lib --no-default-features --features elementwise,int16 \
   --target thumbv7em-none-eabihf -- -D warnings
 step "firmware cargo fmt --check" bash -c 'cd firmware && cargo fmt -- --check'
-for features in qemu apollo3 qemu,compiled apollo3,compiled qemu,ik-bench qemu,kernel-check qemu,elementwise qemu,int16 qemu,elementwise,int16; do
+for features in qemu apollo3 qemu,compiled apollo3,compiled qemu,ik-bench qemu,kernel-check qemu,kernel-check,int16 qemu,elementwise qemu,int16 qemu,elementwise,int16; do
   step "firmware cargo clippy --features $features" bash -c "cd firmware && \
     cargo clippy --locked --features $features --target thumbv7em-none-eabihf --all-targets -- -D warnings"
 done

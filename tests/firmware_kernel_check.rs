@@ -1,5 +1,5 @@
 //! The kernels' on-device self-check: firmware/src/kernel_check.rs, built for the QEMU board
-//! (`--features qemu,kernel-check --bin kernel-check`) and run under `qemu-system-arm -M
+//! (`--features qemu,kernel-check,int16 --bin kernel-check`) and run under `qemu-system-arm -M
 //! mps2-an386`. It runs the fully-connected kernels as the Cortex-M4F executes them (the naked
 //! assembly of src/micro/kernels/simd.rs, which the host tests never reach) against plain
 //! reference loops over tens of thousands of shapes and data, and must report no mismatch.
@@ -30,6 +30,11 @@ const MIN_FUSED_CASES: u64 = 662;
 /// inputs and 4 rows.
 const MIN_ARENA_CASES: u64 = 512;
 
+/// int16 × int8 FC cases (the firmware's `int16` feature): every shape of the int8 sweep and
+/// three rows of 511 to 520 inputs, batches 1 and 2, per channel or per tensor, with or
+/// without bias.
+const MIN_INT16_CASES: u64 = 2_472;
+
 /// QEMU needs about 5 s; a hang fails the test rather than blocking it.
 const TIMEOUT: Duration = Duration::from_secs(180);
 
@@ -38,7 +43,7 @@ fn kernels_match_the_reference_loops_on_the_cortex_m4f() {
     require_tool("qemu-system-arm");
     let elf = build_bin(
         "test-qemu-kernel-check",
-        "qemu,kernel-check",
+        "qemu,kernel-check,int16",
         "kernel-check",
         None,
     );
@@ -100,6 +105,11 @@ fn kernels_match_the_reference_loops_on_the_cortex_m4f() {
     assert!(
         fused >= MIN_FUSED_CASES,
         "only {fused} cases ran on the fused int8 kernel (expected ≥ {MIN_FUSED_CASES}): {line}"
+    );
+    let int16 = number("int16_cases");
+    assert!(
+        int16 >= MIN_INT16_CASES,
+        "only {int16} int16 FC cases ran (expected ≥ {MIN_INT16_CASES}): {line}"
     );
     let arena = number("arena_cases");
     assert!(

@@ -1,4 +1,5 @@
-//! Kernel self-check for the QEMU board (`--features qemu,kernel-check --bin kernel-check`):
+//! Kernel self-check for the QEMU board (`--features qemu,kernel-check --bin kernel-check`; with
+//! `int16` also the int16 × int8 FC, 2,472 cases, see the `int16` module at the end):
 //! the fully-connected kernels as the Cortex-M4F runs them (the naked assembly behind
 //! `cfg(tflite_arm_dsp)`: float FC groups with VLDM/VMLA/VCVTB, int8 SMLAD dot products) against
 //! plain reference loops written here, over many shapes and random data from a fixed PRNG.
@@ -282,6 +283,8 @@ struct Check {
     /// Float FC outputs whose reference sum overflowed (±∞ before the clamp), so that
     /// the clamp to ±`FLT_MAX` decided them.
     fc_overflows: u32,
+    /// int16 × int8 FC cases (feature `int16`; 0 without it).
+    int16_cases: u32,
 }
 
 impl Check {
@@ -1055,7 +1058,7 @@ fn report(out: &mut impl Write, check: &Check) -> fmt::Result {
     write!(
         out,
         "kernel-check cases={} mismatches={} stream_cases={} stream_refused={} fused_cases={} \
-         arena_cases={} arena_declined={} fc_overflows={}",
+         arena_cases={} arena_declined={} fc_overflows={} int16_cases={}",
         check.cases,
         check.mismatches,
         check.stream_cases,
@@ -1063,7 +1066,8 @@ fn report(out: &mut impl Write, check: &Check) -> fmt::Result {
         check.fused_cases,
         check.arena_cases,
         check.arena_declined,
-        check.fc_overflows
+        check.fc_overflows,
+        check.int16_cases
     )?;
     if let Some(m) = check.first {
         let c = m.case;
@@ -1114,9 +1118,12 @@ fn main() -> ! {
         arena_cases: 0,
         arena_declined: 0,
         fc_overflows: 0,
+        int16_cases: 0,
     };
     run(&mut check, &mut buffers);
     quantize_checks(&mut check, &mut buffers);
+    #[cfg(feature = "int16")]
+    int16::checks(&mut check);
     let _ = report(&mut uart, &check);
     debug::exit(if check.mismatches == 0 {
         debug::EXIT_SUCCESS
@@ -1394,4 +1401,181 @@ fn hybrid_epilogue_rows(check: &mut Check, b: &mut Buffers) {
 fn quantize_checks(check: &mut Check, b: &mut Buffers) {
     quantize_rows(check);
     hybrid_epilogue_rows(check, b);
+}
+
+/// The int16 × int8 FULLY_CONNECTED (`fully_connected_i16`: the four-row SMLAD assembly for
+/// rows of up to 511 inputs, i64 term by term beyond) against TFLite's int64 accumulation and
+/// 128-bit single-rounding requantization written out here, over every `IN_DIMS` × `ROWS`
+/// shape and 511, 512, 520 inputs (across the i32 bound), batches 1 and 2, per channel and
+/// per tensor, with and without an int64 bias, the int16 and int8 extremes often, random
+/// clamps; outputs past the slice must stay as they were.
+#[cfg(feature = "int16")]
+mod int16 {
+    use super::{requantization, Case, Check, Rng, GUARD, IN_DIMS, MAX_BATCHES, ROWS};
+    use tflite_rs::micro::kernels::fully_connected_i16;
+
+    const LONG_DIMS: [usize; 3] = [511, 512, 520];
+    const LONG_ROWS: [usize; 4] = [1, 4, 5, 50];
+    const MAX_IN: usize = 520;
+    const MAX_ROWS: usize = 100;
+    const MAX_W: usize = 520 * 50;
+    const SENTINEL: i16 = 0x5a5a;
+
+    struct Buffers {
+        x: [i16; MAX_IN * MAX_BATCHES],
+        w: [i8; MAX_W],
+        bias: [u8; 8 * MAX_ROWS],
+        multipliers: [i32; MAX_ROWS],
+        shifts: [i8; MAX_ROWS],
+        out: [i16; MAX_ROWS * MAX_BATCHES + GUARD],
+    }
+
+    pub(super) fn checks(check: &mut Check) {
+        let mut b = Buffers {
+            x: [0; MAX_IN * MAX_BATCHES],
+            w: [0; MAX_W],
+            bias: [0; 8 * MAX_ROWS],
+            multipliers: [0; MAX_ROWS],
+            shifts: [0; MAX_ROWS],
+            out: [0; MAX_ROWS * MAX_BATCHES + GUARD],
+        };
+        let mut rng = Rng(0x1616_fc16);
+        let short = IN_DIMS
+            .iter()
+            .flat_map(|&n| ROWS.iter().map(move |&r| (n, r)));
+        let long = LONG_DIMS
+            .iter()
+            .flat_map(|&n| LONG_ROWS.iter().map(move |&r| (n, r)));
+        for (n, rows) in short.chain(long) {
+            for batches in 1..=MAX_BATCHES {
+                for v in 0..4u32 {
+                    case(
+                        check,
+                        &mut rng,
+                        &mut b,
+                        (n, rows, batches),
+                        v & 1 == 1,
+                        v & 2 == 2,
+                    );
+                }
+            }
+        }
+    }
+
+    fn int16(rng: &mut Rng, extremes: bool) -> i16 {
+        match (extremes, rng.below(4)) {
+            (true, 0) => -32768,
+            (true, 1) => 32767,
+            _ => rng.next() as i16,
+        }
+    }
+
+    /// TFLite's `MultiplyByQuantizedMultiplier(int64_t, int32_t, int)`: one rounding of the
+    /// exact product, in 128 bits, truncated to 32.
+    fn requantize_ref(acc: i64, multiplier: i32, shift: i32) -> i32 {
+        let total = 31 - shift;
+        let v = (i128::from(acc) * i128::from(multiplier) + (1i128 << (total - 1))) >> total;
+        v as i32
+    }
+
+    fn case(
+        check: &mut Check,
+        rng: &mut Rng,
+        b: &mut Buffers,
+        (n, rows, batches): (usize, usize, usize),
+        per_channel: bool,
+        with_bias: bool,
+    ) {
+        let seed = rng.0;
+        let extremes = rng.below(3) == 0;
+        for v in &mut b.x[..n * batches] {
+            *v = int16(rng, extremes);
+        }
+        for v in &mut b.w[..n * rows] {
+            *v = match (extremes, rng.below(4)) {
+                (true, 0) => -128,
+                (true, 1) => 127,
+                _ => rng.next() as i8,
+            };
+        }
+        for c in 0..rows {
+            let v: i64 = match rng.below(8) {
+                0 => i64::from(rng.next() as i32) << 20,
+                _ => i64::from(rng.range(-(1 << 24), 1 << 24)),
+            };
+            b.bias[8 * c..8 * c + 8].copy_from_slice(&v.to_le_bytes());
+        }
+        for (m, s) in b.multipliers[..rows].iter_mut().zip(&mut b.shifts[..rows]) {
+            *m = match rng.below(8) {
+                0 => i32::MAX,
+                _ => (1 << 30) | (rng.next() >> 2) as i32,
+            };
+            // What 16x8 layers get (about −25..−5), and the loader's bounds −63..=30.
+            *s = match rng.below(16) {
+                0 => -63,
+                1 => 2,
+                _ => rng.range(-30, -3),
+            } as i8;
+        }
+        let (act_min, act_max) = match rng.below(3) {
+            0 => (-32768, 32767),
+            1 => (0, 32767),
+            _ => {
+                let (a, z) = (rng.range(-32768, 32767), rng.range(-32768, 32767));
+                (a.min(z), a.max(z))
+            }
+        };
+        let requantize = requantization(&b.multipliers, &b.shifts, rows, per_channel);
+        let total = rows * batches;
+        b.out.iter_mut().for_each(|v| *v = SENTINEL);
+        let bias: &[u8] = if with_bias { &b.bias[..8 * rows] } else { &[] };
+        fully_connected_i16(
+            &b.x[..n * batches],
+            &b.w[..n * rows],
+            bias,
+            &mut b.out[..total],
+            n,
+            rows,
+            (act_min, act_max),
+            requantize,
+        );
+        check.cases += 1;
+        check.int16_cases += 1;
+        let case = Case {
+            kernel: "int16",
+            in_dim: n,
+            rows,
+            batches,
+            weights: if per_channel {
+                "per_channel"
+            } else {
+                "per_tensor"
+            },
+            bias: if with_bias { "i64" } else { "none" },
+            mode: if extremes { "extremes" } else { "random" },
+            seed,
+        };
+        for batch in 0..batches {
+            let x = &b.x[batch * n..batch * n + n];
+            for c in 0..rows {
+                let mut acc = 0i64;
+                for (d, &xv) in x.iter().enumerate() {
+                    acc += i64::from(b.w[c * n + d]) * i64::from(xv);
+                }
+                if with_bias {
+                    let mut le = [0u8; 8];
+                    le.copy_from_slice(&b.bias[8 * c..8 * c + 8]);
+                    acc = acc.wrapping_add(i64::from_le_bytes(le));
+                }
+                let k = if per_channel { c } else { 0 };
+                let v = requantize_ref(acc, b.multipliers[k], i32::from(b.shifts[k]));
+                let want = v.clamp(act_min, act_max) as i16;
+                let i = batch * rows + c;
+                check.compare(&case, i, b.out[i] as u16 as u32, want as u16 as u32);
+            }
+        }
+        for i in total..total + GUARD {
+            check.compare(&case, i, b.out[i] as u16 as u32, SENTINEL as u16 as u32);
+        }
+    }
 }

@@ -5,6 +5,7 @@
 //! float32. TFLite requires the int16 zero points to be 0 (checked at load), so
 //! no kernel here has an input or output offset.
 
+use super::simd;
 use super::stream::row_requantization;
 use super::Requantize;
 use crate::micro::double::unpack_f32;
@@ -31,8 +32,24 @@ pub fn multiply_by_quantized_multiplier_i64(x: i64, multiplier: i32, shift: i32)
     // rounding constant beside it in 64 (no 128-bit multiply on the Cortex-M4).
     if let (Ok(x32), true) = (i32::try_from(x), total <= 62) {
         let p = i64::from(x32) * i64::from(multiplier);
+        if total >= 33 {
+            // The rounding constant 2^(total−1) is a multiple of 2^32: it adds to the high
+            // word alone, and ⌊(p + 2^(total−1)) / 2^total⌋ is that high word shifted
+            // (|p| ≤ 2^62, so the high word and the constant stay below 2^31): the product's
+            // high word (one SMULL), an add and an arithmetic shift.
+            let high = (p >> 32) as i32;
+            return (high + (1i32 << (total - 33))) >> (total - 32);
+        }
         return ((p + (1i64 << (total - 1))) >> total) as i32;
     }
+    mbqm_i128(x, multiplier, total)
+}
+
+/// The 128-bit arm of [`multiply_by_quantized_multiplier_i64`] (an accumulator beyond i32, or a
+/// shift of 62 bits or more), out of line so that the usual arm keeps a small frame.
+#[cold]
+#[inline(never)]
+fn mbqm_i128(x: i64, multiplier: i32, total: u32) -> i32 {
     let round = 1i128 << (total - 1);
     ((i128::from(x) * i128::from(multiplier) + round) >> total) as i32
 }
@@ -46,6 +63,190 @@ fn bias_i64(bias: &[u8], c: usize) -> i64 {
     })
 }
 
+/// The most inputs for which an int16 × int8 dot product cannot leave i32: each product is at
+/// most 128 · 32768 = 2^22 in magnitude, so 511 of them sum to less than 2^31. Up to this
+/// length the sums are exact in i32 (the dual 16-bit multiply-accumulate); longer rows take
+/// TFLite's i64 accumulation term by term.
+pub const INT16_DOT_I32_MAX: usize = 511;
+
+/// Two int16 values as the 16-bit lanes of a word (`lo` in the low half).
+#[inline(always)]
+fn lanes(lo: i16, hi: i16) -> u32 {
+    u32::from(lo as u16) | u32::from(hi as u16) << 16
+}
+
+/// Four weights of a row as a word (byte `k` the `k`-th).
+#[inline(always)]
+fn weight_word(w: &[i8]) -> u32 {
+    u32::from_le_bytes([w[0] as u8, w[1] as u8, w[2] as u8, w[3] as u8])
+}
+
+/// The portable body of [`dot4_rows`] (the emulated instructions of [`simd`]; the Cortex-M4
+/// runs [`asm::dot4_body`] instead): per four inputs, the inputs as the lane pairs
+/// `(x0, x2)`, `(x1, x3)`, built once for the four rows, and each row's weight word split by
+/// SXTB16 into `(w0, w2)`, `(w1, w3)`, two SMLADs a row. Sums over the first `4·⌊n/4⌋`
+/// inputs of `x` against rows `w4[0..n]`, `w4[n..2n]`, … (`w4` holds four rows of
+/// `n = x.len()` weights).
+#[cfg(not(tflite_arm_dsp))]
+fn dot4_body(x: &[i16], w4: &[i8]) -> [i32; 4] {
+    let n = x.len();
+    let body = n & !3;
+    let row = |r: usize| &w4[r * n..r * n + body];
+    let mut acc = [0i32; 4];
+    for (r, a) in acc.iter_mut().enumerate() {
+        for (c, w) in x[..body].chunks_exact(4).zip(row(r).chunks_exact(4)) {
+            let w = weight_word(w);
+            *a = simd::smlad(simd::ext_even(w), lanes(c[0], c[2]), *a);
+            *a = simd::smlad(simd::ext_odd(w), lanes(c[1], c[3]), *a);
+        }
+    }
+    acc
+}
+
+/// The Cortex-M4 body of the four-row int16 dot product ([`dot4_rows`]).
+#[cfg(tflite_arm_dsp)]
+#[allow(unsafe_code)]
+mod asm {
+    /// Arguments and results of [`dot4_i16_words`].
+    #[repr(C)]
+    struct Dot4I16 {
+        /// First weight of row 0; rows 1..3 follow at `stride`.
+        w: *const i8,
+        /// Bytes between rows (the row length).
+        stride: usize,
+        /// First input.
+        x: *const i16,
+        /// Groups of four inputs to consume.
+        quads: usize,
+        /// Out: the four i32 sums.
+        acc: [i32; 4],
+    }
+
+    /// The body of [`dot4_rows`](super::dot4_rows) on the Cortex-M4: per four inputs, two input words made into the
+    /// lane pairs `(x0, x2)` and `(x1, x3)` by PKHBT/PKHTB, then for each of four rows one weight
+    /// word split by SXTB16 (plain and ROR 8) and two SMLADs: 26 instructions per 16
+    /// multiply-accumulates, with all 14 usable registers (hence a naked function: inline
+    /// assembly may not take r7). Rows 1..3 are addressed from row 0's pointer (`stride`,
+    /// `2·stride`, `3·stride`), so one weight pointer advances. Word loads of the inputs and
+    /// weights need not be aligned (single-word LDR on the M4).
+    ///
+    /// # Safety
+    /// `a.x` must be readable for `8 · a.quads` bytes and, for each r in 0..4,
+    /// `a.w + r · a.stride` for `4 · a.quads` bytes.
+    #[unsafe(naked)]
+    unsafe extern "C" fn dot4_i16_words(a: *mut Dot4I16) {
+        core::arch::naked_asm!(
+            "push {{r4-r11, lr}}",
+            "push {{r0}}",
+            "ldr r1, [r0, #4]",
+            "ldr r2, [r0, #8]",
+            "ldr r3, [r0, #12]",
+            "ldr r0, [r0, #0]",
+            "add r4, r1, r1, lsl #1",
+            "add r3, r2, r3, lsl #3",
+            "movs r6, #0",
+            "movs r7, #0",
+            "mov r8, #0",
+            "mov r9, #0",
+            "cmp r2, r3",
+            "beq 2f",
+            "1:",
+            "ldr r10, [r2], #4",
+            "ldr r11, [r2], #4",
+            "pkhbt r5, r10, r11, lsl #16",
+            "pkhtb r11, r11, r10, asr #16",
+            "ldr r12, [r0, r1]",
+            "sxtb16 lr, r12",
+            "sxtb16 r12, r12, ror #8",
+            "smlad r7, lr, r5, r7",
+            "smlad r7, r12, r11, r7",
+            "ldr r12, [r0, r1, lsl #1]",
+            "sxtb16 lr, r12",
+            "sxtb16 r12, r12, ror #8",
+            "smlad r8, lr, r5, r8",
+            "smlad r8, r12, r11, r8",
+            "ldr r12, [r0, r4]",
+            "sxtb16 lr, r12",
+            "sxtb16 r12, r12, ror #8",
+            "smlad r9, lr, r5, r9",
+            "smlad r9, r12, r11, r9",
+            "ldr r12, [r0], #4",
+            "sxtb16 lr, r12",
+            "sxtb16 r12, r12, ror #8",
+            "smlad r6, lr, r5, r6",
+            "smlad r6, r12, r11, r6",
+            "cmp r2, r3",
+            "bne 1b",
+            "2:",
+            "pop {{r0}}",
+            "add r0, r0, #16",
+            "stm r0, {{r6-r9}}",
+            "pop {{r4-r11, pc}}",
+        )
+    }
+
+    /// The sums of the first `4·⌊n/4⌋` inputs of `x` (`n = x.len()`) against the four rows of
+    /// `n` weights that `w4` starts with ([`dot4_i16_words`]); zeros if `w4` is shorter than
+    /// four rows.
+    pub(super) fn dot4_body(x: &[i16], w4: &[i8]) -> [i32; 4] {
+        let n = x.len();
+        if w4.len() < 4 * n {
+            return [0; 4];
+        }
+        let mut a = Dot4I16 {
+            w: w4.as_ptr(),
+            stride: n,
+            x: x.as_ptr(),
+            quads: n / 4,
+            acc: [0; 4],
+        };
+        // SAFETY: `w4` holds four rows of n ≥ 4·quads bytes, n apart (checked above); `x`
+        // holds n ≥ 4·quads int16 values, 8·quads bytes.
+        unsafe { dot4_i16_words(&mut a) };
+        a.acc
+    }
+}
+
+/// The sums of rows `c0 .. c0 + 4` of the `[rows, n]` matrix `w` against `x` (`n = x.len()
+/// ≤ INT16_DOT_I32_MAX`, `c0 + 4 ≤ rows`): the whole groups of four inputs by
+/// [`asm::dot4_body`] on the Cortex-M4 or the portable `dot4_body` elsewhere (the same i32
+/// sums: integer addition is associative; the firmware tests on QEMU compare every answer
+/// with the host's), then the last `n mod 4` inputs.
+#[inline(always)]
+fn dot4_rows(x: &[i16], w: &[i8], c0: usize) -> [i32; 4] {
+    let n = x.len();
+    let w4 = &w[c0 * n..(c0 + 4) * n];
+    #[cfg(tflite_arm_dsp)]
+    let mut acc = asm::dot4_body(x, w4);
+    #[cfg(not(tflite_arm_dsp))]
+    let mut acc = dot4_body(x, w4);
+    // The last n mod 4 inputs.
+    for (d, &v) in x.iter().enumerate().skip(n & !3) {
+        for (r, a) in acc.iter_mut().enumerate() {
+            *a += i32::from(w4[r * n + d]) * i32::from(v);
+        }
+    }
+    acc
+}
+
+/// [`dot4_rows`] for one row (a layer of fewer than four outputs).
+#[inline(never)]
+fn dot_i16(x: &[i16], row: &[i8]) -> i32 {
+    let n = x.len();
+    let body = n & !3;
+    let row = &row[..n];
+    let mut a = 0i32;
+    for (c, w) in x[..body].chunks_exact(4).zip(row[..body].chunks_exact(4)) {
+        let w = weight_word(w);
+        a = simd::smlad(simd::ext_even(w), lanes(c[0], c[2]), a);
+        a = simd::smlad(simd::ext_odd(w), lanes(c[1], c[3]), a);
+    }
+    x[body..]
+        .iter()
+        .zip(&row[body..])
+        .fold(a, |s, (&v, &w)| s + i32::from(w) * i32::from(v))
+}
+
 /// int16 × int8 FULLY_CONNECTED, TFLite's reference `FullyConnected` /
 /// `FullyConnectedPerChannel` for int16 inputs: per output `acc = Σ w·x + bias` in int64,
 /// requantized by [`multiply_by_quantized_multiplier_i64`] with the channel's multiplier,
@@ -53,6 +254,10 @@ fn bias_i64(bias: &[u8], c: usize) -> i64 {
 /// row-major and symmetric; `bias` holds `out_dim` little-endian i64 values or is empty;
 /// `input.len()` is a multiple of `in_dim` (one row per batch) and `output` has `out_dim`
 /// values per batch.
+///
+/// Rows of at most [`INT16_DOT_I32_MAX`] inputs sum in i32, exactly (so the int64 result is
+/// TFLite's), four rows per pass with the Cortex-M4's dual multiply-accumulate; longer rows
+/// sum term by term in i64.
 #[allow(clippy::too_many_arguments)]
 pub fn fully_connected_i16(
     input: &[i16],
@@ -64,22 +269,57 @@ pub fn fully_connected_i16(
     (act_min, act_max): (i32, i32),
     requantize: Requantize<'_>,
 ) {
-    if in_dim == 0 || out_dim == 0 {
+    if in_dim == 0 || out_dim == 0 || weights.len() < in_dim * out_dim {
         return;
     }
+    // Row c's output from its dot product: bias, requantization, clamp (inlined into the
+    // passes, so no call per output).
+    #[inline(always)]
+    fn output_of(
+        c: usize,
+        dot: i64,
+        bias: &[u8],
+        requantize: Requantize<'_>,
+        (act_min, act_max): (i32, i32),
+    ) -> i16 {
+        let acc = dot.wrapping_add(bias_i64(bias, c));
+        let (m, s) = row_requantization(requantize, c).unwrap_or((0, 0));
+        multiply_by_quantized_multiplier_i64(acc, m, s).clamp(act_min, act_max) as i16
+    }
+    let finish = |c: usize, dot: i64, out: &mut i16| {
+        *out = output_of(c, dot, bias, requantize, (act_min, act_max));
+    };
     for (x, y) in input
         .chunks_exact(in_dim)
         .zip(output.chunks_exact_mut(out_dim))
     {
-        for (c, (row, out)) in weights.chunks_exact(in_dim).zip(y.iter_mut()).enumerate() {
-            let acc = row
-                .iter()
-                .zip(x)
-                .fold(0i64, |acc, (&w, &v)| acc + i64::from(w) * i64::from(v))
-                .wrapping_add(bias_i64(bias, c));
-            let (m, s) = row_requantization(requantize, c).unwrap_or((0, 0));
-            let scaled = multiply_by_quantized_multiplier_i64(acc, m, s);
-            *out = scaled.clamp(act_min, act_max) as i16;
+        if in_dim > INT16_DOT_I32_MAX {
+            for (c, (row, out)) in weights.chunks_exact(in_dim).zip(y.iter_mut()).enumerate() {
+                let dot = row
+                    .iter()
+                    .zip(x)
+                    .fold(0i64, |acc, (&w, &v)| acc + i64::from(w) * i64::from(v));
+                finish(c, dot, out);
+            }
+            continue;
+        }
+        if out_dim < 4 {
+            for (c, out) in y.iter_mut().enumerate() {
+                let row = &weights[c * in_dim..(c + 1) * in_dim];
+                finish(c, i64::from(dot_i16(x, row)), out);
+            }
+            continue;
+        }
+        // Passes of four rows; where out_dim is not a multiple of 4 the last pass overlaps
+        // the one before (at out_dim − 4) and keeps only the rows not yet written.
+        let mut c = 0;
+        while c < out_dim {
+            let c0 = c.min(out_dim - 4);
+            let sums = dot4_rows(x, weights, c0);
+            for (r, &dot) in sums.iter().enumerate().skip(c - c0) {
+                finish(c0 + r, i64::from(dot), &mut y[c0 + r]);
+            }
+            c = c0 + 4;
         }
     }
 }
@@ -276,6 +516,8 @@ mod tests {
                     (1 << 47) - 1,
                     12345,
                     -12345,
+                    i64::from(i32::MAX),
+                    i64::from(i32::MIN),
                 ] {
                     assert_eq!(
                         multiply_by_quantized_multiplier_i64(x, m, shift),
@@ -343,6 +585,79 @@ mod tests {
             },
         );
         assert_eq!(y, [32767, 0]);
+    }
+
+    /// The blocked i32 sums (four rows per pass, lane pairs, the tail) against TFLite's i64
+    /// term-by-term loop, on random shapes across the i32 bound (511 inputs), the extreme
+    /// inputs and weights (−32768, −128) included, per-channel multipliers and biases.
+    #[test]
+    fn fully_connected_i16_matches_the_i64_loop() {
+        let mut seed = 0x16fc_u64;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            seed
+        };
+        for case in 0..300 {
+            let in_dim = match case % 5 {
+                0 => 1 + (next() % 8) as usize,
+                1 => 505 + (next() % 12) as usize,
+                _ => 1 + (next() % 120) as usize,
+            };
+            let out_dim = 1 + (next() % 11) as usize;
+            let extreme = case % 7 == 0;
+            let x: Vec<i16> = (0..in_dim * 2)
+                .map(|_| if extreme { -32768 } else { next() as i16 })
+                .collect();
+            let w: Vec<i8> = (0..in_dim * out_dim)
+                .map(|_| if extreme { -128 } else { next() as i8 })
+                .collect();
+            let bias: Vec<u8> = (0..out_dim)
+                .flat_map(|_| ((next() as i64) >> 30).to_le_bytes())
+                .collect();
+            let multipliers: Vec<(i32, i32)> = (0..out_dim)
+                .map(|_| {
+                    (
+                        0x4000_0000 + (next() % 0x3fff_ffff) as i32,
+                        -((next() % 20) as i32),
+                    )
+                })
+                .collect();
+            let m: Vec<i32> = multipliers.iter().map(|p| p.0).collect();
+            let sh: Vec<i8> = multipliers.iter().map(|p| p.1 as i8).collect();
+            let rq = Requantize::PerChannel {
+                multipliers: &m,
+                shifts: &sh,
+            };
+            let mut got = vec![0i16; 2 * out_dim];
+            fully_connected_i16(
+                &x,
+                &w,
+                &bias,
+                &mut got,
+                in_dim,
+                out_dim,
+                (-32768, 32767),
+                rq,
+            );
+            for (b, xb) in x.chunks_exact(in_dim).enumerate() {
+                for c in 0..out_dim {
+                    let acc = w[c * in_dim..(c + 1) * in_dim]
+                        .iter()
+                        .zip(xb)
+                        .fold(0i64, |a, (&w, &v)| a + i64::from(w) * i64::from(v))
+                        + bias_i64(&bias, c);
+                    let want = multiply_by_quantized_multiplier_i64(acc, m[c], i32::from(sh[c]))
+                        .clamp(-32768, 32767) as i16;
+                    assert_eq!(
+                        got[b * out_dim + c],
+                        want,
+                        "case {case} ({in_dim}x{out_dim}) row {c}"
+                    );
+                }
+            }
+        }
     }
 
     #[test]
