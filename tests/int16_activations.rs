@@ -2,7 +2,8 @@
 //! models built here with planus: every one of the 65,536 int16 inputs, for power-of-two
 //! input scales (TFLite's special case), random scales over the range a calibrated layer
 //! gets, and the extremes of the input rescaling; bit for bit. And the refusals, which
-//! LiteRT shares: an output scale other than 2^-15, a zero point other than 0.
+//! LiteRT shares: an output scale other than 2^-15, a zero point other than 0. (int16 RELU
+//! and RELU6: tests/relu_litert.rs.)
 
 mod convert_support;
 

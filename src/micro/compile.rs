@@ -1076,6 +1076,7 @@ impl<'x, 'm, const T: usize, const O: usize> Emitter<'x, 'm, T, O> {
             }
             #[cfg(feature = "int16")]
             Kernel::FcI16 { .. }
+            | Kernel::ClampI16 { .. }
             | Kernel::SigmoidI16 { .. }
             | Kernel::QuantizeI16 { .. }
             | Kernel::DequantizeI16 { .. } => {
@@ -1343,6 +1344,7 @@ impl<'x, 'm, const T: usize, const O: usize> Emitter<'x, 'm, T, O> {
             }
             #[cfg(feature = "int16")]
             Kernel::FcI16 { .. }
+            | Kernel::ClampI16 { .. }
             | Kernel::SigmoidI16 { .. }
             | Kernel::QuantizeI16 { .. }
             | Kernel::DequantizeI16 { .. } => {

@@ -376,6 +376,12 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
                 output,
                 params,
             } => self.clamp_i8(i, input, output, params),
+            #[cfg(feature = "int16")]
+            Kernel::ClampI16 {
+                input,
+                output,
+                params,
+            } => self.clamp_i16(i, input, output, params),
             Kernel::LutI8 {
                 input,
                 output,
@@ -817,6 +823,24 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
         kernels::activation_i8(
             bytemuck::cast_slice(&*x),
             bytemuck::cast_slice_mut(y),
+            params,
+        );
+        Ok(())
+    }
+
+    #[cfg(feature = "int16")]
+    fn clamp_i16(
+        &mut self,
+        i: usize,
+        input: u16,
+        output: u16,
+        params: Int8ClampParams,
+    ) -> Result<(), InterpreterError> {
+        let internal = InterpreterError::Internal { op: i };
+        let [x, y] = self.pair(input, output).ok_or(internal)?;
+        kernels::activation_i16(
+            bytemuck::try_cast_slice(&*x).map_err(|_| internal)?,
+            bytemuck::try_cast_slice_mut(y).map_err(|_| internal)?,
             params,
         );
         Ok(())

@@ -5,8 +5,8 @@
 //! kernel quantizes each input row exactly as TFLite's `EvalHybridDense` does.
 
 use super::fixed_point::{
-    multiply_by_quantized_multiplier, round_half_away_f32, round_half_away_to_i32,
-    single_word_range,
+    multiply_by_quantized_multiplier, multiply_by_quantized_multiplier_double_rounding,
+    round_half_away_f32, round_half_away_to_i32, single_word_range,
 };
 
 #[allow(unsafe_code)]
@@ -1324,7 +1324,8 @@ fn logistic(x: f32) -> f32 {
     }
 }
 
-/// Parameters of an int8 clamp activation (RELU family) with requantization.
+/// Parameters of an int8 clamp activation (RELU family) with requantization; the int16 RELU
+/// and RELU6 take the same (zero points 0, int16 bounds).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Int8ClampParams {
     /// Input zero point.
@@ -1341,18 +1342,48 @@ pub struct Int8ClampParams {
     pub max: i32,
 }
 
-/// Int8 RELU / RELU6 / RELU_N1_TO_1: `clamp(zp_out + MBQM(x − zp_in, M, shift), min, max)`.
+/// Int8 RELU / RELU6 / RELU_N1_TO_1: `clamp(zp_out + MBQM(x − zp_in, M, shift), min, max)`,
+/// `MBQM` in its double-rounding form (SRDHM then RDBPOT), as LiteRT's `QuantizedReluX`
+/// computes it (measured: at every int8 and int16 input for 39 and 26 scale pairs,
+/// `tests/relu_litert.rs`; the single rounding of its FULLY_CONNECTED differs wherever the
+/// ratio is not a power of two, e.g. 1 · (1/3) gives 1 here, 0 there).
 pub fn activation_i8(input: &[i8], output: &mut [i8], p: Int8ClampParams) {
     for (x, y) in input.iter().zip(output.iter_mut()) {
-        let v = p
-            .output_zero_point
-            .saturating_add(multiply_by_quantized_multiplier(
-                i32::from(*x) - p.input_zero_point,
-                p.multiplier,
-                p.shift,
-            ));
-        *y = v.clamp(p.min, p.max) as i8;
+        *y = clamp_value(i32::from(*x), &p) as i8;
     }
+}
+
+/// int16 RELU / RELU6 (TFLite's `QuantizedReluX` on int16, zero points 0): [`activation_i8`]'s
+/// arithmetic with the int16 clamp bounds in `p`.
+#[cfg(feature = "int16")]
+pub fn activation_i16(input: &[i16], output: &mut [i16], p: Int8ClampParams) {
+    for (x, y) in input.iter().zip(output.iter_mut()) {
+        *y = clamp_value(i32::from(*x), &p) as i16;
+    }
+}
+
+/// One value of a quantized RELU: requantized, then clamped to `p.min..=p.max` (which lie in
+/// the element type's range).
+#[inline(always)]
+fn clamp_value(x: i32, p: &Int8ClampParams) -> i32 {
+    // A positive shift (a scale ratio of 1 or more) scales x up first; TFLite's `x · 2^shift`
+    // would wrap where the ratio is near 2^31 (valid scales, absurd ratio), so it saturates
+    // here and every such value clamps at the output's bounds (tests/robustness.rs). Without
+    // overflow the two are the same.
+    let x = x - p.input_zero_point;
+    let x = if p.shift > 0 {
+        x.saturating_mul(1i32 << p.shift.min(30))
+    } else {
+        x
+    };
+    let v = p
+        .output_zero_point
+        .saturating_add(multiply_by_quantized_multiplier_double_rounding(
+            x,
+            p.multiplier,
+            p.shift.min(0),
+        ));
+    v.clamp(p.min, p.max)
 }
 
 /// The int8 → int8 table of a float function, as TFLite's int8 LOGISTIC and TANH build it:

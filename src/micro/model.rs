@@ -164,6 +164,13 @@ pub(crate) enum Kernel {
         output: u16,
         params: Int8ClampParams,
     },
+    /// int16 RELU / RELU6 (zero points 0): [`ClampI8`](Kernel::ClampI8)'s arithmetic.
+    #[cfg(feature = "int16")]
+    ClampI16 {
+        input: u16,
+        output: u16,
+        params: Int8ClampParams,
+    },
     Quantize {
         input: u16,
         output: u16,
@@ -504,6 +511,8 @@ impl OperatorInfo {
             Kernel::FcI8 { .. } => "FcI8 (per-channel)",
             Kernel::UnaryF32 { .. } => "UnaryF32",
             Kernel::ClampI8 { .. } => "ClampI8",
+            #[cfg(feature = "int16")]
+            Kernel::ClampI16 { .. } => "ClampI16",
             Kernel::LutI8 { .. } => "LutI8 (256-entry table)",
             Kernel::Quantize { .. } => "QuantizeF32ToI8",
             Kernel::DequantizeI8 { .. } => "DequantizeI8ToF32",
@@ -1644,21 +1653,36 @@ fn select_other(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelEr
                         shift: shift as u8,
                     })
                 }
+                // LiteRT's int16 RELU and RELU6 (QuantizedReluX); it has no int16
+                // RELU_N1_TO_1.
+                #[cfg(feature = "int16")]
+                (ElementType::I16, ElementType::I16, Some(a)) if code != op::RELU_N1_TO_1 => {
+                    let (s_in, s_out) = (per_tensor_int16(p, x)?, per_tensor_int16(p, out)?);
+                    let (multiplier, shift) = clamp_multiplier(s_in, s_out);
+                    let (min, max) = int16_activation_range(a, s_out);
+                    Ok(Kernel::ClampI16 {
+                        input: x as u16,
+                        output: out as u16,
+                        params: Int8ClampParams {
+                            input_zero_point: 0,
+                            output_zero_point: 0,
+                            multiplier,
+                            shift,
+                            min,
+                            max,
+                        },
+                    })
+                }
+                #[cfg(feature = "int16")]
+                (ElementType::I16, ElementType::I16, Some(_)) => Err(bad(
+                    "int16 RELU_N1_TO_1 is not a TFLite kernel (its int16 RELU and RELU6 are)",
+                )),
                 #[cfg(not(feature = "int16"))]
-                (ElementType::I16, ElementType::I16, None) => Err(bad(INT16_NOT_BUILT)),
+                (ElementType::I16, ElementType::I16, _) => Err(bad(INT16_NOT_BUILT)),
                 (ElementType::I8, ElementType::I8, Some(a)) => {
                     let (s_in, zp_in) = per_tensor_int8(p, i, code, x)?;
                     let (s_out, zp_out) = per_tensor_int8(p, i, code, out)?;
-                    // TFLite divides the two float scales in float, then widens. Where that
-                    // overflows f32 (valid scales, absurd ratio) divide in f64 instead, so the
-                    // multiplier saturates rather than collapsing to zero.
-                    let ratio = s_in / s_out;
-                    let ratio = if ratio.is_finite() {
-                        widen_f32(ratio)
-                    } else {
-                        product_ratio(s_in, 1.0, s_out)
-                    };
-                    let (multiplier, shift) = quantize_multiplier(ratio);
+                    let (multiplier, shift) = clamp_multiplier(s_in, s_out);
                     let (min, max) = int8_activation_range(a, s_out, zp_out);
                     Ok(Kernel::ClampI8 {
                         input: x as u16,
@@ -2321,6 +2345,19 @@ fn fused_activation(code: i8) -> Option<FloatActivation> {
 }
 
 const FUSED_ACTIVATION_REASON: &str = "fused activation is not NONE, RELU, RELU_N1_TO_1 or RELU6";
+
+/// The requantization of an int8 or int16 RELU/RELU6/RELU_N1_TO_1: TFLite divides the two
+/// float scales in float, then widens. Where that overflows f32 (valid scales, absurd ratio)
+/// it divides in f64 instead, so the multiplier saturates rather than collapsing to zero.
+fn clamp_multiplier(s_in: f32, s_out: f32) -> (i32, i32) {
+    let ratio = s_in / s_out;
+    let ratio = if ratio.is_finite() {
+        widen_f32(ratio)
+    } else {
+        product_ratio(s_in, 1.0, s_out)
+    };
+    quantize_multiplier(ratio)
+}
 
 /// Clamp bounds of a fused activation on an int8 output: `zp + round(f / scale)`.
 fn int8_activation_range(a: FloatActivation, scale: f32, zp: i32) -> (i32, i32) {

@@ -1,0 +1,151 @@
+//! RELU, RELU6 and RELU_N1_TO_1 as separate operators (not fused into an FC): TFLite's
+//! `QuantizedReluX`, which requantizes from the input's scale and zero point to the output's
+//! and clamps, against LiteRT run live on one-operator models built here with planus: int8
+//! at every int8 input and int16 at every int16 input, for scale pairs with ratios below,
+//! at and above 1 and random zero points (int8), bit for bit. LiteRT has no int16
+//! RELU_N1_TO_1; it is refused by name.
+
+mod convert_support;
+
+use convert_support::{litert_batch, micro_outputs, op_model, Rng, Spec};
+use tflite_rs::micro::Model;
+use tflite_rs::schema::TensorType;
+
+const RELU: i32 = 19;
+const RELU_N1_TO_1: i32 = 20;
+const RELU6: i32 = 21;
+
+fn spec(ty: TensorType, len: i32, scale: f32, zero_point: i64) -> Spec {
+    Spec {
+        shape: vec![1, len],
+        ty,
+        quant: Some((scale, zero_point)),
+        data: None,
+    }
+}
+
+fn name(code: i32) -> &'static str {
+    match code {
+        RELU => "RELU",
+        RELU6 => "RELU6",
+        _ => "RELU_N1_TO_1",
+    }
+}
+
+/// Scale pairs (input, output): equal, the output's range wider and narrower, exact thirds
+/// (where the requantization's rounding shows), and random ones.
+fn scale_pairs(rng: &mut Rng, base: f64) -> Vec<(f32, f32)> {
+    let b = base as f32;
+    let mut pairs = vec![
+        (b, b),
+        (b, 3.0 * b),
+        (3.0 * b, b),
+        (b, 0.7 * b),
+        (b, 1.83 * b),
+    ];
+    for _ in 0..8 {
+        let s_in = (base * 10f64.powf(rng.uniform(-1.0, 1.0))) as f32;
+        pairs.push((s_in, s_in * rng.uniform(0.2, 3.0) as f32));
+    }
+    pairs
+}
+
+fn check(cases: Vec<(String, Vec<u8>)>, row: Vec<f64>, kernel: &str) {
+    let jobs: Vec<_> = cases
+        .iter()
+        .map(|(_, b)| (b.clone(), vec![row.clone()]))
+        .collect();
+    for ((what, bytes), run) in cases.iter().zip(litert_batch(&jobs)) {
+        let m = Model::from_bytes(bytes).unwrap_or_else(|e| panic!("{what}: {e}"));
+        assert_eq!(m.operator(0).unwrap().kernel(), kernel, "{what}");
+        let ours = micro_outputs(bytes, std::slice::from_ref(&row)).unwrap();
+        let differ: Vec<(f64, f64, f64)> = row
+            .iter()
+            .zip(ours[0].iter().zip(&run.outputs[0]))
+            .filter(|(_, (a, b))| a != b)
+            .map(|(x, (a, b))| (*x, *a, *b))
+            .collect();
+        assert!(
+            differ.is_empty(),
+            "{what}: {} of {} inputs differ from LiteRT, first (x, ours, LiteRT): {:?}",
+            differ.len(),
+            row.len(),
+            &differ[..differ.len().min(4)]
+        );
+        let distinct: std::collections::BTreeSet<i64> = ours[0].iter().map(|&v| v as i64).collect();
+        assert!(distinct.len() > 2, "{what}: {distinct:?} proves little");
+    }
+}
+
+#[test]
+fn int8_relu_family_matches_litert_at_every_input() {
+    let mut rng = Rng::new(0x0e1f_0808);
+    let row: Vec<f64> = (-128..=127).map(f64::from).collect();
+    let mut cases = Vec::new();
+    for code in [RELU, RELU6, RELU_N1_TO_1] {
+        for (k, (s_in, s_out)) in scale_pairs(&mut rng, 0.02).into_iter().enumerate() {
+            let zp = |rng: &mut Rng| (rng.next_u64() % 256) as i64 - 128;
+            let (zi, zo) = if k < 3 {
+                (0, -128)
+            } else {
+                (zp(&mut rng), zp(&mut rng))
+            };
+            // LiteRT registers RELU_N1_TO_1 at version 1 only.
+            let version = if code == RELU_N1_TO_1 { 1 } else { 2 };
+            let bytes = op_model(
+                code,
+                version,
+                None,
+                vec![
+                    spec(TensorType::Int8, 256, s_in, zi),
+                    spec(TensorType::Int8, 256, s_out, zo),
+                ],
+                &[0],
+                "tests/relu_litert.rs",
+            );
+            let what = format!("int8 {} {s_in:e} ({zi}) -> {s_out:e} ({zo})", name(code));
+            cases.push((what, bytes));
+        }
+    }
+    check(cases, row, "ClampI8");
+}
+
+#[test]
+fn int16_relu_and_relu6_match_litert_at_every_input() {
+    let mut rng = Rng::new(0x0e1f_1616);
+    let row: Vec<f64> = (i16::MIN..=i16::MAX).map(f64::from).collect();
+    let mut cases = Vec::new();
+    for code in [RELU, RELU6] {
+        for (s_in, s_out) in scale_pairs(&mut rng, 2e-4) {
+            let bytes = op_model(
+                code,
+                3,
+                None,
+                vec![
+                    spec(TensorType::Int16, 65536, s_in, 0),
+                    spec(TensorType::Int16, 65536, s_out, 0),
+                ],
+                &[0],
+                "tests/relu_litert.rs",
+            );
+            cases.push((format!("int16 {} {s_in:e} -> {s_out:e}", name(code)), bytes));
+        }
+    }
+    check(cases, row, "ClampI16");
+    let n1 = op_model(
+        RELU_N1_TO_1,
+        2,
+        None,
+        vec![
+            spec(TensorType::Int16, 4, 1e-3, 0),
+            spec(TensorType::Int16, 4, 1e-3, 0),
+        ],
+        &[0],
+        "tests/relu_litert.rs",
+    );
+    let e = Model::from_bytes(&n1).map(|_| ()).unwrap_err().to_string();
+    assert!(
+        e.contains("int16 RELU_N1_TO_1 is not a TFLite kernel"),
+        "{e}"
+    );
+}
