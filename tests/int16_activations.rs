@@ -3,7 +3,7 @@
 //! input scales (TFLite's special case), random scales over the range a calibrated layer
 //! gets, and the extremes of the input rescaling; bit for bit. And the refusals, which
 //! LiteRT shares: an output scale other than 2^-15, a zero point other than 0. (int16 RELU
-//! and RELU6: tests/relu_litert.rs.)
+//! and RELU6: tests/activations_litert.rs.)
 
 mod convert_support;
 

@@ -1345,7 +1345,7 @@ pub struct Int8ClampParams {
 /// Int8 RELU / RELU6 / RELU_N1_TO_1: `clamp(zp_out + MBQM(x − zp_in, M, shift), min, max)`,
 /// `MBQM` in its double-rounding form (SRDHM then RDBPOT), as LiteRT's `QuantizedReluX`
 /// computes it (measured: at every int8 and int16 input for 39 and 26 scale pairs,
-/// `tests/relu_litert.rs`; the single rounding of its FULLY_CONNECTED differs wherever the
+/// `tests/activations_litert.rs`; the single rounding of its FULLY_CONNECTED differs wherever the
 /// ratio is not a power of two, e.g. 1 · (1/3) gives 1 here, 0 there).
 pub fn activation_i8(input: &[i8], output: &mut [i8], p: Int8ClampParams) {
     for (x, y) in input.iter().zip(output.iter_mut()) {

@@ -1,4 +1,8 @@
-//! RELU, RELU6 and RELU_N1_TO_1 as separate operators (not fused into an FC): TFLite's
+//! Quantized activations as separate operators against LiteRT run live, on one-operator models
+//! built here with planus, at every input value:
+//! - int8 TANH and LOGISTIC (our 256-entry tables) for random input scales and zero points,
+//!   with TFLite's fixed output quantization (1/128, 0 and 1/256, −128);
+//! - RELU, RELU6 and RELU_N1_TO_1 (not fused into an FC): TFLite's
 //! `QuantizedReluX`, which requantizes from the input's scale and zero point to the output's
 //! and clamps, against LiteRT run live on one-operator models built here with planus: int8
 //! at every int8 input and int16 at every int16 input, for scale pairs with ratios below,
@@ -11,6 +15,8 @@ use convert_support::{litert_batch, micro_outputs, op_model, Rng, Spec};
 use tflite_rs::micro::Model;
 use tflite_rs::schema::TensorType;
 
+const LOGISTIC: i32 = 14;
+const TANH: i32 = 28;
 const RELU: i32 = 19;
 const RELU_N1_TO_1: i32 = 20;
 const RELU6: i32 = 21;
@@ -28,6 +34,8 @@ fn name(code: i32) -> &'static str {
     match code {
         RELU => "RELU",
         RELU6 => "RELU6",
+        TANH => "TANH",
+        LOGISTIC => "LOGISTIC",
         _ => "RELU_N1_TO_1",
     }
 }
@@ -101,7 +109,7 @@ fn int8_relu_family_matches_litert_at_every_input() {
                     spec(TensorType::Int8, 256, s_out, zo),
                 ],
                 &[0],
-                "tests/relu_litert.rs",
+                "tests/activations_litert.rs",
             );
             let what = format!("int8 {} {s_in:e} ({zi}) -> {s_out:e} ({zo})", name(code));
             cases.push((what, bytes));
@@ -126,7 +134,7 @@ fn int16_relu_and_relu6_match_litert_at_every_input() {
                     spec(TensorType::Int16, 65536, s_out, 0),
                 ],
                 &[0],
-                "tests/relu_litert.rs",
+                "tests/activations_litert.rs",
             );
             cases.push((format!("int16 {} {s_in:e} -> {s_out:e}", name(code)), bytes));
         }
@@ -141,11 +149,66 @@ fn int16_relu_and_relu6_match_litert_at_every_input() {
             spec(TensorType::Int16, 4, 1e-3, 0),
         ],
         &[0],
-        "tests/relu_litert.rs",
+        "tests/activations_litert.rs",
     );
     let e = Model::from_bytes(&n1).map(|_| ()).unwrap_err().to_string();
     assert!(
         e.contains("int16 RELU_N1_TO_1 is not a TFLite kernel"),
         "{e}"
     );
+}
+
+#[test]
+fn int8_tanh_and_logistic_match_litert_at_every_input() {
+    let mut rng = Rng::new(0x7a4b_0808);
+    let row: Vec<f64> = (-128..=127).map(f64::from).collect();
+    let mut cases = Vec::new();
+    for code in [TANH, LOGISTIC] {
+        let (s_out, zp_out) = if code == TANH {
+            (1.0 / 128.0, 0)
+        } else {
+            (1.0 / 256.0, -128)
+        };
+        for k in 0..24 {
+            // Input ranges from ±0.1 to ±40 (a calibrated layer's), zero points anywhere.
+            let s_in = 10f64.powf(rng.uniform(-3.1, -0.5)) as f32;
+            let zp_in = if k < 4 {
+                0
+            } else {
+                (rng.next_u64() % 256) as i64 - 128
+            };
+            let bytes = op_model(
+                code,
+                2,
+                None,
+                vec![
+                    spec(TensorType::Int8, 256, s_in, zp_in),
+                    spec(TensorType::Int8, 256, s_out, zp_out),
+                ],
+                &[0],
+                "tests/activations_litert.rs",
+            );
+            cases.push((format!("int8 {} {s_in:e} ({zp_in})", name(code)), bytes));
+        }
+    }
+    let jobs: Vec<_> = cases
+        .iter()
+        .map(|(_, b)| (b.clone(), vec![row.clone()]))
+        .collect();
+    for ((what, bytes), run) in cases.iter().zip(litert_batch(&jobs)) {
+        let ours = micro_outputs(bytes, std::slice::from_ref(&row))
+            .unwrap_or_else(|e| panic!("{what}: {e}"));
+        let differ: Vec<(f64, f64, f64)> = row
+            .iter()
+            .zip(ours[0].iter().zip(&run.outputs[0]))
+            .filter(|(_, (a, b))| a != b)
+            .map(|(x, (a, b))| (*x, *a, *b))
+            .collect();
+        assert!(
+            differ.is_empty(),
+            "{what}: {} of 256 inputs differ from LiteRT, first (x, ours, LiteRT): {:?}",
+            differ.len(),
+            &differ[..differ.len().min(4)]
+        );
+    }
 }
