@@ -1,13 +1,12 @@
-//! Quantized activations as separate operators against LiteRT run live, on one-operator models
-//! built here with planus, at every input value:
+//! Activations as separate operators against LiteRT run live, on one-operator models built
+//! here with planus, at every input value, bit for bit:
 //! - int8 TANH and LOGISTIC (our 256-entry tables) for random input scales and zero points,
 //!   with TFLite's fixed output quantization (1/128, 0 and 1/256, −128);
-//! - RELU, RELU6 and RELU_N1_TO_1 (not fused into an FC): TFLite's
-//! `QuantizedReluX`, which requantizes from the input's scale and zero point to the output's
-//! and clamps, against LiteRT run live on one-operator models built here with planus: int8
-//! at every int8 input and int16 at every int16 input, for scale pairs with ratios below,
-//! at and above 1 and random zero points (int8), bit for bit. LiteRT has no int16
-//! RELU_N1_TO_1; it is refused by name.
+//! - LEAKY_RELU, float32, int8 and int16 (`leaky_relu_matches_litert_at_every_input`);
+//! - RELU, RELU6 and RELU_N1_TO_1 (not fused into an FC), TFLite's `QuantizedReluX`, which
+//!   requantizes from the input's scale and zero point to the output's and clamps: int8 and
+//!   int16, for scale pairs with ratios below, at and above 1 and random zero points (int8).
+//!   LiteRT has no int16 RELU_N1_TO_1; it is refused by name.
 
 mod convert_support;
 
@@ -211,4 +210,136 @@ fn int8_tanh_and_logistic_match_litert_at_every_input() {
             &differ[..differ.len().min(4)]
         );
     }
+}
+
+const LEAKY_RELU: i32 = 98;
+
+fn leaky(alpha: f32) -> Option<tflite_rs::schema::BuiltinOptions> {
+    Some(tflite_rs::schema::BuiltinOptions::LeakyReluOptions(
+        Box::new(tflite_rs::schema::LeakyReluOptions { alpha }),
+    ))
+}
+
+/// LEAKY_RELU: float32 on a sweep of values (±0, subnormals, huge, the extremes), int8 at
+/// every int8 input and int16 at every int16 input, for alphas from 0.01 to 0.9, above 1 and
+/// negative, random scales and (int8) zero points; against LiteRT, bit for bit. A file without
+/// options has alpha 0 (a RELU); a non-finite alpha is refused.
+#[test]
+fn leaky_relu_matches_litert_at_every_input() {
+    let mut rng = Rng::new(0x1eac_0098);
+    let alphas = [0.01f32, 0.2, 0.3, 0.9, 1.5, -0.25];
+    let mut cases = Vec::new();
+    let float_row: Vec<f64> = {
+        let mut v = vec![0.0, -0.0, 1e-40, -1e-40, 3e38, -3e38, 1.0, -1.0, 0.5, -7.25];
+        v.extend((0..246).map(|_| rng.uniform(-50.0, 50.0) as f32 as f64));
+        v
+    };
+    for (k, &alpha) in alphas.iter().enumerate() {
+        let f = |len| Spec {
+            shape: vec![1, len],
+            ty: TensorType::Float32,
+            quant: None,
+            data: None,
+        };
+        let bytes = op_model(LEAKY_RELU, 1, leaky(alpha), vec![f(256), f(256)], &[0], "t");
+        cases.push((
+            format!("float {alpha}"),
+            bytes,
+            float_row.clone(),
+            "UnaryF32",
+        ));
+        let s_in = 10f64.powf(rng.uniform(-2.5, -1.0)) as f32;
+        let s_out = s_in * rng.uniform(0.3, 2.0) as f32;
+        let (zi, zo) = if k == 0 {
+            (0, -128)
+        } else {
+            (
+                (rng.next_u64() % 200) as i64 - 100,
+                (rng.next_u64() % 200) as i64 - 100,
+            )
+        };
+        let bytes = op_model(
+            LEAKY_RELU,
+            2,
+            leaky(alpha),
+            vec![
+                spec(TensorType::Int8, 256, s_in, zi),
+                spec(TensorType::Int8, 256, s_out, zo),
+            ],
+            &[0],
+            "t",
+        );
+        let row: Vec<f64> = (-128..=127).map(f64::from).collect();
+        let what = format!("int8 {alpha} {s_in:e} ({zi}) -> {s_out:e} ({zo})");
+        cases.push((what, bytes, row, "LeakyReluI8"));
+        let s_in = 10f64.powf(rng.uniform(-4.5, -3.0)) as f32;
+        let s_out = s_in * rng.uniform(0.3, 2.0) as f32;
+        let bytes = op_model(
+            LEAKY_RELU,
+            2,
+            leaky(alpha),
+            vec![
+                spec(TensorType::Int16, 65536, s_in, 0),
+                spec(TensorType::Int16, 65536, s_out, 0),
+            ],
+            &[0],
+            "t",
+        );
+        let row: Vec<f64> = (i16::MIN..=i16::MAX).map(f64::from).collect();
+        cases.push((
+            format!("int16 {alpha} {s_in:e} -> {s_out:e}"),
+            bytes,
+            row,
+            "LeakyReluI16",
+        ));
+    }
+    // No options table: alpha 0 (LiteRT's zero-initialised parameters).
+    let f = |len| Spec {
+        shape: vec![1, len],
+        ty: TensorType::Float32,
+        quant: None,
+        data: None,
+    };
+    let bytes = op_model(LEAKY_RELU, 1, None, vec![f(256), f(256)], &[0], "t");
+    cases.push((
+        "float, no options".into(),
+        bytes,
+        float_row.clone(),
+        "UnaryF32",
+    ));
+    let jobs: Vec<_> = cases
+        .iter()
+        .map(|(_, b, row, _)| (b.clone(), vec![row.clone()]))
+        .collect();
+    for ((what, bytes, row, kernel), run) in cases.iter().zip(litert_batch(&jobs)) {
+        let m = Model::from_bytes(bytes).unwrap_or_else(|e| panic!("{what}: {e}"));
+        assert_eq!(m.operator(0).unwrap().kernel(), *kernel, "{what}");
+        let ours = micro_outputs(bytes, std::slice::from_ref(row)).unwrap();
+        let differ: Vec<(f64, f64, f64)> = row
+            .iter()
+            .zip(ours[0].iter().zip(&run.outputs[0]))
+            .filter(|(_, (a, b))| (**a as f32).to_bits() != (**b as f32).to_bits())
+            .map(|(x, (a, b))| (*x, *a, *b))
+            .collect();
+        assert!(
+            differ.is_empty(),
+            "{what}: {} of {} inputs differ from LiteRT, first (x, ours, LiteRT): {:?}",
+            differ.len(),
+            row.len(),
+            &differ[..differ.len().min(4)]
+        );
+    }
+    let bad = op_model(
+        LEAKY_RELU,
+        2,
+        leaky(f32::NAN),
+        vec![
+            spec(TensorType::Int8, 4, 0.1, 0),
+            spec(TensorType::Int8, 4, 0.1, 0),
+        ],
+        &[0],
+        "t",
+    );
+    let e = Model::from_bytes(&bad).map(|_| ()).unwrap_err().to_string();
+    assert!(e.contains("alpha is not a finite number"), "{e}");
 }

@@ -251,6 +251,7 @@ pub fn op_name(code: i32) -> String {
         Ok(B::Tanh) => "TANH",
         Ok(B::Custom) => "CUSTOM",
         Ok(B::Sub) => "SUB",
+        Ok(B::LeakyRelu) => "LEAKY_RELU",
         Ok(B::Quantize) => "QUANTIZE",
         Ok(B::BatchMatmul) => "BATCH_MATMUL",
         Ok(B::PlaceholderForGreaterOpCodes) => "PLACEHOLDER_FOR_GREATER_OP_CODES",
@@ -610,6 +611,10 @@ pub fn inspect(bytes: &[u8]) -> Result<Report, InspectError> {
                 }
                 Some(BuiltinOptionsRef::MulOptions(o)) => {
                     options.push(fused_activation(&p, o.fused_activation_function())?)
+                }
+                Some(BuiltinOptionsRef::LeakyReluOptions(o)) => {
+                    let alpha = Ctx::get(format!("{p}.builtin_options.alpha"), o.alpha())?;
+                    options.push(("alpha".into(), format!("{alpha:?}")));
                 }
                 Some(BuiltinOptionsRef::ReshapeOptions(o)) => {
                     let shape = int_vec(

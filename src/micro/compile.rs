@@ -272,6 +272,7 @@ impl fmt::Display for UnaryExpr {
             FloatUnary::Clamp(a) => write!(f, "FloatUnary::Clamp({})", activation(a)),
             FloatUnary::Logistic => f.write_str("FloatUnary::Logistic"),
             FloatUnary::Tanh => f.write_str("FloatUnary::Tanh"),
+            FloatUnary::LeakyRelu(alpha) => write!(f, "FloatUnary::LeakyRelu({alpha:#010x})"),
         }
     }
 }
@@ -1066,6 +1067,9 @@ impl<'x, 'm, const T: usize, const O: usize> Emitter<'x, 'm, T, O> {
                     return Err(self.unsupported(i, "a float16 activation"));
                 }
             }
+            Kernel::LeakyI8 { .. } => {
+                return Err(self.unsupported(i, "a quantized LEAKY_RELU"));
+            }
             #[cfg(feature = "elementwise")]
             Kernel::BinaryF32 { .. } | Kernel::BinaryI8 { .. } => {
                 return Err(self.unsupported(i, "an element-wise ADD, SUB or MUL"));
@@ -1077,6 +1081,7 @@ impl<'x, 'm, const T: usize, const O: usize> Emitter<'x, 'm, T, O> {
             #[cfg(feature = "int16")]
             Kernel::FcI16 { .. }
             | Kernel::ClampI16 { .. }
+            | Kernel::LeakyI16 { .. }
             | Kernel::SigmoidI16 { .. }
             | Kernel::QuantizeI16 { .. }
             | Kernel::DequantizeI16 { .. } => {
@@ -1334,6 +1339,9 @@ impl<'x, 'm, const T: usize, const O: usize> Emitter<'x, 'm, T, O> {
                     },
                 }
             }
+            Kernel::LeakyI8 { .. } => {
+                return Err(self.unsupported(i, "a quantized LEAKY_RELU"));
+            }
             #[cfg(feature = "elementwise")]
             Kernel::BinaryF32 { .. } | Kernel::BinaryI8 { .. } => {
                 return Err(self.unsupported(i, "an element-wise ADD, SUB or MUL"));
@@ -1345,6 +1353,7 @@ impl<'x, 'm, const T: usize, const O: usize> Emitter<'x, 'm, T, O> {
             #[cfg(feature = "int16")]
             Kernel::FcI16 { .. }
             | Kernel::ClampI16 { .. }
+            | Kernel::LeakyI16 { .. }
             | Kernel::SigmoidI16 { .. }
             | Kernel::QuantizeI16 { .. }
             | Kernel::DequantizeI16 { .. } => {

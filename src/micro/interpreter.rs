@@ -382,6 +382,35 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
                 output,
                 params,
             } => self.clamp_i16(i, input, output, params),
+            Kernel::LeakyI8 {
+                input,
+                output,
+                ref params,
+            } => {
+                let internal = InterpreterError::Internal { op: i };
+                let [x, y] = self.pair(input, output).ok_or(internal)?;
+                kernels::leaky_relu_i8(
+                    bytemuck::cast_slice(&*x),
+                    bytemuck::cast_slice_mut(y),
+                    params,
+                );
+                Ok(())
+            }
+            #[cfg(feature = "int16")]
+            Kernel::LeakyI16 {
+                input,
+                output,
+                ref params,
+            } => {
+                let internal = InterpreterError::Internal { op: i };
+                let [x, y] = self.pair(input, output).ok_or(internal)?;
+                kernels::leaky_relu_i16(
+                    bytemuck::try_cast_slice(&*x).map_err(|_| internal)?,
+                    bytemuck::try_cast_slice_mut(y).map_err(|_| internal)?,
+                    params,
+                );
+                Ok(())
+            }
             Kernel::LutI8 {
                 input,
                 output,

@@ -1298,6 +1298,8 @@ pub enum FloatUnary {
     Logistic,
     /// TANH.
     Tanh,
+    /// LEAKY_RELU, `x > 0 ? x : x · alpha`, with the bits of `alpha` (so the enum stays `Eq`).
+    LeakyRelu(u32),
 }
 
 /// Applies a standalone float activation element-wise.
@@ -1307,8 +1309,56 @@ pub fn activation_f32(input: &[f32], output: &mut [f32], func: FloatUnary) {
             FloatUnary::Clamp(a) => a.apply(*x),
             FloatUnary::Logistic => logistic(*x),
             FloatUnary::Tanh => libm::tanhf(*x),
+            FloatUnary::LeakyRelu(alpha) => {
+                if *x > 0.0 {
+                    *x
+                } else {
+                    *x * f32::from_bits(alpha)
+                }
+            }
         };
     }
+}
+
+/// Parameters of an int8 or int16 LEAKY_RELU, as TFLite's `Prepare` computes them: the input's
+/// scale over the output's (`identity`) and the same times alpha (`alpha`), each a Q31
+/// multiplier and exponent (int16 zero points are 0).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct LeakyReluParams {
+    /// Input zero point.
+    pub input_zero_point: i32,
+    /// Output zero point.
+    pub output_zero_point: i32,
+    /// `s_in / s_out` for inputs at or above the zero point.
+    pub identity: (i32, i32),
+    /// `s_in · alpha / s_out` for inputs below it.
+    pub alpha: (i32, i32),
+}
+
+/// int8 LEAKY_RELU, TFLite's `QuantizeLeakyRelu`: `x − zp_in` rescaled by the identity
+/// multiplier where it is ≥ 0 and by alpha's where it is negative, plus `zp_out`, saturated to
+/// int8. The multipliers round twice, as LiteRT's do (`tests/activations_litert.rs`).
+pub fn leaky_relu_i8(input: &[i8], output: &mut [i8], p: &LeakyReluParams) {
+    for (x, y) in input.iter().zip(output.iter_mut()) {
+        *y = leaky_value(i32::from(*x), p).clamp(-128, 127) as i8;
+    }
+}
+
+/// int16 LEAKY_RELU: [`leaky_relu_i8`]'s arithmetic on int16 (zero points 0).
+#[cfg(feature = "int16")]
+pub fn leaky_relu_i16(input: &[i16], output: &mut [i16], p: &LeakyReluParams) {
+    for (x, y) in input.iter().zip(output.iter_mut()) {
+        *y = leaky_value(i32::from(*x), p).clamp(-32768, 32767) as i16;
+    }
+}
+
+/// One LEAKY_RELU value before the type's saturation.
+#[inline(always)]
+fn leaky_value(x: i32, p: &LeakyReluParams) -> i32 {
+    let v = x - p.input_zero_point;
+    let (m, s) = if v >= 0 { p.identity } else { p.alpha };
+    p.output_zero_point
+        .saturating_add(requantize_twice(v, m, s))
 }
 
 /// TFLite's float logistic: saturates beyond the points where f32 can no longer tell.
@@ -1366,24 +1416,27 @@ pub fn activation_i16(input: &[i16], output: &mut [i16], p: Int8ClampParams) {
 /// the element type's range).
 #[inline(always)]
 fn clamp_value(x: i32, p: &Int8ClampParams) -> i32 {
-    // A positive shift (a scale ratio of 1 or more) scales x up first; TFLite's `x · 2^shift`
-    // would wrap where the ratio is near 2^31 (valid scales, absurd ratio), so it saturates
-    // here and every such value clamps at the output's bounds (tests/robustness.rs). Without
-    // overflow the two are the same.
-    let x = x - p.input_zero_point;
-    let x = if p.shift > 0 {
-        x.saturating_mul(1i32 << p.shift.min(30))
+    let v = p.output_zero_point.saturating_add(requantize_twice(
+        x - p.input_zero_point,
+        p.multiplier,
+        p.shift,
+    ));
+    v.clamp(p.min, p.max)
+}
+
+/// The double-rounding `MultiplyByQuantizedMultiplier` of TFLite's quantized RELU and
+/// LEAKY_RELU, with the left shift of a ratio of 1 or more saturating: TFLite's `x · 2^shift`
+/// would wrap where the ratio is near 2^31 (valid scales, absurd ratio), so here every such
+/// value clamps at the output's bounds (tests/robustness.rs). Without overflow the two are the
+/// same.
+#[inline(always)]
+fn requantize_twice(x: i32, multiplier: i32, shift: i32) -> i32 {
+    let x = if shift > 0 {
+        x.saturating_mul(1i32 << shift.min(30))
     } else {
         x
     };
-    let v = p
-        .output_zero_point
-        .saturating_add(multiply_by_quantized_multiplier_double_rounding(
-            x,
-            p.multiplier,
-            p.shift.min(0),
-        ));
-    v.clamp(p.min, p.max)
+    multiply_by_quantized_multiplier_double_rounding(x, multiplier, shift.min(0))
 }
 
 /// The int8 → int8 table of a float function, as TFLite's int8 LOGISTIC and TANH build it:

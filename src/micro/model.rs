@@ -13,7 +13,7 @@ use super::kernels::{sigmoid_input_scaling, SigmoidFunction};
 #[cfg(feature = "elementwise")]
 use super::kernels::{BinaryOp, Broadcast, QuantBinaryParams, INT8_ADD_LEFT_SHIFT};
 use super::kernels::{
-    FloatActivation, FloatUnary, InputQuantization, Int8ClampParams, Int8FcParams,
+    FloatActivation, FloatUnary, InputQuantization, Int8ClampParams, Int8FcParams, LeakyReluParams,
 };
 use super::planner::{self, Request};
 use super::types::*;
@@ -163,6 +163,19 @@ pub(crate) enum Kernel {
         input: u16,
         output: u16,
         params: Int8ClampParams,
+    },
+    /// int8 LEAKY_RELU with its two multipliers.
+    LeakyI8 {
+        input: u16,
+        output: u16,
+        params: LeakyReluParams,
+    },
+    /// int16 LEAKY_RELU (zero points 0).
+    #[cfg(feature = "int16")]
+    LeakyI16 {
+        input: u16,
+        output: u16,
+        params: LeakyReluParams,
     },
     /// int16 RELU / RELU6 (zero points 0): [`ClampI8`](Kernel::ClampI8)'s arithmetic.
     #[cfg(feature = "int16")]
@@ -511,6 +524,9 @@ impl OperatorInfo {
             Kernel::FcI8 { .. } => "FcI8 (per-channel)",
             Kernel::UnaryF32 { .. } => "UnaryF32",
             Kernel::ClampI8 { .. } => "ClampI8",
+            Kernel::LeakyI8 { .. } => "LeakyReluI8",
+            #[cfg(feature = "int16")]
+            Kernel::LeakyI16 { .. } => "LeakyReluI16",
             #[cfg(feature = "int16")]
             Kernel::ClampI16 { .. } => "ClampI16",
             Kernel::LutI8 { .. } => "LutI8 (256-entry table)",
@@ -1587,6 +1603,48 @@ fn select_other(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelEr
         }
     };
     match code {
+        op::LEAKY_RELU => {
+            if ins.len() != 1 {
+                return Err(bad("must have exactly one input"));
+            }
+            let x = first_input()?;
+            activation_input(x)?;
+            same_count(x, out)?;
+            let alpha = leaky_relu_alpha(p, i, op)?;
+            let (input, output) = (x as u16, out as u16);
+            match (p.tensors[x].ty, p.tensors[out].ty) {
+                (ElementType::F32, ElementType::F32) => Ok(Kernel::UnaryF32 {
+                    input,
+                    output,
+                    func: FloatUnary::LeakyRelu(alpha.to_bits()),
+                }),
+                (ElementType::I8, ElementType::I8) => {
+                    let (s_in, zp_in) = per_tensor_int8(p, i, code, x)?;
+                    let (s_out, zp_out) = per_tensor_int8(p, i, code, out)?;
+                    let params = leaky_relu_params(s_in, s_out, alpha, (zp_in, zp_out))
+                        .ok_or(bad(LEAKY_RATIO_REASON))?;
+                    Ok(Kernel::LeakyI8 {
+                        input,
+                        output,
+                        params,
+                    })
+                }
+                #[cfg(feature = "int16")]
+                (ElementType::I16, ElementType::I16) => {
+                    let (s_in, s_out) = (per_tensor_int16(p, x)?, per_tensor_int16(p, out)?);
+                    let params = leaky_relu_params(s_in, s_out, alpha, (0, 0))
+                        .ok_or(bad(LEAKY_RATIO_REASON))?;
+                    Ok(Kernel::LeakyI16 {
+                        input,
+                        output,
+                        params,
+                    })
+                }
+                #[cfg(not(feature = "int16"))]
+                (ElementType::I16, ElementType::I16) => Err(bad(INT16_NOT_BUILT)),
+                _ => Err(types_err()),
+            }
+        }
         op::RELU | op::RELU6 | op::RELU_N1_TO_1 | op::LOGISTIC | op::TANH => {
             if ins.len() != 1 {
                 return Err(bad("must have exactly one input"));
@@ -2345,6 +2403,52 @@ fn fused_activation(code: i8) -> Option<FloatActivation> {
 }
 
 const FUSED_ACTIVATION_REASON: &str = "fused activation is not NONE, RELU, RELU_N1_TO_1 or RELU6";
+
+/// A LEAKY_RELU's `alpha` (`LeakyReluOptions` field 0, 0 where absent), which must be finite.
+fn leaky_relu_alpha(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<f32, ModelError> {
+    const LEAKY_RELU_OPTIONS_TAG: u8 = 75;
+    let bad = |reason: &'static str| ModelError::BadOperator {
+        op: i,
+        code: op.code,
+        reason,
+    };
+    let bits = match (op.options_type, op.options_at) {
+        (0, _) | (LEAKY_RELU_OPTIONS_TAG, 0) => 0,
+        (LEAKY_RELU_OPTIONS_TAG, at) => Table::at(p.bytes, at)
+            .map_err(fb("Operator.builtin_options"))?
+            .u32(0, 0)
+            .map_err(fb("LeakyReluOptions.alpha"))?,
+        _ => return Err(bad("builtin_options is not LeakyReluOptions")),
+    };
+    let alpha = f32::from_bits(bits);
+    if !alpha.is_finite() {
+        return Err(bad("LeakyReluOptions.alpha is not a finite number"));
+    }
+    Ok(alpha)
+}
+
+const LEAKY_RATIO_REASON: &str =
+    "the scale ratio s_in / s_out (or s_in · alpha / s_out) overflows float";
+
+/// TFLite's `Prepare` of a quantized LEAKY_RELU: `s_in · alpha / s_out` and `s_in / s_out`
+/// computed in float, widened, quantized; `None` where a ratio overflows float.
+fn leaky_relu_params(
+    s_in: f32,
+    s_out: f32,
+    alpha: f32,
+    (input_zero_point, output_zero_point): (i32, i32),
+) -> Option<LeakyReluParams> {
+    let (identity, scaled) = (s_in / s_out, s_in * alpha / s_out);
+    if !identity.is_finite() || !scaled.is_finite() {
+        return None;
+    }
+    Some(LeakyReluParams {
+        input_zero_point,
+        output_zero_point,
+        identity: quantize_multiplier(widen_f32(identity)),
+        alpha: quantize_multiplier(widen_f32(scaled)),
+    })
+}
 
 /// The requantization of an int8 or int16 RELU/RELU6/RELU_N1_TO_1: TFLite divides the two
 /// float scales in float, then widens. Where that overflows f32 (valid scales, absurd ratio)

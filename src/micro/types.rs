@@ -105,6 +105,7 @@ pub fn builtin_name(code: i32) -> &'static str {
         28 => "TANH",
         32 => "CUSTOM",
         41 => "SUB",
+        98 => "LEAKY_RELU",
         114 => "QUANTIZE",
         _ => "UNKNOWN",
     }
@@ -124,6 +125,7 @@ pub(crate) mod op {
     pub const TANH: i32 = 28;
     pub const CUSTOM: i32 = 32;
     pub const SUB: i32 = 41;
+    pub const LEAKY_RELU: i32 = 98;
     pub const QUANTIZE: i32 = 114;
 }
 
