@@ -343,3 +343,95 @@ fn leaky_relu_matches_litert_at_every_input() {
     let e = Model::from_bytes(&bad).map(|_| ()).unwrap_err().to_string();
     assert!(e.contains("alpha is not a finite number"), "{e}");
 }
+
+/// One-operator models of the operators this file and tests/elementwise.rs cover, kept as
+/// cargo-fuzz seeds (`fuzz/seeds/model/op_*.tflite`) so the `model` target starts from files
+/// that reach these kernels (the fixtures have no standalone LEAKY_RELU or RELU, and no
+/// power-of-two int16 ADD). `TFLITE_RS_REGEN_FIXTURES=1` rewrites them; otherwise they must
+/// be what these builders write, and each must load.
+#[test]
+fn fuzz_seeds_are_current() {
+    let i16s = |len: i32, s: f32| spec(TensorType::Int16, len, s, 0);
+    let mut constant = i16s(8, 1.0 / 8192.0);
+    constant.data = Some(
+        (0..8i16)
+            .flat_map(|v| (v * 1000 - 3500).to_le_bytes())
+            .collect(),
+    );
+    let pot_add =
+        tflite_rs::schema::BuiltinOptions::AddOptions(Box::new(tflite_rs::schema::AddOptions {
+            fused_activation_function: tflite_rs::schema::ActivationFunctionType::Relu,
+            pot_scale_int16: true,
+        }));
+    let seeds: Vec<(&str, Vec<u8>)> = vec![
+        (
+            "op_leaky_relu_int8",
+            op_model(
+                LEAKY_RELU,
+                2,
+                leaky(0.2),
+                vec![
+                    spec(TensorType::Int8, 8, 0.05, 3),
+                    spec(TensorType::Int8, 8, 0.04, -7),
+                ],
+                &[0],
+                "fuzz seed",
+            ),
+        ),
+        (
+            "op_leaky_relu_int16",
+            op_model(
+                LEAKY_RELU,
+                2,
+                leaky(0.1),
+                vec![i16s(8, 1e-3), i16s(8, 8e-4)],
+                &[0],
+                "fuzz seed",
+            ),
+        ),
+        (
+            "op_relu6_int16",
+            op_model(
+                RELU6,
+                3,
+                None,
+                vec![i16s(8, 1e-3), i16s(8, 3e-4)],
+                &[0],
+                "fuzz seed",
+            ),
+        ),
+        (
+            "op_add_int16_power_of_two",
+            op_model(
+                0,
+                2,
+                Some(pot_add),
+                vec![i16s(8, 1.0 / 1024.0), constant, i16s(8, 1.0 / 1024.0)],
+                &[0, 1],
+                "fuzz seed",
+            ),
+        ),
+    ];
+    let dir = convert_support::root().join("fuzz/seeds/model");
+    let regen = std::env::var_os("TFLITE_RS_REGEN_FIXTURES").is_some();
+    for (name, bytes) in seeds {
+        let m = Model::from_bytes(&bytes).unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert_eq!(m.operator_count(), 1, "{name}");
+        let path = dir.join(format!("{name}.tflite"));
+        if regen {
+            std::fs::write(&path, &bytes).unwrap();
+        } else {
+            let stored = std::fs::read(&path).unwrap_or_else(|e| {
+                panic!(
+                    "{}: {e} (TFLITE_RS_REGEN_FIXTURES=1 writes it)",
+                    path.display()
+                )
+            });
+            assert!(
+                stored == bytes,
+                "{} is stale (TFLITE_RS_REGEN_FIXTURES=1)",
+                path.display()
+            );
+        }
+    }
+}
