@@ -57,19 +57,26 @@ fn scale_pairs(rng: &mut Rng, base: f64) -> Vec<(f32, f32)> {
     pairs
 }
 
-fn check(cases: Vec<(String, Vec<u8>)>, row: Vec<f64>, kernel: &str) {
+/// One case: what it is, the model, the input row (every value of the type, or a sweep), and
+/// the kernel the loader must pick.
+type Case = (String, Vec<u8>, Vec<f64>, &'static str);
+
+/// Runs every case in LiteRT and in the micro-interpreter: the loader's kernel is the one
+/// named, every output the same (as f32 bits: ±0 apart; integers are exact in f32), and more
+/// than two distinct outputs (so the case proves something).
+fn check(cases: Vec<Case>) {
     let jobs: Vec<_> = cases
         .iter()
-        .map(|(_, b)| (b.clone(), vec![row.clone()]))
+        .map(|(_, b, row, _)| (b.clone(), vec![row.clone()]))
         .collect();
-    for ((what, bytes), run) in cases.iter().zip(litert_batch(&jobs)) {
+    for ((what, bytes, row, kernel), run) in cases.iter().zip(litert_batch(&jobs)) {
         let m = Model::from_bytes(bytes).unwrap_or_else(|e| panic!("{what}: {e}"));
-        assert_eq!(m.operator(0).unwrap().kernel(), kernel, "{what}");
-        let ours = micro_outputs(bytes, std::slice::from_ref(&row)).unwrap();
+        assert_eq!(m.operator(0).unwrap().kernel(), *kernel, "{what}");
+        let ours = micro_outputs(bytes, std::slice::from_ref(row)).unwrap();
         let differ: Vec<(f64, f64, f64)> = row
             .iter()
             .zip(ours[0].iter().zip(&run.outputs[0]))
-            .filter(|(_, (a, b))| a != b)
+            .filter(|(_, (a, b))| (**a as f32).to_bits() != (**b as f32).to_bits())
             .map(|(x, (a, b))| (*x, *a, *b))
             .collect();
         assert!(
@@ -79,7 +86,8 @@ fn check(cases: Vec<(String, Vec<u8>)>, row: Vec<f64>, kernel: &str) {
             row.len(),
             &differ[..differ.len().min(4)]
         );
-        let distinct: std::collections::BTreeSet<i64> = ours[0].iter().map(|&v| v as i64).collect();
+        let distinct: std::collections::BTreeSet<u32> =
+            ours[0].iter().map(|&v| (v as f32).to_bits()).collect();
         assert!(distinct.len() > 2, "{what}: {distinct:?} proves little");
     }
 }
@@ -111,10 +119,10 @@ fn int8_relu_family_matches_litert_at_every_input() {
                 "tests/activations_litert.rs",
             );
             let what = format!("int8 {} {s_in:e} ({zi}) -> {s_out:e} ({zo})", name(code));
-            cases.push((what, bytes));
+            cases.push((what, bytes, row.clone(), "ClampI8"));
         }
     }
-    check(cases, row, "ClampI8");
+    check(cases);
 }
 
 #[test]
@@ -135,10 +143,11 @@ fn int16_relu_and_relu6_match_litert_at_every_input() {
                 &[0],
                 "tests/activations_litert.rs",
             );
-            cases.push((format!("int16 {} {s_in:e} -> {s_out:e}", name(code)), bytes));
+            let what = format!("int16 {} {s_in:e} -> {s_out:e}", name(code));
+            cases.push((what, bytes, row.clone(), "ClampI16"));
         }
     }
-    check(cases, row, "ClampI16");
+    check(cases);
     let n1 = op_model(
         RELU_N1_TO_1,
         2,
@@ -187,29 +196,11 @@ fn int8_tanh_and_logistic_match_litert_at_every_input() {
                 &[0],
                 "tests/activations_litert.rs",
             );
-            cases.push((format!("int8 {} {s_in:e} ({zp_in})", name(code)), bytes));
+            let what = format!("int8 {} {s_in:e} ({zp_in})", name(code));
+            cases.push((what, bytes, row.clone(), "LutI8 (256-entry table)"));
         }
     }
-    let jobs: Vec<_> = cases
-        .iter()
-        .map(|(_, b)| (b.clone(), vec![row.clone()]))
-        .collect();
-    for ((what, bytes), run) in cases.iter().zip(litert_batch(&jobs)) {
-        let ours = micro_outputs(bytes, std::slice::from_ref(&row))
-            .unwrap_or_else(|e| panic!("{what}: {e}"));
-        let differ: Vec<(f64, f64, f64)> = row
-            .iter()
-            .zip(ours[0].iter().zip(&run.outputs[0]))
-            .filter(|(_, (a, b))| a != b)
-            .map(|(x, (a, b))| (*x, *a, *b))
-            .collect();
-        assert!(
-            differ.is_empty(),
-            "{what}: {} of 256 inputs differ from LiteRT, first (x, ours, LiteRT): {:?}",
-            differ.len(),
-            &differ[..differ.len().min(4)]
-        );
-    }
+    check(cases);
 }
 
 const LEAKY_RELU: i32 = 98;
@@ -307,28 +298,7 @@ fn leaky_relu_matches_litert_at_every_input() {
         float_row.clone(),
         "UnaryF32",
     ));
-    let jobs: Vec<_> = cases
-        .iter()
-        .map(|(_, b, row, _)| (b.clone(), vec![row.clone()]))
-        .collect();
-    for ((what, bytes, row, kernel), run) in cases.iter().zip(litert_batch(&jobs)) {
-        let m = Model::from_bytes(bytes).unwrap_or_else(|e| panic!("{what}: {e}"));
-        assert_eq!(m.operator(0).unwrap().kernel(), *kernel, "{what}");
-        let ours = micro_outputs(bytes, std::slice::from_ref(row)).unwrap();
-        let differ: Vec<(f64, f64, f64)> = row
-            .iter()
-            .zip(ours[0].iter().zip(&run.outputs[0]))
-            .filter(|(_, (a, b))| (**a as f32).to_bits() != (**b as f32).to_bits())
-            .map(|(x, (a, b))| (*x, *a, *b))
-            .collect();
-        assert!(
-            differ.is_empty(),
-            "{what}: {} of {} inputs differ from LiteRT, first (x, ours, LiteRT): {:?}",
-            differ.len(),
-            row.len(),
-            &differ[..differ.len().min(4)]
-        );
-    }
+    check(cases);
     let bad = op_model(
         LEAKY_RELU,
         2,

@@ -101,25 +101,42 @@ fn int8_every_pair_matches_litert() {
             cases.push((format!("{} #{k} ({act:?})", name(code)), bytes));
         }
     }
+    // RELU_N1_TO_1 and RELU6 clamp to a few steps of a coarse output scale: > 2 values.
+    same_integers_as_litert(&cases, &rows, Some("int8"), 2);
+}
+
+/// Every case of `cases` (name, model) run on `rows` in LiteRT and in the micro-interpreter:
+/// the same integers everywhere, the output dtype `dtype` (when given), and more than
+/// `distinct` different output values (so the case proves something).
+fn same_integers_as_litert(
+    cases: &[(String, Vec<u8>)],
+    rows: &[Vec<f64>],
+    dtype: Option<&str>,
+    distinct: usize,
+) {
     let jobs: Vec<(Vec<u8>, Vec<Vec<f64>>)> = cases
         .iter()
-        .map(|(_, b)| (b.clone(), rows.clone()))
+        .map(|(_, b)| (b.clone(), rows.to_vec()))
         .collect();
-    let litert = litert_batch(&jobs);
-    for ((what, bytes), want) in cases.iter().zip(litert) {
-        assert_eq!(want.output_dtype, "int8", "{what}");
-        let got = micro_outputs(bytes, &rows).unwrap_or_else(|e| panic!("{what}: {e}"));
+    let values: usize = rows.iter().map(Vec::len).sum();
+    for ((what, bytes), want) in cases.iter().zip(litert_batch(&jobs)) {
+        if let Some(d) = dtype {
+            assert_eq!(want.output_dtype, d, "{what}");
+        }
+        let got = micro_outputs(bytes, rows).unwrap_or_else(|e| panic!("{what}: {e}"));
         let diff = got
             .iter()
             .flatten()
             .zip(want.outputs.iter().flatten())
             .filter(|(g, w)| g != w)
             .count();
-        assert_eq!(diff, 0, "{what}: {diff} of 65536 pairs differ from LiteRT");
-        let distinct: std::collections::BTreeSet<i64> =
+        assert_eq!(
+            diff, 0,
+            "{what}: {diff} of {values} values differ from LiteRT"
+        );
+        let seen: std::collections::BTreeSet<i64> =
             got.iter().flatten().map(|&v| v as i64).collect();
-        // RELU_N1_TO_1 and RELU6 clamp to a few steps of a coarse output scale.
-        assert!(distinct.len() > 2, "{what}: {distinct:?} proves little");
+        assert!(seen.len() > distinct, "{what}: {seen:?} proves little");
     }
 }
 
@@ -205,30 +222,7 @@ fn int16_pairs_match_litert() {
                 .collect()
         })
         .collect();
-    let jobs: Vec<(Vec<u8>, Vec<Vec<f64>>)> = cases
-        .iter()
-        .map(|(_, b)| (b.clone(), rows.clone()))
-        .collect();
-    let litert = litert_batch(&jobs);
-    for ((what, bytes), want) in cases.iter().zip(litert) {
-        assert_eq!(want.output_dtype, "int16", "{what}");
-        let got = micro_outputs(bytes, &rows).unwrap_or_else(|e| panic!("{what}: {e}"));
-        let diff = got
-            .iter()
-            .flatten()
-            .zip(want.outputs.iter().flatten())
-            .filter(|(g, w)| g != w)
-            .count();
-        assert_eq!(
-            diff,
-            0,
-            "{what}: {diff} of {} values differ from LiteRT",
-            8 * N
-        );
-        let distinct: std::collections::BTreeSet<i64> =
-            got.iter().flatten().map(|&v| v as i64).collect();
-        assert!(distinct.len() > 2, "{what}: {distinct:?} proves little");
-    }
+    same_integers_as_litert(&cases, &rows, Some("int16"), 2);
 }
 
 /// TFLite's power-of-two int16 ADD and SUB (`pot_scale_int16` true, absent included, and
@@ -296,21 +290,7 @@ fn the_power_of_two_int16_path_matches_litert() {
                 .collect()
         })
         .collect();
-    let jobs: Vec<(Vec<u8>, Vec<Vec<f64>>)> = cases
-        .iter()
-        .map(|(_, b)| (b.clone(), rows.clone()))
-        .collect();
-    let litert = litert_batch(&jobs);
-    for ((what, bytes), want) in cases.iter().zip(litert) {
-        let got = micro_outputs(bytes, &rows).unwrap_or_else(|e| panic!("{what}: {e}"));
-        let diff = got
-            .iter()
-            .flatten()
-            .zip(want.outputs.iter().flatten())
-            .filter(|(g, w)| g != w)
-            .count();
-        assert_eq!(diff, 0, "{what}: {diff} of 32768 values differ from LiteRT");
-    }
+    same_integers_as_litert(&cases, &rows, Some("int16"), 2);
 
     let m = |code: i32, s_a: f32, s_b: f32, s_out: f32, x: &[i32], c: &[i32]| {
         model(

@@ -7,8 +7,7 @@ use super::fixed_point::{quantize_multiplier, single_word_range};
 #[cfg(feature = "elementwise")]
 use super::kernels::Broadcast;
 use super::kernels::{
-    self, FloatActivation, FloatData, FloatUnary, Int8ClampParams, Int8FcParams, Requantize,
-    WeightScales,
+    self, FloatActivation, FloatData, FloatUnary, Int8FcParams, Requantize, WeightScales,
 };
 use super::model::{Fc, Kernel, Location, LutFunction, Model, Requant, TensorMeta, ARENA_ALIGN};
 use super::types::{ElementType, InterpreterError, MAX_OPERATORS, MAX_TENSORS};
@@ -375,42 +374,32 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
                 input,
                 output,
                 params,
-            } => self.clamp_i8(i, input, output, params),
+            } => self.map_i8(i, input, output, |x, y| {
+                kernels::activation_i8(x, y, params)
+            }),
             #[cfg(feature = "int16")]
             Kernel::ClampI16 {
                 input,
                 output,
                 params,
-            } => self.clamp_i16(i, input, output, params),
+            } => self.map_i16(i, input, output, |x, y| {
+                kernels::activation_i16(x, y, params)
+            }),
             Kernel::LeakyI8 {
                 input,
                 output,
                 ref params,
-            } => {
-                let internal = InterpreterError::Internal { op: i };
-                let [x, y] = self.pair(input, output).ok_or(internal)?;
-                kernels::leaky_relu_i8(
-                    bytemuck::cast_slice(&*x),
-                    bytemuck::cast_slice_mut(y),
-                    params,
-                );
-                Ok(())
-            }
+            } => self.map_i8(i, input, output, |x, y| {
+                kernels::leaky_relu_i8(x, y, params)
+            }),
             #[cfg(feature = "int16")]
             Kernel::LeakyI16 {
                 input,
                 output,
                 ref params,
-            } => {
-                let internal = InterpreterError::Internal { op: i };
-                let [x, y] = self.pair(input, output).ok_or(internal)?;
-                kernels::leaky_relu_i16(
-                    bytemuck::try_cast_slice(&*x).map_err(|_| internal)?,
-                    bytemuck::try_cast_slice_mut(y).map_err(|_| internal)?,
-                    params,
-                );
-                Ok(())
-            }
+            } => self.map_i16(i, input, output, |x, y| {
+                kernels::leaky_relu_i16(x, y, params)
+            }),
             Kernel::LutI8 {
                 input,
                 output,
@@ -840,37 +829,34 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
         Ok(())
     }
 
-    fn clamp_i8(
+    /// An int8 → int8 operator of the same element count: `f(input, output)`.
+    fn map_i8(
         &mut self,
         i: usize,
         input: u16,
         output: u16,
-        params: Int8ClampParams,
+        f: impl FnOnce(&[i8], &mut [i8]),
     ) -> Result<(), InterpreterError> {
         let internal = InterpreterError::Internal { op: i };
         let [x, y] = self.pair(input, output).ok_or(internal)?;
-        kernels::activation_i8(
-            bytemuck::cast_slice(&*x),
-            bytemuck::cast_slice_mut(y),
-            params,
-        );
+        f(bytemuck::cast_slice(&*x), bytemuck::cast_slice_mut(y));
         Ok(())
     }
 
+    /// [`map_i8`](Self::map_i8) for int16 (arena tensors are aligned; checked anyway).
     #[cfg(feature = "int16")]
-    fn clamp_i16(
+    fn map_i16(
         &mut self,
         i: usize,
         input: u16,
         output: u16,
-        params: Int8ClampParams,
+        f: impl FnOnce(&[i16], &mut [i16]),
     ) -> Result<(), InterpreterError> {
         let internal = InterpreterError::Internal { op: i };
         let [x, y] = self.pair(input, output).ok_or(internal)?;
-        kernels::activation_i16(
+        f(
             bytemuck::try_cast_slice(&*x).map_err(|_| internal)?,
             bytemuck::try_cast_slice_mut(y).map_err(|_| internal)?,
-            params,
         );
         Ok(())
     }
