@@ -272,6 +272,7 @@ impl fmt::Display for UnaryExpr {
             FloatUnary::Clamp(a) => write!(f, "FloatUnary::Clamp({})", activation(a)),
             FloatUnary::Logistic => f.write_str("FloatUnary::Logistic"),
             FloatUnary::Tanh => f.write_str("FloatUnary::Tanh"),
+            #[cfg(feature = "elementwise")]
             FloatUnary::LeakyRelu(alpha) => write!(f, "FloatUnary::LeakyRelu({alpha:#010x})"),
         }
     }
@@ -1067,6 +1068,7 @@ impl<'x, 'm, const T: usize, const O: usize> Emitter<'x, 'm, T, O> {
                     return Err(self.unsupported(i, "a float16 activation"));
                 }
             }
+            #[cfg(feature = "elementwise")]
             Kernel::LeakyI8 { .. } => {
                 return Err(self.unsupported(i, "a quantized LEAKY_RELU"));
             }
@@ -1078,10 +1080,13 @@ impl<'x, 'm, const T: usize, const O: usize> Emitter<'x, 'm, T, O> {
             Kernel::BinaryI16 { .. } => {
                 return Err(self.unsupported(i, "an element-wise ADD, SUB or MUL"));
             }
+            #[cfg(all(feature = "elementwise", feature = "int16"))]
+            Kernel::LeakyI16 { .. } => {
+                return Err(self.unsupported(i, "an int16 activation (16x8 quantization)"));
+            }
             #[cfg(feature = "int16")]
             Kernel::FcI16 { .. }
             | Kernel::ClampI16 { .. }
-            | Kernel::LeakyI16 { .. }
             | Kernel::SigmoidI16 { .. }
             | Kernel::QuantizeI16 { .. }
             | Kernel::DequantizeI16 { .. } => {
@@ -1339,6 +1344,7 @@ impl<'x, 'm, const T: usize, const O: usize> Emitter<'x, 'm, T, O> {
                     },
                 }
             }
+            #[cfg(feature = "elementwise")]
             Kernel::LeakyI8 { .. } => {
                 return Err(self.unsupported(i, "a quantized LEAKY_RELU"));
             }
@@ -1350,10 +1356,13 @@ impl<'x, 'm, const T: usize, const O: usize> Emitter<'x, 'm, T, O> {
             Kernel::BinaryI16 { .. } => {
                 return Err(self.unsupported(i, "an element-wise ADD, SUB or MUL"));
             }
+            #[cfg(all(feature = "elementwise", feature = "int16"))]
+            Kernel::LeakyI16 { .. } => {
+                return Err(self.unsupported(i, "an int16 activation (16x8 quantization)"));
+            }
             #[cfg(feature = "int16")]
             Kernel::FcI16 { .. }
             | Kernel::ClampI16 { .. }
-            | Kernel::LeakyI16 { .. }
             | Kernel::SigmoidI16 { .. }
             | Kernel::QuantizeI16 { .. }
             | Kernel::DequantizeI16 { .. } => {

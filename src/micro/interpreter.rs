@@ -385,6 +385,7 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
             } => self.map_i16(i, input, output, |x, y| {
                 kernels::activation_i16(x, y, params)
             }),
+            #[cfg(feature = "elementwise")]
             Kernel::LeakyI8 {
                 input,
                 output,
@@ -392,7 +393,7 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
             } => self.map_i8(i, input, output, |x, y| {
                 kernels::leaky_relu_i8(x, y, params)
             }),
-            #[cfg(feature = "int16")]
+            #[cfg(all(feature = "elementwise", feature = "int16"))]
             Kernel::LeakyI16 {
                 input,
                 output,

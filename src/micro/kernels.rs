@@ -1299,6 +1299,7 @@ pub enum FloatUnary {
     /// TANH.
     Tanh,
     /// LEAKY_RELU, `x > 0 ? x : x · alpha`, with the bits of `alpha` (so the enum stays `Eq`).
+    #[cfg(feature = "elementwise")]
     LeakyRelu(u32),
 }
 
@@ -1309,6 +1310,7 @@ pub fn activation_f32(input: &[f32], output: &mut [f32], func: FloatUnary) {
             FloatUnary::Clamp(a) => a.apply(*x),
             FloatUnary::Logistic => logistic(*x),
             FloatUnary::Tanh => libm::tanhf(*x),
+            #[cfg(feature = "elementwise")]
             FloatUnary::LeakyRelu(alpha) => {
                 if *x > 0.0 {
                     *x
@@ -1323,6 +1325,7 @@ pub fn activation_f32(input: &[f32], output: &mut [f32], func: FloatUnary) {
 /// Parameters of an int8 or int16 LEAKY_RELU, as TFLite's `Prepare` computes them: the input's
 /// scale over the output's (`identity`) and the same times alpha (`alpha`), each a Q31
 /// multiplier and exponent (int16 zero points are 0).
+#[cfg(feature = "elementwise")]
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct LeakyReluParams {
     /// Input zero point.
@@ -1338,6 +1341,7 @@ pub struct LeakyReluParams {
 /// int8 LEAKY_RELU, TFLite's `QuantizeLeakyRelu`: `x − zp_in` rescaled by the identity
 /// multiplier where it is ≥ 0 and by alpha's where it is negative, plus `zp_out`, saturated to
 /// int8. The multipliers round twice, as LiteRT's do (`tests/activations_litert.rs`).
+#[cfg(feature = "elementwise")]
 pub fn leaky_relu_i8(input: &[i8], output: &mut [i8], p: &LeakyReluParams) {
     for (x, y) in input.iter().zip(output.iter_mut()) {
         *y = leaky_value(i32::from(*x), p).clamp(-128, 127) as i8;
@@ -1345,7 +1349,7 @@ pub fn leaky_relu_i8(input: &[i8], output: &mut [i8], p: &LeakyReluParams) {
 }
 
 /// int16 LEAKY_RELU: [`leaky_relu_i8`]'s arithmetic on int16 (zero points 0).
-#[cfg(feature = "int16")]
+#[cfg(all(feature = "elementwise", feature = "int16"))]
 pub fn leaky_relu_i16(input: &[i16], output: &mut [i16], p: &LeakyReluParams) {
     for (x, y) in input.iter().zip(output.iter_mut()) {
         *y = leaky_value(i32::from(*x), p).clamp(-32768, 32767) as i16;
@@ -1353,6 +1357,7 @@ pub fn leaky_relu_i16(input: &[i16], output: &mut [i16], p: &LeakyReluParams) {
 }
 
 /// One LEAKY_RELU value before the type's saturation.
+#[cfg(feature = "elementwise")]
 #[inline(always)]
 fn leaky_value(x: i32, p: &LeakyReluParams) -> i32 {
     let v = x - p.input_zero_point;

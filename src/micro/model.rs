@@ -6,6 +6,8 @@ use heapless::Vec;
 use super::double::{bias_scale_within, product_ratio, widen_f32};
 use super::fixed_point::{quantize_multiplier, round_half_away_f32};
 use super::flatbuf::{FbError, Table, Vector};
+#[cfg(feature = "elementwise")]
+use super::kernels::LeakyReluParams;
 #[cfg(all(feature = "elementwise", feature = "int16"))]
 use super::kernels::INT16_ADD_LEFT_SHIFT;
 #[cfg(feature = "int16")]
@@ -13,7 +15,7 @@ use super::kernels::{sigmoid_input_scaling, SigmoidFunction};
 #[cfg(feature = "elementwise")]
 use super::kernels::{BinaryOp, Broadcast, QuantBinaryParams, INT8_ADD_LEFT_SHIFT};
 use super::kernels::{
-    FloatActivation, FloatUnary, InputQuantization, Int8ClampParams, Int8FcParams, LeakyReluParams,
+    FloatActivation, FloatUnary, InputQuantization, Int8ClampParams, Int8FcParams,
 };
 use super::planner::{self, Request};
 use super::types::*;
@@ -165,13 +167,14 @@ pub(crate) enum Kernel {
         params: Int8ClampParams,
     },
     /// int8 LEAKY_RELU with its two multipliers.
+    #[cfg(feature = "elementwise")]
     LeakyI8 {
         input: u16,
         output: u16,
         params: LeakyReluParams,
     },
     /// int16 LEAKY_RELU (zero points 0).
-    #[cfg(feature = "int16")]
+    #[cfg(all(feature = "elementwise", feature = "int16"))]
     LeakyI16 {
         input: u16,
         output: u16,
@@ -524,8 +527,9 @@ impl OperatorInfo {
             Kernel::FcI8 { .. } => "FcI8 (per-channel)",
             Kernel::UnaryF32 { .. } => "UnaryF32",
             Kernel::ClampI8 { .. } => "ClampI8",
+            #[cfg(feature = "elementwise")]
             Kernel::LeakyI8 { .. } => "LeakyReluI8",
-            #[cfg(feature = "int16")]
+            #[cfg(all(feature = "elementwise", feature = "int16"))]
             Kernel::LeakyI16 { .. } => "LeakyReluI16",
             #[cfg(feature = "int16")]
             Kernel::ClampI16 { .. } => "ClampI16",
@@ -1603,6 +1607,13 @@ fn select_other(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelEr
         }
     };
     match code {
+        // Element-wise like ADD, SUB and MUL, and behind the same feature (1.2 KB of a
+        // board's flash).
+        #[cfg(not(feature = "elementwise"))]
+        op::LEAKY_RELU => Err(bad(
+            "LEAKY_RELU is not built in (tflite-rs feature `elementwise`)",
+        )),
+        #[cfg(feature = "elementwise")]
         op::LEAKY_RELU => {
             if ins.len() != 1 {
                 return Err(bad("must have exactly one input"));
@@ -2405,6 +2416,7 @@ fn fused_activation(code: i8) -> Option<FloatActivation> {
 const FUSED_ACTIVATION_REASON: &str = "fused activation is not NONE, RELU, RELU_N1_TO_1 or RELU6";
 
 /// A LEAKY_RELU's `alpha` (`LeakyReluOptions` field 0, 0 where absent), which must be finite.
+#[cfg(feature = "elementwise")]
 fn leaky_relu_alpha(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<f32, ModelError> {
     const LEAKY_RELU_OPTIONS_TAG: u8 = 75;
     let bad = |reason: &'static str| ModelError::BadOperator {
@@ -2427,11 +2439,13 @@ fn leaky_relu_alpha(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<f32, ModelE
     Ok(alpha)
 }
 
+#[cfg(feature = "elementwise")]
 const LEAKY_RATIO_REASON: &str =
     "the scale ratio s_in / s_out (or s_in · alpha / s_out) overflows float";
 
 /// TFLite's `Prepare` of a quantized LEAKY_RELU: `s_in · alpha / s_out` and `s_in / s_out`
 /// computed in float, widened, quantized; `None` where a ratio overflows float.
+#[cfg(feature = "elementwise")]
 fn leaky_relu_params(
     s_in: f32,
     s_out: f32,
