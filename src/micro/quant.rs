@@ -72,7 +72,9 @@ pub fn dequantize_i8(q: i8, scale: f32, zero_point: i32) -> f32 {
 /// ```
 /// use tflite_rs::micro::quant::quantize_i16;
 /// assert_eq!(quantize_i16(0.25, 0.1, 0), 3);
-/// assert_eq!(quantize_i16(1e6, 1.0 / 32768.0, 0), 32767);
+/// assert_eq!(quantize_i16(1.5, 1.0 / 32768.0, 0), 32767); // 49,152 clamps
+/// // A quotient beyond i32 converts to INT_MIN, as on LiteRT: the lowest value.
+/// assert_eq!(quantize_i16(1e6, 1.0 / 32768.0, 0), -32768);
 /// ```
 pub fn quantize_i16(x: f32, scale: f32, zero_point: i32) -> i16 {
     quantize_i32(x, scale)
