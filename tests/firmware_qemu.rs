@@ -595,6 +595,14 @@ fn qemu_firmware_with_elementwise_serves_the_official_mlp_c_files_like_the_host(
         "op 1 (MUL = 18): element-wise ADD, SUB and MUL are not built in (tflite-rs feature \
          `elementwise`)",
     );
+    // LEAKY_RELU comes with the same feature (the fuzz seed, a one-operator model: the loader
+    // refuses it before the firmware's shape check).
+    let leaky = root().join("fuzz/seeds/model/op_leaky_relu_int8.tflite");
+    refused_without_feature(
+        "test-qemu-no-elementwise",
+        leaky.to_str().unwrap(),
+        "op 0 (LEAKY_RELU = 98): LEAKY_RELU is not built in (tflite-rs feature `elementwise`)",
+    );
 }
 
 /// The official converter's int16x8 files (int16 activations, int8 weights, int64 biases;
@@ -667,7 +675,8 @@ fn qemu_firmware_with_int16_serves_the_official_int16x8_files_like_the_host() {
 }
 
 /// Builds the plain `qemu` firmware (in `firmware/target/<target_dir>`) for the official
-/// `model`, which needs a feature it lacks: the build must fail, saying `message`.
+/// `model` (or a model at an absolute path), which needs a feature it lacks: the build must
+/// fail, saying `message`.
 fn refused_without_feature(target_dir: &str, model: &str, message: &str) {
     let output = std::process::Command::new(std::env::var("CARGO").unwrap_or("cargo".into()))
         .current_dir(root().join("firmware"))
