@@ -155,6 +155,13 @@ fn i16_constant(shape: &[i32], scale: f32) -> Spec {
     s
 }
 
+/// `count` rows of [`int16_values`], as the LiteRT runner takes them.
+fn int16_rows(rng: &mut Rng, count: usize, n: usize) -> Vec<Vec<f64>> {
+    (0..count)
+        .map(|_| int16_values(rng, n).into_iter().map(|v| v as f64).collect())
+        .collect()
+}
+
 /// `n` int16 values: the extremes and small values first, then uniform ones.
 fn int16_values(rng: &mut Rng, n: usize) -> Vec<i64> {
     let edges = [-32768, -32767, -16384, -2, -1, 0, 1, 2, 16384, 32766, 32767];
@@ -214,14 +221,7 @@ fn int16_pairs_match_litert() {
             ));
         }
     }
-    let rows: Vec<Vec<f64>> = (0..8)
-        .map(|_| {
-            int16_values(&mut rng, N)
-                .into_iter()
-                .map(|v| v as f64)
-                .collect()
-        })
-        .collect();
+    let rows = int16_rows(&mut rng, 8, N);
     same_integers_as_litert(&cases, &rows, Some("int16"), 2);
 }
 
@@ -282,14 +282,7 @@ fn the_power_of_two_int16_path_matches_litert() {
             }
         }
     }
-    let rows: Vec<Vec<f64>> = (0..8)
-        .map(|_| {
-            int16_values(&mut rng, 4096)
-                .into_iter()
-                .map(|v| v as f64)
-                .collect()
-        })
-        .collect();
+    let rows = int16_rows(&mut rng, 8, 4096);
     same_integers_as_litert(&cases, &rows, Some("int16"), 2);
 
     let m = |code: i32, s_a: f32, s_b: f32, s_out: f32, x: &[i32], c: &[i32]| {
@@ -354,21 +347,10 @@ fn int16_without_options_takes_the_general_path_as_litert_does() {
             .unwrap()
             .kernel();
         assert!(!kernel.contains("power of two"), "{kernel}");
-        cases.push(bytes);
+        cases.push((format!("{} without options", name(code)), bytes));
     }
-    let rows: Vec<Vec<f64>> = (0..4)
-        .map(|_| {
-            int16_values(&mut rng, 4096)
-                .into_iter()
-                .map(|v| v as f64)
-                .collect()
-        })
-        .collect();
-    let jobs: Vec<_> = cases.iter().map(|b| (b.clone(), rows.clone())).collect();
-    for (bytes, want) in cases.iter().zip(litert_batch(&jobs)) {
-        let got = micro_outputs(bytes, &rows).unwrap();
-        assert_eq!(got, want.outputs);
-    }
+    let rows = int16_rows(&mut rng, 4, 4096);
+    same_integers_as_litert(&cases, &rows, Some("int16"), 2);
 }
 
 #[test]

@@ -278,6 +278,29 @@ impl fmt::Display for UnaryExpr {
     }
 }
 
+/// Why the compiled path refuses `kernel` (one of those both passes leave to their last arm):
+/// the words for `operator N (NAME): … is not supported by the compiled firmware`.
+fn refusal(kernel: &Kernel) -> &'static str {
+    match *kernel {
+        #[cfg(feature = "elementwise")]
+        Kernel::LeakyI8 { .. } => "a quantized LEAKY_RELU",
+        #[cfg(feature = "elementwise")]
+        Kernel::BinaryF32 { .. } | Kernel::BinaryI8 { .. } => "an element-wise ADD, SUB or MUL",
+        #[cfg(all(feature = "elementwise", feature = "int16"))]
+        Kernel::BinaryI16 { .. } => "an element-wise ADD, SUB or MUL",
+        #[cfg(feature = "int16")]
+        Kernel::FcI16 { .. }
+        | Kernel::ClampI16 { .. }
+        | Kernel::SigmoidI16 { .. }
+        | Kernel::QuantizeI16 { .. }
+        | Kernel::DequantizeI16 { .. } => "an int16 activation (16x8 quantization)",
+        #[cfg(all(feature = "elementwise", feature = "int16"))]
+        Kernel::LeakyI16 { .. } => "an int16 activation (16x8 quantization)",
+        #[allow(unreachable_patterns)]
+        _ => "a kernel the compiled path does not implement",
+    }
+}
+
 /// A stream layer's clamp: `None` for the full int8 range.
 struct ClampExpr(Int8FcParams);
 
@@ -1068,31 +1091,11 @@ impl<'x, 'm, const T: usize, const O: usize> Emitter<'x, 'm, T, O> {
                     return Err(self.unsupported(i, "a float16 activation"));
                 }
             }
-            #[cfg(feature = "elementwise")]
-            Kernel::LeakyI8 { .. } => {
-                return Err(self.unsupported(i, "a quantized LEAKY_RELU"));
-            }
-            #[cfg(feature = "elementwise")]
-            Kernel::BinaryF32 { .. } | Kernel::BinaryI8 { .. } => {
-                return Err(self.unsupported(i, "an element-wise ADD, SUB or MUL"));
-            }
-            #[cfg(all(feature = "elementwise", feature = "int16"))]
-            Kernel::BinaryI16 { .. } => {
-                return Err(self.unsupported(i, "an element-wise ADD, SUB or MUL"));
-            }
-            #[cfg(all(feature = "elementwise", feature = "int16"))]
-            Kernel::LeakyI16 { .. } => {
-                return Err(self.unsupported(i, "an int16 activation (16x8 quantization)"));
-            }
-            #[cfg(feature = "int16")]
-            Kernel::FcI16 { .. }
-            | Kernel::ClampI16 { .. }
-            | Kernel::SigmoidI16 { .. }
-            | Kernel::QuantizeI16 { .. }
-            | Kernel::DequantizeI16 { .. } => {
-                return Err(self.unsupported(i, "an int16 activation (16x8 quantization)"));
-            }
             Kernel::Folded => {}
+            // Every kernel the compiled path does not take (`refusal` names it); a build without
+            // `elementwise` and `int16` has none.
+            #[allow(unreachable_patterns)]
+            _ => return Err(self.unsupported(i, refusal(kernel))),
         }
         Ok(())
     }
@@ -1344,31 +1347,11 @@ impl<'x, 'm, const T: usize, const O: usize> Emitter<'x, 'm, T, O> {
                     },
                 }
             }
-            #[cfg(feature = "elementwise")]
-            Kernel::LeakyI8 { .. } => {
-                return Err(self.unsupported(i, "a quantized LEAKY_RELU"));
-            }
-            #[cfg(feature = "elementwise")]
-            Kernel::BinaryF32 { .. } | Kernel::BinaryI8 { .. } => {
-                return Err(self.unsupported(i, "an element-wise ADD, SUB or MUL"));
-            }
-            #[cfg(all(feature = "elementwise", feature = "int16"))]
-            Kernel::BinaryI16 { .. } => {
-                return Err(self.unsupported(i, "an element-wise ADD, SUB or MUL"));
-            }
-            #[cfg(all(feature = "elementwise", feature = "int16"))]
-            Kernel::LeakyI16 { .. } => {
-                return Err(self.unsupported(i, "an int16 activation (16x8 quantization)"));
-            }
-            #[cfg(feature = "int16")]
-            Kernel::FcI16 { .. }
-            | Kernel::ClampI16 { .. }
-            | Kernel::SigmoidI16 { .. }
-            | Kernel::QuantizeI16 { .. }
-            | Kernel::DequantizeI16 { .. } => {
-                return Err(self.unsupported(i, "an int16 activation (16x8 quantization)"));
-            }
             Kernel::Folded => return Ok(()),
+            // Every kernel the compiled path does not take (`refusal` names it); a build without
+            // `elementwise` and `int16` has none.
+            #[allow(unreachable_patterns)]
+            _ => return Err(self.unsupported(i, refusal(kernel))),
         }
         self.summary.kernel_calls += 1;
         Ok(())

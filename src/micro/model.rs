@@ -1909,6 +1909,9 @@ fn select_binary(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelE
         ));
     }
     let (which, activation, pot_scale_int16) = binary_options(p, i, op)?;
+    // Only an int16 ADD or SUB reads it.
+    #[cfg(not(feature = "int16"))]
+    let _ = pot_scale_int16;
     let (a16, b16, out16) = (a as u16, b as u16, out as u16);
     match (p.tensors[a].ty, p.tensors[b].ty, p.tensors[out].ty) {
         (ElementType::F32, ElementType::F32, ElementType::F32) => Ok(Kernel::BinaryF32 {
@@ -1920,16 +1923,13 @@ fn select_binary(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelE
         }),
         // The multipliers come after, from `select_kernels` ([`quant_binary_params`]), so
         // that their frames are not under this one.
-        (ElementType::I8, ElementType::I8, ElementType::I8) => {
-            let _ = pot_scale_int16;
-            Ok(Kernel::BinaryI8 {
-                a: a16,
-                b: b16,
-                output: out16,
-                params: QuantBinaryParams::unset(which),
-                activation,
-            })
-        }
+        (ElementType::I8, ElementType::I8, ElementType::I8) => Ok(Kernel::BinaryI8 {
+            a: a16,
+            b: b16,
+            output: out16,
+            params: QuantBinaryParams::unset(which),
+            activation,
+        }),
         #[cfg(feature = "int16")]
         (ElementType::I16, ElementType::I16, ElementType::I16) => Ok(Kernel::BinaryI16 {
             a: a16,

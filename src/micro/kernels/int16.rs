@@ -272,22 +272,11 @@ pub fn fully_connected_i16(
     if in_dim == 0 || out_dim == 0 || weights.len() < in_dim * out_dim {
         return;
     }
-    // Row c's output from its dot product: bias, requantization, clamp (inlined into the
-    // passes, so no call per output).
-    #[inline(always)]
-    fn output_of(
-        c: usize,
-        dot: i64,
-        bias: &[u8],
-        requantize: Requantize<'_>,
-        (act_min, act_max): (i32, i32),
-    ) -> i16 {
+    // Row c's output from its dot product: bias, requantization, clamp.
+    let finish = |c: usize, dot: i64, out: &mut i16| {
         let acc = dot.wrapping_add(bias_i64(bias, c));
         let (m, s) = row_requantization(requantize, c).unwrap_or((0, 0));
-        multiply_by_quantized_multiplier_i64(acc, m, s).clamp(act_min, act_max) as i16
-    }
-    let finish = |c: usize, dot: i64, out: &mut i16| {
-        *out = output_of(c, dot, bias, requantize, (act_min, act_max));
+        *out = multiply_by_quantized_multiplier_i64(acc, m, s).clamp(act_min, act_max) as i16;
     };
     for (x, y) in input
         .chunks_exact(in_dim)
