@@ -135,6 +135,22 @@ fn tract_infer(model: &Tract, input_dt: DatumType, x: &[f32; 6]) -> TractResult<
     }
 }
 
+/// Gives our batch the machine state of a process that runs only tflite-rs. tract-linalg's
+/// hand-written AVX/AVX-512 kernels return without `vzeroupper` (none of its x86-64 assembly has
+/// one), and while the upper vector halves stay dirty every legacy-SSE instruction on this core
+/// is slower: our float kernel (SSE2, the baseline x86-64 target) took 5.4 µs per inference
+/// after a tract batch instead of 1.3 µs. Clearing the state after every tract call instead
+/// would cost tract about 1.3 µs per call (its next AVX-512 instruction waits again), so it is
+/// cleared once before each of our batches: each engine then runs in its own steady state.
+fn clear_upper_vector_state() {
+    #[cfg(target_arch = "x86_64")]
+    if std::is_x86_feature_detected!("avx") {
+        // SAFETY: `vzeroupper` needs AVX, checked on this CPU just above; it only zeroes the
+        // upper halves of the vector registers, which hold nothing live between two calls.
+        unsafe { std::arch::x86_64::_mm256_zeroupper() };
+    }
+}
+
 fn median(v: &mut [f64]) -> f64 {
     v.sort_by(f64::total_cmp);
     v[v.len() / 2]
@@ -298,6 +314,7 @@ fn run(s: &Settings) -> Result<bool, String> {
             .map(|x| real_input(kind, x))
             .collect();
         let time_ours = |interpreter: &mut Interpreter<'_, '_>| -> Result<f64, String> {
+            clear_upper_vector_state();
             let start = Instant::now();
             for i in 0..s.reps {
                 black_box(ours_infer(
