@@ -308,6 +308,22 @@ fn wrong_version_identifier_and_types_are_named() {
         "{e:?}"
     );
     assert_eq!(e.to_string(), "op 0 (SOFTMAX = 25): operator not supported");
+    // Any operator of the schema is named, also those far from what the interpreter runs
+    // (the official converter writes GELU for Keras' gelu, PRELU for PReLU); codes past the
+    // schema's last are not.
+    for (code, text) in [
+        (150, "op 0 (GELU = 150): operator not supported"),
+        (54, "op 0 (PRELU = 54): operator not supported"),
+        (209, "op 0 (STABLEHLO_CASE = 209): operator not supported"),
+        (4000, "op 0 (UNKNOWN = 4000): operator not supported"),
+    ] {
+        let r = edited(|m| {
+            let codes = m.operator_codes.as_mut().unwrap();
+            codes[0].builtin_code = code;
+            codes[0].deprecated_builtin_code = code.min(127) as i8;
+        });
+        assert_eq!(r.unwrap_err().to_string(), text);
+    }
 }
 
 #[test]

@@ -228,36 +228,13 @@ fn element_bits(t: TensorType) -> Option<usize> {
     })
 }
 
-/// The name of a builtin operator code (the schema's spelling), or `BUILTIN_<code>` for
-/// one this subset does not name.
+/// The name of a builtin operator code (the schema's spelling), or `BUILTIN_<code>` for a code
+/// beyond the schema's (209 in TF 2.21).
 pub fn op_name(code: i32) -> String {
-    use schema::BuiltinOperator as B;
-    let name = match B::try_from(code) {
-        Ok(B::Add) => "ADD",
-        Ok(B::AveragePool2d) => "AVERAGE_POOL_2D",
-        Ok(B::Concatenation) => "CONCATENATION",
-        Ok(B::Conv2d) => "CONV_2D",
-        Ok(B::DepthwiseConv2d) => "DEPTHWISE_CONV_2D",
-        Ok(B::Dequantize) => "DEQUANTIZE",
-        Ok(B::FullyConnected) => "FULLY_CONNECTED",
-        Ok(B::Logistic) => "LOGISTIC",
-        Ok(B::MaxPool2d) => "MAX_POOL_2D",
-        Ok(B::Mul) => "MUL",
-        Ok(B::Relu) => "RELU",
-        Ok(B::ReluN1To1) => "RELU_N1_TO_1",
-        Ok(B::Relu6) => "RELU6",
-        Ok(B::Reshape) => "RESHAPE",
-        Ok(B::Softmax) => "SOFTMAX",
-        Ok(B::Tanh) => "TANH",
-        Ok(B::Custom) => "CUSTOM",
-        Ok(B::Sub) => "SUB",
-        Ok(B::LeakyRelu) => "LEAKY_RELU",
-        Ok(B::Quantize) => "QUANTIZE",
-        Ok(B::BatchMatmul) => "BATCH_MATMUL",
-        Ok(B::PlaceholderForGreaterOpCodes) => "PLACEHOLDER_FOR_GREATER_OP_CODES",
-        Err(_) => return format!("BUILTIN_{code}"),
-    };
-    name.to_string()
+    match crate::micro::builtin_name(code) {
+        "UNKNOWN" => format!("BUILTIN_{code}"),
+        name => name.to_string(),
+    }
 }
 
 /// The `fused_activation` option of operator path `p` (ADD, SUB, MUL).

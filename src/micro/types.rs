@@ -85,8 +85,60 @@ impl fmt::Display for ElementType {
     }
 }
 
-/// The schema name of a builtin operator code, for messages and `inspect`.
+/// Every builtin operator of the TFLite schema (codes 0–209, TF 2.21), in code order, separated
+/// by single spaces: messages name an operator the interpreter refuses (`GELU = 150`) instead of
+/// calling it unknown. Behind the `op-names` feature (the host's `std` turns it on, and so does
+/// the firmware's build script): the 2.4 KB of text stay out of a board's image, whose messages
+/// name the operators it runs.
+#[cfg(feature = "op-names")]
+const ALL_BUILTIN_NAMES: &str =
+    "ADD AVERAGE_POOL_2D CONCATENATION CONV_2D DEPTHWISE_CONV_2D DEPTH_TO_SPACE \
+    DEQUANTIZE EMBEDDING_LOOKUP FLOOR FULLY_CONNECTED HASHTABLE_LOOKUP L2_NORMALIZATION \
+    L2_POOL_2D LOCAL_RESPONSE_NORMALIZATION LOGISTIC LSH_PROJECTION LSTM MAX_POOL_2D \
+    MUL RELU RELU_N1_TO_1 RELU6 RESHAPE RESIZE_BILINEAR RNN SOFTMAX SPACE_TO_DEPTH SVDF \
+    TANH CONCAT_EMBEDDINGS SKIP_GRAM CALL CUSTOM EMBEDDING_LOOKUP_SPARSE PAD \
+    UNIDIRECTIONAL_SEQUENCE_RNN GATHER BATCH_TO_SPACE_ND SPACE_TO_BATCH_ND TRANSPOSE \
+    MEAN SUB DIV SQUEEZE UNIDIRECTIONAL_SEQUENCE_LSTM STRIDED_SLICE \
+    BIDIRECTIONAL_SEQUENCE_RNN EXP TOPK_V2 SPLIT LOG_SOFTMAX DELEGATE \
+    BIDIRECTIONAL_SEQUENCE_LSTM CAST PRELU MAXIMUM ARG_MAX MINIMUM LESS NEG PADV2 \
+    GREATER GREATER_EQUAL LESS_EQUAL SELECT SLICE SIN TRANSPOSE_CONV SPARSE_TO_DENSE \
+    TILE EXPAND_DIMS EQUAL NOT_EQUAL LOG SUM SQRT RSQRT SHAPE POW ARG_MIN FAKE_QUANT \
+    REDUCE_PROD REDUCE_MAX PACK LOGICAL_OR ONE_HOT LOGICAL_AND LOGICAL_NOT UNPACK \
+    REDUCE_MIN FLOOR_DIV REDUCE_ANY SQUARE ZEROS_LIKE FILL FLOOR_MOD RANGE \
+    RESIZE_NEAREST_NEIGHBOR LEAKY_RELU SQUARED_DIFFERENCE MIRROR_PAD ABS SPLIT_V UNIQUE \
+    CEIL REVERSE_V2 ADD_N GATHER_ND COS WHERE RANK ELU REVERSE_SEQUENCE MATRIX_DIAG \
+    QUANTIZE MATRIX_SET_DIAG ROUND HARD_SWISH IF WHILE NON_MAX_SUPPRESSION_V4 \
+    NON_MAX_SUPPRESSION_V5 SCATTER_ND SELECT_V2 DENSIFY SEGMENT_SUM BATCH_MATMUL \
+    PLACEHOLDER_FOR_GREATER_OP_CODES CUMSUM CALL_ONCE BROADCAST_TO RFFT2D CONV_3D IMAG \
+    REAL COMPLEX_ABS HASHTABLE HASHTABLE_FIND HASHTABLE_IMPORT HASHTABLE_SIZE \
+    REDUCE_ALL CONV_3D_TRANSPOSE VAR_HANDLE READ_VARIABLE ASSIGN_VARIABLE \
+    BROADCAST_ARGS RANDOM_STANDARD_NORMAL BUCKETIZE RANDOM_UNIFORM MULTINOMIAL GELU \
+    DYNAMIC_UPDATE_SLICE RELU_0_TO_1 UNSORTED_SEGMENT_PROD UNSORTED_SEGMENT_MAX \
+    UNSORTED_SEGMENT_SUM ATAN2 UNSORTED_SEGMENT_MIN SIGN BITCAST BITWISE_XOR \
+    RIGHT_SHIFT STABLEHLO_LOGISTIC STABLEHLO_ADD STABLEHLO_DIVIDE STABLEHLO_MULTIPLY \
+    STABLEHLO_MAXIMUM STABLEHLO_RESHAPE STABLEHLO_CLAMP STABLEHLO_CONCATENATE \
+    STABLEHLO_BROADCAST_IN_DIM STABLEHLO_CONVOLUTION STABLEHLO_SLICE \
+    STABLEHLO_CUSTOM_CALL STABLEHLO_REDUCE STABLEHLO_ABS STABLEHLO_AND STABLEHLO_COSINE \
+    STABLEHLO_EXPONENTIAL STABLEHLO_FLOOR STABLEHLO_LOG STABLEHLO_MINIMUM \
+    STABLEHLO_NEGATE STABLEHLO_OR STABLEHLO_POWER STABLEHLO_REMAINDER STABLEHLO_RSQRT \
+    STABLEHLO_SELECT STABLEHLO_SUBTRACT STABLEHLO_TANH STABLEHLO_SCATTER \
+    STABLEHLO_COMPARE STABLEHLO_CONVERT STABLEHLO_DYNAMIC_SLICE \
+    STABLEHLO_DYNAMIC_UPDATE_SLICE STABLEHLO_PAD STABLEHLO_IOTA STABLEHLO_DOT_GENERAL \
+    STABLEHLO_REDUCE_WINDOW STABLEHLO_SORT STABLEHLO_WHILE STABLEHLO_GATHER \
+    STABLEHLO_TRANSPOSE DILATE STABLEHLO_RNG_BIT_GENERATOR REDUCE_WINDOW \
+    STABLEHLO_COMPOSITE STABLEHLO_SHIFT_LEFT STABLEHLO_CBRT STABLEHLO_CASE";
+
+/// The schema name of a builtin operator code, for messages and `inspect`; `UNKNOWN` for a
+/// code this build does not name (all of them with the `op-names` feature, else the operators
+/// the interpreter runs and the common ones it refuses).
 pub fn builtin_name(code: i32) -> &'static str {
+    #[cfg(feature = "op-names")]
+    if let Some(name) = usize::try_from(code)
+        .ok()
+        .and_then(|i| ALL_BUILTIN_NAMES.split(' ').nth(i))
+    {
+        return name;
+    }
     match code {
         0 => "ADD",
         1 => "AVERAGE_POOL_2D",
@@ -541,5 +593,31 @@ mod tests {
         }
         assert_eq!(tensor_type_name(TensorType::ENUM_VALUES.len() as i32), None);
         assert_eq!(tensor_type_name(-1), None);
+    }
+
+    /// Every builtin operator has its schema name: the codes our schema subset declares agree
+    /// with the full table, the table has 210 names (TF 2.21's last code is 209), and codes
+    /// outside it are `UNKNOWN`.
+    #[test]
+    fn builtin_names_cover_the_schema() {
+        use super::{builtin_name, ALL_BUILTIN_NAMES};
+        use crate::schema::BuiltinOperator;
+        let plain = |s: &str| s.replace('_', "").to_uppercase();
+        for b in BuiltinOperator::ENUM_VALUES {
+            assert_eq!(
+                plain(builtin_name(b as i32)),
+                plain(&format!("{b:?}")),
+                "code {}",
+                b as i32
+            );
+        }
+        assert_eq!(ALL_BUILTIN_NAMES.split(' ').count(), 210);
+        assert!(ALL_BUILTIN_NAMES.split(' ').all(|n| !n.is_empty()));
+        assert_eq!(builtin_name(54), "PRELU");
+        assert_eq!(builtin_name(77), "SHAPE");
+        assert_eq!(builtin_name(150), "GELU");
+        assert_eq!(builtin_name(209), "STABLEHLO_CASE");
+        assert_eq!(builtin_name(210), "UNKNOWN");
+        assert_eq!(builtin_name(-1), "UNKNOWN");
     }
 }
