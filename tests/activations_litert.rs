@@ -203,6 +203,141 @@ fn int8_tanh_and_logistic_match_litert_at_every_input() {
     check(cases);
 }
 
+/// Float LOGISTIC and TANH against LiteRT at 65,536 inputs each (a wide sweep, the points
+/// around LOGISTIC's cutoffs at −9 and 16.619047, tiny and huge values): TFLite's reference
+/// kernels call the C library's `expf`/`tanhf`, ours `micro::math`'s correctly rounded `exp`
+/// and fdlibm-formula `tanh` (`tests/math.rs`). They agree bit for bit except where glibc's
+/// `expf` is not correctly rounded (LOGISTIC: 20 of the 65,536, by one or two units in the last
+/// place, each where `1 / (1 + expf(−x))` with glibc's `expf` gives LiteRT's value) or the
+/// `expm1f` under our `tanh` differs from glibc's; the `libm` crate's functions, which the
+/// interpreter used before, differ on thousands (LOGISTIC 2,208).
+#[test]
+fn float_logistic_and_tanh_match_litert() {
+    let mut rng = Rng::new(0xf10a_7014);
+    let mut row: Vec<f64> = vec![
+        0.0, -0.0, 1e-30, -1e-30, 1e-8, -1e-8, 80.0, -80.0, 200.0, -200.0,
+    ];
+    for centre in [-9.0f32, 16.619_047, 22.0, -22.0, 1.0, -1.0] {
+        let mut v = centre;
+        for _ in 0..8 {
+            v = v.next_down();
+        }
+        for _ in 0..16 {
+            row.push(f64::from(v));
+            v = v.next_up();
+        }
+    }
+    while row.len() < 65_536 {
+        let scale = [0.1, 1.0, 4.0, 20.0][row.len() % 4];
+        row.push(rng.uniform(-scale, scale) as f32 as f64);
+    }
+    let float = |len| Spec {
+        shape: vec![1, len],
+        ty: TensorType::Float32,
+        quant: None,
+        data: None,
+    };
+    let n = row.len() as i32;
+    let jobs: Vec<_> = [LOGISTIC, TANH]
+        .iter()
+        .map(|&code| {
+            let bytes = op_model(code, 1, None, vec![float(n), float(n)], &[0], "t");
+            (bytes, vec![row.clone()])
+        })
+        .collect();
+    let old_logistic = |x: f32| -> f32 {
+        if x > 16.619_047 {
+            1.0
+        } else if x < -9.0 {
+            libm::expf(x)
+        } else {
+            1.0 / (1.0 + libm::expf(-x))
+        }
+    };
+    for ((code, (bytes, _)), run) in [LOGISTIC, TANH].iter().zip(&jobs).zip(litert_batch(&jobs)) {
+        let m = Model::from_bytes(bytes).unwrap();
+        assert_eq!(m.operator(0).unwrap().kernel(), "UnaryF32");
+        let ours = micro_outputs(bytes, std::slice::from_ref(&row)).unwrap();
+        let (mut differ, mut old_differ, mut worst) = (0usize, 0usize, 0u32);
+        for ((&x, &a), &b) in row.iter().zip(&ours[0]).zip(&run.outputs[0]) {
+            let (a, b) = ((a as f32).to_bits(), (b as f32).to_bits());
+            if a != b {
+                differ += 1;
+                worst = worst.max(a.abs_diff(b));
+            }
+            let x = x as f32;
+            let old = if *code == TANH {
+                libm::tanhf(x)
+            } else {
+                old_logistic(x)
+            };
+            old_differ += usize::from(old.to_bits() != b);
+        }
+        eprintln!(
+            "{}: {differ} of {} outputs differ from LiteRT (at most {worst} units), the libm \
+             crate's functions {old_differ}",
+            name(*code),
+            row.len()
+        );
+        assert!(
+            differ * 1_000 <= row.len() && worst <= 3,
+            "{}: {differ}, {worst}",
+            name(*code)
+        );
+        assert!(
+            old_differ > 20 * differ.max(1),
+            "{}: {old_differ}",
+            name(*code)
+        );
+    }
+}
+
+const QUANTIZE: i32 = 114;
+
+/// QUANTIZE between 8-bit types (TFLite's `Requantize`: what the official converter writes
+/// for uint8 model inputs and outputs, and to align scales before a CONCATENATION), int8 and
+/// uint8 either way, at every input value: the scale pairs of the clamp cases (ratios below,
+/// at and above 1, exact thirds) with random zero points, plus the pure shift by 128 that
+/// LiteRT takes a shortcut for.
+#[test]
+fn requantize_matches_litert_at_every_input() {
+    let mut rng = Rng::new(0x4e9a_0114);
+    let mut cases = Vec::new();
+    for (ty_in, ty_out, kernel) in [
+        (TensorType::Int8, TensorType::Int8, "RequantizeI8ToI8"),
+        (TensorType::Uint8, TensorType::Int8, "RequantizeU8ToI8"),
+        (TensorType::Int8, TensorType::Uint8, "RequantizeI8ToU8"),
+        (TensorType::Uint8, TensorType::Uint8, "RequantizeU8ToU8"),
+    ] {
+        let offset = |ty| if ty == TensorType::Uint8 { 128 } else { 0 };
+        let zp = |rng: &mut Rng, ty| (rng.next_u64() % 256) as i64 - 128 + offset(ty);
+        let row: Vec<f64> = (0..256)
+            .map(|v| f64::from(v - 128 + offset(ty_in) as i32))
+            .collect();
+        let mut pairs = scale_pairs(&mut rng, 0.02);
+        pairs.push((0.05, 0.05));
+        for (k, (s_in, s_out)) in pairs.into_iter().enumerate() {
+            let (zi, zo) = if k == 0 {
+                // Same scale, zero points 128 apart where the types differ: a pure shift.
+                (offset(ty_in) - 3, offset(ty_out) - 3)
+            } else {
+                (zp(&mut rng, ty_in), zp(&mut rng, ty_out))
+            };
+            let bytes = op_model(
+                QUANTIZE,
+                2,
+                None,
+                vec![spec(ty_in, 256, s_in, zi), spec(ty_out, 256, s_out, zo)],
+                &[0],
+                "t",
+            );
+            let what = format!("{ty_in:?} {s_in:e} ({zi}) -> {ty_out:?} {s_out:e} ({zo})");
+            cases.push((what, bytes, row.clone(), kernel));
+        }
+    }
+    check(cases);
+}
+
 const LEAKY_RELU: i32 = 98;
 
 fn leaky(alpha: f32) -> Option<tflite_rs::schema::BuiltinOptions> {

@@ -1,6 +1,6 @@
 //! Every `.tflite` in fixtures/ with a stored LiteRT result (`<name>.expected.json`, made by
 //! the official runtime with the reference kernels) runs in the micro-interpreter unchanged:
-//! float32 outputs within 1e-5 relative, int8 and int16 outputs exactly.
+//! float32 outputs within 1e-5 relative, int8, uint8 and int16 outputs exactly.
 
 use std::path::{Path, PathBuf};
 
@@ -91,6 +91,12 @@ fn run_case(case: &Case) -> Result<usize, String> {
                     *d = *s as i16;
                 }
             }
+            "uint8" => {
+                let inp = interp.input_u8_mut(0).map_err(|e| e.to_string())?;
+                for (d, s) in inp.iter_mut().zip(x) {
+                    *d = *s as u8;
+                }
+            }
             other => return Err(format!("input dtype {other}")),
         }
         interp.invoke().map_err(|e| e.to_string())?;
@@ -114,6 +120,13 @@ fn run_case(case: &Case) -> Result<usize, String> {
             }
             "int16" => {
                 let got = interp.output_i16(0).map_err(|e| e.to_string())?;
+                let got: Vec<f64> = got.iter().map(|&v| v as f64).collect();
+                if &got != want {
+                    return Err(format!("row {row}: got {got:?}, LiteRT {want:?}"));
+                }
+            }
+            "uint8" => {
+                let got = interp.output_u8(0).map_err(|e| e.to_string())?;
                 let got: Vec<f64> = got.iter().map(|&v| v as f64).collect();
                 if &got != want {
                     return Err(format!("row {row}: got {got:?}, LiteRT {want:?}"));

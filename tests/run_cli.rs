@@ -153,6 +153,46 @@ fn int8_model_raw_and_real() {
     assert_eq!(got, want);
 }
 
+/// uint8 I/O (the official converter's `inference_input_type = tf.uint8`): `--raw` gives
+/// LiteRT's integers; on real numbers its outputs are those of the int8-I/O twin (the same
+/// network and calibration: the two files differ only in the I/O requantization).
+#[test]
+fn uint8_model_raw_and_real() {
+    let dir = tempfile::tempdir().unwrap();
+    let e = expected("kinematics_uint8_io");
+    let model = root().join("kinematics_uint8_io.tflite");
+    let input = dir.path().join("raw.csv");
+    std::fs::write(&input, csv("a,b,c,d,e,f", &rows(&e, "inputs"))).unwrap();
+    let (ok, stdout, stderr) = run(&[
+        model.to_str().unwrap(),
+        "--input",
+        input.to_str().unwrap(),
+        "--raw",
+    ]);
+    assert!(ok, "{stderr}");
+    assert_eq!(parse_output(&stdout), rows(&e, "outputs"));
+    let input = dir.path().join("real.csv");
+    std::fs::write(&input, csv("a,b,c,d,e,f", &rows(&e, "float_inputs"))).unwrap();
+    let real = |name: &str| {
+        let m = root().join(name);
+        let (ok, stdout, stderr) = run(&[m.to_str().unwrap(), "--input", input.to_str().unwrap()]);
+        assert!(ok, "{name}: {stderr}");
+        parse_output(&stdout)
+    };
+    let (u8_out, i8_out) = (
+        real("kinematics_uint8_io.tflite"),
+        real("kinematics_int8_io.tflite"),
+    );
+    assert_eq!(u8_out.len(), 32);
+    assert_eq!(u8_out, i8_out);
+    let as_f32 = |rows: &[Vec<f64>]| -> Vec<Vec<f32>> {
+        rows.iter()
+            .map(|r| r.iter().map(|&v| v as f32).collect())
+            .collect()
+    };
+    assert_eq!(as_f32(&u8_out), as_f32(&rows(&e, "dequantized_outputs")));
+}
+
 /// int16 I/O (a 16x8 file whose inputs and outputs stay int16): a one-operator int16 TANH.
 /// `--raw` gives LiteRT's integers; real numbers are quantized and dequantized with the
 /// tensors' scales, and land within the table kernel's few steps of tanh.

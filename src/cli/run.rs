@@ -60,15 +60,17 @@ fn io_tensors<'a>(model: &Model<'a>, outputs: bool) -> Vec<TensorInfo<'a>> {
 fn check_io_type(t: &TensorInfo<'_>, what: &str) -> Result<(), String> {
     match t.element_type() {
         ElementType::F32 => Ok(()),
-        ElementType::I8 | ElementType::I16 if t.quantization().is_some() => Ok(()),
-        ElementType::I8 | ElementType::I16 => Err(format!(
+        ElementType::I8 | ElementType::U8 | ElementType::I16 if t.quantization().is_some() => {
+            Ok(())
+        }
+        ElementType::I8 | ElementType::U8 | ElementType::I16 => Err(format!(
             "{what} tensor {} (\"{}\") is {} without a scale; use --raw",
             t.index(),
             t.name(),
             t.element_type()
         )),
         other => Err(format!(
-            "{what} tensor {} (\"{}\") is {other}; run supports FLOAT32, INT8 and INT16",
+            "{what} tensor {} (\"{}\") is {other}; run supports FLOAT32, INT8, UINT8 and INT16",
             t.index(),
             t.name()
         )),
@@ -199,6 +201,14 @@ fn fill_input(
                 *d = quant::quantize_i8(*v as f32, q.scale(), q.zero_point());
             }
         }
+        // uint8 (the official converter's `inference_input_type = tf.uint8`).
+        ElementType::U8 if !raw => {
+            let q = t.quantization().ok_or("UINT8 input without a scale")?;
+            let dst = interp.input_u8_mut(i).map_err(|e| e.to_string())?;
+            for (d, v) in dst.iter_mut().zip(row) {
+                *d = quant::quantize_u8(*v as f32, q.scale(), q.zero_point());
+            }
+        }
         // int16 (a 16x8 file with int16 I/O): QUANTIZE's arithmetic, as for int8.
         ElementType::I16 if !raw => {
             let q = t.quantization().ok_or("INT16 input without a scale")?;
@@ -262,6 +272,17 @@ fn write_output(
                         let _ = write!(out, "{v}");
                     }
                 }
+            }
+        }
+        ElementType::U8 if !raw => {
+            let q = t.quantization().ok_or("UINT8 output without a scale")?;
+            for &v in interp.output_u8(i).map_err(|e| e.to_string())? {
+                sep(out);
+                let _ = write!(
+                    out,
+                    "{}",
+                    quant::dequantize_u8(v, q.scale(), q.zero_point())
+                );
             }
         }
         ElementType::I16 if !raw => {

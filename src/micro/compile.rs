@@ -285,6 +285,8 @@ fn refusal(kernel: &Kernel) -> &'static str {
         #[cfg(feature = "elementwise")]
         Kernel::LeakyI8 { .. } => "a quantized LEAKY_RELU",
         #[cfg(feature = "elementwise")]
+        Kernel::Requantize { .. } => "a QUANTIZE between int8 and uint8 (a requantization)",
+        #[cfg(feature = "elementwise")]
         Kernel::BinaryF32 { .. } | Kernel::BinaryI8 { .. } => "an element-wise ADD, SUB or MUL",
         #[cfg(all(feature = "elementwise", feature = "int16"))]
         Kernel::BinaryI16 { .. } => "an element-wise ADD, SUB or MUL",

@@ -142,7 +142,7 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
                 );
                 let f = match func {
                     LutFunction::Logistic => kernels::logistic_plain,
-                    LutFunction::Tanh => libm::tanhf,
+                    LutFunction::Tanh => super::math::tanh_f32,
                 };
                 let at = table_at as usize;
                 let table = arena
@@ -289,6 +289,19 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
         Ok(bytemuck::cast_slice(&self.arena[r]))
     }
 
+    /// Input `i` as uint8 values (a file with uint8 inputs: its first operator requantizes
+    /// them; quantize with [`quant::quantize_u8`](super::quant::quantize_u8)).
+    pub fn input_u8_mut(&mut self, i: usize) -> Result<&mut [u8], InterpreterError> {
+        let r = self.io_tensor(i, false, ElementType::U8)?;
+        Ok(&mut self.arena[r])
+    }
+
+    /// Output `i` as uint8 values.
+    pub fn output_u8(&self, i: usize) -> Result<&[u8], InterpreterError> {
+        let r = self.io_tensor(i, true, ElementType::U8)?;
+        Ok(&self.arena[r])
+    }
+
     /// Input `i` as int16 values (a 16x8 file with int16 inputs; zero point 0).
     pub fn input_i16_mut(&mut self, i: usize) -> Result<&mut [i16], InterpreterError> {
         let r = self.io_tensor(i, false, ElementType::I16)?;
@@ -413,6 +426,18 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
                 scale,
                 zero_point,
             } => self.quantize(i, input, output, scale, zero_point),
+            #[cfg(feature = "elementwise")]
+            Kernel::Requantize {
+                input,
+                output,
+                ref params,
+            } => {
+                let [x, y] = self
+                    .pair(input, output)
+                    .ok_or(InterpreterError::Internal { op: i })?;
+                kernels::requantize_8bit(x, y, params);
+                Ok(())
+            }
             Kernel::DequantizeI8 {
                 input,
                 output,

@@ -8,6 +8,7 @@ use super::fixed_point::{
     multiply_by_quantized_multiplier, multiply_by_quantized_multiplier_double_rounding,
     round_half_away_f32, round_half_away_to_i32, single_word_range,
 };
+use super::math::{exp_f32, tanh_f32};
 
 #[allow(unsafe_code)]
 #[macro_use]
@@ -1309,7 +1310,7 @@ pub fn activation_f32(input: &[f32], output: &mut [f32], func: FloatUnary) {
         *y = match func {
             FloatUnary::Clamp(a) => a.apply(*x),
             FloatUnary::Logistic => logistic(*x),
-            FloatUnary::Tanh => libm::tanhf(*x),
+            FloatUnary::Tanh => tanh_f32(*x),
             #[cfg(feature = "elementwise")]
             FloatUnary::LeakyRelu(alpha) => {
                 if *x > 0.0 {
@@ -1319,6 +1320,54 @@ pub fn activation_f32(input: &[f32], output: &mut [f32], func: FloatUnary) {
                 }
             }
         };
+    }
+}
+
+/// Parameters of a QUANTIZE between 8-bit types (TFLite's `Requantize`: int8 or uint8 in,
+/// int8 or uint8 out): zero points, and the input's scale over the output's as a Q31
+/// multiplier and exponent, computed in double as TFLite's `Prepare` does.
+#[cfg(feature = "elementwise")]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct RequantizeParams {
+    /// Input zero point.
+    pub input_zero_point: i32,
+    /// Output zero point.
+    pub output_zero_point: i32,
+    /// Q31 multiplier of `s_in / s_out`.
+    pub multiplier: i32,
+    /// Its exponent.
+    pub shift: i32,
+    /// The input is int8 (else uint8).
+    pub input_signed: bool,
+    /// The output is int8 (else uint8).
+    pub output_signed: bool,
+}
+
+/// QUANTIZE int8/uint8 → int8/uint8 on raw bytes: `clamp(zp_out + MBQM(x − zp_in, M, shift))`
+/// to the output type, `MBQM` in its double-rounding form (SRDHM then RDBPOT) as LiteRT
+/// computes its `Requantize`: measured, `tests/activations_litert.rs` (for a ratio of 1/3 the
+/// single rounding of its FULLY_CONNECTED differs on a third of the inputs, 1 · ⅓ giving 0
+/// there and 1 here). Its shortcut for a pure shift by 128 between int8 and uint8 gives the
+/// same bytes.
+#[cfg(feature = "elementwise")]
+pub fn requantize_8bit(input: &[u8], output: &mut [u8], p: &RequantizeParams) {
+    let (lo, hi) = if p.output_signed {
+        (-128, 127)
+    } else {
+        (0, 255)
+    };
+    for (x, y) in input.iter().zip(output.iter_mut()) {
+        let v = if p.input_signed {
+            i32::from(*x as i8)
+        } else {
+            i32::from(*x)
+        };
+        let r = p.output_zero_point.saturating_add(requantize_twice(
+            v - p.input_zero_point,
+            p.multiplier,
+            p.shift,
+        ));
+        *y = r.clamp(lo, hi) as u8;
     }
 }
 
@@ -1366,16 +1415,17 @@ fn leaky_value(x: i32, p: &LeakyReluParams) -> i32 {
         .saturating_add(requantize_twice(v, m, s))
 }
 
-/// TFLite's float logistic: saturates beyond the points where f32 can no longer tell.
+/// TFLite's float logistic: saturates beyond the points where f32 can no longer tell; `exp`
+/// correctly rounded ([`exp_f32`], what glibc's and newlib's `expf` give all but very rarely).
 fn logistic(x: f32) -> f32 {
     const CUTOFF_UPPER: f32 = 16.619_047;
     const CUTOFF_LOWER: f32 = -9.0;
     if x > CUTOFF_UPPER {
         1.0
     } else if x < CUTOFF_LOWER {
-        libm::expf(x)
+        exp_f32(x)
     } else {
-        1.0 / (1.0 + libm::expf(-x))
+        1.0 / (1.0 + exp_f32(-x))
     }
 }
 
@@ -1475,7 +1525,7 @@ pub fn lookup_i8(input: &[i8], output: &mut [i8], table: &[u8]) {
 
 /// The logistic function as the int8 table uses it (no saturation shortcuts).
 pub fn logistic_plain(x: f32) -> f32 {
-    1.0 / (1.0 + libm::expf(-x))
+    1.0 / (1.0 + exp_f32(-x))
 }
 
 /// QUANTIZE float → int8: `clamp(round(x / scale) + zp, -128, 127)`, division in f32.
@@ -2154,7 +2204,7 @@ mod tests {
         // s_in = 0.5, zp_in = 0: q = 2 → x = 1; tanh(1) = 0.7616 / (1/128) = 97.48 → 97.
         // q = -128 → tanh(-64) = -1 → -128; q = 0 → 0 (+ zp_out 0).
         let mut table = [0u8; 256];
-        build_int8_table(&mut table, libm::tanhf, 0.5, 0, 1.0 / 128.0, 0);
+        build_int8_table(&mut table, tanh_f32, 0.5, 0, 1.0 / 128.0, 0);
         let mut y = [0i8; 3];
         lookup_i8(&[2, -128, 0], &mut y, &table);
         assert_eq!(y, [97, -128, 0]);

@@ -20,6 +20,7 @@ pub mod compile;
 pub mod double;
 pub mod fixed_point;
 pub mod kernels;
+pub mod math;
 pub mod quant;
 
 pub use interpreter::Interpreter;

@@ -6,8 +6,6 @@ use heapless::Vec;
 use super::double::{bias_scale_within, product_ratio, widen_f32};
 use super::fixed_point::{quantize_multiplier, round_half_away_f32};
 use super::flatbuf::{FbError, Table, Vector};
-#[cfg(feature = "elementwise")]
-use super::kernels::LeakyReluParams;
 #[cfg(all(feature = "elementwise", feature = "int16"))]
 use super::kernels::INT16_ADD_LEFT_SHIFT;
 #[cfg(feature = "int16")]
@@ -17,6 +15,8 @@ use super::kernels::{BinaryOp, Broadcast, QuantBinaryParams, INT8_ADD_LEFT_SHIFT
 use super::kernels::{
     FloatActivation, FloatUnary, InputQuantization, Int8ClampParams, Int8FcParams,
 };
+#[cfg(feature = "elementwise")]
+use super::kernels::{LeakyReluParams, RequantizeParams};
 use super::planner::{self, Request};
 use super::types::*;
 
@@ -192,6 +192,14 @@ pub(crate) enum Kernel {
         output: u16,
         scale: f32,
         zero_point: i32,
+    },
+    /// QUANTIZE from int8 or uint8 to int8 or uint8 (TFLite's `Requantize`): what the official
+    /// converter writes for uint8 model inputs and outputs and to align scales.
+    #[cfg(feature = "elementwise")]
+    Requantize {
+        input: u16,
+        output: u16,
+        params: RequantizeParams,
     },
     DequantizeI8 {
         input: u16,
@@ -535,6 +543,15 @@ impl OperatorInfo {
             Kernel::ClampI16 { .. } => "ClampI16",
             Kernel::LutI8 { .. } => "LutI8 (256-entry table)",
             Kernel::Quantize { .. } => "QuantizeF32ToI8",
+            #[cfg(feature = "elementwise")]
+            Kernel::Requantize { params, .. } => {
+                match (params.input_signed, params.output_signed) {
+                    (true, true) => "RequantizeI8ToI8",
+                    (true, false) => "RequantizeI8ToU8",
+                    (false, true) => "RequantizeU8ToI8",
+                    (false, false) => "RequantizeU8ToU8",
+                }
+            }
             Kernel::DequantizeI8 { .. } => "DequantizeI8ToF32",
             Kernel::DequantizeI8Channels { .. } => "DequantizeI8ToF32 (per-channel)",
             Kernel::DequantizeF16 { .. } => "DequantizeF16ToF32",
@@ -1798,6 +1815,28 @@ fn select_other(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelEr
                 }
                 #[cfg(not(feature = "int16"))]
                 (ElementType::F32, ElementType::I16) => Err(bad(INT16_NOT_BUILT)),
+                #[cfg(feature = "elementwise")]
+                (ElementType::I8 | ElementType::U8, ElementType::I8 | ElementType::U8) => {
+                    let input_signed = p.tensors[x].ty == ElementType::I8;
+                    let output_signed = p.tensors[out].ty == ElementType::I8;
+                    let (s_in, input_zero_point) = per_tensor_8bit(p, i, code, x, input_signed)?;
+                    let (s_out, output_zero_point) =
+                        per_tensor_8bit(p, i, code, out, output_signed)?;
+                    // TFLite's Prepare: (double)s_in / (double)s_out, then QuantizeMultiplier.
+                    let (multiplier, shift) = quantize_multiplier(product_ratio(s_in, 1.0, s_out));
+                    Ok(Kernel::Requantize {
+                        input: x as u16,
+                        output: out as u16,
+                        params: RequantizeParams {
+                            input_zero_point,
+                            output_zero_point,
+                            multiplier,
+                            shift,
+                            input_signed,
+                            output_signed,
+                        },
+                    })
+                }
                 _ => Err(types_err()),
             }
         }
@@ -2211,6 +2250,40 @@ fn per_tensor_int8(
         });
     }
     let _ = op;
+    Ok((q.scale, q.zero_point))
+}
+
+/// An 8-bit activation's one scale and zero point: int8 as [`per_tensor_int8`], uint8 with
+/// its zero point in 0..=255.
+#[cfg(feature = "elementwise")]
+fn per_tensor_8bit(
+    p: &Parsed<'_>,
+    op: usize,
+    code: i32,
+    t: usize,
+    signed: bool,
+) -> Result<(f32, i32), ModelError> {
+    if signed {
+        return per_tensor_int8(p, op, code, t);
+    }
+    let q = &p.tensors[t].quant;
+    if q.channels != 1 {
+        return Err(ModelError::BadQuantization {
+            tensor: t,
+            reason: if q.channels == 0 {
+                "is missing: a uint8 activation needs a scale"
+            } else {
+                "is per-channel where one scale is needed"
+            },
+        });
+    }
+    check_scale(t, q.scale)?;
+    if !(0..=255).contains(&q.zero_point) {
+        return Err(ModelError::BadQuantization {
+            tensor: t,
+            reason: "zero point is outside the uint8 range",
+        });
+    }
     Ok((q.scale, q.zero_point))
 }
 

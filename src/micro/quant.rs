@@ -45,6 +45,35 @@ pub fn quantize_i8(x: f32, scale: f32, zero_point: i32) -> i8 {
         .clamp(-128, 127) as i8
 }
 
+/// QUANTIZE's rounding onto uint8: `clamp(round(x / scale) + zero_point, 0, 255)`, as
+/// [`quantize_i8`] onto int8.
+///
+/// ```
+/// use tflite_rs::micro::quant::quantize_u8;
+/// assert_eq!(quantize_u8(0.25, 0.1, 125), 128);
+/// assert_eq!(quantize_u8(-100.0, 0.1, 3), 0);
+/// ```
+pub fn quantize_u8(x: f32, scale: f32, zero_point: i32) -> u8 {
+    quantize_i32(x, scale)
+        .wrapping_add(zero_point)
+        .clamp(0, 255) as u8
+}
+
+/// `scale · (q − zero_point)` for a uint8 value, as [`dequantize_i8`].
+///
+/// ```
+/// use tflite_rs::micro::quant::dequantize_u8;
+/// assert_eq!(dequantize_u8(130, 0.5, 128), 1.0);
+/// ```
+pub fn dequantize_u8(q: u8, scale: f32, zero_point: i32) -> f32 {
+    let d = i32::from(q) - zero_point;
+    if d.unsigned_abs() <= 1 << 24 {
+        scale * d as f32
+    } else {
+        widened_product_f32(scale, d)
+    }
+}
+
 /// `scale · (q − zero_point)`, as TFLite's DEQUANTIZE kernel.
 ///
 /// ```

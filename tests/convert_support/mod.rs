@@ -434,6 +434,11 @@ pub fn micro_outputs(bytes: &[u8], rows: &[Vec<f64>]) -> Result<Vec<Vec<f64>>, M
                     *d = v as i16;
                 }
             }
+            ElementType::U8 => {
+                for (d, &v) in interp.input_u8_mut(0).unwrap().iter_mut().zip(row) {
+                    *d = v as u8;
+                }
+            }
             _ => {
                 for (d, &v) in interp.input_f32_mut(0).unwrap().iter_mut().zip(row) {
                     *d = v as f32;
@@ -450,6 +455,12 @@ pub fn micro_outputs(bytes: &[u8], rows: &[Vec<f64>]) -> Result<Vec<Vec<f64>>, M
                 .collect(),
             ElementType::I16 => interp
                 .output_i16(0)
+                .unwrap()
+                .iter()
+                .map(|&v| f64::from(v))
+                .collect(),
+            ElementType::U8 => interp
+                .output_u8(0)
                 .unwrap()
                 .iter()
                 .map(|&v| f64::from(v))
