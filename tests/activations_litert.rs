@@ -12,7 +12,7 @@ mod convert_support;
 
 use convert_support::{litert_batch, micro_outputs, op_model, Rng, Spec};
 use tflite_rs::micro::Model;
-use tflite_rs::schema::TensorType;
+use tflite_rs::schema::{ActivationFunctionType, BuiltinOptions, TensorType};
 
 const LOGISTIC: i32 = 14;
 const TANH: i32 = 28;
@@ -298,7 +298,7 @@ const QUANTIZE: i32 = 114;
 /// for uint8 model inputs and outputs, and to align scales before a CONCATENATION), int8 and
 /// uint8 either way, at every input value: the scale pairs of the clamp cases (ratios below,
 /// at and above 1, exact thirds) with random zero points, plus the pure shift by 128 that
-/// LiteRT takes a shortcut for.
+/// LiteRT takes a shortcut for; and int16 → int16 at every int16 input.
 #[test]
 fn requantize_matches_litert_at_every_input() {
     let mut rng = Rng::new(0x4e9a_0114);
@@ -335,7 +335,216 @@ fn requantize_matches_litert_at_every_input() {
             cases.push((what, bytes, row.clone(), kernel));
         }
     }
+    // int16 → int16 (zero points 0), which the official 16x8 files put before a CONCATENATION.
+    #[cfg(feature = "int16")]
+    for (s_in, s_out) in scale_pairs(&mut rng, 1e-3) {
+        let bytes = op_model(
+            QUANTIZE,
+            4,
+            None,
+            vec![
+                spec(TensorType::Int16, 65536, s_in, 0),
+                spec(TensorType::Int16, 65536, s_out, 0),
+            ],
+            &[0],
+            "t",
+        );
+        let row: Vec<f64> = (i16::MIN..=i16::MAX).map(f64::from).collect();
+        let what = format!("Int16 {s_in:e} -> Int16 {s_out:e}");
+        cases.push((what, bytes, row, "RequantizeI16ToI16"));
+    }
     check(cases);
+}
+
+const CONCATENATION: i32 = 2;
+
+fn concat(axis: i32, activation: ActivationFunctionType) -> Option<BuiltinOptions> {
+    Some(BuiltinOptions::ConcatenationOptions(Box::new(
+        tflite_rs::schema::ConcatenationOptions {
+            axis,
+            fused_activation_function: activation,
+        },
+    )))
+}
+
+/// CONCATENATION against LiteRT: float32, int8 and int16, along the first, a middle and the
+/// last axis (negative and positive), with constants and one tensor given twice, 1 to 4
+/// inputs; and what TFLite's `Prepare` refuses is refused, naming the reason.
+#[test]
+fn concatenation_matches_litert() {
+    let mut rng = Rng::new(0xc0ca_7002);
+    let f = |shape: Vec<i32>| Spec {
+        shape,
+        ty: TensorType::Float32,
+        quant: None,
+        data: None,
+    };
+    let constant = |mut s: Spec, rng: &mut Rng| {
+        let n: i32 = s.shape.iter().product();
+        s.data = Some(match s.ty {
+            TensorType::Float32 => (0..n)
+                .flat_map(|_| (rng.uniform(-5.0, 5.0) as f32).to_le_bytes())
+                .collect(),
+            TensorType::Int16 => (0..n)
+                .flat_map(|_| ((rng.next_u64() % 65536) as i64 - 32768).to_le_bytes()[..2].to_vec())
+                .collect(),
+            _ => (0..n).map(|_| rng.next_u64() as u8).collect(),
+        });
+        s
+    };
+    let q8 = |shape: Vec<i32>| Spec {
+        shape,
+        ty: TensorType::Int8,
+        quant: Some((0.05, -3)),
+        data: None,
+    };
+    let q16 = |shape: Vec<i32>| Spec {
+        shape,
+        ty: TensorType::Int16,
+        quant: Some((1e-3, 0)),
+        data: None,
+    };
+    let none = ActivationFunctionType::None;
+    // (what, tensors (inputs…, output), operator inputs, axis)
+    let shapes: Vec<(&str, Vec<Spec>, Vec<i32>, i32)> = vec![
+        (
+            "float, last axis, a constant",
+            vec![
+                f(vec![1, 2, 5]),
+                constant(f(vec![1, 2, 3]), &mut rng),
+                f(vec![1, 2, 8]),
+            ],
+            vec![0, 1],
+            2,
+        ),
+        (
+            "float, axis -1",
+            vec![
+                f(vec![1, 2, 5]),
+                constant(f(vec![1, 2, 3]), &mut rng),
+                f(vec![1, 2, 8]),
+            ],
+            vec![1, 0],
+            -1,
+        ),
+        (
+            "float, middle axis, the input twice",
+            vec![
+                f(vec![2, 3, 4]),
+                constant(f(vec![2, 1, 4]), &mut rng),
+                f(vec![2, 7, 4]),
+            ],
+            vec![0, 1, 0],
+            1,
+        ),
+        (
+            "float, axis 0",
+            vec![
+                f(vec![3, 4]),
+                constant(f(vec![1, 4]), &mut rng),
+                f(vec![4, 4]),
+            ],
+            vec![1, 0],
+            0,
+        ),
+        (
+            "float, one input",
+            vec![f(vec![2, 6]), f(vec![2, 6])],
+            vec![0],
+            1,
+        ),
+        (
+            "int8, four inputs",
+            vec![
+                q8(vec![1, 6]),
+                constant(q8(vec![1, 4]), &mut rng),
+                q8(vec![1, 22]),
+            ],
+            vec![0, 1, 0, 0],
+            1,
+        ),
+        (
+            "int8, axis 0",
+            vec![
+                q8(vec![2, 3]),
+                constant(q8(vec![1, 3]), &mut rng),
+                q8(vec![3, 3]),
+            ],
+            vec![0, 1],
+            0,
+        ),
+    ];
+    let mut cases = Vec::new();
+    for (what, tensors, ins, axis) in shapes {
+        let ty = tensors[0].ty;
+        let graph_input = ins
+            .iter()
+            .find(|&&k| tensors[k as usize].data.is_none())
+            .unwrap();
+        let n: i32 = tensors[*graph_input as usize].shape.iter().product();
+        let row: Vec<f64> = (0..n)
+            .map(|_| match ty {
+                TensorType::Float32 => rng.uniform(-9.0, 9.0) as f32 as f64,
+                _ => ((rng.next_u64() % 256) as i64 - 128) as f64,
+            })
+            .collect();
+        let bytes = op_model(CONCATENATION, 2, concat(axis, none), tensors, &ins, "t");
+        cases.push((what.to_string(), bytes, row, "Concatenation"));
+    }
+    #[cfg(feature = "int16")]
+    {
+        let tensors = vec![
+            q16(vec![2, 3]),
+            constant(q16(vec![2, 1]), &mut rng),
+            q16(vec![2, 4]),
+        ];
+        let bytes = op_model(CONCATENATION, 3, concat(-1, none), tensors, &[0, 1], "t");
+        let row = (0..6).map(|k| f64::from(k * 9000 - 25000)).collect();
+        cases.push(("int16, last axis".into(), bytes, row, "Concatenation"));
+    }
+    check(cases);
+
+    let refused = |tensors: Vec<Spec>, ins: &[i32], opts, want: &str| {
+        let bytes = op_model(CONCATENATION, 2, opts, tensors, ins, "t");
+        let e = Model::from_bytes(&bytes)
+            .map(|_| ())
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains(want), "{e}");
+    };
+    let relu = concat(1, ActivationFunctionType::Relu);
+    refused(
+        vec![f(vec![1, 2]), f(vec![1, 4])],
+        &[0, 0],
+        relu,
+        "fused activation",
+    );
+    refused(
+        vec![f(vec![1, 2]), f(vec![1, 4])],
+        &[0, 0],
+        concat(2, none),
+        "axis is outside",
+    );
+    refused(
+        vec![f(vec![1, 2]), f(vec![1, 5])],
+        &[0, 0],
+        concat(1, none),
+        "do not add up",
+    );
+    refused(
+        vec![f(vec![1, 2]), f(vec![2, 4])],
+        &[0, 0],
+        concat(1, none),
+        "shape differs",
+    );
+    let mut other_scale = q8(vec![1, 4]);
+    other_scale.quant = Some((0.1, -3));
+    refused(
+        vec![q8(vec![1, 2]), other_scale],
+        &[0, 0],
+        concat(1, none),
+        "scale or zero point",
+    );
 }
 
 const LEAKY_RELU: i32 = 98;

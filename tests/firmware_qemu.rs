@@ -559,7 +559,9 @@ fn qemu_compiled_firmware_runs_tanh_and_logistic_networks_like_the_host() {
 
 /// The official converter's mlp_c files (Rescaling and Normalization on the input, a residual
 /// Add with ReLU, a gated Multiply, a Subtract: element-wise ADD, SUB and MUL beside the FCs)
-/// on the generic firmware built with its `elementwise` feature, float32 and full int8. Every
+/// on the generic firmware built with its `elementwise` feature, float32 and full int8, and
+/// mlp_d's full int8 file (a CONCATENATION of the input and two hidden layers, after a QUANTIZE
+/// int8 → int8 that gives them one scale). Every
 /// answer, refusal and `bench` line is the host interpreter's, the stack stays within #7's
 /// target, and the same model without the feature fails the build naming it.
 #[test]
@@ -571,12 +573,17 @@ fn qemu_firmware_with_elementwise_serves_the_official_mlp_c_files_like_the_host(
         .collect();
     cases.extend(off_grid_cases(30).into_iter().map(|c| c.text));
     cases.push("1.5,0.2,-0.4,2,2,2".into()); // outside the frame: refused the same way
-    for name in ["mlp_c_float32", "mlp_c_int8"] {
+    for name in ["mlp_c_float32", "mlp_c_int8", "mlp_d_int8"] {
         let model_path = root().join(format!("fixtures/models/official/{name}.tflite"));
         let bytes = std::fs::read(&model_path).unwrap();
         let model = Model::from_bytes(&bytes).unwrap();
         let kernels = kernel_names(&model);
-        for k in ["Add", "Sub", "Mul"] {
+        let expected: &[&str] = if name.starts_with("mlp_d") {
+            &["Concatenation", "RequantizeI8ToI8"]
+        } else {
+            &["Add", "Sub", "Mul"]
+        };
+        for k in expected {
             assert!(
                 kernels.iter().any(|n| n.starts_with(k)),
                 "{name}: {kernels:?}"

@@ -285,6 +285,10 @@ fn refusal(kernel: &Kernel) -> &'static str {
         #[cfg(feature = "elementwise")]
         Kernel::LeakyI8 { .. } => "a quantized LEAKY_RELU",
         #[cfg(feature = "elementwise")]
+        Kernel::Concatenation { .. } => "a CONCATENATION",
+        #[cfg(all(feature = "elementwise", feature = "int16"))]
+        Kernel::RequantizeI16 { .. } => "an int16 activation (16x8 quantization)",
+        #[cfg(feature = "elementwise")]
         Kernel::Requantize { .. } => "a QUANTIZE between int8 and uint8 (a requantization)",
         #[cfg(feature = "elementwise")]
         Kernel::BinaryF32 { .. } | Kernel::BinaryI8 { .. } => "an element-wise ADD, SUB or MUL",

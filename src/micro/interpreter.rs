@@ -426,6 +426,21 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
                 scale,
                 zero_point,
             } => self.quantize(i, input, output, scale, zero_point),
+            #[cfg(all(feature = "elementwise", feature = "int16"))]
+            Kernel::RequantizeI16 {
+                input,
+                output,
+                ref params,
+            } => self.map_i16(i, input, output, |x, y| {
+                kernels::requantize_i16(x, y, params)
+            }),
+            #[cfg(feature = "elementwise")]
+            Kernel::Concatenation {
+                ref inputs,
+                count,
+                output,
+                outer,
+            } => self.concatenation(i, &inputs[..count as usize], output, outer),
             #[cfg(feature = "elementwise")]
             Kernel::Requantize {
                 input,
@@ -921,6 +936,66 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
         let internal = InterpreterError::Internal { op: i };
         let [x, y] = self.pair(input, output).ok_or(internal)?;
         kernels::quantize_f32_to_i8(f32s(i, x)?, bytemuck::cast_slice_mut(y), scale, zero_point);
+        Ok(())
+    }
+
+    /// CONCATENATION: for each of the `outer` blocks of the output, every input's block in
+    /// turn (arena inputs moved within the arena, constants copied from the model).
+    #[cfg(feature = "elementwise")]
+    fn concatenation(
+        &mut self,
+        i: usize,
+        inputs: &[u16],
+        output: u16,
+        outer: u32,
+    ) -> Result<(), InterpreterError> {
+        let internal = InterpreterError::Internal { op: i };
+        let out = self.range(output as usize);
+        let outer = outer as usize;
+        if outer == 0 {
+            return Ok(());
+        }
+        let block = out.len() / outer;
+        let mut at = 0;
+        for &t in inputs {
+            let src = self.range(t as usize);
+            let constant = self.constant(t as usize);
+            let len = if src.is_empty() {
+                constant.len()
+            } else {
+                src.len()
+            };
+            let chunk = len / outer;
+            if at + chunk > block || chunk * outer != len {
+                return Err(internal);
+            }
+            for o in 0..outer {
+                let dst = out.start + o * block + at;
+                if src.is_empty() {
+                    self.arena
+                        .get_mut(dst..dst + chunk)
+                        .ok_or(internal)?
+                        .copy_from_slice(&constant[o * chunk..(o + 1) * chunk]);
+                } else {
+                    // Input and output are distinct arena tensors, so the two ranges do not
+                    // overlap: a plain copy between the two halves of a split (`copy_within`
+                    // would link a 1.5 KB memmove on the board).
+                    let from = src.start + o * chunk;
+                    let (to_slot, from_slot) = if from < dst {
+                        let (a, b) = self.arena.split_at_mut(dst);
+                        (b.get_mut(..chunk), a.get(from..from + chunk))
+                    } else {
+                        let (a, b) = self.arena.split_at_mut(from);
+                        (a.get_mut(dst..dst + chunk), b.get(..chunk))
+                    };
+                    match (to_slot, from_slot) {
+                        (Some(to), Some(from)) => to.copy_from_slice(from),
+                        _ => return Err(internal),
+                    }
+                }
+            }
+            at += chunk;
+        }
         Ok(())
     }
 

@@ -1371,6 +1371,20 @@ pub fn requantize_8bit(input: &[u8], output: &mut [u8], p: &RequantizeParams) {
     }
 }
 
+/// QUANTIZE int16 → int16 (zero points 0; the official converter's 16x8 files rescale a
+/// CONCATENATION's inputs with it): [`requantize_8bit`]'s arithmetic, saturated to int16.
+#[cfg(all(feature = "elementwise", feature = "int16"))]
+pub fn requantize_i16(input: &[i16], output: &mut [i16], p: &RequantizeParams) {
+    for (x, y) in input.iter().zip(output.iter_mut()) {
+        let r = p.output_zero_point.saturating_add(requantize_twice(
+            i32::from(*x) - p.input_zero_point,
+            p.multiplier,
+            p.shift,
+        ));
+        *y = r.clamp(-32768, 32767) as i16;
+    }
+}
+
 /// Parameters of an int8 or int16 LEAKY_RELU, as TFLite's `Prepare` computes them: the input's
 /// scale over the output's (`identity`) and the same times alpha (`alpha`), each a Q31
 /// multiplier and exponent (int16 zero points are 0).

@@ -201,6 +201,13 @@ pub(crate) enum Kernel {
         output: u16,
         params: RequantizeParams,
     },
+    /// QUANTIZE int16 → int16 (zero points 0).
+    #[cfg(all(feature = "elementwise", feature = "int16"))]
+    RequantizeI16 {
+        input: u16,
+        output: u16,
+        params: RequantizeParams,
+    },
     DequantizeI8 {
         input: u16,
         output: u16,
@@ -296,6 +303,16 @@ pub(crate) enum Kernel {
         output: u16,
         scale: f32,
         zero_point: i32,
+    },
+    /// CONCATENATION: the inputs' blocks side by side along the axis, `outer` times (the
+    /// product of the dimensions before it); float32, or int8/int16 with every input's scale
+    /// and zero point the output's (TFLite's requirement), so a byte copy.
+    #[cfg(feature = "elementwise")]
+    Concatenation {
+        inputs: [u16; MAX_OP_INPUTS],
+        count: u8,
+        output: u16,
+        outer: u32,
     },
     /// A DEQUANTIZE of a float16 constant folded into its consumers.
     Folded,
@@ -543,6 +560,10 @@ impl OperatorInfo {
             Kernel::ClampI16 { .. } => "ClampI16",
             Kernel::LutI8 { .. } => "LutI8 (256-entry table)",
             Kernel::Quantize { .. } => "QuantizeF32ToI8",
+            #[cfg(feature = "elementwise")]
+            Kernel::Concatenation { .. } => "Concatenation",
+            #[cfg(all(feature = "elementwise", feature = "int16"))]
+            Kernel::RequantizeI16 { .. } => "RequantizeI16ToI16",
             #[cfg(feature = "elementwise")]
             Kernel::Requantize { params, .. } => {
                 match (params.input_signed, params.output_signed) {
@@ -1566,6 +1587,8 @@ fn select_kernel(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelE
     match op.code {
         op::FULLY_CONNECTED => select_fc(p, i, op),
         op::ADD | op::SUB | op::MUL => select_binary(p, i, op),
+        #[cfg(feature = "elementwise")]
+        op::CONCATENATION => select_concatenation(p, i, op),
         _ => select_other(p, i, op),
     }
 }
@@ -1815,6 +1838,23 @@ fn select_other(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelEr
                 }
                 #[cfg(not(feature = "int16"))]
                 (ElementType::F32, ElementType::I16) => Err(bad(INT16_NOT_BUILT)),
+                #[cfg(all(feature = "elementwise", feature = "int16"))]
+                (ElementType::I16, ElementType::I16) => {
+                    let (s_in, s_out) = (per_tensor_int16(p, x)?, per_tensor_int16(p, out)?);
+                    let (multiplier, shift) = quantize_multiplier(product_ratio(s_in, 1.0, s_out));
+                    Ok(Kernel::RequantizeI16 {
+                        input: x as u16,
+                        output: out as u16,
+                        params: RequantizeParams {
+                            input_zero_point: 0,
+                            output_zero_point: 0,
+                            multiplier,
+                            shift,
+                            input_signed: true,
+                            output_signed: true,
+                        },
+                    })
+                }
                 #[cfg(feature = "elementwise")]
                 (ElementType::I8 | ElementType::U8, ElementType::I8 | ElementType::U8) => {
                     let input_signed = p.tensors[x].ty == ElementType::I8;
@@ -1902,6 +1942,101 @@ fn select_other(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelEr
         }
         _ => Err(ModelError::UnsupportedOperator { op: i, code }),
     }
+}
+
+/// The kernel of a CONCATENATION, as TFLite's `Prepare` accepts it: 1 to [`MAX_OP_INPUTS`]
+/// inputs (constants allowed) of the output's rank and type whose dimensions are the
+/// output's except along `axis` (negative counts from the end), where they add up to it; no
+/// fused activation; for int8 and int16 every input's scale and zero point the output's.
+#[cfg(feature = "elementwise")]
+#[inline(never)]
+fn select_concatenation(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelError> {
+    const CONCATENATION_OPTIONS_TAG: u8 = 10;
+    let bad = |reason: &'static str| ModelError::BadOperator {
+        op: i,
+        code: op.code,
+        reason,
+    };
+    let (axis, activation) = match (op.options_type, op.options_at) {
+        (0, _) | (CONCATENATION_OPTIONS_TAG, 0) => (0, 0),
+        (CONCATENATION_OPTIONS_TAG, at) => {
+            let t = Table::at(p.bytes, at).map_err(fb("Operator.builtin_options"))?;
+            (
+                t.i32(0, 0).map_err(fb("ConcatenationOptions.axis"))?,
+                t.i8(1, 0)
+                    .map_err(fb("ConcatenationOptions.fused_activation_function"))?,
+            )
+        }
+        _ => return Err(bad("builtin_options is not ConcatenationOptions")),
+    };
+    if activation != 0 {
+        return Err(bad(
+            "a fused activation on CONCATENATION (TFLite's kernel takes none)",
+        ));
+    }
+    let ins = op.inputs();
+    if ins.is_empty() || ins.iter().any(|&t| t < 0) {
+        return Err(bad("needs one or more inputs, none of them absent"));
+    }
+    let out = op.output as usize;
+    let o = &p.tensors[out];
+    let rank = i32::from(o.rank);
+    let axis = if axis < 0 { axis + rank } else { axis };
+    if !(0..rank).contains(&axis) {
+        return Err(bad("axis is outside the output's rank"));
+    }
+    let axis = axis as usize;
+    match o.ty {
+        ElementType::F32 | ElementType::I8 => {}
+        #[cfg(feature = "int16")]
+        ElementType::I16 => {}
+        _ => {
+            return Err(bad(
+                "only float32, int8 and int16 (feature `int16`) are concatenated",
+            ))
+        }
+    }
+    let mut inputs = [0u16; MAX_OP_INPUTS];
+    let mut along = 0u32;
+    for (k, &t) in ins.iter().enumerate() {
+        let x = &p.tensors[t as usize];
+        if x.ty != o.ty {
+            return Err(bad("an input's type is not the output's"));
+        }
+        if x.rank != o.rank || (0..o.rank as usize).any(|d| d != axis && x.dims[d] != o.dims[d]) {
+            return Err(bad(
+                "an input's shape differs from the output's other than along the axis",
+            ));
+        }
+        if let Location::FoldedHalf { .. } = x.location {
+            return Err(bad("an input is folded"));
+        }
+        if o.ty != ElementType::F32
+            && (x.quant.channels != 1
+                || o.quant.channels != 1
+                || x.quant.scale.to_bits() != o.quant.scale.to_bits()
+                || x.quant.zero_point != o.quant.zero_point)
+        {
+            return Err(bad(
+                "an input's scale or zero point is not the output's (TFLite's int8 and int16 \
+                 CONCATENATION rescale nothing)",
+            ));
+        }
+        along = along.saturating_add(x.dims[axis]);
+        inputs[k] = t as u16;
+    }
+    if along != o.dims[axis] {
+        return Err(bad(
+            "the inputs' sizes along the axis do not add up to the output's",
+        ));
+    }
+    let outer = o.dims[..axis].iter().product::<u32>();
+    Ok(Kernel::Concatenation {
+        inputs,
+        count: ins.len() as u8,
+        output: out as u16,
+        outer,
+    })
 }
 
 /// Without the `elementwise` feature, ADD, SUB and MUL are refused by name.

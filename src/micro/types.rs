@@ -166,6 +166,8 @@ pub fn builtin_name(code: i32) -> &'static str {
 /// Builtin codes the interpreter runs.
 pub(crate) mod op {
     pub const ADD: i32 = 0;
+    #[cfg(feature = "elementwise")]
+    pub const CONCATENATION: i32 = 2;
     pub const DEQUANTIZE: i32 = 6;
     pub const FULLY_CONNECTED: i32 = 9;
     pub const LOGISTIC: i32 = 14;
