@@ -547,6 +547,73 @@ fn concatenation_matches_litert() {
     );
 }
 
+const PRELU: i32 = 54;
+
+/// PRELU (what the official converter writes for Keras `PReLU`) against LiteRT: float32 over a
+/// sweep with ±0, subnormals and huge values, alpha per element, per row of a rank-2 input and
+/// a single value; int8 at every input value for random scale triples and zero points, alpha
+/// per element (256 random int8 values) or one value.
+#[test]
+fn prelu_matches_litert() {
+    let mut rng = Rng::new(0x9e1a_0054);
+    let mut cases = Vec::new();
+    let float = |shape: Vec<i32>, data: Option<Vec<u8>>| Spec {
+        shape,
+        ty: TensorType::Float32,
+        quant: None,
+        data,
+    };
+    let mut float_row: Vec<f64> = vec![0.0, -0.0, 1e-40, -1e-40, 3e38, -3e38, 1.0, -1.0];
+    while float_row.len() < 256 {
+        float_row.push(rng.uniform(-40.0, 40.0) as f32 as f64);
+    }
+    let floats = |n: usize, rng: &mut Rng| -> Vec<u8> {
+        (0..n)
+            .flat_map(|_| (rng.uniform(-1.5, 1.5) as f32).to_le_bytes())
+            .collect()
+    };
+    for (what, x_shape, alpha_shape) in [
+        ("float, alpha per element", vec![1, 256], vec![256]),
+        ("float, alpha per column of [4, 64]", vec![4, 64], vec![64]),
+        ("float, one alpha", vec![1, 256], vec![1]),
+    ] {
+        let n = alpha_shape.iter().product::<i32>() as usize;
+        let alpha = float(alpha_shape, Some(floats(n, &mut rng)));
+        let tensors = vec![float(x_shape.clone(), None), alpha, float(x_shape, None)];
+        let bytes = op_model(PRELU, 1, None, tensors, &[0, 1], "t");
+        cases.push((what.to_string(), bytes, float_row.clone(), "PreluF32"));
+    }
+    let row: Vec<f64> = (-128..=127).map(f64::from).collect();
+    for k in 0..12 {
+        let s_in = 10f64.powf(rng.uniform(-2.5, -0.5)) as f32;
+        let s_alpha = 10f64.powf(rng.uniform(-3.0, -1.5)) as f32;
+        let s_out = s_in * rng.uniform(0.3, 2.0) as f32;
+        let zp = |rng: &mut Rng| (rng.next_u64() % 200) as i64 - 100;
+        let (zi, za, zo) = (zp(&mut rng), zp(&mut rng), zp(&mut rng));
+        let alpha_len = if k % 2 == 0 { 256 } else { 1 };
+        let mut alpha = spec(TensorType::Int8, alpha_len, s_alpha, za);
+        alpha.shape = vec![alpha_len];
+        alpha.data = Some((0..alpha_len).map(|_| rng.next_u64() as u8).collect());
+        let bytes = op_model(
+            PRELU,
+            1,
+            None,
+            vec![
+                spec(TensorType::Int8, 256, s_in, zi),
+                alpha,
+                spec(TensorType::Int8, 256, s_out, zo),
+            ],
+            &[0, 1],
+            "t",
+        );
+        let what = format!(
+            "int8 {s_in:e} ({zi}), alpha {s_alpha:e} ({za}) x{alpha_len} -> {s_out:e} ({zo})"
+        );
+        cases.push((what, bytes, row.clone(), "PreluI8"));
+    }
+    check(cases);
+}
+
 const LEAKY_RELU: i32 = 98;
 
 fn leaky(alpha: f32) -> Option<tflite_rs::schema::BuiltinOptions> {

@@ -286,6 +286,8 @@ fn refusal(kernel: &Kernel) -> &'static str {
         Kernel::LeakyI8 { .. } => "a quantized LEAKY_RELU",
         #[cfg(feature = "elementwise")]
         Kernel::Concatenation { .. } => "a CONCATENATION",
+        #[cfg(feature = "elementwise")]
+        Kernel::PreluF32 { .. } | Kernel::PreluI8 { .. } => "a PRELU",
         #[cfg(all(feature = "elementwise", feature = "int16"))]
         Kernel::RequantizeI16 { .. } => "an int16 activation (16x8 quantization)",
         #[cfg(feature = "elementwise")]

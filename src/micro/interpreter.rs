@@ -472,7 +472,10 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
             | Kernel::QuantizeI16 { .. }
             | Kernel::DequantizeI16 { .. } => self.int16(i, kernel),
             #[cfg(feature = "elementwise")]
-            Kernel::BinaryF32 { .. } | Kernel::BinaryI8 { .. } => self.binary(i, kernel),
+            Kernel::BinaryF32 { .. }
+            | Kernel::BinaryI8 { .. }
+            | Kernel::PreluF32 { .. }
+            | Kernel::PreluI8 { .. } => self.binary(i, kernel),
             #[cfg(all(feature = "elementwise", feature = "int16"))]
             Kernel::BinaryI16 { .. } => self.binary(i, kernel),
             _ => Err(InterpreterError::Internal { op: i }),
@@ -1071,6 +1074,17 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
             Kernel::BinaryF32 { a, b, output, .. } | Kernel::BinaryI8 { a, b, output, .. } => {
                 (a, b, output)
             }
+            Kernel::PreluF32 {
+                input,
+                alpha,
+                output,
+            }
+            | Kernel::PreluI8 {
+                input,
+                alpha,
+                output,
+                ..
+            } => (input, alpha, output),
             #[cfg(feature = "int16")]
             Kernel::BinaryI16 { a, b, output, .. } => (a, b, output),
             _ => return Err(internal),
@@ -1086,6 +1100,14 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
             Kernel::BinaryF32 { op, activation, .. } => {
                 kernels::binary_f32(op, activation, x, y, f32s_mut(i, z)?, &broadcast)
             }
+            Kernel::PreluF32 { .. } => kernels::prelu_f32(x, y, f32s_mut(i, z)?, &broadcast),
+            Kernel::PreluI8 { ref params, .. } => kernels::prelu_i8(
+                bytemuck::cast_slice(x),
+                y,
+                bytemuck::cast_slice_mut(z),
+                params,
+                &broadcast,
+            ),
             Kernel::BinaryI8 { ref params, .. } => kernels::binary_i8(
                 bytemuck::cast_slice(x),
                 bytemuck::cast_slice(y),

@@ -35,8 +35,8 @@ pub use int16::{
 
 mod binary;
 pub use binary::{
-    binary_f32, binary_i8, BinaryOp, Broadcast, QuantBinaryParams, BROADCAST_RANK,
-    INT16_ADD_LEFT_SHIFT, INT8_ADD_LEFT_SHIFT,
+    binary_f32, binary_i8, prelu_f32, prelu_i8, BinaryOp, Broadcast, PreluParams,
+    QuantBinaryParams, BROADCAST_RANK, INT16_ADD_LEFT_SHIFT, INT8_ADD_LEFT_SHIFT,
 };
 #[cfg(feature = "int16")]
 pub use binary::{binary_i16, binary_i16_pot};

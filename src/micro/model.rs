@@ -16,7 +16,7 @@ use super::kernels::{
     FloatActivation, FloatUnary, InputQuantization, Int8ClampParams, Int8FcParams,
 };
 #[cfg(feature = "elementwise")]
-use super::kernels::{LeakyReluParams, RequantizeParams};
+use super::kernels::{LeakyReluParams, PreluParams, RequantizeParams};
 use super::planner::{self, Request};
 use super::types::*;
 
@@ -200,6 +200,21 @@ pub(crate) enum Kernel {
         input: u16,
         output: u16,
         params: RequantizeParams,
+    },
+    /// float32 PRELU, alpha broadcast onto the input.
+    #[cfg(feature = "elementwise")]
+    PreluF32 {
+        input: u16,
+        alpha: u16,
+        output: u16,
+    },
+    /// int8 PRELU with TFLite's two multipliers, computed at load.
+    #[cfg(feature = "elementwise")]
+    PreluI8 {
+        input: u16,
+        alpha: u16,
+        output: u16,
+        params: PreluParams,
     },
     /// QUANTIZE int16 → int16 (zero points 0).
     #[cfg(all(feature = "elementwise", feature = "int16"))]
@@ -562,6 +577,10 @@ impl OperatorInfo {
             Kernel::Quantize { .. } => "QuantizeF32ToI8",
             #[cfg(feature = "elementwise")]
             Kernel::Concatenation { .. } => "Concatenation",
+            #[cfg(feature = "elementwise")]
+            Kernel::PreluF32 { .. } => "PreluF32",
+            #[cfg(feature = "elementwise")]
+            Kernel::PreluI8 { .. } => "PreluI8",
             #[cfg(all(feature = "elementwise", feature = "int16"))]
             Kernel::RequantizeI16 { .. } => "RequantizeI16ToI16",
             #[cfg(feature = "elementwise")]
@@ -1589,6 +1608,8 @@ fn select_kernel(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelE
         op::ADD | op::SUB | op::MUL => select_binary(p, i, op),
         #[cfg(feature = "elementwise")]
         op::CONCATENATION => select_concatenation(p, i, op),
+        #[cfg(feature = "elementwise")]
+        op::PRELU => select_prelu(p, i, op),
         _ => select_other(p, i, op),
     }
 }
@@ -2037,6 +2058,79 @@ fn select_concatenation(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel,
         output: out as u16,
         outer,
     })
+}
+
+/// The kernel of a PRELU: the input and alpha (constant or not; not both constant), alpha
+/// broadcasting onto the input's shape, which is the output's; float32, or int8 with one
+/// scale and zero point per tensor.
+#[cfg(feature = "elementwise")]
+#[inline(never)]
+fn select_prelu(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelError> {
+    let code = op.code;
+    let bad = |reason: &'static str| ModelError::BadOperator {
+        op: i,
+        code,
+        reason,
+    };
+    let (x, alpha, out) = match *op.inputs() {
+        [x, a] if x >= 0 && a >= 0 => (x as usize, a as usize, op.output as usize),
+        _ => return Err(bad("needs exactly two inputs, the input and alpha")),
+    };
+    if p.is_constant(x) {
+        return Err(bad(
+            "input 0 is a constant tensor; constant folding is not supported",
+        ));
+    }
+    if let Location::FoldedHalf { .. } = p.tensors[alpha].location {
+        return Err(bad("alpha is folded"));
+    }
+    let shape = |t: usize| &p.tensors[t].dims[..p.tensors[t].rank as usize];
+    if shape(x) != shape(out) || Broadcast::new(shape(x), shape(alpha), shape(out)).is_none() {
+        return Err(bad(
+            "alpha does not broadcast onto the input's shape, or the output's differs",
+        ));
+    }
+    let (input, alpha16, output) = (x as u16, alpha as u16, out as u16);
+    match (p.tensors[x].ty, p.tensors[alpha].ty, p.tensors[out].ty) {
+        (ElementType::F32, ElementType::F32, ElementType::F32) => Ok(Kernel::PreluF32 {
+            input,
+            alpha: alpha16,
+            output,
+        }),
+        (ElementType::I8, ElementType::I8, ElementType::I8) => {
+            let (s_in, zp_in) = per_tensor_int8(p, i, code, x)?;
+            let (s_alpha, zp_alpha) = per_tensor_int8(p, i, code, alpha)?;
+            let (s_out, zp_out) = per_tensor_int8(p, i, code, out)?;
+            // TFLite's Prepare: both ratios in float, then QuantizeMultiplier in double.
+            let ratio = |r: f32| {
+                if r.is_finite() {
+                    Ok(quantize_multiplier(widen_f32(r)))
+                } else {
+                    Err(bad(
+                        "a scale ratio (s_in / s_out or s_in · s_alpha / s_out) overflows float",
+                    ))
+                }
+            };
+            Ok(Kernel::PreluI8 {
+                input,
+                alpha: alpha16,
+                output,
+                params: PreluParams {
+                    input_zero_point: zp_in,
+                    alpha_zero_point: zp_alpha,
+                    output_zero_point: zp_out,
+                    identity: ratio(s_in / s_out)?,
+                    alpha: ratio(s_in * s_alpha / s_out)?,
+                },
+            })
+        }
+        (ta, tb, to) => Err(ModelError::UnsupportedTypes {
+            op: i,
+            code,
+            inputs: [Some(ta), Some(tb), None],
+            output: Some(to),
+        }),
+    }
 }
 
 /// Without the `elementwise` feature, ADD, SUB and MUL are refused by name.

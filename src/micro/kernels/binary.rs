@@ -124,6 +124,77 @@ pub fn binary_f32(
     });
 }
 
+/// float32 PRELU: `x ≥ 0 ? x : x · alpha`, alpha broadcast onto the input (TFLite's
+/// `ApplyPrelu`; −0 stays −0). `x` and `alpha` are little-endian f32 bytes, as in
+/// [`binary_f32`].
+pub fn prelu_f32(x: &[u8], alpha: &[u8], out: &mut [f32], broadcast: &Broadcast<'_>) {
+    let read = |v: &[u8], i: usize| {
+        v.get(4 * i..4 * i + 4)
+            .map_or(0.0, |v| f32::from_le_bytes([v[0], v[1], v[2], v[3]]))
+    };
+    let n = out.len();
+    broadcast.for_each(n, |o, ix, ia| {
+        let v = read(x, ix);
+        if let Some(slot) = out.get_mut(o) {
+            *slot = if v >= 0.0 { v } else { v * read(alpha, ia) };
+        }
+    });
+}
+
+/// Parameters of an int8 PRELU, as TFLite's `Prepare` computes them: zero points, and two Q31
+/// multipliers with their exponents, `s_in / s_out` (`identity`) and `s_in · s_alpha / s_out`
+/// (`alpha`), each ratio in float and widened.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PreluParams {
+    /// Input zero point.
+    pub input_zero_point: i32,
+    /// Alpha's zero point.
+    pub alpha_zero_point: i32,
+    /// Output zero point.
+    pub output_zero_point: i32,
+    /// `s_in / s_out`.
+    pub identity: (i32, i32),
+    /// `s_in · s_alpha / s_out`.
+    pub alpha: (i32, i32),
+}
+
+/// int8 PRELU (TFLite's `BroadcastPrelu4DSlow`): `v = x − zp_in`; `MBQM(v, identity)` where
+/// `v ≥ 0`, else `MBQM(v · (a − zp_alpha), alpha)`; plus `zp_out`, saturated to int8. `MBQM`
+/// rounds twice, as LiteRT's does (`tests/activations_litert.rs`). `alpha` is int8 bytes (in
+/// the arena or in place in the model).
+pub fn prelu_i8(
+    x: &[i8],
+    alpha: &[u8],
+    out: &mut [i8],
+    p: &PreluParams,
+    broadcast: &Broadcast<'_>,
+) {
+    let n = out.len();
+    broadcast.for_each(n, |o, ix, ia| {
+        let v = x.get(ix).map_or(0, |&v| i32::from(v)) - p.input_zero_point;
+        let r = if v >= 0 {
+            requantize(v, p.identity)
+        } else {
+            let a = alpha.get(ia).map_or(0, |&a| i32::from(a as i8)) - p.alpha_zero_point;
+            requantize(v * a, p.alpha)
+        };
+        if let Some(slot) = out.get_mut(o) {
+            *slot = p.output_zero_point.saturating_add(r).clamp(-128, 127) as i8;
+        }
+    });
+}
+
+/// `MBQM` (double rounding) with a left shift that saturates, for PRELU's multipliers.
+#[inline(always)]
+fn requantize(x: i32, (multiplier, shift): (i32, i32)) -> i32 {
+    let x = if shift > 0 {
+        x.saturating_mul(1i32 << shift.min(30))
+    } else {
+        x
+    };
+    mbqm(x, multiplier, shift.min(0))
+}
+
 /// Parameters of an int8 or int16 ADD, SUB or MUL, computed once at load as TFLite's
 /// `Prepare` does (its general rescaling; int16 zero points are 0).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
