@@ -744,7 +744,25 @@ fn fuzz_seeds_are_current() {
             fused_activation_function: tflite_rs::schema::ActivationFunctionType::Relu,
             pot_scale_int16: true,
         }));
+    let mut alpha = spec(TensorType::Int8, 8, 0.01, 5);
+    alpha.shape = vec![8];
+    alpha.data = Some((0..8u8).map(|v| v.wrapping_mul(37)).collect());
     let seeds: Vec<(&str, Vec<u8>)> = vec![
+        (
+            "op_prelu_int8",
+            op_model(
+                PRELU,
+                1,
+                None,
+                vec![
+                    spec(TensorType::Int8, 8, 0.05, 3),
+                    alpha,
+                    spec(TensorType::Int8, 8, 0.04, -7),
+                ],
+                &[0, 1],
+                "fuzz seed",
+            ),
+        ),
         (
             "op_leaky_relu_int8",
             op_model(
