@@ -2459,31 +2459,37 @@ fn per_tensor_int8(
     code: i32,
     t: usize,
 ) -> Result<(f32, i32), ModelError> {
+    let _ = (op, code);
+    let (scale, zero_point) = per_tensor_scale(p, t)?;
+    if !(-128..=127).contains(&zero_point) {
+        return Err(ModelError::BadQuantization {
+            tensor: t,
+            reason: "zero point is outside the int8 range",
+        });
+    }
+    Ok((scale, zero_point))
+}
+
+/// An 8-bit activation's one scale (valid) and zero point, the range not yet checked.
+#[inline(always)]
+fn per_tensor_scale(p: &Parsed<'_>, t: usize) -> Result<(f32, i32), ModelError> {
     let q = &p.tensors[t].quant;
-    let _ = code;
     if q.channels != 1 {
         return Err(ModelError::BadQuantization {
             tensor: t,
             reason: if q.channels == 0 {
-                "is missing: an int8 activation needs a scale"
+                "is missing: an activation needs its scale"
             } else {
                 "is per-channel where one scale is needed"
             },
         });
     }
     check_scale(t, q.scale)?;
-    if !(-128..=127).contains(&q.zero_point) {
-        return Err(ModelError::BadQuantization {
-            tensor: t,
-            reason: "zero point is outside the int8 range",
-        });
-    }
-    let _ = op;
     Ok((q.scale, q.zero_point))
 }
 
-/// An 8-bit activation's one scale and zero point: int8 as [`per_tensor_int8`], uint8 with
-/// its zero point in 0..=255.
+/// An 8-bit activation's one scale and zero point: int8 as [`per_tensor_int8`], uint8 the
+/// same with its zero point in 0..=255.
 #[cfg(feature = "elementwise")]
 fn per_tensor_8bit(
     p: &Parsed<'_>,
@@ -2495,25 +2501,14 @@ fn per_tensor_8bit(
     if signed {
         return per_tensor_int8(p, op, code, t);
     }
-    let q = &p.tensors[t].quant;
-    if q.channels != 1 {
-        return Err(ModelError::BadQuantization {
-            tensor: t,
-            reason: if q.channels == 0 {
-                "is missing: a uint8 activation needs a scale"
-            } else {
-                "is per-channel where one scale is needed"
-            },
-        });
-    }
-    check_scale(t, q.scale)?;
-    if !(0..=255).contains(&q.zero_point) {
+    let (scale, zero_point) = per_tensor_scale(p, t)?;
+    if !(0..=255).contains(&zero_point) {
         return Err(ModelError::BadQuantization {
             tensor: t,
             reason: "zero point is outside the uint8 range",
         });
     }
-    Ok((q.scale, q.zero_point))
+    Ok((scale, zero_point))
 }
 
 /// Why an int16 model is refused by a build without the `int16` feature.

@@ -66,12 +66,7 @@ pub fn quantize_u8(x: f32, scale: f32, zero_point: i32) -> u8 {
 /// assert_eq!(dequantize_u8(130, 0.5, 128), 1.0);
 /// ```
 pub fn dequantize_u8(q: u8, scale: f32, zero_point: i32) -> f32 {
-    let d = i32::from(q) - zero_point;
-    if d.unsigned_abs() <= 1 << 24 {
-        scale * d as f32
-    } else {
-        widened_product_f32(scale, d)
-    }
+    dequantize_offset(i32::from(q) - zero_point, scale)
 }
 
 /// `scale · (q − zero_point)`, as TFLite's DEQUANTIZE kernel.
@@ -81,13 +76,17 @@ pub fn dequantize_u8(q: u8, scale: f32, zero_point: i32) -> f32 {
 /// assert_eq!(dequantize_i8(-1, 0.5, -3), 1.0);
 /// ```
 pub fn dequantize_i8(q: i8, scale: f32, zero_point: i32) -> f32 {
+    dequantize_offset(i32::from(q) - zero_point, scale)
+}
+
+/// `scale · d` as TFLite's DEQUANTIZE computes it for an 8-bit value minus its zero point.
+fn dequantize_offset(d: i32, scale: f32) -> f32 {
     // TFLite multiplies in f64 and rounds to f32. With |d| ≤ 2^24, d is exact in f32 and
     // the product of 24 and 25 significant bits is exact in f64 (49 ≤ 53), so TFLite's
     // result is the exact product rounded once to f32 (subnormal and infinite results
     // included: f64 reaches past f32's range both ways), which is what an f32 multiply
-    // gives. Other d (zero points far outside int8) take the f64 product's two roundings,
-    // computed from the bits.
-    let d = i32::from(q) - zero_point;
+    // gives. Other d (zero points far outside the type's range) take the f64 product's two
+    // roundings, computed from the bits.
     if d.unsigned_abs() <= 1 << 24 {
         scale * d as f32
     } else {

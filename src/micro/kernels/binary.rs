@@ -4,7 +4,7 @@
 //! `Rescaling` on the input (a tensor and a constant of the same shape, or a scalar), and
 //! `Add`, `Subtract`, `Multiply` of two activations (residual and gated layers).
 
-use super::FloatActivation;
+use super::{requantize_twice, FloatActivation};
 use crate::micro::fixed_point::multiply_by_quantized_multiplier_double_rounding as mbqm;
 
 /// Which element-wise operator.
@@ -173,26 +173,15 @@ pub fn prelu_i8(
     broadcast.for_each(n, |o, ix, ia| {
         let v = x.get(ix).map_or(0, |&v| i32::from(v)) - p.input_zero_point;
         let r = if v >= 0 {
-            requantize(v, p.identity)
+            requantize_twice(v, p.identity.0, p.identity.1)
         } else {
             let a = alpha.get(ia).map_or(0, |&a| i32::from(a as i8)) - p.alpha_zero_point;
-            requantize(v * a, p.alpha)
+            requantize_twice(v * a, p.alpha.0, p.alpha.1)
         };
         if let Some(slot) = out.get_mut(o) {
             *slot = p.output_zero_point.saturating_add(r).clamp(-128, 127) as i8;
         }
     });
-}
-
-/// `MBQM` (double rounding) with a left shift that saturates, for PRELU's multipliers.
-#[inline(always)]
-fn requantize(x: i32, (multiplier, shift): (i32, i32)) -> i32 {
-    let x = if shift > 0 {
-        x.saturating_mul(1i32 << shift.min(30))
-    } else {
-        x
-    };
-    mbqm(x, multiplier, shift.min(0))
 }
 
 /// Parameters of an int8 or int16 ADD, SUB or MUL, computed once at load as TFLite's
