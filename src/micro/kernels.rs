@@ -1343,6 +1343,19 @@ pub struct RequantizeParams {
     pub output_signed: bool,
 }
 
+#[cfg(feature = "elementwise")]
+impl RequantizeParams {
+    /// `zp_out + MBQM(x − zp_in, M, shift)`, before the output type's saturation.
+    #[inline(always)]
+    fn value(&self, x: i32) -> i32 {
+        self.output_zero_point.saturating_add(requantize_twice(
+            x - self.input_zero_point,
+            self.multiplier,
+            self.shift,
+        ))
+    }
+}
+
 /// QUANTIZE int8/uint8 → int8/uint8 on raw bytes: `clamp(zp_out + MBQM(x − zp_in, M, shift))`
 /// to the output type, `MBQM` in its double-rounding form (SRDHM then RDBPOT) as LiteRT
 /// computes its `Requantize`: measured, `tests/activations_litert.rs` (for a ratio of 1/3 the
@@ -1362,12 +1375,7 @@ pub fn requantize_8bit(input: &[u8], output: &mut [u8], p: &RequantizeParams) {
         } else {
             i32::from(*x)
         };
-        let r = p.output_zero_point.saturating_add(requantize_twice(
-            v - p.input_zero_point,
-            p.multiplier,
-            p.shift,
-        ));
-        *y = r.clamp(lo, hi) as u8;
+        *y = p.value(v).clamp(lo, hi) as u8;
     }
 }
 
@@ -1376,12 +1384,7 @@ pub fn requantize_8bit(input: &[u8], output: &mut [u8], p: &RequantizeParams) {
 #[cfg(all(feature = "elementwise", feature = "int16"))]
 pub fn requantize_i16(input: &[i16], output: &mut [i16], p: &RequantizeParams) {
     for (x, y) in input.iter().zip(output.iter_mut()) {
-        let r = p.output_zero_point.saturating_add(requantize_twice(
-            i32::from(*x) - p.input_zero_point,
-            p.multiplier,
-            p.shift,
-        ));
-        *y = r.clamp(-32768, 32767) as i16;
+        *y = p.value(i32::from(*x)).clamp(-32768, 32767) as i16;
     }
 }
 

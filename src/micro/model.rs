@@ -2101,16 +2101,10 @@ fn select_prelu(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelEr
             let (s_in, zp_in) = per_tensor_int8(p, i, code, x)?;
             let (s_alpha, zp_alpha) = per_tensor_int8(p, i, code, alpha)?;
             let (s_out, zp_out) = per_tensor_int8(p, i, code, out)?;
-            // TFLite's Prepare: both ratios in float, then QuantizeMultiplier in double.
-            let ratio = |r: f32| {
-                if r.is_finite() {
-                    Ok(quantize_multiplier(widen_f32(r)))
-                } else {
-                    Err(bad(
-                        "a scale ratio (s_in / s_out or s_in · s_alpha / s_out) overflows float",
-                    ))
-                }
-            };
+            // TFLite's Prepare computes LEAKY_RELU's two ratios with alpha's scale for alpha.
+            let leaky = leaky_relu_params(s_in, s_out, s_alpha, (zp_in, zp_out)).ok_or(bad(
+                "a scale ratio (s_in / s_out or s_in · s_alpha / s_out) overflows float",
+            ))?;
             Ok(Kernel::PreluI8 {
                 input,
                 alpha: alpha16,
@@ -2119,8 +2113,8 @@ fn select_prelu(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelEr
                     input_zero_point: zp_in,
                     alpha_zero_point: zp_alpha,
                     output_zero_point: zp_out,
-                    identity: ratio(s_in / s_out)?,
-                    alpha: ratio(s_in * s_alpha / s_out)?,
+                    identity: leaky.identity,
+                    alpha: leaky.alpha,
                 },
             })
         }
