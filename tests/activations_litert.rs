@@ -749,6 +749,20 @@ fn fuzz_seeds_are_current() {
     alpha.data = Some((0..8u8).map(|v| v.wrapping_mul(37)).collect());
     let seeds: Vec<(&str, Vec<u8>)> = vec![
         (
+            "op_softmax_int8",
+            op_model(
+                SOFTMAX,
+                2,
+                softmax_options(1.0),
+                vec![
+                    spec(TensorType::Int8, 8, 0.1, 3),
+                    spec(TensorType::Int8, 8, 1.0 / 256.0, -128),
+                ],
+                &[0],
+                "fuzz seed",
+            ),
+        ),
+        (
             "op_prelu_int8",
             op_model(
                 PRELU,
@@ -832,5 +846,158 @@ fn fuzz_seeds_are_current() {
                 path.display()
             );
         }
+    }
+}
+
+const SOFTMAX: i32 = 25;
+
+fn softmax_options(beta: f32) -> Option<BuiltinOptions> {
+    Some(BuiltinOptions::SoftmaxOptions(Box::new(
+        tflite_rs::schema::SoftmaxOptions { beta },
+    )))
+}
+
+/// SOFTMAX over the last dimension against LiteRT: float32 rows of 3 to 300 values (random,
+/// tied, one far above the rest, tiny and large magnitudes) for several betas; int8 → int8
+/// (TFLite's fixed point; output 1/256, −128) for random input scales and zero points, betas
+/// from 0.3 to 2, rows of 2 to 511 values, and a beta · scale large enough that TFLite caps the
+/// multiplier at 2^30 − 1. Bit for bit.
+#[test]
+fn softmax_matches_litert() {
+    let mut rng = Rng::new(0x50f7_0025);
+    let mut cases = Vec::new();
+    let float = |shape: &[i32]| Spec {
+        shape: shape.to_vec(),
+        ty: TensorType::Float32,
+        quant: None,
+        data: None,
+    };
+    for (k, (rows, depth, beta, spread)) in [
+        (32, 10, 1.0f32, 3.0),
+        (16, 4, 0.5, 20.0),
+        (8, 100, 1.0, 1.0),
+        (2, 300, 1.0, 10.0),
+        (20, 7, 2.7, 1e-3),
+        (10, 5, 1e-3, 1e4),
+        (12, 3, 1.0, 60.0),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let mut row: Vec<f64> = (0..rows * depth)
+            .map(|_| rng.uniform(-spread, spread) as f32 as f64)
+            .collect();
+        if depth > 1 {
+            // A tied row and a row with one value far above the rest.
+            for v in &mut row[..depth] {
+                *v = 0.25;
+            }
+            row[depth] = 1e30;
+        }
+        let shape = [rows as i32, depth as i32];
+        let bytes = op_model(
+            SOFTMAX,
+            1,
+            softmax_options(beta),
+            vec![float(&shape), float(&shape)],
+            &[0],
+            "t",
+        );
+        let what = format!("float {rows}x{depth} beta {beta} ({k})");
+        cases.push((what, bytes, row, "SoftmaxF32"));
+    }
+    for (k, (rows, depth, beta)) in [
+        (32, 10, 1.0f32),
+        (16, 2, 1.0),
+        (8, 64, 0.3),
+        (4, 100, 2.0),
+        (1, 511, 1.0),
+        (24, 5, 0.7),
+        (16, 10, 1.0),
+        (16, 10, 1.0),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let mut s_in = 10f64.powf(rng.uniform(-2.5, -0.3)) as f32;
+        let mut beta = beta;
+        if k == 6 {
+            // β · s_in · 2^26 above 2^30 − 1: the multiplier is capped.
+            (s_in, beta) = (0.5, 100.0);
+        }
+        if k == 4 {
+            s_in = 0.1;
+        }
+        if k == 7 {
+            s_in = 1.0 / 16.0;
+        }
+        let zp = (rng.next_u64() % 256) as i64 - 128;
+        let row: Vec<f64> = (0..rows * depth)
+            .map(|_| ((rng.next_u64() % 256) as i64 - 128) as f64)
+            .collect();
+        let shape = vec![rows, depth];
+        let tensors = vec![
+            Spec {
+                shape: shape.clone(),
+                ..spec(TensorType::Int8, 0, s_in, zp)
+            },
+            Spec {
+                shape,
+                ..spec(TensorType::Int8, 0, 1.0 / 256.0, -128)
+            },
+        ];
+        let bytes = op_model(SOFTMAX, 2, softmax_options(beta), tensors, &[0], "t");
+        let what = format!("int8 {rows}x{depth} s_in {s_in:e} ({zp}) beta {beta}");
+        cases.push((what, bytes, row, "SoftmaxI8 (fixed point)"));
+    }
+    check(cases);
+}
+
+/// What TFLite's `Prepare` refuses of an int8 SOFTMAX, we refuse at load, saying why.
+#[test]
+fn softmax_refusals_name_the_reason() {
+    let int8 = |shape: &[i32], scale: f32, zp: i64| Spec {
+        shape: shape.to_vec(),
+        ..spec(TensorType::Int8, 0, scale, zp)
+    };
+    for (what, tensors, beta, reason) in [
+        (
+            "output scale",
+            vec![int8(&[1, 10], 0.1, 0), int8(&[1, 10], 1.0 / 128.0, -128)],
+            1.0,
+            "scale 1/256 and zero point -128",
+        ),
+        (
+            "output zero point",
+            vec![int8(&[1, 10], 0.1, 0), int8(&[1, 10], 1.0 / 256.0, 0)],
+            1.0,
+            "scale 1/256 and zero point -128",
+        ),
+        (
+            "beta 0",
+            vec![int8(&[1, 10], 0.1, 0), int8(&[1, 10], 1.0 / 256.0, -128)],
+            0.0,
+            "is not above 1",
+        ),
+        (
+            "row of 512",
+            vec![int8(&[1, 512], 0.1, 0), int8(&[1, 512], 1.0 / 256.0, -128)],
+            1.0,
+            "longer than 511",
+        ),
+        (
+            "shape",
+            vec![int8(&[1, 10], 0.1, 0), int8(&[2, 5], 1.0 / 256.0, -128)],
+            1.0,
+            "shape is not the input's",
+        ),
+    ] {
+        let bytes = op_model(SOFTMAX, 2, softmax_options(beta), tensors, &[0], "t");
+        let err = Model::from_bytes(&bytes).err().map(|e| e.to_string());
+        assert!(
+            err.as_deref()
+                .is_some_and(|e| e.contains(reason) && e.contains("SOFTMAX")),
+            "{what}: {err:?}"
+        );
     }
 }

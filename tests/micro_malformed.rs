@@ -299,15 +299,15 @@ fn wrong_version_identifier_and_types_are_named() {
     // An operator we do not implement.
     let r = edited(|m| {
         let codes = m.operator_codes.as_mut().unwrap();
-        codes[0].builtin_code = 25;
-        codes[0].deprecated_builtin_code = 25;
+        codes[0].builtin_code = 48;
+        codes[0].deprecated_builtin_code = 48;
     });
     let e = r.unwrap_err();
     assert!(
-        matches!(e, ModelError::UnsupportedOperator { op: 0, code: 25 }),
+        matches!(e, ModelError::UnsupportedOperator { op: 0, code: 48 }),
         "{e:?}"
     );
-    assert_eq!(e.to_string(), "op 0 (SOFTMAX = 25): operator not supported");
+    assert_eq!(e.to_string(), "op 0 (TOPK_V2 = 48): operator not supported");
     // Any operator of the schema is named, also those far from what the interpreter runs
     // (the official converter writes GELU for Keras' gelu, EXP for softplus); codes past the
     // schema's last are not.

@@ -288,6 +288,8 @@ fn refusal(kernel: &Kernel) -> &'static str {
         Kernel::Concatenation { .. } => "a CONCATENATION",
         #[cfg(feature = "elementwise")]
         Kernel::PreluF32 { .. } | Kernel::PreluI8 { .. } => "a PRELU",
+        #[cfg(feature = "elementwise")]
+        Kernel::SoftmaxF32 { .. } | Kernel::SoftmaxI8 { .. } => "a SOFTMAX",
         #[cfg(all(feature = "elementwise", feature = "int16"))]
         Kernel::RequantizeI16 { .. } => "an int16 activation (16x8 quantization)",
         #[cfg(feature = "elementwise")]

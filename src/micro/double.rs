@@ -106,6 +106,16 @@ pub fn product_ratio(a: f32, b: f32, c: f32) -> f64 {
     pack_f64(negative, m, e)
 }
 
+/// `f64::from(a) * f64::from(b) * 2^k`, exactly (two 24-bit significands fit `double`'s 53),
+/// for finite, nonzero `a` and `b` and a `k` that keeps the result normal (|k| ≤ 600): the
+/// product TFLite forms in `double` from a float option and a scale (SOFTMAX's `β · s_in`).
+pub fn scaled_product(a: f32, b: f32, k: i32) -> f64 {
+    let ((na, ma, ea), (nb, mb, eb)) = (unpack_f32(a), unpack_f32(b));
+    let m = ma * mb;
+    let lead = m.leading_zeros() - 11; // to [2^52, 2^53)
+    pack_f64(na ^ nb, m << lead, ea + eb + k - lead as i32)
+}
+
 /// `(f64::from(scale) * f64::from(d)) as f32`, as TFLite's DEQUANTIZE computes it (the
 /// product rounded to `double`, then to `float`), in integer arithmetic, for `|d| > 2^24`
 /// (below, one `f32` multiply gives the same result, see `quant::dequantize_i8`).
@@ -417,6 +427,27 @@ pub(crate) fn asymmetric_zero_point_f64(rmin: f32, rmax: f32) -> i32 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// `scaled_product` is `f64` multiplication (exact for two floats) times a power of two,
+    /// on random bit patterns of either sign, subnormals included.
+    #[test]
+    fn scaled_product_is_the_exact_double_product() {
+        let mut rng = 0x5eed_0025u64;
+        for _ in 0..200_000 {
+            let a = f32::from_bits(xorshift(&mut rng) as u32);
+            let b = f32::from_bits(xorshift(&mut rng) as u32);
+            if !a.is_finite() || !b.is_finite() || a == 0.0 || b == 0.0 {
+                continue;
+            }
+            let k = (xorshift(&mut rng) % 61) as i32 - 30;
+            let want = f64::from(a) * f64::from(b) * 2f64.powi(k);
+            assert_eq!(
+                scaled_product(a, b, k).to_bits(),
+                want.to_bits(),
+                "{a:e} {b:e} {k}"
+            );
+        }
+    }
 
     /// The next xorshift64 state.
     fn xorshift(rng: &mut u64) -> u64 {

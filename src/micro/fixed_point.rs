@@ -171,9 +171,152 @@ pub fn multiply_by_quantized_multiplier_double_rounding(
     )
 }
 
+/// gemmlowp's `exp_on_interval_between_negative_one_quarter_and_0_excl`: `exp(a)` for `a` in
+/// [−1/4, 0), both Q0.31, by its Taylor expansion around −1/8.
+fn exp_on_quarter_interval(a: i32) -> i32 {
+    const EXP_MINUS_ONE_EIGHTH: i32 = 1_895_147_668;
+    const ONE_THIRD: i32 = 715_827_883;
+    let x = a + (1 << 28);
+    let x2 = saturating_rounding_doubling_high_mul(x, x);
+    let x3 = saturating_rounding_doubling_high_mul(x2, x);
+    let x4 = saturating_rounding_doubling_high_mul(x2, x2);
+    let x4_over_4 = rounding_divide_by_pot(x4, 2);
+    let sum = saturating_rounding_doubling_high_mul(x4_over_4.wrapping_add(x3), ONE_THIRD)
+        .wrapping_add(x2);
+    let poly = rounding_divide_by_pot(sum, 1);
+    EXP_MINUS_ONE_EIGHTH.wrapping_add(saturating_rounding_doubling_high_mul(
+        EXP_MINUS_ONE_EIGHTH,
+        x.wrapping_add(poly),
+    ))
+}
+
+/// gemmlowp's `exp_on_negative_values` for a Q5.26 input `a ≤ 0`: `exp(a)` in Q0.31, the
+/// fraction's quarter through [`exp_on_quarter_interval`], then one multiply by
+/// `exp(−2^k)` for each set bit `k` (−2 to 4) of the rest; `a = 0` gives 2^31 − 1.
+pub fn exp_on_negative_values_q5_26(a: i32) -> i32 {
+    const FRACTIONAL_BITS: i32 = 26;
+    const QUARTER: i32 = 1 << (FRACTIONAL_BITS - 2);
+    // exp(−2^k) in Q0.31 for k = −2 ..= 4.
+    const BARREL: [(i32, i32); 7] = [
+        (-2, 1_672_461_947),
+        (-1, 1_302_514_674),
+        (0, 790_015_084),
+        (1, 290_630_308),
+        (2, 39_332_535),
+        (3, 720_401),
+        (4, 242),
+    ];
+    let mod_quarter_minus_quarter = (a & (QUARTER - 1)) - QUARTER;
+    // Rescale<0> of a Q5.26 value in [−1/4, 0): a left shift by 5, in range.
+    let mut result = exp_on_quarter_interval(mod_quarter_minus_quarter << 5);
+    let remainder = mod_quarter_minus_quarter.wrapping_sub(a);
+    for (k, multiplier) in BARREL {
+        if remainder & (1 << (FRACTIONAL_BITS + k)) != 0 {
+            result = saturating_rounding_doubling_high_mul(result, multiplier);
+        }
+    }
+    if a == 0 {
+        i32::MAX
+    } else {
+        result
+    }
+}
+
+/// gemmlowp's `SaturatingRoundingMultiplyByPOT<exponent>` for a left shift (`exponent` in
+/// 1..=30): `x · 2^exponent`, saturated where `|x|` passes `2^(31 − exponent) − 1`.
+fn saturating_shift_left(x: i32, exponent: u32) -> i32 {
+    let threshold = (1i32 << (31 - exponent)) - 1;
+    if x > threshold {
+        i32::MAX
+    } else if x < -threshold {
+        i32::MIN
+    } else {
+        x << exponent
+    }
+}
+
+/// gemmlowp's `one_over_one_plus_x_for_x_in_0_1`: `1 / (1 + a)` for `a` in [0, 1), Q0.31,
+/// by three Newton–Raphson steps in Q2.29 from 48/17 − 32/17 · d.
+fn one_over_one_plus_x(a: i32) -> i32 {
+    const FORTY_EIGHT_SEVENTEENTHS: i32 = 1_515_870_810;
+    const MINUS_THIRTY_TWO_SEVENTEENTHS: i32 = -1_010_580_540;
+    const ONE_Q2_29: i32 = 1 << 29;
+    // RoundingHalfSum(a, 1): (a + (2^31 − 1) + 1) / 2, the sum non-negative.
+    let half_denominator = ((i64::from(a) + i64::from(i32::MAX) + 1) / 2) as i32;
+    let mut x = FORTY_EIGHT_SEVENTEENTHS.wrapping_add(saturating_rounding_doubling_high_mul(
+        half_denominator,
+        MINUS_THIRTY_TWO_SEVENTEENTHS,
+    ));
+    for _ in 0..3 {
+        let half_denominator_times_x = saturating_rounding_doubling_high_mul(half_denominator, x);
+        let one_minus = ONE_Q2_29.wrapping_sub(half_denominator_times_x);
+        // Q2.29 · Q2.29 is Q4.27; Rescale<2> shifts it back.
+        let step = saturating_shift_left(saturating_rounding_doubling_high_mul(x, one_minus), 2);
+        x = x.wrapping_add(step);
+    }
+    // ExactMulByPot<−1> (Q1.30, the same bits), then Rescale<0>.
+    saturating_shift_left(x, 1)
+}
+
+/// TFLite's `GetReciprocal(x, 12, …)` for a positive Q12.19 sum: `(1 / (x normalised to
+/// [1, 2)))` in Q0.31 and the number of bits `x`'s leading one lies above the unit.
+pub fn reciprocal_q12(x: i32) -> (i32, i32) {
+    let headroom_plus_one = (x as u32).leading_zeros();
+    let bits_over_unit = 12 - headroom_plus_one as i32;
+    let shifted_minus_one =
+        ((x as u32).wrapping_shl(headroom_plus_one)).wrapping_sub(1 << 31) as i32;
+    (one_over_one_plus_x(shifted_minus_one), bits_over_unit)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// gemmlowp's exponential stays within 2^10 units of Q0.31 (5·10^-7; 487 measured) of
+    /// `exp` over the whole Q5.26 range it serves (0 down to −32), is 1 − 2^-31 at 0, and
+    /// never increases.
+    #[test]
+    fn exp_on_negative_values_follows_exp() {
+        assert_eq!(exp_on_negative_values_q5_26(0), i32::MAX);
+        let mut previous = i32::MAX;
+        let mut worst = 0.0f64;
+        for k in 0..(32 << 12) {
+            let a = -(k << 14); // steps of 2^-12 down to just above −32
+            let got = exp_on_negative_values_q5_26(a);
+            let want = libm::exp(f64::from(a) / f64::from(1 << 26)) * 2f64.powi(31);
+            worst = worst.max((f64::from(got) - want).abs());
+            assert!(got <= previous, "not decreasing at {a}");
+            previous = got;
+        }
+        assert!(worst < 1024.0, "worst error {worst} units of 2^-31");
+        // One step below zero (2^-26) is exp(-1.49e-8): just under one.
+        assert!(exp_on_negative_values_q5_26(-1) > i32::MAX - 1024);
+    }
+
+    /// `1 / x` for sums `x` in Q12.19 from just over one to near 2^12: the normalised
+    /// reciprocal times 2^-bits_over_unit is 1/x to 2^-28.
+    #[test]
+    fn reciprocal_of_q12_sums() {
+        for x in [
+            1 << 19,
+            (1 << 19) + 1,
+            3 << 18,
+            5 << 19,
+            1_234_567,
+            999 << 19,
+            i32::MAX >> 1,
+        ] {
+            let (r, bits) = reciprocal_q12(x);
+            let got = f64::from(r) / 2f64.powi(31) / 2f64.powi(bits);
+            let want = f64::from(1 << 19) / f64::from(x);
+            assert!(
+                (got - want).abs() <= want * 2f64.powi(-27),
+                "1/{x}: {got} vs {want} ({bits} bits over unit)"
+            );
+        }
+        // Exactly one: no bits over the unit, a reciprocal of one (saturated).
+        assert_eq!(reciprocal_q12(1 << 19), (i32::MAX, 0));
+    }
 
     #[test]
     fn multiplier_of_powers_of_two_and_halves() {

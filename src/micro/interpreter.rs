@@ -442,6 +442,33 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
                 outer,
             } => self.concatenation(i, &inputs[..count as usize], output, outer),
             #[cfg(feature = "elementwise")]
+            Kernel::SoftmaxF32 {
+                input,
+                output,
+                depth,
+                beta,
+            } => {
+                let [x, y] = self
+                    .pair(input, output)
+                    .ok_or(InterpreterError::Internal { op: i })?;
+                kernels::softmax_f32(
+                    f32s(i, x)?,
+                    f32s_mut(i, y)?,
+                    depth as usize,
+                    f32::from_bits(beta),
+                );
+                Ok(())
+            }
+            #[cfg(feature = "elementwise")]
+            Kernel::SoftmaxI8 {
+                input,
+                output,
+                depth,
+                ref params,
+            } => self.map_i8(i, input, output, |x, y| {
+                kernels::softmax_i8(x, y, depth as usize, params)
+            }),
+            #[cfg(feature = "elementwise")]
             Kernel::Requantize {
                 input,
                 output,

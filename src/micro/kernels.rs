@@ -41,6 +41,11 @@ pub use binary::{
 #[cfg(feature = "int16")]
 pub use binary::{binary_i16, binary_i16_pot};
 
+#[cfg(feature = "elementwise")]
+mod softmax;
+#[cfg(feature = "elementwise")]
+pub use softmax::{softmax_f32, softmax_i8, SoftmaxParams, SOFTMAX_I8_MAX_DEPTH};
+
 /// Output rows computed per pass of the dot-product cores: each input value is loaded once
 /// and used for this many rows.
 const ROWS: usize = 4;

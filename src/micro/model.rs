@@ -3,6 +3,8 @@
 
 use heapless::Vec;
 
+#[cfg(feature = "elementwise")]
+use super::double::scaled_product;
 use super::double::{bias_scale_within, product_ratio, widen_f32};
 use super::fixed_point::{quantize_multiplier, round_half_away_f32};
 use super::flatbuf::{FbError, Table, Vector};
@@ -16,7 +18,9 @@ use super::kernels::{
     FloatActivation, FloatUnary, InputQuantization, Int8ClampParams, Int8FcParams,
 };
 #[cfg(feature = "elementwise")]
-use super::kernels::{LeakyReluParams, PreluParams, RequantizeParams};
+use super::kernels::{
+    LeakyReluParams, PreluParams, RequantizeParams, SoftmaxParams, SOFTMAX_I8_MAX_DEPTH,
+};
 use super::planner::{self, Request};
 use super::types::*;
 
@@ -215,6 +219,22 @@ pub(crate) enum Kernel {
         alpha: u16,
         output: u16,
         params: PreluParams,
+    },
+    /// float32 SOFTMAX over rows of `depth` values (`beta` as bits).
+    #[cfg(feature = "elementwise")]
+    SoftmaxF32 {
+        input: u16,
+        output: u16,
+        depth: u32,
+        beta: u32,
+    },
+    /// int8 SOFTMAX over rows of `depth` values, TFLite's fixed point.
+    #[cfg(feature = "elementwise")]
+    SoftmaxI8 {
+        input: u16,
+        output: u16,
+        depth: u32,
+        params: SoftmaxParams,
     },
     /// QUANTIZE int16 → int16 (zero points 0).
     #[cfg(all(feature = "elementwise", feature = "int16"))]
@@ -581,6 +601,10 @@ impl OperatorInfo {
             Kernel::PreluF32 { .. } => "PreluF32",
             #[cfg(feature = "elementwise")]
             Kernel::PreluI8 { .. } => "PreluI8",
+            #[cfg(feature = "elementwise")]
+            Kernel::SoftmaxF32 { .. } => "SoftmaxF32",
+            #[cfg(feature = "elementwise")]
+            Kernel::SoftmaxI8 { .. } => "SoftmaxI8 (fixed point)",
             #[cfg(all(feature = "elementwise", feature = "int16"))]
             Kernel::RequantizeI16 { .. } => "RequantizeI16ToI16",
             #[cfg(feature = "elementwise")]
@@ -1610,6 +1634,8 @@ fn select_kernel(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelE
         op::CONCATENATION => select_concatenation(p, i, op),
         #[cfg(feature = "elementwise")]
         op::PRELU => select_prelu(p, i, op),
+        #[cfg(feature = "elementwise")]
+        op::SOFTMAX => select_softmax(p, i, op),
         _ => select_other(p, i, op),
     }
 }
@@ -2125,6 +2151,123 @@ fn select_prelu(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelEr
             output: Some(to),
         }),
     }
+}
+
+/// The kernel of a SOFTMAX over the last dimension, as TFLite's `Prepare` accepts it: one
+/// activation input of rank 1 or more, the output of its shape; float32 (any `beta`), or int8
+/// with the output quantized at 1/256 (within 0.1 %) and −128, `β · s_in · 2^26` above 1 and
+/// rows of at most [`SOFTMAX_I8_MAX_DEPTH`] values.
+#[cfg(feature = "elementwise")]
+#[inline(never)]
+fn select_softmax(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelError> {
+    const SOFTMAX_OPTIONS_TAG: u8 = 9;
+    let code = op.code;
+    let bad = |reason: &'static str| ModelError::BadOperator {
+        op: i,
+        code,
+        reason,
+    };
+    let (x, out) = match *op.inputs() {
+        [x] if x >= 0 => (x as usize, op.output as usize),
+        _ => return Err(bad("needs exactly one input")),
+    };
+    if p.is_constant(x) {
+        return Err(bad(
+            "input 0 is a constant tensor; constant folding is not supported",
+        ));
+    }
+    let shape = |t: usize| &p.tensors[t].dims[..p.tensors[t].rank as usize];
+    if shape(x) != shape(out) {
+        return Err(bad("the output's shape is not the input's"));
+    }
+    let depth = match shape(x).last() {
+        Some(&d) => d,
+        None => return Err(bad("the input is a scalar; SOFTMAX needs rank 1 or more")),
+    };
+    let beta = match (op.options_type, op.options_at) {
+        (0, _) | (SOFTMAX_OPTIONS_TAG, 0) => 0.0,
+        (SOFTMAX_OPTIONS_TAG, at) => f32::from_bits(
+            Table::at(p.bytes, at)
+                .map_err(fb("Operator.builtin_options"))?
+                .u32(0, 0)
+                .map_err(fb("SoftmaxOptions.beta"))?,
+        ),
+        _ => return Err(bad("builtin_options is not SoftmaxOptions")),
+    };
+    let (input, output) = (x as u16, out as u16);
+    match (p.tensors[x].ty, p.tensors[out].ty) {
+        (ElementType::F32, ElementType::F32) => Ok(Kernel::SoftmaxF32 {
+            input,
+            output,
+            depth,
+            beta: beta.to_bits(),
+        }),
+        (ElementType::I8, ElementType::I8) => {
+            let (s_in, _) = per_tensor_int8(p, i, code, x)?;
+            let (s_out, zp_out) = per_tensor_int8(p, i, code, out)?;
+            // TF_LITE_ENSURE_NEAR in float.
+            let (want, tolerance) = (1.0f32 / 256.0, 0.001f32 * 1.0 / 256.0);
+            let delta = if s_out > want {
+                s_out - want
+            } else {
+                want - s_out
+            };
+            if zp_out != -128 || delta > tolerance {
+                return Err(bad(
+                    "an int8 SOFTMAX output must be quantized with scale 1/256 and zero point -128",
+                ));
+            }
+            if depth as usize > SOFTMAX_I8_MAX_DEPTH {
+                return Err(bad(
+                    "an int8 SOFTMAX row is longer than 511 values, where TFLite's fixed-point \
+                     sum overflows its shift",
+                ));
+            }
+            softmax_params(beta, s_in)
+                .map(|params| Kernel::SoftmaxI8 {
+                    input,
+                    output,
+                    depth,
+                    params,
+                })
+                .ok_or(bad(
+                    "beta · input scale · 2^26 is not above 1 (TFLite's Prepare refuses it)",
+                ))
+        }
+        (ta, to) => Err(ModelError::UnsupportedTypes {
+            op: i,
+            code,
+            inputs: [Some(ta), None, None],
+            output: Some(to),
+        }),
+    }
+}
+
+/// TFLite's `PreprocessSoftmaxScaling(β, s_in, 5)` and `CalculateInputRadius(5, shift)`: the
+/// real multiplier `min(β · s_in · 2^26, 2^30 − 1)` in `double` (the single-rounding build's
+/// cap), quantized; `None` where it is not above 1 (`QuantizeMultiplierGreaterThanOne`'s check).
+#[cfg(feature = "elementwise")]
+fn softmax_params(beta: f32, s_in: f32) -> Option<SoftmaxParams> {
+    const CAP: f64 = 1_073_741_823.0;
+    if !beta.is_finite() || beta <= 0.0 {
+        return None;
+    }
+    // Positive doubles order as their bits (no software `double` compare on a board).
+    let real = scaled_product(beta, s_in, 26);
+    let real = if real.to_bits() > CAP.to_bits() {
+        CAP
+    } else {
+        real
+    };
+    if real.to_bits() <= 1.0f64.to_bits() {
+        return None;
+    }
+    let (multiplier, left_shift) = quantize_multiplier(real);
+    Some(SoftmaxParams {
+        multiplier,
+        left_shift,
+        diff_min: -((31i32 << 26) >> left_shift),
+    })
 }
 
 /// Without the `elementwise` feature, ADD, SUB and MUL are refused by name.

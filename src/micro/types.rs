@@ -170,6 +170,8 @@ pub(crate) mod op {
     pub const CONCATENATION: i32 = 2;
     #[cfg(feature = "elementwise")]
     pub const PRELU: i32 = 54;
+    #[cfg(feature = "elementwise")]
+    pub const SOFTMAX: i32 = 25;
     pub const DEQUANTIZE: i32 = 6;
     pub const FULLY_CONNECTED: i32 = 9;
     pub const LOGISTIC: i32 = 14;
