@@ -749,6 +749,34 @@ fn fuzz_seeds_are_current() {
     alpha.data = Some((0..8u8).map(|v| v.wrapping_mul(37)).collect());
     let seeds: Vec<(&str, Vec<u8>)> = vec![
         (
+            "op_log_int8",
+            op_model(
+                LOG,
+                2,
+                None,
+                vec![
+                    spec(TensorType::Int8, 8, 0.05, -20),
+                    spec(TensorType::Int8, 8, 0.03, 40),
+                ],
+                &[0],
+                "fuzz seed",
+            ),
+        ),
+        (
+            "op_gelu_int8",
+            op_model(
+                GELU,
+                2,
+                gelu_options(true),
+                vec![
+                    spec(TensorType::Int8, 8, 0.05, 3),
+                    spec(TensorType::Int8, 8, 0.04, -7),
+                ],
+                &[0],
+                "fuzz seed",
+            ),
+        ),
+        (
             "op_softmax_int8",
             op_model(
                 SOFTMAX,
@@ -999,5 +1027,231 @@ fn softmax_refusals_name_the_reason() {
                 .is_some_and(|e| e.contains(reason) && e.contains("SOFTMAX")),
             "{what}: {err:?}"
         );
+    }
+}
+
+const GELU: i32 = 150;
+
+fn gelu_options(approximate: bool) -> Option<BuiltinOptions> {
+    Some(BuiltinOptions::GeluOptions(Box::new(
+        tflite_rs::schema::GeluOptions { approximate },
+    )))
+}
+
+/// int8 GELU (both forms, and a file without options: the exact form) against LiteRT at every
+/// input for random scales and zero points: TFLite's 256-entry table of its float
+/// `GeluTransform`, bit for bit.
+#[test]
+fn int8_gelu_matches_litert_at_every_input() {
+    let mut rng = Rng::new(0x6e10_0150);
+    let row: Vec<f64> = (-128..=127).map(f64::from).collect();
+    let mut cases = Vec::new();
+    for k in 0..12 {
+        let approximate = k % 3 == 1;
+        let options = if k % 3 == 2 {
+            None
+        } else {
+            gelu_options(approximate)
+        };
+        let s_in = 10f64.powf(rng.uniform(-2.0, -0.7)) as f32;
+        let s_out = s_in * rng.uniform(0.4, 1.5) as f32;
+        let zp_in = (rng.next_u64() % 200) as i64 - 100;
+        let zp_out = (rng.next_u64() % 100) as i64 - 120;
+        let bytes = op_model(
+            GELU,
+            2,
+            options,
+            vec![
+                spec(TensorType::Int8, 256, s_in, zp_in),
+                spec(TensorType::Int8, 256, s_out, zp_out),
+            ],
+            &[0],
+            "t",
+        );
+        let what = format!(
+            "int8 gelu {k} approximate {approximate}: {s_in:e} ({zp_in}) -> {s_out:e} ({zp_out})"
+        );
+        cases.push((what, bytes, row.clone(), "LutI8 (256-entry table)"));
+    }
+    check(cases);
+}
+
+/// float32 GELU against LiteRT on a sweep: TFLite's reference formulas in float (the libm
+/// crate's `erfcf`; TANH's `tanh_f32`) against LiteRT's kernel, which evaluates them with
+/// Eigen's vectorised `erfc`/`tanh`, so not bit for bit (on the official converter's GELU
+/// file 71 % of LiteRT's outputs equal the formula with glibc's `erfcf`). The exact form
+/// (erfc) has no cancellation: every output within 8 units in the last place. The tanh form
+/// computes `1 + tanh(z)` where `tanh(z)` nears −1, which magnifies any unit of `tanh` (ours
+/// or Eigen's): there every output within `|x| · 2^-21` (4 units of the sum, times `x/2`).
+/// Most outputs of both are identical.
+#[test]
+fn float_gelu_is_close_to_litert() {
+    let mut rng = Rng::new(0x6e1f_0150);
+    let mut row: Vec<f64> = vec![0.0, -0.0, 1.0, -1.0, 3.0, -3.0, 10.0, -10.0, 1e-20, -1e-20];
+    while row.len() < 2000 {
+        row.push(rng.uniform(-8.0, 8.0) as f32 as f64);
+    }
+    let n = row.len() as i32;
+    let f = || Spec {
+        shape: vec![1, n],
+        ty: TensorType::Float32,
+        quant: None,
+        data: None,
+    };
+    let forms = [false, true];
+    let jobs: Vec<(Vec<u8>, Vec<Vec<f64>>)> = forms
+        .iter()
+        .map(|&a| {
+            let bytes = op_model(GELU, 1, gelu_options(a), vec![f(), f()], &[0], "t");
+            (bytes, vec![row.clone()])
+        })
+        .collect();
+    for ((approximate, (bytes, rows)), run) in forms.iter().zip(&jobs).zip(litert_batch(&jobs)) {
+        let m = Model::from_bytes(bytes).unwrap();
+        assert_eq!(m.operator(0).unwrap().kernel(), "UnaryF32");
+        let ours = micro_outputs(bytes, rows).unwrap();
+        let mut exact = 0;
+        for ((x, a), b) in row.iter().zip(&ours[0]).zip(&run.outputs[0]) {
+            let (a, b) = (*a as f32, *b as f32);
+            if a.to_bits() == b.to_bits() {
+                exact += 1;
+                continue;
+            }
+            let ulps = (i64::from(a.to_bits()) - i64::from(b.to_bits())).abs();
+            let close = if *approximate {
+                f64::from((a - b).abs()) <= x.abs() * 2f64.powi(-21)
+            } else {
+                ulps <= 8
+            };
+            assert!(
+                close,
+                "gelu({x}, approximate {approximate}): ours {a:e}, LiteRT {b:e} ({ulps} ulps)"
+            );
+        }
+        assert!(
+            exact * 2 > row.len(),
+            "approximate {approximate}: only {exact} of {} identical",
+            row.len()
+        );
+        eprintln!(
+            "GELU approximate {approximate}: {exact} of {} identical",
+            row.len()
+        );
+    }
+}
+
+const EXP: i32 = 47;
+const LOG: i32 = 73;
+
+/// int8 EXP and LOG (what the official converter writes for `softplus`: EXP, ADD 1, LOG)
+/// against LiteRT at every input for random scales and zero points: TFLite's 256-entry table of
+/// `exp`/`log` in float, bit for bit, LOG's inputs at and below zero included (−∞ and NaN
+/// saturate to −128).
+#[test]
+fn int8_exp_and_log_match_litert_at_every_input() {
+    let mut rng = Rng::new(0x0e10_0047);
+    let row: Vec<f64> = (-128..=127).map(f64::from).collect();
+    let mut cases = Vec::new();
+    for k in 0..16 {
+        let code = if k % 2 == 0 { EXP } else { LOG };
+        let s_in = 10f64.powf(rng.uniform(-2.3, -1.2)) as f32;
+        let zp_in = (rng.next_u64() % 256) as i64 - 128;
+        // An output range that holds most of the function's values on the input's range.
+        let (lo, hi) = (
+            f64::from(s_in) * (-128 - zp_in) as f64,
+            f64::from(s_in) * (127 - zp_in) as f64,
+        );
+        let (out_lo, out_hi) = if code == EXP {
+            (0.0, hi.exp().min(60.0))
+        } else {
+            (
+                (hi.abs() * 1e-3).max(1e-3).ln().min(-0.5),
+                hi.max(lo.abs()).max(1.0).ln() + 0.5,
+            )
+        };
+        let s_out = ((out_hi - out_lo) / 255.0) as f32;
+        let zp_out = (-128.0 - out_lo / f64::from(s_out))
+            .round()
+            .clamp(-128.0, 127.0) as i64;
+        let bytes = op_model(
+            code,
+            2,
+            None,
+            vec![
+                spec(TensorType::Int8, 256, s_in, zp_in),
+                spec(TensorType::Int8, 256, s_out, zp_out),
+            ],
+            &[0],
+            "t",
+        );
+        let name = if code == EXP { "EXP" } else { "LOG" };
+        let what = format!("int8 {name} {s_in:e} ({zp_in}) -> {s_out:e} ({zp_out})");
+        cases.push((what, bytes, row.clone(), "LutI8 (256-entry table)"));
+    }
+    check(cases);
+}
+
+/// float32 EXP and LOG against LiteRT on a sweep (EXP from −103 to 88.7 with ±0 and
+/// subnormals, into its subnormal results; LOG from the smallest subnormal to the largest
+/// float): our correctly rounded `exp_f32` and the libm crate's `logf`. LiteRT's float loops
+/// are not glibc's scalar `expf`/`logf` (vectorised; glibc's `expf` differs from ours on only
+/// 170,648 of the 2^32 inputs, yet LiteRT here on 2 of 2,000), so both are held to one unit in
+/// the last place and 99 % identical (measured: EXP 1,998, LOG 1,989 of 2,000).
+#[test]
+fn float_exp_and_log_match_litert() {
+    let mut rng = Rng::new(0x0e1f_0047);
+    let mut jobs = Vec::new();
+    for code in [EXP, LOG] {
+        // Finite outputs only (the LiteRT runner's JSON has no infinities or NaN).
+        let mut row: Vec<f64> = if code == EXP {
+            vec![0.0, -0.0, 1.0, -1.0, 1e-40, -1e-40, 88.7, -88.0, -103.0]
+        } else {
+            vec![1.0, 1e-40, 1.4e-45, 3e38, 3.4028235e38, 0.5, 2.0, 1.0000001]
+        };
+        while row.len() < 2000 {
+            let v = if code == EXP {
+                rng.uniform(-90.0, 90.0)
+            } else {
+                10f64.powf(rng.uniform(-40.0, 38.0))
+            };
+            row.push(v as f32 as f64);
+        }
+        let n = row.len() as i32;
+        let f = || Spec {
+            shape: vec![1, n],
+            ty: TensorType::Float32,
+            quant: None,
+            data: None,
+        };
+        let bytes = op_model(code, 1, None, vec![f(), f()], &[0], "t");
+        jobs.push((code, bytes, row));
+    }
+    let batch: Vec<_> = jobs
+        .iter()
+        .map(|(_, b, r)| (b.clone(), vec![r.clone()]))
+        .collect();
+    for ((code, bytes, row), run) in jobs.iter().zip(litert_batch(&batch)) {
+        let name = if *code == EXP { "EXP" } else { "LOG" };
+        assert_eq!(
+            Model::from_bytes(bytes)
+                .unwrap()
+                .operator(0)
+                .unwrap()
+                .kernel(),
+            "UnaryF32"
+        );
+        let ours = micro_outputs(bytes, std::slice::from_ref(row)).unwrap();
+        let mut identical = 0;
+        for ((x, a), b) in row.iter().zip(&ours[0]).zip(&run.outputs[0]) {
+            let (a, b) = (*a as f32, *b as f32);
+            let ulps = (i64::from(a.to_bits()) - i64::from(b.to_bits())).abs();
+            identical += usize::from(ulps == 0);
+            assert!(ulps <= 1, "{name}({x}): ours {a:e}, LiteRT {b:e}");
+        }
+        assert!(
+            identical * 100 >= row.len() * 99,
+            "{name}: {identical} identical"
+        );
+        eprintln!("float {name}: {identical} of {} identical", row.len());
     }
 }

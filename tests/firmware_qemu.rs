@@ -561,7 +561,9 @@ fn qemu_compiled_firmware_runs_tanh_and_logistic_networks_like_the_host() {
 /// Add with ReLU, a gated Multiply, a Subtract: element-wise ADD, SUB and MUL beside the FCs)
 /// on the generic firmware built with its `elementwise` feature, float32 and full int8, and
 /// mlp_d's full int8 file (a CONCATENATION of the input and two hidden layers, after a QUANTIZE
-/// int8 → int8 that gives them one scale). Every
+/// int8 → int8 that gives them one scale), mlp_f's GELU (float32, and int8 through the table
+/// the board builds with the libm crate's `erfcf`) and mlp_g's softplus (int8 EXP, ADD, LOG).
+/// Every
 /// answer, refusal and `bench` line is the host interpreter's, the stack stays within #7's
 /// target, and the same model without the feature fails the build naming it.
 #[test]
@@ -573,15 +575,24 @@ fn qemu_firmware_with_elementwise_serves_the_official_mlp_c_files_like_the_host(
         .collect();
     cases.extend(off_grid_cases(30).into_iter().map(|c| c.text));
     cases.push("1.5,0.2,-0.4,2,2,2".into()); // outside the frame: refused the same way
-    for name in ["mlp_c_float32", "mlp_c_int8", "mlp_d_int8"] {
+    for name in [
+        "mlp_c_float32",
+        "mlp_c_int8",
+        "mlp_d_int8",
+        "mlp_f_float32",
+        "mlp_f_int8",
+        "mlp_g_int8",
+    ] {
         let model_path = root().join(format!("fixtures/models/official/{name}.tflite"));
         let bytes = std::fs::read(&model_path).unwrap();
         let model = Model::from_bytes(&bytes).unwrap();
         let kernels = kernel_names(&model);
-        let expected: &[&str] = if name.starts_with("mlp_d") {
-            &["Concatenation", "RequantizeI8ToI8"]
-        } else {
-            &["Add", "Sub", "Mul"]
+        let expected: &[&str] = match &name[..5] {
+            "mlp_d" => &["Concatenation", "RequantizeI8ToI8"],
+            "mlp_f" if name.ends_with("float32") => &["UnaryF32"],
+            "mlp_f" => &["LutI8"],
+            "mlp_g" => &["LutI8", "Add"],
+            _ => &["Add", "Sub", "Mul"],
         };
         for k in expected {
             assert!(
@@ -592,6 +603,8 @@ fn qemu_firmware_with_elementwise_serves_the_official_mlp_c_files_like_the_host(
         let mut qemu = serve_like_the_host(&model_path, &["elementwise"], &cases, name);
         let info = qemu.ask("info", "\n");
         println!("{name}: {info}");
+        // The board names every operator it runs.
+        assert!(!info.contains("UNKNOWN"), "{name}: {info}");
         let peak: u64 = field(&info, "stack_peak").unwrap().parse().unwrap();
         assert!(peak <= STACK_PEAK_TARGET, "{name}: {info}");
     }

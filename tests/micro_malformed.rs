@@ -309,11 +309,11 @@ fn wrong_version_identifier_and_types_are_named() {
     );
     assert_eq!(e.to_string(), "op 0 (TOPK_V2 = 48): operator not supported");
     // Any operator of the schema is named, also those far from what the interpreter runs
-    // (the official converter writes GELU for Keras' gelu, EXP for softplus); codes past the
+    // (the official converter writes LSTM for Keras' LSTM, SHAPE for a rank-3 Dense); codes past the
     // schema's last are not.
     for (code, text) in [
-        (150, "op 0 (GELU = 150): operator not supported"),
-        (47, "op 0 (EXP = 47): operator not supported"),
+        (16, "op 0 (LSTM = 16): operator not supported"),
+        (77, "op 0 (SHAPE = 77): operator not supported"),
         (209, "op 0 (STABLEHLO_CASE = 209): operator not supported"),
         (4000, "op 0 (UNKNOWN = 4000): operator not supported"),
     ] {

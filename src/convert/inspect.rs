@@ -594,6 +594,11 @@ pub fn inspect(bytes: &[u8]) -> Result<Report, InspectError> {
                     options.push(("axis".into(), axis.to_string()));
                     options.push(fused_activation(&p, o.fused_activation_function())?)
                 }
+                Some(BuiltinOptionsRef::GeluOptions(o)) => {
+                    let approximate =
+                        Ctx::get(format!("{p}.builtin_options.approximate"), o.approximate())?;
+                    options.push(("approximate".into(), approximate.to_string()));
+                }
                 Some(BuiltinOptionsRef::LeakyReluOptions(o)) => {
                     let alpha = Ctx::get(format!("{p}.builtin_options.alpha"), o.alpha())?;
                     options.push(("alpha".into(), format!("{alpha:?}")));
@@ -606,7 +611,8 @@ pub fn inspect(bytes: &[u8]) -> Result<Report, InspectError> {
                     options.push(("new_shape".into(), format!("{shape:?}")));
                 }
                 Some(BuiltinOptionsRef::QuantizeOptions(_))
-                | Some(BuiltinOptionsRef::DequantizeOptions(_)) => {}
+                | Some(BuiltinOptionsRef::DequantizeOptions(_))
+                | Some(BuiltinOptionsRef::ExpOptions(_)) => {}
                 Some(_) => options.push(("options".into(), "(not decoded)".into())),
             }
             operators.push(OperatorDesc {

@@ -274,6 +274,12 @@ impl fmt::Display for UnaryExpr {
             FloatUnary::Tanh => f.write_str("FloatUnary::Tanh"),
             #[cfg(feature = "elementwise")]
             FloatUnary::LeakyRelu(alpha) => write!(f, "FloatUnary::LeakyRelu({alpha:#010x})"),
+            #[cfg(feature = "elementwise")]
+            FloatUnary::Gelu(approximate) => write!(f, "FloatUnary::Gelu({approximate})"),
+            #[cfg(feature = "elementwise")]
+            FloatUnary::Exp => f.write_str("FloatUnary::Exp"),
+            #[cfg(feature = "elementwise")]
+            FloatUnary::Log => f.write_str("FloatUnary::Log"),
         }
     }
 }

@@ -143,6 +143,14 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
                 let f = match func {
                     LutFunction::Logistic => kernels::logistic_plain,
                     LutFunction::Tanh => super::math::tanh_f32,
+                    #[cfg(feature = "elementwise")]
+                    LutFunction::Gelu(false) => |x| kernels::gelu(x, false),
+                    #[cfg(feature = "elementwise")]
+                    LutFunction::Gelu(true) => |x| kernels::gelu(x, true),
+                    #[cfg(feature = "elementwise")]
+                    LutFunction::Exp => super::math::exp_f32,
+                    #[cfg(feature = "elementwise")]
+                    LutFunction::Log => libm::logf,
                 };
                 let at = table_at as usize;
                 let table = arena

@@ -1307,6 +1307,30 @@ pub enum FloatUnary {
     /// LEAKY_RELU, `x > 0 ? x : x · alpha`, with the bits of `alpha` (so the enum stays `Eq`).
     #[cfg(feature = "elementwise")]
     LeakyRelu(u32),
+    /// GELU ([`gelu`]), the tanh approximation when `true`.
+    #[cfg(feature = "elementwise")]
+    Gelu(bool),
+    /// EXP, e^x ([`exp_f32`], correctly rounded).
+    #[cfg(feature = "elementwise")]
+    Exp,
+    /// LOG, the natural logarithm (`libm::logf`).
+    #[cfg(feature = "elementwise")]
+    Log,
+}
+
+/// GELU as TFLite's reference `GeluTransform` writes it in float: `0.5 · x · erfc(−x/√2)`
+/// (erfc, not 1 + erf, so large negative inputs do not cancel), or with `approximate`
+/// `GeluTransformApproximate`: `0.5 · x · (1 + tanh(√(2/π) · (x + 0.044715 · x³)))`.
+#[cfg(feature = "elementwise")]
+pub fn gelu(x: f32, approximate: bool) -> f32 {
+    // static_cast<float>(-M_SQRT1_2) and (float)(M_2_SQRTPI · M_SQRT1_2).
+    const MINUS_SQRT1_2: f32 = -core::f32::consts::FRAC_1_SQRT_2;
+    const SQRT_2_OVER_PI: f32 = 0.797_884_6;
+    if approximate {
+        0.5 * x * (1.0 + tanh_f32(SQRT_2_OVER_PI * (x + 0.044715 * x * x * x)))
+    } else {
+        0.5 * x * libm::erfcf(x * MINUS_SQRT1_2)
+    }
 }
 
 /// Applies a standalone float activation element-wise.
@@ -1324,6 +1348,12 @@ pub fn activation_f32(input: &[f32], output: &mut [f32], func: FloatUnary) {
                     *x * f32::from_bits(alpha)
                 }
             }
+            #[cfg(feature = "elementwise")]
+            FloatUnary::Gelu(approximate) => gelu(*x, approximate),
+            #[cfg(feature = "elementwise")]
+            FloatUnary::Exp => exp_f32(*x),
+            #[cfg(feature = "elementwise")]
+            FloatUnary::Log => libm::logf(*x),
         };
     }
 }
@@ -1517,7 +1547,9 @@ fn requantize_twice(x: i32, multiplier: i32, shift: i32) -> i32 {
 }
 
 /// The int8 → int8 table of a float function, as TFLite's int8 LOGISTIC and TANH build it:
-/// `table[q + 128] = clamp(round(f(s_in · (q − zp_in)) / s_out) + zp_out)`, in f32.
+/// `table[q + 128] = clamp(round(f(s_in · (q − zp_in)) / s_out) + zp_out)`, in f32. Where `f`
+/// gives NaN (LOG below zero) the entry is −128, as LiteRT's x86 build gives it (its
+/// `static_cast<int32_t>` of NaN is `INT_MIN`, then clamped); infinities saturate.
 pub fn build_int8_table(
     table: &mut [u8],
     f: impl Fn(f32) -> f32,
@@ -1530,7 +1562,13 @@ pub fn build_int8_table(
     for (k, slot) in table.iter_mut().enumerate().take(256) {
         let q = k as i32 - 128;
         let real = in_scale * (q - in_zero_point) as f32;
-        let r = round_half_away_f32(f(real) * inverse) as i32;
+        let v = f(real);
+        // Only LOG (behind `elementwise`) gives NaN; the board without it skips the test.
+        let r = if cfg!(feature = "elementwise") && v.is_nan() {
+            i32::MIN
+        } else {
+            round_half_away_f32(v * inverse) as i32
+        };
         *slot = (r.saturating_add(out_zero_point)).clamp(-128, 127) as i8 as u8;
     }
 }

@@ -139,6 +139,13 @@ pub(crate) enum Requant {
 pub(crate) enum LutFunction {
     Logistic,
     Tanh,
+    /// GELU, the tanh approximation when `true`.
+    #[cfg(feature = "elementwise")]
+    Gelu(bool),
+    #[cfg(feature = "elementwise")]
+    Exp,
+    #[cfg(feature = "elementwise")]
+    Log,
 }
 
 /// The kernel chosen for an operator at load time.
@@ -1743,6 +1750,73 @@ fn select_other(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelEr
                 _ => Err(types_err()),
             }
         }
+        // EXP and LOG (softplus is EXP, ADD 1, LOG); their options tables have no fields.
+        #[cfg(feature = "elementwise")]
+        op::EXP | op::LOG => {
+            if ins.len() != 1 {
+                return Err(bad("must have exactly one input"));
+            }
+            let x = first_input()?;
+            activation_input(x)?;
+            same_count(x, out)?;
+            let exp = code == op::EXP;
+            let (input, output) = (x as u16, out as u16);
+            match (p.tensors[x].ty, p.tensors[out].ty) {
+                (ElementType::F32, ElementType::F32) => Ok(Kernel::UnaryF32 {
+                    input,
+                    output,
+                    func: if exp {
+                        FloatUnary::Exp
+                    } else {
+                        FloatUnary::Log
+                    },
+                }),
+                (ElementType::I8, ElementType::I8) => {
+                    per_tensor_int8(p, i, code, x)?;
+                    per_tensor_int8(p, i, code, out)?;
+                    Ok(Kernel::LutI8 {
+                        input,
+                        output,
+                        func: if exp {
+                            LutFunction::Exp
+                        } else {
+                            LutFunction::Log
+                        },
+                        table_at: 0,
+                    })
+                }
+                _ => Err(types_err()),
+            }
+        }
+        #[cfg(feature = "elementwise")]
+        op::GELU => {
+            if ins.len() != 1 {
+                return Err(bad("must have exactly one input"));
+            }
+            let x = first_input()?;
+            activation_input(x)?;
+            same_count(x, out)?;
+            let approximate = gelu_approximate(p, i, op)?;
+            let (input, output) = (x as u16, out as u16);
+            match (p.tensors[x].ty, p.tensors[out].ty) {
+                (ElementType::F32, ElementType::F32) => Ok(Kernel::UnaryF32 {
+                    input,
+                    output,
+                    func: FloatUnary::Gelu(approximate),
+                }),
+                (ElementType::I8, ElementType::I8) => {
+                    per_tensor_int8(p, i, code, x)?;
+                    per_tensor_int8(p, i, code, out)?;
+                    Ok(Kernel::LutI8 {
+                        input,
+                        output,
+                        func: LutFunction::Gelu(approximate),
+                        table_at: 0,
+                    })
+                }
+                _ => Err(types_err()),
+            }
+        }
         op::RELU | op::RELU6 | op::RELU_N1_TO_1 | op::LOGISTIC | op::TANH => {
             if ins.len() != 1 {
                 return Err(bad("must have exactly one input"));
@@ -2871,6 +2945,24 @@ fn leaky_relu_alpha(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<f32, ModelE
         return Err(bad("LeakyReluOptions.alpha is not a finite number"));
     }
     Ok(alpha)
+}
+
+/// A GELU's `approximate` (`GeluOptions` field 0, false where absent).
+#[cfg(feature = "elementwise")]
+fn gelu_approximate(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<bool, ModelError> {
+    const GELU_OPTIONS_TAG: u8 = 116;
+    match (op.options_type, op.options_at) {
+        (0, _) | (GELU_OPTIONS_TAG, 0) => Ok(false),
+        (GELU_OPTIONS_TAG, at) => Ok(Table::at(p.bytes, at)
+            .map_err(fb("Operator.builtin_options"))?
+            .bool(0)
+            .map_err(fb("GeluOptions.approximate"))?),
+        _ => Err(ModelError::BadOperator {
+            op: i,
+            code: op.code,
+            reason: "builtin_options is not GeluOptions",
+        }),
+    }
 }
 
 #[cfg(feature = "elementwise")]

@@ -86,7 +86,7 @@ impl fmt::Display for ElementType {
 }
 
 /// Every builtin operator of the TFLite schema (codes 0–209, TF 2.21), in code order, separated
-/// by single spaces: messages name an operator the interpreter refuses (`GELU = 150`) instead of
+/// by single spaces: messages name an operator the interpreter refuses (`LSTM = 16`) instead of
 /// calling it unknown. Behind the `op-names` feature (the host's `std` turns it on, and so does
 /// the firmware's build script): the 2.4 KB of text stay out of a board's image, whose messages
 /// name the operators it runs.
@@ -159,6 +159,14 @@ pub fn builtin_name(code: i32) -> &'static str {
         41 => "SUB",
         98 => "LEAKY_RELU",
         114 => "QUANTIZE",
+        #[cfg(feature = "elementwise")]
+        47 => "EXP",
+        #[cfg(feature = "elementwise")]
+        54 => "PRELU",
+        #[cfg(feature = "elementwise")]
+        73 => "LOG",
+        #[cfg(feature = "elementwise")]
+        150 => "GELU",
         _ => "UNKNOWN",
     }
 }
@@ -172,6 +180,12 @@ pub(crate) mod op {
     pub const PRELU: i32 = 54;
     #[cfg(feature = "elementwise")]
     pub const SOFTMAX: i32 = 25;
+    #[cfg(feature = "elementwise")]
+    pub const GELU: i32 = 150;
+    #[cfg(feature = "elementwise")]
+    pub const EXP: i32 = 47;
+    #[cfg(feature = "elementwise")]
+    pub const LOG: i32 = 73;
     pub const DEQUANTIZE: i32 = 6;
     pub const FULLY_CONNECTED: i32 = 9;
     pub const LOGISTIC: i32 = 14;
