@@ -621,7 +621,18 @@ fn qemu_firmware_with_elementwise_serves_the_official_mlp_c_files_like_the_host(
     refused_without_feature(
         "test-qemu-no-elementwise",
         leaky.to_str().unwrap(),
-        "op 0 (LEAKY_RELU = 98): LEAKY_RELU is not built in (tflite-rs feature `elementwise`)",
+        "op 0 (LEAKY_RELU = 98): not built in (tflite-rs feature `elementwise`)",
+    );
+    // And so do GELU and SOFTMAX (mlp_e's classifier head), named by the build script.
+    refused_without_feature(
+        "test-qemu-no-elementwise",
+        "mlp_f_int8.tflite",
+        "op 2 (GELU = 150): not built in (tflite-rs feature `elementwise`)",
+    );
+    refused_without_feature(
+        "test-qemu-no-elementwise",
+        "mlp_e_int8.tflite",
+        "op 4 (SOFTMAX = 25): not built in (tflite-rs feature `elementwise`)",
     );
 }
 

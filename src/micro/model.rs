@@ -1647,6 +1647,11 @@ fn select_kernel(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelE
     }
 }
 
+/// The operators the `elementwise` feature adds besides ADD, SUB and MUL: CONCATENATION,
+/// SOFTMAX, EXP, PRELU, LOG, LEAKY_RELU, GELU.
+#[cfg(not(feature = "elementwise"))]
+const ELEMENTWISE_OPERATORS: [i32; 7] = [2, 25, 47, 54, 73, 98, 150];
+
 /// The kernel of an operator other than FULLY_CONNECTED.
 #[inline(never)]
 fn select_other(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelError> {
@@ -1701,12 +1706,6 @@ fn select_other(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelEr
         }
     };
     match code {
-        // Element-wise like ADD, SUB and MUL, and behind the same feature (1.2 KB of a
-        // board's flash).
-        #[cfg(not(feature = "elementwise"))]
-        op::LEAKY_RELU => Err(bad(
-            "LEAKY_RELU is not built in (tflite-rs feature `elementwise`)",
-        )),
         #[cfg(feature = "elementwise")]
         op::LEAKY_RELU => {
             if ins.len() != 1 {
@@ -2060,6 +2059,12 @@ fn select_other(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelEr
                 input: x as u16,
                 output: out as u16,
             })
+        }
+        // The operators behind the `elementwise` feature: a board without it names the
+        // feature that runs them.
+        #[cfg(not(feature = "elementwise"))]
+        _ if ELEMENTWISE_OPERATORS.contains(&code) => {
+            Err(bad("not built in (tflite-rs feature `elementwise`)"))
         }
         _ => Err(ModelError::UnsupportedOperator { op: i, code }),
     }

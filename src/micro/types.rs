@@ -197,6 +197,7 @@ pub(crate) mod op {
     pub const TANH: i32 = 28;
     pub const CUSTOM: i32 = 32;
     pub const SUB: i32 = 41;
+    #[cfg(feature = "elementwise")]
     pub const LEAKY_RELU: i32 = 98;
     pub const QUANTIZE: i32 = 114;
 }
