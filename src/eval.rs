@@ -196,9 +196,16 @@ fn run_tflite(bytes: &[u8], name: &str, chunk: &[Sample]) -> Result<Vec<[f64; 4]
                     *d = quant::quantize_i16(v as f32, scale, zp);
                 }
             }
+            (ElementType::U8, Some((scale, zp))) => {
+                let x = interp.input_u8_mut(0).map_err(|e| err(e.to_string()))?;
+                for (d, &v) in x.iter_mut().zip(&f) {
+                    *d = quant::quantize_u8(v as f32, scale, zp);
+                }
+            }
             (t, _) => {
                 return Err(err(format!(
-                    "input type {t} is not supported by eval (FLOAT32, or quantized INT8 or INT16)"
+                    "input type {t} is not supported by eval (FLOAT32, or quantized INT8, UINT8 \
+                     or INT16)"
                 )))
             }
         }
@@ -216,9 +223,14 @@ fn run_tflite(bytes: &[u8], name: &str, chunk: &[Sample]) -> Result<Vec<[f64; 4]
                 let y = interp.output_i16(0).map_err(|e| err(e.to_string()))?;
                 [0, 1, 2, 3].map(|c| f64::from(quant::dequantize_i16(y[c], scale, zp)))
             }
+            (ElementType::U8, Some((scale, zp))) => {
+                let y = interp.output_u8(0).map_err(|e| err(e.to_string()))?;
+                [0, 1, 2, 3].map(|c| f64::from(quant::dequantize_u8(y[c], scale, zp)))
+            }
             (t, _) => {
                 return Err(err(format!(
-                    "output type {t} is not supported by eval (FLOAT32, or quantized INT8 or INT16)"
+                    "output type {t} is not supported by eval (FLOAT32, or quantized INT8, UINT8 \
+                     or INT16)"
                 )))
             }
         };

@@ -1125,6 +1125,10 @@ enum Io {
     /// `i16` elements (a 16x8 file with int16 I/O), the same.
     #[cfg(feature = "int16")]
     I16 { scale: f32, zero_point: i32 },
+    /// `u8` elements (a file converted with `inference_input_type = tf.uint8`, whose
+    /// requantizations come with `elementwise`), the same.
+    #[cfg(feature = "elementwise")]
+    U8 { scale: f32, zero_point: i32 },
 }
 
 /// Why a model cannot serve the protocol.
@@ -1146,7 +1150,8 @@ pub enum SetupError {
         /// How many the model has.
         found: usize,
     },
-    /// The input or output is neither FLOAT32 nor quantized INT8.
+    /// The input or output is neither FLOAT32 nor quantized INT8 (nor, with the features,
+    /// UINT8 or INT16).
     ElementType {
         /// `"input"` or `"output"`.
         which: &'static str,
@@ -1172,7 +1177,12 @@ impl fmt::Display for SetupError {
             ),
             SetupError::ElementType { which, found } => write!(
                 f,
-                "the {which} must be FLOAT32 or quantized INT8{}, the model's is {found}",
+                "the {which} must be FLOAT32 or quantized INT8{}{}, the model's is {found}",
+                if cfg!(feature = "elementwise") {
+                    " or UINT8"
+                } else {
+                    ""
+                },
                 if cfg!(feature = "int16") {
                     " or INT16"
                 } else {
@@ -1202,13 +1212,18 @@ fn io_of(tensor: &TensorInfo<'_>, which: &'static str, expected: usize) -> Resul
             scale: q.scale(),
             zero_point: q.zero_point(),
         }),
+        #[cfg(feature = "elementwise")]
+        (ElementType::U8, Some(q)) if q.channel_count() == 1 => Ok(Io::U8 {
+            scale: q.scale(),
+            zero_point: q.zero_point(),
+        }),
         (found, _) => Err(SetupError::ElementType { which, found }),
     }
 }
 
 /// The protocol's [`Solver`] on the micro-interpreter: any model with one input of 6 values
 /// (x, y, z, B, D, H in metres) and one output of 4 (radians), FLOAT32 or quantized INT8
-/// (with the `int16` feature, INT16 too) at either end.
+/// (with the `int16` feature INT16, with `elementwise` UINT8 too) at either end.
 ///
 /// `T` and `O` are the model view's capacity (see [`Model`](crate::micro::Model)).
 pub struct MicroSolver<'m, 'a, const T: usize = MAX_TENSORS, const O: usize = MAX_OPERATORS> {
@@ -1252,6 +1267,12 @@ impl<'m, 'a, const T: usize, const O: usize> MicroSolver<'m, 'a, T, O> {
                     *q = quant::quantize_i16(x, scale, zero_point);
                 }
             }
+            #[cfg(feature = "elementwise")]
+            Io::U8 { scale, zero_point } => {
+                for (q, &x) in self.interpreter.input_u8_mut(0)?.iter_mut().zip(features) {
+                    *q = quant::quantize_u8(x, scale, zero_point);
+                }
+            }
         }
         self.interpreter.invoke()?;
         match self.output {
@@ -1265,6 +1286,12 @@ impl<'m, 'a, const T: usize, const O: usize> MicroSolver<'m, 'a, T, O> {
             Io::I16 { scale, zero_point } => {
                 for (y, &q) in out.iter_mut().zip(self.interpreter.output_i16(0)?) {
                     *y = quant::dequantize_i16(q, scale, zero_point);
+                }
+            }
+            #[cfg(feature = "elementwise")]
+            Io::U8 { scale, zero_point } => {
+                for (y, &q) in out.iter_mut().zip(self.interpreter.output_u8(0)?) {
+                    *y = quant::dequantize_u8(q, scale, zero_point);
                 }
             }
         }
@@ -1357,7 +1384,9 @@ fn describe_io(out: &mut dyn Write, which: &str, tensor: Option<&TensorInfo<'_>>
         sep = ',';
     }
     out.write_str(if sep == '[' { "[]" } else { "]" })?;
-    if let (ElementType::I8 | ElementType::I16, Some(q)) = (t.element_type(), t.quantization()) {
+    if let (ElementType::I8 | ElementType::I16 | ElementType::U8, Some(q)) =
+        (t.element_type(), t.quantization())
+    {
         out.write_str("(scale=")?;
         write_f32(out, q.scale())?;
         out.write_str(",zero_point=")?;

@@ -177,7 +177,8 @@ fn model_json_and_its_tflite_give_the_known_answers() {
 
 /// A quantized file with integer input and output tensors evaluates exactly like its twin
 /// with float I/O (the eval's quantize and dequantize are the QUANTIZE and DEQUANTIZE the
-/// twin runs): the official converter's full int8 and 16x8 pairs, and ours in 16x8.
+/// twin runs): the official converter's full int8 and 16x8 pairs, its uint8-I/O file against
+/// the int8-I/O one (the same network; QUANTIZE uint8 ↔ int8 at the ends), and ours in 16x8.
 #[test]
 fn integer_io_files_evaluate_like_their_float_io_twins() {
     let samples = small_grid();
@@ -217,6 +218,12 @@ fn integer_io_files_evaluate_like_their_float_io_twins() {
             "official int16x8_io",
             official("kinematics_int16x8"),
             official("kinematics_int16x8_io"),
+        ),
+        (
+            "official int8_io",
+            "official uint8_io",
+            official("kinematics_int8_io"),
+            official("kinematics_uint8_io"),
         ),
         (
             "ours int16x8",
