@@ -749,6 +749,20 @@ fn fuzz_seeds_are_current() {
     alpha.data = Some((0..8u8).map(|v| v.wrapping_mul(37)).collect());
     let seeds: Vec<(&str, Vec<u8>)> = vec![
         (
+            "op_hard_swish_int8",
+            op_model(
+                HARD_SWISH,
+                1,
+                None,
+                vec![
+                    spec(TensorType::Int8, 8, 0.05, 3),
+                    spec(TensorType::Int8, 8, 0.04, -100),
+                ],
+                &[0],
+                "fuzz seed",
+            ),
+        ),
+        (
             "op_log_int8",
             op_model(
                 LOG,
@@ -1254,4 +1268,50 @@ fn float_exp_and_log_match_litert() {
         );
         eprintln!("float {name}: {identical} of {} identical", row.len());
     }
+}
+
+const HARD_SWISH: i32 = 117;
+
+/// HARD_SWISH (Keras `hard_silu`): int8 at every input for random scale and zero-point pairs
+/// (TFLite's 16-bit fixed point), float32 on a sweep across the kinks at ±3; against LiteRT, bit
+/// for bit.
+#[test]
+fn hard_swish_matches_litert() {
+    let mut rng = Rng::new(0x4a2d_0117);
+    let row: Vec<f64> = (-128..=127).map(f64::from).collect();
+    let mut cases = Vec::new();
+    for k in 0..16 {
+        let s_in = 10f64.powf(rng.uniform(-2.5, -0.5)) as f32;
+        // Outputs from −0.375 (the minimum) to the input's maximum, and wider or narrower.
+        let s_out = s_in * rng.uniform(0.3, 2.5) as f32;
+        let zp_in = (rng.next_u64() % 256) as i64 - 128;
+        let zp_out = (rng.next_u64() % 60) as i64 - 128;
+        let bytes = op_model(
+            HARD_SWISH,
+            1,
+            None,
+            vec![
+                spec(TensorType::Int8, 256, s_in, zp_in),
+                spec(TensorType::Int8, 256, s_out, zp_out),
+            ],
+            &[0],
+            "t",
+        );
+        let what = format!("int8 hard_swish {k}: {s_in:e} ({zp_in}) -> {s_out:e} ({zp_out})");
+        cases.push((what, bytes, row.clone(), "HardSwishI8 (fixed point)"));
+    }
+    let mut float_row: Vec<f64> = vec![0.0, -0.0, 3.0, -3.0, 2.9999998, -2.9999998, 1e-40, 3e38];
+    while float_row.len() < 1000 {
+        float_row.push(rng.uniform(-6.0, 6.0) as f32 as f64);
+    }
+    let n = float_row.len() as i32;
+    let f = || Spec {
+        shape: vec![1, n],
+        ty: TensorType::Float32,
+        quant: None,
+        data: None,
+    };
+    let bytes = op_model(HARD_SWISH, 1, None, vec![f(), f()], &[0], "t");
+    cases.push(("float hard_swish".into(), bytes, float_row, "UnaryF32"));
+    check(cases);
 }

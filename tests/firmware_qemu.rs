@@ -562,8 +562,8 @@ fn qemu_compiled_firmware_runs_tanh_and_logistic_networks_like_the_host() {
 /// on the generic firmware built with its `elementwise` feature, float32 and full int8, and
 /// mlp_d's full int8 file (a CONCATENATION of the input and two hidden layers, after a QUANTIZE
 /// int8 → int8 that gives them one scale), mlp_f's GELU (float32, and int8 through the table
-/// the board builds with the libm crate's `erfcf`), mlp_g's softplus (int8 EXP, ADD, LOG) and
-/// the paper's network with uint8 I/O (the solver quantizes to and from uint8).
+/// the board builds with the libm crate's `erfcf`), mlp_g's softplus (int8 EXP, ADD, LOG),
+/// mlp_h's int8 HARD_SWISH and the paper's network with uint8 I/O (the solver quantizes to and from uint8).
 /// Every
 /// answer, refusal and `bench` line is the host interpreter's, the stack stays within #7's
 /// target, and the same model without the feature fails the build naming it.
@@ -583,6 +583,7 @@ fn qemu_firmware_with_elementwise_serves_the_official_mlp_c_files_like_the_host(
         "mlp_f_float32",
         "mlp_f_int8",
         "mlp_g_int8",
+        "mlp_h_int8",
         "kinematics_uint8_io",
     ] {
         let model_path = root().join(format!("fixtures/models/official/{name}.tflite"));
@@ -594,6 +595,7 @@ fn qemu_firmware_with_elementwise_serves_the_official_mlp_c_files_like_the_host(
             "mlp_f" if name.ends_with("float32") => &["UnaryF32"],
             "mlp_f" => &["LutI8"],
             "mlp_g" => &["LutI8", "Add"],
+            "mlp_h" => &["HardSwishI8"],
             "kinem" => &["RequantizeU8ToI8", "RequantizeI8ToU8"],
             _ => &["Add", "Sub", "Mul"],
         };

@@ -280,6 +280,8 @@ impl fmt::Display for UnaryExpr {
             FloatUnary::Exp => f.write_str("FloatUnary::Exp"),
             #[cfg(feature = "elementwise")]
             FloatUnary::Log => f.write_str("FloatUnary::Log"),
+            #[cfg(feature = "elementwise")]
+            FloatUnary::HardSwish => f.write_str("FloatUnary::HardSwish"),
         }
     }
 }
@@ -296,6 +298,8 @@ fn refusal(kernel: &Kernel) -> &'static str {
         Kernel::PreluF32 { .. } | Kernel::PreluI8 { .. } => "a PRELU",
         #[cfg(feature = "elementwise")]
         Kernel::SoftmaxF32 { .. } | Kernel::SoftmaxI8 { .. } => "a SOFTMAX",
+        #[cfg(feature = "elementwise")]
+        Kernel::HardSwishI8 { .. } => "a quantized HARD_SWISH",
         #[cfg(all(feature = "elementwise", feature = "int16"))]
         Kernel::RequantizeI16 { .. } => "an int16 activation (16x8 quantization)",
         #[cfg(feature = "elementwise")]

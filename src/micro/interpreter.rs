@@ -468,6 +468,14 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
                 Ok(())
             }
             #[cfg(feature = "elementwise")]
+            Kernel::HardSwishI8 {
+                input,
+                output,
+                ref params,
+            } => self.map_i8(i, input, output, |x, y| {
+                kernels::hard_swish_i8(x, y, params)
+            }),
+            #[cfg(feature = "elementwise")]
             Kernel::SoftmaxI8 {
                 input,
                 output,

@@ -42,6 +42,10 @@ pub use binary::{
 pub use binary::{binary_i16, binary_i16_pot};
 
 #[cfg(feature = "elementwise")]
+mod hard_swish;
+#[cfg(feature = "elementwise")]
+pub use hard_swish::{hard_swish_f32, hard_swish_i8, HardSwishParams};
+#[cfg(feature = "elementwise")]
 mod softmax;
 #[cfg(feature = "elementwise")]
 pub use softmax::{softmax_f32, softmax_i8, SoftmaxParams, SOFTMAX_I8_MAX_DEPTH};
@@ -1316,6 +1320,9 @@ pub enum FloatUnary {
     /// LOG, the natural logarithm (`libm::logf`).
     #[cfg(feature = "elementwise")]
     Log,
+    /// HARD_SWISH, `x · relu6(x + 3) / 6` ([`hard_swish_f32`]).
+    #[cfg(feature = "elementwise")]
+    HardSwish,
 }
 
 /// GELU as TFLite's reference `GeluTransform` writes it in float: `0.5 · x · erfc(−x/√2)`
@@ -1354,6 +1361,8 @@ pub fn activation_f32(input: &[f32], output: &mut [f32], func: FloatUnary) {
             FloatUnary::Exp => exp_f32(*x),
             #[cfg(feature = "elementwise")]
             FloatUnary::Log => libm::logf(*x),
+            #[cfg(feature = "elementwise")]
+            FloatUnary::HardSwish => hard_swish_f32(*x),
         };
     }
 }

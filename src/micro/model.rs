@@ -19,7 +19,8 @@ use super::kernels::{
 };
 #[cfg(feature = "elementwise")]
 use super::kernels::{
-    LeakyReluParams, PreluParams, RequantizeParams, SoftmaxParams, SOFTMAX_I8_MAX_DEPTH,
+    HardSwishParams, LeakyReluParams, PreluParams, RequantizeParams, SoftmaxParams,
+    SOFTMAX_I8_MAX_DEPTH,
 };
 use super::planner::{self, Request};
 use super::types::*;
@@ -242,6 +243,13 @@ pub(crate) enum Kernel {
         output: u16,
         depth: u32,
         params: SoftmaxParams,
+    },
+    /// int8 HARD_SWISH, TFLite's 16-bit fixed point.
+    #[cfg(feature = "elementwise")]
+    HardSwishI8 {
+        input: u16,
+        output: u16,
+        params: HardSwishParams,
     },
     /// QUANTIZE int16 → int16 (zero points 0).
     #[cfg(all(feature = "elementwise", feature = "int16"))]
@@ -612,6 +620,8 @@ impl OperatorInfo {
             Kernel::SoftmaxF32 { .. } => "SoftmaxF32",
             #[cfg(feature = "elementwise")]
             Kernel::SoftmaxI8 { .. } => "SoftmaxI8 (fixed point)",
+            #[cfg(feature = "elementwise")]
+            Kernel::HardSwishI8 { .. } => "HardSwishI8 (fixed point)",
             #[cfg(all(feature = "elementwise", feature = "int16"))]
             Kernel::RequantizeI16 { .. } => "RequantizeI16ToI16",
             #[cfg(feature = "elementwise")]
@@ -1648,9 +1658,9 @@ fn select_kernel(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelE
 }
 
 /// The operators the `elementwise` feature adds besides ADD, SUB and MUL: CONCATENATION,
-/// SOFTMAX, EXP, PRELU, LOG, LEAKY_RELU, GELU.
+/// SOFTMAX, EXP, PRELU, LOG, LEAKY_RELU, HARD_SWISH, GELU.
 #[cfg(not(feature = "elementwise"))]
-const ELEMENTWISE_OPERATORS: [i32; 7] = [2, 25, 47, 54, 73, 98, 150];
+const ELEMENTWISE_OPERATORS: [i32; 8] = [2, 25, 47, 54, 73, 98, 117, 150];
 
 /// The kernel of an operator other than FULLY_CONNECTED.
 #[inline(never)]
@@ -1746,6 +1756,38 @@ fn select_other(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelEr
                 }
                 #[cfg(not(feature = "int16"))]
                 (ElementType::I16, ElementType::I16) => Err(bad(INT16_NOT_BUILT)),
+                _ => Err(types_err()),
+            }
+        }
+        // HARD_SWISH (Keras hard_silu / hard_swish).
+        #[cfg(feature = "elementwise")]
+        op::HARD_SWISH => {
+            if ins.len() != 1 {
+                return Err(bad("must have exactly one input"));
+            }
+            let x = first_input()?;
+            activation_input(x)?;
+            same_count(x, out)?;
+            let (input, output) = (x as u16, out as u16);
+            match (p.tensors[x].ty, p.tensors[out].ty) {
+                (ElementType::F32, ElementType::F32) => Ok(Kernel::UnaryF32 {
+                    input,
+                    output,
+                    func: FloatUnary::HardSwish,
+                }),
+                (ElementType::I8, ElementType::I8) => {
+                    let (s_in, zp_in) = per_tensor_int8(p, i, code, x)?;
+                    let (s_out, zp_out) = per_tensor_int8(p, i, code, out)?;
+                    let params = HardSwishParams::new(s_in, zp_in, s_out, zp_out).ok_or(bad(
+                        "the output scale is below s_in / 256 or above 2^15 times the input's \
+                         hires scale (TFLite's Prepare and its int16 shifts)",
+                    ))?;
+                    Ok(Kernel::HardSwishI8 {
+                        input,
+                        output,
+                        params,
+                    })
+                }
                 _ => Err(types_err()),
             }
         }

@@ -166,6 +166,8 @@ pub fn builtin_name(code: i32) -> &'static str {
         #[cfg(feature = "elementwise")]
         73 => "LOG",
         #[cfg(feature = "elementwise")]
+        117 => "HARD_SWISH",
+        #[cfg(feature = "elementwise")]
         150 => "GELU",
         _ => "UNKNOWN",
     }
@@ -186,6 +188,8 @@ pub(crate) mod op {
     pub const EXP: i32 = 47;
     #[cfg(feature = "elementwise")]
     pub const LOG: i32 = 73;
+    #[cfg(feature = "elementwise")]
+    pub const HARD_SWISH: i32 = 117;
     pub const DEQUANTIZE: i32 = 6;
     pub const FULLY_CONNECTED: i32 = 9;
     pub const LOGISTIC: i32 = 14;
