@@ -1241,13 +1241,16 @@ impl<'m, 'a, const T: usize, const O: usize> MicroSolver<'m, 'a, T, O> {
     ) -> Result<Self, SetupError> {
         let model = interpreter.model();
         let (inputs, outputs) = (model.input_count(), model.output_count());
-        let (Some(input), Some(output), 1, 1) = (model.input(0), model.output(0), inputs, outputs)
-        else {
-            return Err(SetupError::GraphIo { inputs, outputs });
-        };
+        let graph_io = SetupError::GraphIo { inputs, outputs };
+        if (inputs, outputs) != (1, 1) {
+            return Err(graph_io);
+        }
+        // One tensor view at a time (each is about 100 bytes of the start-up stack).
+        let input = io_of(&model.input(0).ok_or(graph_io)?, "input", 6)?;
+        let output = io_of(&model.output(0).ok_or(graph_io)?, "output", 4)?;
         Ok(MicroSolver {
-            input: io_of(&input, "input", 6)?,
-            output: io_of(&output, "output", 4)?,
+            input,
+            output,
             interpreter,
             name,
         })

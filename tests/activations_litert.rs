@@ -749,6 +749,20 @@ fn fuzz_seeds_are_current() {
     alpha.data = Some((0..8u8).map(|v| v.wrapping_mul(37)).collect());
     let seeds: Vec<(&str, Vec<u8>)> = vec![
         (
+            "op_abs_int8",
+            op_model(
+                ABS,
+                2,
+                None,
+                vec![
+                    spec(TensorType::Int8, 8, 0.05, 3),
+                    spec(TensorType::Int8, 8, 0.03, -100),
+                ],
+                &[0],
+                "fuzz seed",
+            ),
+        ),
+        (
             "op_hard_swish_int8",
             op_model(
                 HARD_SWISH,
@@ -1313,5 +1327,161 @@ fn hard_swish_matches_litert() {
     };
     let bytes = op_model(HARD_SWISH, 1, None, vec![f(), f()], &[0], "t");
     cases.push(("float hard_swish".into(), bytes, float_row, "UnaryF32"));
+    check(cases);
+}
+
+const MAXIMUM: i32 = 55;
+const MINIMUM: i32 = 57;
+const NEG: i32 = 59;
+const SQRT: i32 = 75;
+const SQUARE: i32 = 92;
+const ABS: i32 = 101;
+
+/// NEG, ABS, SQUARE and SQRT: float32 on sweeps (SQRT on non-negative values: the runner's JSON
+/// has no NaN), int8 ABS at every input for equal and differing scales (TFLite's
+/// `AbsEvalQuantized`: a multiplier only where the scales differ); against LiteRT, bit for bit.
+/// (int8 SQRT is refused: LiteRT fails the invoke on a negative input, which an interpreter
+/// whose invoke cannot fail does not mirror.)
+#[test]
+fn neg_abs_square_sqrt_match_litert() {
+    let mut rng = Rng::new(0x0ab5_0101);
+    let mut cases = Vec::new();
+    let f = |n: usize| Spec {
+        shape: vec![1, n as i32],
+        ty: TensorType::Float32,
+        quant: None,
+        data: None,
+    };
+    for code in [NEG, ABS, SQUARE, SQRT] {
+        let mut row: Vec<f64> = vec![0.0, 1.0, 2.0, 1e-40, 1e-20, 3e18, 0.5];
+        if code != SQRT {
+            row.extend([-0.0, -1.0, -2.5, -1e-40, -3e18]);
+        }
+        while row.len() < 500 {
+            let v = rng.uniform(0.0, 30.0);
+            row.push(if code != SQRT && rng.next_u64().is_multiple_of(2) {
+                -v
+            } else {
+                v
+            } as f32 as f64);
+        }
+        let bytes = op_model(code, 1, None, vec![f(row.len()), f(row.len())], &[0], "t");
+        cases.push((format!("float {code}"), bytes, row, "UnaryF32"));
+    }
+    let row: Vec<f64> = (-128..=127).map(f64::from).collect();
+    for k in 0..8 {
+        let (code, kernel) = (ABS, "AbsI8");
+        let s_in = 10f64.powf(rng.uniform(-2.0, -0.5)) as f32;
+        let s_out = if k % 4 == 0 {
+            s_in
+        } else {
+            s_in * rng.uniform(0.2, 2.0) as f32
+        };
+        let zp_in = (rng.next_u64() % 256) as i64 - 128;
+        let zp_out = (rng.next_u64() % 100) as i64 - 128;
+        let bytes = op_model(
+            code,
+            2,
+            None,
+            vec![
+                spec(TensorType::Int8, 256, s_in, zp_in),
+                spec(TensorType::Int8, 256, s_out, zp_out),
+            ],
+            &[0],
+            "t",
+        );
+        let what = format!("int8 {code} {k}: {s_in:e} ({zp_in}) -> {s_out:e} ({zp_out})");
+        cases.push((what, bytes, row.clone(), kernel));
+    }
+    check(cases);
+}
+
+/// MAXIMUM and MINIMUM: float32 and int8 (raw values, one quantization), against a second
+/// input, a broadcast row and a constant scalar (what Keras' celu becomes: MINIMUM(x, 0));
+/// against LiteRT, bit for bit.
+#[test]
+fn maximum_minimum_match_litert() {
+    let mut rng = Rng::new(0x03a3_0055);
+    let mut cases = Vec::new();
+    for code in [MAXIMUM, MINIMUM] {
+        for int8 in [false, true] {
+            let (ty, quant) = if int8 {
+                (TensorType::Int8, Some((0.05f32, 3i64)))
+            } else {
+                (TensorType::Float32, None)
+            };
+            let t = |shape: Vec<i32>, data: Option<Vec<u8>>| Spec {
+                shape,
+                ty,
+                quant,
+                data,
+            };
+            let constant: Vec<u8> = if int8 {
+                vec![7]
+            } else {
+                0.25f32.to_le_bytes().to_vec()
+            };
+            let row: Vec<f64> = (0..64)
+                .map(|_| {
+                    if int8 {
+                        ((rng.next_u64() % 256) as i64 - 128) as f64
+                    } else {
+                        rng.uniform(-3.0, 3.0) as f32 as f64
+                    }
+                })
+                .collect();
+            let name = if code == MAXIMUM {
+                "Maximum"
+            } else {
+                "Minimum"
+            };
+            let kernel = match (code, int8) {
+                (MAXIMUM, false) => "MaximumF32",
+                (MAXIMUM, true) => "MaximumI8",
+                (_, false) => "MinimumF32",
+                (_, true) => "MinimumI8",
+            };
+            // Against a constant scalar.
+            let bytes = op_model(
+                code,
+                if int8 { 2 } else { 1 },
+                None,
+                vec![
+                    t(vec![1, 64], None),
+                    t(vec![1], Some(constant)),
+                    t(vec![1, 64], None),
+                ],
+                &[0, 1],
+                "t",
+            );
+            cases.push((
+                format!("{name} int8 {int8} scalar"),
+                bytes,
+                row.clone(),
+                kernel,
+            ));
+            // The input against itself reversed through a constant row of the same shape.
+            let other: Vec<u8> = if int8 {
+                (0..64).map(|k| (k * 4) as u8).collect()
+            } else {
+                (0..64)
+                    .flat_map(|k| (k as f32 * 0.1 - 3.2).to_le_bytes())
+                    .collect()
+            };
+            let bytes = op_model(
+                code,
+                if int8 { 2 } else { 1 },
+                None,
+                vec![
+                    t(vec![4, 16], Some(other)),
+                    t(vec![4, 16], None),
+                    t(vec![4, 16], None),
+                ],
+                &[0, 1],
+                "t",
+            );
+            cases.push((format!("{name} int8 {int8} row"), bytes, row, kernel));
+        }
+    }
     check(cases);
 }

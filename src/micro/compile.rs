@@ -282,6 +282,14 @@ impl fmt::Display for UnaryExpr {
             FloatUnary::Log => f.write_str("FloatUnary::Log"),
             #[cfg(feature = "elementwise")]
             FloatUnary::HardSwish => f.write_str("FloatUnary::HardSwish"),
+            #[cfg(feature = "elementwise")]
+            FloatUnary::Neg => f.write_str("FloatUnary::Neg"),
+            #[cfg(feature = "elementwise")]
+            FloatUnary::Abs => f.write_str("FloatUnary::Abs"),
+            #[cfg(feature = "elementwise")]
+            FloatUnary::Square => f.write_str("FloatUnary::Square"),
+            #[cfg(feature = "elementwise")]
+            FloatUnary::Sqrt => f.write_str("FloatUnary::Sqrt"),
         }
     }
 }
@@ -300,6 +308,10 @@ fn refusal(kernel: &Kernel) -> &'static str {
         Kernel::SoftmaxF32 { .. } | Kernel::SoftmaxI8 { .. } => "a SOFTMAX",
         #[cfg(feature = "elementwise")]
         Kernel::HardSwishI8 { .. } => "a quantized HARD_SWISH",
+        #[cfg(feature = "elementwise")]
+        Kernel::MinMax { .. } => "a MAXIMUM or MINIMUM",
+        #[cfg(feature = "elementwise")]
+        Kernel::AbsI8 { .. } => "a quantized ABS",
         #[cfg(all(feature = "elementwise", feature = "int16"))]
         Kernel::RequantizeI16 { .. } => "an int16 activation (16x8 quantization)",
         #[cfg(feature = "elementwise")]

@@ -468,6 +468,16 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
                 Ok(())
             }
             #[cfg(feature = "elementwise")]
+            Kernel::AbsI8 {
+                input,
+                output,
+                input_zero_point,
+                output_zero_point,
+                rescale,
+            } => self.map_i8(i, input, output, |x, y| {
+                kernels::abs_i8(x, y, input_zero_point, output_zero_point, rescale)
+            }),
+            #[cfg(feature = "elementwise")]
             Kernel::HardSwishI8 {
                 input,
                 output,
@@ -519,6 +529,14 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
             | Kernel::BinaryI8 { .. }
             | Kernel::PreluF32 { .. }
             | Kernel::PreluI8 { .. } => self.binary(i, kernel),
+            #[cfg(feature = "elementwise")]
+            Kernel::MinMax {
+                a,
+                b,
+                output,
+                max,
+                int8,
+            } => self.min_max(i, [a, b, output], max, int8),
             #[cfg(all(feature = "elementwise", feature = "int16"))]
             Kernel::BinaryI16 { .. } => self.binary(i, kernel),
             _ => Err(InterpreterError::Internal { op: i }),
@@ -1171,6 +1189,32 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
                 }
             }
             _ => return Err(internal),
+        }
+        Ok(())
+    }
+
+    /// MAXIMUM or MINIMUM, out of line (its frame stays off the other operators' path).
+    #[cfg(feature = "elementwise")]
+    #[inline(never)]
+    fn min_max(
+        &mut self,
+        i: usize,
+        [a, b, output]: [u16; 3],
+        max: bool,
+        int8: bool,
+    ) -> Result<(), InterpreterError> {
+        let internal = InterpreterError::Internal { op: i };
+        let model = self.model;
+        let shape = |t: u16| {
+            let m = &model.tensors[t as usize];
+            &m.dims[..m.rank as usize]
+        };
+        let broadcast = Broadcast::new(shape(a), shape(b), shape(output)).ok_or(internal)?;
+        let (x, y, z) = self.read2_write(a, b, output).ok_or(internal)?;
+        if int8 {
+            kernels::min_max::<1>(x, y, z, max, &broadcast);
+        } else {
+            kernels::min_max::<4>(x, y, z, max, &broadcast);
         }
         Ok(())
     }

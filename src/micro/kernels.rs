@@ -35,7 +35,7 @@ pub use int16::{
 
 mod binary;
 pub use binary::{
-    binary_f32, binary_i8, prelu_f32, prelu_i8, BinaryOp, Broadcast, PreluParams,
+    binary_f32, binary_i8, min_max, prelu_f32, prelu_i8, BinaryOp, Broadcast, PreluParams,
     QuantBinaryParams, BROADCAST_RANK, INT16_ADD_LEFT_SHIFT, INT8_ADD_LEFT_SHIFT,
 };
 #[cfg(feature = "int16")]
@@ -1323,6 +1323,40 @@ pub enum FloatUnary {
     /// HARD_SWISH, `x · relu6(x + 3) / 6` ([`hard_swish_f32`]).
     #[cfg(feature = "elementwise")]
     HardSwish,
+    /// NEG, `−x`.
+    #[cfg(feature = "elementwise")]
+    Neg,
+    /// ABS, `|x|`.
+    #[cfg(feature = "elementwise")]
+    Abs,
+    /// SQUARE, `x · x`.
+    #[cfg(feature = "elementwise")]
+    Square,
+    /// SQRT, `√x` (correctly rounded, as IEEE requires).
+    #[cfg(feature = "elementwise")]
+    Sqrt,
+}
+
+/// The float activations the `elementwise` feature adds, out of line: their libm functions'
+/// frames stay off the path of RELU, TANH and LOGISTIC.
+#[cfg(feature = "elementwise")]
+#[inline(never)]
+fn elementwise_unary(x: f32, func: FloatUnary) -> f32 {
+    match func {
+        FloatUnary::Gelu(approximate) => gelu(x, approximate),
+        FloatUnary::Exp => exp_f32(x),
+        FloatUnary::Log => libm::logf(x),
+        FloatUnary::HardSwish => hard_swish_f32(x),
+        FloatUnary::Neg => -x,
+        FloatUnary::Abs => x.abs(),
+        FloatUnary::Square => x * x,
+        FloatUnary::Sqrt => libm::sqrtf(x),
+        // `activation_f32` computes the others itself.
+        FloatUnary::Clamp(_)
+        | FloatUnary::Logistic
+        | FloatUnary::Tanh
+        | FloatUnary::LeakyRelu(_) => x,
+    }
 }
 
 /// GELU as TFLite's reference `GeluTransform` writes it in float: `0.5 · x · erfc(−x/√2)`
@@ -1356,13 +1390,7 @@ pub fn activation_f32(input: &[f32], output: &mut [f32], func: FloatUnary) {
                 }
             }
             #[cfg(feature = "elementwise")]
-            FloatUnary::Gelu(approximate) => gelu(*x, approximate),
-            #[cfg(feature = "elementwise")]
-            FloatUnary::Exp => exp_f32(*x),
-            #[cfg(feature = "elementwise")]
-            FloatUnary::Log => libm::logf(*x),
-            #[cfg(feature = "elementwise")]
-            FloatUnary::HardSwish => hard_swish_f32(*x),
+            other => elementwise_unary(*x, other),
         };
     }
 }
@@ -1579,6 +1607,26 @@ pub fn build_int8_table(
             round_half_away_f32(v * inverse) as i32
         };
         *slot = (r.saturating_add(out_zero_point)).clamp(-128, 127) as i8 as u8;
+    }
+}
+
+/// int8 ABS as TFLite's `AbsEvalQuantized`: `|x − zp_in|`, rescaled by `s_in / s_out`
+/// (`MultiplyByQuantizedMultiplier`) where the scales differ, plus `zp_out`, saturated.
+#[cfg(feature = "elementwise")]
+pub fn abs_i8(
+    input: &[i8],
+    output: &mut [i8],
+    input_zero_point: i32,
+    output_zero_point: i32,
+    rescale: Option<(i32, i32)>,
+) {
+    for (x, y) in input.iter().zip(output.iter_mut()) {
+        let v = (i32::from(*x) - input_zero_point).abs();
+        let v = match rescale {
+            Some((m, s)) => multiply_by_quantized_multiplier(v, m, s),
+            None => v,
+        };
+        *y = v.saturating_add(output_zero_point).clamp(-128, 127) as i8;
     }
 }
 

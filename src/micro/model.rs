@@ -244,6 +244,25 @@ pub(crate) enum Kernel {
         depth: u32,
         params: SoftmaxParams,
     },
+    /// MAXIMUM (`max`) or MINIMUM, float32 or (`int8`) int8 on the raw values, broadcasting.
+    #[cfg(feature = "elementwise")]
+    MinMax {
+        a: u16,
+        b: u16,
+        output: u16,
+        max: bool,
+        int8: bool,
+    },
+    /// int8 ABS: `|x − zp_in|` rescaled by `s_in / s_out` (when they differ) plus `zp_out`.
+    #[cfg(feature = "elementwise")]
+    AbsI8 {
+        input: u16,
+        output: u16,
+        input_zero_point: i32,
+        output_zero_point: i32,
+        /// The multiplier and shift of `s_in / s_out`, `None` where the scales are equal.
+        rescale: Option<(i32, i32)>,
+    },
     /// int8 HARD_SWISH, TFLite's 16-bit fixed point.
     #[cfg(feature = "elementwise")]
     HardSwishI8 {
@@ -622,6 +641,15 @@ impl OperatorInfo {
             Kernel::SoftmaxI8 { .. } => "SoftmaxI8 (fixed point)",
             #[cfg(feature = "elementwise")]
             Kernel::HardSwishI8 { .. } => "HardSwishI8 (fixed point)",
+            #[cfg(feature = "elementwise")]
+            Kernel::MinMax { max, int8, .. } => match (max, int8) {
+                (true, false) => "MaximumF32",
+                (false, false) => "MinimumF32",
+                (true, true) => "MaximumI8",
+                (false, true) => "MinimumI8",
+            },
+            #[cfg(feature = "elementwise")]
+            Kernel::AbsI8 { .. } => "AbsI8",
             #[cfg(all(feature = "elementwise", feature = "int16"))]
             Kernel::RequantizeI16 { .. } => "RequantizeI16ToI16",
             #[cfg(feature = "elementwise")]
@@ -1653,18 +1681,33 @@ fn select_kernel(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelE
         op::PRELU => select_prelu(p, i, op),
         #[cfg(feature = "elementwise")]
         op::SOFTMAX => select_softmax(p, i, op),
+        #[cfg(feature = "elementwise")]
+        op::MAXIMUM | op::MINIMUM => select_min_max(p, i, op),
+        #[cfg(feature = "elementwise")]
+        op::NEG
+        | op::ABS
+        | op::SQUARE
+        | op::SQRT
+        | op::HARD_SWISH
+        | op::EXP
+        | op::LOG
+        | op::GELU => select_activation_extra(p, i, op),
         _ => select_other(p, i, op),
     }
 }
 
 /// The operators the `elementwise` feature adds besides ADD, SUB and MUL: CONCATENATION,
-/// SOFTMAX, EXP, PRELU, LOG, LEAKY_RELU, HARD_SWISH, GELU.
+/// SOFTMAX, EXP, PRELU, MAXIMUM, MINIMUM, NEG, LOG, SQRT, SQUARE, LEAKY_RELU, ABS, HARD_SWISH,
+/// GELU.
 #[cfg(not(feature = "elementwise"))]
-const ELEMENTWISE_OPERATORS: [i32; 8] = [2, 25, 47, 54, 73, 98, 117, 150];
+const ELEMENTWISE_OPERATORS: [i32; 14] = [2, 25, 47, 54, 55, 57, 59, 73, 75, 92, 98, 101, 117, 150];
 
-/// The kernel of an operator other than FULLY_CONNECTED.
+/// The kernel of the activation-like operators the `elementwise` feature adds (NEG, ABS,
+/// SQUARE, SQRT, HARD_SWISH, EXP, LOG, GELU), out of line: the loader's frame for the common
+/// operators stays as small as before they came.
+#[cfg(feature = "elementwise")]
 #[inline(never)]
-fn select_other(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelError> {
+fn select_activation_extra(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelError> {
     let code = op.code;
     let bad = |reason: &'static str| ModelError::BadOperator {
         op: i,
@@ -1716,46 +1759,47 @@ fn select_other(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelEr
         }
     };
     match code {
+        // NEG, ABS, SQUARE, SQRT (what Keras' log_sigmoid, softsign, squareplus become).
         #[cfg(feature = "elementwise")]
-        op::LEAKY_RELU => {
+        op::NEG | op::ABS | op::SQUARE | op::SQRT => {
             if ins.len() != 1 {
                 return Err(bad("must have exactly one input"));
             }
             let x = first_input()?;
             activation_input(x)?;
             same_count(x, out)?;
-            let alpha = leaky_relu_alpha(p, i, op)?;
             let (input, output) = (x as u16, out as u16);
-            match (p.tensors[x].ty, p.tensors[out].ty) {
-                (ElementType::F32, ElementType::F32) => Ok(Kernel::UnaryF32 {
+            match (p.tensors[x].ty, p.tensors[out].ty, code) {
+                (ElementType::F32, ElementType::F32, _) => Ok(Kernel::UnaryF32 {
                     input,
                     output,
-                    func: FloatUnary::LeakyRelu(alpha.to_bits()),
+                    func: match code {
+                        op::NEG => FloatUnary::Neg,
+                        op::ABS => FloatUnary::Abs,
+                        op::SQUARE => FloatUnary::Square,
+                        _ => FloatUnary::Sqrt,
+                    },
                 }),
-                (ElementType::I8, ElementType::I8) => {
+                (ElementType::I8, ElementType::I8, op::ABS) => {
                     let (s_in, zp_in) = per_tensor_int8(p, i, code, x)?;
                     let (s_out, zp_out) = per_tensor_int8(p, i, code, out)?;
-                    let params = leaky_relu_params(s_in, s_out, alpha, (zp_in, zp_out))
-                        .ok_or(bad(LEAKY_RATIO_REASON))?;
-                    Ok(Kernel::LeakyI8 {
+                    let rescale = if s_in == s_out {
+                        None
+                    } else {
+                        let ratio = s_in / s_out;
+                        if !ratio.is_finite() {
+                            return Err(bad("the scale ratio s_in / s_out overflows float"));
+                        }
+                        Some(quantize_multiplier(widen_f32(ratio)))
+                    };
+                    Ok(Kernel::AbsI8 {
                         input,
                         output,
-                        params,
+                        input_zero_point: zp_in,
+                        output_zero_point: zp_out,
+                        rescale,
                     })
                 }
-                #[cfg(feature = "int16")]
-                (ElementType::I16, ElementType::I16) => {
-                    let (s_in, s_out) = (per_tensor_int16(p, x)?, per_tensor_int16(p, out)?);
-                    let params = leaky_relu_params(s_in, s_out, alpha, (0, 0))
-                        .ok_or(bad(LEAKY_RATIO_REASON))?;
-                    Ok(Kernel::LeakyI16 {
-                        input,
-                        output,
-                        params,
-                    })
-                }
-                #[cfg(not(feature = "int16"))]
-                (ElementType::I16, ElementType::I16) => Err(bad(INT16_NOT_BUILT)),
                 _ => Err(types_err()),
             }
         }
@@ -1855,6 +1899,107 @@ fn select_other(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelEr
                         table_at: 0,
                     })
                 }
+                _ => Err(types_err()),
+            }
+        }
+        _ => Err(ModelError::UnsupportedOperator { op: i, code }),
+    }
+}
+
+/// The kernel of an operator other than FULLY_CONNECTED.
+#[inline(never)]
+fn select_other(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelError> {
+    let code = op.code;
+    let bad = |reason: &'static str| ModelError::BadOperator {
+        op: i,
+        code,
+        reason,
+    };
+    let ty = |t: i32| -> Option<ElementType> {
+        if t < 0 {
+            None
+        } else {
+            Some(p.tensors[t as usize].ty)
+        }
+    };
+    let types_err = || {
+        let ins = op.inputs();
+        ModelError::UnsupportedTypes {
+            op: i,
+            code,
+            inputs: [
+                ins.first().and_then(|&t| ty(t)),
+                ins.get(1).and_then(|&t| ty(t)),
+                ins.get(2).and_then(|&t| ty(t)),
+            ],
+            output: ty(op.output),
+        }
+    };
+    let out = op.output as usize;
+    let ins = op.inputs();
+    let first_input = || -> Result<usize, ModelError> {
+        match ins.first() {
+            Some(&t) if t >= 0 => Ok(t as usize),
+            _ => Err(bad("input 0 is missing")),
+        }
+    };
+    let activation_input = |t: usize| -> Result<(), ModelError> {
+        if p.is_constant(t) {
+            Err(bad(
+                "input 0 is a constant tensor; constant folding is not supported",
+            ))
+        } else {
+            Ok(())
+        }
+    };
+    let same_count = |a: usize, b: usize| -> Result<(), ModelError> {
+        if p.tensors[a].elements != p.tensors[b].elements {
+            Err(bad("input and output have different element counts"))
+        } else {
+            Ok(())
+        }
+    };
+    match code {
+        #[cfg(feature = "elementwise")]
+        op::LEAKY_RELU => {
+            if ins.len() != 1 {
+                return Err(bad("must have exactly one input"));
+            }
+            let x = first_input()?;
+            activation_input(x)?;
+            same_count(x, out)?;
+            let alpha = leaky_relu_alpha(p, i, op)?;
+            let (input, output) = (x as u16, out as u16);
+            match (p.tensors[x].ty, p.tensors[out].ty) {
+                (ElementType::F32, ElementType::F32) => Ok(Kernel::UnaryF32 {
+                    input,
+                    output,
+                    func: FloatUnary::LeakyRelu(alpha.to_bits()),
+                }),
+                (ElementType::I8, ElementType::I8) => {
+                    let (s_in, zp_in) = per_tensor_int8(p, i, code, x)?;
+                    let (s_out, zp_out) = per_tensor_int8(p, i, code, out)?;
+                    let params = leaky_relu_params(s_in, s_out, alpha, (zp_in, zp_out))
+                        .ok_or(bad(LEAKY_RATIO_REASON))?;
+                    Ok(Kernel::LeakyI8 {
+                        input,
+                        output,
+                        params,
+                    })
+                }
+                #[cfg(feature = "int16")]
+                (ElementType::I16, ElementType::I16) => {
+                    let (s_in, s_out) = (per_tensor_int16(p, x)?, per_tensor_int16(p, out)?);
+                    let params = leaky_relu_params(s_in, s_out, alpha, (0, 0))
+                        .ok_or(bad(LEAKY_RATIO_REASON))?;
+                    Ok(Kernel::LeakyI16 {
+                        input,
+                        output,
+                        params,
+                    })
+                }
+                #[cfg(not(feature = "int16"))]
+                (ElementType::I16, ElementType::I16) => Err(bad(INT16_NOT_BUILT)),
                 _ => Err(types_err()),
             }
         }
@@ -2388,6 +2533,56 @@ fn softmax_params(beta: f32, s_in: f32) -> Option<SoftmaxParams> {
         multiplier,
         left_shift,
         diff_min: -((31i32 << 26) >> left_shift),
+    })
+}
+
+/// The kernel of a MAXIMUM or MINIMUM: two inputs (not both constant) broadcasting onto the
+/// output's shape, all float32 or all int8 (compared as stored, as TFLite does).
+#[cfg(feature = "elementwise")]
+#[inline(never)]
+fn select_min_max(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelError> {
+    let code = op.code;
+    let bad = |reason: &'static str| ModelError::BadOperator {
+        op: i,
+        code,
+        reason,
+    };
+    let (a, b, out) = match *op.inputs() {
+        [a, b] if a >= 0 && b >= 0 => (a as usize, b as usize, op.output as usize),
+        _ => return Err(bad("needs exactly two inputs")),
+    };
+    if p.is_constant(a) && p.is_constant(b) {
+        return Err(bad(
+            "both inputs are constant tensors; constant folding is not supported",
+        ));
+    }
+    for t in [a, b] {
+        if let Location::FoldedHalf { .. } = p.tensors[t].location {
+            return Err(bad("an input is folded"));
+        }
+    }
+    let shape = |t: usize| &p.tensors[t].dims[..p.tensors[t].rank as usize];
+    if Broadcast::new(shape(a), shape(b), shape(out)).is_none() {
+        return Err(bad("the inputs do not broadcast onto the output's shape"));
+    }
+    let int8 = match (p.tensors[a].ty, p.tensors[b].ty, p.tensors[out].ty) {
+        (ElementType::F32, ElementType::F32, ElementType::F32) => false,
+        (ElementType::I8, ElementType::I8, ElementType::I8) => true,
+        (ta, tb, to) => {
+            return Err(ModelError::UnsupportedTypes {
+                op: i,
+                code,
+                inputs: [Some(ta), Some(tb), None],
+                output: Some(to),
+            })
+        }
+    };
+    Ok(Kernel::MinMax {
+        a: a as u16,
+        b: b as u16,
+        output: out as u16,
+        max: code == op::MAXIMUM,
+        int8,
     })
 }
 

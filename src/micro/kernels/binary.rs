@@ -141,6 +141,49 @@ pub fn prelu_f32(x: &[u8], alpha: &[u8], out: &mut [f32], broadcast: &Broadcast<
     });
 }
 
+/// MAXIMUM (`max`) or MINIMUM of two broadcast operands, as TFLite's `el1 > el2 ? el1 : el2`
+/// (`el1 < el2 ? el1 : el2`): float32 (`WIDTH` 4, a NaN in `b` passes, one in `a` does not) or
+/// int8 on the raw values (`WIDTH` 1; TFLite compares them as stored, its converter giving the
+/// operands and the output one quantization). `out` is the output's bytes.
+#[inline(never)]
+pub fn min_max<const WIDTH: usize>(
+    a: &[u8],
+    b: &[u8],
+    out: &mut [u8],
+    max: bool,
+    broadcast: &Broadcast<'_>,
+) {
+    let n = out.len() / WIDTH;
+    broadcast.for_each(n, |o, ia, ib| {
+        let (Some(x), Some(y), Some(slot)) = (
+            a.get(WIDTH * ia..WIDTH * ia + WIDTH),
+            b.get(WIDTH * ib..WIDTH * ib + WIDTH),
+            out.get_mut(WIDTH * o..WIDTH * o + WIDTH),
+        ) else {
+            return;
+        };
+        let first = if WIDTH == 4 {
+            let (x, y) = (
+                f32::from_le_bytes([x[0], x[1], x[2], x[3]]),
+                f32::from_le_bytes([y[0], y[1], y[2], y[3]]),
+            );
+            if max {
+                x > y
+            } else {
+                x < y
+            }
+        } else {
+            let (x, y) = (x[0] as i8, y[0] as i8);
+            if max {
+                x > y
+            } else {
+                x < y
+            }
+        };
+        slot.copy_from_slice(if first { x } else { y });
+    });
+}
+
 /// Parameters of an int8 PRELU, as TFLite's `Prepare` computes them: zero points, and two Q31
 /// multipliers with their exponents, `s_in / s_out` (`identity`) and `s_in · s_alpha / s_out`
 /// (`alpha`), each ratio in float and widened.

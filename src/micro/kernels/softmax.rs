@@ -29,6 +29,7 @@ pub struct SoftmaxParams {
 /// float32 SOFTMAX of each row of `depth` values: `e_c = exp((x_c − max) · β)` in float (the
 /// exponential correctly rounded, [`exp_f32`]), summed in order, each divided by the sum.
 /// Rows past the shorter of `x` and `y` are left alone; `depth` 0 does nothing.
+#[inline(never)]
 pub fn softmax_f32(x: &[f32], y: &mut [f32], depth: usize, beta: f32) {
     if depth == 0 {
         return;
@@ -51,6 +52,7 @@ pub fn softmax_f32(x: &[f32], y: &mut [f32], depth: usize, beta: f32) {
 /// quantized with scale 1/256 and zero point −128, as TFLite's reference kernel: each
 /// difference from the row's maximum rescaled to Q5.26, its exponential in Q0.31, the sum in
 /// Q12.19, one reciprocal per row, and each output `RDBPOT(SRDHM(1/sum, e), n + 23) − 128`.
+#[inline(never)]
 pub fn softmax_i8(x: &[i8], y: &mut [i8], depth: usize, p: &SoftmaxParams) {
     if depth == 0 || depth > SOFTMAX_I8_MAX_DEPTH {
         return;
