@@ -1702,6 +1702,48 @@ fn select_kernel(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelE
 #[cfg(not(feature = "elementwise"))]
 const ELEMENTWISE_OPERATORS: [i32; 14] = [2, 25, 47, 54, 55, 57, 59, 73, 75, 92, 98, 101, 117, 150];
 
+/// A one-input operator's (input, output): exactly one input, not a constant, with the
+/// output's element count.
+#[cfg(feature = "elementwise")]
+fn unary_operands(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<(usize, usize), ModelError> {
+    let bad = |reason: &'static str| ModelError::BadOperator {
+        op: i,
+        code: op.code,
+        reason,
+    };
+    let x = match *op.inputs() {
+        [x] if x >= 0 => x as usize,
+        [_] => return Err(bad("input 0 is missing")),
+        _ => return Err(bad("must have exactly one input")),
+    };
+    let out = op.output as usize;
+    if p.is_constant(x) {
+        return Err(bad(
+            "input 0 is a constant tensor; constant folding is not supported",
+        ));
+    }
+    if p.tensors[x].elements != p.tensors[out].elements {
+        return Err(bad("input and output have different element counts"));
+    }
+    Ok((x, out))
+}
+
+/// The operator's types as an unsupported combination (its first three inputs and output).
+#[cfg(feature = "elementwise")]
+fn unsupported_types(p: &Parsed<'_>, i: usize, op: &OpPlan) -> ModelError {
+    let ty = |t: Option<&i32>| match t {
+        Some(&t) if t >= 0 => Some(p.tensors[t as usize].ty),
+        _ => None,
+    };
+    let ins = op.inputs();
+    ModelError::UnsupportedTypes {
+        op: i,
+        code: op.code,
+        inputs: [ty(ins.first()), ty(ins.get(1)), ty(ins.get(2))],
+        output: ty(Some(&op.output)),
+    }
+}
+
 /// The kernel of the activation-like operators the `elementwise` feature adds (NEG, ABS,
 /// SQUARE, SQRT, HARD_SWISH, EXP, LOG, GELU), out of line: the loader's frame for the common
 /// operators stays as small as before they came.
@@ -1714,60 +1756,12 @@ fn select_activation_extra(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kern
         code,
         reason,
     };
-    let ty = |t: i32| -> Option<ElementType> {
-        if t < 0 {
-            None
-        } else {
-            Some(p.tensors[t as usize].ty)
-        }
-    };
-    let types_err = || {
-        let ins = op.inputs();
-        ModelError::UnsupportedTypes {
-            op: i,
-            code,
-            inputs: [
-                ins.first().and_then(|&t| ty(t)),
-                ins.get(1).and_then(|&t| ty(t)),
-                ins.get(2).and_then(|&t| ty(t)),
-            ],
-            output: ty(op.output),
-        }
-    };
-    let out = op.output as usize;
-    let ins = op.inputs();
-    let first_input = || -> Result<usize, ModelError> {
-        match ins.first() {
-            Some(&t) if t >= 0 => Ok(t as usize),
-            _ => Err(bad("input 0 is missing")),
-        }
-    };
-    let activation_input = |t: usize| -> Result<(), ModelError> {
-        if p.is_constant(t) {
-            Err(bad(
-                "input 0 is a constant tensor; constant folding is not supported",
-            ))
-        } else {
-            Ok(())
-        }
-    };
-    let same_count = |a: usize, b: usize| -> Result<(), ModelError> {
-        if p.tensors[a].elements != p.tensors[b].elements {
-            Err(bad("input and output have different element counts"))
-        } else {
-            Ok(())
-        }
-    };
+    let types_err = || unsupported_types(p, i, op);
+    let (x, out) = unary_operands(p, i, op)?;
     match code {
         // NEG, ABS, SQUARE, SQRT (what Keras' log_sigmoid, softsign, squareplus become).
         #[cfg(feature = "elementwise")]
         op::NEG | op::ABS | op::SQUARE | op::SQRT => {
-            if ins.len() != 1 {
-                return Err(bad("must have exactly one input"));
-            }
-            let x = first_input()?;
-            activation_input(x)?;
-            same_count(x, out)?;
             let (input, output) = (x as u16, out as u16);
             match (p.tensors[x].ty, p.tensors[out].ty, code) {
                 (ElementType::F32, ElementType::F32, _) => Ok(Kernel::UnaryF32 {
@@ -1806,12 +1800,6 @@ fn select_activation_extra(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kern
         // HARD_SWISH (Keras hard_silu / hard_swish).
         #[cfg(feature = "elementwise")]
         op::HARD_SWISH => {
-            if ins.len() != 1 {
-                return Err(bad("must have exactly one input"));
-            }
-            let x = first_input()?;
-            activation_input(x)?;
-            same_count(x, out)?;
             let (input, output) = (x as u16, out as u16);
             match (p.tensors[x].ty, p.tensors[out].ty) {
                 (ElementType::F32, ElementType::F32) => Ok(Kernel::UnaryF32 {
@@ -1838,12 +1826,6 @@ fn select_activation_extra(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kern
         // EXP and LOG (softplus is EXP, ADD 1, LOG); their options tables have no fields.
         #[cfg(feature = "elementwise")]
         op::EXP | op::LOG => {
-            if ins.len() != 1 {
-                return Err(bad("must have exactly one input"));
-            }
-            let x = first_input()?;
-            activation_input(x)?;
-            same_count(x, out)?;
             let exp = code == op::EXP;
             let (input, output) = (x as u16, out as u16);
             match (p.tensors[x].ty, p.tensors[out].ty) {
@@ -1875,12 +1857,6 @@ fn select_activation_extra(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kern
         }
         #[cfg(feature = "elementwise")]
         op::GELU => {
-            if ins.len() != 1 {
-                return Err(bad("must have exactly one input"));
-            }
-            let x = first_input()?;
-            activation_input(x)?;
-            same_count(x, out)?;
             let approximate = gelu_approximate(p, i, op)?;
             let (input, output) = (x as u16, out as u16);
             match (p.tensors[x].ty, p.tensors[out].ty) {
@@ -2536,15 +2512,17 @@ fn softmax_params(beta: f32, s_in: f32) -> Option<SoftmaxParams> {
     })
 }
 
-/// The kernel of a MAXIMUM or MINIMUM: two inputs (not both constant) broadcasting onto the
-/// output's shape, all float32 or all int8 (compared as stored, as TFLite does).
+/// A two-input operator's (a, b, output): two inputs, not both constant, neither folded, whose
+/// shapes broadcast onto the output's.
 #[cfg(feature = "elementwise")]
-#[inline(never)]
-fn select_min_max(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelError> {
-    let code = op.code;
+fn binary_operands(
+    p: &Parsed<'_>,
+    i: usize,
+    op: &OpPlan,
+) -> Result<(usize, usize, usize), ModelError> {
     let bad = |reason: &'static str| ModelError::BadOperator {
         op: i,
-        code,
+        code: op.code,
         reason,
     };
     let (a, b, out) = match *op.inputs() {
@@ -2563,8 +2541,20 @@ fn select_min_max(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, Model
     }
     let shape = |t: usize| &p.tensors[t].dims[..p.tensors[t].rank as usize];
     if Broadcast::new(shape(a), shape(b), shape(out)).is_none() {
-        return Err(bad("the inputs do not broadcast onto the output's shape"));
+        return Err(bad(
+            "the input shapes do not broadcast to the output's shape",
+        ));
     }
+    Ok((a, b, out))
+}
+
+/// The kernel of a MAXIMUM or MINIMUM: two inputs (not both constant) broadcasting onto the
+/// output's shape, all float32 or all int8 (compared as stored, as TFLite does).
+#[cfg(feature = "elementwise")]
+#[inline(never)]
+fn select_min_max(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelError> {
+    let code = op.code;
+    let (a, b, out) = binary_operands(p, i, op)?;
     let int8 = match (p.tensors[a].ty, p.tensors[b].ty, p.tensors[out].ty) {
         (ElementType::F32, ElementType::F32, ElementType::F32) => false,
         (ElementType::I8, ElementType::I8, ElementType::I8) => true,
@@ -2604,31 +2594,7 @@ fn select_binary(_: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelE
 #[inline(never)]
 fn select_binary(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelError> {
     let code = op.code;
-    let bad = |reason: &'static str| ModelError::BadOperator {
-        op: i,
-        code,
-        reason,
-    };
-    let (a, b, out) = match *op.inputs() {
-        [a, b] if a >= 0 && b >= 0 => (a as usize, b as usize, op.output as usize),
-        _ => return Err(bad("needs exactly two inputs")),
-    };
-    if p.is_constant(a) && p.is_constant(b) {
-        return Err(bad(
-            "both inputs are constant tensors; constant folding is not supported",
-        ));
-    }
-    for t in [a, b] {
-        if let Location::FoldedHalf { .. } = p.tensors[t].location {
-            return Err(bad("an input is folded"));
-        }
-    }
-    let shape = |t: usize| &p.tensors[t].dims[..p.tensors[t].rank as usize];
-    if Broadcast::new(shape(a), shape(b), shape(out)).is_none() {
-        return Err(bad(
-            "the input shapes do not broadcast to the output's shape",
-        ));
-    }
+    let (a, b, out) = binary_operands(p, i, op)?;
     let (which, activation, pot_scale_int16) = binary_options(p, i, op)?;
     // Only an int16 ADD or SUB reads it.
     #[cfg(not(feature = "int16"))]
@@ -2662,7 +2628,11 @@ fn select_binary(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelE
         }),
         #[cfg(not(feature = "int16"))]
         (ElementType::I16, _, _) | (_, ElementType::I16, _) | (_, _, ElementType::I16) => {
-            Err(bad(INT16_NOT_BUILT))
+            Err(ModelError::BadOperator {
+                op: i,
+                code,
+                reason: INT16_NOT_BUILT,
+            })
         }
         (ta, tb, to) => Err(ModelError::UnsupportedTypes {
             op: i,
