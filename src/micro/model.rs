@@ -1760,7 +1760,6 @@ fn select_activation_extra(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kern
     let (x, out) = unary_operands(p, i, op)?;
     match code {
         // NEG, ABS, SQUARE, SQRT (what Keras' log_sigmoid, softsign, squareplus become).
-        #[cfg(feature = "elementwise")]
         op::NEG | op::ABS | op::SQUARE | op::SQRT => {
             let (input, output) = (x as u16, out as u16);
             match (p.tensors[x].ty, p.tensors[out].ty, code) {
@@ -1798,7 +1797,6 @@ fn select_activation_extra(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kern
             }
         }
         // HARD_SWISH (Keras hard_silu / hard_swish).
-        #[cfg(feature = "elementwise")]
         op::HARD_SWISH => {
             let (input, output) = (x as u16, out as u16);
             match (p.tensors[x].ty, p.tensors[out].ty) {
@@ -1824,7 +1822,6 @@ fn select_activation_extra(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kern
             }
         }
         // EXP and LOG (softplus is EXP, ADD 1, LOG); their options tables have no fields.
-        #[cfg(feature = "elementwise")]
         op::EXP | op::LOG => {
             let exp = code == op::EXP;
             let (input, output) = (x as u16, out as u16);
@@ -1855,7 +1852,6 @@ fn select_activation_extra(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kern
                 _ => Err(types_err()),
             }
         }
-        #[cfg(feature = "elementwise")]
         op::GELU => {
             let approximate = gelu_approximate(p, i, op)?;
             let (input, output) = (x as u16, out as u16);
