@@ -2,7 +2,7 @@
 //! 16-bit fixed point (the input on a finer scale, a "relu-ish" factor in [0, 1] from the
 //! input rescaled so that 3 is 2^15, one doubling high multiply), bit for bit.
 
-use crate::micro::fixed_point::quantize_multiplier;
+use crate::micro::fixed_point::{quantize_multiplier, rounding_divide_by_pot};
 
 /// An int8 HARD_SWISH's constants, as TFLite's `Prepare` computes them.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -87,14 +87,10 @@ fn saturating_left_shift16(value: i16, amount: i32) -> i16 {
     (i64::from(value) << amount.clamp(0, 40)).clamp(i64::from(i16::MIN), i64::from(i16::MAX)) as i16
 }
 
-/// gemmlowp's `RoundingDivideByPOT` on int16 (`exponent` 0 to 15, which the parameters ensure).
+/// gemmlowp's `RoundingDivideByPOT` on an int16 value: the int32 one, which gives the same
+/// result on it (`exponent` 0 to 15, which the parameters ensure).
 fn rounding_divide_by_pot16(x: i16, exponent: i32) -> i16 {
-    let e = exponent.clamp(0, 15);
-    let x = i32::from(x);
-    let mask = (1i32 << e) - 1;
-    let remainder = x & mask;
-    let threshold = (mask >> 1) + i32::from(x < 0);
-    ((x >> e) + i32::from(remainder > threshold)) as i16
+    rounding_divide_by_pot(i32::from(x), exponent.clamp(0, 15)) as i16
 }
 
 /// int8 HARD_SWISH of each value.
