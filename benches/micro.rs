@@ -66,6 +66,8 @@ impl Naive {
                     Activation::Tanh => v.tanh(),
                     Activation::Sigmoid => 1.0 / (1.0 + (-*v).exp()),
                     Activation::Linear => *v,
+                    // The benchmark's model is the paper's ReLU network; the others in f64.
+                    other => other.apply(f64::from(*v)) as f32,
                 };
             }
             std::mem::swap(a, b);

@@ -12,8 +12,8 @@ mod convert_support;
 
 use half::f16;
 use tflite_rs::convert::{
-    self, fold, quantize_symmetric, Activation, ConvertOptions, FoldedNet, IoType, MlpModel,
-    Quantize,
+    self, fold, quantize_symmetric, Activation, ConvertOptions, DenseLayer, FoldedNet, IoType,
+    MlpModel, Quantize,
 };
 use tflite_rs::micro::{ElementType, Interpreter, Model};
 
@@ -47,9 +47,14 @@ fn hybrid_layer(
         .fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), &v| {
             (a.min(v), b.max(v))
         });
-    let apply = |v: f32| act.apply(f64::from(v)) as f32;
+    // The activation in f64 on the row of float32 pre-activations (softmax needs the row).
+    let apply = |pre: Vec<f32>| -> Vec<f32> {
+        let mut row: Vec<f64> = pre.into_iter().map(f64::from).collect();
+        act.apply_row(&mut row);
+        row.into_iter().map(|v| v as f32).collect()
+    };
     if x.iter().all(|&v| v == 0.0) {
-        return bias.iter().map(|&b| apply(b)).collect();
+        return apply(bias.to_vec());
     }
     let rmin = f64::from(min.min(0.0));
     let rmax = f64::from(max.max(0.0));
@@ -76,7 +81,7 @@ fn hybrid_layer(
         .iter()
         .map(|&v| ((zp as f32 + v * inv).round() as i32).clamp(-128, 127))
         .collect();
-    (0..units)
+    let pre = (0..units)
         .map(|r| {
             let row = &w[r * fan_in..(r + 1) * fan_in];
             let dot: i32 = row.iter().zip(&q).map(|(&a, &b)| i32::from(a) * b).sum();
@@ -87,9 +92,10 @@ fn hybrid_layer(
                 } else {
                     w_scales[r]
                 };
-            apply(bias[r] + (dot - rowsum * zp) as f32 * s)
+            bias[r] + (dot - rowsum * zp) as f32 * s
         })
-        .collect()
+        .collect();
+    apply(pre)
 }
 
 fn hybrid_forward(net: &FoldedNet, x: &[f32], per_tensor: bool) -> Vec<f64> {
@@ -207,6 +213,31 @@ fn all_models() -> Vec<(String, MlpModel)> {
             (n.to_string(), MlpModel::from_file(&p).unwrap())
         })
         .collect();
+    // A HARD_SWISH whose input range is 200 times its output's: the converter widens the
+    // output step to TFLite's minimum (s_in / 128), which LiteRT must accept and match.
+    v.push((
+        "hard_swish_wide_input".into(),
+        MlpModel {
+            inputs: vec!["x".into()],
+            outputs: vec!["y0".into(), "y1".into()],
+            layers: vec![
+                DenseLayer {
+                    units: 2,
+                    activation: Activation::HardSwish,
+                    kernel: vec![vec![25.0, -25.0]],
+                    bias: vec![-49.95, -49.95],
+                },
+                DenseLayer {
+                    units: 2,
+                    activation: Activation::Linear,
+                    kernel: vec![vec![1.0, 0.5], vec![-0.25, 2.0]],
+                    bias: vec![0.1, -0.2],
+                },
+            ],
+            input_scaler: None,
+            output_scaler: None,
+        },
+    ));
     v.push((
         "kinematics_authors".into(),
         MlpModel::from_file(&root().join("fixtures/models/kinematics_authors.json")).unwrap(),
@@ -366,6 +397,17 @@ fn cases() -> Vec<Case> {
 
         // 16x8 (int16 activations, int8 weights, int64 biases), per channel and per tensor,
         // float and int16 I/O.
+        // Softmax, GELU, HARD_SWISH and the exponential have no 16x8 form: refused by name.
+        if !convert_support::has_int16x8(&model) {
+            let mut o = ConvertOptions::new(Quantize::Int16x8);
+            o.calibration = Some(calibration.clone());
+            let e = convert::convert(&model, &o).unwrap_err().to_string();
+            assert!(
+                e.contains("cannot be lowered to --quantize int16x8"),
+                "{name}: {e}"
+            );
+            continue;
+        }
         for (mode, per_tensor, io) in [
             ("int16x8", false, IoType::Float),
             ("int16x8_per_tensor", true, IoType::Float),
@@ -481,8 +523,15 @@ fn every_fixture_in_every_mode_runs_in_litert_like_the_same_math_in_rust() {
                     .map(|(a, b)| (a - b).abs() / span)
                     .fold(0.0, f64::max);
                 int8_rel_err.push((what.clone(), worst));
+                // The wide HARD_SWISH input is quantized at 0.39 per step, so only 8 steps fall
+                // where hard_swish is not 0: what int8 can do there, in any runtime.
+                let allowed = if c.model == "hard_swish_wide_input" {
+                    0.25
+                } else {
+                    0.05
+                };
                 assert!(
-                    worst < 0.05,
+                    worst < allowed,
                     "{what}: int8 error {worst} of the output range"
                 );
             }

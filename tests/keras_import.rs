@@ -3,6 +3,8 @@
 //! predictions; the imported model, and every .tflite converted from it and run through our
 //! micro-interpreter, must reproduce them.
 
+mod convert_support;
+
 use std::path::{Path, PathBuf};
 
 use serde_json::Value;
@@ -256,8 +258,11 @@ struct LayerSteps {
     /// Scale of the FC's int8 input and output tensors (full int8).
     input: f64,
     output: f64,
-    /// Output scale of the separate TANH/LOGISTIC op (full int8), if any.
+    /// Output scale of the separate activation op (full int8: TANH, LOGISTIC, SOFTMAX, GELU,
+    /// HARD_SWISH, EXP, or silu's MUL), if any.
     activation: Option<f64>,
+    /// Output scale of silu's LOGISTIC, which its MUL multiplies by the FC's output.
+    silu_sigmoid: Option<f64>,
 }
 
 /// Reads the steps with the converter's `inspect` (not the interpreter: the check must not
@@ -286,16 +291,32 @@ fn steps(tflite: &[u8]) -> Vec<LayerSteps> {
             }
         };
         let fc_out = op.outputs[0];
-        let activation = r
-            .operators
-            .iter()
-            .find(|o| matches!(o.op.as_str(), "TANH" | "LOGISTIC") && o.inputs[0] == fc_out)
+        let after = |name: &str| {
+            r.operators
+                .iter()
+                .find(|o| o.op == name && o.inputs.contains(&fc_out))
+        };
+        // silu: LOGISTIC of the FC's output, then MUL of the two.
+        let silu = after("MUL");
+        let silu_sigmoid = silu
+            .and_then(|_| after("LOGISTIC"))
+            .map(|o| scale(o.outputs[0]));
+        let activation = silu
+            .or_else(|| {
+                r.operators.iter().find(|o| {
+                    matches!(
+                        o.op.as_str(),
+                        "TANH" | "LOGISTIC" | "SOFTMAX" | "GELU" | "HARD_SWISH" | "EXP"
+                    ) && o.inputs[0] == fc_out
+                })
+            })
             .map(|o| scale(o.outputs[0]));
         out.push(LayerSteps {
             weight,
             input: scale(op.inputs[0]),
             output: scale(fc_out),
             activation,
+            silu_sigmoid,
         });
     }
     out
@@ -305,8 +326,11 @@ fn steps(tflite: &[u8]) -> Vec<LayerSteps> {
 /// quantization steps: a weight is off by at most half its step (exactly its float16
 /// rounding in float16 mode), an int8 activation by half its step where it is quantized and
 /// one step where it is requantized (two roundings), the int32 bias by half of
-/// s_in·s_w; TFLite's int8 TANH/LOGISTIC are allowed two output steps; errors pass through
-/// |W| and the activation's Lipschitz constant (1, or 1/4 for the sigmoid).
+/// s_in·s_w; TFLite's int8 activation operators are allowed two output steps (silu's MUL also
+/// takes its LOGISTIC's two steps times |x|); errors pass through |W| and the activation's
+/// Lipschitz constant (1 for the ReLUs and tanh, 1/4 for the sigmoid, 1.13 for GELU, 1.1 for
+/// silu, 1.5 for HARD_SWISH; softmax moves each output by at most half the largest input
+/// error, and `e^x` by `e^x·(e^d − 1)`).
 fn error_bound(model: &MlpModel, mode: Quantize, steps: &[LayerSteps], x: &[f32]) -> Vec<f64> {
     assert_eq!(
         steps.len(),
@@ -357,19 +381,34 @@ fn error_bound(model: &MlpModel, mode: Quantize, steps: &[LayerSteps], x: &[f32]
             *pj = acc;
             *yj = err;
         }
-        let lipschitz = if layer.activation == Activation::Sigmoid {
-            0.25
-        } else {
-            1.0
+        let lipschitz = match layer.activation {
+            Activation::Sigmoid => 0.25,
+            Activation::Gelu | Activation::GeluTanh => 1.13,
+            Activation::Silu => 1.1,
+            Activation::HardSwish => 1.5,
+            _ => 1.0,
         };
-        let act_step = match (mode, st.activation) {
-            (Quantize::Int8, Some(s)) => 2.0 * s,
+        let steps_allowed = match mode {
+            Quantize::Int8 => 2.0,
             // int16 TANH/LOGISTIC interpolate a table: within 3 output steps.
-            (Quantize::Int16x8, Some(s)) => 4.0 * s,
+            Quantize::Int16x8 => 4.0,
             _ => 0.0,
         };
-        e = y_err.iter().map(|d| lipschitz * d + act_step).collect();
-        x = pre.iter().map(|&v| layer.activation.apply(v)).collect();
+        let act_step = st.activation.map_or(0.0, |s| steps_allowed * s);
+        let sig_step = st.silu_sigmoid.map_or(0.0, |s| steps_allowed * s);
+        let largest = y_err.iter().copied().fold(0.0, f64::max);
+        e = y_err
+            .iter()
+            .zip(&pre)
+            .map(|(&d, &p)| match layer.activation {
+                Activation::Softmax => 0.5 * largest + act_step,
+                Activation::Exponential => p.exp() * d.exp_m1() + act_step,
+                Activation::Silu => lipschitz * d + (p.abs() + d) * sig_step + act_step,
+                _ => lipschitz * d + act_step,
+            })
+            .collect();
+        x = pre.clone();
+        layer.activation.apply_row(&mut x);
     }
     e
 }
@@ -393,6 +432,7 @@ fn typical_error(model: &MlpModel, mode: Quantize, steps: &[LayerSteps], x: &[f3
         }
         let mut out_var = vec![0.0; layer.units];
         let mut pre = vec![0.0; layer.units];
+        let mut pre_var = vec![0.0; layer.units];
         for j in 0..layer.units {
             let mut acc = f64::from(layer.bias[j]);
             let mut v = 0.0;
@@ -412,6 +452,7 @@ fn typical_error(model: &MlpModel, mode: Quantize, steps: &[LayerSteps], x: &[f3
                 v += (st.input * st.weight[j]).powi(2) / 12.0 + 2.0 * st.output.powi(2) / 12.0;
             }
             let sd = v.sqrt();
+            pre_var[j] = v;
             let slope = match layer.activation {
                 Activation::Linear => 1.0,
                 Activation::Relu if acc.abs() < 3.0 * sd => 1.0,
@@ -423,16 +464,51 @@ fn typical_error(model: &MlpModel, mode: Quantize, steps: &[LayerSteps], x: &[f3
                     let s = Activation::Sigmoid.apply(acc);
                     s * (1.0 - s)
                 }
+                // HARD_SWISH has kinks at ±3; the others are smooth. Softmax is below.
+                Activation::HardSwish if (acc.abs() - 3.0).abs() < 3.0 * sd => 1.0,
+                Activation::Gelu
+                | Activation::GeluTanh
+                | Activation::Silu
+                | Activation::HardSwish
+                | Activation::Exponential => {
+                    let h = 1e-6 * acc.abs().max(1.0);
+                    let a = layer.activation;
+                    (a.apply(acc + h) - a.apply(acc - h)) / (2.0 * h)
+                }
+                Activation::Softmax => 0.0,
             };
-            out_var[j] = slope * slope * v
-                + match (mode, st.activation) {
-                    (Quantize::Int8 | Quantize::Int16x8, Some(s)) => 4.0 * s * s / 12.0,
-                    _ => 0.0,
-                };
+            let steps = match (mode, st.activation) {
+                (Quantize::Int8 | Quantize::Int16x8, Some(s)) => 4.0 * s * s / 12.0,
+                _ => 0.0,
+            };
+            let sigmoid_steps = match (mode, st.silu_sigmoid) {
+                (Quantize::Int8 | Quantize::Int16x8, Some(s)) => acc * acc * 4.0 * s * s / 12.0,
+                _ => 0.0,
+            };
+            out_var[j] = slope * slope * v + steps + sigmoid_steps;
             pre[j] = acc;
         }
+        if layer.activation == Activation::Softmax {
+            // Through the Jacobian diag(p) − p·pᵀ at the reference point.
+            let mut p = pre.clone();
+            Activation::Softmax.apply_row(&mut p);
+            for (i, ov) in out_var.iter_mut().enumerate() {
+                let through: f64 = (0..p.len())
+                    .map(|j| {
+                        let jij = if i == j {
+                            p[i] * (1.0 - p[i])
+                        } else {
+                            -p[i] * p[j]
+                        };
+                        jij * jij * pre_var[j]
+                    })
+                    .sum();
+                *ov += through;
+            }
+        }
         var = out_var;
-        x = pre.iter().map(|&v| layer.activation.apply(v)).collect();
+        x = pre;
+        layer.activation.apply_row(&mut x);
     }
     var.into_iter().map(f64::sqrt).collect()
 }
@@ -479,6 +555,16 @@ fn import_convert_every_mode_and_run_in_micro_matches_keras() {
                 let mut opts = ConvertOptions::new(mode);
                 if mode.is_calibrated() {
                     opts.calibration = Some(fx.inputs.clone());
+                }
+                if mode == Quantize::Int16x8 && !convert_support::has_int16x8(&model) {
+                    // No int16 kernel for these: refused, naming the layer's activation.
+                    let e = convert::convert(&model, &opts).unwrap_err().to_string();
+                    assert!(
+                        e.contains("cannot be lowered to --quantize int16x8"),
+                        "{file}: {e}"
+                    );
+                    report.push_str(&format!("{file:32} {:13} refused: {e}\n", mode.name()));
+                    continue;
                 }
                 let tflite = convert::convert(&model, &opts)
                     .unwrap_or_else(|e| panic!("{file} {}: {e}", mode.name()));

@@ -293,6 +293,75 @@ fn keras2_batch_normalization_folds_into_the_dense_layers_and_computes_by_hand()
 }
 
 #[test]
+fn keras2_swish_and_a_softmax_layer_import_and_compute_by_hand() {
+    // x (2) → d1 swish (Keras 2's name for silu) → d2 linear → Softmax(axis 1, Keras 2's
+    // spelling of the last axis after the batch) → ReLU (the identity on probabilities).
+    let config = sequential(vec![
+        input_layer("in", &[Some(2)]),
+        dense("d1", 2, "swish"),
+        dense("d2", 2, "linear"),
+        json!({"class_name": "Softmax", "config": {"name": "probs", "axis": 1}}),
+        json!({"class_name": "ReLU", "config": {"name": "re_lu_1", "max_value": null,
+               "negative_slope": 0.0, "threshold": 0.0}}),
+    ]);
+    let bytes = legacy_h5(
+        &config,
+        &["in", "d1", "d2", "probs", "re_lu_1"],
+        &[
+            W {
+                layer: "d1",
+                kernel: w2x2(),
+                bias: Some(vec![0.0, 1.0]),
+            },
+            W {
+                layer: "d2",
+                kernel: vec![vec![1.0, -1.0], vec![0.5, 2.0]],
+                bias: Some(vec![0.0, 0.0]),
+            },
+        ],
+    );
+    let imported = keras::import_bytes(bytes).unwrap();
+    let m = &imported.model;
+    assert_eq!(
+        m.layers.iter().map(|l| l.activation).collect::<Vec<_>>(),
+        [Activation::Silu, Activation::Softmax]
+    );
+    // x = (2, 1): d1 = (2·1 + 1·0.5, 2·-2 + 1·4 + 1) = (2.5, 1) → silu; d2 → softmax.
+    let silu = |v: f64| v / (1.0 + (-v).exp());
+    let (h0, h1) = (silu(2.5), silu(1.0));
+    let (z0, z1) = (h0 + 0.5 * h1, -h0 + 2.0 * h1);
+    let p0 = 1.0 / (1.0 + (z1 - z0).exp());
+    let got = m.predict(&[2.0, 1.0]);
+    assert!((f64::from(got[0]) - p0).abs() < 1e-7, "{got:?} vs {p0}");
+    assert!((f64::from(got[1]) - (1.0 - p0)).abs() < 1e-7, "{got:?}");
+    insta::assert_snapshot!(imported.notes.join("\n"), @r#"
+    Softmax "probs" (softmax) fused into Dense "d2", which now applies softmax
+    ReLU "re_lu_1" (relu) fused into Dense "d2", which now applies softmax
+    "#);
+
+    // A Softmax over another axis than the units is refused, naming it.
+    let config = sequential(vec![
+        input_layer("in", &[Some(2)]),
+        dense("d1", 2, "linear"),
+        json!({"class_name": "Softmax", "config": {"name": "probs", "axis": 0}}),
+    ]);
+    let bytes = legacy_h5(
+        &config,
+        &["in", "d1", "probs"],
+        &[W {
+            layer: "d1",
+            kernel: w2x2(),
+            bias: Some(vec![0.0, 0.0]),
+        }],
+    );
+    assert_eq!(
+        error_of(bytes).to_string(),
+        "layer \"probs\" (Softmax) is not supported: Softmax over axis 0 is not over the units \
+         of the layer before it (axis -1)"
+    );
+}
+
+#[test]
 fn keras2_sequential_config_as_a_bare_list_imports() {
     // Keras 2.0–2.2.0 wrote Sequential's config as the layer list itself.
     let mut first = dense("dense_1", 2, "tanh");

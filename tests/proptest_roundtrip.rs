@@ -13,6 +13,8 @@
 //! far outside it; the bound itself needs no trust in the code under test beyond the
 //! folded weights (whose own correctness the comparison with `predict` checks).
 
+mod convert_support;
+
 use proptest::prelude::*;
 use tflite_rs::convert::{
     convert, fold, Activation, ConvertOptions, DenseLayer, FoldedNet, IoType, MlpModel, Quantize,
@@ -180,6 +182,7 @@ fn bound(net: &FoldedNet, opts: &ConvertOptions, x: &[f64], calibrated: &[f64]) 
         let mag: Vec<f64> = truth.iter().zip(&err).map(|(t, e)| t.abs() + e).collect();
         let x_step = if hybrid { step(&mag) } else { 0.0 };
         let tensor_max = l.weights.iter().fold(0f32, |m, w| m.max(w.abs()));
+        let pre = l.affine(&truth);
         let next_truth = l.forward(&truth);
         let out_step = if int8 {
             2.0 * calibrated[li + 1] / levels
@@ -208,16 +211,63 @@ fn bound(net: &FoldedNet, opts: &ConvertOptions, x: &[f64], calibrated: &[f64]) 
                 e += f64::from(l.bias[u].abs()) * 2f64.powi(-11);
             }
             e += acc_mag * 8.0 * f64::from(f32::EPSILON);
-            if int8 && matches!(l.activation, Activation::Tanh | Activation::Sigmoid) {
-                e += if opts.quantize == Quantize::Int16x8 {
-                    // int16 TANH/LOGISTIC: table interpolation, within 3 steps of 2^-15.
-                    4.0 / 32768.0
-                } else {
-                    // Fixed output grids of int8 TANH (1/128) and LOGISTIC (1/256), ±1 step.
-                    2.0 / 128.0
+            // int16 TANH/LOGISTIC: table interpolation, within 3 steps of 2^-15; the fixed
+            // output grids of int8 TANH (1/128) and LOGISTIC (1/256), ±1 step.
+            let sigmoid_step = if opts.quantize == Quantize::Int16x8 {
+                4.0 / 32768.0
+            } else {
+                2.0 / 128.0
+            };
+            // The error after the activation: through its Lipschitz constant (1 for the
+            // ReLUs, tanh and the sigmoid, which the sigmoid's 1/4 only tightens), plus the
+            // activation operator's own output rounding where it has one (a calibrated int8
+            // output: one step of the layer's range).
+            e = match l.activation {
+                Activation::Gelu | Activation::GeluTanh => 1.13 * e,
+                Activation::HardSwish => 1.5 * e,
+                // x·σ(x): the product's error and σ's output step times |x|.
+                Activation::Silu => {
+                    1.1 * e
+                        + if int8 {
+                            sigmoid_step * (pre[u].abs() + e)
+                        } else {
+                            0.0
+                        }
+                }
+                // e^x·(e^d − 1); an overflowing bound (inf·0) bounds nothing: infinite.
+                Activation::Exponential if e > 0.0 => {
+                    let d = pre[u].exp() * e.exp_m1();
+                    if d.is_nan() {
+                        f64::INFINITY
+                    } else {
+                        d
+                    }
+                }
+                _ => e,
+            };
+            if int8 {
+                e += match l.activation {
+                    Activation::Tanh | Activation::Sigmoid => sigmoid_step,
+                    Activation::Gelu
+                    | Activation::GeluTanh
+                    | Activation::HardSwish
+                    | Activation::Silu
+                    | Activation::Exponential => out_step,
+                    _ => 0.0,
                 };
             }
-            next_err.push(e);
+            // float32 evaluation of the transcendental activations: a few ulp of the output.
+            e += 8.0 * f64::from(f32::EPSILON) * next_truth[u].abs();
+            // An infinite bound (stacked exponentials) times a zero weight bounds nothing.
+            next_err.push(if e.is_nan() { f64::INFINITY } else { e });
+        }
+        if l.activation == Activation::Softmax {
+            // Each output moves by at most half the largest input error (the Jacobian's
+            // rows sum in absolute value to 2·p(1−p) ≤ 1/2), plus int8 SOFTMAX's output grid
+            // (1/256) ±1 step.
+            let largest = next_err.iter().copied().fold(0.0, f64::max);
+            let grid = if int8 { 2.0 / 256.0 } else { 0.0 };
+            next_err.iter_mut().for_each(|d| *d = 0.5 * largest + grid);
         }
         truth = next_truth;
         err = next_err;
@@ -259,9 +309,74 @@ fn run(bytes: &[u8], rows: &[Vec<f32>]) -> Result<Vec<Vec<f32>>, String> {
     Ok(all)
 }
 
+/// The converter's file for the case, or `None` where the mode is 16x8 and a layer's
+/// activation has no int16 kernel (softmax, GELU, HARD_SWISH, the exponential): then the
+/// conversion must fail naming that layer and activation.
+fn converted(c: &Case) -> Result<Option<Vec<u8>>, TestCaseError> {
+    // Stacked exponentials can leave float32's range (the converter then refuses the int8
+    // range as not quantizable, and a float file computes inf): not a case this test checks.
+    let net = fold(&c.model, c.opts.fold_scalers);
+    let mut rows: Vec<Vec<f64>> = c
+        .rows
+        .iter()
+        .map(|r| r.iter().map(|&v| f64::from(v)).collect())
+        .collect();
+    if !c.opts.fold_scalers {
+        if let Some(sc) = &c.model.input_scaler {
+            for r in &mut rows {
+                for (v, (m, s)) in r.iter_mut().zip(sc.mean.iter().zip(&sc.scale)) {
+                    *v = (*v - m) / s;
+                }
+            }
+        }
+    }
+    prop_assume!(calibrated_magnitudes(&net, &rows).iter().all(|&m| m < 1e30));
+    let no_int16 = c
+        .model
+        .layers
+        .iter()
+        .position(|l| convert_support::lacks_int16_kernel(l.activation));
+    match (convert(&c.model, &c.opts), no_int16) {
+        (Err(e), Some(k)) if c.opts.quantize == Quantize::Int16x8 => {
+            let msg = e.to_string();
+            let name = c.model.layers[k].activation.name();
+            prop_assert!(
+                msg.starts_with(&format!(
+                    "deployed layer {k}: activation {name} cannot be lowered"
+                )),
+                "{}",
+                msg
+            );
+            Ok(None)
+        }
+        // The exponential's outputs can be far beyond the next layer's output range: a
+        // per-tensor int32 bias scale then misses s_x·s_w by more than TFLite allows, which
+        // the converter reports instead of writing a file every runtime refuses.
+        (Err(e @ tflite_rs::convert::ConvertError::BiasScaleMismatch { .. }), _) => {
+            prop_assert!(c.opts.per_tensor, "{}", e);
+            prop_assert!(
+                c.model
+                    .layers
+                    .iter()
+                    .any(|l| l.activation == Activation::Exponential),
+                "{}",
+                e
+            );
+            Ok(None)
+        }
+        (Ok(_), Some(_)) if c.opts.quantize == Quantize::Int16x8 => Err(TestCaseError::fail(
+            "a 16x8 file for an activation without int16 kernels",
+        )),
+        (r, _) => r
+            .map(Some)
+            .map_err(|e| TestCaseError::fail(format!("convert: {e}"))),
+    }
+}
+
 fn check(c: &Case) -> Result<(), TestCaseError> {
-    let bytes =
-        convert(&c.model, &c.opts).map_err(|e| TestCaseError::fail(format!("convert: {e}")))?;
+    let Some(bytes) = converted(c)? else {
+        return Ok(());
+    };
     let net = fold(&c.model, c.opts.fold_scalers);
     // Without folding the file takes and returns standardised units.
     let standardise = |row: &[f32]| -> Vec<f64> {
@@ -329,7 +444,12 @@ fn expected_ops(net: &FoldedNet, opts: &ConvertOptions) -> Vec<&'static str> {
         match l.activation {
             Activation::Tanh => ops.push("TANH"),
             Activation::Sigmoid => ops.push("LOGISTIC"),
-            _ => {}
+            Activation::Softmax => ops.push("SOFTMAX"),
+            Activation::Gelu | Activation::GeluTanh => ops.push("GELU"),
+            Activation::HardSwish => ops.push("HARD_SWISH"),
+            Activation::Exponential => ops.push("EXP"),
+            Activation::Silu => ops.extend(["LOGISTIC", "MUL"]),
+            Activation::Linear | Activation::Relu | Activation::Relu6 => {}
         }
     }
     if float_io_int8 {
@@ -366,8 +486,9 @@ fn constant_operand<'a>(m: &Model<'a>, t: usize) -> tflite_rs::micro::TensorInfo
 /// `s = max|w|/127` per row or per tensor; int32 bias `round(b/(s_x·s_w))` at scale
 /// `s_x·s_w`), recomputed here from the folded network by the format's rules.
 fn check_structure(c: &Case) -> Result<(), TestCaseError> {
-    let bytes =
-        convert(&c.model, &c.opts).map_err(|e| TestCaseError::fail(format!("convert: {e}")))?;
+    let Some(bytes) = converted(c)? else {
+        return Ok(());
+    };
     let net = fold(&c.model, c.opts.fold_scalers);
     let m = Model::from_bytes(&bytes).map_err(|e| TestCaseError::fail(format!("{e:?}")))?;
     let int8_io = c.opts.io == IoType::Int8;

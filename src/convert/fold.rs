@@ -39,10 +39,9 @@ impl FoldedLayer {
 
     /// The layer in f64 on one row.
     pub fn forward(&self, x: &[f64]) -> Vec<f64> {
-        self.affine(x)
-            .into_iter()
-            .map(|v| self.activation.apply(v))
-            .collect()
+        let mut y = self.affine(x);
+        self.activation.apply_row(&mut y);
+        y
     }
 }
 

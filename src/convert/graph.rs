@@ -40,6 +40,14 @@ pub(crate) enum OpOptions {
     },
     Quantize,
     Dequantize,
+    Softmax {
+        beta: f32,
+    },
+    Gelu {
+        approximate: bool,
+    },
+    /// MUL with no fused activation.
+    Mul,
 }
 
 /// One operator.
@@ -161,19 +169,24 @@ fn act_quant(q: &ActivationQuant) -> TensorQuant {
 
 /// TFLite's fixed output quantization of int16 TANH and LOGISTIC: 2^-15, zero point 0 (the
 /// runtimes refuse any other).
-fn fixed_output_quant_i16(act: Activation) -> ActivationQuant {
+fn fixed_output_quant_i16(code: BuiltinOperator) -> ActivationQuant {
     ActivationQuant {
         scale: 1.0 / 32768.0,
         zero_point: 0,
-        min: if act == Activation::Tanh { -1.0 } else { 0.0 },
+        min: if code == BuiltinOperator::Tanh {
+            -1.0
+        } else {
+            0.0
+        },
         max: 32767.0 / 32768.0,
     }
 }
 
-/// TFLite's fixed output quantization of int8 TANH (1/128, 0) and LOGISTIC (1/256, −128).
-fn fixed_output_quant(act: Activation) -> ActivationQuant {
-    match act {
-        Activation::Tanh => ActivationQuant {
+/// TFLite's fixed output quantization of int8 TANH (1/128, 0), LOGISTIC and SOFTMAX
+/// (1/256, −128).
+fn fixed_output_quant(code: BuiltinOperator) -> ActivationQuant {
+    match code {
+        BuiltinOperator::Tanh => ActivationQuant {
             scale: 1.0 / 128.0,
             zero_point: 0,
             min: -1.0,
@@ -188,31 +201,86 @@ fn fixed_output_quant(act: Activation) -> ActivationQuant {
     }
 }
 
-/// How an activation is expressed: fused into the FC, or as a separate op.
-fn split_activation(act: Activation) -> (ActivationFunctionType, Option<BuiltinOperator>) {
+/// How an activation is expressed: fused into the FULLY_CONNECTED, or after it.
+#[derive(Debug, Clone, PartialEq)]
+enum Lowered {
+    Fused(ActivationFunctionType),
+    /// One operator on the FC's output. `fixed`: its integer output quantization is TFLite's
+    /// fixed one (TANH, LOGISTIC, SOFTMAX); otherwise it is calibrated.
+    Op {
+        code: BuiltinOperator,
+        options: OpOptions,
+        tag: &'static str,
+        fixed: bool,
+    },
+    /// `x · LOGISTIC(x)`: LOGISTIC, then MUL of the FC's output by it (TensorFlow's lowering
+    /// of Keras' silu).
+    Silu,
+}
+
+fn lower_activation(act: Activation) -> Lowered {
+    let op = |code, options, tag, fixed| Lowered::Op {
+        code,
+        options,
+        tag,
+        fixed,
+    };
     match act {
-        Activation::Linear => (ActivationFunctionType::None, None),
-        Activation::Relu => (ActivationFunctionType::Relu, None),
-        Activation::Relu6 => (ActivationFunctionType::Relu6, None),
-        Activation::Tanh => (ActivationFunctionType::None, Some(BuiltinOperator::Tanh)),
-        Activation::Sigmoid => (
-            ActivationFunctionType::None,
-            Some(BuiltinOperator::Logistic),
+        Activation::Linear => Lowered::Fused(ActivationFunctionType::None),
+        Activation::Relu => Lowered::Fused(ActivationFunctionType::Relu),
+        Activation::Relu6 => Lowered::Fused(ActivationFunctionType::Relu6),
+        Activation::Tanh => op(BuiltinOperator::Tanh, OpOptions::None, "tanh", true),
+        Activation::Sigmoid => op(BuiltinOperator::Logistic, OpOptions::None, "sigmoid", true),
+        Activation::Softmax => op(
+            BuiltinOperator::Softmax,
+            OpOptions::Softmax { beta: 1.0 },
+            "softmax",
+            true,
         ),
+        Activation::Gelu | Activation::GeluTanh => op(
+            BuiltinOperator::Gelu,
+            OpOptions::Gelu {
+                approximate: act == Activation::GeluTanh,
+            },
+            "gelu",
+            false,
+        ),
+        Activation::HardSwish => op(
+            BuiltinOperator::HardSwish,
+            OpOptions::None,
+            "hard_swish",
+            false,
+        ),
+        Activation::Exponential => op(BuiltinOperator::Exp, OpOptions::None, "exp", false),
+        Activation::Silu => Lowered::Silu,
     }
 }
 
-/// Calibration ranges: per layer, the FC output (pre separate activation) and the layer
-/// output; plus the input.
+/// Why an activation cannot be lowered to int16 activations (16x8): TFLite has no int16
+/// kernel for it (GELU, HARD_SWISH, EXP), or ours has none (SOFTMAX).
+fn int16_refusal(act: Activation) -> Option<&'static str> {
+    match act {
+        Activation::Softmax => Some("tflite-rs's interpreter has no int16 SOFTMAX"),
+        Activation::Gelu | Activation::GeluTanh => Some("TFLite's GELU has no int16 kernel"),
+        Activation::HardSwish => Some("TFLite's HARD_SWISH has no int16 kernel"),
+        Activation::Exponential => Some("TFLite's EXP has no int16 kernel"),
+        _ => None,
+    }
+}
+
+/// Calibration ranges: per layer, the FC output (after a fused activation, before a separate
+/// one) and the layer output; plus the input.
 struct Ranges {
     input: (f64, f64),
     fc_out: Vec<(f64, f64)>,
+    out: Vec<(f64, f64)>,
 }
 
 fn calibrate(net: &FoldedNet, rows: &[Vec<f64>]) -> Ranges {
     let n = net.layers.len();
     let mut input = (f64::INFINITY, f64::NEG_INFINITY);
     let mut fc_out = vec![(f64::INFINITY, f64::NEG_INFINITY); n];
+    let mut out = fc_out.clone();
     let widen = |r: &mut (f64, f64), v: &[f64]| {
         for &x in v {
             r.0 = r.0.min(x);
@@ -223,25 +291,22 @@ fn calibrate(net: &FoldedNet, rows: &[Vec<f64>]) -> Ranges {
         widen(&mut input, row);
         let mut x = row.clone();
         for (k, l) in net.layers.iter().enumerate() {
-            // The FC's own output: ReLU/ReLU6 are fused into it, tanh/sigmoid follow it.
-            let pre: Vec<f64> = l
-                .affine(&x)
-                .into_iter()
-                .map(|v| match l.activation {
-                    Activation::Relu | Activation::Relu6 => l.activation.apply(v),
-                    _ => v,
-                })
-                .collect();
-            widen(&mut fc_out[k], &pre);
-            x = match l.activation {
-                Activation::Tanh | Activation::Sigmoid => {
-                    pre.iter().map(|&v| l.activation.apply(v)).collect()
-                }
-                _ => pre,
-            };
+            // The FC's own output: ReLU/ReLU6 are fused into it, the others follow it.
+            let mut pre = l.affine(&x);
+            if let Lowered::Fused(_) = lower_activation(l.activation) {
+                l.activation.apply_row(&mut pre);
+                widen(&mut fc_out[k], &pre);
+                widen(&mut out[k], &pre);
+                x = pre;
+            } else {
+                widen(&mut fc_out[k], &pre);
+                l.activation.apply_row(&mut pre);
+                widen(&mut out[k], &pre);
+                x = pre;
+            }
         }
     }
-    Ranges { input, fc_out }
+    Ranges { input, fc_out, out }
 }
 
 /// The per-tensor check every TFLite runtime makes before it runs an int8 FULLY_CONNECTED
@@ -274,6 +339,9 @@ fn check_bias_scale(
         })
     }
 }
+
+/// The finest int8 input step the converter gives a SOFTMAX: TFLite refuses `β·s_in·2^26 ≤ 1`.
+const SOFTMAX_MIN_INPUT_SCALE: f64 = 1.0 / (1u64 << 25) as f64;
 
 /// The largest magnitude a 16x8 FC output keeps when an int16 TANH or LOGISTIC reads it.
 const INT16_SIGMOID_INPUT_BOUND: f64 = 16.0;
@@ -369,9 +437,21 @@ pub(crate) fn lower(net: &FoldedNet, opts: &LowerOptions<'_>) -> Result<Graph, C
         let units = dim(l.units, "a layer")?;
         let fan_in = dim(l.fan_in, "a layer")?;
         dim(l.weights.len(), "a weight matrix")?;
-        let (fused, separate) = split_activation(l.activation);
+        let lowered = lower_activation(l.activation);
+        if let Some(reason) = int16_refusal(l.activation).filter(|_| int16) {
+            return Err(ConvertError::UnsupportedActivation {
+                layer: k,
+                activation: l.activation.name(),
+                mode: opts.quantize.name(),
+                reason,
+            });
+        }
+        let (fused, separate) = match lowered {
+            Lowered::Fused(f) => (f, false),
+            _ => (ActivationFunctionType::None, true),
+        };
         let name = |s: &str| format!("dense_{k}/{s}");
-        let out_name = if k == last && separate.is_none() && !integer {
+        let out_name = if k == last && !separate && !integer {
             "output".to_string()
         } else {
             name("out")
@@ -498,7 +578,7 @@ pub(crate) fn lower(net: &FoldedNet, opts: &LowerOptions<'_>) -> Result<Graph, C
                     (TensorType::Int32, i32_bytes(&bq), bscales)
                 };
                 let (mut lo, mut hi) = ranges.fc_out[k];
-                if int16 && separate.is_some() {
+                if int16 && matches!(lowered, Lowered::Op { fixed: true, .. }) {
                     // int16 TANH and LOGISTIC saturate past |x| = 10.7 (their table's end),
                     // and TFLite's kernels cannot rescale an input step over about 1.7·10⁵:
                     // the FC feeding one keeps ±16 at most, losing nothing of the output.
@@ -507,7 +587,13 @@ pub(crate) fn lower(net: &FoldedNet, opts: &LowerOptions<'_>) -> Result<Graph, C
                         hi.min(INT16_SIGMOID_INPUT_BOUND),
                     );
                 }
-                let out_q = finite(activation_quant(lo, hi), &out_name)?;
+                let out_q = if !int16 && l.activation == Activation::Softmax {
+                    // TFLite's int8 SOFTMAX needs β·s_in·2^26 > 1 (β = 1).
+                    quant::activation_quant_min_scale(lo, hi, SOFTMAX_MIN_INPUT_SCALE)
+                } else {
+                    activation_quant(lo, hi)
+                };
+                let out_q = finite(out_q, &out_name)?;
                 check_bias_scale(k, in_q.scale, &q.scales, &bscales, out_q.scale)?;
                 let nz = q.scales.len();
                 let w = g.tensor(
@@ -555,38 +641,114 @@ pub(crate) fn lower(net: &FoldedNet, opts: &LowerOptions<'_>) -> Result<Graph, C
                 x_q = Some(out_q);
             }
         }
-        if let Some(op) = separate {
-            let tag = if op == BuiltinOperator::Tanh {
-                "tanh"
+        let out_name = |tag: &str| {
+            if k == last && !integer {
+                "output".to_string()
             } else {
-                "sigmoid"
-            };
-            if integer {
-                // Version 2 for int8 and int16 alike, as TF 2.21 writes them.
-                let q = if int16 {
-                    fixed_output_quant_i16(l.activation)
+                name(tag)
+            }
+        };
+        match lowered {
+            Lowered::Fused(_) => {}
+            Lowered::Op {
+                code,
+                options,
+                tag,
+                fixed,
+            } => {
+                if integer {
+                    let q = if fixed && int16 {
+                        fixed_output_quant_i16(code)
+                    } else if fixed {
+                        fixed_output_quant(code)
+                    } else {
+                        let ranges = ranges.as_ref().ok_or(ConvertError::MissingCalibration)?;
+                        let (lo, hi) = ranges.out[k];
+                        let q = match (code, &x_q) {
+                            // TFLite's int8 HARD_SWISH needs its output step above the input's
+                            // / 128 (an output multiplier below 1); a margin for its rounding.
+                            (BuiltinOperator::HardSwish, Some(in_q)) => {
+                                let min_scale = f64::from(in_q.scale) / 128.0 * (1.0 + 1e-4);
+                                quant::activation_quant_min_scale(lo, hi, min_scale)
+                            }
+                            _ => activation_quant(lo, hi),
+                        };
+                        finite(q, &name(tag))?
+                    };
+                    let y = g.tensor(
+                        name(tag),
+                        vec![1, units],
+                        act_type,
+                        None,
+                        Some(act_quant(&q)),
+                    );
+                    // Versions as TF 2.21 writes them: 2 for int8 and int16 alike, HARD_SWISH 1.
+                    let version = if code == BuiltinOperator::HardSwish {
+                        1
+                    } else {
+                        2
+                    };
+                    g.op(code, version, vec![x], vec![y], options);
+                    x = y;
+                    x_q = Some(q);
                 } else {
-                    fixed_output_quant(l.activation)
+                    let y = g.tensor(
+                        out_name(tag),
+                        vec![1, units],
+                        TensorType::Float32,
+                        None,
+                        None,
+                    );
+                    g.op(code, 1, vec![x], vec![y], options);
+                    x = y;
+                }
+            }
+            Lowered::Silu => {
+                let (ty, sq, yq, version) = if integer {
+                    let ranges = ranges.as_ref().ok_or(ConvertError::MissingCalibration)?;
+                    let (lo, hi) = ranges.out[k];
+                    let sq = if int16 {
+                        fixed_output_quant_i16(BuiltinOperator::Logistic)
+                    } else {
+                        fixed_output_quant(BuiltinOperator::Logistic)
+                    };
+                    let yq = finite(activation_quant(lo, hi), &name("silu"))?;
+                    (act_type, Some(sq), Some(yq), 2)
+                } else {
+                    (TensorType::Float32, None, None, 1)
                 };
-                let y = g.tensor(
-                    name(tag),
+                let s = g.tensor(
+                    name("sigmoid"),
                     vec![1, units],
-                    act_type,
+                    ty,
                     None,
-                    Some(act_quant(&q)),
+                    sq.as_ref().map(act_quant),
                 );
-                g.op(op, 2, vec![x], vec![y], OpOptions::None);
+                g.op(
+                    BuiltinOperator::Logistic,
+                    version,
+                    vec![x],
+                    vec![s],
+                    OpOptions::None,
+                );
+                let y = g.tensor(
+                    out_name("silu"),
+                    vec![1, units],
+                    ty,
+                    None,
+                    yq.as_ref().map(act_quant),
+                );
+                g.op(
+                    BuiltinOperator::Mul,
+                    version,
+                    vec![x, s],
+                    vec![y],
+                    OpOptions::Mul,
+                );
                 x = y;
-                x_q = Some(q);
-            } else {
-                let nm = if k == last {
-                    "output".to_string()
-                } else {
-                    name(tag)
-                };
-                let y = g.tensor(nm, vec![1, units], TensorType::Float32, None, None);
-                g.op(op, 1, vec![x], vec![y], OpOptions::None);
-                x = y;
+                if yq.is_some() {
+                    x_q = yq;
+                }
             }
         }
     }
@@ -672,6 +834,11 @@ fn min_runtime_version(ops: &[OpDef]) -> Vec<u8> {
             (BuiltinOperator::Dequantize, 3) => [1, 15, 0],
             (BuiltinOperator::Quantize, 1) => [1, 14, 0],
             (BuiltinOperator::Tanh | BuiltinOperator::Logistic, 1 | 2) => [1, 14, 0],
+            (BuiltinOperator::Softmax, 2) | (BuiltinOperator::Mul, 2) => [1, 14, 0],
+            (BuiltinOperator::Gelu, _) => [2, 9, 0],
+            (BuiltinOperator::HardSwish, _) => [1, 15, 0],
+            (BuiltinOperator::Exp, 1) => [1, 7, 0],
+            (BuiltinOperator::Exp, 2) => [2, 12, 0],
             _ => [1, 5, 0],
         }
     };

@@ -213,6 +213,17 @@ pub enum ConvertError {
         /// The calibrated range, for an activation.
         range: Option<(f32, f32)>,
     },
+    /// A layer's activation has no kernel for the chosen mode's tensor type.
+    UnsupportedActivation {
+        /// Which deployed layer (0-based).
+        layer: usize,
+        /// The activation's model.json name.
+        activation: &'static str,
+        /// The mode, as `--quantize` spells it.
+        mode: &'static str,
+        /// Why, and what to use instead.
+        reason: &'static str,
+    },
     /// A dimension does not fit the format's int32 fields.
     TooLarge {
         /// What.
@@ -280,6 +291,16 @@ impl fmt::Display for ConvertError {
                  (a weight is far beyond the layer's output range); use per-channel weights \
                  (drop --per-tensor) or --quantize int8-weights",
                 (product - f64::from(*bias_scale)).abs() / f64::from(*output_scale)
+            ),
+            ConvertError::UnsupportedActivation {
+                layer,
+                activation,
+                mode,
+                reason,
+            } => write!(
+                f,
+                "deployed layer {layer}: activation {activation} cannot be lowered to \
+                 --quantize {mode}: {reason}; use --quantize int8 for integer activations"
             ),
             ConvertError::TooLarge { what } => write!(f, "too large for TFLite: {what}"),
             ConvertError::Writer { message } => write!(f, "internal writer error: {message}"),

@@ -54,17 +54,40 @@ pub enum Activation {
     Tanh,
     /// Logistic sigmoid `1 / (1 + e^-x)`.
     Sigmoid,
+    /// `e^x_i / Σ_j e^x_j` over the layer's units (a classifier head): TFLite's SOFTMAX.
+    Softmax,
+    /// `x · Φ(x) = x/2 · (1 + erf(x/√2))`, Keras' `gelu` (TFLite's GELU, `approximate` false).
+    Gelu,
+    /// The tanh form `x/2 · (1 + tanh(√(2/π) · (x + 0.044715 x³)))` (GELU, `approximate`
+    /// true).
+    GeluTanh,
+    /// `x · sigmoid(x)`, Keras' `silu` / `swish`: LOGISTIC and MUL, as TensorFlow lowers it.
+    Silu,
+    /// `x · relu6(x + 3) / 6`, Keras' `hard_silu` / `hard_swish`: TFLite's HARD_SWISH.
+    HardSwish,
+    /// `e^x`, Keras' `exponential`: TFLite's EXP.
+    Exponential,
 }
 
 impl Activation {
     /// Every activation, in the order the docs list them.
-    pub const ALL: [Activation; 5] = [
+    pub const ALL: [Activation; 11] = [
         Activation::Linear,
         Activation::Relu,
         Activation::Relu6,
         Activation::Tanh,
         Activation::Sigmoid,
+        Activation::Softmax,
+        Activation::Gelu,
+        Activation::GeluTanh,
+        Activation::Silu,
+        Activation::HardSwish,
+        Activation::Exponential,
     ];
+
+    /// The model.json names of every activation, for messages.
+    pub const NAMES: &'static str =
+        "linear, relu, relu6, tanh, sigmoid, softmax, gelu, gelu_tanh, silu, hard_swish, exponential";
 
     /// The name used in model.json.
     pub fn name(self) -> &'static str {
@@ -74,6 +97,12 @@ impl Activation {
             Activation::Relu6 => "relu6",
             Activation::Tanh => "tanh",
             Activation::Sigmoid => "sigmoid",
+            Activation::Softmax => "softmax",
+            Activation::Gelu => "gelu",
+            Activation::GeluTanh => "gelu_tanh",
+            Activation::Silu => "silu",
+            Activation::HardSwish => "hard_swish",
+            Activation::Exponential => "exponential",
         }
     }
 
@@ -82,9 +111,17 @@ impl Activation {
         Activation::ALL.into_iter().find(|a| a.name() == name)
     }
 
-    /// Applies the activation in f64. `tanh` and `exp` come from `libm` (pure Rust), not
-    /// the platform's C library, so calibration ranges, and with them the converter's
-    /// output bytes, are the same on every platform.
+    /// Whether each output depends on its own input only (every activation but softmax).
+    pub fn is_elementwise(self) -> bool {
+        self != Activation::Softmax
+    }
+
+    /// Applies an element-wise activation in f64. `tanh`, `exp` and `erf` come from `libm`
+    /// (pure Rust), not the platform's C library, so calibration ranges, and with them the
+    /// converter's output bytes, are the same on every platform.
+    ///
+    /// # Panics
+    /// For [`Activation::Softmax`], which needs the whole row: use [`Activation::apply_row`].
     pub fn apply(self, x: f64) -> f64 {
         match self {
             Activation::Linear => x,
@@ -92,6 +129,37 @@ impl Activation {
             Activation::Relu6 => x.clamp(0.0, 6.0),
             Activation::Tanh => libm::tanh(x),
             Activation::Sigmoid => 1.0 / (1.0 + libm::exp(-x)),
+            Activation::Gelu => 0.5 * x * (1.0 + libm::erf(x * core::f64::consts::FRAC_1_SQRT_2)),
+            Activation::GeluTanh => {
+                // √(2/π)
+                const K: f64 = 0.797_884_560_802_865_4;
+                0.5 * x * (1.0 + libm::tanh(K * (x + 0.044_715 * x * x * x)))
+            }
+            Activation::Silu => x / (1.0 + libm::exp(-x)),
+            Activation::HardSwish => x * (x + 3.0).clamp(0.0, 6.0) / 6.0,
+            Activation::Exponential => libm::exp(x),
+            Activation::Softmax => panic!("softmax applies to a whole row: use apply_row"),
+        }
+    }
+
+    /// Applies the activation to one layer's outputs in place (softmax over the whole row,
+    /// the others value by value).
+    pub fn apply_row(self, row: &mut [f64]) {
+        if self != Activation::Softmax {
+            for v in row.iter_mut() {
+                *v = self.apply(*v);
+            }
+            return;
+        }
+        // Shifted by the maximum, as every runtime computes it, so no term overflows.
+        let max = row.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        let mut sum = 0.0;
+        for v in row.iter_mut() {
+            *v = libm::exp(*v - max);
+            sum += *v;
+        }
+        for v in row.iter_mut() {
+            *v /= sum;
         }
     }
 }
@@ -293,7 +361,8 @@ impl fmt::Display for ModelJsonError {
                 column,
             } => write!(
                 f,
-                "{path}: unknown activation {found:?} (expected one of linear, relu, relu6, tanh, sigmoid) (line {line}, column {column})"
+                "{path}: unknown activation {found:?} (expected one of {}) (line {line}, column {column})",
+                Activation::NAMES
             ),
             UnknownLayerType {
                 path,
@@ -867,9 +936,7 @@ impl MlpModel {
                     *yu += xi * f64::from(w);
                 }
             }
-            for v in &mut y {
-                *v = layer.activation.apply(*v);
-            }
+            layer.activation.apply_row(&mut y);
             x = y;
         }
         x
@@ -1142,6 +1209,26 @@ mod tests {
         assert_eq!(Activation::Relu6.apply(-1.0), 0.0);
         assert_eq!(Activation::Sigmoid.apply(0.0), 0.5);
         assert_eq!(Activation::Linear.apply(-3.0), -3.0);
+        assert_eq!(Activation::Gelu.apply(0.0), 0.0);
+        assert!((Activation::Gelu.apply(1.0) - 0.841_344_746_068_542_9).abs() < 1e-15);
+        assert!((Activation::GeluTanh.apply(1.0) - 0.841_191_990_607_477_2).abs() < 1e-12);
+        assert_eq!(Activation::Silu.apply(0.0), 0.0);
+        assert!((Activation::Silu.apply(2.0) - 2.0 / (1.0 + (-2.0f64).exp())).abs() < 1e-15);
+        assert_eq!(Activation::HardSwish.apply(-3.0), 0.0);
+        assert_eq!(Activation::HardSwish.apply(3.0), 3.0);
+        assert_eq!(Activation::HardSwish.apply(1.0), 4.0 / 6.0);
+        assert_eq!(Activation::Exponential.apply(0.0), 1.0);
+        let mut row = [1.0, 2.0, 3.0, 1000.0];
+        Activation::Softmax.apply_row(&mut row);
+        assert_eq!(row, [0.0, 0.0, 0.0, 1.0]);
+        let mut row = [0.5, 0.5];
+        Activation::Softmax.apply_row(&mut row);
+        assert_eq!(row, [0.5, 0.5]);
+        let mut row = [-1.0, 7.0];
+        Activation::Relu6.apply_row(&mut row);
+        assert_eq!(row, [0.0, 6.0]);
+        let names: Vec<&str> = Activation::ALL.iter().map(|a| a.name()).collect();
+        assert_eq!(names.join(", "), Activation::NAMES);
         for a in Activation::ALL {
             assert_eq!(Activation::from_name(a.name()), Some(a));
         }

@@ -132,6 +132,25 @@ pub fn activation_quant(min: f64, max: f64) -> ActivationQuant {
     }
 }
 
+/// [`activation_quant`] with a scale of at least `min_scale`: where the calibrated range gives
+/// a finer step, the range is widened about 0 (so the zero point keeps its place) until the
+/// step is `min_scale` or coarser. For operators whose kernels bound the ratio of their input
+/// and output scales (TFLite's int8 HARD_SWISH needs `s_out > s_in / 128`, SOFTMAX
+/// `s_in > 2^-26`).
+pub fn activation_quant_min_scale(min: f64, max: f64, min_scale: f64) -> ActivationQuant {
+    let mut q = activation_quant(min, max);
+    let (lo, hi) = (f64::from(q.min), f64::from(q.max));
+    let mut widen = min_scale * 255.0 / (hi - lo);
+    for _ in 0..8 {
+        if f64::from(q.scale) >= min_scale {
+            break;
+        }
+        q = activation_quant(lo * widen, hi * widen);
+        widen *= 1.0 + 1e-6;
+    }
+    q
+}
+
 /// The bias scales `s_x · s_w[c]` as stored in the file (one per channel, or one for
 /// per-tensor weights) and each bias as a rounded (half away from zero) number of steps.
 fn bias_steps(bias: &[f32], input_scale: f32, weight_scales: &[f32]) -> (Vec<f64>, Vec<f32>) {

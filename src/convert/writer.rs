@@ -132,6 +132,17 @@ fn build(graph: &Graph) -> Vec<u8> {
             OpOptions::Dequantize => Some(BuiltinOptions::DequantizeOptions(Box::new(
                 schema::DequantizeOptions {},
             ))),
+            OpOptions::Softmax { beta } => Some(BuiltinOptions::SoftmaxOptions(Box::new(
+                schema::SoftmaxOptions { beta: *beta },
+            ))),
+            OpOptions::Gelu { approximate } => {
+                Some(BuiltinOptions::GeluOptions(Box::new(schema::GeluOptions {
+                    approximate: *approximate,
+                })))
+            }
+            OpOptions::Mul => Some(BuiltinOptions::MulOptions(Box::new(schema::MulOptions {
+                fused_activation_function: schema::ActivationFunctionType::None,
+            }))),
         };
         operators.push(schema::Operator {
             opcode_index: index as u32,

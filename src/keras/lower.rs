@@ -17,7 +17,8 @@ use super::KerasError;
 use crate::convert::{Activation, DenseLayer, MlpModel, Scaler};
 
 /// The activation names the importer maps, as the messages list them.
-const SUPPORTED_ACTIVATIONS: &str = "linear, relu, relu6, tanh, sigmoid";
+const SUPPORTED_ACTIVATIONS: &str = "linear, relu, relu6, tanh, sigmoid, softmax, gelu, \
+     silu (swish), hard_silu (hard_swish), exponential";
 
 /// Layers that are the identity at inference time.
 const IDENTITIES: [&str; 4] = [
@@ -59,7 +60,8 @@ fn fmt_shape(shape: &[Option<usize>]) -> String {
 /// Why a layer class cannot be imported.
 fn reason_for(layer: &LayerSpec) -> String {
     let c = layer.class.as_str();
-    let hint = "this importer reads chains of InputLayer, Dense, Activation, ReLU, Dropout, \
+    let hint =
+        "this importer reads chains of InputLayer, Dense, Activation, ReLU, Softmax, Dropout, \
                 Flatten, Reshape, Rescaling, Normalization and BatchNormalization";
     if layer.custom {
         return format!("a custom layer class: not a Dense-family layer; {hint}");
@@ -101,7 +103,7 @@ fn reason_for(layer: &LayerSpec) -> String {
     if ["Lambda", "TFOpLambda", "SlicingOpLambda"].contains(&c) {
         return "it runs Python or TensorFlow code that its config does not describe".into();
     }
-    if ["Softmax", "LeakyReLU", "PReLU", "ELU", "ThresholdedReLU"].contains(&c) {
+    if ["LeakyReLU", "PReLU", "ELU", "ThresholdedReLU"].contains(&c) {
         return format!("activation layer {c} is not one of {SUPPORTED_ACTIVATIONS}");
     }
     if ["TimeDistributed", "Wrapper"].contains(&c) {
@@ -144,6 +146,12 @@ fn activation_of(t: &Topology, layer: &LayerSpec, key: &str) -> Result<Activatio
         "relu6" => Ok(Activation::Relu6),
         "tanh" => Ok(Activation::Tanh),
         "sigmoid" => Ok(Activation::Sigmoid),
+        "softmax" => Ok(Activation::Softmax),
+        // Keras' `gelu` by name is the exact (erf) form; `approximate=True` needs a call.
+        "gelu" => Ok(Activation::Gelu),
+        "silu" | "swish" => Ok(Activation::Silu),
+        "hard_silu" | "hard_swish" => Ok(Activation::HardSwish),
+        "exponential" => Ok(Activation::Exponential),
         other => Err(unsupported(
             layer,
             format!("activation {other} is not one of {SUPPORTED_ACTIVATIONS}"),
@@ -159,8 +167,11 @@ fn compose(inner: Activation, outer: Activation) -> Option<Activation> {
         (Linear, b) => Some(b),
         (Relu, Relu) => Some(Relu),
         (Relu | Relu6, Relu | Relu6) => Some(Relu6),
-        // The sigmoid is already in (0, 1), where both ReLUs are the identity.
+        // The sigmoid and softmax are already in [0, 1], where both ReLUs are the identity.
         (Sigmoid, Relu | Relu6) => Some(Sigmoid),
+        (Softmax, Relu | Relu6) => Some(Softmax),
+        // e^x > 0: ReLU is the identity on it (ReLU6 is not).
+        (Exponential, Relu) => Some(Exponential),
         _ => None,
     }
 }
@@ -536,6 +547,43 @@ fn number(t: &Topology, layer: &LayerSpec, key: &str, default: f64) -> Result<f6
     }
 }
 
+/// The Softmax layer as the softmax activation, when it normalises over the last axis (a
+/// Dense layer's units): `axis` −1, or the last axis counted from the batch axis.
+fn softmax_layer(
+    t: &Topology,
+    layer: &LayerSpec,
+    shape: Option<&[Option<usize>]>,
+) -> Result<Activation, KerasError> {
+    let axis = match layer.config.get("axis") {
+        Some(Value::Array(a)) if a.len() == 1 => a[0].as_i64(),
+        Some(Value::Number(n)) => n.as_i64(),
+        None | Some(Value::Null) => Some(-1),
+        Some(other) => {
+            return Err(config_err(
+                t,
+                layer,
+                "axis",
+                format!("expected an axis number, found {}", kind(other)),
+            ))
+        }
+    };
+    let last = shape.map(|s| s.len() as i64);
+    match axis {
+        Some(-1) => Ok(Activation::Softmax),
+        Some(a) if Some(a) == last => Ok(Activation::Softmax),
+        _ => Err(unsupported(
+            layer,
+            format!(
+                "Softmax over axis {} is not over the units of the layer before it (axis -1)",
+                layer
+                    .config
+                    .get("axis")
+                    .map_or("?".to_string(), Value::to_string)
+            ),
+        )),
+    }
+}
+
 /// The ReLU layer's parameters as one of the activations, if they are plain ReLU or ReLU6.
 fn relu_layer(t: &Topology, layer: &LayerSpec) -> Result<Activation, KerasError> {
     let max_value = match layer.config.get("max_value") {
@@ -813,11 +861,11 @@ pub(crate) fn lower(t: &Topology, store: &Store) -> Result<(MlpModel, Vec<String
                     ));
                 }
             }
-            "Activation" | "ReLU" => {
-                let act = if layer.class == "ReLU" {
-                    relu_layer(t, layer)?
-                } else {
-                    activation_of(t, layer, "activation")?
+            "Activation" | "ReLU" | "Softmax" => {
+                let act = match layer.class.as_str() {
+                    "ReLU" => relu_layer(t, layer)?,
+                    "Softmax" => softmax_layer(t, layer, shape.as_deref())?,
+                    _ => activation_of(t, layer, "activation")?,
                 };
                 if let (false, Some(prev), Some(prev_name)) = (
                     pending.from.is_empty() || act == Activation::Linear,
@@ -1088,12 +1136,14 @@ mod tests {
         for inner in Activation::ALL {
             for outer in Activation::ALL {
                 if let Some(c) = compose(inner, outer) {
-                    for &x in &xs {
-                        assert_eq!(
-                            c.apply(x),
-                            outer.apply(inner.apply(x)),
-                            "{inner}∘{outer} at {x}"
-                        );
+                    // Whole rows, for softmax; a slice of the grid is a row of its own too.
+                    for row in [&xs[..], &xs[70..90]] {
+                        let mut one = row.to_vec();
+                        c.apply_row(&mut one);
+                        let mut two = row.to_vec();
+                        inner.apply_row(&mut two);
+                        outer.apply_row(&mut two);
+                        assert_eq!(one, two, "{inner}∘{outer}");
                     }
                 }
             }
@@ -1102,5 +1152,10 @@ mod tests {
         assert_eq!(compose(Relu, Tanh), None);
         assert_eq!(compose(Tanh, Relu), None);
         assert_eq!(compose(Sigmoid, Relu), Some(Sigmoid));
+        assert_eq!(compose(Softmax, Relu6), Some(Softmax));
+        assert_eq!(compose(Exponential, Relu), Some(Exponential));
+        assert_eq!(compose(Exponential, Relu6), None);
+        assert_eq!(compose(Gelu, Relu), None);
+        assert_eq!(compose(Relu, Softmax), None);
     }
 }

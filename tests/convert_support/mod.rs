@@ -63,6 +63,8 @@ fn scaler(rng: &mut Rng, n: usize) -> Scaler {
 
 /// The fixture models of fixtures/models/json/, by file stem. Together they use every
 /// activation, with and without scalers, and a non-linear last layer under an output scaler.
+/// Models with softmax, GELU, HARD_SWISH or the exponential have no 16x8 form (the converter
+/// refuses them in that mode, naming the activation): see [`has_int16x8`].
 pub fn fixture_models() -> Vec<(&'static str, MlpModel)> {
     let mut out = Vec::new();
     let mut rng = Rng::new(1);
@@ -122,6 +124,53 @@ pub fn fixture_models() -> Vec<(&'static str, MlpModel)> {
             output_scaler: Some(scaler(&mut rng, 4)),
         },
     ));
+    let mut rng = Rng::new(6);
+    out.push((
+        "classifier_softmax",
+        MlpModel {
+            inputs: names("x", 6),
+            outputs: names("p", 5),
+            layers: vec![
+                dense(&mut rng, 6, 24, Activation::Relu),
+                dense(&mut rng, 24, 16, Activation::Relu),
+                dense(&mut rng, 16, 5, Activation::Softmax),
+            ],
+            input_scaler: Some(scaler(&mut rng, 6)),
+            output_scaler: None,
+        },
+    ));
+    let mut rng = Rng::new(7);
+    out.push((
+        "smooth_activations",
+        MlpModel {
+            inputs: names("x", 5),
+            outputs: names("y", 3),
+            layers: vec![
+                dense(&mut rng, 5, 20, Activation::Gelu),
+                dense(&mut rng, 20, 16, Activation::HardSwish),
+                dense(&mut rng, 16, 12, Activation::GeluTanh),
+                dense(&mut rng, 12, 8, Activation::Exponential),
+                dense(&mut rng, 8, 3, Activation::Linear),
+            ],
+            input_scaler: Some(scaler(&mut rng, 5)),
+            output_scaler: Some(scaler(&mut rng, 3)),
+        },
+    ));
+    let mut rng = Rng::new(8);
+    out.push((
+        "silu_output_scaled",
+        MlpModel {
+            inputs: names("x", 4),
+            outputs: names("y", 2),
+            layers: vec![
+                dense(&mut rng, 4, 16, Activation::Silu),
+                dense(&mut rng, 16, 12, Activation::Silu),
+                dense(&mut rng, 12, 2, Activation::Silu),
+            ],
+            input_scaler: Some(scaler(&mut rng, 4)),
+            output_scaler: Some(scaler(&mut rng, 2)),
+        },
+    ));
     let mut rng = Rng::new(5);
     out.push((
         "kinematics_small",
@@ -146,6 +195,28 @@ pub fn fixture_models() -> Vec<(&'static str, MlpModel)> {
         },
     ));
     out
+}
+
+/// Whether an activation has no 16x8 form: softmax (our interpreter has no int16 SOFTMAX),
+/// GELU, HARD_SWISH and the exponential (TFLite has no int16 kernels for them). The converter
+/// must refuse these in `int16x8`, naming the layer.
+pub fn lacks_int16_kernel(act: Activation) -> bool {
+    matches!(
+        act,
+        Activation::Softmax
+            | Activation::Gelu
+            | Activation::GeluTanh
+            | Activation::HardSwish
+            | Activation::Exponential
+    )
+}
+
+/// Whether a fixture model has a 16x8 form (every activation has int16 kernels).
+pub fn has_int16x8(model: &MlpModel) -> bool {
+    !model
+        .layers
+        .iter()
+        .any(|l| lacks_int16_kernel(l.activation))
 }
 
 /// Input rows for a model: uniform in a box around its input scaler (or [−2, 2]).
