@@ -306,7 +306,13 @@ fn steps(tflite: &[u8]) -> Vec<LayerSteps> {
                 r.operators.iter().find(|o| {
                     matches!(
                         o.op.as_str(),
-                        "TANH" | "LOGISTIC" | "SOFTMAX" | "GELU" | "HARD_SWISH" | "EXP"
+                        "TANH"
+                            | "LOGISTIC"
+                            | "SOFTMAX"
+                            | "GELU"
+                            | "HARD_SWISH"
+                            | "EXP"
+                            | "LEAKY_RELU"
                     ) && o.inputs[0] == fc_out
                 })
             })
@@ -386,6 +392,7 @@ fn error_bound(model: &MlpModel, mode: Quantize, steps: &[LayerSteps], x: &[f32]
             Activation::Gelu | Activation::GeluTanh => 1.13,
             Activation::Silu => 1.1,
             Activation::HardSwish => 1.5,
+            Activation::LeakyRelu(alpha) => f64::from(alpha.abs()).max(1.0),
             _ => 1.0,
         };
         let steps_allowed = match mode {
@@ -476,6 +483,11 @@ fn typical_error(model: &MlpModel, mode: Quantize, steps: &[LayerSteps], x: &[f3
                     (a.apply(acc + h) - a.apply(acc - h)) / (2.0 * h)
                 }
                 Activation::Softmax => 0.0,
+                Activation::LeakyRelu(alpha) if acc.abs() < 3.0 * sd => {
+                    f64::from(alpha.abs()).max(1.0)
+                }
+                Activation::LeakyRelu(alpha) if acc < 0.0 => f64::from(alpha),
+                Activation::LeakyRelu(_) => 1.0,
             };
             let steps = match (mode, st.activation) {
                 (Quantize::Int8 | Quantize::Int16x8, Some(s)) => 4.0 * s * s / 12.0,

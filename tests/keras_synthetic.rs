@@ -362,6 +362,59 @@ fn keras2_swish_and_a_softmax_layer_import_and_compute_by_hand() {
 }
 
 #[test]
+fn keras2_leaky_relu_layers_import_with_their_slopes_and_compute_by_hand() {
+    // x (2) → d1 → LeakyReLU (Keras 2's `alpha`) → d2 → ReLU(negative_slope 0.05) → d3
+    // leaky_relu (the activation's default slope 0.2).
+    let config = sequential(vec![
+        input_layer("in", &[Some(2)]),
+        dense("d1", 2, "linear"),
+        json!({"class_name": "LeakyReLU", "config": {"name": "leaky", "alpha": 0.25}}),
+        dense("d2", 2, "linear"),
+        json!({"class_name": "ReLU", "config": {"name": "re_lu_1", "max_value": null,
+               "negative_slope": 0.05, "threshold": 0.0}}),
+        dense("d3", 2, "leaky_relu"),
+    ]);
+    let weights = |layer| W {
+        layer,
+        kernel: w2x2(),
+        bias: Some(vec![0.0, 0.0]),
+    };
+    let bytes = legacy_h5(
+        &config,
+        &["in", "d1", "leaky", "d2", "re_lu_1", "d3"],
+        &[weights("d1"), weights("d2"), weights("d3")],
+    );
+    let imported = keras::import_bytes(bytes).unwrap();
+    let m = &imported.model;
+    assert_eq!(
+        m.layers.iter().map(|l| l.activation).collect::<Vec<_>>(),
+        [
+            Activation::LeakyRelu(0.25),
+            Activation::LeakyRelu(0.05),
+            Activation::LeakyRelu(0.2)
+        ]
+    );
+    // x = (1, 1): d1 = (1.5, 2) → (1.5, 2); d2 = (2.5, 5); d3 = (5, 15).
+    assert_eq!(m.predict(&[1.0, 1.0]), vec![5.0, 15.0]);
+    // x = (0, -1): d1 = (-0.5, -4) → ·0.25 (-0.125, -1); d2 = (-0.625, -3.75) → ·0.05
+    // (-0.03125, -0.1875); d3 = (-0.125, -0.6875) → ·0.2 (-0.025, -0.1375).
+    let got = m.predict(&[0.0, -1.0]);
+    assert!(
+        (got[0] + 0.025).abs() < 1e-7 && (got[1] + 0.1375).abs() < 1e-7,
+        "{got:?}"
+    );
+    // Keras 3's name for the slope.
+    let config = sequential(vec![
+        input_layer("in", &[Some(2)]),
+        dense("d1", 2, "linear"),
+        json!({"class_name": "LeakyReLU", "config": {"name": "leaky", "negative_slope": 0.5}}),
+    ]);
+    let bytes = legacy_h5(&config, &["in", "d1", "leaky"], &[weights("d1")]);
+    let m = keras::import_bytes(bytes).unwrap().model;
+    assert_eq!(m.layers[0].activation, Activation::LeakyRelu(0.5));
+}
+
+#[test]
 fn keras2_sequential_config_as_a_bare_list_imports() {
     // Keras 2.0–2.2.0 wrote Sequential's config as the layer list itself.
     let mut first = dense("dense_1", 2, "tanh");
@@ -430,11 +483,12 @@ fn models_that_cannot_be_a_dense_chain_are_refused_with_the_layer_and_why() {
         ),
     ));
     cases.push((
-        "leaky ReLU layer",
+        "leaky ReLU layer capped at 6",
         legacy_h5(
             &seq(vec![
                 dense("d1", 2, "linear"),
-                json!({"class_name": "ReLU", "config": {"name": "leaky", "negative_slope": 0.1}}),
+                json!({"class_name": "ReLU", "config": {"name": "leaky", "negative_slope": 0.1,
+                       "max_value": 6.0}}),
                 dense("d2", 2, "linear"),
             ]),
             &["d1", "leaky", "d2"],

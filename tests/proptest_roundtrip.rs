@@ -30,7 +30,10 @@ struct Case {
 }
 
 fn activation() -> impl Strategy<Value = Activation> {
-    prop::sample::select(Activation::ALL.to_vec())
+    prop_oneof![
+        prop::sample::select(Activation::ALL.to_vec()),
+        (-0.5f32..1.5).prop_map(Activation::LeakyRelu),
+    ]
 }
 
 fn layer(fan_in: usize, units: usize) -> impl Strategy<Value = DenseLayer> {
@@ -225,6 +228,7 @@ fn bound(net: &FoldedNet, opts: &ConvertOptions, x: &[f64], calibrated: &[f64]) 
             e = match l.activation {
                 Activation::Gelu | Activation::GeluTanh => 1.13 * e,
                 Activation::HardSwish => 1.5 * e,
+                Activation::LeakyRelu(alpha) => f64::from(alpha.abs()).max(1.0) * e,
                 // x·σ(x): the product's error and σ's output step times |x|.
                 Activation::Silu => {
                     1.1 * e
@@ -252,7 +256,8 @@ fn bound(net: &FoldedNet, opts: &ConvertOptions, x: &[f64], calibrated: &[f64]) 
                     | Activation::GeluTanh
                     | Activation::HardSwish
                     | Activation::Silu
-                    | Activation::Exponential => out_step,
+                    | Activation::Exponential
+                    | Activation::LeakyRelu(_) => out_step,
                     _ => 0.0,
                 };
             }
@@ -449,6 +454,7 @@ fn expected_ops(net: &FoldedNet, opts: &ConvertOptions) -> Vec<&'static str> {
             Activation::HardSwish => ops.push("HARD_SWISH"),
             Activation::Exponential => ops.push("EXP"),
             Activation::Silu => ops.extend(["LOGISTIC", "MUL"]),
+            Activation::LeakyRelu(_) => ops.push("LEAKY_RELU"),
             Activation::Linear | Activation::Relu | Activation::Relu6 => {}
         }
     }

@@ -48,6 +48,9 @@ pub(crate) enum OpOptions {
     },
     /// MUL with no fused activation.
     Mul,
+    LeakyRelu {
+        alpha: f32,
+    },
 }
 
 /// One operator.
@@ -252,6 +255,12 @@ fn lower_activation(act: Activation) -> Lowered {
             false,
         ),
         Activation::Exponential => op(BuiltinOperator::Exp, OpOptions::None, "exp", false),
+        Activation::LeakyRelu(alpha) => op(
+            BuiltinOperator::LeakyRelu,
+            OpOptions::LeakyRelu { alpha },
+            "leaky_relu",
+            false,
+        ),
         Activation::Silu => Lowered::Silu,
     }
 }
@@ -682,11 +691,12 @@ pub(crate) fn lower(net: &FoldedNet, opts: &LowerOptions<'_>) -> Result<Graph, C
                         None,
                         Some(act_quant(&q)),
                     );
-                    // Versions as TF 2.21 writes them: 2 for int8 and int16 alike, HARD_SWISH 1.
-                    let version = if code == BuiltinOperator::HardSwish {
-                        1
-                    } else {
-                        2
+                    // Versions as TF 2.21 writes them: 2 for int8 and int16 alike, but HARD_SWISH
+                    // 1, LEAKY_RELU 1 (int8) and 2 (int16).
+                    let version = match code {
+                        BuiltinOperator::HardSwish => 1,
+                        BuiltinOperator::LeakyRelu if !int16 => 1,
+                        _ => 2,
                     };
                     g.op(code, version, vec![x], vec![y], options);
                     x = y;
@@ -837,6 +847,7 @@ fn min_runtime_version(ops: &[OpDef]) -> Vec<u8> {
             (BuiltinOperator::Softmax, 2) | (BuiltinOperator::Mul, 2) => [1, 14, 0],
             (BuiltinOperator::Gelu, _) => [2, 9, 0],
             (BuiltinOperator::HardSwish, _) => [1, 15, 0],
+            (BuiltinOperator::LeakyRelu, 1) => [1, 13, 1],
             (BuiltinOperator::Exp, 1) => [1, 7, 0],
             (BuiltinOperator::Exp, 2) => [2, 12, 0],
             _ => [1, 5, 0],

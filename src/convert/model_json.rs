@@ -42,7 +42,7 @@ pub struct DenseLayer {
 }
 
 /// The activations a dense layer may use.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Activation {
     /// Identity.
     Linear,
@@ -67,11 +67,14 @@ pub enum Activation {
     HardSwish,
     /// `e^x`, Keras' `exponential`: TFLite's EXP.
     Exponential,
+    /// `x` for `x ≥ 0`, `α·x` below (the negative slope `α`, a finite float32): TFLite's
+    /// LEAKY_RELU; model.json's `"negative_slope"` member, 0.2 (Keras' `leaky_relu`) if absent.
+    LeakyRelu(f32),
 }
 
 impl Activation {
     /// Every activation, in the order the docs list them.
-    pub const ALL: [Activation; 11] = [
+    pub const ALL: [Activation; 12] = [
         Activation::Linear,
         Activation::Relu,
         Activation::Relu6,
@@ -83,11 +86,16 @@ impl Activation {
         Activation::Silu,
         Activation::HardSwish,
         Activation::Exponential,
+        Activation::LeakyRelu(Activation::LEAKY_RELU_DEFAULT_SLOPE),
     ];
+
+    /// The negative slope of `leaky_relu` when model.json gives none (Keras' `leaky_relu`
+    /// activation's default).
+    pub const LEAKY_RELU_DEFAULT_SLOPE: f32 = 0.2;
 
     /// The model.json names of every activation, for messages.
     pub const NAMES: &'static str =
-        "linear, relu, relu6, tanh, sigmoid, softmax, gelu, gelu_tanh, silu, hard_swish, exponential";
+        "linear, relu, relu6, tanh, sigmoid, softmax, gelu, gelu_tanh, silu, hard_swish, exponential, leaky_relu";
 
     /// The name used in model.json.
     pub fn name(self) -> &'static str {
@@ -103,10 +111,11 @@ impl Activation {
             Activation::Silu => "silu",
             Activation::HardSwish => "hard_swish",
             Activation::Exponential => "exponential",
+            Activation::LeakyRelu(_) => "leaky_relu",
         }
     }
 
-    /// Looks an activation up by its model.json name.
+    /// Looks an activation up by its model.json name (`leaky_relu` with its default slope).
     pub fn from_name(name: &str) -> Option<Activation> {
         Activation::ALL.into_iter().find(|a| a.name() == name)
     }
@@ -138,6 +147,13 @@ impl Activation {
             Activation::Silu => x / (1.0 + libm::exp(-x)),
             Activation::HardSwish => x * (x + 3.0).clamp(0.0, 6.0) / 6.0,
             Activation::Exponential => libm::exp(x),
+            Activation::LeakyRelu(alpha) => {
+                if x >= 0.0 {
+                    x
+                } else {
+                    x * f64::from(alpha)
+                }
+            }
             Activation::Softmax => panic!("softmax applies to a whole row: use apply_row"),
         }
     }
@@ -166,7 +182,10 @@ impl Activation {
 
 impl fmt::Display for Activation {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.name())
+        match self {
+            Activation::LeakyRelu(alpha) => write!(f, "leaky_relu (negative slope {alpha})"),
+            a => f.write_str(a.name()),
+        }
     }
 }
 
@@ -601,7 +620,14 @@ impl Ctx<'_> {
         let members = self.object(
             path,
             node,
-            &["type", "units", "activation", "kernel", "bias"],
+            &[
+                "type",
+                "units",
+                "activation",
+                "negative_slope",
+                "kernel",
+                "bias",
+            ],
         )?;
         let type_p = join(path, "type");
         let type_n = required(members, &type_p, "type")?;
@@ -631,7 +657,7 @@ impl Ctx<'_> {
         let act_p = join(path, "activation");
         let act_n = required(members, &act_p, "activation")?;
         let act_s = self.string(&act_p, act_n)?;
-        let activation = Activation::from_name(act_s).ok_or_else(|| {
+        let mut activation = Activation::from_name(act_s).ok_or_else(|| {
             let (line, column) = self.pos(act_n);
             ModelJsonError::UnknownActivation {
                 path: act_p.clone(),
@@ -640,6 +666,18 @@ impl Ctx<'_> {
                 column,
             }
         })?;
+        let slope_p = join(path, "negative_slope");
+        match (member_of(members, "negative_slope"), &mut activation) {
+            (Some(n), Activation::LeakyRelu(alpha)) => *alpha = self.f32(&slope_p, n)?,
+            (Some(n), a) => {
+                return Err(self.invalid(
+                    &slope_p,
+                    n,
+                    format!("applies to activation leaky_relu only, not {}", a.name()),
+                ))
+            }
+            (None, _) => {}
+        }
         let kernel_p = join(path, "kernel");
         let kernel_n = required(members, &kernel_p, "kernel")?;
         let rows = self.array_of_len(&kernel_p, kernel_n, fan_in, "rows", || {
@@ -839,6 +877,9 @@ impl MlpModel {
             s.push_str(&l.units.to_string());
             s.push_str(",\n      \"activation\": ");
             push_str_lit(&mut s, l.activation.name());
+            if let Activation::LeakyRelu(alpha) = l.activation {
+                s.push_str(&format!(",\n      \"negative_slope\": {alpha:?}"));
+            }
             s.push_str(",\n      \"kernel\": [");
             for (r, row) in l.kernel.iter().enumerate() {
                 if r > 0 {
@@ -1071,6 +1112,37 @@ mod tests {
     }
 
     #[test]
+    fn leaky_relu_takes_its_slope_from_negative_slope() {
+        let layer = |extra: &str| {
+            with_layer1(&format!(
+                r#"{{"type":"dense","units":1,"activation":"leaky_relu",{extra}"kernel":[[1],[2]],"bias":[0]}}"#
+            ))
+        };
+        let m = MlpModel::from_json_str(&layer(r#""negative_slope":0.125,"#)).unwrap();
+        assert_eq!(m.layers[1].activation, Activation::LeakyRelu(0.125));
+        let text = m.to_json_string();
+        assert!(text.contains("\"negative_slope\": 0.125"), "{text}");
+        assert_eq!(MlpModel::from_json_str(&text).unwrap(), m);
+        // Without it: Keras' default, 0.2.
+        let m = MlpModel::from_json_str(&layer("")).unwrap();
+        assert_eq!(m.layers[1].activation, Activation::LeakyRelu(0.2));
+        let e = err(&layer(r#""negative_slope":1e39,"#));
+        assert!(
+            e.starts_with("layers[1].negative_slope: 1e39 is not a finite float32"),
+            "{e}"
+        );
+        let e = err(&with_layer1(
+            r#"{"type":"dense","units":1,"activation":"tanh","negative_slope":0.1,"kernel":[[1],[2]],"bias":[0]}"#,
+        ));
+        assert!(
+            e.starts_with(
+                "layers[1].negative_slope: applies to activation leaky_relu only, not tanh"
+            ),
+            "{e}"
+        );
+    }
+
+    #[test]
     fn errors_name_the_json_path() {
         let e = err(&with_layer1(
             r#"{"type":"dense","units":1,"activation":"linear","kernel":[[1],[2,3]],"bias":[0]}"#,
@@ -1218,6 +1290,12 @@ mod tests {
         assert_eq!(Activation::HardSwish.apply(3.0), 3.0);
         assert_eq!(Activation::HardSwish.apply(1.0), 4.0 / 6.0);
         assert_eq!(Activation::Exponential.apply(0.0), 1.0);
+        assert_eq!(Activation::LeakyRelu(0.25).apply(-2.0), -0.5);
+        assert_eq!(Activation::LeakyRelu(0.25).apply(3.0), 3.0);
+        assert_eq!(
+            Activation::LeakyRelu(0.25).to_string(),
+            "leaky_relu (negative slope 0.25)"
+        );
         let mut row = [1.0, 2.0, 3.0, 1000.0];
         Activation::Softmax.apply_row(&mut row);
         assert_eq!(row, [0.0, 0.0, 0.0, 1.0]);

@@ -140,6 +140,9 @@ fn build(graph: &Graph) -> Vec<u8> {
                     approximate: *approximate,
                 })))
             }
+            OpOptions::LeakyRelu { alpha } => Some(BuiltinOptions::LeakyReluOptions(Box::new(
+                schema::LeakyReluOptions { alpha: *alpha },
+            ))),
             OpOptions::Mul => Some(BuiltinOptions::MulOptions(Box::new(schema::MulOptions {
                 fused_activation_function: schema::ActivationFunctionType::None,
             }))),

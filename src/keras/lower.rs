@@ -18,7 +18,7 @@ use crate::convert::{Activation, DenseLayer, MlpModel, Scaler};
 
 /// The activation names the importer maps, as the messages list them.
 const SUPPORTED_ACTIVATIONS: &str = "linear, relu, relu6, tanh, sigmoid, softmax, gelu, \
-     silu (swish), hard_silu (hard_swish), exponential";
+     silu (swish), hard_silu (hard_swish), exponential, leaky_relu";
 
 /// Layers that are the identity at inference time.
 const IDENTITIES: [&str; 4] = [
@@ -61,8 +61,8 @@ fn fmt_shape(shape: &[Option<usize>]) -> String {
 fn reason_for(layer: &LayerSpec) -> String {
     let c = layer.class.as_str();
     let hint =
-        "this importer reads chains of InputLayer, Dense, Activation, ReLU, Softmax, Dropout, \
-                Flatten, Reshape, Rescaling, Normalization and BatchNormalization";
+        "this importer reads chains of InputLayer, Dense, Activation, ReLU, LeakyReLU, Softmax, \
+         Dropout, Flatten, Reshape, Rescaling, Normalization and BatchNormalization";
     if layer.custom {
         return format!("a custom layer class: not a Dense-family layer; {hint}");
     }
@@ -103,7 +103,7 @@ fn reason_for(layer: &LayerSpec) -> String {
     if ["Lambda", "TFOpLambda", "SlicingOpLambda"].contains(&c) {
         return "it runs Python or TensorFlow code that its config does not describe".into();
     }
-    if ["LeakyReLU", "PReLU", "ELU", "ThresholdedReLU"].contains(&c) {
+    if ["PReLU", "ELU", "ThresholdedReLU"].contains(&c) {
         return format!("activation layer {c} is not one of {SUPPORTED_ACTIVATIONS}");
     }
     if ["TimeDistributed", "Wrapper"].contains(&c) {
@@ -152,6 +152,7 @@ fn activation_of(t: &Topology, layer: &LayerSpec, key: &str) -> Result<Activatio
         "silu" | "swish" => Ok(Activation::Silu),
         "hard_silu" | "hard_swish" => Ok(Activation::HardSwish),
         "exponential" => Ok(Activation::Exponential),
+        "leaky_relu" => Ok(Activation::LeakyRelu(Activation::LEAKY_RELU_DEFAULT_SLOPE)),
         other => Err(unsupported(
             layer,
             format!("activation {other} is not one of {SUPPORTED_ACTIVATIONS}"),
@@ -170,8 +171,12 @@ fn compose(inner: Activation, outer: Activation) -> Option<Activation> {
         // The sigmoid and softmax are already in [0, 1], where both ReLUs are the identity.
         (Sigmoid, Relu | Relu6) => Some(Sigmoid),
         (Softmax, Relu | Relu6) => Some(Softmax),
-        // e^x > 0: ReLU is the identity on it (ReLU6 is not).
+        // e^x > 0: ReLU is the identity on it (ReLU6 is not); so is a leaky ReLU on any of
+        // these non-negative outputs.
         (Exponential, Relu) => Some(Exponential),
+        (a @ (Relu | Relu6 | Sigmoid | Softmax | Exponential), LeakyRelu(_)) => Some(a),
+        // A ReLU after a leaky ReLU with a non-negative slope: the negative side is ≤ 0.
+        (LeakyRelu(alpha), Relu) if alpha >= 0.0 => Some(Relu),
         _ => None,
     }
 }
@@ -584,6 +589,29 @@ fn softmax_layer(
     }
 }
 
+/// A leaky ReLU's negative slope as the activation, if it is a finite float32.
+fn leaky_slope(layer: &LayerSpec, slope: f64) -> Result<Activation, KerasError> {
+    let alpha = slope as f32;
+    if alpha.is_finite() {
+        return Ok(Activation::LeakyRelu(alpha));
+    }
+    Err(unsupported(
+        layer,
+        format!("negative slope {slope} is not a finite float32"),
+    ))
+}
+
+/// The LeakyReLU layer: Keras 3 calls its slope `negative_slope`, Keras 2 `alpha`; both
+/// default to 0.3.
+fn leaky_relu_layer(t: &Topology, layer: &LayerSpec) -> Result<Activation, KerasError> {
+    let key = if layer.config.get("negative_slope").is_some() {
+        "negative_slope"
+    } else {
+        "alpha"
+    };
+    leaky_slope(layer, number(t, layer, key, 0.3)?)
+}
+
 /// The ReLU layer's parameters as one of the activations, if they are plain ReLU or ReLU6.
 fn relu_layer(t: &Topology, layer: &LayerSpec) -> Result<Activation, KerasError> {
     let max_value = match layer.config.get("max_value") {
@@ -592,12 +620,17 @@ fn relu_layer(t: &Topology, layer: &LayerSpec) -> Result<Activation, KerasError>
     };
     let slope = number(t, layer, "negative_slope", 0.0)?;
     let threshold = number(t, layer, "threshold", 0.0)?;
+    if slope != 0.0 && threshold == 0.0 && max_value.is_none() {
+        return leaky_slope(layer, slope);
+    }
     if slope != 0.0 || threshold != 0.0 {
+        let cap = max_value.map_or(String::new(), |m| format!(", max_value {m}"));
         return Err(unsupported(
             layer,
             format!(
-                "ReLU with negative_slope {slope} and threshold {threshold} is not one of \
-                 {SUPPORTED_ACTIVATIONS} (those need both 0)"
+                "ReLU with negative_slope {slope}, threshold {threshold}{cap} is not one of \
+                 {SUPPORTED_ACTIVATIONS} (leaky_relu is a negative_slope with threshold 0 and \
+                 no max_value; the others need negative_slope and threshold 0)"
             ),
         ));
     }
@@ -861,9 +894,10 @@ pub(crate) fn lower(t: &Topology, store: &Store) -> Result<(MlpModel, Vec<String
                     ));
                 }
             }
-            "Activation" | "ReLU" | "Softmax" => {
+            "Activation" | "ReLU" | "Softmax" | "LeakyReLU" => {
                 let act = match layer.class.as_str() {
                     "ReLU" => relu_layer(t, layer)?,
+                    "LeakyReLU" => leaky_relu_layer(t, layer)?,
                     "Softmax" => softmax_layer(t, layer, shape.as_deref())?,
                     _ => activation_of(t, layer, "activation")?,
                 };
@@ -1157,5 +1191,9 @@ mod tests {
         assert_eq!(compose(Exponential, Relu6), None);
         assert_eq!(compose(Gelu, Relu), None);
         assert_eq!(compose(Relu, Softmax), None);
+        assert_eq!(compose(LeakyRelu(0.1), Relu), Some(Relu));
+        assert_eq!(compose(LeakyRelu(-0.1), Relu), None);
+        assert_eq!(compose(Relu6, LeakyRelu(0.3)), Some(Relu6));
+        assert_eq!(compose(Tanh, LeakyRelu(0.3)), None);
     }
 }

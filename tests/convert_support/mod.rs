@@ -171,6 +171,21 @@ pub fn fixture_models() -> Vec<(&'static str, MlpModel)> {
             output_scaler: Some(scaler(&mut rng, 2)),
         },
     ));
+    let mut rng = Rng::new(9);
+    out.push((
+        "leaky_relu_scaled",
+        MlpModel {
+            inputs: names("x", 5),
+            outputs: names("y", 3),
+            layers: vec![
+                dense(&mut rng, 5, 16, Activation::LeakyRelu(0.2)),
+                dense(&mut rng, 16, 12, Activation::LeakyRelu(0.05)),
+                dense(&mut rng, 12, 3, Activation::Linear),
+            ],
+            input_scaler: Some(scaler(&mut rng, 5)),
+            output_scaler: Some(scaler(&mut rng, 3)),
+        },
+    ));
     let mut rng = Rng::new(5);
     out.push((
         "kinematics_small",
