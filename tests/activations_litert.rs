@@ -10,7 +10,7 @@
 
 mod convert_support;
 
-use convert_support::{litert_batch, micro_outputs, op_model, Rng, Spec};
+use convert_support::{litert, litert_batch, micro_outputs, op_model, Rng, Spec};
 use tflite_rs::micro::Model;
 use tflite_rs::schema::{ActivationFunctionType, BuiltinOptions, TensorType};
 
@@ -1282,6 +1282,75 @@ fn float_exp_and_log_match_litert() {
         );
         eprintln!("float {name}: {identical} of {} identical", row.len());
     }
+}
+
+const ELU: i32 = 111;
+
+/// ELU (Keras `elu`; TFLite's has no alpha): int8 at every input for random scale and
+/// zero-point pairs (TFLite's 256-entry table of `exp(x) − 1` in float), bit for bit; float32
+/// on a sweep from −104 (past `expm1`'s −1) across 0 to large positives, within one unit in the
+/// last place of LiteRT's `expm1f` and 99 % identical.
+#[test]
+fn elu_matches_litert() {
+    let mut rng = Rng::new(0x0e1a_0111);
+    let row: Vec<f64> = (-128..=127).map(f64::from).collect();
+    let mut cases = Vec::new();
+    for _ in 0..12 {
+        let s_in = 10f64.powf(rng.uniform(-2.3, -0.7)) as f32;
+        let zp_in = (rng.next_u64() % 256) as i64 - 128;
+        let hi = f64::from(s_in) * (127 - zp_in) as f64;
+        // Outputs from −1 (the minimum) to the input's maximum, narrower or wider.
+        let out_hi = hi.max(0.1) * rng.uniform(0.5, 1.5);
+        let out_lo = -rng.uniform(0.6, 1.3);
+        let s_out = ((out_hi - out_lo) / 255.0) as f32;
+        let zp_out = (-128.0 - out_lo / f64::from(s_out))
+            .round()
+            .clamp(-128.0, 127.0) as i64;
+        // LiteRT registers ELU at version 1 only, int8 included.
+        let bytes = op_model(
+            ELU,
+            1,
+            None,
+            vec![
+                spec(TensorType::Int8, 256, s_in, zp_in),
+                spec(TensorType::Int8, 256, s_out, zp_out),
+            ],
+            &[0],
+            "t",
+        );
+        let what = format!("int8 ELU {s_in:e} ({zp_in}) -> {s_out:e} ({zp_out})");
+        cases.push((what, bytes, row.clone(), "LutI8 (256-entry table)"));
+    }
+    check(cases);
+
+    let mut row: Vec<f64> = vec![0.0, -0.0, 1e-40, -1e-40, -1e-8, -104.0, -17.0, 3e38, -3e38];
+    while row.len() < 2000 {
+        row.push(rng.uniform(-20.0, 20.0) as f32 as f64);
+    }
+    let n = row.len() as i32;
+    let f = || Spec {
+        shape: vec![1, n],
+        ty: TensorType::Float32,
+        quant: None,
+        data: None,
+    };
+    let bytes = op_model(ELU, 1, None, vec![f(), f()], &[0], "t");
+    let run = litert(&bytes, std::slice::from_ref(&row));
+    // LiteRT's reference op set has no ELU; its builtin kernel is a scalar loop of `expm1f`.
+    assert_eq!(run.resolver, "BUILTIN_WITHOUT_DEFAULT_DELEGATES");
+    let ours = micro_outputs(&bytes, std::slice::from_ref(&row)).unwrap();
+    let mut identical = 0;
+    for ((x, a), b) in row.iter().zip(&ours[0]).zip(&run.outputs[0]) {
+        let (a, b) = (*a as f32, *b as f32);
+        let ulps = (i64::from(a.to_bits()) - i64::from(b.to_bits())).abs();
+        identical += usize::from(ulps == 0);
+        assert!(ulps <= 1, "ELU({x}): ours {a:e}, LiteRT {b:e}");
+    }
+    assert!(
+        identical * 100 >= row.len() * 99,
+        "ELU: {identical} identical"
+    );
+    eprintln!("float ELU: {identical} of {} identical", row.len());
 }
 
 const HARD_SWISH: i32 = 117;

@@ -563,7 +563,9 @@ fn qemu_compiled_firmware_runs_tanh_and_logistic_networks_like_the_host() {
 /// mlp_d's full int8 file (a CONCATENATION of the input and two hidden layers, after a QUANTIZE
 /// int8 → int8 that gives them one scale), mlp_f's GELU (float32, and int8 through the table
 /// the board builds with the libm crate's `erfcf`), mlp_g's softplus (int8 EXP, ADD, LOG),
-/// mlp_h's int8 HARD_SWISH and the paper's network with uint8 I/O (the solver quantizes to and from uint8).
+/// mlp_h's int8 HARD_SWISH, mlp_i's ELU (float between DEQUANTIZE and QUANTIZE in TF's int8
+/// file: the libm crate's `expm1f` on the board) and the paper's network with uint8 I/O (the
+/// solver quantizes to and from uint8).
 /// Every
 /// answer, refusal and `bench` line is the host interpreter's, the stack stays within #7's
 /// target, and the same model without the feature fails the build naming it.
@@ -584,6 +586,7 @@ fn qemu_firmware_with_elementwise_serves_the_official_mlp_c_files_like_the_host(
         "mlp_f_int8",
         "mlp_g_int8",
         "mlp_h_int8",
+        "mlp_i_int8",
         "kinematics_uint8_io",
     ] {
         let model_path = root().join(format!("fixtures/models/official/{name}.tflite"));
@@ -596,6 +599,7 @@ fn qemu_firmware_with_elementwise_serves_the_official_mlp_c_files_like_the_host(
             "mlp_f" => &["LutI8"],
             "mlp_g" => &["LutI8", "Add"],
             "mlp_h" => &["HardSwishI8"],
+            "mlp_i" => &["UnaryF32", "QuantizeF32ToI8"],
             "kinem" => &["RequantizeU8ToI8", "RequantizeI8ToU8"],
             _ => &["Add", "Sub", "Mul"],
         };
@@ -638,6 +642,11 @@ fn qemu_firmware_with_elementwise_serves_the_official_mlp_c_files_like_the_host(
         "test-qemu-no-elementwise",
         "mlp_e_int8.tflite",
         "op 4 (SOFTMAX = 25): not built in (tflite-rs feature `elementwise`)",
+    );
+    refused_without_feature(
+        "test-qemu-no-elementwise",
+        "mlp_i_float32.tflite",
+        "op 1 (ELU = 111): not built in (tflite-rs feature `elementwise`)",
     );
 }
 

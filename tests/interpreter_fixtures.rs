@@ -1,6 +1,13 @@
 //! Every `.tflite` in fixtures/ with a stored LiteRT result (`<name>.expected.json`, made by
 //! the official runtime with the reference kernels) runs in the micro-interpreter unchanged:
 //! float32 outputs within 1e-5 relative, int8, uint8 and int16 outputs exactly.
+//!
+//! A file with an operator LiteRT's reference set does not register (ELU) was run with its
+//! builtin kernels instead (`"resolver": "BUILTIN_WITHOUT_DEFAULT_DELEGATES"`), whose int8
+//! FULLY_CONNECTED and QUANTIZE round differently from the reference ones on a few rows (on 69
+//! to 149 of 2,000 random rows of the official mlp_h, mlp_b and kinematics int8 files): there
+//! integer outputs may differ by one step, on at most a quarter of the rows. ELU itself is
+//! held to LiteRT bit for bit in `tests/activations_litert.rs`.
 
 use std::path::{Path, PathBuf};
 
@@ -37,6 +44,8 @@ struct Case {
     output_dtype: String,
     inputs: Vec<Vec<f64>>,
     outputs: Vec<Vec<f64>>,
+    /// Whether LiteRT ran it with the reference kernels.
+    reference: bool,
 }
 
 fn load_case(path: &Path) -> Case {
@@ -61,6 +70,7 @@ fn load_case(path: &Path) -> Case {
         output_dtype: v["output_dtype"].as_str().unwrap().to_string(),
         inputs: rows("inputs"),
         outputs: rows("outputs"),
+        reference: v["resolver"].as_str().unwrap_or("BUILTIN_REF") == "BUILTIN_REF",
     }
 }
 
@@ -69,7 +79,27 @@ fn run_case(case: &Case) -> Result<usize, String> {
     let bytes = std::fs::read(&case.model).map_err(|e| format!("{}: {e}", case.model.display()))?;
     let model = Model::from_bytes(&bytes).map_err(|e| format!("load: {e}"))?;
     let mut arena = vec![0u8; model.arena_size()];
+    // A float output made by DEQUANTIZE: one step is its input's scale.
+    let out_index = model.output(0).map(|t| t.index());
+    let float_step = (0..model.operator_count())
+        .filter_map(|i| model.operator(i))
+        .find(|o| Some(o.output()) == out_index && o.name() == "DEQUANTIZE")
+        .and_then(|o| model.tensor(o.inputs()[0] as usize))
+        .and_then(|t| t.quantization())
+        .map_or(0.0, |q| f64::from(q.scale()));
     let mut interp = Interpreter::new(&model, &mut arena).map_err(|e| e.to_string())?;
+    // Integer outputs: exact against the reference kernels, one step against the builtin ones.
+    let mut off_by_one = 0;
+    let compare = |row: usize, got: Vec<f64>, want: &Vec<f64>| -> Result<usize, String> {
+        if &got == want {
+            return Ok(0);
+        }
+        let within_one = got.iter().zip(want).all(|(g, w)| (g - w).abs() <= 1.0);
+        if case.reference || !within_one {
+            return Err(format!("row {row}: got {got:?}, LiteRT {want:?}"));
+        }
+        Ok(1)
+    };
     for (row, (x, want)) in case.inputs.iter().zip(&case.outputs).enumerate() {
         match case.input_dtype.as_str() {
             "float32" => {
@@ -104,36 +134,46 @@ fn run_case(case: &Case) -> Result<usize, String> {
             "float32" => {
                 let got = interp.output_f32(0).map_err(|e| e.to_string())?;
                 assert_eq!(got.len(), want.len());
+                let mut stepped = false;
                 for (k, (g, w)) in got.iter().zip(want).enumerate() {
                     let (g, w) = (*g as f64, *w);
-                    if (g - w).abs() > 1e-5 * w.abs().max(1e-1) {
+                    if (g - w).abs() <= 1e-5 * w.abs().max(1e-1) {
+                        continue;
+                    }
+                    if case.reference || (g - w).abs() > float_step * (1.0 + 1e-5) {
                         return Err(format!("row {row} output {k}: got {g}, LiteRT {w}"));
                     }
+                    stepped = true;
                 }
+                off_by_one += usize::from(stepped);
             }
             "int8" => {
                 let got = interp.output_i8(0).map_err(|e| e.to_string())?;
-                let got: Vec<f64> = got.iter().map(|&v| v as f64).collect();
-                if &got != want {
-                    return Err(format!("row {row}: got {got:?}, LiteRT {want:?}"));
-                }
+                off_by_one += compare(row, got.iter().map(|&v| v as f64).collect(), want)?;
             }
             "int16" => {
                 let got = interp.output_i16(0).map_err(|e| e.to_string())?;
-                let got: Vec<f64> = got.iter().map(|&v| v as f64).collect();
-                if &got != want {
-                    return Err(format!("row {row}: got {got:?}, LiteRT {want:?}"));
-                }
+                off_by_one += compare(row, got.iter().map(|&v| v as f64).collect(), want)?;
             }
             "uint8" => {
                 let got = interp.output_u8(0).map_err(|e| e.to_string())?;
-                let got: Vec<f64> = got.iter().map(|&v| v as f64).collect();
-                if &got != want {
-                    return Err(format!("row {row}: got {got:?}, LiteRT {want:?}"));
-                }
+                off_by_one += compare(row, got.iter().map(|&v| v as f64).collect(), want)?;
             }
             other => return Err(format!("output dtype {other}")),
         }
+    }
+    if !case.reference {
+        eprintln!(
+            "{}: {off_by_one} of {} rows one step off LiteRT's builtin kernels",
+            case.model.display(),
+            case.inputs.len()
+        );
+    }
+    if off_by_one * 4 > case.inputs.len() {
+        return Err(format!(
+            "{off_by_one} of {} rows one step off LiteRT's builtin kernels",
+            case.inputs.len()
+        ));
     }
     Ok(case.inputs.len())
 }

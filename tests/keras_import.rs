@@ -312,6 +312,7 @@ fn steps(tflite: &[u8]) -> Vec<LayerSteps> {
                             | "GELU"
                             | "HARD_SWISH"
                             | "EXP"
+                            | "ELU"
                             | "LEAKY_RELU"
                     ) && o.inputs[0] == fc_out
                 })
@@ -477,7 +478,8 @@ fn typical_error(model: &MlpModel, mode: Quantize, steps: &[LayerSteps], x: &[f3
                 | Activation::GeluTanh
                 | Activation::Silu
                 | Activation::HardSwish
-                | Activation::Exponential => {
+                | Activation::Exponential
+                | Activation::Elu => {
                     let h = 1e-6 * acc.abs().max(1.0);
                     let a = layer.activation;
                     (a.apply(acc + h) - a.apply(acc - h)) / (2.0 * h)

@@ -257,6 +257,7 @@ fn bound(net: &FoldedNet, opts: &ConvertOptions, x: &[f64], calibrated: &[f64]) 
                     | Activation::HardSwish
                     | Activation::Silu
                     | Activation::Exponential
+                    | Activation::Elu
                     | Activation::LeakyRelu(_) => out_step,
                     _ => 0.0,
                 };
@@ -455,6 +456,7 @@ fn expected_ops(net: &FoldedNet, opts: &ConvertOptions) -> Vec<&'static str> {
             Activation::Exponential => ops.push("EXP"),
             Activation::Silu => ops.extend(["LOGISTIC", "MUL"]),
             Activation::LeakyRelu(_) => ops.push("LEAKY_RELU"),
+            Activation::Elu => ops.push("ELU"),
             Activation::Linear | Activation::Relu | Activation::Relu6 => {}
         }
     }

@@ -255,6 +255,7 @@ fn lower_activation(act: Activation) -> Lowered {
             false,
         ),
         Activation::Exponential => op(BuiltinOperator::Exp, OpOptions::None, "exp", false),
+        Activation::Elu => op(BuiltinOperator::Elu, OpOptions::None, "elu", false),
         Activation::LeakyRelu(alpha) => op(
             BuiltinOperator::LeakyRelu,
             OpOptions::LeakyRelu { alpha },
@@ -266,13 +267,14 @@ fn lower_activation(act: Activation) -> Lowered {
 }
 
 /// Why an activation cannot be lowered to int16 activations (16x8): TFLite has no int16
-/// kernel for it (GELU, HARD_SWISH, EXP), or ours has none (SOFTMAX).
+/// kernel for it (GELU, HARD_SWISH, EXP, ELU), or ours has none (SOFTMAX).
 fn int16_refusal(act: Activation) -> Option<&'static str> {
     match act {
         Activation::Softmax => Some("tflite-rs's interpreter has no int16 SOFTMAX"),
         Activation::Gelu | Activation::GeluTanh => Some("TFLite's GELU has no int16 kernel"),
         Activation::HardSwish => Some("TFLite's HARD_SWISH has no int16 kernel"),
         Activation::Exponential => Some("TFLite's EXP has no int16 kernel"),
+        Activation::Elu => Some("TFLite's ELU has no int16 kernel"),
         _ => None,
     }
 }
@@ -694,7 +696,8 @@ pub(crate) fn lower(net: &FoldedNet, opts: &LowerOptions<'_>) -> Result<Graph, C
                     // Versions as TF 2.21 writes them: 2 for int8 and int16 alike, but HARD_SWISH
                     // 1, LEAKY_RELU 1 (int8) and 2 (int16).
                     let version = match code {
-                        BuiltinOperator::HardSwish => 1,
+                        // LiteRT registers ELU at version 1 only, int8 included.
+                        BuiltinOperator::HardSwish | BuiltinOperator::Elu => 1,
                         BuiltinOperator::LeakyRelu if !int16 => 1,
                         _ => 2,
                     };
@@ -848,6 +851,7 @@ fn min_runtime_version(ops: &[OpDef]) -> Vec<u8> {
             (BuiltinOperator::Gelu, _) => [2, 9, 0],
             (BuiltinOperator::HardSwish, _) => [1, 15, 0],
             (BuiltinOperator::LeakyRelu, 1) => [1, 13, 1],
+            (BuiltinOperator::Elu, 1) => [1, 14, 0],
             (BuiltinOperator::Exp, 1) => [1, 7, 0],
             (BuiltinOperator::Exp, 2) => [2, 12, 0],
             _ => [1, 5, 0],

@@ -67,6 +67,8 @@ pub enum Activation {
     HardSwish,
     /// `e^x`, Keras' `exponential`: TFLite's EXP.
     Exponential,
+    /// `x` for `x ≥ 0`, `e^x − 1` below, Keras' `elu` (with its default alpha, 1): TFLite's ELU.
+    Elu,
     /// `x` for `x ≥ 0`, `α·x` below (the negative slope `α`, a finite float32): TFLite's
     /// LEAKY_RELU; model.json's `"negative_slope"` member, 0.2 (Keras' `leaky_relu`) if absent.
     LeakyRelu(f32),
@@ -74,7 +76,7 @@ pub enum Activation {
 
 impl Activation {
     /// Every activation, in the order the docs list them.
-    pub const ALL: [Activation; 12] = [
+    pub const ALL: [Activation; 13] = [
         Activation::Linear,
         Activation::Relu,
         Activation::Relu6,
@@ -86,6 +88,7 @@ impl Activation {
         Activation::Silu,
         Activation::HardSwish,
         Activation::Exponential,
+        Activation::Elu,
         Activation::LeakyRelu(Activation::LEAKY_RELU_DEFAULT_SLOPE),
     ];
 
@@ -95,7 +98,7 @@ impl Activation {
 
     /// The model.json names of every activation, for messages.
     pub const NAMES: &'static str =
-        "linear, relu, relu6, tanh, sigmoid, softmax, gelu, gelu_tanh, silu, hard_swish, exponential, leaky_relu";
+        "linear, relu, relu6, tanh, sigmoid, softmax, gelu, gelu_tanh, silu, hard_swish, exponential, elu, leaky_relu";
 
     /// The name used in model.json.
     pub fn name(self) -> &'static str {
@@ -111,6 +114,7 @@ impl Activation {
             Activation::Silu => "silu",
             Activation::HardSwish => "hard_swish",
             Activation::Exponential => "exponential",
+            Activation::Elu => "elu",
             Activation::LeakyRelu(_) => "leaky_relu",
         }
     }
@@ -147,6 +151,13 @@ impl Activation {
             Activation::Silu => x / (1.0 + libm::exp(-x)),
             Activation::HardSwish => x * (x + 3.0).clamp(0.0, 6.0) / 6.0,
             Activation::Exponential => libm::exp(x),
+            Activation::Elu => {
+                if x < 0.0 {
+                    libm::expm1(x)
+                } else {
+                    x
+                }
+            }
             Activation::LeakyRelu(alpha) => {
                 if x >= 0.0 {
                     x
@@ -1291,6 +1302,8 @@ mod tests {
         assert_eq!(Activation::HardSwish.apply(1.0), 4.0 / 6.0);
         assert_eq!(Activation::Exponential.apply(0.0), 1.0);
         assert_eq!(Activation::LeakyRelu(0.25).apply(-2.0), -0.5);
+        assert_eq!(Activation::Elu.apply(2.5), 2.5);
+        assert!((Activation::Elu.apply(-1.0) - (-0.632_120_558_828_557_7)).abs() < 1e-15);
         assert_eq!(Activation::LeakyRelu(0.25).apply(3.0), 3.0);
         assert_eq!(
             Activation::LeakyRelu(0.25).to_string(),

@@ -18,7 +18,7 @@ use crate::convert::{Activation, DenseLayer, MlpModel, Scaler};
 
 /// The activation names the importer maps, as the messages list them.
 const SUPPORTED_ACTIVATIONS: &str = "linear, relu, relu6, tanh, sigmoid, softmax, gelu, \
-     silu (swish), hard_silu (hard_swish), exponential, leaky_relu";
+     silu (swish), hard_silu (hard_swish), exponential, elu, leaky_relu";
 
 /// Layers that are the identity at inference time.
 const IDENTITIES: [&str; 4] = [
@@ -61,8 +61,8 @@ fn fmt_shape(shape: &[Option<usize>]) -> String {
 fn reason_for(layer: &LayerSpec) -> String {
     let c = layer.class.as_str();
     let hint =
-        "this importer reads chains of InputLayer, Dense, Activation, ReLU, LeakyReLU, Softmax, \
-         Dropout, Flatten, Reshape, Rescaling, Normalization and BatchNormalization";
+        "this importer reads chains of InputLayer, Dense, Activation, ReLU, LeakyReLU, ELU, \
+         Softmax, Dropout, Flatten, Reshape, Rescaling, Normalization and BatchNormalization";
     if layer.custom {
         return format!("a custom layer class: not a Dense-family layer; {hint}");
     }
@@ -103,7 +103,7 @@ fn reason_for(layer: &LayerSpec) -> String {
     if ["Lambda", "TFOpLambda", "SlicingOpLambda"].contains(&c) {
         return "it runs Python or TensorFlow code that its config does not describe".into();
     }
-    if ["PReLU", "ELU", "ThresholdedReLU"].contains(&c) {
+    if ["PReLU", "ThresholdedReLU"].contains(&c) {
         return format!("activation layer {c} is not one of {SUPPORTED_ACTIVATIONS}");
     }
     if ["TimeDistributed", "Wrapper"].contains(&c) {
@@ -152,6 +152,7 @@ fn activation_of(t: &Topology, layer: &LayerSpec, key: &str) -> Result<Activatio
         "silu" | "swish" => Ok(Activation::Silu),
         "hard_silu" | "hard_swish" => Ok(Activation::HardSwish),
         "exponential" => Ok(Activation::Exponential),
+        "elu" => Ok(Activation::Elu),
         "leaky_relu" => Ok(Activation::LeakyRelu(Activation::LEAKY_RELU_DEFAULT_SLOPE)),
         other => Err(unsupported(
             layer,
@@ -601,6 +602,19 @@ fn leaky_slope(layer: &LayerSpec, slope: f64) -> Result<Activation, KerasError> 
     ))
 }
 
+/// The ELU layer, if its `alpha` is 1 (TFLite's ELU has none; TF writes another alpha as ELU,
+/// MUL, GREATER and SELECT_V2).
+fn elu_layer(t: &Topology, layer: &LayerSpec) -> Result<Activation, KerasError> {
+    let alpha = number(t, layer, "alpha", 1.0)?;
+    if alpha == 1.0 {
+        return Ok(Activation::Elu);
+    }
+    Err(unsupported(
+        layer,
+        format!("ELU with alpha {alpha}: TFLite's ELU has no alpha (only 1 is imported)"),
+    ))
+}
+
 /// The LeakyReLU layer: Keras 3 calls its slope `negative_slope`, Keras 2 `alpha`; both
 /// default to 0.3.
 fn leaky_relu_layer(t: &Topology, layer: &LayerSpec) -> Result<Activation, KerasError> {
@@ -894,9 +908,10 @@ pub(crate) fn lower(t: &Topology, store: &Store) -> Result<(MlpModel, Vec<String
                     ));
                 }
             }
-            "Activation" | "ReLU" | "Softmax" | "LeakyReLU" => {
+            "Activation" | "ReLU" | "Softmax" | "LeakyReLU" | "ELU" => {
                 let act = match layer.class.as_str() {
                     "ReLU" => relu_layer(t, layer)?,
+                    "ELU" => elu_layer(t, layer)?,
                     "LeakyReLU" => leaky_relu_layer(t, layer)?,
                     "Softmax" => softmax_layer(t, layer, shape.as_deref())?,
                     _ => activation_of(t, layer, "activation")?,

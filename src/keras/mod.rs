@@ -7,9 +7,9 @@
 //!
 //! What imports: Sequential and functional models whose layers form one chain from one input
 //! to one output, made of `Dense` (activations linear, relu, relu6, tanh, sigmoid, softmax,
-//! gelu, silu/swish, hard_silu/hard_swish, exponential, leaky_relu; `use_bias` false gives a
-//! zero bias), `InputLayer`, `Activation`, `ReLU`, `LeakyReLU` and `Softmax` (fused into the
-//! Dense before them), `Dropout` and the other inference-time identities (dropped), `Flatten` and `Reshape`
+//! gelu, silu/swish, hard_silu/hard_swish, exponential, elu, leaky_relu; `use_bias` false gives
+//! a zero bias), `InputLayer`, `Activation`, `ReLU`, `LeakyReLU`, `ELU` (alpha 1) and `Softmax`
+//! (fused into the Dense before them), `Dropout` and the other inference-time identities (dropped), `Flatten` and `Reshape`
 //! (where the values stay in row-major order and every Dense sees a flat vector). Anything else
 //! is a [`KerasError::Unsupported`] naming the layer, its class and why.
 //!

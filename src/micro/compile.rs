@@ -281,6 +281,8 @@ impl fmt::Display for UnaryExpr {
             #[cfg(feature = "elementwise")]
             FloatUnary::Log => f.write_str("FloatUnary::Log"),
             #[cfg(feature = "elementwise")]
+            FloatUnary::Elu => f.write_str("FloatUnary::Elu"),
+            #[cfg(feature = "elementwise")]
             FloatUnary::HardSwish => f.write_str("FloatUnary::HardSwish"),
             #[cfg(feature = "elementwise")]
             FloatUnary::Neg => f.write_str("FloatUnary::Neg"),

@@ -151,6 +151,8 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
                     LutFunction::Exp => super::math::exp_f32,
                     #[cfg(feature = "elementwise")]
                     LutFunction::Log => libm::logf,
+                    #[cfg(feature = "elementwise")]
+                    LutFunction::Elu => kernels::elu_table_f32,
                 };
                 let at = table_at as usize;
                 let table = arena

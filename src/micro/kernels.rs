@@ -1320,6 +1320,9 @@ pub enum FloatUnary {
     /// LOG, the natural logarithm (`libm::logf`).
     #[cfg(feature = "elementwise")]
     Log,
+    /// ELU, `x < 0 ? e^x − 1 : x` ([`elu_f32`]).
+    #[cfg(feature = "elementwise")]
+    Elu,
     /// HARD_SWISH, `x · relu6(x + 3) / 6` ([`hard_swish_f32`]).
     #[cfg(feature = "elementwise")]
     HardSwish,
@@ -1337,6 +1340,28 @@ pub enum FloatUnary {
     Sqrt,
 }
 
+/// TFLite's float ELU: `x < 0 ? expm1(x) : x` (`libm::expm1f`; LiteRT calls the C library's
+/// `expm1f`). NaN passes through (`NaN < 0` is false).
+#[cfg(feature = "elementwise")]
+pub fn elu_f32(x: f32) -> f32 {
+    if x < 0.0 {
+        libm::expm1f(x)
+    } else {
+        x
+    }
+}
+
+/// The function TFLite's int8 ELU tabulates (`EluPrepare`): `x < 0 ? exp(x) − 1 : x` in
+/// float, with `exp` rounded once (our correctly rounded [`exp_f32`]) and then the subtraction.
+#[cfg(feature = "elementwise")]
+pub fn elu_table_f32(x: f32) -> f32 {
+    if x < 0.0 {
+        exp_f32(x) - 1.0
+    } else {
+        x
+    }
+}
+
 /// The float activations the `elementwise` feature adds, out of line: their libm functions'
 /// frames stay off the path of RELU, TANH and LOGISTIC.
 #[cfg(feature = "elementwise")]
@@ -1346,6 +1371,7 @@ fn elementwise_unary(x: f32, func: FloatUnary) -> f32 {
         FloatUnary::Gelu(approximate) => gelu(x, approximate),
         FloatUnary::Exp => exp_f32(x),
         FloatUnary::Log => libm::logf(x),
+        FloatUnary::Elu => elu_f32(x),
         FloatUnary::HardSwish => hard_swish_f32(x),
         FloatUnary::Neg => -x,
         FloatUnary::Abs => x.abs(),

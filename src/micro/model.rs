@@ -147,6 +147,8 @@ pub(crate) enum LutFunction {
     Exp,
     #[cfg(feature = "elementwise")]
     Log,
+    #[cfg(feature = "elementwise")]
+    Elu,
 }
 
 /// The kernel chosen for an operator at load time.
@@ -1691,16 +1693,19 @@ fn select_kernel(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelE
         | op::HARD_SWISH
         | op::EXP
         | op::LOG
+        | op::ELU
         | op::GELU => select_activation_extra(p, i, op),
         _ => select_other(p, i, op),
     }
 }
 
 /// The operators the `elementwise` feature adds besides ADD, SUB and MUL: CONCATENATION,
-/// SOFTMAX, EXP, PRELU, MAXIMUM, MINIMUM, NEG, LOG, SQRT, SQUARE, LEAKY_RELU, ABS, HARD_SWISH,
-/// GELU.
+/// SOFTMAX, EXP, PRELU, MAXIMUM, MINIMUM, NEG, LOG, SQRT, SQUARE, LEAKY_RELU, ABS, ELU,
+/// HARD_SWISH, GELU.
 #[cfg(not(feature = "elementwise"))]
-const ELEMENTWISE_OPERATORS: [i32; 14] = [2, 25, 47, 54, 55, 57, 59, 73, 75, 92, 98, 101, 117, 150];
+const ELEMENTWISE_OPERATORS: [i32; 15] = [
+    2, 25, 47, 54, 55, 57, 59, 73, 75, 92, 98, 101, 111, 117, 150,
+];
 
 /// A one-input operator's (input, output): exactly one input, not a constant, with the
 /// output's element count.
@@ -1745,7 +1750,7 @@ fn unsupported_types(p: &Parsed<'_>, i: usize, op: &OpPlan) -> ModelError {
 }
 
 /// The kernel of the activation-like operators the `elementwise` feature adds (NEG, ABS,
-/// SQUARE, SQRT, HARD_SWISH, EXP, LOG, GELU), out of line: the loader's frame for the common
+/// SQUARE, SQRT, HARD_SWISH, EXP, LOG, ELU, GELU), out of line: the loader's frame for the common
 /// operators stays as small as before they came.
 #[cfg(feature = "elementwise")]
 #[inline(never)]
@@ -1846,6 +1851,28 @@ fn select_activation_extra(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kern
                         } else {
                             LutFunction::Log
                         },
+                        table_at: 0,
+                    })
+                }
+                _ => Err(types_err()),
+            }
+        }
+        // ELU (Keras' elu; TFLite's has no alpha): float32, and int8 through TFLite's table.
+        op::ELU => {
+            let (input, output) = (x as u16, out as u16);
+            match (p.tensors[x].ty, p.tensors[out].ty) {
+                (ElementType::F32, ElementType::F32) => Ok(Kernel::UnaryF32 {
+                    input,
+                    output,
+                    func: FloatUnary::Elu,
+                }),
+                (ElementType::I8, ElementType::I8) => {
+                    per_tensor_int8(p, i, code, x)?;
+                    per_tensor_int8(p, i, code, out)?;
+                    Ok(Kernel::LutI8 {
+                        input,
+                        output,
+                        func: LutFunction::Elu,
                         table_at: 0,
                     })
                 }

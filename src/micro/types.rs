@@ -166,6 +166,8 @@ pub fn builtin_name(code: i32) -> &'static str {
         #[cfg(feature = "elementwise")]
         73 => "LOG",
         #[cfg(feature = "elementwise")]
+        111 => "ELU",
+        #[cfg(feature = "elementwise")]
         55 => "MAXIMUM",
         #[cfg(feature = "elementwise")]
         57 => "MINIMUM",
@@ -200,6 +202,8 @@ pub(crate) mod op {
     pub const EXP: i32 = 47;
     #[cfg(feature = "elementwise")]
     pub const LOG: i32 = 73;
+    #[cfg(feature = "elementwise")]
+    pub const ELU: i32 = 111;
     #[cfg(feature = "elementwise")]
     pub const HARD_SWISH: i32 = 117;
     #[cfg(feature = "elementwise")]

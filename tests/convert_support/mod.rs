@@ -186,6 +186,21 @@ pub fn fixture_models() -> Vec<(&'static str, MlpModel)> {
             output_scaler: Some(scaler(&mut rng, 3)),
         },
     ));
+    let mut rng = Rng::new(10);
+    out.push((
+        "elu_scaled",
+        MlpModel {
+            inputs: names("x", 4),
+            outputs: names("y", 3),
+            layers: vec![
+                dense(&mut rng, 4, 16, Activation::Elu),
+                dense(&mut rng, 16, 8, Activation::Elu),
+                dense(&mut rng, 8, 3, Activation::Linear),
+            ],
+            input_scaler: Some(scaler(&mut rng, 4)),
+            output_scaler: Some(scaler(&mut rng, 3)),
+        },
+    ));
     let mut rng = Rng::new(5);
     out.push((
         "kinematics_small",
@@ -213,7 +228,7 @@ pub fn fixture_models() -> Vec<(&'static str, MlpModel)> {
 }
 
 /// Whether an activation has no 16x8 form: softmax (our interpreter has no int16 SOFTMAX),
-/// GELU, HARD_SWISH and the exponential (TFLite has no int16 kernels for them). The converter
+/// GELU, HARD_SWISH, the exponential and ELU (TFLite has no int16 kernels for them). The converter
 /// must refuse these in `int16x8`, naming the layer.
 pub fn lacks_int16_kernel(act: Activation) -> bool {
     matches!(
@@ -223,6 +238,7 @@ pub fn lacks_int16_kernel(act: Activation) -> bool {
             | Activation::GeluTanh
             | Activation::HardSwish
             | Activation::Exponential
+            | Activation::Elu
     )
 }
 
@@ -268,6 +284,9 @@ pub struct LiteRtRun {
     pub input_dtype: String,
     pub output_dtype: String,
     pub outputs: Vec<Vec<f64>>,
+    /// The op resolver that ran it: `BUILTIN_REF` (the reference kernels), or
+    /// `BUILTIN_WITHOUT_DEFAULT_DELEGATES` for an operator the reference set does not register.
+    pub resolver: String,
 }
 
 /// Runs `bytes` in LiteRT with the reference kernels (tests/litert/run_tflite.py).
@@ -298,6 +317,7 @@ pub fn litert(bytes: &[u8], rows: &[Vec<f64>]) -> LiteRtRun {
     );
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     LiteRtRun {
+        resolver: v["resolver"].as_str().unwrap().to_string(),
         input_dtype: v["input_dtype"].as_str().unwrap().to_string(),
         output_dtype: v["output_dtype"].as_str().unwrap().to_string(),
         outputs: v["outputs"]
@@ -351,6 +371,7 @@ pub fn litert_batch(jobs: &[(Vec<u8>, Vec<Vec<f64>>)]) -> Vec<LiteRtRun> {
         .unwrap()
         .iter()
         .map(|r| LiteRtRun {
+            resolver: r["resolver"].as_str().unwrap().to_string(),
             input_dtype: r["input_dtype"].as_str().unwrap().to_string(),
             output_dtype: r["output_dtype"].as_str().unwrap().to_string(),
             outputs: r["outputs"]

@@ -5,13 +5,16 @@ Usage: run_tflite.py MODEL.tflite < rows.json
        run_tflite.py --batch < jobs.json
   stdin:  a JSON array of input rows (each row flattened, raw tensor values: floats for a
           float32 input, integers for an int8 input), one inference per row.
-  stdout: {"input_dtype", "output_dtype", "input_shape", "output_shape", "outputs": [[...], ...]}
+  stdout: {"resolver", "input_dtype", "output_dtype", "input_shape", "output_shape",
+           "outputs": [[...], ...]}
           with output values printed with repr() precision (float32 values round-trip); a NaN
           or infinite output as the string "nan", "inf" or "-inf".
 With --batch, stdin is a JSON array of {"model": PATH, "rows": [...]} and stdout a JSON array
 of the results above, one per job (one interpreter start-up for many models).
 The reference op resolver (OpResolverType.BUILTIN_REF) is used so that results do not
-depend on XNNPACK or optimised kernels. Errors go to stderr with exit status 1.
+depend on XNNPACK or optimised kernels. An operator the reference set does not register
+(ELU) runs with the builtin kernels without delegates (no XNNPACK) instead; "resolver" in
+each result says which. Errors go to stderr with exit status 1.
 """
 import json
 import math
@@ -29,11 +32,27 @@ def json_value(v):
     return v
 
 
-def run(model_path, rows):
+def interpreter(model_path):
+    """The interpreter with the reference kernels, or, where the reference set lacks an
+    operator of the model, the builtin ones without delegates; and the resolver's name."""
+    try:
+        interp = Interpreter(
+            model_path=model_path,
+            experimental_op_resolver_type=OpResolverType.BUILTIN_REF,
+        )
+        return interp, "BUILTIN_REF"
+    except ValueError as e:
+        if "Didn't find op for builtin opcode" not in str(e):
+            raise
     interp = Interpreter(
         model_path=model_path,
-        experimental_op_resolver_type=OpResolverType.BUILTIN_REF,
+        experimental_op_resolver_type=OpResolverType.BUILTIN_WITHOUT_DEFAULT_DELEGATES,
     )
+    return interp, "BUILTIN_WITHOUT_DEFAULT_DELEGATES"
+
+
+def run(model_path, rows):
+    interp, resolver = interpreter(model_path)
     interp.allocate_tensors()
     (inp,) = interp.get_input_details()
     (out,) = interp.get_output_details()
@@ -45,6 +64,7 @@ def run(model_path, rows):
         y = interp.get_tensor(out["index"]).reshape(-1)
         outputs.append([json_value(v.item()) for v in y])
     return {
+        "resolver": resolver,
         "input_dtype": np.dtype(inp["dtype"]).name,
         "output_dtype": np.dtype(out["dtype"]).name,
         "input_shape": [int(d) for d in inp["shape"]],
