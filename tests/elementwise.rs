@@ -26,6 +26,7 @@ use tflite_rs::schema::{self, ActivationFunctionType as Act, BuiltinOptions, Ten
 const ADD: i32 = 0;
 const MUL: i32 = 18;
 const SUB: i32 = 41;
+const DIV: i32 = 42;
 
 fn options(code: i32, act: Act) -> BuiltinOptions {
     options_pot(code, act, true)
@@ -41,6 +42,9 @@ fn options_pot(code: i32, act: Act, pot_scale_int16: bool) -> BuiltinOptions {
         SUB => BuiltinOptions::SubOptions(Box::new(schema::SubOptions {
             fused_activation_function: act,
             pot_scale_int16,
+        })),
+        DIV => BuiltinOptions::DivOptions(Box::new(schema::DivOptions {
+            fused_activation_function: act,
         })),
         _ => BuiltinOptions::MulOptions(Box::new(schema::MulOptions {
             fused_activation_function: act,
@@ -65,6 +69,7 @@ fn name(code: i32) -> &'static str {
     match code {
         ADD => "ADD",
         SUB => "SUB",
+        DIV => "DIV",
         _ => "MUL",
     }
 }
@@ -368,12 +373,18 @@ fn float32_broadcasts_match_litert() {
     ];
     let acts = [Act::None, Act::Relu, Act::Relu6, Act::ReluN1To1];
     let mut cases = Vec::new();
-    for code in [ADD, SUB, MUL] {
+    for code in [ADD, SUB, MUL, DIV] {
         for (k, (xs, cs, os)) in shapes.iter().enumerate() {
             let n: i32 = cs.iter().product();
             let mut data: Vec<f32> = (0..n).map(|_| rng.uniform(-4.0, 4.0) as f32).collect();
             if let Some(v) = data.first_mut() {
-                *v = 3.0e38; // with the rows' large values: overflow to ±FLT_MAX
+                // With the rows' large values: overflow to ±FLT_MAX (for DIV a tiny divisor,
+                // or, as the numerator, a division by the rows' −0.0).
+                *v = if code == DIV && k % 2 == 0 {
+                    1e-30
+                } else {
+                    3.0e38
+                };
             }
             let mut c = f32_spec(cs);
             c.data = Some(data.iter().flat_map(|v| v.to_le_bytes()).collect());
@@ -551,6 +562,27 @@ fn malformed_elementwise_operators_are_refused_with_the_reason() {
         ),
         (
             model(
+                DIV,
+                add.clone(),
+                [f32_spec(&[3]), constant(&[3]), f32_spec(&[3])],
+            ),
+            "op 0 (DIV = 42): builtin_options is not DivOptions",
+        ),
+        (
+            model(
+                DIV,
+                Some(options(DIV, Act::None)),
+                [
+                    i8_spec(&[3], 0.5, 0),
+                    int8_constant(&[3], 0.25, 1),
+                    i8_spec(&[3], 0.1, -3),
+                ],
+            ),
+            "op 0 (DIV = 42): a quantized DIV (TFLite's reciprocal fixed point) is not \
+             supported; float32 DIV is",
+        ),
+        (
+            model(
                 ADD,
                 add.clone(),
                 [f32_spec(&[3]), int8_constant(&[3], 0.1, 0), f32_spec(&[3])],
@@ -620,7 +652,7 @@ fn the_compiled_path_refuses_elementwise_operators_by_name() {
     let e = emit_rust(&model, &mut arena, &mut source).unwrap_err();
     let text = e.to_string();
     assert!(
-        text.starts_with("operator 1 (MUL): an element-wise ADD, SUB or MUL is not supported by the compiled firmware"),
+        text.starts_with("operator 1 (MUL): an element-wise ADD, SUB, MUL or DIV is not supported by the compiled firmware"),
         "{text}"
     );
 }

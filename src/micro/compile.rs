@@ -319,7 +319,9 @@ fn refusal(kernel: &Kernel) -> &'static str {
         #[cfg(feature = "elementwise")]
         Kernel::Requantize { .. } => "a QUANTIZE between int8 and uint8 (a requantization)",
         #[cfg(feature = "elementwise")]
-        Kernel::BinaryF32 { .. } | Kernel::BinaryI8 { .. } => "an element-wise ADD, SUB or MUL",
+        Kernel::BinaryF32 { .. } | Kernel::BinaryI8 { .. } => {
+            "an element-wise ADD, SUB, MUL or DIV"
+        }
         #[cfg(all(feature = "elementwise", feature = "int16"))]
         Kernel::BinaryI16 { .. } => "an element-wise ADD, SUB or MUL",
         #[cfg(feature = "int16")]

@@ -672,12 +672,15 @@ impl OperatorInfo {
                 BinaryOp::Add => "AddF32",
                 BinaryOp::Sub => "SubF32",
                 BinaryOp::Mul => "MulF32",
+                BinaryOp::Div => "DivF32",
             },
             #[cfg(feature = "elementwise")]
             Kernel::BinaryI8 { params, .. } => match params.op {
                 BinaryOp::Add => "AddI8",
                 BinaryOp::Sub => "SubI8",
                 BinaryOp::Mul => "MulI8",
+                // Never selected: quantized DIV is refused.
+                BinaryOp::Div => "DivI8",
             },
             #[cfg(all(feature = "elementwise", feature = "int16"))]
             Kernel::BinaryI16 { params, pot, .. } => match (params.op, pot) {
@@ -686,6 +689,7 @@ impl OperatorInfo {
                 (BinaryOp::Add, true) => "AddI16 (power of two)",
                 (BinaryOp::Sub, true) => "SubI16 (power of two)",
                 (BinaryOp::Mul, _) => "MulI16",
+                (BinaryOp::Div, _) => "DivI16",
             },
             #[cfg(feature = "int16")]
             Kernel::FcI16 {
@@ -1678,6 +1682,8 @@ fn select_kernel(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelE
         op::FULLY_CONNECTED => select_fc(p, i, op),
         op::ADD | op::SUB | op::MUL => select_binary(p, i, op),
         #[cfg(feature = "elementwise")]
+        op::DIV => select_binary(p, i, op),
+        #[cfg(feature = "elementwise")]
         op::CONCATENATION => select_concatenation(p, i, op),
         #[cfg(feature = "elementwise")]
         op::PRELU => select_prelu(p, i, op),
@@ -1703,8 +1709,8 @@ fn select_kernel(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelE
 /// SOFTMAX, EXP, PRELU, MAXIMUM, MINIMUM, NEG, LOG, SQRT, SQUARE, LEAKY_RELU, ABS, ELU,
 /// HARD_SWISH, GELU.
 #[cfg(not(feature = "elementwise"))]
-const ELEMENTWISE_OPERATORS: [i32; 15] = [
-    2, 25, 47, 54, 55, 57, 59, 73, 75, 92, 98, 101, 111, 117, 150,
+const ELEMENTWISE_OPERATORS: [i32; 16] = [
+    2, 25, 42, 47, 54, 55, 57, 59, 73, 75, 92, 98, 101, 111, 117, 150,
 ];
 
 /// A one-input operator's (input, output): exactly one input, not a constant, with the
@@ -2623,7 +2629,16 @@ fn select_binary(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelE
     #[cfg(not(feature = "int16"))]
     let _ = pot_scale_int16;
     let (a16, b16, out16) = (a as u16, b as u16, out as u16);
-    match (p.tensors[a].ty, p.tensors[b].ty, p.tensors[out].ty) {
+    let types = (p.tensors[a].ty, p.tensors[b].ty, p.tensors[out].ty);
+    if which == BinaryOp::Div && types != (ElementType::F32, ElementType::F32, ElementType::F32) {
+        return Err(ModelError::BadOperator {
+            op: i,
+            code,
+            reason: "a quantized DIV (TFLite's reciprocal fixed point) is not supported; \
+                     float32 DIV is",
+        });
+    }
+    match types {
         (ElementType::F32, ElementType::F32, ElementType::F32) => Ok(Kernel::BinaryF32 {
             a: a16,
             b: b16,
@@ -2681,6 +2696,7 @@ fn binary_options(
     const ADD_OPTIONS_TAG: u8 = 11;
     const MUL_OPTIONS_TAG: u8 = 21;
     const SUB_OPTIONS_TAG: u8 = 28;
+    const DIV_OPTIONS_TAG: u8 = 29;
     const BINARY_FUSED_ACTIVATION: usize = 0;
     const BINARY_POT_SCALE_INT16: usize = 1;
     let code = op.code;
@@ -2704,6 +2720,13 @@ fn binary_options(
             "SubOptions.fused_activation_function",
             "SubOptions.pot_scale_int16",
         ),
+        op::DIV => (
+            DIV_OPTIONS_TAG,
+            BinaryOp::Div,
+            "builtin_options is not DivOptions",
+            "DivOptions.fused_activation_function",
+            "",
+        ),
         _ => (
             MUL_OPTIONS_TAG,
             BinaryOp::Mul,
@@ -2724,7 +2747,7 @@ fn binary_options(
         (t, Some(o)) if t == tag => {
             let fused = o.i8(BINARY_FUSED_ACTIVATION, 0).map_err(fb(field))?;
             let pot = match which {
-                BinaryOp::Mul => true,
+                BinaryOp::Mul | BinaryOp::Div => true,
                 _ => o.u8(BINARY_POT_SCALE_INT16, 1).map_err(fb(pot_field))? != 0,
             };
             (fused, pot)
@@ -2895,6 +2918,7 @@ fn p_code(which: BinaryOp) -> i32 {
         BinaryOp::Add => op::ADD,
         BinaryOp::Sub => op::SUB,
         BinaryOp::Mul => op::MUL,
+        BinaryOp::Div => op::DIV,
     }
 }
 

@@ -168,6 +168,8 @@ pub fn builtin_name(code: i32) -> &'static str {
         #[cfg(feature = "elementwise")]
         111 => "ELU",
         #[cfg(feature = "elementwise")]
+        42 => "DIV",
+        #[cfg(feature = "elementwise")]
         55 => "MAXIMUM",
         #[cfg(feature = "elementwise")]
         57 => "MINIMUM",
@@ -204,6 +206,8 @@ pub(crate) mod op {
     pub const LOG: i32 = 73;
     #[cfg(feature = "elementwise")]
     pub const ELU: i32 = 111;
+    #[cfg(feature = "elementwise")]
+    pub const DIV: i32 = 42;
     #[cfg(feature = "elementwise")]
     pub const HARD_SWISH: i32 = 117;
     #[cfg(feature = "elementwise")]

@@ -16,6 +16,8 @@ pub enum BinaryOp {
     Sub,
     /// `a · b`.
     Mul,
+    /// `a / b` (float32 only).
+    Div,
 }
 
 /// The most dimensions a broadcast spans (the interpreter's rank limit).
@@ -117,6 +119,7 @@ pub fn binary_f32(
             BinaryOp::Add => x + y,
             BinaryOp::Sub => x - y,
             BinaryOp::Mul => x * y,
+            BinaryOp::Div => x / y,
         };
         if let Some(slot) = out.get_mut(o) {
             *slot = activation.apply_bounded(v);
