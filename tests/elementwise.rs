@@ -20,7 +20,7 @@ mod convert_support;
 use convert_support::{
     f32_spec, i8_spec, litert_batch, micro_outputs, op_model, write_owned, Rng, Spec,
 };
-use tflite_rs::micro::{Model, ModelError};
+use tflite_rs::micro::{Interpreter, Model, ModelError};
 use tflite_rs::schema::{self, ActivationFunctionType as Act, BuiltinOptions, TensorType};
 
 const ADD: i32 = 0;
@@ -108,6 +108,79 @@ fn int8_every_pair_matches_litert() {
     }
     // RELU_N1_TO_1 and RELU6 clamp to a few steps of a coarse output scale: > 2 values.
     same_integers_as_litert(&cases, &rows, Some("int8"), 2);
+}
+
+/// int8 DIV (Keras softsign's x / (1 + |x|) in the official converter's int8 files) at every
+/// pair of int8 values, zero divisors included, for random scales and zero points: TFLite's
+/// reciprocal fixed point, bit for bit with LiteRT; the output scales from a quotient's range
+/// to far coarser ones (quotients below one step, where TFLite's shifts pass 31 bits).
+#[test]
+fn int8_div_every_pair_matches_litert() {
+    let mut rng = Rng::new(0x0d1f_0042);
+    let acts = [Act::None, Act::Relu, Act::Relu6, Act::ReluN1To1];
+    // LiteRT fails the invoke on a divisor at its zero point (a real 0; checked below): the
+    // divisor's zero point stands in for every such value, which then meets every dividend.
+    let mut cases: Vec<(String, Vec<u8>, Vec<Vec<f64>>)> = Vec::new();
+    for k in 0..12 {
+        let s_a = rng.uniform(0.002, 0.08) as f32;
+        let s_b = 10f64.powf(rng.uniform(-2.5, -0.5)) as f32;
+        // |a / b| reaches (128 s_a) / s_b; an output range of a tenth to ten times that.
+        let s_out = (s_a / s_b) * 10f64.powf(rng.uniform(-1.0, 1.0)) as f32;
+        let zp = |rng: &mut Rng| (rng.next_u64() % 256) as i64 - 128;
+        let (za, zb, zo) = (zp(&mut rng), zp(&mut rng), zp(&mut rng));
+        let act = acts[k % 4];
+        // A clamp to [−1, 1] or [0, 6] keeps several output steps.
+        let s_out = if matches!(act, Act::ReluN1To1 | Act::Relu6) {
+            s_out.min(0.02)
+        } else {
+            s_out
+        };
+        // The divisor (the second operand) is a constant of every value but its zero point,
+        // the dividend the input; or (k % 3 == 0) the dividend a constant of every value and
+        // the divisor the input.
+        let off_zero = |v: i64| if v == zb { (v + 129) % 256 - 128 } else { v };
+        let divisor_is_input = k % 3 == 0;
+        let all = |f: &dyn Fn(i64) -> i64| -> Vec<u8> {
+            (0..256).map(|v| f(v - 128) as i8 as u8).collect()
+        };
+        let rows: Vec<Vec<f64>> = (0..256)
+            .map(|r| {
+                (0..256)
+                    .map(|k| {
+                        let v = ((k + r) % 256) as i64 - 128;
+                        (if divisor_is_input { off_zero(v) } else { v }) as f64
+                    })
+                    .collect()
+            })
+            .collect();
+        let out = i8_spec(&[1, 256], s_out, zo);
+        let t = if divisor_is_input {
+            let mut c = i8_spec(&[256], s_a, za);
+            c.data = Some(all(&|v| v));
+            [c, i8_spec(&[1, 256], s_b, zb), out]
+        } else {
+            let mut c = i8_spec(&[256], s_b, zb);
+            c.data = Some(all(&off_zero));
+            [i8_spec(&[1, 256], s_a, za), c, out]
+        };
+        let bytes = model(DIV, Some(options(DIV, act)), t);
+        cases.push((format!("DIV #{k} ({act:?})"), bytes, rows));
+    }
+    for (what, bytes, rows) in &cases {
+        same_integers_as_litert(&[(what.clone(), bytes.clone())], rows, Some("int8"), 2);
+    }
+    // A divisor at its zero point: LiteRT fails the invoke (`data[i] != zero_point`), and so
+    // do we, naming the operator.
+    let (_, bytes, _) = &cases[0];
+    let m = Model::from_bytes(bytes).unwrap();
+    let zb = m.input(0).unwrap().quantization().unwrap().zero_point();
+    let mut arena = vec![0u8; m.arena_size()];
+    let mut it = Interpreter::new(&m, &mut arena).unwrap();
+    it.input_i8_mut(0).unwrap()[7] = zb as i8;
+    assert_eq!(
+        it.invoke().unwrap_err().to_string(),
+        "op 0 (DIV): a divisor equals its zero point (a division by zero)"
+    );
 }
 
 /// Every case of `cases` (name, model) run on `rows` in LiteRT and in the micro-interpreter:
@@ -573,13 +646,13 @@ fn malformed_elementwise_operators_are_refused_with_the_reason() {
                 DIV,
                 Some(options(DIV, Act::None)),
                 [
-                    i8_spec(&[3], 0.5, 0),
-                    int8_constant(&[3], 0.25, 1),
-                    i8_spec(&[3], 0.1, -3),
+                    i16_spec(&[3], 0.5),
+                    i16_constant(&[3], 0.25),
+                    i16_spec(&[3], 0.1),
                 ],
             ),
-            "op 0 (DIV = 42): a quantized DIV (TFLite's reciprocal fixed point) is not \
-             supported; float32 DIV is",
+            "op 0 (DIV = 42): an int16 DIV is not supported (TFLite has none); float32 and \
+             int8 DIV are",
         ),
         (
             model(

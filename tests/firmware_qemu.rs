@@ -563,7 +563,7 @@ fn qemu_compiled_firmware_runs_tanh_and_logistic_networks_like_the_host() {
 /// mlp_d's full int8 file (a CONCATENATION of the input and two hidden layers, after a QUANTIZE
 /// int8 → int8 that gives them one scale), mlp_f's GELU (float32, and int8 through the table
 /// the board builds with the libm crate's `erfcf`), mlp_g's softplus (int8 EXP, ADD, LOG),
-/// mlp_h's int8 HARD_SWISH, mlp_i's ELU (float between DEQUANTIZE and QUANTIZE in TF's int8
+/// mlp_h's int8 HARD_SWISH, mlp_j's softsign (int8 ABS, ADD, DIV), mlp_i's ELU (float between DEQUANTIZE and QUANTIZE in TF's int8
 /// file: the libm crate's `expm1f` on the board) and the paper's network with uint8 I/O (the
 /// solver quantizes to and from uint8).
 /// Every
@@ -587,6 +587,7 @@ fn qemu_firmware_with_elementwise_serves_the_official_mlp_c_files_like_the_host(
         "mlp_g_int8",
         "mlp_h_int8",
         "mlp_i_int8",
+        "mlp_j_int8",
         "kinematics_uint8_io",
     ] {
         let model_path = root().join(format!("fixtures/models/official/{name}.tflite"));
@@ -600,6 +601,7 @@ fn qemu_firmware_with_elementwise_serves_the_official_mlp_c_files_like_the_host(
             "mlp_g" => &["LutI8", "Add"],
             "mlp_h" => &["HardSwishI8"],
             "mlp_i" => &["UnaryF32", "QuantizeF32ToI8"],
+            "mlp_j" => &["DivI8", "AbsI8", "AddI8"],
             "kinem" => &["RequantizeU8ToI8", "RequantizeI8ToU8"],
             _ => &["Add", "Sub", "Mul"],
         };

@@ -589,6 +589,9 @@ pub fn inspect(bytes: &[u8]) -> Result<Report, InspectError> {
                 Some(BuiltinOptionsRef::MulOptions(o)) => {
                     options.push(fused_activation(&p, o.fused_activation_function())?)
                 }
+                Some(BuiltinOptionsRef::DivOptions(o)) => {
+                    options.push(fused_activation(&p, o.fused_activation_function())?)
+                }
                 Some(BuiltinOptionsRef::ConcatenationOptions(o)) => {
                     let axis = Ctx::get(format!("{p}.builtin_options.axis"), o.axis())?;
                     options.push(("axis".into(), axis.to_string()));

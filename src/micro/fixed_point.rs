@@ -261,11 +261,25 @@ fn one_over_one_plus_x(a: i32) -> i32 {
 /// TFLite's `GetReciprocal(x, 12, …)` for a positive Q12.19 sum: `(1 / (x normalised to
 /// [1, 2)))` in Q0.31 and the number of bits `x`'s leading one lies above the unit.
 pub fn reciprocal_q12(x: i32) -> (i32, i32) {
+    reciprocal(x, 12)
+}
+
+/// TFLite's `GetReciprocal(x, integer_digits, …)` for a positive `x` with `integer_digits`
+/// integer bits: the reciprocal of `x` normalised to [1, 2) in Q0.31, and how many bits `x`'s
+/// leading one lies above the unit.
+pub fn reciprocal(x: i32, integer_digits: i32) -> (i32, i32) {
     let headroom_plus_one = (x as u32).leading_zeros();
-    let bits_over_unit = 12 - headroom_plus_one as i32;
+    let bits_over_unit = integer_digits - headroom_plus_one as i32;
     let shifted_minus_one =
         ((x as u32).wrapping_shl(headroom_plus_one)).wrapping_sub(1 << 31) as i32;
     (one_over_one_plus_x(shifted_minus_one), bits_over_unit)
+}
+
+/// The redundant sign bits of `x` (GCC's `__builtin_clrsb`, TFLite's `CountLeadingSignBits`):
+/// 31 for 0 and −1.
+pub fn count_leading_sign_bits(x: i32) -> i32 {
+    let v = if x < 0 { !x } else { x };
+    (v as u32).leading_zeros() as i32 - 1
 }
 
 #[cfg(test)]

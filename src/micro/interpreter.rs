@@ -1171,13 +1171,22 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
                 params,
                 &broadcast,
             ),
-            Kernel::BinaryI8 { ref params, .. } => kernels::binary_i8(
-                bytemuck::cast_slice(x),
-                bytemuck::cast_slice(y),
-                bytemuck::cast_slice_mut(z),
-                params,
-                &broadcast,
-            ),
+            Kernel::BinaryI8 { ref params, .. } => {
+                // TFLite refuses a quantized divisor at its zero point before dividing.
+                let zero = -i32::from(params.b_offset);
+                if params.op == kernels::BinaryOp::Div
+                    && y.iter().any(|&v| i32::from(v as i8) == zero)
+                {
+                    return Err(InterpreterError::DivisionByZero { op: i });
+                }
+                kernels::binary_i8(
+                    bytemuck::cast_slice(x),
+                    bytemuck::cast_slice(y),
+                    bytemuck::cast_slice_mut(z),
+                    params,
+                    &broadcast,
+                )
+            }
             // The inputs as bytes (a constant in place in the model need not be aligned).
             #[cfg(feature = "int16")]
             Kernel::BinaryI16 {

@@ -679,7 +679,6 @@ impl OperatorInfo {
                 BinaryOp::Add => "AddI8",
                 BinaryOp::Sub => "SubI8",
                 BinaryOp::Mul => "MulI8",
-                // Never selected: quantized DIV is refused.
                 BinaryOp::Div => "DivI8",
             },
             #[cfg(all(feature = "elementwise", feature = "int16"))]
@@ -2630,12 +2629,11 @@ fn select_binary(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelE
     let _ = pot_scale_int16;
     let (a16, b16, out16) = (a as u16, b as u16, out as u16);
     let types = (p.tensors[a].ty, p.tensors[b].ty, p.tensors[out].ty);
-    if which == BinaryOp::Div && types != (ElementType::F32, ElementType::F32, ElementType::F32) {
+    if which == BinaryOp::Div && matches!(types.2, ElementType::I16) {
         return Err(ModelError::BadOperator {
             op: i,
             code,
-            reason: "a quantized DIV (TFLite's reciprocal fixed point) is not supported; \
-                     float32 DIV is",
+            reason: "an int16 DIV is not supported (TFLite has none); float32 and int8 DIV are",
         });
     }
     match types {
@@ -2842,6 +2840,19 @@ fn binary_multipliers(
         // `input1->params.scale * input2->params.scale / output->params.scale`: float
         // arithmetic, widened to double only for QuantizeMultiplier.
         (params.output_multiplier, params.output_shift) = q(widen_f32(s_a * s_b / s_out));
+        return Ok(());
+    }
+    if params.op == BinaryOp::Div {
+        // `input1->params.scale / (input2->params.scale * output->params.scale)`, in float.
+        let real = s_a / (s_b * s_out);
+        if !(real.is_finite() && real > 0.0) {
+            return Err(ModelError::BadOperator {
+                op: i,
+                code,
+                reason: "the DIV multiplier s_a / (s_b · s_out) is not a positive finite float",
+            });
+        }
+        (params.output_multiplier, params.output_shift) = q(widen_f32(real));
         return Ok(());
     }
     // `2 * max(s_a, s_b)` and `(1 << left_shift) * s_out` are float products in TFLite.

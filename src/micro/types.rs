@@ -599,6 +599,12 @@ pub enum InterpreterError {
         /// Type of the tensor.
         found: ElementType,
     },
+    /// A quantized DIV met a divisor equal to its zero point (a real 0), which TFLite's
+    /// kernel refuses at invoke too; nothing of the operator's output is written.
+    DivisionByZero {
+        /// Operator index.
+        op: usize,
+    },
     /// The arena plan is inconsistent (a bug: a validated model never gives it).
     Internal {
         /// Operator index.
@@ -624,6 +630,10 @@ impl fmt::Display for InterpreterError {
                 expected,
                 found,
             } => write!(f, "tensor {tensor} is {found}, not {expected}"),
+            InterpreterError::DivisionByZero { op } => write!(
+                f,
+                "op {op} (DIV): a divisor equals its zero point (a division by zero)"
+            ),
             InterpreterError::Internal { op } => {
                 write!(f, "op {op}: arena plan inconsistent (interpreter bug)")
             }

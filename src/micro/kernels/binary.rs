@@ -413,6 +413,13 @@ fn binary_quantized<T: Lane>(
         let y = T::at(b, ib).map_or(0, |v| v + zb);
         let raw = match p.op {
             BinaryOp::Mul => x * y,
+            BinaryOp::Div => {
+                let v = i32::from(p.output_offset).saturating_add(quotient(x, y, oo, p));
+                if let Some(slot) = out.get_mut(o) {
+                    *slot = T::from_clamped(v.clamp(i32::from(p.min), i32::from(p.max)));
+                }
+                return;
+            }
             op => {
                 let x = mbqm(x << left_shift, p.a_multiplier, oa);
                 let y = mbqm(y << left_shift, p.b_multiplier, ob);
@@ -428,6 +435,38 @@ fn binary_quantized<T: Lane>(
             *slot = T::from_clamped(v.clamp(i32::from(p.min), i32::from(p.max)));
         }
     });
+}
+
+/// TFLite's quantized DIV of two offset inputs (`DivElementwise`): the divisor's sign moved to
+/// the dividend, the reciprocal of the divisor in Q0.31 (`GetReciprocal(y, 31, …)`), the
+/// dividend scaled up by its headroom and multiplied by it, then the output multiplier and
+/// the total shift (`output_shift − reciprocal shift − headroom`), as gemmlowp's double
+/// rounding computes them. A shift past 31 bits (a quotient far below one output step) is
+/// undefined in C; it is computed as x86 does it (shift counts masked), which is what LiteRT
+/// runs. A zero divisor gives the output offset's side: TFLite only debug-asserts it.
+fn quotient(x: i32, y: i32, output_shift: i32, p: &QuantBinaryParams) -> i32 {
+    use crate::micro::fixed_point::{
+        count_leading_sign_bits, reciprocal, saturating_rounding_doubling_high_mul as srdhm,
+    };
+    if y == 0 {
+        return 0;
+    }
+    let (x, y) = if y < 0 {
+        (x.wrapping_neg(), y.wrapping_neg())
+    } else {
+        (x, y)
+    };
+    let (inverse, recip_shift) = reciprocal(y, 31);
+    let headroom = count_leading_sign_bits(x);
+    let unscaled = srdhm(x.wrapping_shl(headroom as u32), inverse);
+    // MultiplyByQuantizedMultiplierSmallerThanOneExp: RoundingDivideByPOT(SRDHM(·), −shift),
+    // with x86's masked shift counts (64-bit for the mask, 32-bit for the shift).
+    let exponent = (recip_shift + headroom - output_shift) as u32;
+    let v = srdhm(unscaled, p.output_multiplier);
+    let mask = (1i64.wrapping_shl(exponent) - 1) as i32;
+    let remainder = v & mask;
+    let threshold = (mask >> 1) + i32::from(v < 0);
+    v.wrapping_shr(exponent) + i32::from(remainder > threshold)
 }
 
 #[cfg(test)]
