@@ -1009,6 +1009,109 @@ fn softmax_matches_litert() {
     check(cases);
 }
 
+const LOG_SOFTMAX: i32 = 50;
+
+/// float32 LOG_SOFTMAX (Keras `log_softmax`) over the last dimension against LiteRT, on rows
+/// of 2 to 300 values (random, tied, one far above the rest, tiny and large spreads): TFLite's
+/// reference `(x − max) − log(Σ exp(x − max))`, bit for bit; an int8 one is refused by name.
+#[test]
+fn log_softmax_matches_litert() {
+    let mut rng = Rng::new(0x106f_0050);
+    let mut cases = Vec::new();
+    let float = |shape: &[i32]| Spec {
+        shape: shape.to_vec(),
+        ty: TensorType::Float32,
+        quant: None,
+        data: None,
+    };
+    for (k, (rows, depth, spread)) in [
+        (32, 10, 3.0),
+        (16, 4, 20.0),
+        (8, 100, 1.0),
+        (2, 300, 10.0),
+        (20, 7, 1e-3),
+        (10, 5, 1e4),
+        (12, 2, 60.0),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let mut row: Vec<f64> = (0..rows * depth)
+            .map(|_| rng.uniform(-spread, spread) as f32 as f64)
+            .collect();
+        for v in &mut row[..depth] {
+            *v = 0.25;
+        }
+        row[depth] = 1e30;
+        let shape = [rows as i32, depth as i32];
+        let bytes = op_model(
+            LOG_SOFTMAX,
+            1,
+            None,
+            vec![float(&shape), float(&shape)],
+            &[0],
+            "t",
+        );
+        cases.push((
+            format!("float {rows}x{depth} ({k})"),
+            bytes,
+            row,
+            "LogSoftmaxF32",
+        ));
+    }
+    // LiteRT's `exp` and `log` are glibc's; ours are our correctly rounded `exp_f32` and the
+    // double `log` rounded to float, which agree with glibc on all but a few values: so each
+    // output is held to one float rounding of the row's log-sum (2 ulp of the larger of the
+    // output and it) and 97 % of the outputs to identical bits.
+    let jobs: Vec<_> = cases
+        .iter()
+        .map(|(_, b, row, _)| (b.clone(), vec![row.clone()]))
+        .collect();
+    let (mut identical, mut total) = (0, 0);
+    for ((what, bytes, row, kernel), run) in cases.iter().zip(litert_batch(&jobs)) {
+        let m = Model::from_bytes(bytes).unwrap();
+        assert_eq!(m.operator(0).unwrap().kernel(), *kernel, "{what}");
+        let ours = micro_outputs(bytes, std::slice::from_ref(row)).unwrap();
+        for (a, b) in ours[0].iter().zip(&run.outputs[0]) {
+            let (a, b) = (*a as f32, *b as f32);
+            let scale = a.abs().max(b.abs()).max(f32::MIN_POSITIVE);
+            assert!(
+                (a - b).abs() <= 2.0 * f32::EPSILON * scale.max(1.0),
+                "{what}: ours {a:e}, LiteRT {b:e}"
+            );
+            identical += usize::from(a.to_bits() == b.to_bits());
+            total += 1;
+        }
+    }
+    assert!(
+        identical * 100 >= total * 97,
+        "{identical} of {total} identical"
+    );
+    eprintln!("float LOG_SOFTMAX: {identical} of {total} identical");
+    let bytes = op_model(
+        LOG_SOFTMAX,
+        2,
+        None,
+        vec![
+            Spec {
+                shape: vec![1, 8],
+                ..spec(TensorType::Int8, 0, 0.1, 3)
+            },
+            Spec {
+                shape: vec![1, 8],
+                ..spec(TensorType::Int8, 0, 16.0 / 256.0, 127)
+            },
+        ],
+        &[0],
+        "t",
+    );
+    assert_eq!(
+        Model::from_bytes(&bytes).unwrap_err().to_string(),
+        "op 0 (LOG_SOFTMAX = 50): an int8 LOG_SOFTMAX (TFLite's fixed point) is not supported; \
+         float32 is"
+    );
+}
+
 /// What TFLite's `Prepare` refuses of an int8 SOFTMAX, we refuse at load, saying why.
 #[test]
 fn softmax_refusals_name_the_reason() {

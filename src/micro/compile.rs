@@ -307,7 +307,7 @@ fn refusal(kernel: &Kernel) -> &'static str {
         #[cfg(feature = "elementwise")]
         Kernel::PreluF32 { .. } | Kernel::PreluI8 { .. } => "a PRELU",
         #[cfg(feature = "elementwise")]
-        Kernel::SoftmaxF32 { .. } | Kernel::SoftmaxI8 { .. } => "a SOFTMAX",
+        Kernel::SoftmaxF32 { .. } | Kernel::SoftmaxI8 { .. } => "a SOFTMAX or LOG_SOFTMAX",
         #[cfg(feature = "elementwise")]
         Kernel::HardSwishI8 { .. } => "a quantized HARD_SWISH",
         #[cfg(feature = "elementwise")]

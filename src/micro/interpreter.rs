@@ -457,16 +457,21 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
                 output,
                 depth,
                 beta,
+                log,
             } => {
                 let [x, y] = self
                     .pair(input, output)
                     .ok_or(InterpreterError::Internal { op: i })?;
-                kernels::softmax_f32(
-                    f32s(i, x)?,
-                    f32s_mut(i, y)?,
-                    depth as usize,
-                    f32::from_bits(beta),
-                );
+                if log {
+                    kernels::log_softmax_f32(f32s(i, x)?, f32s_mut(i, y)?, depth as usize);
+                } else {
+                    kernels::softmax_f32(
+                        f32s(i, x)?,
+                        f32s_mut(i, y)?,
+                        depth as usize,
+                        f32::from_bits(beta),
+                    );
+                }
                 Ok(())
             }
             #[cfg(feature = "elementwise")]

@@ -48,7 +48,7 @@ pub use hard_swish::{hard_swish_f32, hard_swish_i8, HardSwishParams};
 #[cfg(feature = "elementwise")]
 mod softmax;
 #[cfg(feature = "elementwise")]
-pub use softmax::{softmax_f32, softmax_i8, SoftmaxParams, SOFTMAX_I8_MAX_DEPTH};
+pub use softmax::{log_softmax_f32, softmax_f32, softmax_i8, SoftmaxParams, SOFTMAX_I8_MAX_DEPTH};
 
 /// Output rows computed per pass of the dot-product cores: each input value is loaded once
 /// and used for this many rows.

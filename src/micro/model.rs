@@ -230,13 +230,14 @@ pub(crate) enum Kernel {
         output: u16,
         params: PreluParams,
     },
-    /// float32 SOFTMAX over rows of `depth` values (`beta` as bits).
+    /// float32 SOFTMAX over rows of `depth` values (`beta` as bits); LOG_SOFTMAX when `log`.
     #[cfg(feature = "elementwise")]
     SoftmaxF32 {
         input: u16,
         output: u16,
         depth: u32,
         beta: u32,
+        log: bool,
     },
     /// int8 SOFTMAX over rows of `depth` values, TFLite's fixed point.
     #[cfg(feature = "elementwise")]
@@ -638,7 +639,9 @@ impl OperatorInfo {
             #[cfg(feature = "elementwise")]
             Kernel::PreluI8 { .. } => "PreluI8",
             #[cfg(feature = "elementwise")]
-            Kernel::SoftmaxF32 { .. } => "SoftmaxF32",
+            Kernel::SoftmaxF32 { log: false, .. } => "SoftmaxF32",
+            #[cfg(feature = "elementwise")]
+            Kernel::SoftmaxF32 { log: true, .. } => "LogSoftmaxF32",
             #[cfg(feature = "elementwise")]
             Kernel::SoftmaxI8 { .. } => "SoftmaxI8 (fixed point)",
             #[cfg(feature = "elementwise")]
@@ -1687,7 +1690,7 @@ fn select_kernel(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelE
         #[cfg(feature = "elementwise")]
         op::PRELU => select_prelu(p, i, op),
         #[cfg(feature = "elementwise")]
-        op::SOFTMAX => select_softmax(p, i, op),
+        op::SOFTMAX | op::LOG_SOFTMAX => select_softmax(p, i, op),
         #[cfg(feature = "elementwise")]
         op::MAXIMUM | op::MINIMUM => select_min_max(p, i, op),
         #[cfg(feature = "elementwise")]
@@ -1705,11 +1708,11 @@ fn select_kernel(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelE
 }
 
 /// The operators the `elementwise` feature adds besides ADD, SUB and MUL: CONCATENATION,
-/// SOFTMAX, EXP, PRELU, MAXIMUM, MINIMUM, NEG, LOG, SQRT, SQUARE, LEAKY_RELU, ABS, ELU,
-/// HARD_SWISH, GELU.
+/// SOFTMAX, LOG_SOFTMAX, DIV, EXP, PRELU, MAXIMUM, MINIMUM, NEG, LOG, SQRT, SQUARE, LEAKY_RELU,
+/// ABS, ELU, HARD_SWISH, GELU.
 #[cfg(not(feature = "elementwise"))]
-const ELEMENTWISE_OPERATORS: [i32; 16] = [
-    2, 25, 42, 47, 54, 55, 57, 59, 73, 75, 92, 98, 101, 111, 117, 150,
+const ELEMENTWISE_OPERATORS: [i32; 17] = [
+    2, 25, 42, 47, 50, 54, 55, 57, 59, 73, 75, 92, 98, 101, 111, 117, 150,
 ];
 
 /// A one-input operator's (input, output): exactly one input, not a constant, with the
@@ -2454,6 +2457,27 @@ fn select_softmax(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, Model
         Some(&d) => d,
         None => return Err(bad("the input is a scalar; SOFTMAX needs rank 1 or more")),
     };
+    if code == op::LOG_SOFTMAX {
+        // Its options table has no fields; TFLite reads none.
+        return match (p.tensors[x].ty, p.tensors[out].ty) {
+            (ElementType::F32, ElementType::F32) => Ok(Kernel::SoftmaxF32 {
+                input: x as u16,
+                output: out as u16,
+                depth,
+                beta: 1.0f32.to_bits(),
+                log: true,
+            }),
+            (ElementType::I8, ElementType::I8) => Err(bad(
+                "an int8 LOG_SOFTMAX (TFLite's fixed point) is not supported; float32 is",
+            )),
+            (ti, to) => Err(ModelError::UnsupportedTypes {
+                op: i,
+                code,
+                inputs: [Some(ti), None, None],
+                output: Some(to),
+            }),
+        };
+    }
     let beta = match (op.options_type, op.options_at) {
         (0, _) | (SOFTMAX_OPTIONS_TAG, 0) => 0.0,
         (SOFTMAX_OPTIONS_TAG, at) => f32::from_bits(
@@ -2471,6 +2495,7 @@ fn select_softmax(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, Model
             output,
             depth,
             beta: beta.to_bits(),
+            log: false,
         }),
         (ElementType::I8, ElementType::I8) => {
             let (s_in, _) = per_tensor_int8(p, i, code, x)?;

@@ -170,6 +170,8 @@ pub fn builtin_name(code: i32) -> &'static str {
         #[cfg(feature = "elementwise")]
         42 => "DIV",
         #[cfg(feature = "elementwise")]
+        50 => "LOG_SOFTMAX",
+        #[cfg(feature = "elementwise")]
         55 => "MAXIMUM",
         #[cfg(feature = "elementwise")]
         57 => "MINIMUM",
@@ -208,6 +210,8 @@ pub(crate) mod op {
     pub const ELU: i32 = 111;
     #[cfg(feature = "elementwise")]
     pub const DIV: i32 = 42;
+    #[cfg(feature = "elementwise")]
+    pub const LOG_SOFTMAX: i32 = 50;
     #[cfg(feature = "elementwise")]
     pub const HARD_SWISH: i32 = 117;
     #[cfg(feature = "elementwise")]

@@ -48,6 +48,25 @@ pub fn softmax_f32(x: &[f32], y: &mut [f32], depth: usize, beta: f32) {
     }
 }
 
+/// float32 LOG_SOFTMAX of each row of `depth` values, as TFLite's reference kernel: the row's
+/// maximum, the float sum of `exp(x − max)` in order, its logarithm in `double` (C's `log`;
+/// measured: a float `logf` differs from LiteRT on 11 of 320 values) rounded to float, and each
+/// output `(x − max) − log_sum`.
+#[inline(never)]
+pub fn log_softmax_f32(x: &[f32], y: &mut [f32], depth: usize) {
+    if depth == 0 {
+        return;
+    }
+    for (xs, ys) in x.chunks_exact(depth).zip(y.chunks_exact_mut(depth)) {
+        let max = xs.iter().fold(f32::MIN, |m, &v| if v > m { v } else { m });
+        let sum = xs.iter().fold(0.0f32, |s, &v| s + exp_f32(v - max));
+        let log_sum = libm::log(f64::from(sum)) as f32;
+        for (&v, o) in xs.iter().zip(ys.iter_mut()) {
+            *o = (v - max) - log_sum;
+        }
+    }
+}
+
 /// int8 SOFTMAX of each row of `depth` values (at most [`SOFTMAX_I8_MAX_DEPTH`]), the output
 /// quantized with scale 1/256 and zero point −128, as TFLite's reference kernel: each
 /// difference from the row's maximum rescaled to Q5.26, its exponential in Q0.31, the sum in
