@@ -747,7 +747,64 @@ fn fuzz_seeds_are_current() {
     let mut alpha = spec(TensorType::Int8, 8, 0.01, 5);
     alpha.shape = vec![8];
     alpha.data = Some((0..8u8).map(|v| v.wrapping_mul(37)).collect());
+    // int8 DIV of the input by a constant with no value at its zero point.
+    let mut divisor = spec(TensorType::Int8, 8, 0.02, -7);
+    divisor.shape = vec![8];
+    divisor.data = Some((0..8u8).map(|v| v.wrapping_mul(29).wrapping_add(3)).collect());
     let seeds: Vec<(&str, Vec<u8>)> = vec![
+        (
+            "op_div_int8",
+            op_model(
+                42,
+                1,
+                None,
+                vec![
+                    spec(TensorType::Int8, 8, 0.05, 3),
+                    divisor,
+                    spec(TensorType::Int8, 8, 0.3, -10),
+                ],
+                &[0, 1],
+                "fuzz seed",
+            ),
+        ),
+        (
+            "op_elu_int8",
+            op_model(
+                ELU,
+                1,
+                None,
+                vec![
+                    spec(TensorType::Int8, 8, 0.05, 3),
+                    spec(TensorType::Int8, 8, 0.03, -60),
+                ],
+                &[0],
+                "fuzz seed",
+            ),
+        ),
+        (
+            "op_log_softmax_f32",
+            op_model(
+                LOG_SOFTMAX,
+                1,
+                None,
+                vec![
+                    Spec {
+                        shape: vec![2, 4],
+                        ty: TensorType::Float32,
+                        quant: None,
+                        data: None,
+                    },
+                    Spec {
+                        shape: vec![2, 4],
+                        ty: TensorType::Float32,
+                        quant: None,
+                        data: None,
+                    },
+                ],
+                &[0],
+                "fuzz seed",
+            ),
+        ),
         (
             "op_abs_int8",
             op_model(
