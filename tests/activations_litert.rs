@@ -750,7 +750,11 @@ fn fuzz_seeds_are_current() {
     // int8 DIV of the input by a constant with no value at its zero point.
     let mut divisor = spec(TensorType::Int8, 8, 0.02, -7);
     divisor.shape = vec![8];
-    divisor.data = Some((0..8u8).map(|v| v.wrapping_mul(29).wrapping_add(3)).collect());
+    divisor.data = Some(
+        (0..8u8)
+            .map(|v| v.wrapping_mul(29).wrapping_add(3))
+            .collect(),
+    );
     let seeds: Vec<(&str, Vec<u8>)> = vec![
         (
             "op_div_int8",

@@ -652,7 +652,8 @@ pub(crate) fn lower(net: &FoldedNet, opts: &LowerOptions<'_>) -> Result<Graph, C
                 x_q = Some(out_q);
             }
         }
-        let out_name = |tag: &str| {
+        // The activation operator's output: the graph output for a float graph's last layer.
+        let act_name = |tag: &str| {
             if k == last && !integer {
                 "output".to_string()
             } else {
@@ -706,7 +707,7 @@ pub(crate) fn lower(net: &FoldedNet, opts: &LowerOptions<'_>) -> Result<Graph, C
                     x_q = Some(q);
                 } else {
                     let y = g.tensor(
-                        out_name(tag),
+                        act_name(tag),
                         vec![1, units],
                         TensorType::Float32,
                         None,
@@ -745,7 +746,7 @@ pub(crate) fn lower(net: &FoldedNet, opts: &LowerOptions<'_>) -> Result<Graph, C
                     OpOptions::None,
                 );
                 let y = g.tensor(
-                    out_name("silu"),
+                    act_name("silu"),
                     vec![1, units],
                     ty,
                     None,

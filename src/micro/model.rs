@@ -1834,45 +1834,28 @@ fn select_activation_extra(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kern
                 _ => Err(types_err()),
             }
         }
-        // EXP and LOG (softplus is EXP, ADD 1, LOG); their options tables have no fields.
-        op::EXP | op::LOG => {
-            let exp = code == op::EXP;
-            let (input, output) = (x as u16, out as u16);
-            match (p.tensors[x].ty, p.tensors[out].ty) {
-                (ElementType::F32, ElementType::F32) => Ok(Kernel::UnaryF32 {
-                    input,
-                    output,
-                    func: if exp {
-                        FloatUnary::Exp
-                    } else {
-                        FloatUnary::Log
-                    },
-                }),
-                (ElementType::I8, ElementType::I8) => {
-                    per_tensor_int8(p, i, code, x)?;
-                    per_tensor_int8(p, i, code, out)?;
-                    Ok(Kernel::LutI8 {
-                        input,
-                        output,
-                        func: if exp {
-                            LutFunction::Exp
-                        } else {
-                            LutFunction::Log
-                        },
-                        table_at: 0,
-                    })
+        // EXP and LOG (softplus is EXP, ADD 1, LOG), ELU (Keras' elu; TFLite's has no alpha)
+        // and GELU: float32, and int8 through TFLite's 256-entry table of the float function.
+        // Only GELU's options table has a field.
+        op::EXP | op::LOG | op::ELU | op::GELU => {
+            let (float, table) = match code {
+                op::EXP => (FloatUnary::Exp, LutFunction::Exp),
+                op::LOG => (FloatUnary::Log, LutFunction::Log),
+                op::ELU => (FloatUnary::Elu, LutFunction::Elu),
+                _ => {
+                    let approximate = gelu_approximate(p, i, op)?;
+                    (
+                        FloatUnary::Gelu(approximate),
+                        LutFunction::Gelu(approximate),
+                    )
                 }
-                _ => Err(types_err()),
-            }
-        }
-        // ELU (Keras' elu; TFLite's has no alpha): float32, and int8 through TFLite's table.
-        op::ELU => {
+            };
             let (input, output) = (x as u16, out as u16);
             match (p.tensors[x].ty, p.tensors[out].ty) {
                 (ElementType::F32, ElementType::F32) => Ok(Kernel::UnaryF32 {
                     input,
                     output,
-                    func: FloatUnary::Elu,
+                    func: float,
                 }),
                 (ElementType::I8, ElementType::I8) => {
                     per_tensor_int8(p, i, code, x)?;
@@ -1880,29 +1863,7 @@ fn select_activation_extra(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kern
                     Ok(Kernel::LutI8 {
                         input,
                         output,
-                        func: LutFunction::Elu,
-                        table_at: 0,
-                    })
-                }
-                _ => Err(types_err()),
-            }
-        }
-        op::GELU => {
-            let approximate = gelu_approximate(p, i, op)?;
-            let (input, output) = (x as u16, out as u16);
-            match (p.tensors[x].ty, p.tensors[out].ty) {
-                (ElementType::F32, ElementType::F32) => Ok(Kernel::UnaryF32 {
-                    input,
-                    output,
-                    func: FloatUnary::Gelu(approximate),
-                }),
-                (ElementType::I8, ElementType::I8) => {
-                    per_tensor_int8(p, i, code, x)?;
-                    per_tensor_int8(p, i, code, out)?;
-                    Ok(Kernel::LutI8 {
-                        input,
-                        output,
-                        func: LutFunction::Gelu(approximate),
+                        func: table,
                         table_at: 0,
                     })
                 }
