@@ -10,7 +10,7 @@
 
 mod convert_support;
 
-use convert_support::{litert, litert_batch, micro_outputs, op_model, Rng, Spec};
+use convert_support::{f32_spec, litert, litert_batch, micro_outputs, op_model, Rng, Spec};
 use tflite_rs::micro::Model;
 use tflite_rs::schema::{ActivationFunctionType, BuiltinOptions, TensorType};
 
@@ -983,12 +983,6 @@ fn softmax_options(beta: f32) -> Option<BuiltinOptions> {
 fn softmax_matches_litert() {
     let mut rng = Rng::new(0x50f7_0025);
     let mut cases = Vec::new();
-    let float = |shape: &[i32]| Spec {
-        shape: shape.to_vec(),
-        ty: TensorType::Float32,
-        quant: None,
-        data: None,
-    };
     for (k, (rows, depth, beta, spread)) in [
         (32, 10, 1.0f32, 3.0),
         (16, 4, 0.5, 20.0),
@@ -1016,7 +1010,7 @@ fn softmax_matches_litert() {
             SOFTMAX,
             1,
             softmax_options(beta),
-            vec![float(&shape), float(&shape)],
+            vec![f32_spec(&shape), f32_spec(&shape)],
             &[0],
             "t",
         );
@@ -1079,12 +1073,6 @@ const LOG_SOFTMAX: i32 = 50;
 fn log_softmax_matches_litert() {
     let mut rng = Rng::new(0x106f_0050);
     let mut cases = Vec::new();
-    let float = |shape: &[i32]| Spec {
-        shape: shape.to_vec(),
-        ty: TensorType::Float32,
-        quant: None,
-        data: None,
-    };
     for (k, (rows, depth, spread)) in [
         (32, 10, 3.0),
         (16, 4, 20.0),
@@ -1109,7 +1097,7 @@ fn log_softmax_matches_litert() {
             LOG_SOFTMAX,
             1,
             None,
-            vec![float(&shape), float(&shape)],
+            vec![f32_spec(&shape), f32_spec(&shape)],
             &[0],
             "t",
         );
@@ -1284,12 +1272,7 @@ fn float_gelu_is_close_to_litert() {
         row.push(rng.uniform(-8.0, 8.0) as f32 as f64);
     }
     let n = row.len() as i32;
-    let f = || Spec {
-        shape: vec![1, n],
-        ty: TensorType::Float32,
-        quant: None,
-        data: None,
-    };
+    let f = || f32_spec(&[1, n]);
     let forms = [false, true];
     let jobs: Vec<(Vec<u8>, Vec<Vec<f64>>)> = forms
         .iter()
@@ -1383,6 +1366,24 @@ fn int8_exp_and_log_match_litert_at_every_input() {
     check(cases);
 }
 
+/// Float outputs of `name` on `row`: ours within one unit in the last place of LiteRT's and at
+/// least 99 % of them identical (float functions whose LiteRT versions are the C library's or
+/// vectorised loops, not correctly rounded).
+fn within_one_ulp(name: &str, row: &[f64], ours: &[f64], litert: &[f64]) {
+    let mut identical = 0;
+    for ((x, a), b) in row.iter().zip(ours).zip(litert) {
+        let (a, b) = (*a as f32, *b as f32);
+        let ulps = (i64::from(a.to_bits()) - i64::from(b.to_bits())).abs();
+        identical += usize::from(ulps == 0);
+        assert!(ulps <= 1, "{name}({x}): ours {a:e}, LiteRT {b:e}");
+    }
+    assert!(
+        identical * 100 >= row.len() * 99,
+        "{name}: {identical} identical"
+    );
+    eprintln!("float {name}: {identical} of {} identical", row.len());
+}
+
 /// float32 EXP and LOG against LiteRT on a sweep (EXP from −103 to 88.7 with ±0 and
 /// subnormals, into its subnormal results; LOG from the smallest subnormal to the largest
 /// float): our correctly rounded `exp_f32` and the libm crate's `logf`. LiteRT's float loops
@@ -1409,12 +1410,7 @@ fn float_exp_and_log_match_litert() {
             row.push(v as f32 as f64);
         }
         let n = row.len() as i32;
-        let f = || Spec {
-            shape: vec![1, n],
-            ty: TensorType::Float32,
-            quant: None,
-            data: None,
-        };
+        let f = || f32_spec(&[1, n]);
         let bytes = op_model(code, 1, None, vec![f(), f()], &[0], "t");
         jobs.push((code, bytes, row));
     }
@@ -1433,18 +1429,7 @@ fn float_exp_and_log_match_litert() {
             "UnaryF32"
         );
         let ours = micro_outputs(bytes, std::slice::from_ref(row)).unwrap();
-        let mut identical = 0;
-        for ((x, a), b) in row.iter().zip(&ours[0]).zip(&run.outputs[0]) {
-            let (a, b) = (*a as f32, *b as f32);
-            let ulps = (i64::from(a.to_bits()) - i64::from(b.to_bits())).abs();
-            identical += usize::from(ulps == 0);
-            assert!(ulps <= 1, "{name}({x}): ours {a:e}, LiteRT {b:e}");
-        }
-        assert!(
-            identical * 100 >= row.len() * 99,
-            "{name}: {identical} identical"
-        );
-        eprintln!("float {name}: {identical} of {} identical", row.len());
+        within_one_ulp(name, row, &ours[0], &run.outputs[0]);
     }
 }
 
@@ -1492,29 +1477,13 @@ fn elu_matches_litert() {
         row.push(rng.uniform(-20.0, 20.0) as f32 as f64);
     }
     let n = row.len() as i32;
-    let f = || Spec {
-        shape: vec![1, n],
-        ty: TensorType::Float32,
-        quant: None,
-        data: None,
-    };
+    let f = || f32_spec(&[1, n]);
     let bytes = op_model(ELU, 1, None, vec![f(), f()], &[0], "t");
     let run = litert(&bytes, std::slice::from_ref(&row));
     // LiteRT's reference op set has no ELU; its builtin kernel is a scalar loop of `expm1f`.
     assert_eq!(run.resolver, "BUILTIN_WITHOUT_DEFAULT_DELEGATES");
     let ours = micro_outputs(&bytes, std::slice::from_ref(&row)).unwrap();
-    let mut identical = 0;
-    for ((x, a), b) in row.iter().zip(&ours[0]).zip(&run.outputs[0]) {
-        let (a, b) = (*a as f32, *b as f32);
-        let ulps = (i64::from(a.to_bits()) - i64::from(b.to_bits())).abs();
-        identical += usize::from(ulps == 0);
-        assert!(ulps <= 1, "ELU({x}): ours {a:e}, LiteRT {b:e}");
-    }
-    assert!(
-        identical * 100 >= row.len() * 99,
-        "ELU: {identical} identical"
-    );
-    eprintln!("float ELU: {identical} of {} identical", row.len());
+    within_one_ulp("ELU", &row, &ours[0], &run.outputs[0]);
 }
 
 const HARD_SWISH: i32 = 117;
@@ -1552,12 +1521,7 @@ fn hard_swish_matches_litert() {
         float_row.push(rng.uniform(-6.0, 6.0) as f32 as f64);
     }
     let n = float_row.len() as i32;
-    let f = || Spec {
-        shape: vec![1, n],
-        ty: TensorType::Float32,
-        quant: None,
-        data: None,
-    };
+    let f = || f32_spec(&[1, n]);
     let bytes = op_model(HARD_SWISH, 1, None, vec![f(), f()], &[0], "t");
     cases.push(("float hard_swish".into(), bytes, float_row, "UnaryF32"));
     check(cases);

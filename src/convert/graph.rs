@@ -298,23 +298,26 @@ fn calibrate(net: &FoldedNet, rows: &[Vec<f64>]) -> Ranges {
             r.1 = r.1.max(x);
         }
     };
+    // The FC's own output: ReLU/ReLU6 are fused into it, the others follow it.
+    let fused: Vec<bool> = net
+        .layers
+        .iter()
+        .map(|l| matches!(lower_activation(l.activation), Lowered::Fused(_)))
+        .collect();
     for row in rows {
         widen(&mut input, row);
         let mut x = row.clone();
         for (k, l) in net.layers.iter().enumerate() {
-            // The FC's own output: ReLU/ReLU6 are fused into it, the others follow it.
-            let mut pre = l.affine(&x);
-            if let Lowered::Fused(_) = lower_activation(l.activation) {
-                l.activation.apply_row(&mut pre);
-                widen(&mut fc_out[k], &pre);
-                widen(&mut out[k], &pre);
-                x = pre;
-            } else {
-                widen(&mut fc_out[k], &pre);
-                l.activation.apply_row(&mut pre);
-                widen(&mut out[k], &pre);
-                x = pre;
+            let mut y = l.affine(&x);
+            if fused[k] {
+                l.activation.apply_row(&mut y);
             }
+            widen(&mut fc_out[k], &y);
+            if !fused[k] {
+                l.activation.apply_row(&mut y);
+            }
+            widen(&mut out[k], &y);
+            x = y;
         }
     }
     Ranges { input, fc_out, out }
@@ -760,9 +763,8 @@ pub(crate) fn lower(net: &FoldedNet, opts: &LowerOptions<'_>) -> Result<Graph, C
                     OpOptions::Mul,
                 );
                 x = y;
-                if yq.is_some() {
-                    x_q = yq;
-                }
+                // None in the float modes, where no layer has a quantization.
+                x_q = yq;
             }
         }
     }

@@ -258,12 +258,6 @@ fn one_over_one_plus_x(a: i32) -> i32 {
     saturating_shift_left(x, 1)
 }
 
-/// TFLite's `GetReciprocal(x, 12, …)` for a positive Q12.19 sum: `(1 / (x normalised to
-/// [1, 2)))` in Q0.31 and the number of bits `x`'s leading one lies above the unit.
-pub fn reciprocal_q12(x: i32) -> (i32, i32) {
-    reciprocal(x, 12)
-}
-
 /// TFLite's `GetReciprocal(x, integer_digits, …)` for a positive `x` with `integer_digits`
 /// integer bits: the reciprocal of `x` normalised to [1, 2) in Q0.31, and how many bits `x`'s
 /// leading one lies above the unit.
@@ -320,7 +314,7 @@ mod tests {
             999 << 19,
             i32::MAX >> 1,
         ] {
-            let (r, bits) = reciprocal_q12(x);
+            let (r, bits) = reciprocal(x, 12);
             let got = f64::from(r) / 2f64.powi(31) / 2f64.powi(bits);
             let want = f64::from(1 << 19) / f64::from(x);
             assert!(
@@ -329,7 +323,7 @@ mod tests {
             );
         }
         // Exactly one: no bits over the unit, a reciprocal of one (saturated).
-        assert_eq!(reciprocal_q12(1 << 19), (i32::MAX, 0));
+        assert_eq!(reciprocal(1 << 19, 12), (i32::MAX, 0));
     }
 
     #[test]

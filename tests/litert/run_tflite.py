@@ -32,27 +32,25 @@ def json_value(v):
     return v
 
 
-def interpreter(model_path):
-    """The interpreter with the reference kernels, or, where the reference set lacks an
-    operator of the model, the builtin ones without delegates; and the resolver's name."""
+def interpreter(**model):
+    """The interpreter for `model_path=` or `model_content=` with the reference kernels, or,
+    where the reference set lacks an operator of the model, the builtin ones without
+    delegates; and the resolver's name. fixtures/make_official.py uses it too."""
     try:
-        interp = Interpreter(
-            model_path=model_path,
-            experimental_op_resolver_type=OpResolverType.BUILTIN_REF,
-        )
+        interp = Interpreter(**model, experimental_op_resolver_type=OpResolverType.BUILTIN_REF)
         return interp, "BUILTIN_REF"
     except ValueError as e:
         if "Didn't find op for builtin opcode" not in str(e):
             raise
     interp = Interpreter(
-        model_path=model_path,
+        **model,
         experimental_op_resolver_type=OpResolverType.BUILTIN_WITHOUT_DEFAULT_DELEGATES,
     )
     return interp, "BUILTIN_WITHOUT_DEFAULT_DELEGATES"
 
 
 def run(model_path, rows):
-    interp, resolver = interpreter(model_path)
+    interp, resolver = interpreter(model_path=model_path)
     interp.allocate_tensors()
     (inp,) = interp.get_input_details()
     (out,) = interp.get_output_details()

@@ -411,26 +411,21 @@ fn binary_quantized<T: Lane>(
     broadcast.for_each(n, |o, ia, ib| {
         let x = T::at(a, ia).map_or(0, |v| v + za);
         let y = T::at(b, ib).map_or(0, |v| v + zb);
-        let raw = match p.op {
-            BinaryOp::Mul => x * y,
-            BinaryOp::Div => {
-                let v = i32::from(p.output_offset).saturating_add(quotient(x, y, oo, p));
-                if let Some(slot) = out.get_mut(o) {
-                    *slot = T::from_clamped(v.clamp(i32::from(p.min), i32::from(p.max)));
-                }
-                return;
-            }
+        let scaled = match p.op {
+            BinaryOp::Mul => mbqm(x * y, p.output_multiplier, oo),
+            BinaryOp::Div => quotient(x, y, p.output_multiplier, oo),
             op => {
                 let x = mbqm(x << left_shift, p.a_multiplier, oa);
                 let y = mbqm(y << left_shift, p.b_multiplier, ob);
-                if op == BinaryOp::Add {
+                let raw = if op == BinaryOp::Add {
                     x.wrapping_add(y)
                 } else {
                     x.wrapping_sub(y)
-                }
+                };
+                mbqm(raw, p.output_multiplier, oo)
             }
         };
-        let v = i32::from(p.output_offset).saturating_add(mbqm(raw, p.output_multiplier, oo));
+        let v = i32::from(p.output_offset).saturating_add(scaled);
         if let Some(slot) = out.get_mut(o) {
             *slot = T::from_clamped(v.clamp(i32::from(p.min), i32::from(p.max)));
         }
@@ -443,8 +438,9 @@ fn binary_quantized<T: Lane>(
 /// the total shift (`output_shift − reciprocal shift − headroom`), as gemmlowp's double
 /// rounding computes them. A shift past 31 bits (a quotient far below one output step) is
 /// undefined in C; it is computed as x86 does it (shift counts masked), which is what LiteRT
-/// runs. A zero divisor gives the output offset's side: TFLite only debug-asserts it.
-fn quotient(x: i32, y: i32, output_shift: i32, p: &QuantBinaryParams) -> i32 {
+/// runs. A zero divisor gives 0 (the interpreter refuses one before the kernel runs, as
+/// TFLite's `Eval` does).
+fn quotient(x: i32, y: i32, output_multiplier: i32, output_shift: i32) -> i32 {
     use crate::micro::fixed_point::{
         count_leading_sign_bits, reciprocal, saturating_rounding_doubling_high_mul as srdhm,
     };
@@ -462,7 +458,7 @@ fn quotient(x: i32, y: i32, output_shift: i32, p: &QuantBinaryParams) -> i32 {
     // MultiplyByQuantizedMultiplierSmallerThanOneExp: RoundingDivideByPOT(SRDHM(·), −shift),
     // with x86's masked shift counts (64-bit for the mask, 32-bit for the shift).
     let exponent = (recip_shift + headroom - output_shift) as u32;
-    let v = srdhm(unscaled, p.output_multiplier);
+    let v = srdhm(unscaled, output_multiplier);
     let mask = (1i64.wrapping_shl(exponent) - 1) as i32;
     let remainder = v & mask;
     let threshold = (mask >> 1) + i32::from(v < 0);

@@ -3,7 +3,7 @@
 //! Newton–Raphson reciprocal, [`fixed_point`](crate::micro::fixed_point)), bit for bit.
 
 use crate::micro::fixed_point::{
-    exp_on_negative_values_q5_26, reciprocal_q12, rounding_divide_by_pot,
+    exp_on_negative_values_q5_26, reciprocal, rounding_divide_by_pot,
     saturating_rounding_doubling_high_mul,
 };
 use crate::micro::math::exp_f32;
@@ -92,7 +92,8 @@ pub fn softmax_i8(x: &[i8], y: &mut [i8], depth: usize, p: &SoftmaxParams) {
             }
         }
         // The maximum's own term is 2^19, so the sum is positive.
-        let (scale, bits_over_unit) = reciprocal_q12(sum);
+        // The Q12.19 sum's reciprocal (`GetReciprocal(sum, 12, …)`).
+        let (scale, bits_over_unit) = reciprocal(sum, 12);
         for (&v, o) in xs.iter().zip(ys.iter_mut()) {
             let diff = i32::from(v) - max;
             *o = if diff >= p.diff_min {
