@@ -7,7 +7,8 @@ use std::path::Path;
 use std::process::Command;
 
 use firmware_support::{
-    build_firmware, build_firmware_with, default_model, flash_and_ram, require_tool, section_sizes,
+    build_firmware, build_firmware_with, build_refused, default_model, flash_and_ram, require_tool,
+    section_sizes,
 };
 
 /// Apollo3 flash after the 48 KB Ambiq secure bootloader, and its SRAM (memory/apollo3.x).
@@ -97,22 +98,7 @@ fn check(elf: &Path) {
 fn a_file_the_interpreter_refuses_fails_the_build() {
     // build.rs validates the model with tflite_rs::micro, as the firmware would at start-up.
     let model = firmware_support::root().join("fixtures/models/kinematics_authors.json");
-    let firmware = firmware_support::root().join("firmware");
-    let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-    let out = Command::new(cargo)
-        .current_dir(&firmware)
-        .args(["build", "--release", "--locked", "--features", "apollo3"])
-        .env("CARGO_TARGET_DIR", firmware.join("target/test-refused"))
-        .env("FIRMWARE_MODEL", &model)
-        .env_remove("RUSTFLAGS")
-        .output()
-        .expect("cargo");
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        !out.status.success(),
-        "the build accepted {}",
-        model.display()
-    );
+    let stderr = build_refused("apollo3", &model);
     assert!(
         stderr.contains("not a model this firmware can run"),
         "the build failed for another reason:\n{stderr}"

@@ -42,7 +42,7 @@ const TIMEOUT: Duration = Duration::from_secs(180);
 fn kernels_match_the_reference_loops_on_the_cortex_m4f() {
     require_tool("qemu-system-arm");
     let elf = build_bin(
-        "test-qemu-kernel-check",
+        "kernel-check",
         "qemu,kernel-check,int16",
         "kernel-check",
         None,

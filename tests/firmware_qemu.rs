@@ -13,7 +13,9 @@ mod firmware_support;
 use std::fmt::Write as _;
 use std::path::Path;
 
-use firmware_support::{build_firmware, build_firmware_with, default_model, field, root, Qemu};
+use firmware_support::{
+    build_firmware, build_firmware_with, build_refused, default_model, field, root, Qemu,
+};
 use tflite_rs::convert::MlpModel;
 use tflite_rs::kinematics::{Frame, Position, Robot, PAPER_DRUM_RADIUS};
 use tflite_rs::micro::{Interpreter, Model};
@@ -621,7 +623,6 @@ fn qemu_firmware_with_elementwise_serves_the_official_mlp_c_files_like_the_host(
     }
     // Without the feature the build refuses the model and says which feature runs it.
     refused_without_feature(
-        "test-qemu-no-elementwise",
         "mlp_c_int8.tflite",
         "op 1 (MUL = 18): element-wise ADD, SUB and MUL are not built in (tflite-rs feature \
          `elementwise`)",
@@ -630,23 +631,19 @@ fn qemu_firmware_with_elementwise_serves_the_official_mlp_c_files_like_the_host(
     // refuses it before the firmware's shape check).
     let leaky = root().join("fuzz/seeds/model/op_leaky_relu_int8.tflite");
     refused_without_feature(
-        "test-qemu-no-elementwise",
         leaky.to_str().unwrap(),
         "op 0 (LEAKY_RELU = 98): not built in (tflite-rs feature `elementwise`)",
     );
     // And so do GELU and SOFTMAX (mlp_e's classifier head), named by the build script.
     refused_without_feature(
-        "test-qemu-no-elementwise",
         "mlp_f_int8.tflite",
         "op 2 (GELU = 150): not built in (tflite-rs feature `elementwise`)",
     );
     refused_without_feature(
-        "test-qemu-no-elementwise",
         "mlp_e_int8.tflite",
         "op 4 (SOFTMAX = 25): not built in (tflite-rs feature `elementwise`)",
     );
     refused_without_feature(
-        "test-qemu-no-elementwise",
         "mlp_i_float32.tflite",
         "op 1 (ELU = 111): not built in (tflite-rs feature `elementwise`)",
     );
@@ -715,34 +712,15 @@ fn qemu_firmware_with_int16_serves_the_official_int16x8_files_like_the_host() {
     let peak: u64 = field(&info, "stack_peak").unwrap().parse().unwrap();
     assert!(peak <= 704, "{name}: {info}");
     refused_without_feature(
-        "test-qemu-no-int16",
         "kinematics_int16x8.tflite",
         "int16 activations (16x8 quantization) are not built in (tflite-rs feature `int16`)",
     );
 }
 
-/// Builds the plain `qemu` firmware (in `firmware/target/<target_dir>`) for the official
-/// `model` (or a model at an absolute path), which needs a feature it lacks: the build must
-/// fail, saying `message`.
-fn refused_without_feature(target_dir: &str, model: &str, message: &str) {
-    let output = std::process::Command::new(std::env::var("CARGO").unwrap_or("cargo".into()))
-        .current_dir(root().join("firmware"))
-        .args(["build", "--release", "--locked", "--features", "qemu"])
-        .env(
-            "CARGO_TARGET_DIR",
-            root().join("firmware/target").join(target_dir),
-        )
-        .env(
-            "FIRMWARE_MODEL",
-            root().join("fixtures/models/official").join(model),
-        )
-        .env_remove("RUSTFLAGS")
-        .env_remove("CARGO_ENCODED_RUSTFLAGS")
-        .env_remove("CARGO_BUILD_TARGET")
-        .output()
-        .expect("cargo");
-    let stderr = String::from_utf8_lossy(&output.stderr);
-    assert!(!output.status.success());
+/// Builds the plain `qemu` firmware for the official `model` (or a model at an absolute path),
+/// which needs a feature it lacks: the build must fail, saying `message`.
+fn refused_without_feature(model: &str, message: &str) {
+    let stderr = build_refused("qemu", &root().join("fixtures/models/official").join(model));
     assert!(stderr.contains(message), "{stderr}");
 }
 

@@ -2,10 +2,12 @@
 //! build with its UART on pipes, and the section sizes of an ELF.
 #![allow(dead_code)] // each test binary uses a different part
 
+use std::fs::File;
 use std::io::{BufRead, BufReader, Write};
 use std::path::{Path, PathBuf};
-use std::process::{Child, ChildStdin, Command, Stdio};
+use std::process::{Child, ChildStdin, Command, Output, Stdio};
 use std::sync::mpsc::{self, Receiver, RecvTimeoutError};
+use std::sync::Mutex;
 use std::time::Duration;
 
 /// The repository root.
@@ -39,43 +41,99 @@ pub fn require_tool(tool: &str) {
 }
 
 /// Builds the firmware for `board` with `model` embedded; returns the ELF's path.
-///
-/// Each board gets its own target directory under firmware/target so that two tests (or a
-/// test and a developer) never overwrite each other's ELF between build and use.
 pub fn build_firmware(board: &str, model: &Path) -> PathBuf {
     build_firmware_with(board, &[], model)
 }
 
-/// [`build_firmware`] with extra firmware features (e.g. `compiled`), in a target dir of its
-/// own for these features and this model.
+/// [`build_firmware`] with extra firmware features (e.g. `compiled`). The ELF is kept under a
+/// name of its own for this board, these features and this model (see [`build_bin`]).
 pub fn build_firmware_with(board: &str, extra: &[&str], model: &Path) -> PathBuf {
-    let mut name = format!("test-{board}");
     let mut features = board.to_string();
     for f in extra {
-        name.push('-');
-        name.push_str(f);
         features.push(',');
         features.push_str(f);
     }
-    // Tests building these variants for different models may run at once: one dir each.
-    if !extra.is_empty() {
-        name.push('-');
-        name.push_str(&model.file_stem().unwrap_or_default().to_string_lossy());
-    }
+    // The model's folder and stem: fixtures/models/ours/x and fixtures/models/official/x differ.
+    let folder = model.parent().and_then(Path::file_name).unwrap_or_default();
+    let name = format!(
+        "{}-{}-{}",
+        features.replace(',', "-"),
+        folder.to_string_lossy(),
+        model.file_stem().unwrap_or_default().to_string_lossy()
+    );
     build_bin(&name, &features, "firmware", Some(model))
 }
 
 /// Builds binary `bin` of the firmware crate with `features` (and `model` as FIRMWARE_MODEL,
-/// or build.rs's default) in firmware/target/`dir`; returns the ELF's path.
-pub fn build_bin(dir: &str, features: &str, bin: &str, model: Option<&Path>) -> PathBuf {
+/// or build.rs's default); returns the path of a copy of the ELF kept as `name`
+/// (firmware/target/test-elves/`name`/`bin`), which no later build overwrites.
+pub fn build_bin(name: &str, features: &str, bin: &str, model: Option<&Path>) -> PathBuf {
+    let kept = root()
+        .join("firmware/target/test-elves")
+        .join(name)
+        .join(bin);
+    let output = firmware_cargo(features, &["--bin", bin], model, |built| {
+        std::fs::create_dir_all(kept.parent().unwrap()).expect("create the ELF's folder");
+        // Replaced, not rewritten in place: a QEMU still running an earlier copy keeps it.
+        let temp = kept.with_extension("part");
+        std::fs::copy(built.join(bin), &temp).expect("copy the firmware ELF");
+        std::fs::rename(&temp, &kept).expect("keep the firmware ELF");
+    });
+    assert!(
+        output.status.success(),
+        "firmware build of `{bin}` with features {features} (model {}) failed:\n{}",
+        model.map_or("build.rs's default".into(), |m| m.display().to_string()),
+        String::from_utf8_lossy(&output.stderr)
+    );
+    kept
+}
+
+/// Builds the firmware with `features` for `model`, which it must refuse: returns cargo's
+/// standard error (the build script's message), failing if the build succeeded.
+pub fn build_refused(features: &str, model: &Path) -> String {
+    let output = firmware_cargo(features, &[], Some(model), |_| {});
+    let stderr = String::from_utf8_lossy(&output.stderr).into_owned();
+    assert!(
+        !output.status.success(),
+        "the firmware build with features {features} accepted {}",
+        model.display()
+    );
+    stderr
+}
+
+/// Serialises the firmware builds of this test binary (see [`firmware_cargo`]).
+static BUILD_LOCK: Mutex<()> = Mutex::new(());
+
+/// Runs `cargo build --release --locked --features <features> <args>` in the firmware crate
+/// with `model` as FIRMWARE_MODEL; on success calls `keep` with the release folder before any
+/// other build may start.
+///
+/// Every test build shares one target directory (firmware/target/test), so the dependencies
+/// compile once per feature set and another model only reruns build.rs and relinks (a fresh
+/// target directory per build cost about 25 s each, most of the firmware tests' time). Builds
+/// are serialised, within this process by a mutex and across processes by a lock on a file in
+/// that directory, because they all write the same ELF path.
+fn firmware_cargo(
+    features: &str,
+    args: &[&str],
+    model: Option<&Path>,
+    keep: impl FnOnce(&Path),
+) -> Output {
     let firmware = root().join("firmware");
-    let target_dir = firmware.join("target").join(dir);
+    let target_dir = firmware.join("target/test");
+    std::fs::create_dir_all(&target_dir).expect("create firmware/target/test");
+    // A test that failed while holding the mutex does not make the next build unsafe.
+    let _guard = BUILD_LOCK
+        .lock()
+        .unwrap_or_else(|poisoned| poisoned.into_inner());
+    let lock = File::create(target_dir.join(".test-build.lock")).expect("create the build lock");
+    lock.lock().expect("lock firmware/target/test");
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
     let mut command = Command::new(cargo);
     command
         .current_dir(&firmware)
         .args(["build", "--release", "--locked", "--features", features])
-        .args(["--bin", bin])
+        .args(args)
         .env("CARGO_TARGET_DIR", &target_dir)
         // The outer `cargo test` may carry flags for the host; the firmware has its own.
         .env_remove("RUSTFLAGS")
@@ -86,15 +144,10 @@ pub fn build_bin(dir: &str, features: &str, bin: &str, model: Option<&Path>) -> 
         command.env("FIRMWARE_MODEL", model);
     }
     let output = command.output().expect("run cargo for the firmware");
-    assert!(
-        output.status.success(),
-        "firmware build of `{bin}` with features {features} (model {}) failed:\n{}",
-        model.map_or("build.rs's default".into(), |m| m.display().to_string()),
-        String::from_utf8_lossy(&output.stderr)
-    );
-    let elf = target_dir.join("thumbv7em-none-eabihf/release").join(bin);
-    assert!(elf.is_file(), "no ELF at {}", elf.display());
-    elf
+    if output.status.success() {
+        keep(&target_dir.join("thumbv7em-none-eabihf/release"));
+    }
+    output
 }
 
 /// Section sizes from `arm-none-eabi-size -A`.
