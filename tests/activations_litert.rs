@@ -880,6 +880,20 @@ fn fuzz_seeds_are_current() {
             ),
         ),
         (
+            "op_softmax_int16",
+            op_model(
+                SOFTMAX,
+                3,
+                softmax_options(1.0),
+                vec![
+                    spec(TensorType::Int16, 8, 1e-3, 0),
+                    spec(TensorType::Int16, 8, 1.0 / 32768.0, 0),
+                ],
+                &[0],
+                "fuzz seed",
+            ),
+        ),
+        (
             "op_prelu_int8",
             op_model(
                 PRELU,
@@ -1062,6 +1076,92 @@ fn softmax_matches_litert() {
         cases.push((what, bytes, row, "SoftmaxI8 (fixed point)"));
     }
     check(cases);
+}
+
+/// int16 SOFTMAX (16x8 files) against LiteRT: TFLite's `SoftmaxInt16` with its two 513-entry
+/// tables, for input scales from 10^-4.5 to 10^-0.5, betas 0.3 to 2.7, rows of 2 to 1,000
+/// values (random over the whole int16 range, or within a few units of each other, tied, and
+/// with one far above the rest), and rows (x, 0) for every even x. Bit for bit. What `Prepare` needs of the output (1/32768, 0)
+/// is refused otherwise, by name.
+#[test]
+fn int16_softmax_matches_litert() {
+    let mut rng = Rng::new(0x50f7_1616);
+    let int16 = |shape: &[i32], scale: f32| Spec {
+        shape: shape.to_vec(),
+        ..spec(TensorType::Int16, 0, scale, 0)
+    };
+    let mut cases = Vec::new();
+    for (k, (rows, depth, beta, spread)) in [
+        (32, 10, 1.0f32, 32767.0),
+        (16, 4, 0.5, 300.0),
+        (8, 100, 1.0, 5000.0),
+        (2, 1000, 1.0, 32767.0),
+        (24, 5, 2.7, 20.0),
+        (12, 3, 0.3, 32767.0),
+        (20, 2, 1.0, 32767.0),
+        (16, 10, 1.0, 2000.0),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let s_in = 10f64.powf(rng.uniform(-4.5, -0.5)) as f32;
+        let mut row: Vec<f64> = (0..rows * depth)
+            .map(|_| {
+                rng.uniform(-spread, spread)
+                    .round()
+                    .clamp(-32768.0, 32767.0)
+            })
+            .collect();
+        if depth > 1 {
+            for v in &mut row[..depth] {
+                *v = 123.0;
+            }
+            row[depth] = 32767.0;
+            row[depth + 1] = -32768.0;
+        }
+        let shape = [rows as i32, depth as i32];
+        let tensors = vec![int16(&shape, s_in), int16(&shape, 1.0 / 32768.0)];
+        let bytes = op_model(SOFTMAX, 3, softmax_options(beta), tensors, &[0], "t");
+        let what = format!("int16 {rows}x{depth} s_in {s_in:e} beta {beta} ({k})");
+        cases.push((what, bytes, row, "SoftmaxI16 (tables)"));
+    }
+    // Every difference from the maximum the tables see: rows (x, 0) for every even x, at a
+    // scale where −32768..0 spans the exp table's −10..0, one where it passes it, and two
+    // whose multiplier shifts right (where the double rounding of LiteRT's rescaling shows:
+    // the first is the official mlp_e_int16x8 file's, which a single rounding got wrong).
+    for s_in in [10.0f32 / 32768.0, 1.3e-3, f32::from_bits(0x380e_61b4), 1e-4] {
+        let row: Vec<f64> = (-16384..16384)
+            .flat_map(|k| [f64::from(2 * k), 0.0])
+            .collect();
+        let shape = [32768, 2];
+        let tensors = vec![int16(&shape, s_in), int16(&shape, 1.0 / 32768.0)];
+        let bytes = op_model(SOFTMAX, 3, softmax_options(1.0), tensors, &[0], "t");
+        let what = format!("int16 sweep of (x, 0), s_in {s_in:e}");
+        cases.push((what, bytes, row, "SoftmaxI16 (tables)"));
+    }
+    check(cases);
+    for (what, tensors, beta, reason) in [
+        (
+            "output scale",
+            vec![int16(&[1, 10], 1e-3), int16(&[1, 10], 1.0 / 16384.0)],
+            1.0,
+            "scale 1/32768 and zero point 0",
+        ),
+        (
+            "beta 0",
+            vec![int16(&[1, 10], 1e-3), int16(&[1, 10], 1.0 / 32768.0)],
+            0.0,
+            "positive, finite beta",
+        ),
+    ] {
+        let bytes = op_model(SOFTMAX, 3, softmax_options(beta), tensors, &[0], "t");
+        let err = Model::from_bytes(&bytes).err().map(|e| e.to_string());
+        assert!(
+            err.as_deref()
+                .is_some_and(|e| e.contains(reason) && e.contains("SOFTMAX")),
+            "{what}: {err:?}"
+        );
+    }
 }
 
 const LOG_SOFTMAX: i32 = 50;

@@ -412,7 +412,7 @@ fn cases() -> Vec<Case> {
 
         // 16x8 (int16 activations, int8 weights, int64 biases), per channel and per tensor,
         // float and int16 I/O.
-        // Softmax, GELU, HARD_SWISH and the exponential have no 16x8 form: refused by name.
+        // GELU, HARD_SWISH, the exponential and ELU have no 16x8 form: refused by name.
         if !convert_support::has_int16x8(&model) {
             let mut o = ConvertOptions::new(Quantize::Int16x8);
             o.calibration = Some(calibration.clone());

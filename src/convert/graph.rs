@@ -170,8 +170,8 @@ fn act_quant(q: &ActivationQuant) -> TensorQuant {
     }
 }
 
-/// TFLite's fixed output quantization of int16 TANH and LOGISTIC: 2^-15, zero point 0 (the
-/// runtimes refuse any other).
+/// TFLite's fixed output quantization of int16 TANH, LOGISTIC and SOFTMAX: 2^-15, zero point
+/// 0 (the runtimes refuse any other).
 fn fixed_output_quant_i16(code: BuiltinOperator) -> ActivationQuant {
     ActivationQuant {
         scale: 1.0 / 32768.0,
@@ -267,10 +267,9 @@ fn lower_activation(act: Activation) -> Lowered {
 }
 
 /// Why an activation cannot be lowered to int16 activations (16x8): TFLite has no int16
-/// kernel for it (GELU, HARD_SWISH, EXP, ELU), or ours has none (SOFTMAX).
+/// kernel for it (GELU, HARD_SWISH, EXP, ELU).
 fn int16_refusal(act: Activation) -> Option<&'static str> {
     match act {
-        Activation::Softmax => Some("tflite-rs's interpreter has no int16 SOFTMAX"),
         Activation::Gelu | Activation::GeluTanh => Some("TFLite's GELU has no int16 kernel"),
         Activation::HardSwish => Some("TFLite's HARD_SWISH has no int16 kernel"),
         Activation::Exponential => Some("TFLite's EXP has no int16 kernel"),
@@ -592,10 +591,12 @@ pub(crate) fn lower(net: &FoldedNet, opts: &LowerOptions<'_>) -> Result<Graph, C
                     (TensorType::Int32, i32_bytes(&bq), bscales)
                 };
                 let (mut lo, mut hi) = ranges.fc_out[k];
-                if int16 && matches!(lowered, Lowered::Op { fixed: true, .. }) {
+                let saturating = matches!(l.activation, Activation::Tanh | Activation::Sigmoid);
+                if int16 && saturating {
                     // int16 TANH and LOGISTIC saturate past |x| = 10.7 (their table's end),
                     // and TFLite's kernels cannot rescale an input step over about 1.7·10⁵:
                     // the FC feeding one keeps ±16 at most, losing nothing of the output.
+                    // (SOFTMAX depends on the differences of its inputs: its range is kept.)
                     (lo, hi) = (
                         lo.max(-INT16_SIGMOID_INPUT_BOUND),
                         hi.min(INT16_SIGMOID_INPUT_BOUND),

@@ -77,16 +77,35 @@ pub fn product_ratio(a: f32, b: f32, c: f32) -> f64 {
         _ => {}
     }
     let ((_, ma, ea), (_, mb, eb), (_, mc, ec)) = (unpack_f32(a), unpack_f32(b), unpack_f32(c));
-    // value = p / d · 2^e with p in [2^47, 2^48) and d in [2^23, 2^24).
-    let p = ma * mb;
-    let lp = p.leading_zeros() - 16;
-    let ld = mc.leading_zeros() - 40;
-    let (p, d) = (p << lp, mc << ld);
-    let mut e = ea + eb - lp as i32 - (ec - ld as i32);
-    // Long division of p · 2^32 by d: q in [2^55, 2^57), the remainder for the sticky bit.
+    // Finite nonzero f32 operands keep the quotient within [2^-426, 2^405]: normal in f64.
+    product_quotient(negative, ma * mb, ea + eb, mc, ec)
+}
+
+/// `f64::from(a) * f64::from(b) / c` as IEEE `double` computes it (the product exact, the
+/// quotient rounded once to nearest even), for finite, nonzero `a` and `b` and a positive
+/// normal `c` that keep the result normal: TFLite's int16 SOFTMAX multiplier
+/// `s_in · β / (10 / 65535)`.
+#[cfg(all(feature = "elementwise", feature = "int16"))]
+pub fn product_over_f64(a: f32, b: f32, c: f64) -> f64 {
+    let ((na, ma, ea), (nb, mb, eb)) = (unpack_f32(a), unpack_f32(b));
+    let bits = c.to_bits();
+    let mc = bits & ((1 << 52) - 1) | 1 << 52;
+    let ec = ((bits >> 52) & 0x7ff) as i32 - 1075;
+    product_quotient(na ^ nb, ma * mb, ea + eb, mc, ec)
+}
+
+/// `±(p · 2^ep) / (d · 2^ed)` rounded once to the nearest `double`, ties to even, for nonzero
+/// `p < 2^48` and `d < 2^53` whose quotient is a normal `double`: the long division both
+/// ratios above share.
+fn product_quotient(negative: bool, p: u64, ep: i32, d: u64, ed: i32) -> f64 {
+    // p to [2^47, 2^48), d to [2^52, 2^53): p · 2^61 / d then lies in (2^55, 2^57).
+    let (lp, ld) = (p.leading_zeros() - 16, d.leading_zeros() - 11);
+    let (p, d) = (p << lp, d << ld);
+    let mut e = ep - lp as i32 - (ed - ld as i32) - 61;
+    // Long division of p · 2^61 by d, the remainder for the sticky bit (r < d < 2^53).
     let (mut q, mut r) = (0u64, 0u64);
-    for i in (0..80).rev() {
-        let bit = if i >= 32 { (p >> (i - 32)) & 1 } else { 0 };
+    for i in (0..109).rev() {
+        let bit = if i >= 61 { (p >> (i - 61)) & 1 } else { 0 };
         r = (r << 1) | bit;
         q <<= 1;
         if r >= d {
@@ -94,7 +113,6 @@ pub fn product_ratio(a: f32, b: f32, c: f32) -> f64 {
             q |= 1;
         }
     }
-    e -= 32;
     let drop = (64 - q.leading_zeros()) - 53;
     let mut m = round_shift(q, drop, r != 0);
     e += drop as i32;
@@ -102,7 +120,6 @@ pub fn product_ratio(a: f32, b: f32, c: f32) -> f64 {
         m >>= 1;
         e += 1;
     }
-    // Finite nonzero f32 operands keep the quotient within [2^-426, 2^405]: normal in f64.
     pack_f64(negative, m, e)
 }
 
@@ -516,6 +533,35 @@ mod tests {
         ] {
             let want = f64::from(a) * f64::from(b) / f64::from(c);
             assert_eq!(product_ratio(a, b, c).to_bits(), want.to_bits());
+        }
+    }
+
+    #[cfg(all(feature = "elementwise", feature = "int16"))]
+    #[test]
+    fn product_over_f64_is_the_f64_expression() {
+        let mut rng = 0x2545_f491_4f6c_dd1du64;
+        let c = 10.0 / 65535.0;
+        for _ in 0..1_000_000 {
+            let (a, b) = (spread_f32(&mut rng), spread_f32(&mut rng));
+            let (a, b) = (a.clamp(-1e30, 1e30), b.clamp(-1e30, 1e30));
+            if a == 0.0 || b == 0.0 || !a.is_finite() || !b.is_finite() {
+                continue;
+            }
+            let want = f64::from(a) * f64::from(b) / c;
+            let got = product_over_f64(a, b, c);
+            assert!(same_f64(got, want), "{a:e} {b:e}: {got:e} vs {want:e}");
+            let d = f64::from_bits(0x3ff0_0000_0000_0000 | (rng >> 12));
+            let want = f64::from(a) * f64::from(b) / d;
+            assert!(
+                same_f64(product_over_f64(a, b, d), want),
+                "{a:e} {b:e} / {d:e}"
+            );
+        }
+        for s in [1.0f32 / 32768.0, 1e-3, 0.0123, 3.0, 1e-6] {
+            for beta in [1.0f32, 0.5, 2.7] {
+                let want = f64::from(s) * f64::from(beta) / c;
+                assert_eq!(product_over_f64(s, beta, c).to_bits(), want.to_bits());
+            }
         }
     }
 

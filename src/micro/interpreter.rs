@@ -501,6 +501,16 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
             } => self.map_i8(i, input, output, |x, y| {
                 kernels::softmax_i8(x, y, depth as usize, params)
             }),
+            #[cfg(all(feature = "elementwise", feature = "int16"))]
+            Kernel::SoftmaxI16 {
+                input,
+                output,
+                depth,
+                multiplier,
+                shift,
+            } => self.map_i16(i, input, output, |x, y| {
+                kernels::softmax_i16(x, y, depth as usize, multiplier, shift)
+            }),
             #[cfg(feature = "elementwise")]
             Kernel::Requantize {
                 input,

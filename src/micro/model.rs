@@ -3,6 +3,8 @@
 
 use heapless::Vec;
 
+#[cfg(all(feature = "elementwise", feature = "int16"))]
+use super::double::product_over_f64;
 #[cfg(feature = "elementwise")]
 use super::double::scaled_product;
 use super::double::{bias_scale_within, product_ratio, widen_f32};
@@ -10,6 +12,8 @@ use super::fixed_point::{quantize_multiplier, round_half_away_f32};
 use super::flatbuf::{FbError, Table, Vector};
 #[cfg(all(feature = "elementwise", feature = "int16"))]
 use super::kernels::INT16_ADD_LEFT_SHIFT;
+#[cfg(all(feature = "elementwise", feature = "int16"))]
+use super::kernels::SOFTMAX_I16_MAX_DEPTH;
 #[cfg(feature = "int16")]
 use super::kernels::{sigmoid_input_scaling, SigmoidFunction};
 #[cfg(feature = "elementwise")]
@@ -246,6 +250,16 @@ pub(crate) enum Kernel {
         output: u16,
         depth: u32,
         params: SoftmaxParams,
+    },
+    /// int16 SOFTMAX over rows of `depth` values, TFLite's two tables; the input rescaled by
+    /// the quantized multiplier of `s_in · β / (10 / 65535)`.
+    #[cfg(all(feature = "elementwise", feature = "int16"))]
+    SoftmaxI16 {
+        input: u16,
+        output: u16,
+        depth: u32,
+        multiplier: i32,
+        shift: i32,
     },
     /// MAXIMUM (`max`) or MINIMUM, float32 or (`int8`) int8 on the raw values, broadcasting.
     #[cfg(feature = "elementwise")]
@@ -644,6 +658,8 @@ impl OperatorInfo {
             Kernel::SoftmaxF32 { log: true, .. } => "LogSoftmaxF32",
             #[cfg(feature = "elementwise")]
             Kernel::SoftmaxI8 { .. } => "SoftmaxI8 (fixed point)",
+            #[cfg(all(feature = "elementwise", feature = "int16"))]
+            Kernel::SoftmaxI16 { .. } => "SoftmaxI16 (tables)",
             #[cfg(feature = "elementwise")]
             Kernel::HardSwishI8 { .. } => "HardSwishI8 (fixed point)",
             #[cfg(feature = "elementwise")]
@@ -2489,6 +2505,42 @@ fn select_softmax(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, Model
                 .ok_or(bad(
                     "beta · input scale · 2^26 is not above 1 (TFLite's Prepare refuses it)",
                 ))
+        }
+        #[cfg(feature = "int16")]
+        (ElementType::I16, ElementType::I16) => {
+            let s_in = per_tensor_int16(p, x)?;
+            // TFLM's TF_LITE_ENSURE_NEAR (0.1 %): the kernel's output is Q0.15 whatever the
+            // file says, so another scale would misstate every output.
+            let (want, tolerance) = (1.0f32 / 32768.0, 0.001f32 * 1.0 / 32768.0);
+            let s_out = per_tensor_int16(p, out)?;
+            if (s_out - want).abs() > tolerance {
+                return Err(bad(
+                    "an int16 SOFTMAX output must be quantized with scale 1/32768 and zero point 0",
+                ));
+            }
+            if depth as usize > SOFTMAX_I16_MAX_DEPTH {
+                return Err(bad(
+                    "an int16 SOFTMAX row is longer than 65,536 values, where TFLite's int32 sum \
+                     of exponentials can overflow",
+                ));
+            }
+            if !(beta.is_finite() && beta > 0.0) {
+                return Err(bad("an int16 SOFTMAX needs a positive, finite beta"));
+            }
+            let real = product_over_f64(s_in, beta, 10.0 / 65535.0);
+            let (multiplier, shift) = quantize_multiplier(real);
+            if multiplier == 0 {
+                return Err(bad(
+                    "input scale · beta is too small for TFLite's int16 SOFTMAX multiplier",
+                ));
+            }
+            Ok(Kernel::SoftmaxI16 {
+                input,
+                output,
+                depth,
+                multiplier,
+                shift,
+            })
         }
         (ta, to) => Err(ModelError::UnsupportedTypes {
             op: i,

@@ -63,7 +63,7 @@ fn scaler(rng: &mut Rng, n: usize) -> Scaler {
 
 /// The fixture models of fixtures/models/json/, by file stem. Together they use every
 /// activation, with and without scalers, and a non-linear last layer under an output scaler.
-/// Models with softmax, GELU, HARD_SWISH or the exponential have no 16x8 form (the converter
+/// Models with GELU, HARD_SWISH, the exponential or ELU have no 16x8 form (the converter
 /// refuses them in that mode, naming the activation): see [`has_int16x8`].
 pub fn fixture_models() -> Vec<(&'static str, MlpModel)> {
     let mut out = Vec::new();
@@ -227,14 +227,13 @@ pub fn fixture_models() -> Vec<(&'static str, MlpModel)> {
     out
 }
 
-/// Whether an activation has no 16x8 form: softmax (our interpreter has no int16 SOFTMAX),
-/// GELU, HARD_SWISH, the exponential and ELU (TFLite has no int16 kernels for them). The converter
-/// must refuse these in `int16x8`, naming the layer.
+/// Whether an activation has no 16x8 form: GELU, HARD_SWISH, the exponential and ELU (TFLite
+/// has no int16 kernels for them). The converter must refuse these in `int16x8`, naming the
+/// layer.
 pub fn lacks_int16_kernel(act: Activation) -> bool {
     matches!(
         act,
-        Activation::Softmax
-            | Activation::Gelu
+        Activation::Gelu
             | Activation::GeluTanh
             | Activation::HardSwish
             | Activation::Exponential
