@@ -880,6 +880,20 @@ fn fuzz_seeds_are_current() {
             ),
         ),
         (
+            "op_log_softmax_int8",
+            op_model(
+                LOG_SOFTMAX,
+                2,
+                None,
+                vec![
+                    spec(TensorType::Int8, 8, 0.1, 3),
+                    spec(TensorType::Int8, 8, 16.0 / 256.0, 127),
+                ],
+                &[0],
+                "fuzz seed",
+            ),
+        ),
+        (
             "op_softmax_int16",
             op_model(
                 SOFTMAX,
@@ -1168,7 +1182,7 @@ const LOG_SOFTMAX: i32 = 50;
 
 /// float32 LOG_SOFTMAX (Keras `log_softmax`) over the last dimension against LiteRT, on rows
 /// of 2 to 300 values (random, tied, one far above the rest, tiny and large spreads): TFLite's
-/// reference `(x − max) − log(Σ exp(x − max))`, bit for bit; an int8 one is refused by name.
+/// reference `(x − max) − log(Σ exp(x − max))`, bit for bit (int8 below).
 #[test]
 fn log_softmax_matches_litert() {
     let mut rng = Rng::new(0x106f_0050);
@@ -1237,28 +1251,71 @@ fn log_softmax_matches_litert() {
         "{identical} of {total} identical"
     );
     eprintln!("float LOG_SOFTMAX: {identical} of {total} identical");
-    let bytes = op_model(
-        LOG_SOFTMAX,
-        2,
-        None,
-        vec![
-            Spec {
-                shape: vec![1, 8],
-                ..spec(TensorType::Int8, 0, 0.1, 3)
-            },
-            Spec {
-                shape: vec![1, 8],
-                ..spec(TensorType::Int8, 0, 16.0 / 256.0, 127)
-            },
-        ],
-        &[0],
-        "t",
-    );
-    assert_eq!(
-        Model::from_bytes(&bytes).unwrap_err().to_string(),
-        "op 0 (LOG_SOFTMAX = 50): an int8 LOG_SOFTMAX (TFLite's fixed point) is not supported; \
-         float32 is"
-    );
+}
+
+/// int8 LOG_SOFTMAX against LiteRT: TFLite's reference fixed point (Q5.26 differences,
+/// gemmlowp's exponential summed in Q12.19, its logarithm, the output at 16/256 and 127) for
+/// random input scales (10^-2.5 to 10^-0.3, and 0.1, 1/16, 0.5 where the multiplier caps) and
+/// zero points, rows of 2 to 511 values, and rows (x, zp) for every int8 x at three scales.
+/// Bit for bit. An output quantized otherwise is refused, naming what `Prepare` needs.
+#[test]
+fn int8_log_softmax_matches_litert() {
+    let mut rng = Rng::new(0x106f_0008);
+    let int8 = |shape: &[i32], scale: f32, zp: i64| Spec {
+        shape: shape.to_vec(),
+        ..spec(TensorType::Int8, 0, scale, zp)
+    };
+    let mut cases = Vec::new();
+    for (k, (rows, depth)) in [
+        (32, 10),
+        (16, 2),
+        (8, 64),
+        (4, 100),
+        (1, 511),
+        (24, 5),
+        (16, 10),
+        (16, 10),
+        (16, 3),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let s_in = match k {
+            4 => 0.1,
+            6 => 1.0 / 16.0,
+            7 => 0.5,
+            _ => 10f64.powf(rng.uniform(-2.5, -0.3)) as f32,
+        };
+        let zp = (rng.next_u64() % 256) as i64 - 128;
+        let row: Vec<f64> = (0..rows * depth)
+            .map(|_| ((rng.next_u64() % 256) as i64 - 128) as f64)
+            .collect();
+        let shape = [rows, depth];
+        let tensors = vec![int8(&shape, s_in, zp), int8(&shape, 16.0 / 256.0, 127)];
+        let bytes = op_model(LOG_SOFTMAX, 2, None, tensors, &[0], "t");
+        let what = format!("int8 {rows}x{depth} s_in {s_in:e} ({zp}) ({k})");
+        cases.push((what, bytes, row, "LogSoftmaxI8 (fixed point)"));
+    }
+    for (s_in, zp) in [(0.05f32, 0i64), (0.0123, -7), (0.3, 100)] {
+        let row: Vec<f64> = (-128..128)
+            .flat_map(|x| [f64::from(x), zp as f64])
+            .collect();
+        let shape = [256, 2];
+        let tensors = vec![int8(&shape, s_in, zp), int8(&shape, 16.0 / 256.0, 127)];
+        let bytes = op_model(LOG_SOFTMAX, 2, None, tensors, &[0], "t");
+        let what = format!("int8 sweep of (x, zp), s_in {s_in:e} ({zp})");
+        cases.push((what, bytes, row, "LogSoftmaxI8 (fixed point)"));
+    }
+    check(cases);
+    for (output, zp) in [(1.0f32 / 256.0, -128i64), (16.0 / 256.0, 0)] {
+        let tensors = vec![int8(&[1, 8], 0.1, 3), int8(&[1, 8], output, zp)];
+        let bytes = op_model(LOG_SOFTMAX, 2, None, tensors, &[0], "t");
+        assert_eq!(
+            Model::from_bytes(&bytes).unwrap_err().to_string(),
+            "op 0 (LOG_SOFTMAX = 50): an int8 LOG_SOFTMAX output must be quantized with scale \
+             16/256 and zero point 127"
+        );
+    }
 }
 
 /// What TFLite's `Prepare` refuses of an int8 SOFTMAX, we refuse at load, saying why.

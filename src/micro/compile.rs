@@ -307,7 +307,9 @@ fn refusal(kernel: &Kernel) -> &'static str {
         #[cfg(feature = "elementwise")]
         Kernel::PreluF32 { .. } | Kernel::PreluI8 { .. } => "a PRELU",
         #[cfg(feature = "elementwise")]
-        Kernel::SoftmaxF32 { .. } | Kernel::SoftmaxI8 { .. } => "a SOFTMAX or LOG_SOFTMAX",
+        Kernel::SoftmaxF32 { .. } | Kernel::SoftmaxI8 { .. } | Kernel::LogSoftmaxI8 { .. } => {
+            "a SOFTMAX or LOG_SOFTMAX"
+        }
         #[cfg(all(feature = "elementwise", feature = "int16"))]
         Kernel::SoftmaxI16 { .. } => "an int16 activation (16x8 quantization)",
         #[cfg(feature = "elementwise")]

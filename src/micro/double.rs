@@ -94,9 +94,18 @@ pub fn product_over_f64(a: f32, b: f32, c: f64) -> f64 {
     product_quotient(na ^ nb, ma * mb, ea + eb, mc, ec)
 }
 
+/// `2^k / d` as IEEE `double` computes it from an exact power of two and an integer (one
+/// rounding), for `d > 0` and a `k` that keeps it normal: TFLite's LOG_SOFTMAX reverse
+/// scaling `(1 << (31 − left_shift)) / (double) multiplier`.
+#[cfg(feature = "elementwise")]
+pub fn pow2_over(k: i32, d: u32) -> f64 {
+    product_quotient(false, 1, k, u64::from(d), 0)
+}
+
 /// `±(p · 2^ep) / (d · 2^ed)` rounded once to the nearest `double`, ties to even, for nonzero
 /// `p < 2^48` and `d < 2^53` whose quotient is a normal `double`: the long division both
-/// ratios above share.
+/// ratios above share. Inlined: a call would put its frame on the loader's deepest chain.
+#[inline(always)]
 fn product_quotient(negative: bool, p: u64, ep: i32, d: u64, ed: i32) -> f64 {
     // p to [2^47, 2^48), d to [2^52, 2^53): p · 2^61 / d then lies in (2^55, 2^57).
     let (lp, ld) = (p.leading_zeros() - 16, d.leading_zeros() - 11);
@@ -562,6 +571,18 @@ mod tests {
                 let want = f64::from(s) * f64::from(beta) / c;
                 assert_eq!(product_over_f64(s, beta, c).to_bits(), want.to_bits());
             }
+        }
+    }
+
+    #[cfg(feature = "elementwise")]
+    #[test]
+    fn pow2_over_is_the_f64_quotient() {
+        let mut rng = 0x1234_5678_9abc_def1u64;
+        for _ in 0..200_000 {
+            let d = (xorshift(&mut rng) as u32).max(1);
+            let k = (xorshift(&mut rng) % 60) as i32 - 10;
+            let want = 2f64.powi(k) / f64::from(d);
+            assert_eq!(pow2_over(k, d).to_bits(), want.to_bits(), "2^{k} / {d}");
         }
     }
 

@@ -258,6 +258,79 @@ fn one_over_one_plus_x(a: i32) -> i32 {
     saturating_shift_left(x, 1)
 }
 
+/// gemmlowp's `SaturatingRoundingMultiplyByPOT` with a run-time exponent (TFLite's
+/// `SaturatingRoundingMultiplyByPOTParam` and `Rescale`): a saturating left shift for
+/// `exponent` in 1..=30, `x` itself for 0, a rounding right shift for −31..=−1.
+#[cfg(feature = "elementwise")]
+fn multiply_by_pot(x: i32, exponent: i32) -> i32 {
+    match exponent {
+        0 => x,
+        e if e > 0 => saturating_shift_left(x, e as u32),
+        e => rounding_divide_by_pot(x, -e),
+    }
+}
+
+/// TFLite's `log_x_for_x_greater_than_or_equal_to_1<output_bits>` of `x` (fixed point with
+/// `input_bits` integer bits, positive): `ln x` with `output_bits` integer bits. The input's
+/// power of two is taken from its leading zeros twice (once after a premultiplication by
+/// √½) and the nearer one to √√½ kept; the logarithm of the remaining factor comes from a
+/// rational approximation with gemmlowp's Newton–Raphson `1 / (1 + x)`, accumulated with one
+/// more integer bit before the final rescale. Each step in gemmlowp's saturating and rounding
+/// arithmetic, so the result is TFLite's bit for bit (LOG_SOFTMAX's log-sum).
+#[cfg(feature = "elementwise")]
+pub fn log_x_ge_1(x: i32, input_bits: i32, output_bits: i32) -> i32 {
+    const LOG_2: i32 = 1_488_522_236;
+    const SQRT_SQRT_HALF: i32 = 1_805_811_301;
+    const SQRT_HALF: i32 = 1_518_500_250;
+    const ONE_QUARTER: i32 = 536_870_912;
+    // 11/240 · ⁴√2, 1/20 · ⁴√2, 2/⁴√2 − ⁴√2 and ⁴√2 / 4, in Q0.31.
+    const ALPHA_N: i32 = 117_049_297;
+    const ALPHA_D: i32 = 127_690_142;
+    const ALPHA_I: i32 = 1_057_819_769;
+    const ALPHA_F: i32 = 638_450_708;
+    let mul = saturating_rounding_doubling_high_mul;
+    let saturate = |v: i64| v.clamp(i64::from(i32::MIN), i64::from(i32::MAX)) as i32;
+    let accum_bits = output_bits + 1;
+    let shifted_quarter = multiply_by_pot(ONE_QUARTER, -accum_bits);
+    // The input read as Q0.31; its power of two counted from the leading zeros.
+    let z_a_headroom_plus_1 = (x as u32).leading_zeros() as i32;
+    let r_a = multiply_by_pot(
+        mul(multiply_by_pot(x, z_a_headroom_plus_1 - 1), SQRT_HALF),
+        1,
+    );
+    let z_a_pow_2_adj = saturate(
+        i64::from(multiply_by_pot(
+            input_bits - z_a_headroom_plus_1,
+            31 - accum_bits,
+        )) + i64::from(shifted_quarter),
+    );
+    let z_b_headroom = (mul(x, SQRT_HALF) as u32).leading_zeros() as i32 - 1;
+    let r_b = multiply_by_pot(x, z_b_headroom);
+    let z_b_pow_2_adj = saturate(
+        i64::from(multiply_by_pot(input_bits - z_b_headroom, 31 - accum_bits))
+            - i64::from(shifted_quarter),
+    );
+    let r = r_a.min(r_b);
+    let z_pow_2_adj = z_a_pow_2_adj.max(z_b_pow_2_adj);
+    // RoundingHalfSum(r, √√½): the sum's half, rounded away from zero.
+    let sum = i64::from(r) + i64::from(SQRT_SQRT_HALF);
+    let p = ((sum + if sum >= 0 { 1 } else { -1 }) / 2) as i32;
+    let q = r.wrapping_sub(SQRT_SQRT_HALF).wrapping_mul(2);
+    let common_sq = mul(q, q);
+    let num = mul(q, r).wrapping_add(mul(mul(q, common_sq), ALPHA_N));
+    let denom_minus_one = mul(
+        p,
+        ALPHA_I
+            .wrapping_add(q)
+            .wrapping_add(mul(ALPHA_D, common_sq)),
+    )
+    .wrapping_add(mul(ALPHA_F, q));
+    let recip_denom = one_over_one_plus_x(denom_minus_one);
+    let num_scaled = multiply_by_pot(num, -accum_bits);
+    let log = mul(z_pow_2_adj, LOG_2).wrapping_add(mul(num_scaled, recip_denom));
+    multiply_by_pot(log, accum_bits - output_bits)
+}
+
 /// TFLite's `GetReciprocal(x, integer_digits, …)` for a positive `x` with `integer_digits`
 /// integer bits: the reciprocal of `x` normalised to [1, 2) in Q0.31, and how many bits `x`'s
 /// leading one lies above the unit.
@@ -279,6 +352,24 @@ pub fn count_leading_sign_bits(x: i32) -> i32 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[cfg(feature = "elementwise")]
+    #[test]
+    fn log_x_ge_1_follows_ln() {
+        // Q12.19 inputs from 1 to 4096, output Q5.26: within a few units of 2^-26 of ln.
+        let mut worst = 0.0f64;
+        let mut previous = i32::MIN;
+        for k in 0..190_000 {
+            let x = (1 << 19) + k * 10_737;
+            let got = log_x_ge_1(x, 12, 5);
+            let want = (f64::from(x) / f64::from(1 << 19)).ln() * f64::from(1 << 26);
+            worst = worst.max((f64::from(got) - want).abs());
+            assert!(got >= previous, "not increasing at {x}");
+            previous = got;
+        }
+        assert!(worst < 64.0, "worst error {worst} units of 2^-26");
+        assert!(log_x_ge_1(1 << 19, 12, 5).abs() < 64);
+    }
 
     /// gemmlowp's exponential stays within 2^10 units of Q0.31 (5·10^-7; 487 measured) of
     /// `exp` over the whole Q5.26 range it serves (0 down to −32), is 1 − 2^-31 at 0, and

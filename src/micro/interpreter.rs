@@ -501,6 +501,15 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
             } => self.map_i8(i, input, output, |x, y| {
                 kernels::softmax_i8(x, y, depth as usize, params)
             }),
+            #[cfg(feature = "elementwise")]
+            Kernel::LogSoftmaxI8 {
+                input,
+                output,
+                depth,
+                ref params,
+            } => self.map_i8(i, input, output, |x, y| {
+                kernels::log_softmax_i8(x, y, depth as usize, params)
+            }),
             #[cfg(all(feature = "elementwise", feature = "int16"))]
             Kernel::SoftmaxI16 {
                 input,

@@ -48,7 +48,10 @@ pub use hard_swish::{hard_swish_f32, hard_swish_i8, HardSwishParams};
 #[cfg(feature = "elementwise")]
 mod softmax;
 #[cfg(feature = "elementwise")]
-pub use softmax::{log_softmax_f32, softmax_f32, softmax_i8, SoftmaxParams, SOFTMAX_I8_MAX_DEPTH};
+pub use softmax::{
+    log_softmax_f32, log_softmax_i8, softmax_f32, softmax_i8, LogSoftmaxParams, SoftmaxParams,
+    SOFTMAX_I8_MAX_DEPTH,
+};
 #[cfg(all(feature = "elementwise", feature = "int16"))]
 pub use softmax::{softmax_i16, SOFTMAX_I16_MAX_DEPTH};
 

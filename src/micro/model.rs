@@ -5,9 +5,9 @@ use heapless::Vec;
 
 #[cfg(all(feature = "elementwise", feature = "int16"))]
 use super::double::product_over_f64;
-#[cfg(feature = "elementwise")]
-use super::double::scaled_product;
 use super::double::{bias_scale_within, product_ratio, widen_f32};
+#[cfg(feature = "elementwise")]
+use super::double::{pow2_over, scaled_product};
 use super::fixed_point::{quantize_multiplier, round_half_away_f32};
 use super::flatbuf::{FbError, Table, Vector};
 #[cfg(all(feature = "elementwise", feature = "int16"))]
@@ -23,8 +23,8 @@ use super::kernels::{
 };
 #[cfg(feature = "elementwise")]
 use super::kernels::{
-    HardSwishParams, LeakyReluParams, PreluParams, RequantizeParams, SoftmaxParams,
-    SOFTMAX_I8_MAX_DEPTH,
+    HardSwishParams, LeakyReluParams, LogSoftmaxParams, PreluParams, RequantizeParams,
+    SoftmaxParams, SOFTMAX_I8_MAX_DEPTH,
 };
 use super::planner::{self, Request};
 use super::types::*;
@@ -250,6 +250,14 @@ pub(crate) enum Kernel {
         output: u16,
         depth: u32,
         params: SoftmaxParams,
+    },
+    /// int8 LOG_SOFTMAX over rows of `depth` values, TFLite's fixed point.
+    #[cfg(feature = "elementwise")]
+    LogSoftmaxI8 {
+        input: u16,
+        output: u16,
+        depth: u32,
+        params: LogSoftmaxParams,
     },
     /// int16 SOFTMAX over rows of `depth` values, TFLite's two tables; the input rescaled by
     /// the quantized multiplier of `s_in · β / (10 / 65535)`.
@@ -658,6 +666,8 @@ impl OperatorInfo {
             Kernel::SoftmaxF32 { log: true, .. } => "LogSoftmaxF32",
             #[cfg(feature = "elementwise")]
             Kernel::SoftmaxI8 { .. } => "SoftmaxI8 (fixed point)",
+            #[cfg(feature = "elementwise")]
+            Kernel::LogSoftmaxI8 { .. } => "LogSoftmaxI8 (fixed point)",
             #[cfg(all(feature = "elementwise", feature = "int16"))]
             Kernel::SoftmaxI16 { .. } => "SoftmaxI16 (tables)",
             #[cfg(feature = "elementwise")]
@@ -2444,9 +2454,33 @@ fn select_softmax(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, Model
                 beta: 1.0f32.to_bits(),
                 log: true,
             }),
-            (ElementType::I8, ElementType::I8) => Err(bad(
-                "an int8 LOG_SOFTMAX (TFLite's fixed point) is not supported; float32 is",
-            )),
+            (ElementType::I8, ElementType::I8) => {
+                let (s_in, _) = per_tensor_int8(p, i, code, x)?;
+                let (s_out, zp_out) = per_tensor_int8(p, i, code, out)?;
+                // TF_LITE_ENSURE_EQ: exactly 16/256 and 127.
+                if zp_out != 127 || s_out != 16.0 / 256.0 {
+                    return Err(bad(
+                        "an int8 LOG_SOFTMAX output must be quantized with scale 16/256 and zero \
+                         point 127",
+                    ));
+                }
+                if depth as usize > SOFTMAX_I8_MAX_DEPTH {
+                    return Err(bad(
+                        "an int8 LOG_SOFTMAX row is longer than 511 values, where TFLite's \
+                         fixed-point sum of exponentials can overflow",
+                    ));
+                }
+                log_softmax_params(s_in)
+                    .map(|params| Kernel::LogSoftmaxI8 {
+                        input: x as u16,
+                        output: out as u16,
+                        depth,
+                        params,
+                    })
+                    .ok_or(bad(
+                        "input scale · 2^26 is not above 1 (TFLite's Prepare refuses it)",
+                    ))
+            }
             (ti, to) => Err(ModelError::UnsupportedTypes {
                 op: i,
                 code,
@@ -2575,6 +2609,25 @@ fn softmax_params(beta: f32, s_in: f32) -> Option<SoftmaxParams> {
         multiplier,
         left_shift,
         diff_min: -((31i32 << 26) >> left_shift),
+    })
+}
+
+/// TFLite's `PreprocessLogSoftmaxScalingExp(1, s_in, 5)`: SOFTMAX's input multiplier with
+/// β = 1, and its reverse, `2^(31 − left_shift) / multiplier` in `double`, quantized (below 1,
+/// `QuantizeMultiplierSmallerThanOneExp`'s check).
+#[cfg(feature = "elementwise")]
+#[inline(never)]
+fn log_softmax_params(s_in: f32) -> Option<LogSoftmaxParams> {
+    let input = softmax_params(1.0, s_in)?;
+    let real = pow2_over(31 - input.left_shift, input.multiplier as u32);
+    if real.to_bits() >= 1.0f64.to_bits() {
+        return None;
+    }
+    let (reverse_multiplier, reverse_shift) = quantize_multiplier(real);
+    Some(LogSoftmaxParams {
+        input,
+        reverse_multiplier,
+        reverse_shift,
     })
 }
 

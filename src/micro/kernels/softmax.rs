@@ -3,8 +3,8 @@
 //! Newton–Raphson reciprocal, [`fixed_point`](crate::micro::fixed_point)), bit for bit.
 
 use crate::micro::fixed_point::{
-    exp_on_negative_values_q5_26, reciprocal, rounding_divide_by_pot,
-    saturating_rounding_doubling_high_mul,
+    exp_on_negative_values_q5_26, log_x_ge_1, multiply_by_quantized_multiplier_double_rounding,
+    reciprocal, rounding_divide_by_pot, saturating_rounding_doubling_high_mul,
 };
 use crate::micro::math::exp_f32;
 
@@ -68,6 +68,65 @@ pub fn log_softmax_f32(x: &[f32], y: &mut [f32], depth: usize) {
         let log_sum = libm::log(f64::from(sum)) as f32;
         for (&v, o) in xs.iter().zip(ys.iter_mut()) {
             *o = (v - max) - log_sum;
+        }
+    }
+}
+
+/// An int8 LOG_SOFTMAX's constants, as TFLite's `Prepare` computes them
+/// (`PreprocessLogSoftmaxScalingExp` with 5 integer bits, `CalculateInputRadius`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct LogSoftmaxParams {
+    /// The input rescaling to Q5.26 and `diff_min`, as SOFTMAX's with β = 1.
+    pub input: SoftmaxParams,
+    /// `2^(31 − left_shift) / multiplier` (below 1) as a Q31 multiplier…
+    pub reverse_multiplier: i32,
+    /// … and its shift (−31 to 0).
+    pub reverse_shift: i32,
+}
+
+/// int8 LOG_SOFTMAX of each row of `depth` values (at most [`SOFTMAX_I8_MAX_DEPTH`]), the
+/// output quantized with scale 16/256 and zero point 127, as TFLite's reference
+/// `LogSoftmax`: the differences from the row's maximum at or above `diff_min` rescaled to
+/// Q5.26, their exponentials summed in Q12.19, the sum's logarithm in Q5.26
+/// ([`log_x_ge_1`]); each output `RDBPOT(d − log_sum, 22) + 127`, or −128 where the
+/// difference is at or below the larger of `diff_min − 1` and the log-sum's most negative
+/// representable difference scaled back. The rescalings are the double-rounding
+/// `MultiplyByQuantizedMultiplier`.
+#[inline(never)]
+pub fn log_softmax_i8(x: &[i8], y: &mut [i8], depth: usize, p: &LogSoftmaxParams) {
+    if depth == 0 || depth > SOFTMAX_I8_MAX_DEPTH {
+        return;
+    }
+    let q = &p.input;
+    let to_q5 = |diff: i32| {
+        multiply_by_quantized_multiplier_double_rounding(diff, q.multiplier, q.left_shift)
+    };
+    for (xs, ys) in x.chunks_exact(depth).zip(y.chunks_exact_mut(depth)) {
+        let max = i32::from(xs.iter().copied().max().unwrap_or(i8::MIN));
+        let mut sum = 0i32;
+        for &v in xs {
+            let diff = i32::from(v) - max;
+            if diff >= q.diff_min {
+                let e = exp_on_negative_values_q5_26(to_q5(diff));
+                sum = sum.wrapping_add(rounding_divide_by_pot(e, 12));
+            }
+        }
+        // The maximum's own term is 2^19 (one in Q12.19): the logarithm's input is ≥ 1.
+        let log_sum = log_x_ge_1(sum, 12, 5);
+        let reversed = multiply_by_quantized_multiplier_double_rounding(
+            log_sum.wrapping_add(i32::MIN),
+            p.reverse_multiplier,
+            p.reverse_shift,
+        );
+        let adjusted_diff_min = (q.diff_min - 1).max(reversed);
+        for (&v, o) in xs.iter().zip(ys.iter_mut()) {
+            let diff = i32::from(v) - max;
+            *o = if diff > adjusted_diff_min {
+                let out = rounding_divide_by_pot(to_q5(diff).wrapping_sub(log_sum), 22) + 127;
+                out.clamp(-128, 127) as i8
+            } else {
+                i8::MIN
+            };
         }
     }
 }
