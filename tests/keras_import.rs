@@ -258,8 +258,8 @@ struct LayerSteps {
     /// Scale of the FC's int8 input and output tensors (full int8).
     input: f64,
     output: f64,
-    /// Output scale of the separate activation op (full int8: TANH, LOGISTIC, SOFTMAX, GELU,
-    /// HARD_SWISH, EXP, or silu's MUL), if any.
+    /// Output scale of the separate activation op (full int8: TANH, LOGISTIC, SOFTMAX,
+    /// LOG_SOFTMAX, GELU, HARD_SWISH, EXP, or silu's MUL), if any.
     activation: Option<f64>,
     /// Output scale of silu's LOGISTIC, which its MUL multiplies by the FC's output.
     silu_sigmoid: Option<f64>,
@@ -309,6 +309,7 @@ fn steps(tflite: &[u8]) -> Vec<LayerSteps> {
                         "TANH"
                             | "LOGISTIC"
                             | "SOFTMAX"
+                            | "LOG_SOFTMAX"
                             | "GELU"
                             | "HARD_SWISH"
                             | "EXP"
@@ -410,6 +411,8 @@ fn error_bound(model: &MlpModel, mode: Quantize, steps: &[LayerSteps], x: &[f32]
             .zip(&pre)
             .map(|(&d, &p)| match layer.activation {
                 Activation::Softmax => 0.5 * largest + act_step,
+                // Its own input's error and the log-sum's (whose gradient sums to 1).
+                Activation::LogSoftmax => 2.0 * largest + act_step,
                 Activation::Exponential => p.exp() * d.exp_m1() + act_step,
                 Activation::Silu => lipschitz * d + (p.abs() + d) * sig_step + act_step,
                 _ => lipschitz * d + act_step,
@@ -484,7 +487,7 @@ fn typical_error(model: &MlpModel, mode: Quantize, steps: &[LayerSteps], x: &[f3
                     let a = layer.activation;
                     (a.apply(acc + h) - a.apply(acc - h)) / (2.0 * h)
                 }
-                Activation::Softmax => 0.0,
+                Activation::Softmax | Activation::LogSoftmax => 0.0,
                 Activation::LeakyRelu(alpha) if acc.abs() < 3.0 * sd => {
                     f64::from(alpha.abs()).max(1.0)
                 }
@@ -516,6 +519,17 @@ fn typical_error(model: &MlpModel, mode: Quantize, steps: &[LayerSteps], x: &[f3
                         };
                         jij * jij * pre_var[j]
                     })
+                    .sum();
+                *ov += through;
+            }
+        }
+        if layer.activation == Activation::LogSoftmax {
+            // Through the Jacobian I − 1·pᵀ at the reference point.
+            let mut p = pre.clone();
+            Activation::Softmax.apply_row(&mut p);
+            for (i, ov) in out_var.iter_mut().enumerate() {
+                let through: f64 = (0..p.len())
+                    .map(|j| (f64::from(u8::from(i == j)) - p[j]).powi(2) * pre_var[j])
                     .sum();
                 *ov += through;
             }

@@ -275,6 +275,22 @@ fn bound(net: &FoldedNet, opts: &ConvertOptions, x: &[f64], calibrated: &[f64]) 
             let grid = if int8 { 2.0 / 256.0 } else { 0.0 };
             next_err.iter_mut().for_each(|d| *d = 0.5 * largest + grid);
         }
+        if l.activation == Activation::LogSoftmax {
+            // x_i − ln Σ e^x_j: each output moves by at most twice the largest input error
+            // (its own and the log-sum's, whose gradient sums to 1); int8 LOG_SOFTMAX's fixed
+            // output grid (1/16) ±2 steps, and its floor, −255/16, where smaller values clamp.
+            let largest = next_err.iter().copied().fold(0.0, f64::max);
+            let grid = if int8 { 2.0 / 16.0 } else { 0.0 };
+            for (d, t) in next_err.iter_mut().zip(&next_truth) {
+                let base = 2.0 * largest + grid;
+                let floor = if int8 {
+                    (-255.0 / 16.0 - (t - base)).max(0.0)
+                } else {
+                    0.0
+                };
+                *d = base + floor;
+            }
+        }
         truth = next_truth;
         err = next_err;
     }
@@ -451,6 +467,7 @@ fn expected_ops(net: &FoldedNet, opts: &ConvertOptions) -> Vec<&'static str> {
             Activation::Tanh => ops.push("TANH"),
             Activation::Sigmoid => ops.push("LOGISTIC"),
             Activation::Softmax => ops.push("SOFTMAX"),
+            Activation::LogSoftmax => ops.push("LOG_SOFTMAX"),
             Activation::Gelu | Activation::GeluTanh => ops.push("GELU"),
             Activation::HardSwish => ops.push("HARD_SWISH"),
             Activation::Exponential => ops.push("EXP"),

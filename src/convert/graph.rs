@@ -186,9 +186,15 @@ fn fixed_output_quant_i16(code: BuiltinOperator) -> ActivationQuant {
 }
 
 /// TFLite's fixed output quantization of int8 TANH (1/128, 0), LOGISTIC and SOFTMAX
-/// (1/256, −128).
+/// (1/256, −128) and LOG_SOFTMAX (16/256, 127: −255/16 to 0).
 fn fixed_output_quant(code: BuiltinOperator) -> ActivationQuant {
     match code {
+        BuiltinOperator::LogSoftmax => ActivationQuant {
+            scale: 16.0 / 256.0,
+            zero_point: 127,
+            min: -255.0 / 16.0,
+            max: 0.0,
+        },
         BuiltinOperator::Tanh => ActivationQuant {
             scale: 1.0 / 128.0,
             zero_point: 0,
@@ -240,6 +246,12 @@ fn lower_activation(act: Activation) -> Lowered {
             "softmax",
             true,
         ),
+        Activation::LogSoftmax => op(
+            BuiltinOperator::LogSoftmax,
+            OpOptions::None,
+            "log_softmax",
+            true,
+        ),
         Activation::Gelu | Activation::GeluTanh => op(
             BuiltinOperator::Gelu,
             OpOptions::Gelu {
@@ -267,9 +279,10 @@ fn lower_activation(act: Activation) -> Lowered {
 }
 
 /// Why an activation cannot be lowered to int16 activations (16x8): TFLite has no int16
-/// kernel for it (GELU, HARD_SWISH, EXP, ELU).
+/// kernel for it (LOG_SOFTMAX, GELU, HARD_SWISH, EXP, ELU).
 fn int16_refusal(act: Activation) -> Option<&'static str> {
     match act {
+        Activation::LogSoftmax => Some("TFLite's LOG_SOFTMAX has no int16 kernel"),
         Activation::Gelu | Activation::GeluTanh => Some("TFLite's GELU has no int16 kernel"),
         Activation::HardSwish => Some("TFLite's HARD_SWISH has no int16 kernel"),
         Activation::Exponential => Some("TFLite's EXP has no int16 kernel"),
@@ -602,8 +615,8 @@ pub(crate) fn lower(net: &FoldedNet, opts: &LowerOptions<'_>) -> Result<Graph, C
                         hi.min(INT16_SIGMOID_INPUT_BOUND),
                     );
                 }
-                let out_q = if !int16 && l.activation == Activation::Softmax {
-                    // TFLite's int8 SOFTMAX needs β·s_in·2^26 > 1 (β = 1).
+                let out_q = if !int16 && !l.activation.is_elementwise() {
+                    // TFLite's int8 SOFTMAX and LOG_SOFTMAX need β·s_in·2^26 > 1 (β = 1).
                     quant::activation_quant_min_scale(lo, hi, SOFTMAX_MIN_INPUT_SCALE)
                 } else {
                     activation_quant(lo, hi)
@@ -852,6 +865,7 @@ fn min_runtime_version(ops: &[OpDef]) -> Vec<u8> {
             (BuiltinOperator::Quantize, 1) => [1, 14, 0],
             (BuiltinOperator::Tanh | BuiltinOperator::Logistic, 1 | 2) => [1, 14, 0],
             (BuiltinOperator::Softmax, 2) | (BuiltinOperator::Mul, 2) => [1, 14, 0],
+            (BuiltinOperator::LogSoftmax, _) => [1, 14, 0],
             (BuiltinOperator::Gelu, _) => [2, 9, 0],
             (BuiltinOperator::HardSwish, _) => [1, 15, 0],
             (BuiltinOperator::LeakyRelu, 1) => [1, 13, 1],

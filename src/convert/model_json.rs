@@ -56,6 +56,9 @@ pub enum Activation {
     Sigmoid,
     /// `e^x_i / Σ_j e^x_j` over the layer's units (a classifier head): TFLite's SOFTMAX.
     Softmax,
+    /// `x_i − ln Σ_j e^x_j` over the layer's units, Keras' `log_softmax`: TFLite's
+    /// LOG_SOFTMAX.
+    LogSoftmax,
     /// `x · Φ(x) = x/2 · (1 + erf(x/√2))`, Keras' `gelu` (TFLite's GELU, `approximate` false).
     Gelu,
     /// The tanh form `x/2 · (1 + tanh(√(2/π) · (x + 0.044715 x³)))` (GELU, `approximate`
@@ -76,13 +79,14 @@ pub enum Activation {
 
 impl Activation {
     /// Every activation, in the order the docs list them.
-    pub const ALL: [Activation; 13] = [
+    pub const ALL: [Activation; 14] = [
         Activation::Linear,
         Activation::Relu,
         Activation::Relu6,
         Activation::Tanh,
         Activation::Sigmoid,
         Activation::Softmax,
+        Activation::LogSoftmax,
         Activation::Gelu,
         Activation::GeluTanh,
         Activation::Silu,
@@ -98,7 +102,7 @@ impl Activation {
 
     /// The model.json names of every activation, for messages.
     pub const NAMES: &'static str =
-        "linear, relu, relu6, tanh, sigmoid, softmax, gelu, gelu_tanh, silu, hard_swish, exponential, elu, leaky_relu";
+        "linear, relu, relu6, tanh, sigmoid, softmax, log_softmax, gelu, gelu_tanh, silu, hard_swish, exponential, elu, leaky_relu";
 
     /// The name used in model.json.
     pub fn name(self) -> &'static str {
@@ -109,6 +113,7 @@ impl Activation {
             Activation::Tanh => "tanh",
             Activation::Sigmoid => "sigmoid",
             Activation::Softmax => "softmax",
+            Activation::LogSoftmax => "log_softmax",
             Activation::Gelu => "gelu",
             Activation::GeluTanh => "gelu_tanh",
             Activation::Silu => "silu",
@@ -124,9 +129,10 @@ impl Activation {
         Activation::ALL.into_iter().find(|a| a.name() == name)
     }
 
-    /// Whether each output depends on its own input only (every activation but softmax).
+    /// Whether each output depends on its own input only (every activation but softmax and
+    /// log_softmax).
     pub fn is_elementwise(self) -> bool {
-        self != Activation::Softmax
+        !matches!(self, Activation::Softmax | Activation::LogSoftmax)
     }
 
     /// Applies an element-wise activation in f64. `tanh`, `exp` and `erf` come from `libm`
@@ -134,7 +140,8 @@ impl Activation {
     /// converter's output bytes, are the same on every platform.
     ///
     /// # Panics
-    /// For [`Activation::Softmax`], which needs the whole row: use [`Activation::apply_row`].
+    /// For [`Activation::Softmax`] and [`Activation::LogSoftmax`], which need the whole row:
+    /// use [`Activation::apply_row`].
     pub fn apply(self, x: f64) -> f64 {
         match self {
             Activation::Linear => x,
@@ -165,14 +172,16 @@ impl Activation {
                     x * f64::from(alpha)
                 }
             }
-            Activation::Softmax => panic!("softmax applies to a whole row: use apply_row"),
+            Activation::Softmax | Activation::LogSoftmax => {
+                panic!("{} applies to a whole row: use apply_row", self.name())
+            }
         }
     }
 
-    /// Applies the activation to one layer's outputs in place (softmax over the whole row,
-    /// the others value by value).
+    /// Applies the activation to one layer's outputs in place (softmax and log_softmax over
+    /// the whole row, the others value by value).
     pub fn apply_row(self, row: &mut [f64]) {
-        if self != Activation::Softmax {
+        if self.is_elementwise() {
             for v in row.iter_mut() {
                 *v = self.apply(*v);
             }
@@ -180,13 +189,16 @@ impl Activation {
         }
         // Shifted by the maximum, as every runtime computes it, so no term overflows.
         let max = row.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        let mut sum = 0.0;
-        for v in row.iter_mut() {
-            *v = libm::exp(*v - max);
-            sum += *v;
+        let sum: f64 = row.iter().map(|&v| libm::exp(v - max)).sum();
+        if self == Activation::LogSoftmax {
+            let log_sum = libm::log(sum);
+            for v in row.iter_mut() {
+                *v = (*v - max) - log_sum;
+            }
+            return;
         }
         for v in row.iter_mut() {
-            *v /= sum;
+            *v = libm::exp(*v - max) / sum;
         }
     }
 }
@@ -1315,6 +1327,16 @@ mod tests {
         let mut row = [0.5, 0.5];
         Activation::Softmax.apply_row(&mut row);
         assert_eq!(row, [0.5, 0.5]);
+        let mut row = [1.0, 2.0, 3.0, 1000.0];
+        Activation::LogSoftmax.apply_row(&mut row);
+        assert_eq!(row, [-999.0, -998.0, -997.0, 0.0]);
+        let mut row = [0.5, 1.5, -2.0];
+        let mut soft = row;
+        Activation::LogSoftmax.apply_row(&mut row);
+        Activation::Softmax.apply_row(&mut soft);
+        for (l, p) in row.iter().zip(soft) {
+            assert!((l - p.ln()).abs() < 1e-15, "{row:?} {soft:?}");
+        }
         let mut row = [-1.0, 7.0];
         Activation::Relu6.apply_row(&mut row);
         assert_eq!(row, [0.0, 6.0]);

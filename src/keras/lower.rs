@@ -17,7 +17,8 @@ use super::KerasError;
 use crate::convert::{Activation, DenseLayer, MlpModel, Scaler};
 
 /// The activation names the importer maps, as the messages list them.
-const SUPPORTED_ACTIVATIONS: &str = "linear, relu, relu6, tanh, sigmoid, softmax, gelu, \
+const SUPPORTED_ACTIVATIONS: &str =
+    "linear, relu, relu6, tanh, sigmoid, softmax, log_softmax, gelu, \
      silu (swish), hard_silu (hard_swish), exponential, elu, leaky_relu";
 
 /// Layers that are the identity at inference time.
@@ -147,6 +148,7 @@ fn activation_of(t: &Topology, layer: &LayerSpec, key: &str) -> Result<Activatio
         "tanh" => Ok(Activation::Tanh),
         "sigmoid" => Ok(Activation::Sigmoid),
         "softmax" => Ok(Activation::Softmax),
+        "log_softmax" => Ok(Activation::LogSoftmax),
         // Keras' `gelu` by name is the exact (erf) form; `approximate=True` needs a call.
         "gelu" => Ok(Activation::Gelu),
         "silu" | "swish" => Ok(Activation::Silu),

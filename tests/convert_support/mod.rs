@@ -63,7 +63,7 @@ fn scaler(rng: &mut Rng, n: usize) -> Scaler {
 
 /// The fixture models of fixtures/models/json/, by file stem. Together they use every
 /// activation, with and without scalers, and a non-linear last layer under an output scaler.
-/// Models with GELU, HARD_SWISH, the exponential or ELU have no 16x8 form (the converter
+/// Models with log_softmax, GELU, HARD_SWISH, the exponential or ELU have no 16x8 form (the converter
 /// refuses them in that mode, naming the activation): see [`has_int16x8`].
 pub fn fixture_models() -> Vec<(&'static str, MlpModel)> {
     let mut out = Vec::new();
@@ -201,6 +201,21 @@ pub fn fixture_models() -> Vec<(&'static str, MlpModel)> {
             output_scaler: Some(scaler(&mut rng, 3)),
         },
     ));
+    let mut rng = Rng::new(11);
+    out.push((
+        "classifier_log_softmax",
+        MlpModel {
+            inputs: names("x", 6),
+            outputs: names("log_p", 5),
+            layers: vec![
+                dense(&mut rng, 6, 24, Activation::Relu),
+                dense(&mut rng, 24, 16, Activation::Tanh),
+                dense(&mut rng, 16, 5, Activation::LogSoftmax),
+            ],
+            input_scaler: Some(scaler(&mut rng, 6)),
+            output_scaler: None,
+        },
+    ));
     let mut rng = Rng::new(5);
     out.push((
         "kinematics_small",
@@ -227,13 +242,14 @@ pub fn fixture_models() -> Vec<(&'static str, MlpModel)> {
     out
 }
 
-/// Whether an activation has no 16x8 form: GELU, HARD_SWISH, the exponential and ELU (TFLite
-/// has no int16 kernels for them). The converter must refuse these in `int16x8`, naming the
-/// layer.
+/// Whether an activation has no 16x8 form: log_softmax, GELU, HARD_SWISH, the exponential and
+/// ELU (TFLite has no int16 kernels for them). The converter must refuse these in `int16x8`,
+/// naming the layer.
 pub fn lacks_int16_kernel(act: Activation) -> bool {
     matches!(
         act,
-        Activation::Gelu
+        Activation::LogSoftmax
+            | Activation::Gelu
             | Activation::GeluTanh
             | Activation::HardSwish
             | Activation::Exponential
