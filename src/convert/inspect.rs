@@ -616,6 +616,8 @@ pub fn inspect(bytes: &[u8]) -> Result<Report, InspectError> {
                 Some(BuiltinOptionsRef::QuantizeOptions(_))
                 | Some(BuiltinOptionsRef::DequantizeOptions(_))
                 | Some(BuiltinOptionsRef::ExpOptions(_)) => {}
+                // TFLite's LogSoftmaxOptions table has no fields.
+                Some(BuiltinOptionsRef::LogSoftmaxOptions(_)) => {}
                 Some(_) => options.push(("options".into(), "(not decoded)".into())),
             }
             operators.push(OperatorDesc {
