@@ -62,7 +62,7 @@ fn fmt_shape(shape: &[Option<usize>]) -> String {
 fn reason_for(layer: &LayerSpec) -> String {
     let c = layer.class.as_str();
     let hint =
-        "this importer reads chains of InputLayer, Dense, Activation, ReLU, LeakyReLU, ELU, \
+        "this importer reads chains of InputLayer, Dense, Activation, ReLU, LeakyReLU, PReLU, ELU, \
          Softmax, Dropout, Flatten, Reshape, Rescaling, Normalization and BatchNormalization";
     if layer.custom {
         return format!("a custom layer class: not a Dense-family layer; {hint}");
@@ -104,7 +104,7 @@ fn reason_for(layer: &LayerSpec) -> String {
     if ["Lambda", "TFOpLambda", "SlicingOpLambda"].contains(&c) {
         return "it runs Python or TensorFlow code that its config does not describe".into();
     }
-    if ["PReLU", "ThresholdedReLU"].contains(&c) {
+    if c == "ThresholdedReLU" {
         return format!("activation layer {c} is not one of {SUPPORTED_ACTIVATIONS}");
     }
     if ["TimeDistributed", "Wrapper"].contains(&c) {
@@ -604,6 +604,40 @@ fn leaky_slope(layer: &LayerSpec, slope: f64) -> Result<Activation, KerasError> 
     ))
 }
 
+/// A PReLU layer whose slopes are one value (an `alpha` of one entry, as `shared_axes` over the
+/// units gives, or every entry equal): exactly the leaky ReLU with that slope. Per-unit slopes
+/// are refused: model.json's `leaky_relu` has one.
+fn prelu_layer(store: &Store, layer: &LayerSpec) -> Result<Activation, KerasError> {
+    let (alpha, object) = store
+        .vectors(layer, &["alpha"])?
+        .pop()
+        .expect("one vector for one name");
+    let Some(&first) = alpha.first() else {
+        return Err(KerasError::Weights {
+            layer: layer.name.clone(),
+            object,
+            message: "alpha has no values".into(),
+        });
+    };
+    if alpha.iter().all(|&a| a == first) {
+        return leaky_slope(layer, f64::from(first));
+    }
+    let (lo, hi) = alpha
+        .iter()
+        .fold((f32::INFINITY, f32::NEG_INFINITY), |(l, h), &a| {
+            (l.min(a), h.max(a))
+        });
+    Err(unsupported(
+        layer,
+        format!(
+            "PReLU with per-unit slopes ({} values from {lo} to {hi}): model.json's leaky_relu \
+             has one slope (a PReLU with shared_axes over the units, or a LeakyReLU, is \
+             imported)",
+            alpha.len()
+        ),
+    ))
+}
+
 /// The ELU layer, if its `alpha` is 1 (TFLite's ELU has none; TF writes another alpha as ELU,
 /// MUL, GREATER and SELECT_V2).
 fn elu_layer(t: &Topology, layer: &LayerSpec) -> Result<Activation, KerasError> {
@@ -910,9 +944,10 @@ pub(crate) fn lower(t: &Topology, store: &Store) -> Result<(MlpModel, Vec<String
                     ));
                 }
             }
-            "Activation" | "ReLU" | "Softmax" | "LeakyReLU" | "ELU" => {
+            "Activation" | "ReLU" | "Softmax" | "LeakyReLU" | "ELU" | "PReLU" => {
                 let act = match layer.class.as_str() {
                     "ReLU" => relu_layer(t, layer)?,
+                    "PReLU" => prelu_layer(store, layer)?,
                     "ELU" => elu_layer(t, layer)?,
                     "LeakyReLU" => leaky_relu_layer(t, layer)?,
                     "Softmax" => softmax_layer(t, layer, shape.as_deref())?,
