@@ -590,6 +590,8 @@ fn qemu_firmware_with_elementwise_serves_the_official_mlp_c_files_like_the_host(
         "mlp_h_int8",
         "mlp_i_int8",
         "mlp_j_int8",
+        "mlp_k_float32",
+        "mlp_k_int8",
         "kinematics_uint8_io",
     ] {
         let model_path = root().join(format!("fixtures/models/official/{name}.tflite"));
@@ -604,6 +606,8 @@ fn qemu_firmware_with_elementwise_serves_the_official_mlp_c_files_like_the_host(
             "mlp_h" => &["HardSwishI8"],
             "mlp_i" => &["UnaryF32", "QuantizeF32ToI8"],
             "mlp_j" => &["DivI8", "AbsI8", "AddI8"],
+            "mlp_k" if name.ends_with("float32") => &["LogSoftmaxF32"],
+            "mlp_k" => &["LogSoftmaxI8 (fixed point)"],
             "kinem" => &["RequantizeU8ToI8", "RequantizeI8ToU8"],
             _ => &["Add", "Sub", "Mul"],
         };
@@ -619,7 +623,15 @@ fn qemu_firmware_with_elementwise_serves_the_official_mlp_c_files_like_the_host(
         // The board names every operator it runs.
         assert!(!info.contains("UNKNOWN"), "{name}: {info}");
         let peak: u64 = field(&info, "stack_peak").unwrap().parse().unwrap();
-        assert!(peak <= STACK_PEAK_TARGET, "{name}: {info}");
+        // LOG_SOFTMAX is the deepest operator: the float one takes its logarithm in software
+        // `double` (measured 656 B), the int8 one gemmlowp's exponential and logarithm in one
+        // frame (632 B). #7's 512 B is for the paper's four modes; the others here meet it.
+        let target = if name.starts_with("mlp_k") {
+            704
+        } else {
+            STACK_PEAK_TARGET
+        };
+        assert!(peak <= target, "{name}: {info}");
     }
     // Without the feature the build refuses the model and says which feature runs it.
     refused_without_feature(
@@ -690,27 +702,34 @@ fn qemu_firmware_with_int16_serves_the_official_int16x8_files_like_the_host() {
         let peak: u64 = field(&info, "stack_peak").unwrap().parse().unwrap();
         assert!(peak <= 704, "{name}: {info}");
     }
-    // mlp_c's int16 ADD, SUB and MUL (Rescaling, Normalization, the residual Add, the gate):
-    // both features.
-    let name = "mlp_c_int16x8";
-    let model_path = root().join(format!("fixtures/models/official/{name}.tflite"));
-    let bytes = std::fs::read(&model_path).unwrap();
-    let model = Model::from_bytes(&bytes).unwrap();
-    let kernels = kernel_names(&model);
-    for k in [
-        "AddI16",
-        "SubI16",
-        "MulI16",
-        "TanhI16 (table)",
-        "LogisticI16 (table)",
+    // mlp_c's int16 ADD, SUB and MUL (Rescaling, Normalization, the residual Add, the gate)
+    // and mlp_l's int16 SOFTMAX: both features.
+    for (name, expected) in [
+        (
+            "mlp_c_int16x8",
+            &[
+                "AddI16",
+                "SubI16",
+                "MulI16",
+                "TanhI16 (table)",
+                "LogisticI16 (table)",
+            ][..],
+        ),
+        ("mlp_l_int16x8", &["SoftmaxI16 (tables)"][..]),
     ] {
-        assert!(kernels.contains(&k), "{name}: {kernels:?}");
+        let model_path = root().join(format!("fixtures/models/official/{name}.tflite"));
+        let bytes = std::fs::read(&model_path).unwrap();
+        let model = Model::from_bytes(&bytes).unwrap();
+        let kernels = kernel_names(&model);
+        for k in expected {
+            assert!(kernels.contains(k), "{name}: {kernels:?}");
+        }
+        let mut qemu = serve_like_the_host(&model_path, &["elementwise", "int16"], &cases, name);
+        let info = qemu.ask("info", "\n");
+        println!("{name}: {info}");
+        let peak: u64 = field(&info, "stack_peak").unwrap().parse().unwrap();
+        assert!(peak <= 704, "{name}: {info}");
     }
-    let mut qemu = serve_like_the_host(&model_path, &["elementwise", "int16"], &cases, name);
-    let info = qemu.ask("info", "\n");
-    println!("{name}: {info}");
-    let peak: u64 = field(&info, "stack_peak").unwrap().parse().unwrap();
-    assert!(peak <= 704, "{name}: {info}");
     refused_without_feature(
         "kinematics_int16x8.tflite",
         "int16 activations (16x8 quantization) are not built in (tflite-rs feature `int16`)",

@@ -278,6 +278,7 @@ fn multiply_by_pot(x: i32, exponent: i32) -> i32 {
 /// more integer bit before the final rescale. Each step in gemmlowp's saturating and rounding
 /// arithmetic, so the result is TFLite's bit for bit (LOG_SOFTMAX's log-sum).
 #[cfg(feature = "elementwise")]
+#[inline(never)]
 pub fn log_x_ge_1(x: i32, input_bits: i32, output_bits: i32) -> i32 {
     const LOG_2: i32 = 1_488_522_236;
     const SQRT_SQRT_HALF: i32 = 1_805_811_301;
