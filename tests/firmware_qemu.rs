@@ -624,8 +624,8 @@ fn qemu_firmware_with_elementwise_serves_the_official_mlp_c_files_like_the_host(
         assert!(!info.contains("UNKNOWN"), "{name}: {info}");
         let peak: u64 = field(&info, "stack_peak").unwrap().parse().unwrap();
         // LOG_SOFTMAX is the deepest operator: the float one takes its logarithm in software
-        // `double` (measured 656 B), the int8 one gemmlowp's exponential and logarithm in one
-        // frame (632 B). #7's 512 B is for the paper's four modes; the others here meet it.
+        // `double` (measured 656 B), the int8 one gemmlowp's exponential, their sum and its
+        // logarithm (624 B). #7's 512 B is for the paper's four modes; the others here meet it.
         let target = if name.starts_with("mlp_k") {
             704
         } else {

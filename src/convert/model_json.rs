@@ -189,16 +189,20 @@ impl Activation {
         }
         // Shifted by the maximum, as every runtime computes it, so no term overflows.
         let max = row.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        let sum: f64 = row.iter().map(|&v| libm::exp(v - max)).sum();
         if self == Activation::LogSoftmax {
-            let log_sum = libm::log(sum);
+            let log_sum = libm::log(row.iter().map(|&v| libm::exp(v - max)).sum::<f64>());
             for v in row.iter_mut() {
                 *v = (*v - max) - log_sum;
             }
             return;
         }
+        let mut sum = 0.0;
         for v in row.iter_mut() {
-            *v = libm::exp(*v - max) / sum;
+            *v = libm::exp(*v - max);
+            sum += *v;
+        }
+        for v in row.iter_mut() {
+            *v /= sum;
         }
     }
 }

@@ -2511,14 +2511,7 @@ fn select_softmax(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, Model
         (ElementType::I8, ElementType::I8) => {
             let (s_in, _) = per_tensor_int8(p, i, code, x)?;
             let (s_out, zp_out) = per_tensor_int8(p, i, code, out)?;
-            // TF_LITE_ENSURE_NEAR in float.
-            let (want, tolerance) = (1.0f32 / 256.0, 0.001f32 * 1.0 / 256.0);
-            let delta = if s_out > want {
-                s_out - want
-            } else {
-                want - s_out
-            };
-            if zp_out != -128 || delta > tolerance {
+            if zp_out != -128 || !within_a_thousandth(s_out, 1.0 / 256.0) {
                 return Err(bad(
                     "an int8 SOFTMAX output must be quantized with scale 1/256 and zero point -128",
                 ));
@@ -2543,11 +2536,9 @@ fn select_softmax(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, Model
         #[cfg(feature = "int16")]
         (ElementType::I16, ElementType::I16) => {
             let s_in = per_tensor_int16(p, x)?;
-            // TFLM's TF_LITE_ENSURE_NEAR (0.1 %): the kernel's output is Q0.15 whatever the
-            // file says, so another scale would misstate every output.
-            let (want, tolerance) = (1.0f32 / 32768.0, 0.001f32 * 1.0 / 32768.0);
-            let s_out = per_tensor_int16(p, out)?;
-            if (s_out - want).abs() > tolerance {
+            // The kernel's output is Q0.15 whatever the file says, so another scale would
+            // misstate every output.
+            if !within_a_thousandth(per_tensor_int16(p, out)?, 1.0 / 32768.0) {
                 return Err(bad(
                     "an int16 SOFTMAX output must be quantized with scale 1/32768 and zero point 0",
                 ));
@@ -2583,6 +2574,13 @@ fn select_softmax(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, Model
             output: Some(to),
         }),
     }
+}
+
+/// A SOFTMAX output scale as `Prepare`'s `TF_LITE_ENSURE_NEAR(scale, want, 0.001 · want)`
+/// checks it, in float.
+#[cfg(feature = "elementwise")]
+fn within_a_thousandth(scale: f32, want: f32) -> bool {
+    (scale - want).abs() <= 0.001 * want
 }
 
 /// TFLite's `PreprocessSoftmaxScaling(β, s_in, 5)` and `CalculateInputRadius(5, shift)`: the

@@ -72,6 +72,31 @@ pub fn log_softmax_f32(x: &[f32], y: &mut [f32], depth: usize) {
     }
 }
 
+/// A difference from the row's maximum (≤ 0) in Q5.26: `SRDHM(diff · 2^left_shift,
+/// multiplier)`, TFLite's `MultiplyByQuantizedMultiplierGreaterThanOne` (the generic
+/// `MultiplyByQuantizedMultiplier` LOG_SOFTMAX calls is the same for its left shift).
+#[inline(always)]
+fn diff_q5_26(diff: i32, p: &SoftmaxParams) -> i32 {
+    saturating_rounding_doubling_high_mul(diff << p.left_shift, p.multiplier)
+}
+
+/// The Q12.19 sum of `exp` of a row's differences from its maximum `max`, those below
+/// `diff_min` left out: the first pass of int8 SOFTMAX and LOG_SOFTMAX. At most 511 terms of
+/// at most 2^19 each: no overflow. Inlined: a frame of its own would deepen both kernels' stack.
+#[inline(always)]
+fn sum_of_exps_q12(xs: &[i8], max: i32, p: &SoftmaxParams) -> i32 {
+    let mut sum = 0i32;
+    for &v in xs {
+        let diff = i32::from(v) - max;
+        if diff >= p.diff_min {
+            // Rescale<12>: the Q0.31 exponential as Q12.19.
+            let e = exp_on_negative_values_q5_26(diff_q5_26(diff, p));
+            sum = sum.wrapping_add(rounding_divide_by_pot(e, 12));
+        }
+    }
+    sum
+}
+
 /// An int8 LOG_SOFTMAX's constants, as TFLite's `Prepare` computes them
 /// (`PreprocessLogSoftmaxScalingExp` with 5 integer bits, `CalculateInputRadius`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -90,27 +115,16 @@ pub struct LogSoftmaxParams {
 /// Q5.26, their exponentials summed in Q12.19, the sum's logarithm in Q5.26
 /// ([`log_x_ge_1`]); each output `RDBPOT(d − log_sum, 22) + 127`, or −128 where the
 /// difference is at or below the larger of `diff_min − 1` and the log-sum's most negative
-/// representable difference scaled back. The rescalings are the double-rounding
-/// `MultiplyByQuantizedMultiplier`.
+/// representable difference scaled back (the double-rounding `MultiplyByQuantizedMultiplier`).
 #[inline(never)]
 pub fn log_softmax_i8(x: &[i8], y: &mut [i8], depth: usize, p: &LogSoftmaxParams) {
     if depth == 0 || depth > SOFTMAX_I8_MAX_DEPTH {
         return;
     }
     let q = &p.input;
-    let to_q5 = |diff: i32| {
-        multiply_by_quantized_multiplier_double_rounding(diff, q.multiplier, q.left_shift)
-    };
     for (xs, ys) in x.chunks_exact(depth).zip(y.chunks_exact_mut(depth)) {
         let max = i32::from(xs.iter().copied().max().unwrap_or(i8::MIN));
-        let mut sum = 0i32;
-        for &v in xs {
-            let diff = i32::from(v) - max;
-            if diff >= q.diff_min {
-                let e = exp_on_negative_values_q5_26(to_q5(diff));
-                sum = sum.wrapping_add(rounding_divide_by_pot(e, 12));
-            }
-        }
+        let sum = sum_of_exps_q12(xs, max, q);
         // The maximum's own term is 2^19 (one in Q12.19): the logarithm's input is ≥ 1.
         let log_sum = log_x_ge_1(sum, 12, 5);
         let reversed = multiply_by_quantized_multiplier_double_rounding(
@@ -122,7 +136,8 @@ pub fn log_softmax_i8(x: &[i8], y: &mut [i8], depth: usize, p: &LogSoftmaxParams
         for (&v, o) in xs.iter().zip(ys.iter_mut()) {
             let diff = i32::from(v) - max;
             *o = if diff > adjusted_diff_min {
-                let out = rounding_divide_by_pot(to_q5(diff).wrapping_sub(log_sum), 22) + 127;
+                let out =
+                    rounding_divide_by_pot(diff_q5_26(diff, q).wrapping_sub(log_sum), 22) + 127;
                 out.clamp(-128, 127) as i8
             } else {
                 i8::MIN
@@ -140,21 +155,10 @@ pub fn softmax_i8(x: &[i8], y: &mut [i8], depth: usize, p: &SoftmaxParams) {
     if depth == 0 || depth > SOFTMAX_I8_MAX_DEPTH {
         return;
     }
-    let exp_of = |diff: i32| {
-        let rescaled = saturating_rounding_doubling_high_mul(diff << p.left_shift, p.multiplier);
-        exp_on_negative_values_q5_26(rescaled)
-    };
+    let exp_of = |diff: i32| exp_on_negative_values_q5_26(diff_q5_26(diff, p));
     for (xs, ys) in x.chunks_exact(depth).zip(y.chunks_exact_mut(depth)) {
         let max = i32::from(xs.iter().copied().max().unwrap_or(i8::MIN));
-        let mut sum = 0i32;
-        for &v in xs {
-            let diff = i32::from(v) - max;
-            if diff >= p.diff_min {
-                // Rescale<12>: the Q0.31 exponential as Q12.19. At most 511 terms of at
-                // most 2^19 each: no overflow.
-                sum = sum.wrapping_add(rounding_divide_by_pot(exp_of(diff), 12));
-            }
-        }
+        let sum = sum_of_exps_q12(xs, max, p);
         // The maximum's own term is 2^19, so the sum is positive.
         // The Q12.19 sum's reciprocal (`GetReciprocal(sum, 12, …)`).
         let (scale, bits_over_unit) = reciprocal(sum, 12);
