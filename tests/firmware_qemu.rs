@@ -566,8 +566,10 @@ fn qemu_compiled_firmware_runs_tanh_and_logistic_networks_like_the_host() {
 /// int8 → int8 that gives them one scale), mlp_f's GELU (float32, and int8 through the table
 /// the board builds with the libm crate's `erfcf`), mlp_g's softplus (int8 EXP, ADD, LOG),
 /// mlp_h's int8 HARD_SWISH, mlp_j's softsign (int8 ABS, ADD, DIV), mlp_i's ELU (float between DEQUANTIZE and QUANTIZE in TF's int8
-/// file: the libm crate's `expm1f` on the board) and the paper's network with uint8 I/O (the
-/// solver quantizes to and from uint8).
+/// file: the libm crate's `expm1f` on the board), mlp_k's LOG_SOFTMAX, the bool tensors of
+/// mlp_m (selu, ELU(0.5), soft_shrink: int8 GREATER and LESS, SELECT_V2, ZEROS_LIKE) and mlp_n
+/// (ReLU(threshold), hard_shrink, sparse_plus, a step: LESS_EQUAL and CAST too), and the
+/// paper's network with uint8 I/O (the solver quantizes to and from uint8).
 /// Every
 /// answer, refusal and `bench` line is the host interpreter's, the stack stays within #7's
 /// target, and the same model without the feature fails the build naming it.
@@ -592,6 +594,9 @@ fn qemu_firmware_with_elementwise_serves_the_official_mlp_c_files_like_the_host(
         "mlp_j_int8",
         "mlp_k_float32",
         "mlp_k_int8",
+        "mlp_m_int8",
+        "mlp_n_float32",
+        "mlp_n_int8",
         "kinematics_uint8_io",
     ] {
         let model_path = root().join(format!("fixtures/models/official/{name}.tflite"));
@@ -608,6 +613,9 @@ fn qemu_firmware_with_elementwise_serves_the_official_mlp_c_files_like_the_host(
             "mlp_j" => &["DivI8", "AbsI8", "AddI8"],
             "mlp_k" if name.ends_with("float32") => &["LogSoftmaxF32"],
             "mlp_k" => &["LogSoftmaxI8 (fixed point)"],
+            "mlp_m" => &["GreaterI8", "GreaterF32", "LessI8", "SelectV2", "ZerosLike"],
+            "mlp_n" if name.ends_with("float32") => &["GreaterF32", "LessEqualF32", "Cast"],
+            "mlp_n" => &["GreaterI8", "LessEqualI8", "SelectV2", "Cast", "ZerosLike"],
             "kinem" => &["RequantizeU8ToI8", "RequantizeI8ToU8"],
             _ => &["Add", "Sub", "Mul"],
         };
@@ -626,7 +634,10 @@ fn qemu_firmware_with_elementwise_serves_the_official_mlp_c_files_like_the_host(
         // LOG_SOFTMAX is the deepest operator: the float one takes its logarithm in software
         // `double` (measured 656 B), the int8 one gemmlowp's exponential, their sum and its
         // logarithm (624 B). #7's 512 B is for the paper's four modes; the others here meet it.
-        let target = if name.starts_with("mlp_k") {
+        let target = if name.starts_with("mlp_k")
+            || name.starts_with("mlp_m")
+            || name.starts_with("mlp_n")
+        {
             704
         } else {
             STACK_PEAK_TARGET
@@ -658,6 +669,10 @@ fn qemu_firmware_with_elementwise_serves_the_official_mlp_c_files_like_the_host(
     refused_without_feature(
         "mlp_i_float32.tflite",
         "op 1 (ELU = 111): not built in (tflite-rs feature `elementwise`)",
+    );
+    refused_without_feature(
+        "mlp_n_float32.tflite",
+        "op 1 (GREATER = 61): not built in (tflite-rs feature `elementwise`)",
     );
 }
 

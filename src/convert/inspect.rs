@@ -616,8 +616,11 @@ pub fn inspect(bytes: &[u8]) -> Result<Report, InspectError> {
                 Some(BuiltinOptionsRef::QuantizeOptions(_))
                 | Some(BuiltinOptionsRef::DequantizeOptions(_))
                 | Some(BuiltinOptionsRef::ExpOptions(_)) => {}
-                // TFLite's LogSoftmaxOptions table has no fields.
-                Some(BuiltinOptionsRef::LogSoftmaxOptions(_)) => {}
+                // TFLite's LogSoftmaxOptions, ZerosLikeOptions and SelectV2Options tables have
+                // no fields.
+                Some(BuiltinOptionsRef::LogSoftmaxOptions(_))
+                | Some(BuiltinOptionsRef::ZerosLikeOptions(_))
+                | Some(BuiltinOptionsRef::SelectV2Options(_)) => {}
                 Some(_) => options.push(("options".into(), "(not decoded)".into())),
             }
             operators.push(OperatorDesc {

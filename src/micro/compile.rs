@@ -317,6 +317,14 @@ fn refusal(kernel: &Kernel) -> &'static str {
         #[cfg(feature = "elementwise")]
         Kernel::MinMax { .. } => "a MAXIMUM or MINIMUM",
         #[cfg(feature = "elementwise")]
+        Kernel::Compare { .. } => "a comparison (a bool tensor)",
+        #[cfg(feature = "elementwise")]
+        Kernel::Select { .. } => "a SELECT_V2",
+        #[cfg(feature = "elementwise")]
+        Kernel::ZerosLike { .. } => "a ZEROS_LIKE",
+        #[cfg(feature = "elementwise")]
+        Kernel::Cast { .. } => "a CAST",
+        #[cfg(feature = "elementwise")]
         Kernel::AbsI8 { .. } => "a quantized ABS",
         #[cfg(all(feature = "elementwise", feature = "int16"))]
         Kernel::RequantizeI16 { .. } => "an int16 activation (16x8 quantization)",

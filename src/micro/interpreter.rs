@@ -383,6 +383,42 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
         }
     }
 
+    /// The comparisons, SELECT_V2, ZEROS_LIKE and CAST, out of line, reached by a tail call
+    /// from [`elementwise`](Self::elementwise) (so not under its frame: SELECT_V2's operands
+    /// and three-way broadcast are the deepest of the element-wise paths).
+    #[cfg(feature = "elementwise")]
+    #[inline(never)]
+    fn compare_select(&mut self, i: usize, kernel: &Kernel) -> Result<(), InterpreterError> {
+        match *kernel {
+            Kernel::Compare {
+                a,
+                b,
+                output,
+                op,
+                ref int8,
+            } => self
+                .compare(a, b, output, op, int8.as_ref())
+                .ok_or(InterpreterError::Internal { op: i }),
+            Kernel::Select { .. } => self.select(i, kernel),
+            Kernel::ZerosLike { output } => {
+                let r = self.range(output as usize);
+                let z = self.arena.get_mut(r);
+                z.map(|z| z.fill(0))
+                    .ok_or(InterpreterError::Internal { op: i })
+            }
+            Kernel::Cast {
+                input,
+                output,
+                from,
+                to,
+            } => self
+                .read_write(input, output)
+                .map(|(x, y)| kernels::cast(x, from, y, to))
+                .ok_or(InterpreterError::Internal { op: i }),
+            _ => Err(InterpreterError::Internal { op: i }),
+        }
+    }
+
     /// The operators other than FULLY_CONNECTED (element-wise, small frames), out of line
     /// together.
     #[inline(never)]
@@ -565,6 +601,10 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
             } => self.min_max(i, [a, b, output], max, int8),
             #[cfg(all(feature = "elementwise", feature = "int16"))]
             Kernel::BinaryI16 { .. } => self.binary(i, kernel),
+            // A tail call: `compare_select`'s frames are not under this one.
+            #[cfg(feature = "elementwise")]
+            _ => self.compare_select(i, kernel),
+            #[cfg(not(feature = "elementwise"))]
             _ => Err(InterpreterError::Internal { op: i }),
         }
     }
@@ -1228,6 +1268,59 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
         Ok(())
     }
 
+    /// The shape of tensor `t`.
+    #[cfg(feature = "elementwise")]
+    fn shape(&self, t: u16) -> &'m [u32] {
+        let m = &self.model.tensors[t as usize];
+        &m.dims[..m.rank as usize]
+    }
+
+    /// A comparison's operands and kernel.
+    #[cfg(feature = "elementwise")]
+    #[inline(never)]
+    fn compare(
+        &mut self,
+        a: u16,
+        b: u16,
+        output: u16,
+        op: kernels::CompareOp,
+        int8: Option<&kernels::CompareI8Params>,
+    ) -> Option<()> {
+        let (sa, sb, so) = (self.shape(a), self.shape(b), self.shape(output));
+        let broadcast = Broadcast::new(sa, sb, so)?;
+        let (x, y, z) = self.read2_write(a, b, output)?;
+        kernels::compare(x, y, z, op, int8, &broadcast);
+        Some(())
+    }
+
+    /// SELECT_V2's operands and kernel.
+    #[cfg(feature = "elementwise")]
+    #[inline(never)]
+    fn select(&mut self, i: usize, kernel: &Kernel) -> Result<(), InterpreterError> {
+        let internal = InterpreterError::Internal { op: i };
+        let Kernel::Select {
+            condition,
+            x,
+            y,
+            output,
+            width,
+        } = *kernel
+        else {
+            return Err(internal);
+        };
+        let shapes = kernels::SelectShapes {
+            condition: self.shape(condition),
+            x: self.shape(x),
+            y: self.shape(y),
+            out: self.shape(output),
+        };
+        let ([c, v, w], z) = self
+            .read3_write([condition, x, y], output)
+            .ok_or(internal)?;
+        kernels::select(c, v, w, z, width as usize, &shapes);
+        Ok(())
+    }
+
     /// MAXIMUM or MINIMUM, out of line (its frame stays off the other operators' path).
     #[cfg(feature = "elementwise")]
     #[inline(never)]
@@ -1260,28 +1353,28 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
     #[cfg(feature = "elementwise")]
     fn read2_write(&mut self, a: u16, b: u16, output: u16) -> Option<(&[u8], &[u8], &mut [u8])> {
         let (ca, cb) = (self.constant(a as usize), self.constant(b as usize));
-        let (ra, rb, ro) = (
-            self.range(a as usize),
-            self.range(b as usize),
-            self.range(output as usize),
-        );
-        let overlaps = |r: &Range<usize>| !r.is_empty() && r.start < ro.end && ro.start < r.end;
-        if ro.is_empty() || overlaps(&ra) || overlaps(&rb) {
-            return None;
-        }
-        let (lo, rest) = self.arena.split_at_mut_checked(ro.start)?;
-        let (out, hi) = rest.split_at_mut_checked(ro.len())?;
-        let (lo, hi) = (&*lo, &*hi);
-        let pick = |r: Range<usize>, constant: &'m [u8]| -> Option<&[u8]> {
-            if r.is_empty() {
-                Some(constant)
-            } else if r.end <= ro.start {
-                lo.get(r)
-            } else {
-                hi.get(r.start - ro.end..r.end - ro.end)
-            }
-        };
-        Some((pick(ra.clone(), ca)?, pick(rb.clone(), cb)?, out))
+        let (ra, rb) = (self.range(a as usize), self.range(b as usize));
+        let ro = self.range(output as usize);
+        let (lo, out, hi) = split_around(self.arena, &ro, [&ra, &rb])?;
+        Some((pick(lo, hi, &ro, ra, ca)?, pick(lo, hi, &ro, rb, cb)?, out))
+    }
+
+    /// SELECT_V2's three inputs' bytes and the output's, as [`read2_write`](Self::read2_write)'s.
+    /// Out of line: its ranges and constants are off the stack before the kernel runs.
+    #[cfg(feature = "elementwise")]
+    #[inline(never)]
+    fn read3_write(&mut self, t: [u16; 3], output: u16) -> Option<(Inputs3<'_>, &mut [u8])> {
+        let [a, b, c] = t.map(|t| t as usize);
+        let (ca, cb, cc) = (self.constant(a), self.constant(b), self.constant(c));
+        let (ra, rb, rc) = (self.range(a), self.range(b), self.range(c));
+        let ro = self.range(output as usize);
+        let (lo, out, hi) = split_around(self.arena, &ro, [&ra, &rb, &rc])?;
+        let inputs = [
+            pick(lo, hi, &ro, ra, ca)?,
+            pick(lo, hi, &ro, rb, cb)?,
+            pick(lo, hi, &ro, rc, cc)?,
+        ];
+        Some((inputs, out))
     }
 
     fn pair(&mut self, input: u16, output: u16) -> Option<[&mut [u8]; 2]> {
@@ -1296,6 +1389,48 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
         let constant = self.constant(input as usize);
         let [x, y] = self.pair(input, output)?;
         Some((if x.is_empty() { constant } else { x }, y))
+    }
+}
+
+/// Three inputs' bytes.
+#[cfg(feature = "elementwise")]
+type Inputs3<'s> = [&'s [u8]; 3];
+
+/// The arena split around the output's range `ro` (before, the output, after), if the output
+/// is an arena tensor that overlaps none of the `inputs`' arena ranges.
+#[cfg(feature = "elementwise")]
+#[inline(always)]
+fn split_around<'s, const N: usize>(
+    arena: &'s mut [u8],
+    ro: &Range<usize>,
+    inputs: [&Range<usize>; N],
+) -> Option<(&'s [u8], &'s mut [u8], &'s [u8])> {
+    let overlaps = |r: &&Range<usize>| !r.is_empty() && r.start < ro.end && ro.start < r.end;
+    if ro.is_empty() || inputs.iter().any(overlaps) {
+        return None;
+    }
+    let (lo, rest) = arena.split_at_mut_checked(ro.start)?;
+    let (out, hi) = rest.split_at_mut_checked(ro.len())?;
+    Some((lo, out, hi))
+}
+
+/// An input's bytes: the model's `constant` where it has no arena range `r`, else its range in
+/// the part of the arena before (`lo`) or after (`hi`) the output's range `ro`.
+#[cfg(feature = "elementwise")]
+#[inline(always)]
+fn pick<'s>(
+    lo: &'s [u8],
+    hi: &'s [u8],
+    ro: &Range<usize>,
+    r: Range<usize>,
+    constant: &'s [u8],
+) -> Option<&'s [u8]> {
+    if r.is_empty() {
+        Some(constant)
+    } else if r.end <= ro.start {
+        lo.get(r)
+    } else {
+        hi.get(r.start - ro.end..r.end - ro.end)
     }
 }
 

@@ -42,6 +42,13 @@ pub use binary::{
 pub use binary::{binary_i16, binary_i16_pot};
 
 #[cfg(feature = "elementwise")]
+mod compare;
+#[cfg(feature = "elementwise")]
+pub use compare::{
+    cast, cast_supported, compare, select, CompareI8Params, CompareOp, SelectShapes,
+    COMPARE_LEFT_SHIFT,
+};
+#[cfg(feature = "elementwise")]
 mod hard_swish;
 #[cfg(feature = "elementwise")]
 pub use hard_swish::{hard_swish_f32, hard_swish_i8, HardSwishParams};

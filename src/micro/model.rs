@@ -14,6 +14,8 @@ use super::flatbuf::{FbError, Table, Vector};
 use super::kernels::INT16_ADD_LEFT_SHIFT;
 #[cfg(all(feature = "elementwise", feature = "int16"))]
 use super::kernels::SOFTMAX_I16_MAX_DEPTH;
+#[cfg(feature = "elementwise")]
+use super::kernels::{cast_supported, CompareI8Params, CompareOp, SelectShapes};
 #[cfg(feature = "int16")]
 use super::kernels::{sigmoid_input_scaling, SigmoidFunction};
 #[cfg(feature = "elementwise")]
@@ -277,6 +279,39 @@ pub(crate) enum Kernel {
         output: u16,
         max: bool,
         int8: bool,
+    },
+    /// A comparison of two broadcast operands into a bool tensor: float32, or int8 on
+    /// TFLite's rescaled values (`int8`).
+    #[cfg(feature = "elementwise")]
+    Compare {
+        a: u16,
+        b: u16,
+        output: u16,
+        op: CompareOp,
+        int8: Option<CompareI8Params>,
+    },
+    /// SELECT_V2: `condition ? x : y` per element, the three broadcast, values copied as
+    /// stored (`width` bytes each).
+    #[cfg(feature = "elementwise")]
+    Select {
+        condition: u16,
+        x: u16,
+        y: u16,
+        output: u16,
+        width: u8,
+    },
+    /// ZEROS_LIKE (float32 or int32): every byte of the output 0.
+    #[cfg(feature = "elementwise")]
+    ZerosLike {
+        output: u16,
+    },
+    /// CAST between the types [`cast_supported`] takes.
+    #[cfg(feature = "elementwise")]
+    Cast {
+        input: u16,
+        output: u16,
+        from: ElementType,
+        to: ElementType,
     },
     /// int8 ABS: `|x − zp_in|` rescaled by `s_in / s_out` (when they differ) plus `zp_out`.
     #[cfg(feature = "elementwise")]
@@ -679,6 +714,27 @@ impl OperatorInfo {
                 (true, true) => "MaximumI8",
                 (false, true) => "MinimumI8",
             },
+            #[cfg(feature = "elementwise")]
+            Kernel::Compare { op, int8, .. } => match (op, int8.is_some()) {
+                (CompareOp::Less, false) => "LessF32",
+                (CompareOp::LessEqual, false) => "LessEqualF32",
+                (CompareOp::Greater, false) => "GreaterF32",
+                (CompareOp::GreaterEqual, false) => "GreaterEqualF32",
+                (CompareOp::Equal, false) => "EqualF32",
+                (CompareOp::NotEqual, false) => "NotEqualF32",
+                (CompareOp::Less, true) => "LessI8 (rescaled)",
+                (CompareOp::LessEqual, true) => "LessEqualI8 (rescaled)",
+                (CompareOp::Greater, true) => "GreaterI8 (rescaled)",
+                (CompareOp::GreaterEqual, true) => "GreaterEqualI8 (rescaled)",
+                (CompareOp::Equal, true) => "EqualI8 (rescaled)",
+                (CompareOp::NotEqual, true) => "NotEqualI8 (rescaled)",
+            },
+            #[cfg(feature = "elementwise")]
+            Kernel::Select { .. } => "SelectV2 (copy)",
+            #[cfg(feature = "elementwise")]
+            Kernel::ZerosLike { .. } => "ZerosLike",
+            #[cfg(feature = "elementwise")]
+            Kernel::Cast { .. } => "Cast",
             #[cfg(feature = "elementwise")]
             Kernel::AbsI8 { .. } => "AbsI8",
             #[cfg(all(feature = "elementwise", feature = "int16"))]
@@ -1200,6 +1256,8 @@ impl<'a, const T: usize, const O: usize> Model<'a, T, O> {
             self.ops[i].kernel = select_kernel(&p, i, &self.ops[i])?;
             #[cfg(feature = "elementwise")]
             quant_binary_params(&p, i, &mut self.ops[i].kernel)?;
+            #[cfg(feature = "elementwise")]
+            compare_i8_params(&p, i, &mut self.ops[i].kernel)?;
         }
         Ok(())
     }
@@ -1720,6 +1778,14 @@ fn select_kernel(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelE
         #[cfg(feature = "elementwise")]
         op::MAXIMUM | op::MINIMUM => select_min_max(p, i, op),
         #[cfg(feature = "elementwise")]
+        op::LESS | op::LESS_EQUAL | op::GREATER | op::GREATER_EQUAL | op::EQUAL | op::NOT_EQUAL => {
+            select_compare(p, i, op)
+        }
+        #[cfg(feature = "elementwise")]
+        op::SELECT_V2 => select_select(p, i, op),
+        #[cfg(feature = "elementwise")]
+        op::ZEROS_LIKE | op::CAST => select_zeros_like_cast(p, i, op),
+        #[cfg(feature = "elementwise")]
         op::NEG
         | op::ABS
         | op::SQUARE
@@ -1734,11 +1800,13 @@ fn select_kernel(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelE
 }
 
 /// The operators the `elementwise` feature adds besides ADD, SUB and MUL: CONCATENATION,
-/// SOFTMAX, LOG_SOFTMAX, DIV, EXP, PRELU, MAXIMUM, MINIMUM, NEG, LOG, SQRT, SQUARE, LEAKY_RELU,
-/// ABS, ELU, HARD_SWISH, GELU.
+/// SOFTMAX, LOG_SOFTMAX, DIV, EXP, CAST, PRELU, MAXIMUM, MINIMUM, LESS, NEG, GREATER,
+/// GREATER_EQUAL, LESS_EQUAL, EQUAL, NOT_EQUAL, LOG, SQRT, SQUARE, ZEROS_LIKE, LEAKY_RELU, ABS,
+/// ELU, HARD_SWISH, SELECT_V2, GELU.
 #[cfg(not(feature = "elementwise"))]
-const ELEMENTWISE_OPERATORS: [i32; 17] = [
-    2, 25, 42, 47, 50, 54, 55, 57, 59, 73, 75, 92, 98, 101, 111, 117, 150,
+const ELEMENTWISE_OPERATORS: [i32; 26] = [
+    2, 25, 42, 47, 50, 53, 54, 55, 57, 58, 59, 61, 62, 63, 71, 72, 73, 75, 92, 93, 98, 101, 111,
+    117, 123, 150,
 ];
 
 /// A one-input operator's (input, output): exactly one input, not a constant, with the
@@ -2690,6 +2758,178 @@ fn select_min_max(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, Model
         output: out as u16,
         max: code == op::MAXIMUM,
         int8,
+    })
+}
+
+/// The kernel of a comparison (LESS, LESS_EQUAL, GREATER, GREATER_EQUAL, EQUAL, NOT_EQUAL):
+/// two inputs (not both constant) broadcasting onto a bool output, both float32 or both int8
+/// (per-tensor, each scale in (0, 1), as TFLite's `Prepare` requires).
+#[cfg(feature = "elementwise")]
+#[inline(never)]
+fn select_compare(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelError> {
+    let code = op.code;
+    let (a, b, out) = binary_operands(p, i, op)?;
+    let which = match code {
+        op::LESS => CompareOp::Less,
+        op::LESS_EQUAL => CompareOp::LessEqual,
+        op::GREATER => CompareOp::Greater,
+        op::GREATER_EQUAL => CompareOp::GreaterEqual,
+        op::EQUAL => CompareOp::Equal,
+        _ => CompareOp::NotEqual,
+    };
+    let int8 = match (p.tensors[a].ty, p.tensors[b].ty, p.tensors[out].ty) {
+        (ElementType::F32, ElementType::F32, ElementType::Bool) => None,
+        // The parameters come after, from `select_kernels` ([`compare_i8_params`]), so that
+        // their frames are not under this one.
+        (ElementType::I8, ElementType::I8, ElementType::Bool) => Some(CompareI8Params::UNSET),
+        _ => return Err(unsupported_types(p, i, op)),
+    };
+    Ok(Kernel::Compare {
+        a: a as u16,
+        b: b as u16,
+        output: out as u16,
+        op: which,
+        int8,
+    })
+}
+
+/// An int8 comparison's parameters from its inputs' quantization, computed by
+/// `select_kernels` after the kernel is chosen, out of line (so its frame is never under the
+/// kernel selection's).
+#[cfg(feature = "elementwise")]
+#[inline(never)]
+fn compare_i8_params(p: &Parsed<'_>, i: usize, kernel: &mut Kernel) -> Result<(), ModelError> {
+    let Kernel::Compare {
+        a,
+        b,
+        op,
+        int8: Some(ref mut params),
+        ..
+    } = *kernel
+    else {
+        return Ok(());
+    };
+    let inputs = [usize::from(a), usize::from(b)];
+    let code = match op {
+        CompareOp::Less => op::LESS,
+        CompareOp::LessEqual => op::LESS_EQUAL,
+        CompareOp::Greater => op::GREATER,
+        CompareOp::GreaterEqual => op::GREATER_EQUAL,
+        CompareOp::Equal => op::EQUAL,
+        CompareOp::NotEqual => op::NOT_EQUAL,
+    };
+    let mut q = [(0.0, 0); 2];
+    for (slot, t) in q.iter_mut().zip(inputs) {
+        *slot = per_tensor_int8(p, i, code, t)?;
+    }
+    *params = CompareI8Params::new(q[0], q[1]).ok_or(ModelError::BadOperator {
+        op: i,
+        code,
+        reason: "an int8 comparison needs each input's scale in (0, 1) (TFLite's \
+                 QuantizeMultiplierSmallerThanOneExp)",
+    })?;
+    Ok(())
+}
+
+/// The kernel of a SELECT_V2: a bool condition and two values of the output's type (bool,
+/// float32, int8, uint8, int16 or int32; constants allowed, not all three), the three
+/// broadcasting onto the output. int8 and int16 values are copied as stored,
+/// as TFLite does, so the two values and the output must share one quantization.
+#[cfg(feature = "elementwise")]
+#[inline(never)]
+fn select_select(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelError> {
+    let code = op.code;
+    let bad = |reason: &'static str| ModelError::BadOperator {
+        op: i,
+        code,
+        reason,
+    };
+    let (c, x, y) = match *op.inputs() {
+        [c, x, y] if c >= 0 && x >= 0 && y >= 0 => (c as usize, x as usize, y as usize),
+        _ => return Err(bad("needs exactly three inputs (condition, x, y)")),
+    };
+    let out = op.output as usize;
+    if p.is_constant(c) && p.is_constant(x) && p.is_constant(y) {
+        return Err(bad(
+            "all inputs are constant tensors; constant folding is not supported",
+        ));
+    }
+    for t in [c, x, y] {
+        if let Location::FoldedHalf { .. } = p.tensors[t].location {
+            return Err(bad("an input is folded"));
+        }
+    }
+    let ty = p.tensors[out].ty;
+    let width = match (p.tensors[c].ty, p.tensors[x].ty, p.tensors[y].ty) {
+        (ElementType::Bool, tx, ty_) if tx == ty && ty_ == ty => match ty {
+            ElementType::F32 | ElementType::I32 => 4,
+            ElementType::I16 => 2,
+            ElementType::I8 | ElementType::U8 | ElementType::Bool => 1,
+            _ => return Err(unsupported_types(p, i, op)),
+        },
+        _ => return Err(unsupported_types(p, i, op)),
+    };
+    if matches!(ty, ElementType::I8 | ElementType::U8 | ElementType::I16) {
+        let q_out = per_tensor_scale(p, out)?;
+        for t in [x, y] {
+            if per_tensor_scale(p, t)? != q_out {
+                return Err(bad(
+                    "x, y and the output must share one scale and zero point (SELECT_V2 \
+                     copies quantized values unchanged)",
+                ));
+            }
+        }
+    }
+    let shape = |t: usize| &p.tensors[t].dims[..p.tensors[t].rank as usize];
+    let shapes = SelectShapes {
+        condition: shape(c),
+        x: shape(x),
+        y: shape(y),
+        out: shape(out),
+    };
+    if !shapes.broadcast() {
+        return Err(bad(
+            "the input shapes do not broadcast to the output's shape",
+        ));
+    }
+    Ok(Kernel::Select {
+        condition: c as u16,
+        x: x as u16,
+        y: y as u16,
+        output: out as u16,
+        width,
+    })
+}
+
+/// The kernel of a ZEROS_LIKE (one float32 or int32 input, the output of its type and element
+/// count) or a CAST
+/// (one input of the output's element count, the types [`cast_supported`] takes).
+#[cfg(feature = "elementwise")]
+#[inline(never)]
+fn select_zeros_like_cast(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelError> {
+    let (x, out) = unary_operands(p, i, op)?;
+    let (from, to) = (p.tensors[x].ty, p.tensors[out].ty);
+    if op.code == op::ZEROS_LIKE {
+        // TFLite's ZEROS_LIKE takes int32, int64 and float32 only.
+        if from != to || !matches!(to, ElementType::F32 | ElementType::I32) {
+            return Err(unsupported_types(p, i, op));
+        }
+        return Ok(Kernel::ZerosLike { output: out as u16 });
+    }
+    if !cast_supported(from, to) {
+        return Err(ModelError::BadOperator {
+            op: i,
+            code: op.code,
+            reason: "CAST runs from bool and integers to bool, integers and float32, and from \
+                     float32 to bool and float32 (float to integer is undefined out of range \
+                     in TFLite's C++)",
+        });
+    }
+    Ok(Kernel::Cast {
+        input: x as u16,
+        output: out as u16,
+        from,
+        to,
     })
 }
 

@@ -344,9 +344,11 @@ pub fn litert(bytes: &[u8], rows: &[Vec<f64>]) -> LiteRtRun {
     }
 }
 
-/// One output value of run_tflite.py: a number, or "nan", "inf", "-inf" for the non-finite.
+/// One output value of run_tflite.py: a number, a bool (as 0 or 1), or "nan", "inf", "-inf"
+/// for the non-finite.
 fn output_value(x: &serde_json::Value) -> f64 {
     x.as_f64()
+        .or_else(|| x.as_bool().map(|b| f64::from(u8::from(b))))
         .or_else(|| x.as_str().and_then(|s| s.parse().ok()))
         .unwrap_or_else(|| panic!("not an output value: {x}"))
 }
@@ -561,6 +563,11 @@ pub fn micro_outputs(bytes: &[u8], rows: &[Vec<f64>]) -> Result<Vec<Vec<f64>>, M
                     *d = v as u8;
                 }
             }
+            ElementType::Bool => {
+                for (d, &v) in interp.input_bytes_mut(0).unwrap().iter_mut().zip(row) {
+                    *d = u8::from(v != 0.0);
+                }
+            }
             _ => {
                 for (d, &v) in interp.input_f32_mut(0).unwrap().iter_mut().zip(row) {
                     *d = v as f32;
@@ -586,6 +593,19 @@ pub fn micro_outputs(bytes: &[u8], rows: &[Vec<f64>]) -> Result<Vec<Vec<f64>>, M
                 .unwrap()
                 .iter()
                 .map(|&v| f64::from(v))
+                .collect(),
+            ElementType::I32 => interp
+                .output_bytes(0)
+                .unwrap()
+                .chunks_exact(4)
+                .map(|v| f64::from(i32::from_le_bytes([v[0], v[1], v[2], v[3]])))
+                .collect(),
+            // A bool as 0 or 1, as `output_value` reads LiteRT's.
+            ElementType::Bool => interp
+                .output_bytes(0)
+                .unwrap()
+                .iter()
+                .map(|&v| f64::from(u8::from(v != 0)))
                 .collect(),
             _ => interp
                 .output_f32(0)

@@ -44,6 +44,59 @@ fn from_last(shape: &[u32], d: usize) -> u32 {
     }
 }
 
+/// The row-major index, in an operand of `shape` broadcast onto `out` (NumPy's rule, as
+/// [`Broadcast`] checks it), of the element that meets output element `o`.
+#[inline(always)]
+pub(crate) fn broadcast_index(shape: &[u32], out: &[u32], o: usize) -> usize {
+    let (mut rest, mut index, mut stride) = (o, 0, 1);
+    for d in 0..out.len() {
+        let size = from_last(out, d).max(1) as usize;
+        let k = rest % size;
+        rest /= size;
+        let x = from_last(shape, d) as usize;
+        if x != 1 {
+            index += k * stride;
+            stride *= x;
+        }
+    }
+    index
+}
+
+/// How an operand's elements meet the output's: one each (the output's shape), all the
+/// same one (a single element), or by [`broadcast_index`]. Found once per call, so the
+/// per-element index costs no shape comparison.
+#[cfg(feature = "elementwise")]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Reach {
+    Full,
+    One,
+    General,
+}
+
+#[cfg(feature = "elementwise")]
+impl Reach {
+    /// The reach of an operand of `shape` onto `out`.
+    pub(crate) fn of(shape: &[u32], out: &[u32]) -> Reach {
+        if shape == out {
+            Reach::Full
+        } else if shape.iter().all(|&d| d == 1) {
+            Reach::One
+        } else {
+            Reach::General
+        }
+    }
+
+    /// The operand's element at output element `o`.
+    #[inline(always)]
+    pub(crate) fn index(self, shape: &[u32], out: &[u32], o: usize) -> usize {
+        match self {
+            Reach::Full => o,
+            Reach::One => 0,
+            Reach::General => broadcast_index(shape, out, o),
+        }
+    }
+}
+
 impl<'s> Broadcast<'s> {
     /// The broadcast of shapes `a` and `b` onto `out`, or `None` where they do not broadcast
     /// to exactly `out` or a shape has more than [`BROADCAST_RANK`] dimensions.
@@ -60,6 +113,21 @@ impl<'s> Broadcast<'s> {
         Some(Broadcast { a, b, out })
     }
 
+    /// The operands' reaches ([`Reach`]) and, through them, the indices of the elements
+    /// that meet at output element `o`: a smaller form of [`for_each`](Self::for_each), for
+    /// kernels where size matters more.
+    #[cfg(feature = "elementwise")]
+    pub(crate) fn reaches(&self) -> (Reach, Reach) {
+        (Reach::of(self.a, self.out), Reach::of(self.b, self.out))
+    }
+
+    /// See [`reaches`](Self::reaches).
+    #[cfg(feature = "elementwise")]
+    #[inline(always)]
+    pub(crate) fn indices(&self, (ra, rb): (Reach, Reach), o: usize) -> (usize, usize) {
+        (ra.index(self.a, self.out, o), rb.index(self.b, self.out, o))
+    }
+
     /// Calls `f(o, ia, ib)` for the first `n` output elements in order, with the indices of
     /// the operands' elements that meet there.
     #[inline(always)]
@@ -72,24 +140,11 @@ impl<'s> Broadcast<'s> {
             (false, true) if single(self.a) => (0..n).for_each(|o| f(o, 0, o)),
             _ => {
                 for o in 0..n {
-                    // o's coordinates, last dimension first, onto each operand's row-major
-                    // index (a dimension of size 1 contributes nothing).
-                    let (mut rest, mut ia, mut ib, mut sa, mut sb) = (o, 0, 0, 1, 1);
-                    for d in 0..self.out.len() {
-                        let size = from_last(self.out, d).max(1) as usize;
-                        let k = rest % size;
-                        rest /= size;
-                        let (x, y) = (from_last(self.a, d) as usize, from_last(self.b, d) as usize);
-                        if x != 1 {
-                            ia += k * sa;
-                            sa *= x;
-                        }
-                        if y != 1 {
-                            ib += k * sb;
-                            sb *= y;
-                        }
-                    }
-                    f(o, ia, ib);
+                    f(
+                        o,
+                        broadcast_index(self.a, self.out, o),
+                        broadcast_index(self.b, self.out, o),
+                    );
                 }
             }
         }
