@@ -82,8 +82,8 @@ fn bad_model_json_is_an_error_with_the_json_path_and_no_output() {
             "inputs: missing",
         ),
         (
-            good.replacen("\"linear\"", "\"selu\"", 1),
-            "layers[0].activation: unknown activation \"selu\"",
+            good.replacen("\"linear\"", "\"mish\"", 1),
+            "layers[0].activation: unknown activation \"mish\"",
         ),
         (
             good.replacen("\"dense\"", "\"conv2d\"", 1),

@@ -482,7 +482,8 @@ fn typical_error(model: &MlpModel, mode: Quantize, steps: &[LayerSteps], x: &[f3
                 | Activation::Silu
                 | Activation::HardSwish
                 | Activation::Exponential
-                | Activation::Elu => {
+                | Activation::Elu
+                | Activation::Selu => {
                     let h = 1e-6 * acc.abs().max(1.0);
                     let a = layer.activation;
                     (a.apply(acc + h) - a.apply(acc - h)) / (2.0 * h)

@@ -258,6 +258,7 @@ fn bound(net: &FoldedNet, opts: &ConvertOptions, x: &[f64], calibrated: &[f64]) 
                     | Activation::Silu
                     | Activation::Exponential
                     | Activation::Elu
+                    | Activation::Selu
                     | Activation::LeakyRelu(_) => out_step,
                     _ => 0.0,
                 };
@@ -474,6 +475,7 @@ fn expected_ops(net: &FoldedNet, opts: &ConvertOptions) -> Vec<&'static str> {
             Activation::Silu => ops.extend(["LOGISTIC", "MUL"]),
             Activation::LeakyRelu(_) => ops.push("LEAKY_RELU"),
             Activation::Elu => ops.push("ELU"),
+            Activation::Selu => ops.extend(["GREATER", "MUL", "EXP", "SUB", "MUL", "SELECT_V2"]),
             Activation::Linear | Activation::Relu | Activation::Relu6 => {}
         }
     }

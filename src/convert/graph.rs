@@ -48,6 +48,8 @@ pub(crate) enum OpOptions {
     },
     /// MUL with no fused activation.
     Mul,
+    /// SUB with no fused activation.
+    Sub,
     LeakyRelu {
         alpha: f32,
     },
@@ -225,6 +227,10 @@ enum Lowered {
     /// `x · LOGISTIC(x)`: LOGISTIC, then MUL of the FC's output by it (TensorFlow's lowering
     /// of Keras' silu).
     Silu,
+    /// Keras' selu, `x > 0 ? λ·x : λα·(e^x − 1)`, as TensorFlow writes it: GREATER than a
+    /// constant 0 (a bool tensor), MUL by λ, EXP, SUB 1, MUL by λα, SELECT_V2. (ELU would
+    /// save an operator, but LiteRT's reference kernels have none.)
+    Selu,
 }
 
 fn lower_activation(act: Activation) -> Lowered {
@@ -275,6 +281,7 @@ fn lower_activation(act: Activation) -> Lowered {
             false,
         ),
         Activation::Silu => Lowered::Silu,
+        Activation::Selu => Lowered::Selu,
     }
 }
 
@@ -287,6 +294,7 @@ fn int16_refusal(act: Activation) -> Option<&'static str> {
         Activation::HardSwish => Some("TFLite's HARD_SWISH has no int16 kernel"),
         Activation::Exponential => Some("TFLite's EXP has no int16 kernel"),
         Activation::Elu => Some("TFLite's ELU has no int16 kernel"),
+        Activation::Selu => Some("selu is lowered to EXP, and TFLite's EXP has no int16 kernel"),
         _ => None,
     }
 }
@@ -780,6 +788,28 @@ pub(crate) fn lower(net: &FoldedNet, opts: &LowerOptions<'_>) -> Result<Graph, C
                 // None in the float modes, where no layer has a quantization.
                 x_q = yq;
             }
+            Lowered::Selu => {
+                let quants = if integer {
+                    let ranges = ranges.as_ref().ok_or(ConvertError::MissingCalibration)?;
+                    let in_q = x_q.ok_or(ConvertError::MissingCalibration)?;
+                    let yq = finite(
+                        activation_quant(ranges.out[k].0, ranges.out[k].1),
+                        &name("selu"),
+                    )?;
+                    // EXP and SUB feed the output where x ≤ 0 only: e^x in (e^lo, 1] and
+                    // e^x − 1 over the calibrated negative inputs (all of (0, 1] and (−1, 0]
+                    // when calibration saw none).
+                    let lo = ranges.fc_out[k].0.min(0.0);
+                    let exp_lo = if lo < 0.0 { libm::exp(lo) } else { 0.0 };
+                    let eq = finite(activation_quant(exp_lo, 1.0), &name("selu_exp"))?;
+                    let dq = finite(activation_quant(exp_lo - 1.0, 0.0), &name("selu_expm1"))?;
+                    Some((in_q, eq, dq, yq))
+                } else {
+                    None
+                };
+                x = lower_selu(&mut g, x, units, &name, &act_name("selu"), act_type, quants);
+                x_q = quants.map(|(.., yq)| yq);
+            }
         }
     }
     if integer {
@@ -809,6 +839,122 @@ pub(crate) fn lower(net: &FoldedNet, opts: &LowerOptions<'_>) -> Result<Graph, C
         .push(("min_runtime_version".into(), min_runtime_version(&g.ops)));
     check_scales(&g)?;
     Ok(g)
+}
+
+/// The quantizations of a lowered selu: the input's, EXP's, SUB's and the output's.
+type SeluQuants = (
+    ActivationQuant,
+    ActivationQuant,
+    ActivationQuant,
+    ActivationQuant,
+);
+
+/// Keras' selu on the FC output `x` (`units` wide), as [`Lowered::Selu`]: returns the output
+/// tensor, named `out_name`. `quants` in the integer modes; the two MULs write the output's
+/// quantization, so SELECT_V2 copies values of one scale.
+fn lower_selu(
+    g: &mut Graph,
+    x: i32,
+    units: i32,
+    name: &dyn Fn(&str) -> String,
+    out_name: &str,
+    act_type: TensorType,
+    quants: Option<SeluQuants>,
+) -> i32 {
+    let shape = vec![1, units];
+    let (ty, version) = if quants.is_some() {
+        (act_type, 2)
+    } else {
+        (TensorType::Float32, 1)
+    };
+    // A constant c: float32, or int8 127 at scale c/127 (c > 0); the int8 zero is the input's
+    // zero point at its scale (TFLite's comparison rescales both sides).
+    let constant = |g: &mut Graph, tag: &str, c: f64| {
+        let (bytes, q) = match quants {
+            Some((in_q, ..)) if c == 0.0 => {
+                (vec![in_q.zero_point as i8 as u8], Some(act_quant(&in_q)))
+            }
+            Some(_) => {
+                let q = ActivationQuant {
+                    scale: (c / 127.0) as f32,
+                    zero_point: 0,
+                    min: 0.0,
+                    max: c as f32,
+                };
+                (vec![127], Some(act_quant(&q)))
+            }
+            None => (f32_bytes(&[c as f32]), None),
+        };
+        g.tensor(name(tag), vec![1], ty, Some(bytes), q)
+    };
+    let zero = constant(g, "selu_zero", 0.0);
+    let one = constant(g, "selu_one", 1.0);
+    let lambda = constant(g, "selu_scale", Activation::SELU_SCALE);
+    let lambda_alpha = constant(
+        g,
+        "selu_scale_alpha",
+        Activation::SELU_SCALE * Activation::SELU_ALPHA,
+    );
+    let (eq, dq, yq) = match quants {
+        Some((_, eq, dq, yq)) => (
+            Some(act_quant(&eq)),
+            Some(act_quant(&dq)),
+            Some(act_quant(&yq)),
+        ),
+        None => (None, None, None),
+    };
+    let tensor = |g: &mut Graph, tag: &str, ty, q: &Option<TensorQuant>| {
+        g.tensor(name(tag), shape.clone(), ty, None, q.clone())
+    };
+    let positive = tensor(g, "selu_positive", TensorType::Bool, &None);
+    g.op(
+        BuiltinOperator::Greater,
+        version,
+        vec![x, zero],
+        vec![positive],
+        OpOptions::None,
+    );
+    let scaled = tensor(g, "selu_scaled", ty, &yq);
+    g.op(
+        BuiltinOperator::Mul,
+        version,
+        vec![x, lambda],
+        vec![scaled],
+        OpOptions::Mul,
+    );
+    let exp = tensor(g, "selu_exp", ty, &eq);
+    g.op(
+        BuiltinOperator::Exp,
+        version,
+        vec![x],
+        vec![exp],
+        OpOptions::None,
+    );
+    let expm1 = tensor(g, "selu_expm1", ty, &dq);
+    g.op(
+        BuiltinOperator::Sub,
+        version,
+        vec![exp, one],
+        vec![expm1],
+        OpOptions::Sub,
+    );
+    let negative = tensor(g, "selu_negative", ty, &yq);
+    g.op(
+        BuiltinOperator::Mul,
+        version,
+        vec![expm1, lambda_alpha],
+        vec![negative],
+        OpOptions::Mul,
+    );
+    let y = g.tensor(out_name.to_string(), shape, ty, None, yq);
+    g.op(
+        BuiltinOperator::SelectV2,
+        1,
+        vec![positive, scaled, negative],
+        vec![y],
+        OpOptions::None,
+    );
+    y
 }
 
 /// An activation's quantization, refused (naming `tensor`) unless its scale is a positive
@@ -872,6 +1018,8 @@ fn min_runtime_version(ops: &[OpDef]) -> Vec<u8> {
             (BuiltinOperator::Elu, 1) => [1, 14, 0],
             (BuiltinOperator::Exp, 1) => [1, 7, 0],
             (BuiltinOperator::Exp, 2) => [2, 12, 0],
+            (BuiltinOperator::Greater, 1 | 2) => [1, 14, 0],
+            (BuiltinOperator::SelectV2, 1) => [2, 2, 0],
             _ => [1, 5, 0],
         }
     };

@@ -75,11 +75,14 @@ pub enum Activation {
     /// `x` for `x ≥ 0`, `α·x` below (the negative slope `α`, a finite float32): TFLite's
     /// LEAKY_RELU; model.json's `"negative_slope"` member, 0.2 (Keras' `leaky_relu`) if absent.
     LeakyRelu(f32),
+    /// `λ·x` for `x > 0`, `λ·α·(e^x − 1)` below, Keras' `selu` (λ ≈ 1.0507, α ≈ 1.6733, the
+    /// self-normalising constants): GREATER, MUL, ELU, MUL and SELECT_V2.
+    Selu,
 }
 
 impl Activation {
     /// Every activation, in the order the docs list them.
-    pub const ALL: [Activation; 14] = [
+    pub const ALL: [Activation; 15] = [
         Activation::Linear,
         Activation::Relu,
         Activation::Relu6,
@@ -94,7 +97,13 @@ impl Activation {
         Activation::Exponential,
         Activation::Elu,
         Activation::LeakyRelu(Activation::LEAKY_RELU_DEFAULT_SLOPE),
+        Activation::Selu,
     ];
+
+    /// Keras' `selu` scale λ (the float64 constant of its definition).
+    pub const SELU_SCALE: f64 = 1.050_700_987_355_480_5;
+    /// Keras' `selu` alpha α.
+    pub const SELU_ALPHA: f64 = 1.673_263_242_354_377_3;
 
     /// The negative slope of `leaky_relu` when model.json gives none (Keras' `leaky_relu`
     /// activation's default).
@@ -102,7 +111,7 @@ impl Activation {
 
     /// The model.json names of every activation, for messages.
     pub const NAMES: &'static str =
-        "linear, relu, relu6, tanh, sigmoid, softmax, log_softmax, gelu, gelu_tanh, silu, hard_swish, exponential, elu, leaky_relu";
+        "linear, relu, relu6, tanh, sigmoid, softmax, log_softmax, gelu, gelu_tanh, silu, hard_swish, exponential, elu, leaky_relu, selu";
 
     /// The name used in model.json.
     pub fn name(self) -> &'static str {
@@ -121,6 +130,7 @@ impl Activation {
             Activation::Exponential => "exponential",
             Activation::Elu => "elu",
             Activation::LeakyRelu(_) => "leaky_relu",
+            Activation::Selu => "selu",
         }
     }
 
@@ -170,6 +180,13 @@ impl Activation {
                     x
                 } else {
                     x * f64::from(alpha)
+                }
+            }
+            Activation::Selu => {
+                if x > 0.0 {
+                    Activation::SELU_SCALE * x
+                } else {
+                    Activation::SELU_SCALE * (Activation::SELU_ALPHA * libm::expm1(x))
                 }
             }
             Activation::Softmax | Activation::LogSoftmax => {
@@ -1319,6 +1336,9 @@ mod tests {
         assert_eq!(Activation::Exponential.apply(0.0), 1.0);
         assert_eq!(Activation::LeakyRelu(0.25).apply(-2.0), -0.5);
         assert_eq!(Activation::Elu.apply(2.5), 2.5);
+        assert_eq!(Activation::Selu.apply(2.0), 2.0 * Activation::SELU_SCALE);
+        // Keras' selu(-1) = scale · alpha · (e^-1 − 1).
+        assert!((Activation::Selu.apply(-1.0) - (-1.111_330_737_812_562_2)).abs() < 1e-12);
         assert!((Activation::Elu.apply(-1.0) - (-0.632_120_558_828_557_7)).abs() < 1e-15);
         assert_eq!(Activation::LeakyRelu(0.25).apply(3.0), 3.0);
         assert_eq!(

@@ -146,6 +146,10 @@ fn build(graph: &Graph) -> Vec<u8> {
             OpOptions::Mul => Some(BuiltinOptions::MulOptions(Box::new(schema::MulOptions {
                 fused_activation_function: schema::ActivationFunctionType::None,
             }))),
+            OpOptions::Sub => Some(BuiltinOptions::SubOptions(Box::new(schema::SubOptions {
+                fused_activation_function: schema::ActivationFunctionType::None,
+                pot_scale_int16: true,
+            }))),
         };
         operators.push(schema::Operator {
             opcode_index: index as u32,

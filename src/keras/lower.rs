@@ -19,7 +19,7 @@ use crate::convert::{Activation, DenseLayer, MlpModel, Scaler};
 /// The activation names the importer maps, as the messages list them.
 const SUPPORTED_ACTIVATIONS: &str =
     "linear, relu, relu6, tanh, sigmoid, softmax, log_softmax, gelu, \
-     silu (swish), hard_silu (hard_swish), exponential, elu, leaky_relu";
+     silu (swish), hard_silu (hard_swish), exponential, elu, selu, leaky_relu";
 
 /// Layers that are the identity at inference time.
 const IDENTITIES: [&str; 4] = [
@@ -155,6 +155,7 @@ fn activation_of(t: &Topology, layer: &LayerSpec, key: &str) -> Result<Activatio
         "hard_silu" | "hard_swish" => Ok(Activation::HardSwish),
         "exponential" => Ok(Activation::Exponential),
         "elu" => Ok(Activation::Elu),
+        "selu" => Ok(Activation::Selu),
         "leaky_relu" => Ok(Activation::LeakyRelu(Activation::LEAKY_RELU_DEFAULT_SLOPE)),
         other => Err(unsupported(
             layer,

@@ -63,7 +63,7 @@ fn scaler(rng: &mut Rng, n: usize) -> Scaler {
 
 /// The fixture models of fixtures/models/json/, by file stem. Together they use every
 /// activation, with and without scalers, and a non-linear last layer under an output scaler.
-/// Models with log_softmax, GELU, HARD_SWISH, the exponential or ELU have no 16x8 form (the converter
+/// Models with log_softmax, GELU, HARD_SWISH, the exponential, ELU or selu have no 16x8 form (the converter
 /// refuses them in that mode, naming the activation): see [`has_int16x8`].
 pub fn fixture_models() -> Vec<(&'static str, MlpModel)> {
     let mut out = Vec::new();
@@ -216,6 +216,21 @@ pub fn fixture_models() -> Vec<(&'static str, MlpModel)> {
             output_scaler: None,
         },
     ));
+    let mut rng = Rng::new(12);
+    out.push((
+        "selu_scaled",
+        MlpModel {
+            inputs: names("x", 5),
+            outputs: names("y", 3),
+            layers: vec![
+                dense(&mut rng, 5, 16, Activation::Selu),
+                dense(&mut rng, 16, 12, Activation::Selu),
+                dense(&mut rng, 12, 3, Activation::Linear),
+            ],
+            input_scaler: Some(scaler(&mut rng, 5)),
+            output_scaler: Some(scaler(&mut rng, 3)),
+        },
+    ));
     let mut rng = Rng::new(5);
     out.push((
         "kinematics_small",
@@ -254,6 +269,7 @@ pub fn lacks_int16_kernel(act: Activation) -> bool {
             | Activation::HardSwish
             | Activation::Exponential
             | Activation::Elu
+            | Activation::Selu
     )
 }
 
