@@ -792,6 +792,21 @@ pub(crate) fn lower(net: &FoldedNet, opts: &LowerOptions<'_>) -> Result<Graph, C
                 let quants = if integer {
                     let ranges = ranges.as_ref().ok_or(ConvertError::MissingCalibration)?;
                     let in_q = x_q.ok_or(ConvertError::MissingCalibration)?;
+                    // TFLite's int8 comparison takes each side's scale as a multiplier below
+                    // 1 (LiteRT aborts, our loader refuses): a wider pre-activation range has
+                    // no int8 selu.
+                    let side = (in_q.scale, in_q.zero_point);
+                    if crate::micro::kernels::CompareI8Params::new(side, side).is_none() {
+                        return Err(ConvertError::UnsupportedActivation {
+                            layer: k,
+                            activation: l.activation.name(),
+                            mode: opts.quantize.name(),
+                            reason: "its int8 GREATER needs the input's scale below 1 (TFLite's \
+                                     comparison kernel), and this layer's calibrated \
+                                     pre-activation range is wider than 255; use --quantize \
+                                     int8-weights or float16",
+                        });
+                    }
                     let yq = finite(
                         activation_quant(ranges.out[k].0, ranges.out[k].1),
                         &name("selu"),

@@ -533,4 +533,26 @@ mod tests {
         o.fold_scalers = false;
         assert!(convert(&one_layer(1.0, 1e-40), &o).is_ok());
     }
+
+    #[test]
+    fn int8_selu_needs_an_input_scale_below_one() {
+        let mut model = one_layer(1.0, 1.0);
+        model.layers[0].activation = Activation::Selu;
+        let rows = |span: f32| Some(vec![vec![-span], vec![span]]);
+        let mut o = ConvertOptions::new(Quantize::Int8);
+        // A pre-activation range of 200 is an int8 scale below 1: the file is written.
+        o.calibration = rows(100.0);
+        assert!(convert(&model, &o).is_ok());
+        // 400 is a scale above 1, which TFLite's int8 GREATER cannot take.
+        o.calibration = rows(200.0);
+        let e = convert(&model, &o).unwrap_err().to_string();
+        assert!(
+            e.contains("deployed layer 0: activation selu cannot be lowered to --quantize int8")
+                && e.contains("scale below 1"),
+            "{e}"
+        );
+        // The hybrid mode (float activations) has no such limit.
+        let o = ConvertOptions::new(Quantize::Int8Weights);
+        assert!(convert(&model, &o).is_ok());
+    }
 }
