@@ -602,6 +602,10 @@ pub fn inspect(bytes: &[u8]) -> Result<Report, InspectError> {
                         Ctx::get(format!("{p}.builtin_options.approximate"), o.approximate())?;
                     options.push(("approximate".into(), approximate.to_string()));
                 }
+                Some(BuiltinOptionsRef::ReducerOptions(o)) => {
+                    let keep = Ctx::get(format!("{p}.builtin_options.keep_dims"), o.keep_dims())?;
+                    options.push(("keep_dims".into(), keep.to_string()));
+                }
                 Some(BuiltinOptionsRef::LeakyReluOptions(o)) => {
                     let alpha = Ctx::get(format!("{p}.builtin_options.alpha"), o.alpha())?;
                     options.push(("alpha".into(), format!("{alpha:?}")));

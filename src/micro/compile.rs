@@ -292,6 +292,8 @@ impl fmt::Display for UnaryExpr {
             FloatUnary::Square => f.write_str("FloatUnary::Square"),
             #[cfg(feature = "elementwise")]
             FloatUnary::Sqrt => f.write_str("FloatUnary::Sqrt"),
+            #[cfg(feature = "elementwise")]
+            FloatUnary::Rsqrt => f.write_str("FloatUnary::Rsqrt"),
         }
     }
 }
@@ -318,6 +320,10 @@ fn refusal(kernel: &Kernel) -> &'static str {
         Kernel::MinMax { .. } => "a MAXIMUM or MINIMUM",
         #[cfg(feature = "elementwise")]
         Kernel::Compare { .. } => "a comparison (a bool tensor)",
+        #[cfg(feature = "elementwise")]
+        Kernel::MeanF32 { .. } => "a MEAN",
+        #[cfg(feature = "elementwise")]
+        Kernel::SquaredDifferenceF32 { .. } => "a SQUARED_DIFFERENCE",
         #[cfg(feature = "elementwise")]
         Kernel::Select { .. } => "a SELECT_V2",
         #[cfg(feature = "elementwise")]

@@ -400,6 +400,17 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
                 .compare(a, b, output, op, int8.as_ref())
                 .ok_or(InterpreterError::Internal { op: i }),
             Kernel::Select { .. } => self.select(i, kernel),
+            Kernel::SquaredDifferenceF32 { a, b, output } => self
+                .squared_difference(a, b, output)
+                .ok_or(InterpreterError::Internal { op: i }),
+            Kernel::MeanF32 {
+                input,
+                output,
+                depth,
+            } => self
+                .read_write(input, output)
+                .map(|(x, y)| kernels::mean_f32(x, y, depth as usize))
+                .ok_or(InterpreterError::Internal { op: i }),
             Kernel::ZerosLike { output } => {
                 let r = self.range(output as usize);
                 let z = self.arena.get_mut(r);
@@ -1290,6 +1301,17 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
         let broadcast = Broadcast::new(sa, sb, so)?;
         let (x, y, z) = self.read2_write(a, b, output)?;
         kernels::compare(x, y, z, op, int8, &broadcast);
+        Some(())
+    }
+
+    /// SQUARED_DIFFERENCE's operands and kernel.
+    #[cfg(feature = "elementwise")]
+    #[inline(never)]
+    fn squared_difference(&mut self, a: u16, b: u16, output: u16) -> Option<()> {
+        let (sa, sb, so) = (self.shape(a), self.shape(b), self.shape(output));
+        let broadcast = Broadcast::new(sa, sb, so)?;
+        let (x, y, z) = self.read2_write(a, b, output)?;
+        kernels::squared_difference_f32(x, y, z, &broadcast);
         Some(())
     }
 

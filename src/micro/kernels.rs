@@ -35,12 +35,17 @@ pub use int16::{
 
 mod binary;
 pub use binary::{
-    binary_f32, binary_i8, min_max, prelu_f32, prelu_i8, BinaryOp, Broadcast, PreluParams,
-    QuantBinaryParams, BROADCAST_RANK, INT16_ADD_LEFT_SHIFT, INT8_ADD_LEFT_SHIFT,
+    binary_f32, binary_i8, min_max, prelu_f32, prelu_i8, squared_difference_f32, BinaryOp,
+    Broadcast, PreluParams, QuantBinaryParams, BROADCAST_RANK, INT16_ADD_LEFT_SHIFT,
+    INT8_ADD_LEFT_SHIFT,
 };
 #[cfg(feature = "int16")]
 pub use binary::{binary_i16, binary_i16_pot};
 
+#[cfg(feature = "elementwise")]
+mod reduce;
+#[cfg(feature = "elementwise")]
+pub use reduce::mean_f32;
 #[cfg(feature = "elementwise")]
 mod compare;
 #[cfg(feature = "elementwise")]
@@ -1350,6 +1355,9 @@ pub enum FloatUnary {
     /// SQRT, `√x` (correctly rounded, as IEEE requires).
     #[cfg(feature = "elementwise")]
     Sqrt,
+    /// RSQRT, `1 / √x` (TFLite's `1.f / std::sqrt(x)`: two correctly rounded steps).
+    #[cfg(feature = "elementwise")]
+    Rsqrt,
 }
 
 /// TFLite's float ELU: `x < 0 ? expm1(x) : x` (`libm::expm1f`; LiteRT calls the C library's
@@ -1389,6 +1397,7 @@ fn elementwise_unary(x: f32, func: FloatUnary) -> f32 {
         FloatUnary::Abs => x.abs(),
         FloatUnary::Square => x * x,
         FloatUnary::Sqrt => libm::sqrtf(x),
+        FloatUnary::Rsqrt => 1.0 / libm::sqrtf(x),
         // `activation_f32` computes the others itself.
         FloatUnary::Clamp(_)
         | FloatUnary::Logistic

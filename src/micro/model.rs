@@ -300,6 +300,21 @@ pub(crate) enum Kernel {
         output: u16,
         width: u8,
     },
+    /// float32 MEAN over each row's last `depth` elements (the reduced axes are the input's
+    /// innermost): TFLite's reference sum in order, then one division.
+    #[cfg(feature = "elementwise")]
+    MeanF32 {
+        input: u16,
+        output: u16,
+        depth: u32,
+    },
+    /// float32 SQUARED_DIFFERENCE, `(a − b)²`, broadcasting.
+    #[cfg(feature = "elementwise")]
+    SquaredDifferenceF32 {
+        a: u16,
+        b: u16,
+        output: u16,
+    },
     /// ZEROS_LIKE (float32 or int32): every byte of the output 0.
     #[cfg(feature = "elementwise")]
     ZerosLike {
@@ -733,6 +748,10 @@ impl OperatorInfo {
             Kernel::Select { .. } => "SelectV2 (copy)",
             #[cfg(feature = "elementwise")]
             Kernel::ZerosLike { .. } => "ZerosLike",
+            #[cfg(feature = "elementwise")]
+            Kernel::MeanF32 { .. } => "MeanF32",
+            #[cfg(feature = "elementwise")]
+            Kernel::SquaredDifferenceF32 { .. } => "SquaredDifferenceF32",
             #[cfg(feature = "elementwise")]
             Kernel::Cast { .. } => "Cast",
             #[cfg(feature = "elementwise")]
@@ -1786,10 +1805,15 @@ fn select_kernel(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelE
         #[cfg(feature = "elementwise")]
         op::ZEROS_LIKE | op::CAST => select_zeros_like_cast(p, i, op),
         #[cfg(feature = "elementwise")]
+        op::MEAN => select_mean(p, i, op),
+        #[cfg(feature = "elementwise")]
+        op::SQUARED_DIFFERENCE => select_squared_difference(p, i, op),
+        #[cfg(feature = "elementwise")]
         op::NEG
         | op::ABS
         | op::SQUARE
         | op::SQRT
+        | op::RSQRT
         | op::HARD_SWISH
         | op::EXP
         | op::LOG
@@ -1800,13 +1824,13 @@ fn select_kernel(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelE
 }
 
 /// The operators the `elementwise` feature adds besides ADD, SUB and MUL: CONCATENATION,
-/// SOFTMAX, LOG_SOFTMAX, DIV, EXP, CAST, PRELU, MAXIMUM, MINIMUM, LESS, NEG, GREATER,
-/// GREATER_EQUAL, LESS_EQUAL, EQUAL, NOT_EQUAL, LOG, SQRT, SQUARE, ZEROS_LIKE, LEAKY_RELU, ABS,
-/// ELU, HARD_SWISH, SELECT_V2, GELU.
+/// SOFTMAX, MEAN, LOG_SOFTMAX, DIV, EXP, CAST, PRELU, MAXIMUM, MINIMUM, LESS, NEG, GREATER,
+/// GREATER_EQUAL, LESS_EQUAL, EQUAL, NOT_EQUAL, LOG, SQRT, RSQRT, SQUARE, ZEROS_LIKE,
+/// LEAKY_RELU, SQUARED_DIFFERENCE, ABS, ELU, HARD_SWISH, SELECT_V2, GELU.
 #[cfg(not(feature = "elementwise"))]
-const ELEMENTWISE_OPERATORS: [i32; 26] = [
-    2, 25, 42, 47, 50, 53, 54, 55, 57, 58, 59, 61, 62, 63, 71, 72, 73, 75, 92, 93, 98, 101, 111,
-    117, 123, 150,
+const ELEMENTWISE_OPERATORS: [i32; 29] = [
+    2, 25, 40, 42, 47, 50, 53, 54, 55, 57, 58, 59, 61, 62, 63, 71, 72, 73, 75, 76, 92, 93, 98, 99,
+    101, 111, 117, 123, 150,
 ];
 
 /// A one-input operator's (input, output): exactly one input, not a constant, with the
@@ -1867,7 +1891,7 @@ fn select_activation_extra(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kern
     let (x, out) = unary_operands(p, i, op)?;
     match code {
         // NEG, ABS, SQUARE, SQRT (what Keras' log_sigmoid, softsign, squareplus become).
-        op::NEG | op::ABS | op::SQUARE | op::SQRT => {
+        op::NEG | op::ABS | op::SQUARE | op::SQRT | op::RSQRT => {
             let (input, output) = (x as u16, out as u16);
             match (p.tensors[x].ty, p.tensors[out].ty, code) {
                 (ElementType::F32, ElementType::F32, _) => Ok(Kernel::UnaryF32 {
@@ -1877,6 +1901,7 @@ fn select_activation_extra(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kern
                         op::NEG => FloatUnary::Neg,
                         op::ABS => FloatUnary::Abs,
                         op::SQUARE => FloatUnary::Square,
+                        op::RSQRT => FloatUnary::Rsqrt,
                         _ => FloatUnary::Sqrt,
                     },
                 }),
@@ -2898,6 +2923,89 @@ fn select_select(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelE
         y: y as u16,
         output: out as u16,
         width,
+    })
+}
+
+/// The kernel of a SQUARED_DIFFERENCE: two float32 inputs (not both constant) broadcasting
+/// onto the float32 output. Out of line, so the selection loop's frame stays as it was.
+#[cfg(feature = "elementwise")]
+#[inline(never)]
+fn select_squared_difference(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelError> {
+    let (a, b, out) = binary_operands(p, i, op)?;
+    match (p.tensors[a].ty, p.tensors[b].ty, p.tensors[out].ty) {
+        (ElementType::F32, ElementType::F32, ElementType::F32) => {
+            Ok(Kernel::SquaredDifferenceF32 {
+                a: a as u16,
+                b: b as u16,
+                output: out as u16,
+            })
+        }
+        _ => Err(unsupported_types(p, i, op)),
+    }
+}
+
+/// The kernel of a MEAN: a float32 input and a constant int32 axis list naming its innermost
+/// axes (each once; negative counts from the end), the output holding one value per row of
+/// those (`keep_dims` either way: the output's element count decides).
+#[cfg(feature = "elementwise")]
+#[inline(never)]
+fn select_mean(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelError> {
+    let bad = |reason: &'static str| ModelError::BadOperator {
+        op: i,
+        code: op.code,
+        reason,
+    };
+    let (x, axes) = match *op.inputs() {
+        [x, axes] if x >= 0 && axes >= 0 => (x as usize, axes as usize),
+        _ => return Err(bad("needs exactly two inputs (the tensor and its axes)")),
+    };
+    let out = op.output as usize;
+    if p.is_constant(x) {
+        return Err(bad(
+            "input 0 is a constant tensor; constant folding is not supported",
+        ));
+    }
+    match (p.tensors[x].ty, p.tensors[axes].ty, p.tensors[out].ty) {
+        (ElementType::F32, ElementType::I32, ElementType::F32) => {}
+        _ => return Err(unsupported_types(p, i, op)),
+    }
+    let Location::Constant { start, len } = p.tensors[axes].location else {
+        return Err(bad("the axes (input 1) must be a constant tensor"));
+    };
+    let rank = p.tensors[x].rank as usize;
+    let dims = &p.tensors[x].dims[..rank];
+    // The axes as a bit set over the input's dimensions.
+    let mut reduced = 0u32;
+    let bytes = p
+        .bytes
+        .get(start as usize..(start + len) as usize)
+        .unwrap_or(&[]);
+    for a in bytes.chunks_exact(4) {
+        let a = i32::from_le_bytes([a[0], a[1], a[2], a[3]]);
+        let a = if a < 0 { a + rank as i32 } else { a };
+        if !(0..rank as i32).contains(&a) {
+            return Err(bad("an axis is outside the input's rank"));
+        }
+        if reduced & (1 << a) != 0 {
+            return Err(bad("an axis is named twice"));
+        }
+        reduced |= 1 << a;
+    }
+    let count = reduced.count_ones() as usize;
+    if count == 0 || reduced != ((1u32 << rank) - 1) & !((1u32 << (rank - count)) - 1) {
+        return Err(bad(
+            "only a MEAN over the innermost axes is supported (a layer's units)",
+        ));
+    }
+    let depth: u64 = dims[rank - count..].iter().map(|&d| u64::from(d)).product();
+    let elements = u64::from(p.tensors[x].elements);
+    if depth == 0 || elements / depth != u64::from(p.tensors[out].elements) {
+        return Err(bad("the output's element count is not one per reduced row"));
+    }
+    Ok(Kernel::MeanF32 {
+        input: x as u16,
+        output: out as u16,
+        depth: depth as u32,
     })
 }
 

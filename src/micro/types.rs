@@ -205,6 +205,12 @@ pub fn builtin_name(code: i32) -> &'static str {
         93 => "ZEROS_LIKE",
         #[cfg(feature = "elementwise")]
         123 => "SELECT_V2",
+        #[cfg(feature = "elementwise")]
+        40 => "MEAN",
+        #[cfg(feature = "elementwise")]
+        76 => "RSQRT",
+        #[cfg(feature = "elementwise")]
+        99 => "SQUARED_DIFFERENCE",
         _ => "UNKNOWN",
     }
 }
@@ -262,6 +268,12 @@ pub(crate) mod op {
     pub const ZEROS_LIKE: i32 = 93;
     #[cfg(feature = "elementwise")]
     pub const SELECT_V2: i32 = 123;
+    #[cfg(feature = "elementwise")]
+    pub const MEAN: i32 = 40;
+    #[cfg(feature = "elementwise")]
+    pub const RSQRT: i32 = 76;
+    #[cfg(feature = "elementwise")]
+    pub const SQUARED_DIFFERENCE: i32 = 99;
     pub const DEQUANTIZE: i32 = 6;
     pub const FULLY_CONNECTED: i32 = 9;
     pub const LOGISTIC: i32 = 14;

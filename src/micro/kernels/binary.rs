@@ -242,6 +242,24 @@ pub fn min_max<const WIDTH: usize>(
     });
 }
 
+/// float32 SQUARED_DIFFERENCE of two broadcast operands, TFLite's `d = a − b; d · d`
+/// (`a`, `b`, `out` little-endian f32 bytes).
+#[inline(never)]
+pub fn squared_difference_f32(a: &[u8], b: &[u8], out: &mut [u8], broadcast: &Broadcast<'_>) {
+    let f = |s: &[u8], i: usize| {
+        s.get(4 * i..4 * i + 4)
+            .map(|v| f32::from_le_bytes([v[0], v[1], v[2], v[3]]))
+    };
+    let n = out.len() / 4;
+    broadcast.for_each(n, |o, ia, ib| {
+        if let (Some(x), Some(y), Some(slot)) = (f(a, ia), f(b, ib), out.get_mut(4 * o..4 * o + 4))
+        {
+            let d = x - y;
+            slot.copy_from_slice(&(d * d).to_le_bytes());
+        }
+    });
+}
+
 /// Parameters of an int8 PRELU, as TFLite's `Prepare` computes them: zero points, and two Q31
 /// multipliers with their exponents, `s_in / s_out` (`identity`) and `s_in · s_alpha / s_out`
 /// (`alpha`), each ratio in float and widened.
