@@ -15,7 +15,7 @@
 
 mod convert_support;
 
-use convert_support::{litert_batch, micro_outputs, op_model, Rng, Spec};
+use convert_support::{f32_bytes, litert_batch, micro_outputs, op_model, refused, Rng, Spec};
 use tflite_rs::micro::Model;
 use tflite_rs::schema::TensorType;
 
@@ -45,10 +45,6 @@ fn t(shape: &[i32], ty: TensorType, quant: Option<(f32, i64)>, data: Option<Vec<
         quant,
         data,
     }
-}
-
-fn f32_bytes(v: &[f32]) -> Vec<u8> {
-    v.iter().flat_map(|x| x.to_le_bytes()).collect()
 }
 
 /// One case: what it is, the model, its input rows, and the kernel the loader must pick.
@@ -434,13 +430,6 @@ fn cast_and_zeros_like_match_litert() {
     let ours = micro_outputs(&bytes, &[row]).unwrap();
     assert_eq!(ours, run.outputs);
     assert_eq!(ours[0], vec![0.0; 16]);
-}
-
-fn refused(bytes: &[u8]) -> String {
-    match Model::from_bytes(bytes) {
-        Ok(_) => panic!("loaded"),
-        Err(e) => e.to_string(),
-    }
 }
 
 #[test]

@@ -18,9 +18,9 @@
 mod convert_support;
 
 use convert_support::{
-    f32_spec, i8_spec, litert_batch, micro_outputs, op_model, write_owned, Rng, Spec,
+    f32_spec, i8_spec, litert_batch, micro_outputs, op_model, refused, write_owned, Rng, Spec,
 };
-use tflite_rs::micro::{Interpreter, Model, ModelError};
+use tflite_rs::micro::{Interpreter, Model};
 use tflite_rs::schema::{self, ActivationFunctionType as Act, BuiltinOptions, TensorType};
 
 const ADD: i32 = 0;
@@ -573,21 +573,6 @@ fn the_same_tensor_as_both_operands_matches_litert() {
     for (((what, bytes, _), (_, rows)), want) in cases.iter().zip(&jobs).zip(litert) {
         let got = micro_outputs(bytes, rows).unwrap_or_else(|e| panic!("{what}: {e}"));
         assert_eq!(bits(&got), bits(&want.outputs), "{what}");
-    }
-}
-
-fn refused(bytes: &[u8]) -> String {
-    match Model::from_bytes(bytes) {
-        Ok(_) => panic!(
-            "loaded: {}",
-            tflite_rs::convert::inspect::inspect(bytes)
-                .map(|r| r.to_text())
-                .unwrap_or_default()
-        ),
-        Err(e) => {
-            let _: &ModelError = &e;
-            e.to_string()
-        }
     }
 }
 

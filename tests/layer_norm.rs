@@ -11,7 +11,7 @@
 
 mod convert_support;
 
-use convert_support::{litert_batch, micro_outputs, op_model, Rng, Spec};
+use convert_support::{f32_bytes, litert_batch, micro_outputs, op_model, refused, Rng, Spec};
 use tflite_rs::micro::Model;
 use tflite_rs::schema::TensorType;
 
@@ -30,10 +30,6 @@ fn t(shape: &[i32], ty: TensorType, data: Option<Vec<u8>>) -> Spec {
 
 fn f32s(shape: &[i32]) -> Spec {
     t(shape, TensorType::Float32, None)
-}
-
-fn f32_bytes(v: &[f32]) -> Vec<u8> {
-    v.iter().flat_map(|x| x.to_le_bytes()).collect()
 }
 
 fn axes(a: &[i32]) -> Spec {
@@ -157,13 +153,6 @@ fn squared_difference_and_rsqrt_match_litert() {
     );
     cases.push(("RSQRT".into(), bytes, vec![sweep], "UnaryF32"));
     check(cases);
-}
-
-fn refused(bytes: &[u8]) -> String {
-    match Model::from_bytes(bytes) {
-        Ok(_) => panic!("loaded"),
-        Err(e) => e.to_string(),
-    }
 }
 
 #[test]

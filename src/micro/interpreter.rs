@@ -1286,6 +1286,22 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
         &m.dims[..m.rank as usize]
     }
 
+    /// A broadcasting two-input operator's operands: how the shapes meet, then
+    /// [`read2_write`](Self::read2_write)'s bytes (MAXIMUM, MINIMUM, the comparisons,
+    /// SQUARED_DIFFERENCE).
+    #[cfg(feature = "elementwise")]
+    #[inline(always)]
+    fn broadcast2_write(
+        &mut self,
+        a: u16,
+        b: u16,
+        output: u16,
+    ) -> Option<BroadcastOperands<'m, '_>> {
+        let broadcast = Broadcast::new(self.shape(a), self.shape(b), self.shape(output))?;
+        let (x, y, z) = self.read2_write(a, b, output)?;
+        Some((broadcast, x, y, z))
+    }
+
     /// A comparison's operands and kernel.
     #[cfg(feature = "elementwise")]
     #[inline(never)]
@@ -1297,9 +1313,7 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
         op: kernels::CompareOp,
         int8: Option<&kernels::CompareI8Params>,
     ) -> Option<()> {
-        let (sa, sb, so) = (self.shape(a), self.shape(b), self.shape(output));
-        let broadcast = Broadcast::new(sa, sb, so)?;
-        let (x, y, z) = self.read2_write(a, b, output)?;
+        let (broadcast, x, y, z) = self.broadcast2_write(a, b, output)?;
         kernels::compare(x, y, z, op, int8, &broadcast);
         Some(())
     }
@@ -1308,9 +1322,7 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
     #[cfg(feature = "elementwise")]
     #[inline(never)]
     fn squared_difference(&mut self, a: u16, b: u16, output: u16) -> Option<()> {
-        let (sa, sb, so) = (self.shape(a), self.shape(b), self.shape(output));
-        let broadcast = Broadcast::new(sa, sb, so)?;
-        let (x, y, z) = self.read2_write(a, b, output)?;
+        let (broadcast, x, y, z) = self.broadcast2_write(a, b, output)?;
         kernels::squared_difference_f32(x, y, z, &broadcast);
         Some(())
     }
@@ -1354,13 +1366,7 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
         int8: bool,
     ) -> Result<(), InterpreterError> {
         let internal = InterpreterError::Internal { op: i };
-        let model = self.model;
-        let shape = |t: u16| {
-            let m = &model.tensors[t as usize];
-            &m.dims[..m.rank as usize]
-        };
-        let broadcast = Broadcast::new(shape(a), shape(b), shape(output)).ok_or(internal)?;
-        let (x, y, z) = self.read2_write(a, b, output).ok_or(internal)?;
+        let (broadcast, x, y, z) = self.broadcast2_write(a, b, output).ok_or(internal)?;
         if int8 {
             kernels::min_max::<1>(x, y, z, max, &broadcast);
         } else {
@@ -1413,6 +1419,10 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
         Some((if x.is_empty() { constant } else { x }, y))
     }
 }
+
+/// How two inputs' shapes meet the output's, the inputs' bytes and the output's.
+#[cfg(feature = "elementwise")]
+type BroadcastOperands<'m, 's> = (Broadcast<'m>, &'s [u8], &'s [u8], &'s mut [u8]);
 
 /// Three inputs' bytes.
 #[cfg(feature = "elementwise")]

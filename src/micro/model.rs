@@ -1276,7 +1276,10 @@ impl<'a, const T: usize, const O: usize> Model<'a, T, O> {
             #[cfg(feature = "elementwise")]
             quant_binary_params(&p, i, &mut self.ops[i].kernel)?;
             #[cfg(feature = "elementwise")]
-            compare_i8_params(&p, i, &mut self.ops[i].kernel)?;
+            {
+                let code = self.ops[i].code;
+                compare_i8_params(&p, i, code, &mut self.ops[i].kernel)?;
+            }
         }
         Ok(())
     }
@@ -2823,11 +2826,15 @@ fn select_compare(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, Model
 /// kernel selection's).
 #[cfg(feature = "elementwise")]
 #[inline(never)]
-fn compare_i8_params(p: &Parsed<'_>, i: usize, kernel: &mut Kernel) -> Result<(), ModelError> {
+fn compare_i8_params(
+    p: &Parsed<'_>,
+    i: usize,
+    code: i32,
+    kernel: &mut Kernel,
+) -> Result<(), ModelError> {
     let Kernel::Compare {
         a,
         b,
-        op,
         int8: Some(ref mut params),
         ..
     } = *kernel
@@ -2835,14 +2842,6 @@ fn compare_i8_params(p: &Parsed<'_>, i: usize, kernel: &mut Kernel) -> Result<()
         return Ok(());
     };
     let inputs = [usize::from(a), usize::from(b)];
-    let code = match op {
-        CompareOp::Less => op::LESS,
-        CompareOp::LessEqual => op::LESS_EQUAL,
-        CompareOp::Greater => op::GREATER,
-        CompareOp::GreaterEqual => op::GREATER_EQUAL,
-        CompareOp::Equal => op::EQUAL,
-        CompareOp::NotEqual => op::NOT_EQUAL,
-    };
     let mut q = [(0.0, 0); 2];
     for (slot, t) in q.iter_mut().zip(inputs) {
         *slot = per_tensor_int8(p, i, code, t)?;

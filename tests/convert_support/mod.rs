@@ -555,6 +555,25 @@ pub fn write_owned(model: &tflite_rs::schema::Model) -> Vec<u8> {
     bytes
 }
 
+/// Why the loader refuses a model (its `ModelError` as text); panics, with the model's
+/// `inspect` text, if it loads.
+pub fn refused(bytes: &[u8]) -> String {
+    match Model::from_bytes(bytes) {
+        Ok(_) => panic!(
+            "loaded: {}",
+            tflite_rs::convert::inspect::inspect(bytes)
+                .map(|r| r.to_text())
+                .unwrap_or_default()
+        ),
+        Err(e) => e.to_string(),
+    }
+}
+
+/// Little-endian float32 bytes, as a constant tensor's buffer holds them.
+pub fn f32_bytes(v: &[f32]) -> Vec<u8> {
+    v.iter().flat_map(|x| x.to_le_bytes()).collect()
+}
+
 /// `tflite_rs::micro`'s output 0 for each row of input 0 (floats, or int8 or int16 values), as
 /// f64.
 pub fn micro_outputs(bytes: &[u8], rows: &[Vec<f64>]) -> Result<Vec<Vec<f64>>, ModelError> {
