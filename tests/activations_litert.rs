@@ -1694,8 +1694,7 @@ const ABS: i32 = 101;
 /// NEG, ABS, SQUARE and SQRT: float32 on sweeps (SQRT on non-negative values: the runner's JSON
 /// has no NaN), int8 ABS at every input for equal and differing scales (TFLite's
 /// `AbsEvalQuantized`: a multiplier only where the scales differ); against LiteRT, bit for bit.
-/// (int8 SQRT is refused: LiteRT fails the invoke on a negative input, which an interpreter
-/// whose invoke cannot fail does not mirror.)
+/// (int8 SQRT, and RSQRT, are held to LiteRT in `tests/layer_norm.rs`.)
 #[test]
 fn neg_abs_square_sqrt_match_litert() {
     let mut rng = Rng::new(0x0ab5_0101);

@@ -570,7 +570,8 @@ fn qemu_compiled_firmware_runs_tanh_and_logistic_networks_like_the_host() {
 /// mlp_m (selu, ELU(0.5), soft_shrink: int8 GREATER and LESS, SELECT_V2, ZEROS_LIKE) and mlp_n
 /// (ReLU(threshold), hard_shrink, sparse_plus, a step: LESS_EQUAL and CAST too), and the
 /// paper's network with uint8 I/O (the solver quantizes to and from uint8), and mlp_o's two
-/// LayerNormalizations (MEAN, SQUARED_DIFFERENCE, RSQRT).
+/// LayerNormalizations (MEAN, SQUARED_DIFFERENCE, RSQRT: float32, and int8 in TF's full-integer
+/// file).
 /// Every
 /// answer, refusal and `bench` line is the host interpreter's, the stack stays within #7's
 /// target, and the same model without the feature fails the build naming it.
@@ -599,6 +600,7 @@ fn qemu_firmware_with_elementwise_serves_the_official_mlp_c_files_like_the_host(
         "mlp_n_float32",
         "mlp_n_int8",
         "mlp_o_float32",
+        "mlp_o_int8",
         "kinematics_uint8_io",
     ] {
         let model_path = root().join(format!("fixtures/models/official/{name}.tflite"));
@@ -618,7 +620,10 @@ fn qemu_firmware_with_elementwise_serves_the_official_mlp_c_files_like_the_host(
             "mlp_m" => &["GreaterI8", "GreaterF32", "LessI8", "SelectV2", "ZerosLike"],
             "mlp_n" if name.ends_with("float32") => &["GreaterF32", "LessEqualF32", "Cast"],
             "mlp_n" => &["GreaterI8", "LessEqualI8", "SelectV2", "Cast", "ZerosLike"],
-            "mlp_o" => &["MeanF32", "SquaredDifferenceF32", "UnaryF32", "SubF32"],
+            "mlp_o" if name.ends_with("float32") => {
+                &["MeanF32", "SquaredDifferenceF32", "UnaryF32", "SubF32"]
+            }
+            "mlp_o" => &["MeanI8", "SquaredDifferenceI8", "RsqrtI8", "SubI8", "MulI8"],
             "kinem" => &["RequantizeU8ToI8", "RequantizeI8ToU8"],
             _ => &["Add", "Sub", "Mul"],
         };

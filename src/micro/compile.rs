@@ -321,7 +321,9 @@ fn refusal(kernel: &Kernel) -> &'static str {
         #[cfg(feature = "elementwise")]
         Kernel::Compare { .. } => "a comparison (a bool tensor)",
         #[cfg(feature = "elementwise")]
-        Kernel::MeanF32 { .. } => "a MEAN",
+        Kernel::MeanF32 { .. } | Kernel::MeanI8 { .. } => "a MEAN",
+        #[cfg(feature = "elementwise")]
+        Kernel::RootI8 { .. } => "a quantized RSQRT or SQRT",
         #[cfg(feature = "elementwise")]
         Kernel::SquaredDifferenceF32 { .. } => "a SQUARED_DIFFERENCE",
         #[cfg(feature = "elementwise")]
@@ -336,6 +338,12 @@ fn refusal(kernel: &Kernel) -> &'static str {
         Kernel::RequantizeI16 { .. } => "an int16 activation (16x8 quantization)",
         #[cfg(feature = "elementwise")]
         Kernel::Requantize { .. } => "a QUANTIZE between int8 and uint8 (a requantization)",
+        #[cfg(feature = "elementwise")]
+        Kernel::BinaryI8 { params, .. }
+            if params.op == super::kernels::BinaryOp::SquaredDifference =>
+        {
+            "a SQUARED_DIFFERENCE"
+        }
         #[cfg(feature = "elementwise")]
         Kernel::BinaryF32 { .. } | Kernel::BinaryI8 { .. } => {
             "an element-wise ADD, SUB, MUL or DIV"

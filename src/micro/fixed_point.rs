@@ -343,6 +343,51 @@ pub fn reciprocal(x: i32, integer_digits: i32) -> (i32, i32) {
     (one_over_one_plus_x(shifted_minus_one), bits_over_unit)
 }
 
+/// TFLite's `GetInvSqrtQuantizedMultiplierExp(x, kReverseShift, …)` for `x ≥ 0`: `1 / √x` as a
+/// Q0.31 multiplier and a left shift (`1/√x ≈ m · 2^(shift − 31)`), as int8 RSQRT takes it.
+/// `x` is normalised by powers of four into [2^27, 2^29), read as a Q3.28 value, and gemmlowp's
+/// five Newton–Raphson steps `x ← 3/2·x − u/2·x³` from 1 run in that format (each product a
+/// saturating rounding doubling high multiply, each `Rescale<3>` a saturating left shift), then
+/// one multiply by √2/2. `x ≤ 1` gives `(2^31 − 1, 0)`, as TFLite's (0 is not a valid input).
+#[cfg(feature = "elementwise")]
+pub fn inv_sqrt_multiplier(x: i32) -> (i32, i32) {
+    if x <= 1 {
+        return (i32::MAX, 0);
+    }
+    let mut input = x;
+    let mut shift: i32 = 11;
+    while input >= 1 << 29 {
+        input /= 4;
+        shift += 1;
+    }
+    // input in (1, 2^29): at least 3 leading zeros, so the pair count below is at least 0.
+    let max_left_shift_bits = (input as u32).leading_zeros() - 1;
+    let left_shift_bit_pairs = max_left_shift_bits / 2 - 1;
+    shift -= left_shift_bit_pairs as i32;
+    input <<= 2 * left_shift_bit_pairs;
+    let mul = saturating_rounding_doubling_high_mul;
+    // Q3.28: the input halved, half of that (a rounding halving), 3/2 and one.
+    let half_input = rounding_divide_by_pot(input >> 1, 1);
+    const HALF_THREE: i32 = (1 << 28) + (1 << 27);
+    let mut v: i32 = 1 << 28;
+    for _ in 0..5 {
+        // x·x·x is Q9.22; Rescale<3> takes it back to Q3.28 (a saturating shift by 6).
+        let x3 = saturating_shift_left(mul(mul(v, v), v), 6);
+        // Both products are Q6.25; their difference (a plain wrapping subtraction, as
+        // gemmlowp's operator-) goes back to Q3.28 by a saturating shift by 3.
+        let step = mul(HALF_THREE, v).wrapping_sub(mul(half_input, x3));
+        v = saturating_shift_left(step, 3);
+    }
+    const HALF_SQRT_2: i32 = 1_518_500_250;
+    let mut m = mul(v, HALF_SQRT_2);
+    if shift < 0 {
+        m <<= -shift;
+        shift = 0;
+    }
+    // kReverseShift: TFLite's right shift becomes a left shift.
+    (m, -shift)
+}
+
 /// The redundant sign bits of `x` (GCC's `__builtin_clrsb`, TFLite's `CountLeadingSignBits`):
 /// 31 for 0 and −1.
 pub fn count_leading_sign_bits(x: i32) -> i32 {
@@ -353,6 +398,24 @@ pub fn count_leading_sign_bits(x: i32) -> i32 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// gemmlowp's inverse square root: `m · 2^(shift − 31)` within 4·10^-6 relative of `1/√x`
+    /// over the whole int8 RSQRT input range and beyond, and TFLite's `(2^31 − 1, 0)` at 0 and 1.
+    #[cfg(feature = "elementwise")]
+    #[test]
+    fn inv_sqrt_multiplier_follows_the_inverse_square_root() {
+        assert_eq!(inv_sqrt_multiplier(0), (i32::MAX, 0));
+        assert_eq!(inv_sqrt_multiplier(1), (i32::MAX, 0));
+        let mut worst = 0.0f64;
+        for x in (2..=4096).chain((1..200).map(|k| k * 9_973_331)) {
+            let (m, shift) = inv_sqrt_multiplier(x);
+            assert!(m > 0, "{x}");
+            let got = f64::from(m) * 2f64.powi(shift - 31);
+            let want = 1.0 / f64::from(x).sqrt();
+            worst = worst.max((got / want - 1.0).abs());
+        }
+        assert!(worst < 4e-6, "worst relative error {worst}");
+    }
 
     #[cfg(feature = "elementwise")]
     #[test]

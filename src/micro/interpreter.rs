@@ -411,6 +411,14 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
                 .read_write(input, output)
                 .map(|(x, y)| kernels::mean_f32(x, y, depth as usize))
                 .ok_or(InterpreterError::Internal { op: i }),
+            Kernel::MeanI8 {
+                input,
+                output,
+                depth,
+                ref params,
+            } => self.map_i8(i, input, output, |x, y| {
+                kernels::mean_i8(x, y, depth as usize, params)
+            }),
             Kernel::ZerosLike { output } => {
                 let r = self.range(output as usize);
                 let z = self.arena.get_mut(r);
@@ -531,6 +539,25 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
             } => self.map_i8(i, input, output, |x, y| {
                 kernels::abs_i8(x, y, input_zero_point, output_zero_point, rescale)
             }),
+            #[cfg(feature = "elementwise")]
+            Kernel::RootI8 {
+                input,
+                output,
+                ref params,
+            } => {
+                let mut defined = true;
+                self.map_i8(i, input, output, |x, y| {
+                    defined = kernels::root_i8(x, y, params)
+                })?;
+                if defined {
+                    Ok(())
+                } else {
+                    Err(InterpreterError::NegativeRoot {
+                        op: i,
+                        rsqrt: matches!(params, kernels::RootI8::Rsqrt { .. }),
+                    })
+                }
+            }
             #[cfg(feature = "elementwise")]
             Kernel::HardSwishI8 {
                 input,

@@ -37,7 +37,7 @@ mod binary;
 pub use binary::{
     binary_f32, binary_i8, min_max, prelu_f32, prelu_i8, squared_difference_f32, BinaryOp,
     Broadcast, PreluParams, QuantBinaryParams, BROADCAST_RANK, INT16_ADD_LEFT_SHIFT,
-    INT8_ADD_LEFT_SHIFT,
+    INT8_ADD_LEFT_SHIFT, SQUARED_DIFFERENCE_LEFT_SHIFT,
 };
 #[cfg(feature = "int16")]
 pub use binary::{binary_i16, binary_i16_pot};
@@ -45,7 +45,11 @@ pub use binary::{binary_i16, binary_i16_pot};
 #[cfg(feature = "elementwise")]
 mod reduce;
 #[cfg(feature = "elementwise")]
-pub use reduce::mean_f32;
+pub use reduce::{mean_f32, mean_i8, MeanI8};
+#[cfg(feature = "elementwise")]
+mod root;
+#[cfg(feature = "elementwise")]
+pub use root::{root_i8, RootI8};
 #[cfg(feature = "elementwise")]
 mod compare;
 #[cfg(feature = "elementwise")]

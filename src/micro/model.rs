@@ -15,7 +15,7 @@ use super::kernels::INT16_ADD_LEFT_SHIFT;
 #[cfg(all(feature = "elementwise", feature = "int16"))]
 use super::kernels::SOFTMAX_I16_MAX_DEPTH;
 #[cfg(feature = "elementwise")]
-use super::kernels::{cast_supported, CompareI8Params, CompareOp, SelectShapes};
+use super::kernels::{cast_supported, CompareI8Params, CompareOp, MeanI8, RootI8, SelectShapes};
 #[cfg(feature = "int16")]
 use super::kernels::{sigmoid_input_scaling, SigmoidFunction};
 #[cfg(feature = "elementwise")]
@@ -307,6 +307,22 @@ pub(crate) enum Kernel {
         input: u16,
         output: u16,
         depth: u32,
+    },
+    /// int8 MEAN over each row's last `depth` elements: the row's sum of stored values, then
+    /// TFLite's integer division or its float rescale ([`MeanI8`]).
+    #[cfg(feature = "elementwise")]
+    MeanI8 {
+        input: u16,
+        output: u16,
+        depth: u32,
+        params: MeanI8,
+    },
+    /// int8 RSQRT or SQRT ([`RootI8`]); an input below its zero point fails the invoke.
+    #[cfg(feature = "elementwise")]
+    RootI8 {
+        input: u16,
+        output: u16,
+        params: RootI8,
     },
     /// float32 SQUARED_DIFFERENCE, `(a − b)²`, broadcasting.
     #[cfg(feature = "elementwise")]
@@ -756,6 +772,13 @@ impl OperatorInfo {
             Kernel::Cast { .. } => "Cast",
             #[cfg(feature = "elementwise")]
             Kernel::AbsI8 { .. } => "AbsI8",
+            #[cfg(feature = "elementwise")]
+            Kernel::MeanI8 { .. } => "MeanI8",
+            #[cfg(feature = "elementwise")]
+            Kernel::RootI8 { params, .. } => match params {
+                RootI8::Rsqrt { .. } => "RsqrtI8",
+                RootI8::Sqrt { .. } => "SqrtI8",
+            },
             #[cfg(all(feature = "elementwise", feature = "int16"))]
             Kernel::RequantizeI16 { .. } => "RequantizeI16ToI16",
             #[cfg(feature = "elementwise")]
@@ -777,6 +800,7 @@ impl OperatorInfo {
                 BinaryOp::Sub => "SubF32",
                 BinaryOp::Mul => "MulF32",
                 BinaryOp::Div => "DivF32",
+                BinaryOp::SquaredDifference => "SquaredDifferenceF32",
             },
             #[cfg(feature = "elementwise")]
             Kernel::BinaryI8 { params, .. } => match params.op {
@@ -784,6 +808,7 @@ impl OperatorInfo {
                 BinaryOp::Sub => "SubI8",
                 BinaryOp::Mul => "MulI8",
                 BinaryOp::Div => "DivI8",
+                BinaryOp::SquaredDifference => "SquaredDifferenceI8",
             },
             #[cfg(all(feature = "elementwise", feature = "int16"))]
             Kernel::BinaryI16 { params, pot, .. } => match (params.op, pot) {
@@ -793,6 +818,7 @@ impl OperatorInfo {
                 (BinaryOp::Sub, true) => "SubI16 (power of two)",
                 (BinaryOp::Mul, _) => "MulI16",
                 (BinaryOp::Div, _) => "DivI16",
+                (BinaryOp::SquaredDifference, _) => "SquaredDifferenceI16",
             },
             #[cfg(feature = "int16")]
             Kernel::FcI16 {
@@ -1279,6 +1305,8 @@ impl<'a, const T: usize, const O: usize> Model<'a, T, O> {
             {
                 let code = self.ops[i].code;
                 compare_i8_params(&p, i, code, &mut self.ops[i].kernel)?;
+                mean_i8_params(&p, i, code, &mut self.ops[i].kernel)?;
+                root_i8_params(&p, i, code, &mut self.ops[i].kernel)?;
             }
         }
         Ok(())
@@ -1907,6 +1935,12 @@ fn select_activation_extra(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kern
                         op::RSQRT => FloatUnary::Rsqrt,
                         _ => FloatUnary::Sqrt,
                     },
+                }),
+                // The parameters come after, from `select_kernels` ([`root_i8_params`]).
+                (ElementType::I8, ElementType::I8, op::RSQRT | op::SQRT) => Ok(Kernel::RootI8 {
+                    input,
+                    output,
+                    params: RootI8::placeholder(code == op::RSQRT),
                 }),
                 (ElementType::I8, ElementType::I8, op::ABS) => {
                     let (s_in, zp_in) = per_tensor_int8(p, i, code, x)?;
@@ -2925,8 +2959,110 @@ fn select_select(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelE
     })
 }
 
-/// The kernel of a SQUARED_DIFFERENCE: two float32 inputs (not both constant) broadcasting
-/// onto the float32 output. Out of line, so the selection loop's frame stays as it was.
+/// An int8 MEAN's requantization from its tensors' quantization, computed by `select_kernels`
+/// after the kernel is chosen, out of line (so its frame is never under the kernel
+/// selection's).
+#[cfg(feature = "elementwise")]
+#[inline(never)]
+fn mean_i8_params(
+    p: &Parsed<'_>,
+    i: usize,
+    code: i32,
+    kernel: &mut Kernel,
+) -> Result<(), ModelError> {
+    let Kernel::MeanI8 {
+        input,
+        output,
+        depth,
+        ref mut params,
+    } = *kernel
+    else {
+        return Ok(());
+    };
+    let (s_in, zp_in) = per_tensor_int8(p, i, code, usize::from(input))?;
+    let (s_out, zp_out) = per_tensor_int8(p, i, code, usize::from(output))?;
+    // TFLite's `Prepare`: the multiplier of `s_in / s_out` (a double quotient).
+    let (multiplier, shift) = quantize_multiplier(product_ratio(s_in, 1.0, s_out));
+    if multiplier == 0 {
+        return Err(ModelError::BadOperator {
+            op: i,
+            code,
+            reason: "the scale ratio s_in / s_out is below 2^-32",
+        });
+    }
+    *params = MeanI8::new(multiplier, shift, depth, (zp_in, zp_out));
+    Ok(())
+}
+
+/// The parameters of an int8 RSQRT (`code`) or SQRT from its input's and output's
+/// quantization, as TFLite's `Prepare` forms them, computed by `select_kernels` after the kernel
+/// is chosen (as [`mean_i8_params`]). RSQRT: the multiplier of `1 / (√s_in · s_out)` (the root
+/// and product in float, the quotient in double), which its kernel applies at a shift 20
+/// lower. SQRT: the scales themselves, bounded so that `√(s_in · 255) / s_out` stays below
+/// 2^30 (TFLite converts that quotient to int unchecked; beyond int range C++ leaves it
+/// undefined).
+#[cfg(feature = "elementwise")]
+#[inline(never)]
+fn root_i8_params(
+    p: &Parsed<'_>,
+    i: usize,
+    code: i32,
+    kernel: &mut Kernel,
+) -> Result<(), ModelError> {
+    let Kernel::RootI8 {
+        input,
+        output,
+        ref mut params,
+    } = *kernel
+    else {
+        return Ok(());
+    };
+    let (x, out) = (usize::from(input), usize::from(output));
+    let bad = |reason: &'static str| ModelError::BadOperator {
+        op: i,
+        code,
+        reason,
+    };
+    let (s_in, zp_in) = per_tensor_int8(p, i, code, x)?;
+    let (s_out, zp_out) = per_tensor_int8(p, i, code, out)?;
+    if code == op::SQRT {
+        let largest = libm::sqrtf(s_in * 255.0) / s_out;
+        if largest.is_nan() || largest >= (1u32 << 30) as f32 {
+            return Err(bad(
+                "√(s_in · 255) / s_out is 2^30 or more (the quotient TFLite converts to int)",
+            ));
+        }
+        *params = RootI8::Sqrt {
+            input_scale: s_in,
+            input_zero_point: zp_in,
+            output_scale: s_out,
+            output_zero_point: zp_out,
+        };
+        return Ok(());
+    }
+    let (multiplier, shift) =
+        quantize_multiplier(product_ratio(1.0, 1.0, libm::sqrtf(s_in) * s_out));
+    // The kernel's second multiply shifts by `shift − 20`: a rounding right shift of at most
+    // 31 bits (a multiplier of at least 2^-12).
+    if multiplier == 0 || shift - 20 < -31 {
+        return Err(bad(
+            "the multiplier 1 / (√s_in · s_out) is below 2^-12 (beyond the rounding shift of \
+             TFLite's RSQRT)",
+        ));
+    }
+    *params = RootI8::Rsqrt {
+        input_zero_point: zp_in,
+        output_zero_point: zp_out,
+        multiplier,
+        shift,
+    };
+    Ok(())
+}
+
+/// The kernel of a SQUARED_DIFFERENCE: two float32 or int8 inputs (not both constant)
+/// broadcasting onto the output of their type. The int8 one is a [`Kernel::BinaryI8`], whose
+/// multipliers [`quant_binary_params`] computes after the selection. Out of line, so the
+/// selection loop's frame stays as it was.
 #[cfg(feature = "elementwise")]
 #[inline(never)]
 fn select_squared_difference(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelError> {
@@ -2939,13 +3075,21 @@ fn select_squared_difference(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Ke
                 output: out as u16,
             })
         }
+        (ElementType::I8, ElementType::I8, ElementType::I8) => Ok(Kernel::BinaryI8 {
+            a: a as u16,
+            b: b as u16,
+            output: out as u16,
+            params: QuantBinaryParams::unset(BinaryOp::SquaredDifference),
+            activation: FloatActivation::None,
+        }),
         _ => Err(unsupported_types(p, i, op)),
     }
 }
 
-/// The kernel of a MEAN: a float32 input and a constant int32 axis list naming its innermost
-/// axes (each once; negative counts from the end), the output holding one value per row of
-/// those (`keep_dims` either way: the output's element count decides).
+/// The kernel of a MEAN: a float32 or int8 input and a constant int32 axis list naming its
+/// innermost axes (each once; negative counts from the end), the output (of the input's type)
+/// holding one value per row of those (`keep_dims` either way: the output's element count
+/// decides).
 #[cfg(feature = "elementwise")]
 #[inline(never)]
 fn select_mean(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelError> {
@@ -2964,10 +3108,11 @@ fn select_mean(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelErr
             "input 0 is a constant tensor; constant folding is not supported",
         ));
     }
-    match (p.tensors[x].ty, p.tensors[axes].ty, p.tensors[out].ty) {
-        (ElementType::F32, ElementType::I32, ElementType::F32) => {}
+    let int8 = match (p.tensors[x].ty, p.tensors[axes].ty, p.tensors[out].ty) {
+        (ElementType::F32, ElementType::I32, ElementType::F32) => false,
+        (ElementType::I8, ElementType::I32, ElementType::I8) => true,
         _ => return Err(unsupported_types(p, i, op)),
-    }
+    };
     let Location::Constant { start, len } = p.tensors[axes].location else {
         return Err(bad("the axes (input 1) must be a constant tensor"));
     };
@@ -3000,6 +3145,16 @@ fn select_mean(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelErr
     let elements = u64::from(p.tensors[x].elements);
     if depth == 0 || elements / depth != u64::from(p.tensors[out].elements) {
         return Err(bad("the output's element count is not one per reduced row"));
+    }
+    if int8 {
+        // The requantization comes after, from `select_kernels` ([`mean_i8_params`]).
+        let params = MeanI8::new(0, 0, 1, (0, 0));
+        return Ok(Kernel::MeanI8 {
+            input: x as u16,
+            output: out as u16,
+            depth: depth as u32,
+            params,
+        });
     }
     Ok(Kernel::MeanF32 {
         input: x as u16,
@@ -3291,6 +3446,9 @@ fn binary_multipliers(
         (params.output_multiplier, params.output_shift) = q(widen_f32(real));
         return Ok(());
     }
+    if params.op == BinaryOp::SquaredDifference {
+        return squared_difference_multipliers(i, params, (s_a, s_b, s_out));
+    }
     // `2 * max(s_a, s_b)` and `(1 << left_shift) * s_out` are float products in TFLite.
     let twice_max = 2.0 * s_a.max(s_b);
     let out_scaled = (1u32 << left_shift) as f32 * s_out;
@@ -3304,6 +3462,47 @@ fn binary_multipliers(
     (params.a_multiplier, params.a_shift) = q(product_ratio(s_a, 1.0, twice_max));
     (params.b_multiplier, params.b_shift) = q(product_ratio(s_b, 1.0, twice_max));
     (params.output_multiplier, params.output_shift) = q(product_ratio(twice_max, 1.0, out_scaled));
+    Ok(())
+}
+
+/// The multipliers of an int8 SQUARED_DIFFERENCE, as TFLite's `Prepare` forms them: each input's
+/// `s_x / (2·max(s_a, s_b))` and the output's `(2·max)² / (2^14 · s_out)` (the doubled maximum
+/// and `2^14 · s_out` float products, the ratios in double), each through
+/// `QuantizeMultiplierSmallerThanOneExp`, which aborts on a multiplier of 1 or more: refused
+/// here instead.
+#[cfg(feature = "elementwise")]
+fn squared_difference_multipliers(
+    i: usize,
+    params: &mut QuantBinaryParams,
+    (s_a, s_b, s_out): (f32, f32, f32),
+) -> Result<(), ModelError> {
+    use super::kernels::SQUARED_DIFFERENCE_LEFT_SHIFT;
+    let bad = |reason: &'static str| ModelError::BadOperator {
+        op: i,
+        code: op::SQUARED_DIFFERENCE,
+        reason,
+    };
+    let twice_max = 2.0 * s_a.max(s_b);
+    let out_scaled = (1u32 << (2 * SQUARED_DIFFERENCE_LEFT_SHIFT)) as f32 * s_out;
+    if !twice_max.is_finite() || !out_scaled.is_finite() {
+        return Err(bad(
+            "a scale is too large for the rescaling (2·scale or 2^14·scale overflows float)",
+        ));
+    }
+    let below_one = |real: f64| {
+        let (m, s) = quantize_multiplier(real);
+        (real > 0.0 && real < 1.0 && s <= 0).then_some((m, s.max(-31) as i8))
+    };
+    let too_large = "the output multiplier (2·max(s_a, s_b))² / (2^14 · s_out) is not below 1 \
+                     (TFLite's QuantizeMultiplierSmallerThanOneExp aborts on it)";
+    // s_x / (2·max) lies in (0, 1/2] for valid scales.
+    let input = "an input multiplier s_x / (2·max(s_a, s_b)) is not in (0, 1)";
+    (params.a_multiplier, params.a_shift) =
+        below_one(product_ratio(s_a, 1.0, twice_max)).ok_or(bad(input))?;
+    (params.b_multiplier, params.b_shift) =
+        below_one(product_ratio(s_b, 1.0, twice_max)).ok_or(bad(input))?;
+    (params.output_multiplier, params.output_shift) =
+        below_one(product_ratio(twice_max, twice_max, out_scaled)).ok_or(bad(too_large))?;
     Ok(())
 }
 
@@ -3366,6 +3565,7 @@ fn p_code(which: BinaryOp) -> i32 {
         BinaryOp::Sub => op::SUB,
         BinaryOp::Mul => op::MUL,
         BinaryOp::Div => op::DIV,
+        BinaryOp::SquaredDifference => op::SQUARED_DIFFERENCE,
     }
 }
 

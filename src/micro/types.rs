@@ -657,6 +657,14 @@ pub enum InterpreterError {
         /// Operator index.
         op: usize,
     },
+    /// An int8 RSQRT or SQRT met an input below its zero point (a negative real), which
+    /// TFLite's kernel refuses at invoke too; nothing of the operator's output is written.
+    NegativeRoot {
+        /// Operator index.
+        op: usize,
+        /// RSQRT (else SQRT).
+        rsqrt: bool,
+    },
     /// The arena plan is inconsistent (a bug: a validated model never gives it).
     Internal {
         /// Operator index.
@@ -685,6 +693,12 @@ impl fmt::Display for InterpreterError {
             InterpreterError::DivisionByZero { op } => write!(
                 f,
                 "op {op} (DIV): a divisor equals its zero point (a division by zero)"
+            ),
+            InterpreterError::NegativeRoot { op, rsqrt } => write!(
+                f,
+                "op {op} ({}): an input below its zero point (a negative value, where the root \
+                 is not defined)",
+                if *rsqrt { "RSQRT" } else { "SQRT" }
             ),
             InterpreterError::Internal { op } => {
                 write!(f, "op {op}: arena plan inconsistent (interpreter bug)")

@@ -18,6 +18,8 @@ pub enum BinaryOp {
     Mul,
     /// `a / b` (float32 only).
     Div,
+    /// `(a − b)²`: int8 only (float32 has its own kernel, [`squared_difference_f32`]).
+    SquaredDifference,
 }
 
 /// The most dimensions a broadcast spans (the interpreter's rank limit).
@@ -175,6 +177,7 @@ pub fn binary_f32(
             BinaryOp::Sub => x - y,
             BinaryOp::Mul => x * y,
             BinaryOp::Div => x / y,
+            BinaryOp::SquaredDifference => (x - y) * (x - y),
         };
         if let Some(slot) = out.get_mut(o) {
             *slot = activation.apply_bounded(v);
@@ -357,13 +360,18 @@ impl QuantBinaryParams {
 
 /// ADD and SUB scale both inputs up by 2^20 before rescaling them to a common scale (int8).
 pub const INT8_ADD_LEFT_SHIFT: i32 = 20;
+/// SQUARED_DIFFERENCE scales its int8 inputs up by 2^7 only: the square of their difference
+/// must fit 32 bits.
+pub const SQUARED_DIFFERENCE_LEFT_SHIFT: i32 = 7;
 /// The same for int16 (TFLite's general int16 path): `65535 · 2^15 < 2^31`.
 pub const INT16_ADD_LEFT_SHIFT: i32 = 15;
 
-/// int8 `out = clamp(…)` of TFLite's reference integer ADD, SUB and MUL, element by element
-/// with `broadcast`:
+/// int8 `out = clamp(…)` of TFLite's reference integer ADD, SUB, MUL, DIV and
+/// SQUARED_DIFFERENCE, element by element with `broadcast`:
 /// - ADD/SUB: `v_x = MBQM((q_x − zp_x)·2^20, M_x, shift_x)` for each input, then
 ///   `zp_out + MBQM(v_a ± v_b, M_out, shift_out)`;
+/// - SQUARED_DIFFERENCE: the same `v_x` with 2^7 for 2^20, then `zp_out + MBQM((v_a − v_b)²,
+///   M_out, shift_out)`;
 /// - MUL: `zp_out + MBQM((q_a − zp_a)·(q_b − zp_b), M_out, shift_out)`.
 ///
 /// `MBQM` here is the double-rounding form (`RDBPOT(SRDHM(x, M), −shift)`): LiteRT's
@@ -487,6 +495,15 @@ fn binary_quantized<T: Lane>(
         let scaled = match p.op {
             BinaryOp::Mul => mbqm(x * y, p.output_multiplier, oo),
             BinaryOp::Div => quotient(x, y, p.output_multiplier, oo),
+            // TFLite's int8 SquaredDifference: ADD's rescaling to a common scale with a left
+            // shift of 7, then the square (at most (2^7 · 255)² < 2^31), then the output
+            // multiplier.
+            BinaryOp::SquaredDifference => {
+                let x = mbqm(x << SQUARED_DIFFERENCE_LEFT_SHIFT, p.a_multiplier, oa);
+                let y = mbqm(y << SQUARED_DIFFERENCE_LEFT_SHIFT, p.b_multiplier, ob);
+                let d = x.wrapping_sub(y);
+                mbqm(d.wrapping_mul(d), p.output_multiplier, oo)
+            }
             op => {
                 let x = mbqm(x << left_shift, p.a_multiplier, oa);
                 let y = mbqm(y << left_shift, p.b_multiplier, ob);
