@@ -230,6 +230,35 @@ fn qemu_firmware_serves_the_quantizers_weight_only_file_like_the_host() {
     check(&path, true, QUANTIZATION_ALLOWANCE_SIGMA, None);
 }
 
+/// Another converter's files: onnx2tf's (ONNX → TFLite; fixtures/make_onnx2tf.py) Gemm MLP of
+/// the paper's shape in int8-weights and int8-I/O modes on the generic firmware, the int8-I/O
+/// one on the compiled firmware too (its stream layout built from onnx2tf's int8 weights), and
+/// onnx2tf's int8 LayerNormalization on the `elementwise` firmware: every answer, refusal and
+/// `bench` line the host interpreter's, within the stack target.
+#[test]
+fn qemu_firmware_serves_onnx2tf_files_like_the_host() {
+    let mut cases: Vec<String> = golden_cases()
+        .into_iter()
+        .map(|c| c.text)
+        .take(20)
+        .collect();
+    cases.extend(off_grid_cases(20).into_iter().map(|c| c.text));
+    cases.push("1.5,0.2,-0.4,2,2,2".into());
+    for (name, features) in [
+        ("onnx_gemm_relu_int8_weights", &[][..]),
+        ("onnx_gemm_relu_int8_io", &[][..]),
+        ("onnx_gemm_relu_int8_io", &["compiled"][..]),
+        ("onnx_layer_norm_int8_io", &["elementwise"][..]),
+    ] {
+        let path = root().join(format!("fixtures/models/onnx2tf/{name}.tflite"));
+        let what = format!("{name} {features:?}");
+        let mut qemu = serve_like_the_host(&path, features, &cases, &what);
+        let info = qemu.ask("info", "\n");
+        let peak: u64 = field(&info, "stack_peak").unwrap().parse().unwrap();
+        assert!(peak <= STACK_PEAK_TARGET, "{what}: {info}");
+    }
+}
+
 /// The `compiled` firmware (the model compiled at build time, no interpreter on the board)
 /// answers exactly as the interpreter on the host does, too.
 #[test]

@@ -1,5 +1,5 @@
 //! `inspect` on every fixture .tflite (official converter, the authors' 2019 file, ours, AI Edge
-//! Quantizer's):
+//! Quantizer's, onnx2tf's):
 //! insta snapshots of the text report, and checks of the report against the file itself.
 
 use std::path::{Path, PathBuf};
@@ -17,6 +17,7 @@ fn fixtures() -> Vec<PathBuf> {
         "fixtures/models/reference",
         "fixtures/models/ours",
         "fixtures/models/quantizer",
+        "fixtures/models/onnx2tf",
     ] {
         let Ok(entries) = std::fs::read_dir(root().join(dir)) else {
             continue;

@@ -205,6 +205,24 @@ fn every_fixture_matches_litert() {
     eprintln!("{} fixtures match LiteRT ({rows} rows)", files.len());
 }
 
+/// Another converter's files: onnx2tf (ONNX → TFLite, what PyTorch users take) on Gemm,
+/// MatMul + Add and ONNX LayerNormalization MLPs, in six modes each (fixtures/make_onnx2tf.py;
+/// its int16 LayerNormalization, which LiteRT cannot run, is not among them). Every one is
+/// among the files the test above runs; this one makes sure the set is there and exact.
+#[test]
+fn onnx2tf_files_run_like_litert() {
+    let files: Vec<PathBuf> = expected_files()
+        .into_iter()
+        .filter(|p| p.parent().is_some_and(|d| d.ends_with("onnx2tf")))
+        .collect();
+    assert!(files.len() >= 17, "onnx2tf fixtures missing: {files:?}");
+    for f in &files {
+        let case = load_case(f);
+        assert!(case.reference, "{}", f.display());
+        assert_eq!(run_case(&case), Ok(case.inputs.len()), "{}", f.display());
+    }
+}
+
 #[test]
 fn authors_2019_toco_file_runs() {
     // TF 1.x TOCO: deprecated_builtin_code only, early op versions.

@@ -376,8 +376,10 @@ pub fn inspect(bytes: &[u8]) -> Result<Report, InspectError> {
                 .ok()
                 .filter(|s| s.chars().all(|c| !c.is_control()))
                 .map(str::to_string);
-            if name == "min_runtime_version" {
-                min_runtime_version = text.clone();
+            // onnx2tf's files carry the entry twice, the second one all zeros: the first
+            // non-empty one is the version.
+            if name == "min_runtime_version" && min_runtime_version.is_none() {
+                min_runtime_version = text.clone().filter(|t| !t.is_empty());
             }
             metadata.push(MetadataInfo {
                 name,
