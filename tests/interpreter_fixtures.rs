@@ -206,19 +206,22 @@ fn every_fixture_matches_litert() {
 }
 
 /// Another converter's files: onnx2tf (ONNX → TFLite, what PyTorch users take) on Gemm,
-/// MatMul + Add and ONNX LayerNormalization MLPs, in six modes each (fixtures/make_onnx2tf.py;
-/// its int16 LayerNormalization, which LiteRT cannot run, is not among them). Every one is
-/// among the files the test above runs; this one makes sure the set is there and exact.
+/// MatMul + Add, ONNX LayerNormalization, activation (LeakyRelu, Elu, Clip, HardSwish,
+/// Softmax) and BatchNormalization MLPs, in six modes each (fixtures/make_onnx2tf.py; its int16
+/// LayerNormalization, which LiteRT cannot run, is not among them). Every one is among the
+/// files the test above runs; this one makes sure the set is there: all exact against
+/// LiteRT's reference kernels but the ELU model's, which LiteRT runs on its builtin ones.
 #[test]
 fn onnx2tf_files_run_like_litert() {
     let files: Vec<PathBuf> = expected_files()
         .into_iter()
         .filter(|p| p.parent().is_some_and(|d| d.ends_with("onnx2tf")))
         .collect();
-    assert!(files.len() >= 17, "onnx2tf fixtures missing: {files:?}");
+    assert!(files.len() >= 29, "onnx2tf fixtures missing: {files:?}");
     for f in &files {
         let case = load_case(f);
-        assert!(case.reference, "{}", f.display());
+        let elu = f.to_string_lossy().contains("onnx_activations");
+        assert!(case.reference != elu, "{}", f.display());
         assert_eq!(run_case(&case), Ok(case.inputs.len()), "{}", f.display());
     }
 }
