@@ -341,6 +341,7 @@ pub fn model_from_network(
             },
             kernel: net.kernel(l).chunks(s.units).map(<[f32]>::to_vec).collect(),
             bias: net.bias(l).to_vec(),
+            layer_norm: None,
         })
         .collect();
     MlpModel {

@@ -127,6 +127,7 @@ fn linear_model() -> MlpModel {
             activation: Activation::Linear,
             kernel,
             bias: vec![1.0, -2.0, 3.0, 0.5],
+            layer_norm: None,
         }],
         input_scaler: None,
         output_scaler: None,

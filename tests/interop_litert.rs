@@ -103,6 +103,12 @@ fn hybrid_forward(net: &FoldedNet, x: &[f32], per_tensor: bool) -> Vec<f64> {
     for l in &net.layers {
         let q = quantize_symmetric(&l.weights, l.units, !per_tensor);
         v = hybrid_layer(&v, &q.values, &q.scales, &l.bias, l.units, l.activation);
+        // A LayerNormalization stays float in these files.
+        if let Some(norm) = &l.layer_norm {
+            let mut y: Vec<f64> = v.iter().map(|&x| f64::from(x)).collect();
+            norm.apply_row(&mut y);
+            v = y.into_iter().map(|x| x as f32).collect();
+        }
     }
     v.into_iter().map(f64::from).collect()
 }
@@ -241,12 +247,14 @@ fn all_models() -> Vec<(String, MlpModel)> {
                     activation: Activation::HardSwish,
                     kernel: vec![vec![25.0, -25.0]],
                     bias: vec![-49.95, -49.95],
+                    layer_norm: None,
                 },
                 DenseLayer {
                     units: 2,
                     activation: Activation::Linear,
                     kernel: vec![vec![1.0, 0.5], vec![-0.25, 2.0]],
                     bias: vec![0.1, -0.2],
+                    layer_norm: None,
                 },
             ],
             input_scaler: None,
@@ -569,6 +577,11 @@ fn every_fixture_in_every_mode_runs_in_litert_like_the_same_math_in_rust() {
                 // where hard_swish is not 0: what int8 can do there, in any runtime.
                 let allowed = if c.model == "hard_swish_wide_input" {
                     0.25
+                } else if c.model.starts_with("layer_norm") {
+                    // An int8 LayerNormalization takes the variance to 256 levels and its
+                    // RSQRT from there: TF's own int8 files of one (official mlp_o_int8) are
+                    // 14.4 % off Keras at worst by this measure.
+                    0.15
                 } else {
                     0.05
                 };

@@ -556,6 +556,7 @@ fn as_converted(model: &MlpModel) -> MlpModel {
                 .map(|i| (0..l.units).map(|u| l.weights[u * l.fan_in + i]).collect())
                 .collect(),
             bias: l.bias.clone(),
+            layer_norm: None,
         })
         .collect();
     MlpModel {
@@ -565,6 +566,47 @@ fn as_converted(model: &MlpModel) -> MlpModel {
         input_scaler: None,
         output_scaler: None,
     }
+}
+
+/// A model with a LayerNormalization, which the error models above do not follow (it divides
+/// by each row's spread): its worst error over the largest |output| is held to what each mode
+/// gives, measured: float32 rounding, float16 weights, int8 weights (the LayerNormalization
+/// stays float), and full int8 (its variance in 256 levels: TF's own int8 file of a
+/// LayerNormalization MLP, the official mlp_o_int8, is 14.4 % off Keras by this measure).
+fn layer_norm_accuracy(
+    file: &str,
+    mode: Quantize,
+    tflite: &[u8],
+    inputs: &[Vec<f32>],
+    outputs: &[Vec<f32>],
+) -> String {
+    let got = run_micro(tflite, inputs);
+    let span = outputs
+        .iter()
+        .flatten()
+        .fold(0.0f64, |m, v| m.max(f64::from(v.abs())))
+        .max(1e-6);
+    let worst = got
+        .iter()
+        .flatten()
+        .zip(outputs.iter().flatten())
+        .map(|(g, w)| f64::from((g - w).abs()) / span)
+        .fold(0.0, f64::max);
+    let allowed = match mode {
+        Quantize::None => 1e-5,
+        Quantize::Float16 => 5e-3,
+        Quantize::Int8Weights => 3e-2,
+        _ => 0.15,
+    };
+    assert!(
+        worst <= allowed,
+        "{file} {}: worst error {worst:.3e} of the largest |output|, over {allowed:.0e}",
+        mode.name()
+    );
+    format!(
+        "{file:32} {:13} worst error {worst:.2e} of max |output| (LayerNormalization)\n",
+        mode.name()
+    )
 }
 
 #[test]
@@ -597,6 +639,11 @@ fn import_convert_every_mode_and_run_in_micro_matches_keras() {
                 }
                 let tflite = convert::convert(&model, &opts)
                     .unwrap_or_else(|e| panic!("{file} {}: {e}", mode.name()));
+                if model.layers.iter().any(|l| l.layer_norm.is_some()) {
+                    let line = layer_norm_accuracy(file, mode, &tflite, &fx.inputs, &fx.outputs);
+                    report.push_str(&line);
+                    continue;
+                }
                 let st = steps(&tflite);
                 let (mut worst, mut worst_bound, mut worst_sigmas) = (0.0f64, 0.0f64, 0.0f64);
                 let outputs = run_micro(&tflite, &fx.inputs);

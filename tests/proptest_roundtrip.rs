@@ -47,6 +47,7 @@ fn layer(fan_in: usize, units: usize) -> impl Strategy<Value = DenseLayer> {
             activation,
             kernel,
             bias,
+            layer_norm: None,
         })
 }
 

@@ -4,6 +4,7 @@
 use half::f16;
 
 use super::fold::FoldedNet;
+use super::layer_norm;
 use super::model_json::Activation;
 use super::quant::{self, ActivationQuant};
 use super::{ConvertError, IoType, Quantize};
@@ -50,6 +51,12 @@ pub(crate) enum OpOptions {
     Mul,
     /// SUB with no fused activation.
     Sub,
+    /// ADD with no fused activation.
+    Add,
+    /// MEAN's `ReducerOptions`.
+    Reducer {
+        keep_dims: bool,
+    },
     LeakyRelu {
         alpha: f32,
     },
@@ -92,7 +99,7 @@ impl Graph {
         }
     }
 
-    fn tensor(
+    pub(crate) fn tensor(
         &mut self,
         name: String,
         shape: Vec<i32>,
@@ -117,7 +124,7 @@ impl Graph {
         (self.tensors.len() - 1) as i32
     }
 
-    fn op(
+    pub(crate) fn op(
         &mut self,
         code: BuiltinOperator,
         version: i32,
@@ -135,7 +142,7 @@ impl Graph {
     }
 }
 
-fn f32_bytes(v: &[f32]) -> Vec<u8> {
+pub(crate) fn f32_bytes(v: &[f32]) -> Vec<u8> {
     v.iter().flat_map(|x| x.to_le_bytes()).collect()
 }
 
@@ -145,7 +152,7 @@ fn f16_bytes(v: &[f32]) -> Vec<u8> {
         .collect()
 }
 
-fn i8_bytes(v: &[i8]) -> Vec<u8> {
+pub(crate) fn i8_bytes(v: &[i8]) -> Vec<u8> {
     v.iter().map(|&x| x as u8).collect()
 }
 
@@ -163,7 +170,7 @@ fn dim(n: usize, what: &str) -> Result<i32, ConvertError> {
     })
 }
 
-fn act_quant(q: &ActivationQuant) -> TensorQuant {
+pub(crate) fn act_quant(q: &ActivationQuant) -> TensorQuant {
     TensorQuant {
         scale: vec![q.scale],
         zero_point: vec![i64::from(q.zero_point)],
@@ -305,6 +312,8 @@ struct Ranges {
     input: (f64, f64),
     fc_out: Vec<(f64, f64)>,
     out: Vec<(f64, f64)>,
+    /// A LayerNormalization's tensors, after the layer's activation.
+    norm: Vec<layer_norm::NormRanges>,
 }
 
 fn calibrate(net: &FoldedNet, rows: &[Vec<f64>]) -> Ranges {
@@ -312,6 +321,7 @@ fn calibrate(net: &FoldedNet, rows: &[Vec<f64>]) -> Ranges {
     let mut input = (f64::INFINITY, f64::NEG_INFINITY);
     let mut fc_out = vec![(f64::INFINITY, f64::NEG_INFINITY); n];
     let mut out = fc_out.clone();
+    let mut norm = vec![layer_norm::EMPTY_RANGES; n];
     let widen = |r: &mut (f64, f64), v: &[f64]| {
         for &x in v {
             r.0 = r.0.min(x);
@@ -337,10 +347,18 @@ fn calibrate(net: &FoldedNet, rows: &[Vec<f64>]) -> Ranges {
                 l.activation.apply_row(&mut y);
             }
             widen(&mut out[k], &y);
+            if let Some(ln) = &l.layer_norm {
+                layer_norm::calibrate_row(ln, &mut y, &mut norm[k]);
+            }
             x = y;
         }
     }
-    Ranges { input, fc_out, out }
+    Ranges {
+        input,
+        fc_out,
+        out,
+        norm,
+    }
 }
 
 /// The per-tensor check every TFLite runtime makes before it runs an int8 FULLY_CONNECTED
@@ -485,7 +503,16 @@ pub(crate) fn lower(net: &FoldedNet, opts: &LowerOptions<'_>) -> Result<Graph, C
             _ => (ActivationFunctionType::None, true),
         };
         let name = |s: &str| format!("dense_{k}/{s}");
-        let out_name = if k == last && !separate && !integer {
+        let normed = l.layer_norm.is_some();
+        if normed && int16 {
+            return Err(ConvertError::UnsupportedActivation {
+                layer: k,
+                activation: "layer_norm",
+                mode: opts.quantize.name(),
+                reason: "TFLite has no int16 SQUARED_DIFFERENCE (LiteRT fails the invoke on one)",
+            });
+        }
+        let out_name = if k == last && !separate && !integer && !normed {
             "output".to_string()
         } else {
             name("out")
@@ -679,7 +706,7 @@ pub(crate) fn lower(net: &FoldedNet, opts: &LowerOptions<'_>) -> Result<Graph, C
         }
         // The activation operator's output: the graph output for a float graph's last layer.
         let act_name = |tag: &str| {
-            if k == last && !integer {
+            if k == last && !integer && !normed {
                 "output".to_string()
             } else {
                 name(tag)
@@ -824,6 +851,30 @@ pub(crate) fn lower(net: &FoldedNet, opts: &LowerOptions<'_>) -> Result<Graph, C
                 };
                 x = lower_selu(&mut g, x, units, &name, &act_name("selu"), act_type, quants);
                 x_q = quants.map(|(.., yq)| yq);
+            }
+        }
+        if let Some(ln) = &l.layer_norm {
+            let quants = match &ranges {
+                Some(r) => {
+                    let mut q = [x_q.ok_or(ConvertError::MissingCalibration)?; 9];
+                    for (slot, (&(lo, hi), tag)) in q
+                        .iter_mut()
+                        .zip(r.norm[k].iter().zip(layer_norm::NORM_TENSORS))
+                    {
+                        *slot = finite(activation_quant(lo, hi), &name(tag))?;
+                    }
+                    Some(q)
+                }
+                None => None,
+            };
+            let out_name = if k == last && !integer {
+                "output".to_string()
+            } else {
+                name("norm")
+            };
+            x = layer_norm::lower(&mut g, x, units, ln, &name, &out_name, quants.as_ref());
+            if let Some(q) = quants {
+                x_q = Some(q[8]);
             }
         }
     }
@@ -1035,6 +1086,11 @@ fn min_runtime_version(ops: &[OpDef]) -> Vec<u8> {
             (BuiltinOperator::Exp, 2) => [2, 12, 0],
             (BuiltinOperator::Greater, 1 | 2) => [1, 14, 0],
             (BuiltinOperator::SelectV2, 1) => [2, 2, 0],
+            (BuiltinOperator::Mean, 1) => [1, 6, 0],
+            (BuiltinOperator::Mean | BuiltinOperator::Add | BuiltinOperator::Sub, 2) => [1, 14, 0],
+            (BuiltinOperator::SquaredDifference, 1) => [1, 13, 1],
+            (BuiltinOperator::Rsqrt, 1) => [1, 10, 0],
+            (BuiltinOperator::SquaredDifference | BuiltinOperator::Rsqrt, 2) => [2, 5, 0],
             _ => [1, 5, 0],
         }
     };

@@ -20,6 +20,7 @@ mod fold;
 mod graph;
 pub mod inspect;
 mod json;
+mod layer_norm;
 pub mod model_json;
 mod quant;
 mod writer;
@@ -27,7 +28,7 @@ mod writer;
 pub use calibration::{kinematics_grid_rows, read_calibration_csv, CalibrationError};
 pub use fold::{fold, FoldedLayer, FoldedNet};
 pub use model_json::{
-    Activation, DenseLayer, MlpModel, ModelJsonError, PredictError, Scaler, FORMAT,
+    Activation, DenseLayer, LayerNorm, MlpModel, ModelJsonError, PredictError, Scaler, FORMAT,
 };
 pub use quant::{
     activation_quant, fit_bias_range, quantize_bias, quantize_symmetric, quantize_value,
@@ -511,6 +512,7 @@ mod tests {
                 activation: Activation::Linear,
                 kernel: vec![vec![w]],
                 bias: vec![0.0],
+                layer_norm: None,
             }],
             input_scaler: Some(Scaler {
                 mean: vec![0.0],

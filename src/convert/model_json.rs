@@ -39,6 +39,36 @@ pub struct DenseLayer {
     pub kernel: Vec<Vec<f32>>,
     /// One bias per unit.
     pub bias: Vec<f32>,
+    /// Keras' `LayerNormalization` over the units, after the activation (a `layer_norm`
+    /// entry that follows this layer in the JSON).
+    pub layer_norm: Option<LayerNorm>,
+}
+
+/// Keras' `LayerNormalization` over a layer's units: `(y − μ) / √(σ² + ε) · γ + β`, with the
+/// row's mean `μ` and population variance `σ²`. In model.json, a
+/// `{"type": "layer_norm", "gamma": [...], "beta": [...], "epsilon": 0.001}` entry after the
+/// dense layer it normalises.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LayerNorm {
+    /// One scale per unit (`γ`; Keras' `scale = False` is all ones).
+    pub gamma: Vec<f32>,
+    /// One offset per unit (`β`; Keras' `center = False` is all zeros).
+    pub beta: Vec<f32>,
+    /// Added to the variance, a positive finite float32 (Keras' default is 0.001).
+    pub epsilon: f32,
+}
+
+impl LayerNorm {
+    /// The normalisation of one row, in f64.
+    pub fn apply_row(&self, row: &mut [f64]) {
+        let n = row.len() as f64;
+        let mean = row.iter().sum::<f64>() / n;
+        let variance = row.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / n;
+        let inverse = 1.0 / (variance + f64::from(self.epsilon)).sqrt();
+        for (v, (g, b)) in row.iter_mut().zip(self.gamma.iter().zip(&self.beta)) {
+            *v = (*v - mean) * inverse * f64::from(*g) + f64::from(*b);
+        }
+    }
 }
 
 /// The activations a dense layer may use.
@@ -434,7 +464,7 @@ impl fmt::Display for ModelJsonError {
                 column,
             } => write!(
                 f,
-                "{path}: unknown layer type {found:?} (only \"dense\" is supported) (line {line}, column {column})"
+                "{path}: unknown layer type {found:?} (\"dense\" and \"layer_norm\" are) (line {line}, column {column})"
             ),
             UnsupportedFormat { found } => {
                 write!(f, "format: {found:?} is not supported (expected {FORMAT:?})")
@@ -760,6 +790,42 @@ impl Ctx<'_> {
             activation,
             kernel,
             bias,
+            layer_norm: None,
+        })
+    }
+
+    fn layer_norm(&self, path: &str, node: &Node, units: usize) -> R<LayerNorm> {
+        let members = self.object(path, node, &["type", "gamma", "beta", "epsilon"])?;
+        let mut vectors = [Vec::new(), Vec::new()];
+        for (key, out) in ["gamma", "beta"].into_iter().zip(vectors.iter_mut()) {
+            let p = join(path, key);
+            let n = required(members, &p, key)?;
+            for (j, v) in self
+                .array_of_len(&p, n, units, "values", || {
+                    format!("one per unit of the dense layer before it ({units})")
+                })?
+                .iter()
+                .enumerate()
+            {
+                out.push(self.f32(&format!("{p}[{j}]"), v)?);
+            }
+        }
+        let eps_p = join(path, "epsilon");
+        let epsilon = match member_of(members, "epsilon") {
+            None => 1e-3,
+            Some(n) => {
+                let e = self.f32(&eps_p, n)?;
+                if e <= 0.0 {
+                    return Err(self.invalid(&eps_p, n, format!("must be positive, found {e}")));
+                }
+                e
+            }
+        };
+        let [gamma, beta] = vectors;
+        Ok(LayerNorm {
+            gamma,
+            beta,
+            epsilon,
         })
     }
 
@@ -793,7 +859,28 @@ impl Ctx<'_> {
         let mut layers: Vec<DenseLayer> = Vec::with_capacity(layer_nodes.len());
         let mut width = inputs.len();
         for (i, n) in layer_nodes.iter().enumerate() {
-            let layer = self.layer(&format!("layers[{i}]"), n, width, i)?;
+            let path = format!("layers[{i}]");
+            let norm_type = member(n, "type")
+                .filter(|t| matches!(&t.value, Value::String(v) if v.as_str() == "layer_norm"));
+            if let Some(norm_n) = norm_type {
+                let norm = self.layer_norm(&path, n, width)?;
+                match layers.last_mut() {
+                    Some(DenseLayer {
+                        layer_norm: slot @ None,
+                        ..
+                    }) => *slot = Some(norm),
+                    _ => {
+                        return Err(self.invalid(
+                            &join(&path, "type"),
+                            norm_n,
+                            "a layer_norm normalises the units of the dense layer just before \
+                             it, and there is none (it is first, or follows another layer_norm)",
+                        ))
+                    }
+                }
+                continue;
+            }
+            let layer = self.layer(&path, n, width, i)?;
             width = layer.units;
             layers.push(layer);
         }
@@ -935,6 +1022,13 @@ impl MlpModel {
             s.push_str("\n      ],\n      \"bias\": ");
             push_f32s(&mut s, &l.bias);
             s.push_str("\n    }");
+            if let Some(norm) = &l.layer_norm {
+                s.push_str(",\n    {\n      \"type\": \"layer_norm\",\n      \"gamma\": ");
+                push_f32s(&mut s, &norm.gamma);
+                s.push_str(",\n      \"beta\": ");
+                push_f32s(&mut s, &norm.beta);
+                s.push_str(&format!(",\n      \"epsilon\": {:?}\n    }}", norm.epsilon));
+            }
         }
         s.push_str("\n  ]");
         for (key, scaler) in [
@@ -1022,6 +1116,9 @@ impl MlpModel {
                 }
             }
             layer.activation.apply_row(&mut y);
+            if let Some(norm) = &layer.layer_norm {
+                norm.apply_row(&mut y);
+            }
             x = y;
         }
         x
@@ -1112,12 +1209,14 @@ mod tests {
                     activation: Activation::Relu,
                     kernel: vec![vec![0.1, -0.2, 1e-30], vec![3.0e20, 0.5, -1.0]],
                     bias: vec![0.0, 1.0 / 3.0, -0.0],
+                    layer_norm: None,
                 },
                 DenseLayer {
                     units: 1,
                     activation: Activation::Tanh,
                     kernel: vec![vec![1.5], vec![f32::MIN_POSITIVE], vec![-7.25]],
                     bias: vec![0.125],
+                    layer_norm: None,
                 },
             ],
             input_scaler: Some(Scaler {
@@ -1153,6 +1252,59 @@ mod tests {
             {{"type":"dense","units":2,"activation":"relu","kernel":[[1,2],[3,4]],"bias":[0,0]}},
             {layer}]}}"#
         )
+    }
+
+    /// A `layer_norm` entry normalises the dense layer before it: parsed, applied after the
+    /// activation, written back as its own entry; misplaced or malformed ones are named.
+    #[test]
+    fn layer_norm_entries_attach_to_the_dense_layer_before_them() {
+        let text = with_layer1(
+            r#"{"type":"layer_norm","gamma":[1,2],"beta":[0.5,-0.5],"epsilon":0.01},
+            {"type":"dense","units":1,"activation":"linear","kernel":[[1],[1]],"bias":[0]}"#,
+        );
+        let m = MlpModel::from_json_str(&text).unwrap();
+        assert_eq!(m.layers.len(), 2);
+        let norm = m.layers[0].layer_norm.as_ref().unwrap();
+        assert_eq!(
+            (norm.gamma.as_slice(), norm.epsilon),
+            (&[1.0, 2.0][..], 0.01)
+        );
+        assert_eq!(MlpModel::from_json_str(&m.to_json_string()).unwrap(), m);
+        // relu(1·1 + 3·2, 2·1 + 4·2) = (7, 10): mean 8.5, variance 2.25.
+        let y = m.forward_standardised(&[1.0, 2.0]);
+        let r = 1.0 / (2.25f64 + f64::from(0.01f32)).sqrt();
+        let want = (-1.5 * r + 0.5) + (1.5 * r * 2.0 - 0.5);
+        assert!((y[0] - want).abs() < 1e-12, "{y:?} vs {want}");
+        // Keras' default ε.
+        let text = with_layer1(r#"{"type":"layer_norm","gamma":[1,1],"beta":[0,0]}"#)
+            .replace(r#""outputs":["y"]"#, r#""outputs":["y","z"]"#);
+        let m = MlpModel::from_json_str(&text).unwrap();
+        assert_eq!(m.layers[0].layer_norm.as_ref().unwrap().epsilon, 1e-3);
+        let e = err(&with_layer1(
+            r#"{"type":"layer_norm","gamma":[1],"beta":[0,0]}"#,
+        ));
+        assert!(e.starts_with("layers[1].gamma: expected 2 values"), "{e}");
+        let e = err(&with_layer1(
+            r#"{"type":"layer_norm","gamma":[1,1],"beta":[0,0],"epsilon":0}"#,
+        ));
+        assert!(e.starts_with("layers[1].epsilon: must be positive"), "{e}");
+        let e = err(&with_layer1(
+            r#"{"type":"layer_norm","gamma":[1,1],"beta":[0,0],"axis":-1}"#,
+        ));
+        assert!(e.contains("layers[1]") && e.contains("axis"), "{e}");
+        let twice = r#"{"type":"layer_norm","gamma":[1,1],"beta":[0,0]}"#;
+        let e = err(&with_layer1(&format!("{twice},{twice}")));
+        assert!(
+            e.starts_with("layers[2].type:") && e.contains("follows another layer_norm"),
+            "{e}"
+        );
+        let first = r#"{"format":"tflite-rs/mlp@1","inputs":["a","b"],"outputs":["y"],"layers":[
+            {"type":"layer_norm","gamma":[1,1],"beta":[0,0]}]}"#;
+        let e = err(first);
+        assert!(
+            e.starts_with("layers[0].type:") && e.contains("it is first"),
+            "{e}"
+        );
     }
 
     #[test]

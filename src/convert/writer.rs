@@ -150,6 +150,15 @@ fn build(graph: &Graph) -> Vec<u8> {
                 fused_activation_function: schema::ActivationFunctionType::None,
                 pot_scale_int16: true,
             }))),
+            OpOptions::Add => Some(BuiltinOptions::AddOptions(Box::new(schema::AddOptions {
+                fused_activation_function: schema::ActivationFunctionType::None,
+                pot_scale_int16: true,
+            }))),
+            OpOptions::Reducer { keep_dims } => Some(BuiltinOptions::ReducerOptions(Box::new(
+                schema::ReducerOptions {
+                    keep_dims: *keep_dims,
+                },
+            ))),
         };
         operators.push(schema::Operator {
             opcode_index: index as u32,

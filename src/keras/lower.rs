@@ -14,7 +14,7 @@ use serde_json::Value;
 use super::config::{kind, LayerSpec, ModelKind, Topology};
 use super::weights::Store;
 use super::KerasError;
-use crate::convert::{Activation, DenseLayer, MlpModel, Scaler};
+use crate::convert::{Activation, DenseLayer, LayerNorm, MlpModel, Scaler};
 
 /// The activation names the importer maps, as the messages list them.
 const SUPPORTED_ACTIVATIONS: &str =
@@ -63,7 +63,8 @@ fn reason_for(layer: &LayerSpec) -> String {
     let c = layer.class.as_str();
     let hint =
         "this importer reads chains of InputLayer, Dense, Activation, ReLU, LeakyReLU, PReLU, ELU, \
-         Softmax, Dropout, Flatten, Reshape, Rescaling, Normalization and BatchNormalization";
+         Softmax, Dropout, Flatten, Reshape, Rescaling, Normalization, BatchNormalization and \
+         LayerNormalization";
     if layer.custom {
         return format!("a custom layer class: not a Dense-family layer; {hint}");
     }
@@ -78,7 +79,8 @@ fn reason_for(layer: &LayerSpec) -> String {
     }
     if c.ends_with("Normalization") {
         return "a normalisation by each sample's own statistics: not a fixed per-value map that \
-                folds into a Dense (Normalization and BatchNormalization are imported)"
+                folds into a Dense (Normalization and BatchNormalization are imported, and \
+                LayerNormalization after a Dense)"
             .into();
     }
     if [
@@ -373,6 +375,96 @@ fn check_last_axis(layer: &LayerSpec, shape: Option<&[Option<usize>]>) -> Result
                 .map_or("(none)".into(), Value::to_string)
         ),
     ))
+}
+
+/// Keras' `LayerNormalization` after the last Dense (and its activation): the last axis,
+/// `epsilon`, γ and β where `scale` and `center` (ones and zeros where not), attached to that
+/// Dense. Refused: before any Dense, after a rescaling of the Dense's output, a second one,
+/// Keras 3's `rms_scaling`.
+fn layer_norm_layer(
+    t: &Topology,
+    store: &Store,
+    layer: &LayerSpec,
+    shape: Option<&[Option<usize>]>,
+    layers: &mut [DenseLayer],
+    pending: &Affine,
+) -> Result<(), KerasError> {
+    check_last_axis(layer, shape)?;
+    if flag(t, layer, "rms_scaling", false)? {
+        return Err(unsupported(
+            layer,
+            "rms_scaling (RMS normalisation, no mean) is not imported",
+        ));
+    }
+    let Some(prev) = layers.last_mut() else {
+        return Err(unsupported(
+            layer,
+            "it normalises the model's inputs, before any Dense layer; a LayerNormalization \
+             can only follow a Dense",
+        ));
+    };
+    if !pending.from.is_empty() {
+        return Err(unsupported(
+            layer,
+            format!(
+                "it follows {}, which rescales the Dense layer's output; put the \
+                 LayerNormalization right after the Dense",
+                pending.names()
+            ),
+        ));
+    }
+    if prev.layer_norm.is_some() {
+        return Err(unsupported(
+            layer,
+            "a second LayerNormalization on the same Dense layer's units",
+        ));
+    }
+    let epsilon = number(t, layer, "epsilon", 1e-3)?;
+    if !(epsilon > 0.0 && (epsilon as f32).is_finite() && epsilon as f32 > 0.0) {
+        return Err(config_err(
+            t,
+            layer,
+            "epsilon",
+            "expected a positive float32",
+        ));
+    }
+    let (scale, center) = (
+        flag(t, layer, "scale", true)?,
+        flag(t, layer, "center", true)?,
+    );
+    let mut names = Vec::new();
+    if scale {
+        names.push("gamma");
+    }
+    if center {
+        names.push("beta");
+    }
+    let mut vectors = store.vectors(layer, &names)?.into_iter();
+    let units = prev.units;
+    let mut take = |on: bool, default: f32| -> Result<Vec<f32>, KerasError> {
+        let Some((v, object)) = vectors.next().filter(|_| on) else {
+            return Ok(vec![default; units]);
+        };
+        if v.len() != units {
+            return Err(KerasError::Weights {
+                layer: layer.name.clone(),
+                object,
+                message: format!(
+                    "{} values, but the Dense before it has {units} units",
+                    v.len()
+                ),
+            });
+        }
+        Ok(v)
+    };
+    let gamma = take(scale, 1.0)?;
+    let beta = take(center, 0.0)?;
+    prev.layer_norm = Some(LayerNorm {
+        gamma,
+        beta,
+        epsilon: epsilon as f32,
+    });
+    Ok(())
 }
 
 /// A boolean of a layer's config, `default` where absent or null.
@@ -877,6 +969,7 @@ pub(crate) fn lower(t: &Topology, store: &Store) -> Result<(MlpModel, Vec<String
                     activation,
                     kernel: w.kernel.chunks(cols).map(<[f32]>::to_vec).collect(),
                     bias,
+                    layer_norm: None,
                 };
                 if !pending.from.is_empty() {
                     fold(&mut dense, &pending, Side::Inputs, &layer.name)?;
@@ -945,6 +1038,14 @@ pub(crate) fn lower(t: &Topology, store: &Store) -> Result<(MlpModel, Vec<String
                     ));
                 }
             }
+            "LayerNormalization" => {
+                layer_norm_layer(t, store, layer, shape.as_deref(), &mut layers, &pending)?;
+                notes.push(format!(
+                    "LayerNormalization {:?} normalises the units of Dense {:?}",
+                    layer.name,
+                    last_dense.as_deref().unwrap_or("")
+                ));
+            }
             "Activation" | "ReLU" | "Softmax" | "LeakyReLU" | "ELU" | "PReLU" => {
                 let act = match layer.class.as_str() {
                     "ReLU" => relu_layer(t, layer)?,
@@ -954,6 +1055,21 @@ pub(crate) fn lower(t: &Topology, store: &Store) -> Result<(MlpModel, Vec<String
                     "Softmax" => softmax_layer(t, layer, shape.as_deref())?,
                     _ => activation_of(t, layer, "activation")?,
                 };
+                if let (Some(prev), Some(prev_name), false) =
+                    (layers.last(), &last_dense, act == Activation::Linear)
+                {
+                    if prev.layer_norm.is_some() {
+                        return Err(unsupported(
+                            layer,
+                            format!(
+                                "it applies {act} after the LayerNormalization of Dense \
+                                 {prev_name:?}; a normalised layer applies its activation \
+                                 before the normalisation (Dense(activation=...), then \
+                                 LayerNormalization)"
+                            ),
+                        ));
+                    }
+                }
                 if let (false, Some(prev), Some(prev_name)) = (
                     pending.from.is_empty() || act == Activation::Linear,
                     layers.last_mut(),

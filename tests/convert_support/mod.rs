@@ -5,7 +5,7 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 
-use tflite_rs::convert::{Activation, DenseLayer, MlpModel, Scaler};
+use tflite_rs::convert::{Activation, DenseLayer, LayerNorm, MlpModel, Scaler};
 use tflite_rs::micro::{ElementType, Interpreter, Model, ModelError};
 use tflite_rs::schema::{self, BuiltinOptions, TensorType};
 
@@ -47,7 +47,19 @@ fn dense(rng: &mut Rng, fan_in: usize, units: usize, activation: Activation) -> 
             })
             .collect(),
         bias: (0..units).map(|_| rng.uniform(-0.1, 0.1) as f32).collect(),
+        layer_norm: None,
     }
+}
+
+/// `layer` followed by a LayerNormalization with γ in [0.5, 1.5] and β in [−0.3, 0.3].
+fn normalised(rng: &mut Rng, mut layer: DenseLayer, epsilon: f32) -> DenseLayer {
+    let n = layer.units;
+    layer.layer_norm = Some(LayerNorm {
+        gamma: (0..n).map(|_| rng.uniform(0.5, 1.5) as f32).collect(),
+        beta: (0..n).map(|_| rng.uniform(-0.3, 0.3) as f32).collect(),
+        epsilon,
+    });
+    layer
 }
 
 fn names(prefix: &str, n: usize) -> Vec<String> {
@@ -216,6 +228,32 @@ pub fn fixture_models() -> Vec<(&'static str, MlpModel)> {
             output_scaler: None,
         },
     ));
+    let mut rng = Rng::new(13);
+    let layers = vec![
+        dense(&mut rng, 6, 24, Activation::Relu),
+        dense(&mut rng, 24, 16, Activation::Tanh),
+        dense(&mut rng, 16, 3, Activation::Linear),
+    ];
+    let mut it = layers.into_iter();
+    let (a, b, c) = (it.next().unwrap(), it.next().unwrap(), it.next().unwrap());
+    out.push((
+        "layer_norm_scaled",
+        MlpModel {
+            inputs: names("x", 6),
+            outputs: names("y", 3),
+            // A LayerNormalization after the first hidden layer (ε 1e-5; its β folds into
+            // the next bias) and after the last layer (Keras' default ε; an ADD of β, then the
+            // output scaler's diagonal layer). A third would put the float16 file (weights
+            // behind DEQUANTIZE) past the interpreter's 32 operators.
+            layers: vec![
+                normalised(&mut rng, a, 1e-5),
+                b,
+                normalised(&mut rng, c, 1e-3),
+            ],
+            input_scaler: Some(scaler(&mut rng, 6)),
+            output_scaler: Some(scaler(&mut rng, 3)),
+        },
+    ));
     let mut rng = Rng::new(12);
     out.push((
         "selu_scaled",
@@ -278,7 +316,7 @@ pub fn has_int16x8(model: &MlpModel) -> bool {
     !model
         .layers
         .iter()
-        .any(|l| lacks_int16_kernel(l.activation))
+        .any(|l| lacks_int16_kernel(l.activation) || l.layer_norm.is_some())
 }
 
 /// Input rows for a model: uniform in a box around its input scaler (or [−2, 2]).

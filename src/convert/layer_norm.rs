@@ -1,0 +1,204 @@
+//! Keras' `LayerNormalization` lowered as TensorFlow's converter writes it: MEAN over the units,
+//! SQUARED_DIFFERENCE from that mean, MEAN (the variance), ADD ε, RSQRT, SUB the mean, MUL by
+//! γ, MUL; β is folded into the next layer's bias (`fold`), or added by one more ADD after the
+//! last layer. float32 in the float modes (γ, β and ε stay float32 in float16 files: ε is often
+//! below float16's normal range), int8 in the full-integer mode with every intermediate
+//! tensor calibrated; TFLite has no int16 SQUARED_DIFFERENCE, so 16x8 files are refused.
+
+use super::graph::{act_quant, f32_bytes, i8_bytes, Graph, OpOptions};
+use super::model_json::LayerNorm;
+use super::quant::{self, ActivationQuant};
+use crate::micro::quant::quantize_i8;
+use crate::schema::{BuiltinOperator, TensorType};
+
+/// Calibrated ranges of a LayerNormalization's tensors, in the order of [`NORM_TENSORS`].
+pub(crate) type NormRanges = [(f64, f64); 9];
+
+/// The lowered tensors' name tags, in the order of the operators that write them.
+pub(crate) const NORM_TENSORS: [&str; 9] = [
+    "norm_mean",
+    "norm_squared_difference",
+    "norm_variance",
+    "norm_variance_epsilon",
+    "norm_rsqrt",
+    "norm_centred",
+    "norm_gamma_rsqrt",
+    "norm_scaled",
+    "norm",
+];
+
+/// Widens `ranges` with the tensors of `norm` applied to the row `y` (in f64, exactly the
+/// operations the lowered graph computes), and normalises `y`.
+pub(crate) fn calibrate_row(norm: &LayerNorm, y: &mut [f64], ranges: &mut NormRanges) {
+    let n = y.len() as f64;
+    let mean = y.iter().sum::<f64>() / n;
+    let squares: Vec<f64> = y.iter().map(|v| (v - mean) * (v - mean)).collect();
+    let variance = squares.iter().sum::<f64>() / n;
+    let with_epsilon = variance + f64::from(norm.epsilon);
+    let rsqrt = 1.0 / with_epsilon.sqrt();
+    let widen = |r: &mut (f64, f64), v: f64| {
+        r.0 = r.0.min(v);
+        r.1 = r.1.max(v);
+    };
+    widen(&mut ranges[0], mean);
+    squares.iter().for_each(|&v| widen(&mut ranges[1], v));
+    widen(&mut ranges[2], variance);
+    widen(&mut ranges[3], with_epsilon);
+    widen(&mut ranges[4], rsqrt);
+    for (v, (g, b)) in y.iter_mut().zip(norm.gamma.iter().zip(&norm.beta)) {
+        let centred = *v - mean;
+        let gamma_rsqrt = rsqrt * f64::from(*g);
+        let scaled = centred * gamma_rsqrt;
+        widen(&mut ranges[5], centred);
+        widen(&mut ranges[6], gamma_rsqrt);
+        widen(&mut ranges[7], scaled);
+        *v = scaled + f64::from(*b);
+        widen(&mut ranges[8], *v);
+    }
+}
+
+/// An empty range per tensor, for [`calibrate_row`] to widen.
+pub(crate) const EMPTY_RANGES: NormRanges = [(f64::INFINITY, f64::NEG_INFINITY); 9];
+
+/// Lowers `norm` on the layer output `x` (`units` wide) into `g`; returns the output tensor
+/// (named `out_name`). `quants` are the int8 quantizations of the nine tensors (the integer
+/// mode), `None` in the float modes.
+pub(crate) fn lower(
+    g: &mut Graph,
+    x: i32,
+    units: i32,
+    norm: &LayerNorm,
+    name: &dyn Fn(&str) -> String,
+    out_name: &str,
+    quants: Option<&[ActivationQuant; 9]>,
+) -> i32 {
+    let (ty, version) = match quants {
+        Some(_) => (TensorType::Int8, 2),
+        None => (TensorType::Float32, 1),
+    };
+    let with_beta = norm.beta.iter().any(|&b| b != 0.0);
+    let tensor = |g: &mut Graph, k: usize, shape: Vec<i32>| {
+        let tensor_name = if k == 8 || (k == 7 && !with_beta) {
+            out_name.to_string()
+        } else {
+            name(NORM_TENSORS[k])
+        };
+        g.tensor(
+            tensor_name,
+            shape,
+            ty,
+            None,
+            quants.map(|q| act_quant(&q[k])),
+        )
+    };
+    // A constant: float32, or int8 in its own per-tensor quantization (0 included, as TF's
+    // converter quantizes them).
+    let constant = |g: &mut Graph, tag: &str, shape: Vec<i32>, values: &[f32]| {
+        if quants.is_none() {
+            return g.tensor(name(tag), shape, ty, Some(f32_bytes(values)), None);
+        }
+        let lo = values.iter().fold(0.0f32, |m, &v| m.min(v));
+        let hi = values.iter().fold(0.0f32, |m, &v| m.max(v));
+        let q = quant::activation_quant(f64::from(lo), f64::from(hi));
+        let stored: Vec<i8> = values
+            .iter()
+            .map(|&v| quantize_i8(v, q.scale, q.zero_point))
+            .collect();
+        g.tensor(
+            name(tag),
+            shape,
+            ty,
+            Some(i8_bytes(&stored)),
+            Some(act_quant(&q)),
+        )
+    };
+    let axes = g.tensor(
+        name("norm_axes"),
+        vec![1],
+        TensorType::Int32,
+        Some((-1i32).to_le_bytes().to_vec()),
+        None,
+    );
+    let epsilon = constant(g, "norm_epsilon", vec![], &[norm.epsilon]);
+    let gamma = constant(g, "norm_gamma", vec![units], &norm.gamma);
+    let row = vec![1, units];
+    let column = vec![1, 1];
+    let mean = tensor(g, 0, column.clone());
+    let reducer = OpOptions::Reducer { keep_dims: true };
+    g.op(
+        BuiltinOperator::Mean,
+        version,
+        vec![x, axes],
+        vec![mean],
+        reducer.clone(),
+    );
+    let squares = tensor(g, 1, row.clone());
+    g.op(
+        BuiltinOperator::SquaredDifference,
+        version,
+        vec![x, mean],
+        vec![squares],
+        OpOptions::None,
+    );
+    let variance = tensor(g, 2, column.clone());
+    g.op(
+        BuiltinOperator::Mean,
+        version,
+        vec![squares, axes],
+        vec![variance],
+        reducer,
+    );
+    let with_epsilon = tensor(g, 3, column.clone());
+    g.op(
+        BuiltinOperator::Add,
+        version,
+        vec![variance, epsilon],
+        vec![with_epsilon],
+        OpOptions::Add,
+    );
+    let rsqrt = tensor(g, 4, column);
+    g.op(
+        BuiltinOperator::Rsqrt,
+        version,
+        vec![with_epsilon],
+        vec![rsqrt],
+        OpOptions::None,
+    );
+    let centred = tensor(g, 5, row.clone());
+    g.op(
+        BuiltinOperator::Sub,
+        version,
+        vec![x, mean],
+        vec![centred],
+        OpOptions::Sub,
+    );
+    let gamma_rsqrt = tensor(g, 6, row.clone());
+    g.op(
+        BuiltinOperator::Mul,
+        version,
+        vec![rsqrt, gamma],
+        vec![gamma_rsqrt],
+        OpOptions::Mul,
+    );
+    let scaled = tensor(g, 7, row.clone());
+    g.op(
+        BuiltinOperator::Mul,
+        version,
+        vec![centred, gamma_rsqrt],
+        vec![scaled],
+        OpOptions::Mul,
+    );
+    if !with_beta {
+        return scaled;
+    }
+    let beta = constant(g, "norm_beta", vec![units], &norm.beta);
+    let y = tensor(g, 8, row);
+    g.op(
+        BuiltinOperator::Add,
+        version,
+        vec![scaled, beta],
+        vec![y],
+        OpOptions::Add,
+    );
+    y
+}
