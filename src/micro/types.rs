@@ -3,9 +3,9 @@
 use core::fmt;
 
 /// Most tensors a model may have (a resource limit: the model view has fixed capacity).
-pub const MAX_TENSORS: usize = 64;
+pub const MAX_TENSORS: usize = 128;
 /// Most operators a model may have.
-pub const MAX_OPERATORS: usize = 32;
+pub const MAX_OPERATORS: usize = 64;
 /// Most graph inputs, and separately most graph outputs.
 pub const MAX_GRAPH_IO: usize = 8;
 /// Highest tensor rank accepted.

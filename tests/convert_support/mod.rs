@@ -241,13 +241,12 @@ pub fn fixture_models() -> Vec<(&'static str, MlpModel)> {
         MlpModel {
             inputs: names("x", 6),
             outputs: names("y", 3),
-            // A LayerNormalization after the first hidden layer (ε 1e-5; its β folds into
-            // the next bias) and after the last layer (Keras' default ε; an ADD of β, then the
-            // output scaler's diagonal layer). A third would put the float16 file (weights
-            // behind DEQUANTIZE) past the interpreter's 32 operators.
+            // A LayerNormalization after each layer: the first with ε 1e-5 (their β fold into
+            // the next bias), the last one's β an ADD, then the output scaler's diagonal
+            // layer. Its float16 file (weights behind DEQUANTIZE) has 38 operators.
             layers: vec![
                 normalised(&mut rng, a, 1e-5),
-                b,
+                normalised(&mut rng, b, 1e-3),
                 normalised(&mut rng, c, 1e-3),
             ],
             input_scaler: Some(scaler(&mut rng, 6)),
