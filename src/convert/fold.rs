@@ -115,10 +115,15 @@ pub fn fold(model: &MlpModel, fold: bool) -> FoldedNet {
         })
         .collect();
     // A normalised layer's β goes into the next layer's bias, as TF's converter folds it:
-    // W·(y + β) + b = W·y + (W·β + b). The last layer keeps it (one more ADD).
+    // W·(y + β) + b = W·y + (W·β + b). The last layer keeps it (one more ADD), and so does a
+    // normalisation with an activation after it.
     for k in 1..layers.len() {
         let (done, rest) = layers.split_at_mut(k);
-        let Some(norm) = done[k - 1].5.as_mut() else {
+        let Some(norm) = done[k - 1]
+            .5
+            .as_mut()
+            .filter(|n| n.activation == Activation::Linear)
+        else {
             continue;
         };
         let (_, _, w, b, ..) = &mut rest[0];
@@ -257,6 +262,7 @@ mod tests {
             gamma: (0..n).map(|i| 0.5 + k * i as f32).collect(),
             beta: (0..n).map(|i| 0.25 - k * i as f32).collect(),
             epsilon: 1e-3,
+            activation: Activation::Linear,
         };
         let (n0, n1) = (m.layers[0].units, m.layers[1].units);
         m.layers[0].layer_norm = Some(norm(n0, 0.3));

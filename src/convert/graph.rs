@@ -196,7 +196,7 @@ fn fixed_output_quant_i16(code: BuiltinOperator) -> ActivationQuant {
 
 /// TFLite's fixed output quantization of int8 TANH (1/128, 0), LOGISTIC and SOFTMAX
 /// (1/256, −128) and LOG_SOFTMAX (16/256, 127: −255/16 to 0).
-fn fixed_output_quant(code: BuiltinOperator) -> ActivationQuant {
+pub(crate) fn fixed_output_quant(code: BuiltinOperator) -> ActivationQuant {
     match code {
         BuiltinOperator::LogSoftmax => ActivationQuant {
             scale: 16.0 / 256.0,
@@ -856,7 +856,7 @@ pub(crate) fn lower(net: &FoldedNet, opts: &LowerOptions<'_>) -> Result<Graph, C
         if let Some(ln) = &l.layer_norm {
             let quants = match &ranges {
                 Some(r) => {
-                    let mut q = [x_q.ok_or(ConvertError::MissingCalibration)?; 9];
+                    let mut q = [x_q.ok_or(ConvertError::MissingCalibration)?; 10];
                     for (slot, (&(lo, hi), tag)) in q
                         .iter_mut()
                         .zip(r.norm[k].iter().zip(layer_norm::NORM_TENSORS))
@@ -867,14 +867,34 @@ pub(crate) fn lower(net: &FoldedNet, opts: &LowerOptions<'_>) -> Result<Graph, C
                 }
                 None => None,
             };
-            let out_name = if k == last && !integer {
-                "output".to_string()
-            } else {
+            let graph_output = |tag: &str| {
+                if k == last && !integer {
+                    "output".to_string()
+                } else {
+                    name(tag)
+                }
+            };
+            let activated = ln.activation != Activation::Linear;
+            let out_name = if activated {
                 name("norm")
+            } else {
+                graph_output("norm")
             };
             x = layer_norm::lower(&mut g, x, units, ln, &name, &out_name, quants.as_ref());
             if let Some(q) = quants {
                 x_q = Some(q[8]);
+            }
+            if activated {
+                (x, x_q) = layer_norm::lower_activation(
+                    &mut g,
+                    x,
+                    units,
+                    ln.activation,
+                    graph_output("norm_activation"),
+                    quants.map(|q| q[9]),
+                    k,
+                    opts.quantize.name(),
+                )?;
             }
         }
     }
@@ -1087,6 +1107,7 @@ fn min_runtime_version(ops: &[OpDef]) -> Vec<u8> {
             (BuiltinOperator::Greater, 1 | 2) => [1, 14, 0],
             (BuiltinOperator::SelectV2, 1) => [2, 2, 0],
             (BuiltinOperator::Mean, 1) => [1, 6, 0],
+            (BuiltinOperator::Relu | BuiltinOperator::Relu6, 2) => [1, 14, 0],
             (BuiltinOperator::Mean | BuiltinOperator::Add | BuiltinOperator::Sub, 2) => [1, 14, 0],
             (BuiltinOperator::SquaredDifference, 1) => [1, 13, 1],
             (BuiltinOperator::Rsqrt, 1) => [1, 10, 0],

@@ -5,17 +5,19 @@
 //! below float16's normal range), int8 in the full-integer mode with every intermediate
 //! tensor calibrated; TFLite has no int16 SQUARED_DIFFERENCE, so 16x8 files are refused.
 
-use super::graph::{act_quant, f32_bytes, i8_bytes, Graph, OpOptions};
-use super::model_json::LayerNorm;
+use super::graph::{act_quant, f32_bytes, fixed_output_quant, i8_bytes, Graph, OpOptions};
+use super::model_json::{Activation, LayerNorm};
 use super::quant::{self, ActivationQuant};
+use super::ConvertError;
 use crate::micro::quant::quantize_i8;
 use crate::schema::{BuiltinOperator, TensorType};
 
 /// Calibrated ranges of a LayerNormalization's tensors, in the order of [`NORM_TENSORS`].
-pub(crate) type NormRanges = [(f64, f64); 9];
+pub(crate) type NormRanges = [(f64, f64); 10];
 
-/// The lowered tensors' name tags, in the order of the operators that write them.
-pub(crate) const NORM_TENSORS: [&str; 9] = [
+/// The lowered tensors' name tags, in the order of the operators that write them (the last,
+/// an activation after the normalisation, where there is one).
+pub(crate) const NORM_TENSORS: [&str; 10] = [
     "norm_mean",
     "norm_squared_difference",
     "norm_variance",
@@ -25,6 +27,7 @@ pub(crate) const NORM_TENSORS: [&str; 9] = [
     "norm_gamma_rsqrt",
     "norm_scaled",
     "norm",
+    "norm_activation",
 ];
 
 /// Widens `ranges` with the tensors of `norm` applied to the row `y` (in f64, exactly the
@@ -55,14 +58,16 @@ pub(crate) fn calibrate_row(norm: &LayerNorm, y: &mut [f64], ranges: &mut NormRa
         *v = scaled + f64::from(*b);
         widen(&mut ranges[8], *v);
     }
+    norm.activation.apply_row(y);
+    y.iter().for_each(|&v| widen(&mut ranges[9], v));
 }
 
 /// An empty range per tensor, for [`calibrate_row`] to widen.
-pub(crate) const EMPTY_RANGES: NormRanges = [(f64::INFINITY, f64::NEG_INFINITY); 9];
+pub(crate) const EMPTY_RANGES: NormRanges = [(f64::INFINITY, f64::NEG_INFINITY); 10];
 
 /// Lowers `norm` on the layer output `x` (`units` wide) into `g`; returns the output tensor
-/// (named `out_name`). `quants` are the int8 quantizations of the nine tensors (the integer
-/// mode), `None` in the float modes.
+/// (named `out_name`), before any activation after it ([`lower_activation`]). `quants` are the
+/// int8 quantizations of the tensors (the integer mode), `None` in the float modes.
 pub(crate) fn lower(
     g: &mut Graph,
     x: i32,
@@ -70,7 +75,7 @@ pub(crate) fn lower(
     norm: &LayerNorm,
     name: &dyn Fn(&str) -> String,
     out_name: &str,
-    quants: Option<&[ActivationQuant; 9]>,
+    quants: Option<&[ActivationQuant; 10]>,
 ) -> i32 {
     let (ty, version) = match quants {
         Some(_) => (TensorType::Int8, 2),
@@ -201,4 +206,64 @@ pub(crate) fn lower(
         OpOptions::Add,
     );
     y
+}
+
+/// The activation after a normalisation (Keras' Dense → LayerNormalization → activation) on its
+/// output `x`: RELU, RELU6, TANH, LOGISTIC or LEAKY_RELU, as one operator of the file's
+/// type, named `out_name` (int8: `q`, the calibrated output quantization, or TANH's and
+/// LOGISTIC's fixed one). The others are refused, naming the layer.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn lower_activation(
+    g: &mut Graph,
+    x: i32,
+    units: i32,
+    activation: Activation,
+    out_name: String,
+    q: Option<ActivationQuant>,
+    layer: usize,
+    mode: &'static str,
+) -> Result<(i32, Option<ActivationQuant>), ConvertError> {
+    let (code, options) = match activation {
+        Activation::Relu => (BuiltinOperator::Relu, OpOptions::None),
+        Activation::Relu6 => (BuiltinOperator::Relu6, OpOptions::None),
+        Activation::Tanh => (BuiltinOperator::Tanh, OpOptions::None),
+        Activation::Sigmoid => (BuiltinOperator::Logistic, OpOptions::None),
+        Activation::LeakyRelu(alpha) => {
+            (BuiltinOperator::LeakyRelu, OpOptions::LeakyRelu { alpha })
+        }
+        other => {
+            return Err(ConvertError::UnsupportedActivation {
+                layer,
+                activation: other.name(),
+                mode,
+                reason: "after a layer_norm only relu, relu6, tanh, sigmoid and leaky_relu are \
+                         lowered; apply it on the dense layer, before the normalisation",
+            })
+        }
+    };
+    let (ty, version, q) = match q {
+        Some(q) => {
+            let q = match code {
+                BuiltinOperator::Tanh | BuiltinOperator::Logistic => fixed_output_quant(code),
+                _ => q,
+            };
+            // TF's versions for int8: LEAKY_RELU 1, the others 2.
+            let version = if code == BuiltinOperator::LeakyRelu {
+                1
+            } else {
+                2
+            };
+            (TensorType::Int8, version, Some(q))
+        }
+        None => (TensorType::Float32, 1, None),
+    };
+    let y = g.tensor(
+        out_name,
+        vec![1, units],
+        ty,
+        None,
+        q.as_ref().map(act_quant),
+    );
+    g.op(code, version, vec![x], vec![y], options);
+    Ok((y, q))
 }

@@ -56,6 +56,9 @@ pub struct LayerNorm {
     pub beta: Vec<f32>,
     /// Added to the variance, a positive finite float32 (Keras' default is 0.001).
     pub epsilon: f32,
+    /// Applied after the normalisation (Keras' Dense → LayerNormalization → activation);
+    /// `linear` when the layer's own activation comes first, the usual case.
+    pub activation: Activation,
 }
 
 impl LayerNorm {
@@ -68,6 +71,7 @@ impl LayerNorm {
         for (v, (g, b)) in row.iter_mut().zip(self.gamma.iter().zip(&self.beta)) {
             *v = (*v - mean) * inverse * f64::from(*g) + f64::from(*b);
         }
+        self.activation.apply_row(row);
     }
 }
 
@@ -728,30 +732,7 @@ impl Ctx<'_> {
                 ))
             }
         };
-        let act_p = join(path, "activation");
-        let act_n = required(members, &act_p, "activation")?;
-        let act_s = self.string(&act_p, act_n)?;
-        let mut activation = Activation::from_name(act_s).ok_or_else(|| {
-            let (line, column) = self.pos(act_n);
-            ModelJsonError::UnknownActivation {
-                path: act_p.clone(),
-                found: act_s.to_string(),
-                line,
-                column,
-            }
-        })?;
-        let slope_p = join(path, "negative_slope");
-        match (member_of(members, "negative_slope"), &mut activation) {
-            (Some(n), Activation::LeakyRelu(alpha)) => *alpha = self.f32(&slope_p, n)?,
-            (Some(n), a) => {
-                return Err(self.invalid(
-                    &slope_p,
-                    n,
-                    format!("applies to activation leaky_relu only, not {}", a.name()),
-                ))
-            }
-            (None, _) => {}
-        }
+        let activation = self.activation(path, members, true)?;
         let kernel_p = join(path, "kernel");
         let kernel_n = required(members, &kernel_p, "kernel")?;
         let rows = self.array_of_len(&kernel_p, kernel_n, fan_in, "rows", || {
@@ -794,8 +775,55 @@ impl Ctx<'_> {
         })
     }
 
+    /// A layer's `activation` (required, or `linear` where absent) and the `negative_slope`
+    /// of a leaky_relu.
+    fn activation(&self, path: &str, members: &[(String, Node)], needed: bool) -> R<Activation> {
+        let act_p = join(path, "activation");
+        let mut activation = match member_of(members, "activation") {
+            None if !needed => Activation::Linear,
+            _ => {
+                let act_n = required(members, &act_p, "activation")?;
+                let act_s = self.string(&act_p, act_n)?;
+                Activation::from_name(act_s).ok_or_else(|| {
+                    let (line, column) = self.pos(act_n);
+                    ModelJsonError::UnknownActivation {
+                        path: act_p.clone(),
+                        found: act_s.to_string(),
+                        line,
+                        column,
+                    }
+                })?
+            }
+        };
+        let slope_p = join(path, "negative_slope");
+        match (member_of(members, "negative_slope"), &mut activation) {
+            (Some(n), Activation::LeakyRelu(alpha)) => *alpha = self.f32(&slope_p, n)?,
+            (Some(n), a) => {
+                return Err(self.invalid(
+                    &slope_p,
+                    n,
+                    format!("applies to activation leaky_relu only, not {}", a.name()),
+                ))
+            }
+            (None, _) => {}
+        }
+        Ok(activation)
+    }
+
     fn layer_norm(&self, path: &str, node: &Node, units: usize) -> R<LayerNorm> {
-        let members = self.object(path, node, &["type", "gamma", "beta", "epsilon"])?;
+        let members = self.object(
+            path,
+            node,
+            &[
+                "type",
+                "gamma",
+                "beta",
+                "epsilon",
+                "activation",
+                "negative_slope",
+            ],
+        )?;
+        let activation = self.activation(path, members, false)?;
         let mut vectors = [Vec::new(), Vec::new()];
         for (key, out) in ["gamma", "beta"].into_iter().zip(vectors.iter_mut()) {
             let p = join(path, key);
@@ -826,6 +854,7 @@ impl Ctx<'_> {
             gamma,
             beta,
             epsilon,
+            activation,
         })
     }
 
@@ -1027,7 +1056,15 @@ impl MlpModel {
                 push_f32s(&mut s, &norm.gamma);
                 s.push_str(",\n      \"beta\": ");
                 push_f32s(&mut s, &norm.beta);
-                s.push_str(&format!(",\n      \"epsilon\": {:?}\n    }}", norm.epsilon));
+                s.push_str(&format!(",\n      \"epsilon\": {:?}", norm.epsilon));
+                if norm.activation != Activation::Linear {
+                    s.push_str(",\n      \"activation\": ");
+                    push_str_lit(&mut s, norm.activation.name());
+                    if let Activation::LeakyRelu(alpha) = norm.activation {
+                        s.push_str(&format!(",\n      \"negative_slope\": {alpha:?}"));
+                    }
+                }
+                s.push_str("\n    }");
             }
         }
         s.push_str("\n  ]");
@@ -1296,6 +1333,26 @@ mod tests {
         let e = err(&with_layer1(&format!("{twice},{twice}")));
         assert!(
             e.starts_with("layers[2].type:") && e.contains("follows another layer_norm"),
+            "{e}"
+        );
+        // An activation after the normalisation, with a leaky_relu's slope; a slope without
+        // leaky_relu is named.
+        let text = with_layer1(
+            r#"{"type":"layer_norm","gamma":[1,1],"beta":[0,0],"activation":"leaky_relu","negative_slope":0.5}"#,
+        )
+        .replace(r#""outputs":["y"]"#, r#""outputs":["y","z"]"#);
+        let m = MlpModel::from_json_str(&text).unwrap();
+        let norm = m.layers[0].layer_norm.as_ref().unwrap();
+        assert_eq!(norm.activation, Activation::LeakyRelu(0.5));
+        assert_eq!(MlpModel::from_json_str(&m.to_json_string()).unwrap(), m);
+        // (7, 10) normalised is (−1, 1)·(1/√(1 + 0.001/2.25)): the slope halves the first.
+        let y = m.forward_standardised(&[1.0, 2.0]);
+        assert!((y[0] * 2.0 + y[1]).abs() < 1e-12 && y[1] > 0.99, "{y:?}");
+        let e = err(&with_layer1(
+            r#"{"type":"layer_norm","gamma":[1,1],"beta":[0,0],"negative_slope":0.5}"#,
+        ));
+        assert!(
+            e.starts_with("layers[1].negative_slope: applies to activation leaky_relu only"),
             "{e}"
         );
         let first = r#"{"format":"tflite-rs/mlp@1","inputs":["a","b"],"outputs":["y"],"layers":[

@@ -463,6 +463,7 @@ fn layer_norm_layer(
         gamma,
         beta,
         epsilon: epsilon as f32,
+        activation: Activation::Linear,
     });
     Ok(())
 }
@@ -1055,20 +1056,35 @@ pub(crate) fn lower(t: &Topology, store: &Store) -> Result<(MlpModel, Vec<String
                     "Softmax" => softmax_layer(t, layer, shape.as_deref())?,
                     _ => activation_of(t, layer, "activation")?,
                 };
-                if let (Some(prev), Some(prev_name), false) =
-                    (layers.last(), &last_dense, act == Activation::Linear)
+                // After a LayerNormalization (and nothing between): the normalisation's own
+                // activation, which the converter writes after it.
+                if let (
+                    Some(DenseLayer {
+                        layer_norm: Some(norm),
+                        ..
+                    }),
+                    Some(prev_name),
+                    true,
+                ) = (layers.last_mut(), &last_dense, pending.from.is_empty())
                 {
-                    if prev.layer_norm.is_some() {
+                    let Some(a) = compose(norm.activation, act) else {
                         return Err(unsupported(
                             layer,
                             format!(
                                 "it applies {act} after the LayerNormalization of Dense \
-                                 {prev_name:?}; a normalised layer applies its activation \
-                                 before the normalisation (Dense(activation=...), then \
-                                 LayerNormalization)"
+                                 {prev_name:?} already applies {}, and the two do not \
+                                 compose into one of {SUPPORTED_ACTIVATIONS}",
+                                norm.activation
                             ),
                         ));
-                    }
+                    };
+                    notes.push(format!(
+                        "{} {:?} ({act}) applied after the LayerNormalization of Dense \
+                         {prev_name:?}",
+                        layer.class, layer.name
+                    ));
+                    norm.activation = a;
+                    continue;
                 }
                 if let (false, Some(prev), Some(prev_name)) = (
                     pending.from.is_empty() || act == Activation::Linear,

@@ -58,6 +58,7 @@ fn normalised(rng: &mut Rng, mut layer: DenseLayer, epsilon: f32) -> DenseLayer 
         gamma: (0..n).map(|_| rng.uniform(0.5, 1.5) as f32).collect(),
         beta: (0..n).map(|_| rng.uniform(-0.3, 0.3) as f32).collect(),
         epsilon,
+        activation: Activation::Linear,
     });
     layer
 }
@@ -251,6 +252,42 @@ pub fn fixture_models() -> Vec<(&'static str, MlpModel)> {
             ],
             input_scaler: Some(scaler(&mut rng, 6)),
             output_scaler: Some(scaler(&mut rng, 3)),
+        },
+    ));
+    let mut rng = Rng::new(14);
+    let plain = [
+        dense(&mut rng, 6, 16, Activation::Linear),
+        dense(&mut rng, 16, 12, Activation::Linear),
+        dense(&mut rng, 12, 8, Activation::Relu),
+        dense(&mut rng, 8, 3, Activation::Linear),
+    ];
+    // Keras' Dense → LayerNormalization → activation: each normalisation's own activation
+    // (its β kept: it cannot fold through the activation), the last one the graph's output.
+    let after = [
+        Activation::Relu,
+        Activation::LeakyRelu(0.1),
+        Activation::Sigmoid,
+        Activation::Tanh,
+    ];
+    let layers = plain
+        .into_iter()
+        .zip(after)
+        .map(|(l, a)| {
+            let mut l = normalised(&mut rng, l, 1e-3);
+            if let Some(n) = l.layer_norm.as_mut() {
+                n.activation = a;
+            }
+            l
+        })
+        .collect();
+    out.push((
+        "layer_norm_activations",
+        MlpModel {
+            inputs: names("x", 6),
+            outputs: names("y", 3),
+            layers,
+            input_scaler: Some(scaler(&mut rng, 6)),
+            output_scaler: None,
         },
     ));
     let mut rng = Rng::new(12);
