@@ -441,8 +441,10 @@ fn layer_norm_layer(
     }
     let mut vectors = store.vectors(layer, &names)?.into_iter();
     let units = prev.units;
+    // Only the vectors the flags name are stored (and read), in order: γ, then β; a flag
+    // that is off consumes nothing.
     let mut take = |on: bool, default: f32| -> Result<Vec<f32>, KerasError> {
-        let Some((v, object)) = vectors.next().filter(|_| on) else {
+        let Some((v, object)) = on.then(|| vectors.next()).flatten() else {
             return Ok(vec![default; units]);
         };
         if v.len() != units {
