@@ -82,19 +82,29 @@ pub(crate) fn lower(
         None => (TensorType::Float32, 1),
     };
     let with_beta = norm.beta.iter().any(|&b| b != 0.0);
-    let tensor = |g: &mut Graph, k: usize, shape: Vec<i32>| {
+    // Tensor `k` of [`NORM_TENSORS`] (a row of `units`, or one value per row: `wide` false),
+    // written by one operator on `inputs`.
+    let step = |g: &mut Graph,
+                k: usize,
+                wide: bool,
+                code: BuiltinOperator,
+                inputs: Vec<i32>,
+                options: OpOptions| {
         let tensor_name = if k == 8 || (k == 7 && !with_beta) {
             out_name.to_string()
         } else {
             name(NORM_TENSORS[k])
         };
-        g.tensor(
+        let shape = vec![1, if wide { units } else { 1 }];
+        let t = g.tensor(
             tensor_name,
             shape,
             ty,
             None,
             quants.map(|q| act_quant(&q[k])),
-        )
+        );
+        g.op(code, version, inputs, vec![t], options);
+        t
     };
     // A constant: float32, or int8 in its own per-tensor quantization (0 included, as TF's
     // converter quantizes them).
@@ -126,86 +136,83 @@ pub(crate) fn lower(
     );
     let epsilon = constant(g, "norm_epsilon", vec![], &[norm.epsilon]);
     let gamma = constant(g, "norm_gamma", vec![units], &norm.gamma);
-    let row = vec![1, units];
-    let column = vec![1, 1];
-    let mean = tensor(g, 0, column.clone());
     let reducer = OpOptions::Reducer { keep_dims: true };
-    g.op(
+    let mean = step(
+        g,
+        0,
+        false,
         BuiltinOperator::Mean,
-        version,
         vec![x, axes],
-        vec![mean],
         reducer.clone(),
     );
-    let squares = tensor(g, 1, row.clone());
-    g.op(
+    let squares = step(
+        g,
+        1,
+        true,
         BuiltinOperator::SquaredDifference,
-        version,
         vec![x, mean],
-        vec![squares],
         OpOptions::None,
     );
-    let variance = tensor(g, 2, column.clone());
-    g.op(
+    let variance = step(
+        g,
+        2,
+        false,
         BuiltinOperator::Mean,
-        version,
         vec![squares, axes],
-        vec![variance],
         reducer,
     );
-    let with_epsilon = tensor(g, 3, column.clone());
-    g.op(
+    let with_epsilon = step(
+        g,
+        3,
+        false,
         BuiltinOperator::Add,
-        version,
         vec![variance, epsilon],
-        vec![with_epsilon],
         OpOptions::Add,
     );
-    let rsqrt = tensor(g, 4, column);
-    g.op(
+    let rsqrt = step(
+        g,
+        4,
+        false,
         BuiltinOperator::Rsqrt,
-        version,
         vec![with_epsilon],
-        vec![rsqrt],
         OpOptions::None,
     );
-    let centred = tensor(g, 5, row.clone());
-    g.op(
+    let centred = step(
+        g,
+        5,
+        true,
         BuiltinOperator::Sub,
-        version,
         vec![x, mean],
-        vec![centred],
         OpOptions::Sub,
     );
-    let gamma_rsqrt = tensor(g, 6, row.clone());
-    g.op(
+    let gamma_rsqrt = step(
+        g,
+        6,
+        true,
         BuiltinOperator::Mul,
-        version,
         vec![rsqrt, gamma],
-        vec![gamma_rsqrt],
         OpOptions::Mul,
     );
-    let scaled = tensor(g, 7, row.clone());
-    g.op(
+    let scaled = step(
+        g,
+        7,
+        true,
         BuiltinOperator::Mul,
-        version,
         vec![centred, gamma_rsqrt],
-        vec![scaled],
         OpOptions::Mul,
     );
     if !with_beta {
         return scaled;
     }
     let beta = constant(g, "norm_beta", vec![units], &norm.beta);
-    let y = tensor(g, 8, row);
-    g.op(
+    step(
+        g,
+        8,
+        true,
         BuiltinOperator::Add,
-        version,
         vec![scaled, beta],
-        vec![y],
         OpOptions::Add,
-    );
-    y
+    )
 }
 
 /// The activation after a normalisation (Keras' Dense → LayerNormalization → activation) on its

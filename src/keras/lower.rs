@@ -377,6 +377,23 @@ fn check_last_axis(layer: &LayerSpec, shape: Option<&[Option<usize>]>) -> Result
     ))
 }
 
+/// A normalisation layer's `scale` and `center` flags (true where absent) and the names of the
+/// weights they store, in order: `gamma` where scaled, `beta` where centred.
+fn gamma_beta(
+    t: &Topology,
+    layer: &LayerSpec,
+) -> Result<(bool, bool, Vec<&'static str>), KerasError> {
+    let (scale, center) = (
+        flag(t, layer, "scale", true)?,
+        flag(t, layer, "center", true)?,
+    );
+    let names = [("gamma", scale), ("beta", center)]
+        .into_iter()
+        .filter_map(|(n, on)| on.then_some(n))
+        .collect();
+    Ok((scale, center, names))
+}
+
 /// Keras' `LayerNormalization` after the last Dense (and its activation): the last axis,
 /// `epsilon`, γ and β where `scale` and `center` (ones and zeros where not), attached to that
 /// Dense. Refused: before any Dense, after a rescaling of the Dense's output, a second one,
@@ -428,17 +445,7 @@ fn layer_norm_layer(
             "expected a positive float32",
         ));
     }
-    let (scale, center) = (
-        flag(t, layer, "scale", true)?,
-        flag(t, layer, "center", true)?,
-    );
-    let mut names = Vec::new();
-    if scale {
-        names.push("gamma");
-    }
-    if center {
-        names.push("beta");
-    }
+    let (scale, center, names) = gamma_beta(t, layer)?;
     let mut vectors = store.vectors(layer, &names)?.into_iter();
     let units = prev.units;
     // Only the vectors the flags name are stored (and read), in order: γ, then β; a flag
@@ -501,17 +508,7 @@ fn batch_norm_affine(
         }
     }
     let epsilon = number(t, layer, "epsilon", 1e-3)?;
-    let (scale, center) = (
-        flag(t, layer, "scale", true)?,
-        flag(t, layer, "center", true)?,
-    );
-    let mut names = Vec::new();
-    if scale {
-        names.push("gamma");
-    }
-    if center {
-        names.push("beta");
-    }
+    let (scale, center, mut names) = gamma_beta(t, layer)?;
     names.extend(["moving_mean", "moving_variance"]);
     let mut vectors = store.vectors(layer, &names)?;
     let (variance, var_object) = vectors.pop().expect("moving_variance");
