@@ -1543,10 +1543,13 @@ fn within_one_ulp(name: &str, row: &[f64], ours: &[f64], litert: &[f64]) {
 
 /// float32 EXP and LOG against LiteRT on a sweep (EXP from −103 to 88.7 with ±0 and
 /// subnormals, into its subnormal results; LOG from the smallest subnormal to the largest
-/// float): our correctly rounded `exp_f32` and the libm crate's `logf`. LiteRT's float loops
-/// are not glibc's scalar `expf`/`logf` (vectorised; glibc's `expf` differs from ours on only
-/// 170,648 of the 2^32 inputs, yet LiteRT here on 2 of 2,000), so both are held to one unit in
-/// the last place and 99 % identical (measured: EXP 1,998, LOG 1,989 of 2,000).
+/// float): our correctly rounded `exp_f32` and `log_f32`. LiteRT calls glibc's `expf` and
+/// `logf` (the versions C code links; on this machine's FMA-capable CPU not always the values
+/// Rust's `f32::exp` gets from the same glibc: −0.15578878 gives 0x3f5b11c6 from C, 0x3f5b11c5,
+/// the correctly rounded value, from Rust), both within about half a unit but not correctly
+/// rounded, so both are held to one unit in the last place and 99 % identical (measured: EXP
+/// 1,998 of 2,000; LOG 2,000, where the libm crate's `logf`, which we used before, gave 1,989),
+/// and LOG to 1,999 identical.
 #[test]
 fn float_exp_and_log_match_litert() {
     let mut rng = Rng::new(0x0e1f_0047);
@@ -1587,6 +1590,14 @@ fn float_exp_and_log_match_litert() {
         );
         let ours = micro_outputs(bytes, std::slice::from_ref(row)).unwrap();
         within_one_ulp(name, row, &ours[0], &run.outputs[0]);
+        if *code == LOG {
+            let identical = ours[0]
+                .iter()
+                .zip(&run.outputs[0])
+                .filter(|(a, b)| (**a as f32).to_bits() == (**b as f32).to_bits())
+                .count();
+            assert!(identical + 1 >= row.len(), "LOG: {identical} identical");
+        }
     }
 }
 
@@ -1693,7 +1704,8 @@ const ABS: i32 = 101;
 
 /// NEG, ABS, SQUARE and SQRT: float32 on sweeps (SQRT on non-negative values: the runner's JSON
 /// has no NaN), int8 ABS at every input for equal and differing scales (TFLite's
-/// `AbsEvalQuantized`: a multiplier only where the scales differ); against LiteRT, bit for bit.
+/// `AbsEvalQuantized`: a multiplier only where the scales differ, rounded twice); against
+/// LiteRT, bit for bit.
 /// (int8 SQRT, and RSQRT, are held to LiteRT in `tests/layer_norm.rs`.)
 #[test]
 fn neg_abs_square_sqrt_match_litert() {
@@ -1722,13 +1734,15 @@ fn neg_abs_square_sqrt_match_litert() {
         cases.push((format!("float {code}"), bytes, row, "UnaryF32"));
     }
     let row: Vec<f64> = (-128..=127).map(f64::from).collect();
-    for k in 0..8 {
+    for k in 0..12 {
         let (code, kernel) = (ABS, "AbsI8");
         let s_in = 10f64.powf(rng.uniform(-2.0, -0.5)) as f32;
-        let s_out = if k % 4 == 0 {
-            s_in
-        } else {
-            s_in * rng.uniform(0.2, 2.0) as f32
+        // Equal scales; s_in / s_out above 1/2 (a left shift or none); below 1/2 (a right
+        // shift, where LiteRT's double rounding differs from a single one near halves).
+        let s_out = match k % 4 {
+            0 => s_in,
+            1 => s_in * rng.uniform(0.2, 2.0) as f32,
+            _ => s_in * rng.uniform(2.5, 40.0) as f32,
         };
         let zp_in = (rng.next_u64() % 256) as i64 - 128;
         let zp_out = (rng.next_u64() % 100) as i64 - 128;
@@ -1749,19 +1763,19 @@ fn neg_abs_square_sqrt_match_litert() {
     check(cases);
 }
 
-/// MAXIMUM and MINIMUM: float32 and int8 (raw values, one quantization), against a second
-/// input, a broadcast row and a constant scalar (what Keras' celu becomes: MINIMUM(x, 0));
-/// against LiteRT, bit for bit.
+/// MAXIMUM and MINIMUM: float32, int8 and int16 (raw values, one quantization), against a
+/// second input, a broadcast row and a constant scalar (what Keras' celu becomes: MINIMUM(x,
+/// 0), and a capped ReLU in a 16x8 file: MINIMUM(x, cap)); against LiteRT, bit for bit.
 #[test]
 fn maximum_minimum_match_litert() {
     let mut rng = Rng::new(0x03a3_0055);
     let mut cases = Vec::new();
     for code in [MAXIMUM, MINIMUM] {
-        for int8 in [false, true] {
-            let (ty, quant) = if int8 {
-                (TensorType::Int8, Some((0.05f32, 3i64)))
-            } else {
-                (TensorType::Float32, None)
+        for width in [4usize, 1, 2] {
+            let (ty, quant) = match width {
+                1 => (TensorType::Int8, Some((0.05f32, 3i64))),
+                2 => (TensorType::Int16, Some((0.001f32, 0i64))),
+                _ => (TensorType::Float32, None),
             };
             let t = |shape: Vec<i32>, data: Option<Vec<u8>>| Spec {
                 shape,
@@ -1769,18 +1783,16 @@ fn maximum_minimum_match_litert() {
                 quant,
                 data,
             };
-            let constant: Vec<u8> = if int8 {
-                vec![7]
-            } else {
-                0.25f32.to_le_bytes().to_vec()
+            let constant: Vec<u8> = match width {
+                1 => vec![7],
+                2 => 1234i16.to_le_bytes().to_vec(),
+                _ => 0.25f32.to_le_bytes().to_vec(),
             };
             let row: Vec<f64> = (0..64)
-                .map(|_| {
-                    if int8 {
-                        ((rng.next_u64() % 256) as i64 - 128) as f64
-                    } else {
-                        rng.uniform(-3.0, 3.0) as f32 as f64
-                    }
+                .map(|_| match width {
+                    1 => ((rng.next_u64() % 256) as i64 - 128) as f64,
+                    2 => ((rng.next_u64() % 65536) as i64 - 32768) as f64,
+                    _ => rng.uniform(-3.0, 3.0) as f32 as f64,
                 })
                 .collect();
             let name = if code == MAXIMUM {
@@ -1788,16 +1800,19 @@ fn maximum_minimum_match_litert() {
             } else {
                 "Minimum"
             };
-            let kernel = match (code, int8) {
-                (MAXIMUM, false) => "MaximumF32",
-                (MAXIMUM, true) => "MaximumI8",
-                (_, false) => "MinimumF32",
-                (_, true) => "MinimumI8",
+            let kernel = match (code, width) {
+                (MAXIMUM, 4) => "MaximumF32",
+                (MAXIMUM, 1) => "MaximumI8",
+                (MAXIMUM, _) => "MaximumI16",
+                (_, 4) => "MinimumF32",
+                (_, 1) => "MinimumI8",
+                (_, _) => "MinimumI16",
             };
+            let version = if width == 4 { 1 } else { width as i32 + 1 };
             // Against a constant scalar.
             let bytes = op_model(
                 code,
-                if int8 { 2 } else { 1 },
+                version,
                 None,
                 vec![
                     t(vec![1, 64], None),
@@ -1808,22 +1823,24 @@ fn maximum_minimum_match_litert() {
                 "t",
             );
             cases.push((
-                format!("{name} int8 {int8} scalar"),
+                format!("{name} width {width} scalar"),
                 bytes,
                 row.clone(),
                 kernel,
             ));
             // The input against itself reversed through a constant row of the same shape.
-            let other: Vec<u8> = if int8 {
-                (0..64).map(|k| (k * 4) as u8).collect()
-            } else {
-                (0..64)
+            let other: Vec<u8> = match width {
+                1 => (0..64).map(|k| (k * 4) as u8).collect(),
+                2 => (0..64)
+                    .flat_map(|k| ((k * 1021 - 32000) as i16).to_le_bytes())
+                    .collect(),
+                _ => (0..64)
                     .flat_map(|k| (k as f32 * 0.1 - 3.2).to_le_bytes())
-                    .collect()
+                    .collect(),
             };
             let bytes = op_model(
                 code,
-                if int8 { 2 } else { 1 },
+                version,
                 None,
                 vec![
                     t(vec![4, 16], Some(other)),
@@ -1833,7 +1850,7 @@ fn maximum_minimum_match_litert() {
                 &[0, 1],
                 "t",
             );
-            cases.push((format!("{name} int8 {int8} row"), bytes, row, kernel));
+            cases.push((format!("{name} width {width} row"), bytes, row, kernel));
         }
     }
     check(cases);

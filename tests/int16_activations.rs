@@ -9,10 +9,13 @@ mod convert_support;
 
 use convert_support::{litert, litert_batch, micro_outputs, op_model, Rng, Spec};
 use tflite_rs::micro::{Model, ModelError};
-use tflite_rs::schema::TensorType;
+use tflite_rs::schema::{BuiltinOptions, GeluOptions, TensorType};
 
 const LOGISTIC: i32 = 14;
 const TANH: i32 = 28;
+const EXP: i32 = 47;
+const LOG: i32 = 73;
+const GELU: i32 = 150;
 
 fn i16_spec(len: i32, scale: f32, zero_point: i64) -> Spec {
     Spec {
@@ -33,6 +36,28 @@ fn model(code: i32, len: i32, (scale, zp): (f32, i64), (out_scale, out_zp): (f32
         &[0],
         "tests/int16_activations.rs",
     )
+}
+
+/// Our outputs of `bytes` on `row`, asserted equal to LiteRT's (`litert`) at every input.
+fn same_as_litert(what: &str, bytes: &[u8], row: &[f64], litert: &[f64]) -> Vec<f64> {
+    let ours = micro_outputs(bytes, &[row.to_vec()])
+        .unwrap_or_else(|e| panic!("{what}: {e:?}"))
+        .remove(0);
+    let mismatches: Vec<(f64, f64, f64)> = row
+        .iter()
+        .zip(litert)
+        .zip(&ours)
+        .filter(|((_, a), b)| a != b)
+        .map(|((x, a), b)| (*x, *a, *b))
+        .collect();
+    assert!(
+        mismatches.is_empty(),
+        "{what}: {} of {} inputs differ from LiteRT, first (x, LiteRT, ours): {:?}",
+        mismatches.len(),
+        row.len(),
+        &mismatches[..mismatches.len().min(4)]
+    );
+    ours
 }
 
 #[test]
@@ -79,21 +104,7 @@ fn every_int16_input_matches_litert() {
             if *code == TANH { "TANH" } else { "LOGISTIC" }
         );
         assert_eq!(run.input_dtype, "int16", "{what}");
-        let ours = micro_outputs(bytes, std::slice::from_ref(&row))
-            .unwrap_or_else(|e| panic!("{what}: {e:?}"));
-        let mismatches: Vec<(f64, f64, f64)> = row
-            .iter()
-            .zip(&run.outputs[0])
-            .zip(&ours[0])
-            .filter(|((_, a), b)| a != b)
-            .map(|((x, a), b)| (*x, *a, *b))
-            .collect();
-        assert!(
-            mismatches.is_empty(),
-            "{what}: {} of 65,536 inputs differ from LiteRT, first (x, LiteRT, ours): {:?}",
-            mismatches.len(),
-            &mismatches[..mismatches.len().min(4)]
-        );
+        same_as_litert(&what, bytes, &row, &run.outputs[0]);
     }
 }
 
@@ -131,4 +142,78 @@ fn litert_s_requirements_are_refused_naming_the_tensor() {
             "{r}"
         );
     }
+}
+
+/// int16 EXP, LOG and GELU (both forms), what TF's 16x8 softplus, mish and gelu become:
+/// LiteRT's 513-entry table of the float function over the input's range, interpolated, at
+/// every int16 input for scale pairs around what calibration gives (LOG's negative half,
+/// where the table holds NaN's conversion, included); bit for bit, and the loader's kernel the
+/// table one.
+#[test]
+fn int16_exp_log_gelu_match_litert_at_every_input() {
+    let mut rng = Rng::new(0x1616_0e47);
+    let row: Vec<f64> = (i16::MIN..=i16::MAX).map(f64::from).collect();
+    let mut cases = Vec::new();
+    for (k, code) in [EXP, LOG, GELU, GELU]
+        .into_iter()
+        .cycle()
+        .take(24)
+        .enumerate()
+    {
+        // Inputs over ±0.3 to ±40 (EXP to ±10: its outputs must stay in range).
+        let reach = 10f64.powf(rng.uniform(-0.5, if code == EXP { 1.0 } else { 1.6 }));
+        let s_in = (reach / 32767.0) as f32;
+        let out_reach = match code {
+            EXP => reach.exp() * rng.uniform(0.6, 1.5),
+            LOG => reach.ln().abs().max(1.0) * rng.uniform(1.0, 12.0),
+            _ => reach * rng.uniform(0.7, 1.5),
+        };
+        let s_out = (out_reach / 32767.0) as f32;
+        let approximate = k % 4 == 3;
+        let opts = (code == GELU)
+            .then(|| BuiltinOptions::GeluOptions(Box::new(GeluOptions { approximate })));
+        let bytes = op_model(
+            code,
+            if code == GELU { 1 } else { 2 },
+            opts,
+            vec![i16_spec(65536, s_in, 0), i16_spec(65536, s_out, 0)],
+            &[0],
+            "tests/int16_activations.rs",
+        );
+        let name = match code {
+            EXP => "EXP",
+            LOG => "LOG",
+            _ if approximate => "GELU (tanh form)",
+            _ => "GELU",
+        };
+        cases.push((format!("int16 {name} {s_in:e} -> {s_out:e}"), bytes));
+    }
+    let jobs: Vec<_> = cases
+        .iter()
+        .map(|(_, b)| (b.clone(), vec![row.clone()]))
+        .collect();
+    for ((what, bytes), run) in cases.iter().zip(litert_batch(&jobs)) {
+        let m = Model::from_bytes(bytes).unwrap_or_else(|e| panic!("{what}: {e}"));
+        assert_eq!(
+            m.operator(0).unwrap().kernel(),
+            "LutI16 (513-entry table)",
+            "{what}"
+        );
+        let ours = same_as_litert(what, bytes, &row, &run.outputs[0]);
+        let distinct: std::collections::BTreeSet<i64> = ours.iter().map(|&v| v as i64).collect();
+        assert!(distinct.len() > 1000, "{what}: {} outputs", distinct.len());
+    }
+    // A non-zero zero point is refused, as LiteRT refuses it.
+    let bytes = op_model(
+        EXP,
+        2,
+        None,
+        vec![i16_spec(4, 1e-3, 3), i16_spec(4, 1e-3, 0)],
+        &[0],
+        "tests/int16_activations.rs",
+    );
+    assert!(matches!(
+        Model::from_bytes(&bytes),
+        Err(ModelError::BadQuantization { tensor: 0, .. })
+    ));
 }

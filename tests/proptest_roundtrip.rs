@@ -388,6 +388,21 @@ fn converted(c: &Case) -> Result<Option<Vec<u8>>, TestCaseError> {
             );
             Ok(None)
         }
+        // int8 selu's GREATER needs an input step below 1: a calibrated pre-activation range
+        // wider than 255 is refused, naming the layer (rare in random networks; found by
+        // 20,000 cases).
+        (
+            Err(
+                e @ tflite_rs::convert::ConvertError::UnsupportedActivation {
+                    activation: "selu",
+                    ..
+                },
+            ),
+            _,
+        ) if c.opts.quantize == Quantize::Int8 => {
+            prop_assert!(e.to_string().contains("wider than 255"), "{}", e);
+            Ok(None)
+        }
         (Ok(_), Some(_)) if c.opts.quantize == Quantize::Int16x8 => Err(TestCaseError::fail(
             "a 16x8 file for an activation without int16 kernels",
         )),

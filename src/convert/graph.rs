@@ -293,15 +293,17 @@ fn lower_activation(act: Activation) -> Lowered {
 }
 
 /// Why an activation cannot be lowered to int16 activations (16x8): TFLite has no int16
-/// kernel for it (LOG_SOFTMAX, GELU, HARD_SWISH, EXP, ELU).
+/// kernel for it (LOG_SOFTMAX, HARD_SWISH, ELU; selu's GREATER and SELECT_V2). GELU and EXP
+/// have one (LiteRT's 513-entry tables).
 fn int16_refusal(act: Activation) -> Option<&'static str> {
     match act {
         Activation::LogSoftmax => Some("TFLite's LOG_SOFTMAX has no int16 kernel"),
-        Activation::Gelu | Activation::GeluTanh => Some("TFLite's GELU has no int16 kernel"),
         Activation::HardSwish => Some("TFLite's HARD_SWISH has no int16 kernel"),
-        Activation::Exponential => Some("TFLite's EXP has no int16 kernel"),
         Activation::Elu => Some("TFLite's ELU has no int16 kernel"),
-        Activation::Selu => Some("selu is lowered to EXP, and TFLite's EXP has no int16 kernel"),
+        Activation::Selu => Some(
+            "selu is lowered to GREATER, EXP and SELECT_V2, and TFLite's GREATER and SELECT_V2 \
+             have no int16 kernels",
+        ),
         _ => None,
     }
 }
@@ -734,6 +736,21 @@ pub(crate) fn lower(net: &FoldedNet, opts: &LowerOptions<'_>) -> Result<Graph, C
                             (BuiltinOperator::HardSwish, Some(in_q)) => {
                                 let min_scale = f64::from(in_q.scale) / 128.0 * (1.0 + 1e-4);
                                 quant::activation_quant_min_scale(lo, hi, min_scale)
+                            }
+                            // int16 GELU and EXP read LiteRT's 513-entry table over the input's
+                            // int16 range, whose entries clamp where the function leaves the
+                            // output's range: interpolating towards a clamped entry flattens
+                            // the step holding the calibrated maximum (measured: 43 output
+                            // steps low). The range holds the function one table step past
+                            // the calibrated inputs, within the table.
+                            (BuiltinOperator::Gelu | BuiltinOperator::Exp, Some(in_q)) if int16 => {
+                                let s = f64::from(in_q.scale);
+                                let step = 65535.0 * s / 512.0;
+                                let (a, b) = ranges.fc_out[k];
+                                let edge =
+                                    |x: f64| l.activation.apply(x.clamp(-32768.0 * s, 32767.0 * s));
+                                let (fa, fb) = (edge(a - step), edge(b + step));
+                                activation_quant(lo.min(fa).min(fb), hi.max(fa).max(fb))
                             }
                             _ => activation_quant(lo, hi),
                         };

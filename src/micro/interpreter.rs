@@ -106,6 +106,24 @@ fn f32s_mut(op: usize, b: &mut [u8]) -> Result<&mut [f32], InterpreterError> {
     bytemuck::try_cast_slice_mut(b).map_err(|_| InterpreterError::Internal { op })
 }
 
+/// The float function a lookup table holds.
+fn lut_function(func: LutFunction) -> fn(f32) -> f32 {
+    match func {
+        LutFunction::Logistic => kernels::logistic_plain,
+        LutFunction::Tanh => super::math::tanh_f32,
+        #[cfg(feature = "elementwise")]
+        LutFunction::Gelu(false) => |x| kernels::gelu(x, false),
+        #[cfg(feature = "elementwise")]
+        LutFunction::Gelu(true) => |x| kernels::gelu(x, true),
+        #[cfg(feature = "elementwise")]
+        LutFunction::Exp => super::math::exp_f32,
+        #[cfg(feature = "elementwise")]
+        LutFunction::Log => super::math::log_f32,
+        #[cfg(feature = "elementwise")]
+        LutFunction::Elu => kernels::elu_table_f32,
+    }
+}
+
 impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
     /// Prepares `model` to run in `arena`. Fails with
     /// [`ArenaTooSmall`](InterpreterError::ArenaTooSmall) if the arena (after aligning its
@@ -140,20 +158,7 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
                     model.tensors[input as usize].quant,
                     model.tensors[output as usize].quant,
                 );
-                let f = match func {
-                    LutFunction::Logistic => kernels::logistic_plain,
-                    LutFunction::Tanh => super::math::tanh_f32,
-                    #[cfg(feature = "elementwise")]
-                    LutFunction::Gelu(false) => |x| kernels::gelu(x, false),
-                    #[cfg(feature = "elementwise")]
-                    LutFunction::Gelu(true) => |x| kernels::gelu(x, true),
-                    #[cfg(feature = "elementwise")]
-                    LutFunction::Exp => super::math::exp_f32,
-                    #[cfg(feature = "elementwise")]
-                    LutFunction::Log => libm::logf,
-                    #[cfg(feature = "elementwise")]
-                    LutFunction::Elu => kernels::elu_table_f32,
-                };
+                let f = lut_function(func);
                 let at = table_at as usize;
                 let table = arena
                     .get_mut(at..at + 256)
@@ -161,6 +166,32 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
                 kernels::build_int8_table(
                     table,
                     f,
+                    qi.scale,
+                    qi.zero_point,
+                    qo.scale,
+                    qo.zero_point,
+                );
+            }
+            #[cfg(all(feature = "elementwise", feature = "int16"))]
+            if let Kernel::LutI16 {
+                input,
+                output,
+                func,
+                table_at,
+            } = op.kernel
+            {
+                let (qi, qo) = (
+                    model.tensors[input as usize].quant,
+                    model.tensors[output as usize].quant,
+                );
+                let at = table_at as usize;
+                let internal = InterpreterError::Internal { op: i };
+                let bytes = arena
+                    .get_mut(at..at + 2 * kernels::LUT_I16_LEN)
+                    .ok_or(internal)?;
+                kernels::build_int16_table(
+                    bytemuck::try_cast_slice_mut(bytes).map_err(|_| internal)?,
+                    lut_function(func),
                     qi.scale,
                     qi.zero_point,
                     qo.scale,
@@ -485,6 +516,13 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
                 table_at,
                 ..
             } => self.lut_i8(i, input, output, table_at),
+            #[cfg(all(feature = "elementwise", feature = "int16"))]
+            Kernel::LutI16 {
+                input,
+                output,
+                table_at,
+                ..
+            } => self.lut_i16(i, input, output, table_at),
             Kernel::Quantize {
                 input,
                 output,
@@ -635,8 +673,8 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
                 b,
                 output,
                 max,
-                int8,
-            } => self.min_max(i, [a, b, output], max, int8),
+                width,
+            } => self.min_max(i, [a, b, output], max, width),
             #[cfg(all(feature = "elementwise", feature = "int16"))]
             Kernel::BinaryI16 { .. } => self.binary(i, kernel),
             // A tail call: `compare_select`'s frames are not under this one.
@@ -1093,6 +1131,30 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
         Ok(())
     }
 
+    #[cfg(all(feature = "elementwise", feature = "int16"))]
+    fn lut_i16(
+        &mut self,
+        i: usize,
+        input: u16,
+        output: u16,
+        table_at: u32,
+    ) -> Result<(), InterpreterError> {
+        let internal = InterpreterError::Internal { op: i };
+        let t = table_at as usize;
+        let ranges = [
+            self.range(input as usize),
+            self.range(output as usize),
+            t..t + 2 * kernels::LUT_I16_LEN,
+        ];
+        let [x, y, table] = carve(&mut *self.arena, ranges).ok_or(internal)?;
+        kernels::lookup_i16(
+            bytemuck::try_cast_slice(&*x).map_err(|_| internal)?,
+            bytemuck::try_cast_slice_mut(y).map_err(|_| internal)?,
+            bytemuck::try_cast_slice(&*table).map_err(|_| internal)?,
+        );
+        Ok(())
+    }
+
     fn quantize(
         &mut self,
         i: usize,
@@ -1390,14 +1452,15 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
         i: usize,
         [a, b, output]: [u16; 3],
         max: bool,
-        int8: bool,
+        width: u8,
     ) -> Result<(), InterpreterError> {
         let internal = InterpreterError::Internal { op: i };
         let (broadcast, x, y, z) = self.broadcast2_write(a, b, output).ok_or(internal)?;
-        if int8 {
-            kernels::min_max::<1>(x, y, z, max, &broadcast);
-        } else {
-            kernels::min_max::<4>(x, y, z, max, &broadcast);
+        match width {
+            1 => kernels::min_max::<1>(x, y, z, max, &broadcast),
+            #[cfg(feature = "int16")]
+            2 => kernels::min_max::<2>(x, y, z, max, &broadcast),
+            _ => kernels::min_max::<4>(x, y, z, max, &broadcast),
         }
         Ok(())
     }

@@ -8,6 +8,8 @@ use super::fixed_point::{
     multiply_by_quantized_multiplier, multiply_by_quantized_multiplier_double_rounding,
     round_half_away_f32, round_half_away_to_i32, single_word_range,
 };
+#[cfg(feature = "elementwise")]
+use super::math::log_f32;
 use super::math::{exp_f32, tanh_f32};
 
 #[allow(unsafe_code)]
@@ -63,13 +65,13 @@ mod hard_swish;
 pub use hard_swish::{hard_swish_f32, hard_swish_i8, HardSwishParams};
 #[cfg(feature = "elementwise")]
 mod softmax;
+#[cfg(all(feature = "elementwise", feature = "int16"))]
+pub use softmax::{build_int16_table, lookup_i16, softmax_i16, LUT_I16_LEN, SOFTMAX_I16_MAX_DEPTH};
 #[cfg(feature = "elementwise")]
 pub use softmax::{
     log_softmax_f32, log_softmax_i8, softmax_f32, softmax_i8, LogSoftmaxParams, SoftmaxParams,
     SOFTMAX_I8_MAX_DEPTH,
 };
-#[cfg(all(feature = "elementwise", feature = "int16"))]
-pub use softmax::{softmax_i16, SOFTMAX_I16_MAX_DEPTH};
 
 /// Output rows computed per pass of the dot-product cores: each input value is loaded once
 /// and used for this many rows.
@@ -1338,7 +1340,7 @@ pub enum FloatUnary {
     /// EXP, e^x ([`exp_f32`], correctly rounded).
     #[cfg(feature = "elementwise")]
     Exp,
-    /// LOG, the natural logarithm (`libm::logf`).
+    /// LOG, the natural logarithm ([`log_f32`], correctly rounded).
     #[cfg(feature = "elementwise")]
     Log,
     /// ELU, `x < 0 ? e^x − 1 : x` ([`elu_f32`]).
@@ -1394,7 +1396,7 @@ fn elementwise_unary(x: f32, func: FloatUnary) -> f32 {
     match func {
         FloatUnary::Gelu(approximate) => gelu(x, approximate),
         FloatUnary::Exp => exp_f32(x),
-        FloatUnary::Log => libm::logf(x),
+        FloatUnary::Log => log_f32(x),
         FloatUnary::Elu => elu_f32(x),
         FloatUnary::HardSwish => hard_swish_f32(x),
         FloatUnary::Neg => -x,
@@ -1662,7 +1664,10 @@ pub fn build_int8_table(
 }
 
 /// int8 ABS as TFLite's `AbsEvalQuantized`: `|x − zp_in|`, rescaled by `s_in / s_out`
-/// (`MultiplyByQuantizedMultiplier`) where the scales differ, plus `zp_out`, saturated.
+/// (`MultiplyByQuantizedMultiplier`) where the scales differ, plus `zp_out`, saturated. LiteRT
+/// rounds that multiply twice, as its other element-wise kernels (not once, as its
+/// FULLY_CONNECTED): with `s_in / s_out` below 1/2 (a right shift) the two differ near halves,
+/// e.g. `24 · 0.10264 = 2.46` gives 3 (found by the random models of `fixtures/differential.py`).
 #[cfg(feature = "elementwise")]
 pub fn abs_i8(
     input: &[i8],
@@ -1674,7 +1679,7 @@ pub fn abs_i8(
     for (x, y) in input.iter().zip(output.iter_mut()) {
         let v = (i32::from(*x) - input_zero_point).abs();
         let v = match rescale {
-            Some((m, s)) => multiply_by_quantized_multiplier(v, m, s),
+            Some((m, s)) => multiply_by_quantized_multiplier_double_rounding(v, m, s),
             None => v,
         };
         *y = v.saturating_add(output_zero_point).clamp(-128, 127) as i8;

@@ -271,14 +271,15 @@ pub(crate) enum Kernel {
         multiplier: i32,
         shift: i32,
     },
-    /// MAXIMUM (`max`) or MINIMUM, float32 or (`int8`) int8 on the raw values, broadcasting.
+    /// MAXIMUM (`max`) or MINIMUM, float32 (`width` 4), int8 (1) or int16 (2) on the raw
+    /// values, broadcasting.
     #[cfg(feature = "elementwise")]
     MinMax {
         a: u16,
         b: u16,
         output: u16,
         max: bool,
-        int8: bool,
+        width: u8,
     },
     /// A comparison of two broadcast operands into a bool tensor: float32, or int8 on
     /// TFLite's rescaled values (`int8`).
@@ -391,6 +392,15 @@ pub(crate) enum Kernel {
     },
     /// int8 LOGISTIC / TANH through a 256-entry table built at `Interpreter::new`.
     LutI8 {
+        input: u16,
+        output: u16,
+        func: LutFunction,
+        table_at: u32,
+    },
+    /// int16 EXP, LOG and GELU through TFLite's 513-entry table of the float function over
+    /// the input's range (built at `Interpreter::new`), interpolated between entries.
+    #[cfg(all(feature = "elementwise", feature = "int16"))]
+    LutI16 {
         input: u16,
         output: u16,
         func: LutFunction,
@@ -719,6 +729,8 @@ impl OperatorInfo {
             #[cfg(feature = "int16")]
             Kernel::ClampI16 { .. } => "ClampI16",
             Kernel::LutI8 { .. } => "LutI8 (256-entry table)",
+            #[cfg(all(feature = "elementwise", feature = "int16"))]
+            Kernel::LutI16 { .. } => "LutI16 (513-entry table)",
             Kernel::Quantize { .. } => "QuantizeF32ToI8",
             #[cfg(feature = "elementwise")]
             Kernel::Concatenation { .. } => "Concatenation",
@@ -739,11 +751,13 @@ impl OperatorInfo {
             #[cfg(feature = "elementwise")]
             Kernel::HardSwishI8 { .. } => "HardSwishI8 (fixed point)",
             #[cfg(feature = "elementwise")]
-            Kernel::MinMax { max, int8, .. } => match (max, int8) {
-                (true, false) => "MaximumF32",
-                (false, false) => "MinimumF32",
-                (true, true) => "MaximumI8",
-                (false, true) => "MinimumI8",
+            Kernel::MinMax { max, width, .. } => match (max, width) {
+                (true, 4) => "MaximumF32",
+                (false, 4) => "MinimumF32",
+                (true, 2) => "MaximumI16",
+                (false, 2) => "MinimumI16",
+                (true, _) => "MaximumI8",
+                (false, _) => "MinimumI8",
             },
             #[cfg(feature = "elementwise")]
             Kernel::Compare { op, int8, .. } => match (op, int8.is_some()) {
@@ -1341,6 +1355,13 @@ impl<'a, const T: usize, const O: usize> Model<'a, T, O> {
             if let Kernel::LutI8 { table_at, .. } = &mut op.kernel {
                 *table_at = cursor as u32;
                 cursor += 256;
+            }
+        }
+        #[cfg(all(feature = "elementwise", feature = "int16"))]
+        for op in self.ops.iter_mut() {
+            if let Kernel::LutI16 { table_at, .. } = &mut op.kernel {
+                *table_at = cursor as u32;
+                cursor += (2 * super::kernels::LUT_I16_LEN).div_ceil(ARENA_ALIGN) * ARENA_ALIGN;
             }
         }
         for op in self.ops.iter_mut() {
@@ -2017,6 +2038,19 @@ fn select_activation_extra(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kern
                     per_tensor_int8(p, i, code, x)?;
                     per_tensor_int8(p, i, code, out)?;
                     Ok(Kernel::LutI8 {
+                        input,
+                        output,
+                        func: table,
+                        table_at: 0,
+                    })
+                }
+                // LiteRT's int16 EXP, LOG and GELU (what its 16x8 softplus, mish and gelu
+                // become); it has no int16 ELU.
+                #[cfg(feature = "int16")]
+                (ElementType::I16, ElementType::I16) if code != op::ELU => {
+                    per_tensor_int16(p, x)?;
+                    per_tensor_int16(p, out)?;
+                    Ok(Kernel::LutI16 {
                         input,
                         output,
                         func: table,
@@ -2796,15 +2830,18 @@ fn binary_operands(
 }
 
 /// The kernel of a MAXIMUM or MINIMUM: two inputs (not both constant) broadcasting onto the
-/// output's shape, all float32 or all int8 (compared as stored, as TFLite does).
+/// output's shape, all float32, all int8 or all int16 (compared as stored, as TFLite does).
 #[cfg(feature = "elementwise")]
 #[inline(never)]
 fn select_min_max(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelError> {
     let code = op.code;
     let (a, b, out) = binary_operands(p, i, op)?;
-    let int8 = match (p.tensors[a].ty, p.tensors[b].ty, p.tensors[out].ty) {
-        (ElementType::F32, ElementType::F32, ElementType::F32) => false,
-        (ElementType::I8, ElementType::I8, ElementType::I8) => true,
+    let width = match (p.tensors[a].ty, p.tensors[b].ty, p.tensors[out].ty) {
+        (ElementType::F32, ElementType::F32, ElementType::F32) => 4,
+        (ElementType::I8, ElementType::I8, ElementType::I8) => 1,
+        // 16x8 files (a capped ReLU's MINIMUM): compared as stored too.
+        #[cfg(feature = "int16")]
+        (ElementType::I16, ElementType::I16, ElementType::I16) => 2,
         (ta, tb, to) => {
             return Err(ModelError::UnsupportedTypes {
                 op: i,
@@ -2819,7 +2856,7 @@ fn select_min_max(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, Model
         b: b as u16,
         output: out as u16,
         max: code == op::MAXIMUM,
-        int8,
+        width,
     })
 }
 

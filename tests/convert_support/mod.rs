@@ -76,8 +76,8 @@ fn scaler(rng: &mut Rng, n: usize) -> Scaler {
 
 /// The fixture models of fixtures/models/json/, by file stem. Together they use every
 /// activation, with and without scalers, and a non-linear last layer under an output scaler.
-/// Models with log_softmax, GELU, HARD_SWISH, the exponential, ELU or selu have no 16x8 form (the converter
-/// refuses them in that mode, naming the activation): see [`has_int16x8`].
+/// Models with log_softmax, HARD_SWISH, ELU or selu have no 16x8 form (the converter refuses
+/// them in that mode, naming the activation): see [`has_int16x8`].
 pub fn fixture_models() -> Vec<(&'static str, MlpModel)> {
     let mut out = Vec::new();
     let mut rng = Rng::new(1);
@@ -328,22 +328,33 @@ pub fn fixture_models() -> Vec<(&'static str, MlpModel)> {
             }),
         },
     ));
+    // GELU (both forms) and the exponential, which have int16 kernels (16x8 too).
+    let mut rng = Rng::new(17);
+    out.push((
+        "gelu_exponential",
+        MlpModel {
+            inputs: names("x", 5),
+            outputs: names("y", 3),
+            layers: vec![
+                dense(&mut rng, 5, 24, Activation::Gelu),
+                dense(&mut rng, 24, 16, Activation::GeluTanh),
+                dense(&mut rng, 16, 8, Activation::Exponential),
+                dense(&mut rng, 8, 3, Activation::Linear),
+            ],
+            input_scaler: Some(scaler(&mut rng, 5)),
+            output_scaler: Some(scaler(&mut rng, 3)),
+        },
+    ));
     out
 }
 
-/// Whether an activation has no 16x8 form: log_softmax, GELU, HARD_SWISH, the exponential and
-/// ELU (TFLite has no int16 kernels for them). The converter must refuse these in `int16x8`,
-/// naming the layer.
+/// Whether an activation has no 16x8 form: log_softmax, HARD_SWISH, ELU and selu (TFLite has
+/// no int16 kernels for them or, for selu, its GREATER and SELECT_V2). The converter must
+/// refuse these in `int16x8`, naming the layer.
 pub fn lacks_int16_kernel(act: Activation) -> bool {
     matches!(
         act,
-        Activation::LogSoftmax
-            | Activation::Gelu
-            | Activation::GeluTanh
-            | Activation::HardSwish
-            | Activation::Exponential
-            | Activation::Elu
-            | Activation::Selu
+        Activation::LogSoftmax | Activation::HardSwish | Activation::Elu | Activation::Selu
     )
 }
 

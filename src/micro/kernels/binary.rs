@@ -204,8 +204,9 @@ pub fn prelu_f32(x: &[u8], alpha: &[u8], out: &mut [f32], broadcast: &Broadcast<
 
 /// MAXIMUM (`max`) or MINIMUM of two broadcast operands, as TFLite's `el1 > el2 ? el1 : el2`
 /// (`el1 < el2 ? el1 : el2`): float32 (`WIDTH` 4, a NaN in `b` passes, one in `a` does not) or
-/// int8 on the raw values (`WIDTH` 1; TFLite compares them as stored, its converter giving the
-/// operands and the output one quantization). `out` is the output's bytes.
+/// int8 or int16 on the raw values (`WIDTH` 1 or 2, little-endian; TFLite compares them as
+/// stored, its converter giving the operands and the output one quantization). `out` is the
+/// output's bytes.
 #[inline(never)]
 pub fn min_max<const WIDTH: usize>(
     a: &[u8],
@@ -227,6 +228,16 @@ pub fn min_max<const WIDTH: usize>(
             let (x, y) = (
                 f32::from_le_bytes([x[0], x[1], x[2], x[3]]),
                 f32::from_le_bytes([y[0], y[1], y[2], y[3]]),
+            );
+            if max {
+                x > y
+            } else {
+                x < y
+            }
+        } else if WIDTH == 2 {
+            let (x, y) = (
+                i16::from_le_bytes([x[0], x[1]]),
+                i16::from_le_bytes([y[0], y[1]]),
             );
             if max {
                 x > y

@@ -2,6 +2,8 @@
 //! int8 → int8 in TFLite's reference fixed point (gemmlowp's `exp_on_negative_values` and
 //! Newton–Raphson reciprocal, [`fixed_point`](crate::micro::fixed_point)), bit for bit.
 
+#[cfg(feature = "int16")]
+use crate::micro::fixed_point::round_half_away_f32;
 use crate::micro::fixed_point::{
     exp_on_negative_values_q5_26, log_x_ge_1, multiply_by_quantized_multiplier_double_rounding,
     reciprocal, rounding_divide_by_pot, saturating_rounding_doubling_high_mul,
@@ -265,10 +267,81 @@ fn table_lookup_i16(value: i16, table: &[i16; 513]) -> i16 {
     let index = (256 + (i32::from(value) >> 7)) as usize;
     let offset = i32::from(value) & 0x7f;
     let (base, next) = (table[index], table[index + 1]);
-    // The table's int16 difference, as TFLite forms it (both tables are monotonic and smooth:
-    // no wrap).
+    // The table's int16 difference, wrapping, as TFLite forms it (`int16_t slope`).
     let slope = i32::from(next.wrapping_sub(base));
     (i32::from(base) + ((slope * offset + 64) >> 7)) as i16
+}
+
+/// Entries of TFLite's int16 lookup tables: 512 steps over the input's range and its end.
+#[cfg(feature = "int16")]
+pub const LUT_I16_LEN: usize = 513;
+
+/// The int16 → int16 table of a float function, as LiteRT's int16 EXP, LOG and GELU build it
+/// (`LUTPopulate<int16_t>`, in float): over `[s_in · (−32768 − zp_in), s_in · (32767 − zp_in)]`
+/// in 512 steps, entry `i` the rounded sample at the step's start, scaled by
+/// `65536 / (s_out · 65535)`, less half the rounded error of interpolating at the step's
+/// midpoint; the last the end point, all clamped to int16 (no output zero point: TFLite's are
+/// 0). Where `f` gives NaN (LOG below zero) the entry is −32768, and a NaN sample takes part
+/// in its neighbour's interpolation as −32769, as LiteRT's x86 build gives them; infinities
+/// saturate. `table` shorter than [`LUT_I16_LEN`] is left alone.
+#[cfg(feature = "int16")]
+pub fn build_int16_table(
+    table: &mut [i16],
+    f: impl Fn(f32) -> f32,
+    in_scale: f32,
+    in_zero_point: i32,
+    out_scale: f32,
+    out_zero_point: i32,
+) {
+    let Some(table) = table.get_mut(..LUT_I16_LEN) else {
+        return;
+    };
+    let at = |scale: f32, zero_point: i32, q: i32| scale * (q - zero_point) as f32;
+    let (input_min, input_max) = (
+        at(in_scale, in_zero_point, -32768),
+        at(in_scale, in_zero_point, 32767),
+    );
+    let output_range = at(out_scale, out_zero_point, 32767) - at(out_scale, out_zero_point, -32768);
+    let step = (input_max - input_min) / 512.0;
+    let half_step = step / 2.0;
+    let inverse = 65536.0f32 / output_range;
+    let round = round_half_away_f32;
+    // The clamped value as int16; NaN (which passes TFLite's float clamps) is −32768 in
+    // LiteRT's x86 build (its conversion gives `INT_MIN`).
+    let entry = |v: f32| {
+        if v.is_nan() {
+            i16::MIN
+        } else {
+            v.clamp(-32768.0, 32767.0) as i16
+        }
+    };
+    for (i, slot) in table.iter_mut().take(512).enumerate() {
+        let start = input_min + i as f32 * step;
+        let val = f(start);
+        let midpoint = f(input_min + i as f32 * step + half_step);
+        let next = f(input_min + (i + 1) as f32 * step);
+        // A NaN sample (LOG below zero) counts as one below the table's least value: what
+        // LiteRT's x86 build gives, measured (the entry at −s_in/2, whose midpoint and next
+        // sample are finite, is then the same as LiteRT's for every scale pair we tried).
+        let scaled = |v: f32| if v.is_nan() { -32769.0 } else { v * inverse };
+        let sample = round(scaled(val));
+        let interpolated = round((scaled(next) + round(scaled(val))) / 2.0);
+        let bias = round((interpolated - round(scaled(midpoint))) / 2.0);
+        *slot = entry(sample - bias);
+    }
+    table[512] = entry(round(f(input_max) * inverse));
+}
+
+/// int16 element-wise lookup through a table from [`build_int16_table`], interpolated on each
+/// input's low 7 bits (LiteRT's `LUTLookup`); a short table leaves `y` alone.
+#[cfg(feature = "int16")]
+pub fn lookup_i16(x: &[i16], y: &mut [i16], table: &[i16]) {
+    let Some(table) = table.first_chunk::<LUT_I16_LEN>() else {
+        return;
+    };
+    for (a, b) in x.iter().zip(y.iter_mut()) {
+        *b = table_lookup_i16(*a, table);
+    }
 }
 
 /// int16 SOFTMAX of each row of `depth` values (zero points 0, the output at 2^-15), as
