@@ -736,6 +736,8 @@ fn qemu_firmware_with_int16_serves_the_official_int16x8_files_like_the_host() {
         ("kinematics_int16x8_io", 4, None),
         ("mlp_a_int16x8", 3, Some("TanhI16 (table)")),
         ("mlp_b_int16x8_per_tensor", 3, Some("LogisticI16 (table)")),
+        // Pruned units: weight channels of scale 0 (requantization multiplier 0).
+        ("mlp_p_int16x8", 3, None),
     ] {
         let model_path = root().join(format!("fixtures/models/official/{name}.tflite"));
         let bytes = std::fs::read(&model_path).unwrap();

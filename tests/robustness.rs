@@ -405,6 +405,102 @@ fn non_positive_or_non_finite_scales_are_rejected() {
     }
 }
 
+/// `x[1,2] → FULLY_CONNECTED (per-channel int8 weights [[1,2],[0,0],[−3,4]], the middle
+/// channel's scale `s_w1`) → y[1,3]`: full int8 (int32 bias) or hybrid (float bias, float
+/// activations).
+fn fc_with_channel_scale(s_w1: f32, hybrid: bool) -> Vec<u8> {
+    let weights: Vec<u8> = [1i8, 2, 0, 0, -3, 4].iter().map(|&w| w as u8).collect();
+    let (io, bias_ty, bias): (_, _, Vec<u8>) = if hybrid {
+        let b = [0.5f32, -0.75, 0.25];
+        let bytes = b.iter().flat_map(|v| v.to_le_bytes()).collect();
+        (fb::TensorType::Float32, fb::TensorType::Float32, bytes)
+    } else {
+        let bytes = [10i32, 7, -4]
+            .iter()
+            .flat_map(|v| v.to_le_bytes())
+            .collect();
+        (fb::TensorType::Int8, fb::TensorType::Int32, bytes)
+    };
+    let act = |t: fb::Tensor, s: f32, zp: i64| if hybrid { t } else { quantized(t, &[s], &[zp]) };
+    let mut w = quantized(
+        tensor(&[3, 2], fb::TensorType::Int8, 1),
+        &[0.5, s_w1, 0.25],
+        &[0, 0, 0],
+    );
+    w.quantization.as_mut().unwrap().quantized_dimension = 0;
+    let mut b = tensor(&[3], bias_ty, 2);
+    if !hybrid {
+        b = quantized(b, &[0.25, 0.5 * s_w1, 0.125], &[0, 0, 0]);
+    }
+    let tensors = vec![
+        act(tensor(&[1, 2], io, 0), 0.5, 0),
+        w,
+        b,
+        act(tensor(&[1, 3], io, 0), 0.25, -5),
+    ];
+    let mut fc = op(0, &[0, 1, 2], 3);
+    fc.builtin_options = Some(fb::BuiltinOptions::FullyConnectedOptions(Box::new(
+        fb::FullyConnectedOptions {
+            asymmetric_quantize_inputs: hybrid,
+            ..Default::default()
+        },
+    )));
+    let buffer = |data: Vec<u8>| fb::Buffer {
+        data: Some(data),
+        ..Default::default()
+    };
+    let mut fc_code = code(fb::BuiltinOperator::FullyConnected);
+    fc_code.version = if hybrid { 12 } else { 5 };
+    model(
+        vec![fc_code],
+        tensors,
+        vec![0],
+        vec![3],
+        vec![fc],
+        vec![fb::Buffer::default(), buffer(weights), buffer(bias)],
+    )
+}
+
+/// A weight channel of scale +0.0 is what TensorFlow's converter writes for a pruned unit (all
+/// its weights zero) in 16x8 files (the official `mlp_p_int16x8`); TFLite's multiplier for it is
+/// 0, so the unit gives the output zero point (int8) or its bias (hybrid). Every other
+/// non-positive or non-finite weight scale is refused, naming the weights.
+#[test]
+fn zero_weight_channel_scale_gives_the_zero_point_or_the_bias() {
+    // Full int8: s_x = 0.5, s_y = 0.25, zp_y = −5, x = [2, 3]. Channel 0: multiplier
+    // 0.5·0.5/0.25 = 1, acc = 2 + 6 + 10 = 18 → 13. Channel 2: 0.5·0.25/0.25 = 0.5,
+    // acc = −6 + 12 − 4 = 2 → 1 − 5 = −4. Channel 1: multiplier 0 → −5.
+    let bytes = fc_with_channel_scale(0.0, false);
+    let m = Model::from_bytes(&bytes).unwrap();
+    let mut arena = vec![0u8; m.arena_size()];
+    let mut it = Interpreter::new(&m, &mut arena).unwrap();
+    it.input_i8_mut(0).unwrap().copy_from_slice(&[2, 3]);
+    it.invoke().unwrap();
+    assert_eq!(it.output_i8(0).unwrap(), &[13, -5, -4]);
+    // Hybrid: channel 1 is its bias whatever the input.
+    let bytes = fc_with_channel_scale(0.0, true);
+    let m = Model::from_bytes(&bytes).unwrap();
+    let mut arena = vec![0u8; m.arena_size()];
+    let mut it = Interpreter::new(&m, &mut arena).unwrap();
+    for x in [[1.0f32, 0.5], [-3.0, 7.25], [0.0, 0.0]] {
+        it.input_f32_mut(0).unwrap().copy_from_slice(&x);
+        it.invoke().unwrap();
+        assert_eq!(it.output_f32(0).unwrap()[1], -0.75, "x = {x:?}");
+    }
+    for s in [-0.0, -0.5, f32::NAN, f32::INFINITY] {
+        for hybrid in [false, true] {
+            assert_eq!(
+                expect_err(&fc_with_channel_scale(s, hybrid)),
+                ModelError::BadQuantization {
+                    tensor: 1,
+                    reason: "scale is not zero or a positive finite number"
+                },
+                "scale {s}, hybrid {hybrid}"
+            );
+        }
+    }
+}
+
 #[test]
 fn zero_points_outside_int8_are_rejected() {
     for zp in [128, -129, i64::MAX, i64::MIN] {

@@ -3795,7 +3795,7 @@ fn channel_stride(p: &Parsed<'_>, t: usize) -> Result<u32, ModelError> {
 }
 
 /// What is wrong with a tensor's quantization, scale by scale, if anything: custom details,
-/// a scale that is not finite and positive, a zero point the file lists outside
+/// a scale that is not finite and positive (or, with `zero_ok`, +0.0), a zero point the file lists outside
 /// `zp_min..=zp_max` (`zp_reason`). Out of line for DEQUANTIZE; inlined into
 /// [`weight_scales`], which stays a leaf on the load path's deepest chain of frames.
 #[inline(never)]
@@ -3806,7 +3806,7 @@ fn channel_problem(
     zp_max: i64,
     zp_reason: &'static str,
 ) -> Option<&'static str> {
-    channel_problem_inline(bytes, q, zp_min, zp_max, zp_reason)
+    channel_problem_inline(bytes, q, zp_min, zp_max, zp_reason, false)
 }
 
 #[inline(always)]
@@ -3816,6 +3816,7 @@ fn channel_problem_inline(
     zp_min: i64,
     zp_max: i64,
     zp_reason: &'static str,
+    zero_ok: bool,
 ) -> Option<&'static str> {
     if q.has_details {
         return Some("uses custom quantization details");
@@ -3825,8 +3826,14 @@ fn channel_problem_inline(
         let s = bytes
             .get(at..at + 4)
             .map_or(f32::NAN, |b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]));
-        if !(s.is_finite() && s > 0.0) {
-            return Some("scale is not a positive finite number");
+        // `zero_ok`: +0.0 is a weight channel the official converter wrote for all-zero
+        // weights (16x8); TFLite's multiplier for it is 0, so the channel gives its bias.
+        if !(s.is_finite() && s > 0.0 || zero_ok && s.to_bits() == 0) {
+            return Some(if zero_ok {
+                "scale is not zero or a positive finite number"
+            } else {
+                "scale is not a positive finite number"
+            });
         }
         if (c as u32) < q.zero_points {
             let at = q.zero_points_at as usize + 8 * c;
@@ -4139,7 +4146,7 @@ fn weight_scales(p: &Parsed<'_>, w: usize, out_dim: u32) -> Result<bool, ModelEr
         });
     }
     let zp = "int8 weights must be symmetric (zero point 0)";
-    match channel_problem_inline(p.bytes, q, 0, 0, zp) {
+    match channel_problem_inline(p.bytes, q, 0, 0, zp, true) {
         Some(reason) => Err(ModelError::BadQuantization { tensor: w, reason }),
         None => Ok(per_channel),
     }
