@@ -544,6 +544,73 @@ fn huge_requantization_ratio_saturates_or_is_refused() {
     }
 }
 
+/// `x[1,2] int16 (scale 1) → FULLY_CONNECTED (int8 weights [[3, −2]], scale 1; int64 bias 5)
+/// → y[1,1] int16 (scale `s_out`)`.
+fn int16_fc(s_out: f32) -> Vec<u8> {
+    let tensors = vec![
+        quantized(tensor(&[1, 2], fb::TensorType::Int16, 0), &[1.0], &[0]),
+        quantized(tensor(&[1, 2], fb::TensorType::Int8, 1), &[1.0], &[0]),
+        quantized(tensor(&[1], fb::TensorType::Int64, 2), &[1.0], &[0]),
+        quantized(tensor(&[1, 1], fb::TensorType::Int16, 0), &[s_out], &[0]),
+    ];
+    let buffer = |data: Vec<u8>| fb::Buffer {
+        data: Some(data),
+        ..Default::default()
+    };
+    let mut fc_code = code(fb::BuiltinOperator::FullyConnected);
+    fc_code.version = 7;
+    model(
+        vec![fc_code],
+        tensors,
+        vec![0],
+        vec![3],
+        vec![op(0, &[0, 1, 2], 3)],
+        vec![
+            fb::Buffer::default(),
+            buffer(vec![3, (-2i8) as u8]),
+            buffer(5i64.to_le_bytes().to_vec()),
+        ],
+    )
+}
+
+/// An int16 layer whose ratio `s_x · s_w / s_y` is 2^30 or more (TF writes such a file when a
+/// ReLU output was dead on every calibration row: its range [0, FLT_MIN] gives an output
+/// scale near 3.6·10^-43) is refused at load: TFLite's 64-bit requantization is undefined
+/// there and LiteRT's x86 build gives neither the clamped nor the saturated answer. Just
+/// below, the answer saturates as the arithmetic says.
+#[test]
+fn int16_requantization_ratio_of_2_30_or_more_is_refused() {
+    for s_out in [1.0 / 1_073_741_824.0, 1.0e-20, 3.59e-43] {
+        assert_eq!(
+            expect_err(&int16_fc(s_out)),
+            ModelError::BadOperator {
+                op: 0,
+                code: 9,
+                reason: "input scale × weight scale / output scale is 2^30 or more, beyond \
+                         TFLite's int16 requantization (is the output's calibrated range empty?)"
+            },
+            "output scale {s_out}"
+        );
+    }
+    // Ratio 2^29 (shift 30): x = [0, 1] gives acc = −2 + 5 = 3, 3 · 2^29 steps (within i32),
+    // clamped to 32767.
+    let bytes = int16_fc(1.0 / 536_870_912.0);
+    let m = Model::from_bytes(&bytes).unwrap();
+    let mut arena = vec![0u8; m.arena_size()];
+    let mut it = Interpreter::new(&m, &mut arena).unwrap();
+    it.input_i16_mut(0).unwrap().copy_from_slice(&[0, 1]);
+    it.invoke().unwrap();
+    assert_eq!(it.output_i16(0).unwrap(), &[32767]);
+    // And an ordinary ratio (1/2): round(9 / 2) = 5 (halves up).
+    let bytes = int16_fc(2.0);
+    let m = Model::from_bytes(&bytes).unwrap();
+    let mut arena = vec![0u8; m.arena_size()];
+    let mut it = Interpreter::new(&m, &mut arena).unwrap();
+    it.input_i16_mut(0).unwrap().copy_from_slice(&[2, 1]);
+    it.invoke().unwrap();
+    assert_eq!(it.output_i16(0).unwrap(), &[5]);
+}
+
 // ---------------------------------------------------------------------------------------------
 // Damaged files: every truncation and many corruptions of real files give errors, not panics
 

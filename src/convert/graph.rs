@@ -409,6 +409,27 @@ pub(crate) struct LowerOptions<'a> {
     pub calibration: &'a [Vec<f64>],
 }
 
+/// A 16x8 FULLY_CONNECTED's output parameters: `q`, or where its step is so fine that some
+/// `s_x · s_w / s_y` reaches 2^30 (an output range almost nothing on the calibration rows, e.g.
+/// a layer of pruned units with biases near 10^-10), the range widened about 0 to the finest
+/// step that keeps every ratio below it: TFLite's int16 requantization is undefined beyond,
+/// and the interpreter refuses such a file.
+fn int16_fc_output_quant(
+    q: quant::ActivationQuant,
+    lo: f64,
+    hi: f64,
+    s_x: f32,
+    s_w: &[f32],
+) -> quant::ActivationQuant {
+    let max_w = s_w.iter().fold(0f32, |m, &s| m.max(s));
+    // 2^-30, with a margin for the scale's rounding to f32.
+    let min_scale = f64::from(s_x) * f64::from(max_w) / 1_073_741_824.0 * (1.0 + 1e-4);
+    if f64::from(q.scale) >= min_scale {
+        return q;
+    }
+    quant::activation_quant_i16(lo, hi.max(min_scale * 32767.0))
+}
+
 /// Lowers the network to a graph for the given mode.
 pub(crate) fn lower(net: &FoldedNet, opts: &LowerOptions<'_>) -> Result<Graph, ConvertError> {
     let mut g = Graph::new();
@@ -657,6 +678,11 @@ pub(crate) fn lower(net: &FoldedNet, opts: &LowerOptions<'_>) -> Result<Graph, C
                     quant::activation_quant_min_scale(lo, hi, SOFTMAX_MIN_INPUT_SCALE)
                 } else {
                     activation_quant(lo, hi)
+                };
+                let out_q = if int16 {
+                    int16_fc_output_quant(out_q, lo, hi, in_q.scale, &q.scales)
+                } else {
+                    out_q
                 };
                 let out_q = finite(out_q, &out_name)?;
                 check_bias_scale(k, in_q.scale, &q.scales, &bscales, out_q.scale)?;

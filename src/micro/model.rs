@@ -3709,8 +3709,12 @@ fn int16_activation_range(a: FloatActivation, scale: f32) -> (i32, i32) {
 
 /// The int16 × int8 FULLY_CONNECTED of [`select_fc`]: int16 input and output with zero point
 /// 0, constant symmetric int8 weights, a constant int64 bias or none. Per-channel multipliers
-/// are computed at `Interpreter::new`; a per-tensor one here. Every multiplier's shift must be
-/// in `-63..=30` (TFLite's 64-bit requantization asks for `-31..=30`).
+/// are computed at `Interpreter::new`; a per-tensor one here. Every ratio `s_x · s_w / s_y` must
+/// be below 2^30: TFLite's `QuantizeMultiplier` gives a larger one a shift above 30, where its
+/// 64-bit requantization is undefined (LiteRT's x86 build then differs from the clamped
+/// multiplier of its single-rounding arithmetic: measured on a TF file whose dead ReLU output
+/// was calibrated to [0, FLT_MIN], ratio 2.6·10^34). Ratios below 2^-32 flush to 0 as
+/// TFLite's do.
 #[cfg(feature = "int16")]
 #[inline(never)]
 fn select_fc_i16(
@@ -3737,7 +3741,15 @@ fn select_fc_i16(
     let s_x = per_tensor_int16(p, x)?;
     let s_y = per_tensor_int16(p, out)?;
     let per_channel = weight_scales(p, w, fc.out_dim)?;
-    let shift_ok = |s: i32| (-63..=30).contains(&s);
+    // 2^30 exactly; `!(r < 2^30)` also refuses a NaN ratio.
+    let ratio = |s_w: f32| {
+        let r = product_ratio(s_x, s_w, s_y);
+        if r < 1_073_741_824.0 {
+            Ok(r)
+        } else {
+            Err(bad(INT16_SCALE_REASON))
+        }
+    };
     let requant = if per_channel {
         let q = &p.tensors[w].quant;
         for c in 0..fc.out_dim as usize {
@@ -3746,21 +3758,14 @@ fn select_fc_i16(
                 .bytes
                 .get(at..at + 4)
                 .map_or(f32::NAN, |b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]));
-            let (_, shift) = quantize_multiplier(product_ratio(s_x, s_w, s_y));
-            if !shift_ok(shift) {
-                return Err(bad(INT16_SCALE_REASON));
-            }
+            ratio(s_w)?;
         }
         Requant::PerChannel {
             multipliers_at: 0,
             shifts_at: 0,
         }
     } else {
-        let (multiplier, shift) =
-            quantize_multiplier(product_ratio(s_x, p.tensors[w].quant.scale, s_y));
-        if !shift_ok(shift) {
-            return Err(bad(INT16_SCALE_REASON));
-        }
+        let (multiplier, shift) = quantize_multiplier(ratio(p.tensors[w].quant.scale)?);
         Requant::PerTensor { multiplier, shift }
     };
     let (act_min, act_max) = int16_activation_range(activation, s_y);
@@ -3774,8 +3779,8 @@ fn select_fc_i16(
 
 /// Why an int16 layer's scales are refused.
 #[cfg(feature = "int16")]
-const INT16_SCALE_REASON: &str = "input scale × weight scale / output scale is outside \
-     2^-64..2^30, beyond the int16 requantization's range";
+const INT16_SCALE_REASON: &str = "input scale × weight scale / output scale is 2^30 or more, \
+     beyond TFLite's int16 requantization (is the output's calibrated range empty?)";
 
 /// A per-channel int8 tensor for DEQUANTIZE: its scales and zero points checked
 /// ([`channel_problem`]), the number of elements one step along its quantized dimension

@@ -345,6 +345,27 @@ pub fn fixture_models() -> Vec<(&'static str, MlpModel)> {
             output_scaler: Some(scaler(&mut rng, 3)),
         },
     ));
+    // A layer of pruned units (every weight zero) with biases near 10^-10: its output range is
+    // almost nothing, so its integer output step is tiny beside the input's (16x8: widened
+    // until TFLite's requantization ratio stays below 2^30).
+    let mut rng = Rng::new(18);
+    let mut pruned = dense(&mut rng, 5, 3, Activation::Relu);
+    pruned.kernel = vec![vec![0.0; 3]; 5];
+    pruned.bias = vec![1.0e-10, 0.0, 5.0e-11];
+    out.push((
+        "pruned_tiny_bias",
+        MlpModel {
+            inputs: names("x", 3),
+            outputs: names("y", 2),
+            layers: vec![
+                dense(&mut rng, 3, 5, Activation::Relu),
+                pruned,
+                dense(&mut rng, 3, 2, Activation::Linear),
+            ],
+            input_scaler: None,
+            output_scaler: None,
+        },
+    ));
     out
 }
 

@@ -17,7 +17,8 @@ use crate::micro::quant::{dequantize_i16, quantize_i16};
 /// the product exact in 128 bits. (TFLite's other build rounds the multiplier to 16 bits
 /// first; measured on LiteRT's intermediate tensors, its int16 layers agree with this form at
 /// every one of 95,400 outputs and with that one at 96%.) `shift` must lie in `-63..=30`
-/// (checked at load; TFLite asks for `-31..=30`), and the result is truncated to 32 bits as
+/// (TFLite's multipliers are within `-31..=30`; the loader refuses ratios that would need
+/// more), and the result is truncated to 32 bits as
 /// C++'s cast does.
 ///
 /// ```
