@@ -697,3 +697,38 @@ fn import_convert_every_mode_and_run_in_micro_matches_keras() {
     }
     println!("{report}");
 }
+
+/// Hostile Keras files: every truncation of three real files (a Keras 3 `.h5` and `.keras`, the
+/// authors' Keras 2 `.h5`) is an error, and every single-byte corruption (0x00, 0xff, 0x80 at
+/// evenly spread offsets, about 4,000 per file) an error or a model, never a panic (in our
+/// code or in the HDF5 and zip readers under it).
+#[test]
+fn every_truncation_and_byte_corruption_of_a_keras_file_is_handled() {
+    for file in ["func_dense.h5", "func_dense.keras", "authors_keras2.h5"] {
+        let bytes = std::fs::read(fixture_dir().join(file)).unwrap();
+        let n = bytes.len();
+        let step = (n / 4000).max(1);
+        let mut panics = Vec::new();
+        let mut imported = 0;
+        for cut in (0..n).step_by(step) {
+            let cut_bytes = bytes[..cut].to_vec();
+            match std::panic::catch_unwind(|| keras::import_bytes(cut_bytes).is_ok()) {
+                Ok(false) => {}
+                Ok(true) => panic!("{file}: its first {cut} of {n} bytes imported"),
+                Err(_) => panics.push(format!("first {cut} bytes")),
+            }
+        }
+        for at in (0..n).step_by(step) {
+            for v in [0x00u8, 0xff, 0x80] {
+                let mut b = bytes.clone();
+                b[at] = v;
+                match std::panic::catch_unwind(|| keras::import_bytes(b).is_ok()) {
+                    Ok(ok) => imported += usize::from(ok),
+                    Err(_) => panics.push(format!("byte {at} = {v:#04x}")),
+                }
+            }
+        }
+        assert!(panics.is_empty(), "{file}: panicked on {panics:?}");
+        eprintln!("{file}: {n} bytes, {imported} corrupted copies still import");
+    }
+}

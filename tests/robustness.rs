@@ -409,6 +409,12 @@ fn non_positive_or_non_finite_scales_are_rejected() {
 /// channel's scale `s_w1`) → y[1,3]`: full int8 (int32 bias) or hybrid (float bias, float
 /// activations).
 fn fc_with_channel_scale(s_w1: f32, hybrid: bool) -> Vec<u8> {
+    fc_with_weight_scales(&[0.5, s_w1, 0.25], hybrid)
+}
+
+/// The layer of [`fc_with_channel_scale`] with weight scales `scales` (one per channel, or one
+/// for the tensor).
+fn fc_with_weight_scales(scales: &[f32], hybrid: bool) -> Vec<u8> {
     let weights: Vec<u8> = [1i8, 2, 0, 0, -3, 4].iter().map(|&w| w as u8).collect();
     let (io, bias_ty, bias): (_, _, Vec<u8>) = if hybrid {
         let b = [0.5f32, -0.75, 0.25];
@@ -422,15 +428,17 @@ fn fc_with_channel_scale(s_w1: f32, hybrid: bool) -> Vec<u8> {
         (fb::TensorType::Int8, fb::TensorType::Int32, bytes)
     };
     let act = |t: fb::Tensor, s: f32, zp: i64| if hybrid { t } else { quantized(t, &[s], &[zp]) };
+    let zero_points = vec![0; scales.len()];
     let mut w = quantized(
         tensor(&[3, 2], fb::TensorType::Int8, 1),
-        &[0.5, s_w1, 0.25],
-        &[0, 0, 0],
+        scales,
+        &zero_points,
     );
     w.quantization.as_mut().unwrap().quantized_dimension = 0;
     let mut b = tensor(&[3], bias_ty, 2);
     if !hybrid {
-        b = quantized(b, &[0.25, 0.5 * s_w1, 0.125], &[0, 0, 0]);
+        let bias_scales: Vec<f32> = scales.iter().map(|s| 0.5 * s).collect();
+        b = quantized(b, &bias_scales, &zero_points);
     }
     let tensors = vec![
         act(tensor(&[1, 2], io, 0), 0.5, 0),
@@ -498,6 +506,17 @@ fn zero_weight_channel_scale_gives_the_zero_point_or_the_bias() {
                 "scale {s}, hybrid {hybrid}"
             );
         }
+    }
+    // A zero per-tensor scale (a whole layer of zero weights) is not a pruned unit: refused.
+    for hybrid in [false, true] {
+        assert_eq!(
+            expect_err(&fc_with_weight_scales(&[0.0], hybrid)),
+            ModelError::BadQuantization {
+                tensor: 1,
+                reason: "scale is not a positive finite number"
+            },
+            "hybrid {hybrid}"
+        );
     }
 }
 

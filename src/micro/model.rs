@@ -4151,7 +4151,9 @@ fn weight_scales(p: &Parsed<'_>, w: usize, out_dim: u32) -> Result<bool, ModelEr
         });
     }
     let zp = "int8 weights must be symmetric (zero point 0)";
-    match channel_problem_inline(p.bytes, q, 0, 0, zp, true) {
+    // A channel of scale 0 (a pruned unit) only among per-channel scales: a per-tensor 0 would
+    // be a whole layer of zero weights, which no converter writes.
+    match channel_problem_inline(p.bytes, q, 0, 0, zp, per_channel) {
         Some(reason) => Err(ModelError::BadQuantization { tensor: w, reason }),
         None => Ok(per_channel),
     }
