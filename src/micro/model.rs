@@ -3800,8 +3800,8 @@ fn channel_stride(p: &Parsed<'_>, t: usize) -> Result<u32, ModelError> {
 }
 
 /// What is wrong with a tensor's quantization, scale by scale, if anything: custom details,
-/// a scale that is not finite and positive (or, with `zero_ok`, +0.0), a zero point the file lists outside
-/// `zp_min..=zp_max` (`zp_reason`). Out of line for DEQUANTIZE; inlined into
+/// a scale that is not finite and positive (with `zero_ok`, +0.0 is allowed too), a zero point
+/// the file lists outside `zp_min..=zp_max` (`zp_reason`). Out of line for DEQUANTIZE; inlined into
 /// [`weight_scales`], which stays a leaf on the load path's deepest chain of frames.
 #[inline(never)]
 fn channel_problem(
@@ -3832,7 +3832,8 @@ fn channel_problem_inline(
             .get(at..at + 4)
             .map_or(f32::NAN, |b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]));
         // `zero_ok`: +0.0 is a weight channel the official converter wrote for all-zero
-        // weights (16x8); TFLite's multiplier for it is 0, so the channel gives its bias.
+        // weights (16x8); TFLite's multiplier for it is 0, so the channel gives the output
+        // zero point (full integer) or its bias (hybrid).
         if !(s.is_finite() && s > 0.0 || zero_ok && s.to_bits() == 0) {
             return Some(if zero_ok {
                 "scale is not zero or a positive finite number"
