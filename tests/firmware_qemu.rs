@@ -259,6 +259,27 @@ fn qemu_firmware_serves_onnx2tf_files_like_the_host() {
     }
 }
 
+/// The official mlp_p_int8 (pruned units: TF gives them weight scales near 4·10^-9, so their
+/// requantization multipliers have shifts near −25) on the generic board and, compiled, where
+/// such a layer cannot take the stream layout and falls back to the plain int8 kernel.
+#[test]
+fn qemu_firmware_serves_pruned_units_like_the_host() {
+    let mut cases: Vec<String> = golden_cases()
+        .into_iter()
+        .map(|c| c.text)
+        .take(20)
+        .collect();
+    cases.extend(off_grid_cases(20).into_iter().map(|c| c.text));
+    let path = root().join("fixtures/models/official/mlp_p_int8.tflite");
+    for features in [&[][..], &["compiled"][..]] {
+        let what = format!("mlp_p_int8 {features:?}");
+        let mut qemu = serve_like_the_host(&path, features, &cases, &what);
+        let info = qemu.ask("info", "\n");
+        let peak: u64 = field(&info, "stack_peak").unwrap().parse().unwrap();
+        assert!(peak <= STACK_PEAK_TARGET, "{what}: {info}");
+    }
+}
+
 /// The `compiled` firmware (the model compiled at build time, no interpreter on the board)
 /// answers exactly as the interpreter on the host does, too.
 #[test]

@@ -106,6 +106,20 @@ fn per_tensor_int8_with_a_huge_weight_is_refused_by_the_converter() {
                 );
                 refused += 1;
             }
+            // Per-channel 16x8: the huge weight's channel needs a requantization ratio far
+            // beyond 2^30 (LiteRT's arithmetic is undefined there), and its layer feeds a
+            // TANH, so the output range cannot widen: refused, naming the layer.
+            (Err(ConvertError::Int16Requantization { layer, ratio }), Quantize::Int16x8, false) => {
+                assert_eq!(layer, 1, "{what}");
+                assert!(ratio > 1e20, "{what}: {ratio}");
+                let msg = convert(&model, &opts).unwrap_err().to_string();
+                assert!(
+                    msg.starts_with("deployed layer 1 cannot be lowered to --quantize int16x8")
+                        && msg.contains("2^30 or more"),
+                    "{msg}"
+                );
+                refused += 1;
+            }
             // float16 cannot hold −2.7e35: the converter's own clear error (not new).
             (
                 Err(ConvertError::Unrepresentable {
@@ -150,10 +164,11 @@ fn per_tensor_int8_with_a_huge_weight_is_refused_by_the_converter() {
             (other, _, _) => panic!("{what}: unexpected {other:?}"),
         }
     }
-    // per-tensor int8: {fold, no fold} × {float, int8 I/O}; per-tensor 16x8: {fold, no fold}.
-    assert_eq!(refused, 6);
-    // float32 ×2, int8 weights ×4, per-channel int8 ×4, per-channel 16x8 ×2.
-    assert_eq!(ran, 12);
+    // per-tensor int8: {fold, no fold} × {float, int8 I/O}; 16x8 per tensor and per channel:
+    // {fold, no fold}.
+    assert_eq!(refused, 8);
+    // float32 ×2, int8 weights ×4, per-channel int8 ×4.
+    assert_eq!(ran, 10);
 }
 
 /// The same limit on a network small enough to follow by hand: x ∈ [−0.01, 0.01] → linear

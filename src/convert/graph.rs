@@ -410,24 +410,34 @@ pub(crate) struct LowerOptions<'a> {
 }
 
 /// A 16x8 FULLY_CONNECTED's output parameters: `q`, or where its step is so fine that some
-/// `s_x · s_w / s_y` reaches 2^30 (an output range almost nothing on the calibration rows, e.g.
-/// a layer of pruned units with biases near 10^-10), the range widened about 0 to the finest
-/// step that keeps every ratio below it: TFLite's int16 requantization is undefined beyond,
-/// and the interpreter refuses such a file.
+/// `s_x · s_w / s_y` reaches 2^30 (the most TFLite's int16 requantization takes; the
+/// interpreter refuses more), the range widened about 0 to the finest step that keeps every
+/// ratio below it: a layer of pruned units with biases near 10^-10, say. Refused instead where
+/// the widened step would leave the calibrated range fewer than 255 steps (worse than int8; a
+/// weight far beyond the layer's outputs) or, before a TANH or LOGISTIC (`saturating`), pass
+/// their ±16.
 fn int16_fc_output_quant(
     q: quant::ActivationQuant,
-    lo: f64,
-    hi: f64,
+    (lo, hi): (f64, f64),
     s_x: f32,
     s_w: &[f32],
-) -> quant::ActivationQuant {
-    let max_w = s_w.iter().fold(0f32, |m, &s| m.max(s));
+    saturating: bool,
+    layer: usize,
+) -> Result<quant::ActivationQuant, ConvertError> {
+    let max_w = f64::from(s_w.iter().fold(0f32, |m, &s| m.max(s)));
     // 2^-30, with a margin for the scale's rounding to f32.
-    let min_scale = f64::from(s_x) * f64::from(max_w) / 1_073_741_824.0 * (1.0 + 1e-4);
+    let min_scale = f64::from(s_x) * max_w / 1_073_741_824.0 * (1.0 + 1e-4);
     if f64::from(q.scale) >= min_scale {
-        return q;
+        return Ok(q);
     }
-    quant::activation_quant_i16(lo, hi.max(min_scale * 32767.0))
+    let bound = min_scale * 32767.0;
+    if (-lo).max(hi) < 255.0 * min_scale || saturating && bound > INT16_SIGMOID_INPUT_BOUND {
+        return Err(ConvertError::Int16Requantization {
+            layer,
+            ratio: f64::from(s_x) * max_w / f64::from(q.scale),
+        });
+    }
+    Ok(quant::activation_quant_i16(lo, hi.max(bound)))
 }
 
 /// Lowers the network to a graph for the given mode.
@@ -679,13 +689,22 @@ pub(crate) fn lower(net: &FoldedNet, opts: &LowerOptions<'_>) -> Result<Graph, C
                 } else {
                     activation_quant(lo, hi)
                 };
+                let out_q = finite(out_q, &out_name)?;
+                check_bias_scale(k, in_q.scale, &q.scales, &bscales, out_q.scale)?;
+                // (After the bias check, which a wider output step only relaxes.)
                 let out_q = if int16 {
-                    int16_fc_output_quant(out_q, lo, hi, in_q.scale, &q.scales)
+                    let q = int16_fc_output_quant(
+                        out_q,
+                        (lo, hi),
+                        in_q.scale,
+                        &q.scales,
+                        saturating,
+                        k,
+                    )?;
+                    finite(q, &out_name)?
                 } else {
                     out_q
                 };
-                let out_q = finite(out_q, &out_name)?;
-                check_bias_scale(k, in_q.scale, &q.scales, &bscales, out_q.scale)?;
                 let nz = q.scales.len();
                 let w = g.tensor(
                     name("weights"),

@@ -187,6 +187,16 @@ pub enum ConvertError {
         /// Why it cannot be stored.
         reason: &'static str,
     },
+    /// A 16x8 layer whose `input scale × weight scale / output scale` is 2^30 or more (a
+    /// weight far beyond the layer's calibrated output range), beyond TFLite's int16
+    /// requantization, where widening the output range would leave its calibrated values fewer
+    /// than 255 steps (int8's resolution) or pass a TANH or LOGISTIC's ±16.
+    Int16Requantization {
+        /// Which deployed layer (0-based).
+        layer: usize,
+        /// The largest `s_x · s_w / s_y` of the layer, in f64.
+        ratio: f64,
+    },
     /// A per-tensor int8 layer whose int32 bias scale, stored as float32, cannot match
     /// input scale × weight scale within the tolerance TFLite's runtime enforces
     /// (2 % of the output scale). It happens when `input × weight / output` is huge (about
@@ -259,6 +269,13 @@ impl fmt::Display for ConvertError {
             } => write!(
                 f,
                 "deployed layer {layer}, {what} {index} = {value}: {reason}"
+            ),
+            ConvertError::Int16Requantization { layer, ratio } => write!(
+                f,
+                "deployed layer {layer} cannot be lowered to --quantize int16x8: input scale × \
+                 weight scale / output scale = {ratio:e}, 2^30 or more, beyond TFLite's int16 \
+                 requantization (a weight far beyond the layer's output range); use --quantize \
+                 int8 or int8-weights"
             ),
             ConvertError::Unquantizable {
                 tensor,
