@@ -20,6 +20,7 @@ use super::{
     quantize_row_offset_nonnegative, quantize_row_offset_nonzero, FloatActivation,
     InputQuantization, Int8FcParams, Requantize,
 };
+use crate::micro::fixed_point::multiply_by_quantized_multiplier;
 
 /// Rows per group: the kernel computes four output rows per pass over the input.
 pub const STREAM_ROWS: usize = 4;
@@ -214,7 +215,16 @@ pub fn stream_words(
         let sum: i64 = w.iter().map(|&v| i64::from(v)).sum();
         let bound = u64::from(b.unsigned_abs()) + abs * x_max;
         let (m, s) = requantize(r).ok_or(StreamRefusal::Shape)?;
-        let f = fold(m, s, p.output_offset, bound)?;
+        let f = match fold(m, s, p.output_offset, bound) {
+            // A row without weights (a pruned unit; TF gives it a weight scale near 4·10^-9, so
+            // a shift near −25) always gives the same output, TFLite's requantized bias,
+            // computed here: it rides in the folded constant with a zero multiplier.
+            Err(StreamRefusal::SmallMultiplier) if abs == 0 => {
+                let y = multiply_by_quantized_multiplier(b, m, s).saturating_add(p.output_offset);
+                fold(0, 0, y.max(p.act_min).min(p.act_max), 0)?
+            }
+            other => other?,
+        };
         // The folded bias in wrapping i32 (for j > 0 the bound keeps it exact).
         let folded = (i64::from(b) + i64::from(p.input_offset) * sum) as i32;
         let scaled = i64::from(folded.wrapping_mul(1 << f.j));
@@ -1146,6 +1156,73 @@ mod tests {
         assert!(
             checked > 550,
             "only {checked} of 600 layers took the stream"
+        );
+    }
+
+    /// Pruned units (rows of zero weights) with multipliers too small for the fold (shifts
+    /// −24 to −31, TF's scales for them) and biases up to ±2^31: the layer takes the stream,
+    /// each such row its constant output, and every row equals the reference kernel's.
+    #[test]
+    fn rows_without_weights_take_the_stream_whatever_their_multiplier() {
+        let mut rng = Rng(0x5851_f42d_4c95_7f2d);
+        for case in 0..200 {
+            let (in_dim, out_dim) = (
+                1 + (rng.next() % 20) as usize,
+                2 + (rng.next() % 9) as usize,
+            );
+            let mut w: Vec<i8> = (0..in_dim * out_dim).map(|_| rng.i8()).collect();
+            let pruned = |r: usize| r % 3 == 1;
+            for r in (0..out_dim).filter(|&r| pruned(r)) {
+                w[r * in_dim..(r + 1) * in_dim].fill(0);
+            }
+            let bias: Vec<i32> = (0..out_dim)
+                .map(|r| {
+                    if pruned(r) && case % 2 == 0 {
+                        rng.next() as i32
+                    } else {
+                        rng.range(-40_000, 40_000)
+                    }
+                })
+                .collect();
+            let x: Vec<i8> = (0..in_dim).map(|_| rng.i8()).collect();
+            let (mults, shifts): (Vec<i32>, Vec<i8>) = (0..out_dim)
+                .map(|r| {
+                    let e = if pruned(r) {
+                        rng.range(-3100, -2400)
+                    } else {
+                        rng.range(-1500, 0)
+                    };
+                    let (m, s) = quantize_multiplier(2f64.powf(f64::from(e) / 100.0));
+                    (m, s as i8)
+                })
+                .unzip();
+            let params = Int8FcParams {
+                input_offset: rng.range(-127, 128),
+                output_offset: rng.range(-128, 127),
+                act_min: if case % 3 == 0 { 0 } else { -128 },
+                act_max: 127,
+            };
+            let rq = Requantize::PerChannel {
+                multipliers: &mults,
+                shifts: &shifts,
+            };
+            check(&w, Some(&bias), &x, in_dim, out_dim, params, rq)
+                .unwrap_or_else(|e| panic!("case {case}: refused: {}", e.as_str()));
+        }
+        // With a weight left in the row, the small multiplier is still refused.
+        let p = Int8FcParams {
+            input_offset: 0,
+            output_offset: 0,
+            act_min: -128,
+            act_max: 127,
+        };
+        let rq = Requantize::PerTensor {
+            multiplier: 1 << 30,
+            shift: -26,
+        };
+        assert_eq!(
+            check(&[0, 1], Some(&[5]), &[3, 4], 2, 1, p, rq),
+            Err(StreamRefusal::SmallMultiplier)
         );
     }
 
