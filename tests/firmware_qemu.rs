@@ -237,12 +237,7 @@ fn qemu_firmware_serves_the_quantizers_weight_only_file_like_the_host() {
 /// `bench` line the host interpreter's, within the stack target.
 #[test]
 fn qemu_firmware_serves_onnx2tf_files_like_the_host() {
-    let mut cases: Vec<String> = golden_cases()
-        .into_iter()
-        .map(|c| c.text)
-        .take(20)
-        .collect();
-    cases.extend(off_grid_cases(20).into_iter().map(|c| c.text));
+    let mut cases = target_lines(20, 20);
     cases.push("1.5,0.2,-0.4,2,2,2".into());
     for (name, features) in [
         ("onnx_gemm_relu_int8_weights", &[][..]),
@@ -264,12 +259,7 @@ fn qemu_firmware_serves_onnx2tf_files_like_the_host() {
 /// such a layer cannot take the stream layout and falls back to the plain int8 kernel.
 #[test]
 fn qemu_firmware_serves_pruned_units_like_the_host() {
-    let mut cases: Vec<String> = golden_cases()
-        .into_iter()
-        .map(|c| c.text)
-        .take(20)
-        .collect();
-    cases.extend(off_grid_cases(20).into_iter().map(|c| c.text));
+    let cases = target_lines(20, 20);
     let path = root().join("fixtures/models/official/mlp_p_int8.tflite");
     for features in [&[][..], &["compiled"][..]] {
         let what = format!("mlp_p_int8 {features:?}");
@@ -569,12 +559,7 @@ fn qemu_compiled_firmware_runs_tanh_and_logistic_networks_like_the_host() {
     let dir = tempfile::tempdir().unwrap();
     let json_path = dir.path().join("activations.json");
     std::fs::write(&json_path, network.to_string()).unwrap();
-    let mut cases: Vec<String> = golden_cases()
-        .into_iter()
-        .map(|c| c.text)
-        .take(40)
-        .collect();
-    cases.extend(off_grid_cases(20).into_iter().map(|c| c.text));
+    let cases = target_lines(40, 20);
     for (name, args) in [
         ("float32", &["--quantize", "none"][..]),
         (
@@ -627,12 +612,7 @@ fn qemu_compiled_firmware_runs_tanh_and_logistic_networks_like_the_host() {
 /// target, and the same model without the feature fails the build naming it.
 #[test]
 fn qemu_firmware_with_elementwise_serves_the_official_mlp_c_files_like_the_host() {
-    let mut cases: Vec<String> = golden_cases()
-        .into_iter()
-        .map(|c| c.text)
-        .take(30)
-        .collect();
-    cases.extend(off_grid_cases(30).into_iter().map(|c| c.text));
+    let mut cases = target_lines(30, 30);
     cases.push("1.5,0.2,-0.4,2,2,2".into()); // outside the frame: refused the same way
     for name in [
         "mlp_c_float32",
@@ -741,12 +721,7 @@ fn qemu_firmware_with_elementwise_serves_the_official_mlp_c_files_like_the_host(
 /// the feature the build refuses the model, naming it.
 #[test]
 fn qemu_firmware_with_int16_serves_the_official_int16x8_files_like_the_host() {
-    let mut cases: Vec<String> = golden_cases()
-        .into_iter()
-        .map(|c| c.text)
-        .take(30)
-        .collect();
-    cases.extend(off_grid_cases(30).into_iter().map(|c| c.text));
+    let mut cases = target_lines(30, 30);
     cases.push("1.5,0.2,-0.4,2,2,2".into()); // outside the frame: refused the same way
 
     // The paper's network; mlp_a's int16 TANH and mlp_b's int16 LOGISTIC (table kernels).
@@ -809,6 +784,16 @@ fn qemu_firmware_with_int16_serves_the_official_int16x8_files_like_the_host() {
         "kinematics_int16x8.tflite",
         "int16 activations (16x8 quantization) are not built in (tflite-rs feature `int16`)",
     );
+}
+
+/// The text of the first `golden` rows of golden.csv, then of `off_grid` off-grid targets: the
+/// target lines the model tests send.
+fn target_lines(golden: usize, off_grid: usize) -> Vec<String> {
+    let golden = golden_cases().into_iter().take(golden);
+    golden
+        .chain(off_grid_cases(off_grid))
+        .map(|c| c.text)
+        .collect()
 }
 
 /// Builds the plain `qemu` firmware for the official `model` (or a model at an absolute path),

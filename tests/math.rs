@@ -52,47 +52,76 @@ const HARD_CASES: [(u32, u32); 7] = [
     (0xc169_12cd, 0x34fd_331b),
 ];
 
-#[test]
-fn exp_is_correctly_rounded() {
-    let (mut checked, mut undecided) = (0u64, Vec::new());
-    for bits in (0..=u32::MAX).step_by(stride()) {
+/// Holds `checked` (a function and whether its rounding came near a halfway point) to
+/// `reference` on every input of `inputs`, to `hard` where the reference cannot decide, and
+/// requires every undecided input to be one of `hard`; `name` labels failures.
+fn assert_correctly_rounded(
+    name: &str,
+    inputs: impl Iterator<Item = u32>,
+    checked: fn(f32) -> (f32, bool),
+    reference: fn(f32) -> Option<f32>,
+    hard: &[(u32, u32)],
+    at_least: u64,
+) {
+    let (mut count, mut undecided) = (0u64, Vec::new());
+    for bits in inputs {
         let x = f32::from_bits(bits);
-        let (ours, near_half) = exp_f32_checked(x);
+        let (ours, near_half) = checked(x);
         assert!(
             !near_half,
-            "exp({x:e}) [{bits:#010x}]: the rounding is within the error bound of a halfway point"
+            "{name}({x:e}) [{bits:#010x}]: the rounding is within the error bound of a halfway point"
         );
         if x.is_nan() {
             assert!(ours.is_nan());
             continue;
         }
-        match reference_exp(x) {
+        match reference(x) {
             Some(r) => {
                 assert_eq!(
                     ours.to_bits(),
                     r.to_bits(),
-                    "exp({x:e}) [{bits:#010x}]: {ours:e}, correctly rounded {r:e}"
+                    "{name}({x:e}) [{bits:#010x}]: {ours:e}, correctly rounded {r:e}"
                 );
-                checked += 1;
+                count += 1;
             }
             None => undecided.push(bits),
         }
     }
-    for (x, want) in HARD_CASES {
+    for &(x, want) in hard {
+        assert_eq!(
+            checked(f32::from_bits(x)).0.to_bits(),
+            want,
+            "{name} of {x:#010x}"
+        );
+    }
+    // Every input the f64 reference leaves undecided is one of the settled ones.
+    for bits in &undecided {
+        assert!(
+            hard.iter().any(|&(x, _)| x == *bits),
+            "{name}: {bits:#010x} not settled"
+        );
+    }
+    assert!(count > at_least, "{name}: {count}");
+}
+
+#[test]
+fn exp_is_correctly_rounded() {
+    let inputs = (0..=u32::MAX).step_by(stride());
+    assert_correctly_rounded(
+        "exp",
+        inputs,
+        exp_f32_checked,
+        reference_exp,
+        &HARD_CASES,
+        10_000_000,
+    );
+    for &(x, want) in &HARD_CASES {
         assert_eq!(
             exp_f32(f32::from_bits(x)).to_bits(),
             want,
             "exp of {x:#010x}"
         );
     }
-    // Every input the f64 reference leaves undecided is one of the settled ones.
-    for bits in &undecided {
-        assert!(
-            HARD_CASES.iter().any(|&(x, _)| x == *bits),
-            "{bits:#010x}: not settled"
-        );
-    }
-    assert!(checked > 10_000_000, "{checked}");
 }
 
 /// Against the host's C library (glibc on the CI machine, what LiteRT's reference kernels
@@ -196,41 +225,24 @@ const LOG_HARD_CASES: [(u32, u32); 37] = [
 
 #[test]
 fn log_is_correctly_rounded() {
-    let (mut checked, mut undecided) = (0u64, Vec::new());
     // Every positive finite f32 (the rest are special values, tested in micro::math).
-    for bits in (1..0x7f80_0000u32).step_by(stride()) {
-        let x = f32::from_bits(bits);
-        let (ours, near_half) = log_f32_checked(x);
-        assert!(
-            !near_half,
-            "ln({x:e}) [{bits:#010x}]: the rounding is within the error bound of a halfway point"
-        );
-        match decided(f64::from(x).ln()) {
-            Some(r) => {
-                assert_eq!(
-                    ours.to_bits(),
-                    r.to_bits(),
-                    "ln({x:e}) [{bits:#010x}]: {ours:e}, correctly rounded {r:e}"
-                );
-                checked += 1;
-            }
-            None => undecided.push(bits),
-        }
-    }
-    for (x, want) in LOG_HARD_CASES {
+    let inputs = (1..0x7f80_0000u32).step_by(stride());
+    let reference = |x: f32| decided(f64::from(x).ln());
+    assert_correctly_rounded(
+        "ln",
+        inputs,
+        log_f32_checked,
+        reference,
+        &LOG_HARD_CASES,
+        5_000_000,
+    );
+    for &(x, want) in &LOG_HARD_CASES {
         assert_eq!(
             log_f32(f32::from_bits(x)).to_bits(),
             want,
             "ln of {x:#010x}"
         );
     }
-    for bits in &undecided {
-        assert!(
-            LOG_HARD_CASES.iter().any(|&(x, _)| x == *bits),
-            "{bits:#010x}: not settled"
-        );
-    }
-    assert!(checked > 5_000_000, "{checked}");
 }
 
 /// Against glibc's `logf` (what LiteRT's reference LOG calls): over every positive finite

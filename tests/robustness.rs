@@ -611,23 +611,20 @@ fn int16_requantization_ratio_of_2_30_or_more_is_refused() {
             "output scale {s_out}"
         );
     }
+    let output = |s_out: f32, x: [i16; 2]| {
+        let bytes = int16_fc(s_out);
+        let m = Model::from_bytes(&bytes).unwrap();
+        let mut arena = vec![0u8; m.arena_size()];
+        let mut it = Interpreter::new(&m, &mut arena).unwrap();
+        it.input_i16_mut(0).unwrap().copy_from_slice(&x);
+        it.invoke().unwrap();
+        it.output_i16(0).unwrap()[0]
+    };
     // Ratio 2^29 (shift 30): x = [0, 1] gives acc = −2 + 5 = 3, 3 · 2^29 steps (within i32),
     // clamped to 32767.
-    let bytes = int16_fc(1.0 / 536_870_912.0);
-    let m = Model::from_bytes(&bytes).unwrap();
-    let mut arena = vec![0u8; m.arena_size()];
-    let mut it = Interpreter::new(&m, &mut arena).unwrap();
-    it.input_i16_mut(0).unwrap().copy_from_slice(&[0, 1]);
-    it.invoke().unwrap();
-    assert_eq!(it.output_i16(0).unwrap(), &[32767]);
+    assert_eq!(output(1.0 / 536_870_912.0, [0, 1]), 32767);
     // And an ordinary ratio (1/2): round(9 / 2) = 5 (halves up).
-    let bytes = int16_fc(2.0);
-    let m = Model::from_bytes(&bytes).unwrap();
-    let mut arena = vec![0u8; m.arena_size()];
-    let mut it = Interpreter::new(&m, &mut arena).unwrap();
-    it.input_i16_mut(0).unwrap().copy_from_slice(&[2, 1]);
-    it.invoke().unwrap();
-    assert_eq!(it.output_i16(0).unwrap(), &[5]);
+    assert_eq!(output(2.0, [2, 1]), 5);
 }
 
 // ---------------------------------------------------------------------------------------------
