@@ -1,5 +1,5 @@
 //! `inspect` on every fixture .tflite (official converter, the authors' 2019 file, ours, AI Edge
-//! Quantizer's, onnx2tf's):
+//! Quantizer's, onnx2tf's, litert-torch's):
 //! insta snapshots of the text report, and checks of the report against the file itself.
 
 use std::path::{Path, PathBuf};
@@ -18,6 +18,7 @@ fn fixtures() -> Vec<PathBuf> {
         "fixtures/models/ours",
         "fixtures/models/quantizer",
         "fixtures/models/onnx2tf",
+        "fixtures/models/litert_torch",
     ] {
         let Ok(entries) = std::fs::read_dir(root().join(dir)) else {
             continue;

@@ -226,6 +226,45 @@ fn onnx2tf_files_run_like_litert() {
     }
 }
 
+/// A fourth converter's files: litert-torch (PyTorch → TFLite through torch.export; Linear +
+/// ReLU in the paper's shape, ELU as SELECT, nn.LayerNorm as a MEAN over axes [0, 2], SLICE,
+/// SUM and REDUCE_MAX, `torch.chunk`), in up to five modes (fixtures/make_litert_torch.py).
+/// All exact against LiteRT's reference kernels (float32 within the float tolerance above).
+#[test]
+fn litert_torch_files_run_like_litert() {
+    let files: Vec<PathBuf> = expected_files()
+        .into_iter()
+        .filter(|p| p.parent().is_some_and(|d| d.ends_with("litert_torch")))
+        .collect();
+    assert!(
+        files.len() >= 16,
+        "litert-torch fixtures missing: {files:?}"
+    );
+    for f in &files {
+        let case = load_case(f);
+        assert!(case.reference, "{}", f.display());
+        assert_eq!(run_case(&case), Ok(case.inputs.len()), "{}", f.display());
+    }
+}
+
+/// litert-torch's static int8 `torch.sigmoid` keeps a calibrated output scale, which LiteRT
+/// refuses at AllocateTensors (its int8 LOGISTIC wants exactly 1/256 and −128); so does the
+/// loader, naming the tensor.
+#[test]
+fn a_litert_torch_logistic_off_1_256_is_refused_like_litert() {
+    let path = fixture_root().join("litert_torch/torch_chunk_gate_int8.refused.tflite");
+    let bytes = std::fs::read(&path).unwrap();
+    let err = Model::from_bytes(&bytes)
+        .map(|_| ())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("scale 1/256 and zero point -128")
+            && err.contains("int8 LOGISTIC requires of its output"),
+        "{err}"
+    );
+}
+
 #[test]
 fn authors_2019_toco_file_runs() {
     // TF 1.x TOCO: deprecated_builtin_code only, early op versions.

@@ -726,12 +726,14 @@ fn hostile_header_fields_are_named() {
 fn arena_one_byte_short_is_refused_for_every_fixture() {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/models");
     let mut files = Vec::new();
-    for sub in ["official", "reference", "ours", "quantizer"] {
+    for sub in ["official", "reference", "ours", "quantizer", "litert_torch"] {
         let Ok(rd) = std::fs::read_dir(dir.join(sub)) else {
             continue;
         };
         for e in rd.flatten() {
-            if e.path().extension().is_some_and(|x| x == "tflite") {
+            // A `.refused.tflite` is one the loader must refuse (tests/interpreter_fixtures.rs).
+            let refused = e.path().to_string_lossy().contains(".refused.");
+            if e.path().extension().is_some_and(|x| x == "tflite") && !refused {
                 files.push(e.path());
             }
         }

@@ -323,6 +323,12 @@ fn refusal(kernel: &Kernel) -> &'static str {
         #[cfg(feature = "elementwise")]
         Kernel::MeanF32 { .. } | Kernel::MeanI8 { .. } => "a MEAN",
         #[cfg(feature = "elementwise")]
+        Kernel::ReduceF32 { .. } | Kernel::ReduceI8 { .. } | Kernel::SumI8 { .. } => {
+            "a SUM, REDUCE_MAX or REDUCE_MIN"
+        }
+        #[cfg(feature = "elementwise")]
+        Kernel::Slice { .. } => "a SLICE",
+        #[cfg(feature = "elementwise")]
         Kernel::RootI8 { .. } => "a quantized RSQRT or SQRT",
         #[cfg(feature = "elementwise")]
         Kernel::SquaredDifferenceF32 { .. } => "a SQUARED_DIFFERENCE",

@@ -450,6 +450,32 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
             } => self.map_i8(i, input, output, |x, y| {
                 kernels::mean_i8(x, y, depth as usize, params)
             }),
+            Kernel::Slice { .. } => self.slice(i, kernel),
+            Kernel::ReduceF32 {
+                input,
+                output,
+                depth,
+                op,
+            } => self
+                .read_write(input, output)
+                .map(|(x, y)| kernels::reduce_f32(x, y, depth as usize, op))
+                .ok_or(InterpreterError::Internal { op: i }),
+            Kernel::SumI8 {
+                input,
+                output,
+                depth,
+                ref params,
+            } => self.map_i8(i, input, output, |x, y| {
+                kernels::sum_i8(x, y, depth as usize, params)
+            }),
+            Kernel::ReduceI8 {
+                input,
+                output,
+                depth,
+                op,
+            } => self.map_i8(i, input, output, |x, y| {
+                kernels::reduce_i8(x, y, depth as usize, op)
+            }),
             Kernel::ZerosLike { output } => {
                 let r = self.range(output as usize);
                 let z = self.arena.get_mut(r);
@@ -1441,6 +1467,37 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
             .read3_write([condition, x, y], output)
             .ok_or(internal)?;
         kernels::select(c, v, w, z, width as usize, &shapes);
+        Ok(())
+    }
+
+    /// SLICE, out of line: the box's start read from its constant `begin` vector (checked
+    /// against the shapes when the model was loaded).
+    #[cfg(feature = "elementwise")]
+    #[inline(never)]
+    fn slice(&mut self, i: usize, kernel: &Kernel) -> Result<(), InterpreterError> {
+        let internal = InterpreterError::Internal { op: i };
+        let Kernel::Slice {
+            input,
+            output,
+            begin,
+            begin64,
+            width,
+        } = *kernel
+        else {
+            return Err(internal);
+        };
+        let (in_dims, out_dims) = (self.shape(input), self.shape(output));
+        let size = if begin64 { 8 } else { 4 };
+        let mut start = [0u32; crate::micro::MAX_RANK];
+        for (s, b) in start
+            .iter_mut()
+            .zip(self.constant(usize::from(begin)).chunks_exact(size))
+        {
+            *s = u32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+        }
+        let rank = in_dims.len();
+        let (x, y) = self.read_write(input, output).ok_or(internal)?;
+        kernels::slice(x, y, in_dims, out_dims, &start[..rank], usize::from(width));
         Ok(())
     }
 

@@ -15,7 +15,9 @@ use super::kernels::INT16_ADD_LEFT_SHIFT;
 #[cfg(all(feature = "elementwise", feature = "int16"))]
 use super::kernels::SOFTMAX_I16_MAX_DEPTH;
 #[cfg(feature = "elementwise")]
-use super::kernels::{cast_supported, CompareI8Params, CompareOp, MeanI8, RootI8, SelectShapes};
+use super::kernels::{
+    cast_supported, CompareI8Params, CompareOp, MeanI8, ReduceOp, RootI8, SelectShapes, SumI8,
+};
 #[cfg(feature = "int16")]
 use super::kernels::{sigmoid_input_scaling, SigmoidFunction};
 #[cfg(feature = "elementwise")]
@@ -317,6 +319,43 @@ pub(crate) enum Kernel {
         output: u16,
         depth: u32,
         params: MeanI8,
+    },
+    /// SLICE: the box at the constant `begin` (int32, or int64 when `begin64`) of the
+    /// output's shape, values copied as stored (`width` bytes each).
+    #[cfg(feature = "elementwise")]
+    Slice {
+        input: u16,
+        output: u16,
+        begin: u16,
+        begin64: bool,
+        width: u8,
+    },
+    /// float32 SUM, REDUCE_MAX or REDUCE_MIN over each row's last `depth` elements, as
+    /// TFLite's generic reducer ([`ReduceOp`]).
+    #[cfg(feature = "elementwise")]
+    ReduceF32 {
+        input: u16,
+        output: u16,
+        depth: u32,
+        op: ReduceOp,
+    },
+    /// int8 SUM into another quantization: TFLite's float rescale of each row's sum
+    /// ([`SumI8`]).
+    #[cfg(feature = "elementwise")]
+    SumI8 {
+        input: u16,
+        output: u16,
+        depth: u32,
+        params: SumI8,
+    },
+    /// int8 SUM, REDUCE_MAX or REDUCE_MIN of stored values, the output of the input's
+    /// quantization (an int8 SUM between two quantizations is a [`Kernel::SumI8`]).
+    #[cfg(feature = "elementwise")]
+    ReduceI8 {
+        input: u16,
+        output: u16,
+        depth: u32,
+        op: ReduceOp,
     },
     /// int8 RSQRT or SQRT ([`RootI8`]); an input below its zero point fails the invoke.
     #[cfg(feature = "elementwise")]
@@ -788,6 +827,22 @@ impl OperatorInfo {
             Kernel::AbsI8 { .. } => "AbsI8",
             #[cfg(feature = "elementwise")]
             Kernel::MeanI8 { .. } => "MeanI8",
+            #[cfg(feature = "elementwise")]
+            Kernel::Slice { .. } => "Slice (copy)",
+            #[cfg(feature = "elementwise")]
+            Kernel::SumI8 { .. } => "SumI8 (rescaled)",
+            #[cfg(feature = "elementwise")]
+            Kernel::ReduceF32 { op, .. } => match op {
+                ReduceOp::Sum => "SumF32",
+                ReduceOp::Max => "ReduceMaxF32",
+                ReduceOp::Min => "ReduceMinF32",
+            },
+            #[cfg(feature = "elementwise")]
+            Kernel::ReduceI8 { op, .. } => match op {
+                ReduceOp::Sum => "SumI8 (wrapping)",
+                ReduceOp::Max => "ReduceMaxI8",
+                ReduceOp::Min => "ReduceMinI8",
+            },
             #[cfg(feature = "elementwise")]
             Kernel::RootI8 { params, .. } => match params {
                 RootI8::Rsqrt { .. } => "RsqrtI8",
@@ -1853,11 +1908,13 @@ fn select_kernel(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelE
             select_compare(p, i, op)
         }
         #[cfg(feature = "elementwise")]
-        op::SELECT_V2 => select_select(p, i, op),
+        op::SELECT | op::SELECT_V2 => select_select(p, i, op),
+        #[cfg(feature = "elementwise")]
+        op::SLICE => select_slice(p, i, op),
         #[cfg(feature = "elementwise")]
         op::ZEROS_LIKE | op::CAST => select_zeros_like_cast(p, i, op),
         #[cfg(feature = "elementwise")]
-        op::MEAN => select_mean(p, i, op),
+        op::MEAN | op::SUM | op::REDUCE_MAX | op::REDUCE_MIN => select_mean(p, i, op),
         #[cfg(feature = "elementwise")]
         op::SQUARED_DIFFERENCE => select_squared_difference(p, i, op),
         #[cfg(feature = "elementwise")]
@@ -1878,11 +1935,12 @@ fn select_kernel(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelE
 /// The operators the `elementwise` feature adds besides ADD, SUB and MUL: CONCATENATION,
 /// SOFTMAX, MEAN, LOG_SOFTMAX, DIV, EXP, CAST, PRELU, MAXIMUM, MINIMUM, LESS, NEG, GREATER,
 /// GREATER_EQUAL, LESS_EQUAL, EQUAL, NOT_EQUAL, LOG, SQRT, RSQRT, SQUARE, ZEROS_LIKE,
-/// LEAKY_RELU, SQUARED_DIFFERENCE, ABS, ELU, HARD_SWISH, SELECT_V2, GELU.
+/// LEAKY_RELU, SQUARED_DIFFERENCE, ABS, ELU, HARD_SWISH, SELECT, SELECT_V2, GELU, SUM,
+/// REDUCE_MAX, REDUCE_MIN, SLICE.
 #[cfg(not(feature = "elementwise"))]
-const ELEMENTWISE_OPERATORS: [i32; 29] = [
-    2, 25, 40, 42, 47, 50, 53, 54, 55, 57, 58, 59, 61, 62, 63, 71, 72, 73, 75, 76, 92, 93, 98, 99,
-    101, 111, 117, 123, 150,
+const ELEMENTWISE_OPERATORS: [i32; 34] = [
+    2, 25, 40, 42, 47, 50, 53, 54, 55, 57, 58, 59, 61, 62, 63, 64, 65, 71, 72, 73, 74, 75, 76, 82,
+    89, 92, 93, 98, 99, 101, 111, 117, 123, 150,
 ];
 
 /// A one-input operator's (input, output): exactly one input, not a constant, with the
@@ -2186,7 +2244,15 @@ fn select_other(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelEr
                 }),
                 (ElementType::I8, ElementType::I8, None) => {
                     per_tensor_int8(p, i, code, x)?;
-                    per_tensor_int8(p, i, code, out)?;
+                    let (s_out, zp_out) = per_tensor_int8(p, i, code, out)?;
+                    // TFLite's `SigmoidPrepare` (TF_LITE_ENSURE): exactly 1/256 and −128.
+                    if code == op::LOGISTIC && (s_out != 1.0 / 256.0 || zp_out != -128) {
+                        return Err(ModelError::BadQuantization {
+                            tensor: out,
+                            reason: "is not scale 1/256 and zero point -128, which TFLite's \
+                                     int8 LOGISTIC requires of its output",
+                        });
+                    }
                     Ok(Kernel::LutI8 {
                         input: x as u16,
                         output: out as u16,
@@ -2926,10 +2992,11 @@ fn compare_i8_params(
     Ok(())
 }
 
-/// The kernel of a SELECT_V2: a bool condition and two values of the output's type (bool,
-/// float32, int8, uint8, int16 or int32; constants allowed, not all three), the three
-/// broadcasting onto the output. int8 and int16 values are copied as stored,
-/// as TFLite does, so the two values and the output must share one quantization.
+/// The kernel of a SELECT_V2 or a SELECT: a bool condition and two values of the output's
+/// type (bool, float32, int8, uint8, int16 or int32; constants allowed, not all three), the
+/// three broadcasting onto the output (SELECT_V2) or all of the output's shape (SELECT).
+/// int8 and int16 values are copied as stored, as TFLite does, so the two values and the
+/// output must share one quantization.
 #[cfg(feature = "elementwise")]
 #[inline(never)]
 fn select_select(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelError> {
@@ -2982,7 +3049,19 @@ fn select_select(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelE
         y: shape(y),
         out: shape(out),
     };
-    if !shapes.broadcast() {
+    if code == op::SELECT {
+        // SELECT (v1) does not broadcast: TFLite takes three inputs of the output's shape, or
+        // a rank-1 condition choosing whole rows of higher-rank inputs (not supported here).
+        if [shapes.condition, shapes.x, shapes.y]
+            .iter()
+            .any(|s| *s != shapes.out)
+        {
+            return Err(bad(
+                "SELECT (v1) needs the condition, x, y and the output of one shape (its rank-1 \
+                 condition over rows is not supported; SELECT_V2 broadcasts)",
+            ));
+        }
+    } else if !shapes.broadcast() {
         return Err(bad(
             "the input shapes do not broadcast to the output's shape",
         ));
@@ -3123,8 +3202,126 @@ fn select_squared_difference(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Ke
     }
 }
 
-/// The kernel of a MEAN: a float32 or int8 input and a constant int32 axis list naming its
-/// innermost axes (each once; negative counts from the end), the output (of the input's type)
+/// The values of a constant int32 or int64 vector of `n` elements (`None` if it is not one),
+/// each converted to i64, into `out`.
+#[cfg(feature = "elementwise")]
+fn constant_indices(p: &Parsed<'_>, t: usize, out: &mut [i64; MAX_RANK]) -> Option<(usize, bool)> {
+    let Location::Constant { start, len } = p.tensors[t].location else {
+        return None;
+    };
+    let wide = match p.tensors[t].ty {
+        ElementType::I32 => false,
+        ElementType::I64 => true,
+        _ => return None,
+    };
+    let bytes = p.bytes.get(start as usize..(start + len) as usize)?;
+    let size = if wide { 8 } else { 4 };
+    let n = bytes.len() / size;
+    if n > MAX_RANK || n != p.tensors[t].elements as usize {
+        return None;
+    }
+    for (v, b) in out.iter_mut().zip(bytes.chunks_exact(size)) {
+        let mut w = [0u8; 8];
+        w[..size].copy_from_slice(b);
+        *v = if wide {
+            i64::from_le_bytes(w)
+        } else {
+            i64::from(i32::from_le_bytes([w[0], w[1], w[2], w[3]]))
+        };
+    }
+    Some((n, wide))
+}
+
+/// The kernel of a SLICE, as TFLite's `Prepare` takes it: an input (not constant) of bool,
+/// float32, int8, uint8, int16 or int32, constant `begin` and `size` vectors (int32 or int64, one
+/// value a dimension; a size of −1 runs to the end) naming a box inside the input, and an output
+/// of the input's type, the box's shape and (quantized) the input's scale and zero point.
+#[cfg(feature = "elementwise")]
+#[inline(never)]
+fn select_slice(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelError> {
+    let bad = |reason: &'static str| ModelError::BadOperator {
+        op: i,
+        code: op.code,
+        reason,
+    };
+    let (x, begin, size) = match *op.inputs() {
+        [x, b, s] if x >= 0 && b >= 0 && s >= 0 => (x as usize, b as usize, s as usize),
+        _ => {
+            return Err(bad(
+                "needs exactly three inputs (the tensor, begin and size)",
+            ))
+        }
+    };
+    let out = op.output as usize;
+    if p.is_constant(x) {
+        return Err(bad(
+            "input 0 is a constant tensor; constant folding is not supported",
+        ));
+    }
+    if let Location::FoldedHalf { .. } = p.tensors[x].location {
+        return Err(bad("an input is folded"));
+    }
+    let ty = p.tensors[x].ty;
+    if p.tensors[out].ty != ty {
+        return Err(unsupported_types(p, i, op));
+    }
+    let width = match ty {
+        ElementType::F32 | ElementType::I32 => 4,
+        ElementType::I16 => 2,
+        ElementType::I8 | ElementType::U8 | ElementType::Bool => 1,
+        _ => return Err(unsupported_types(p, i, op)),
+    };
+    if matches!(ty, ElementType::I8 | ElementType::U8 | ElementType::I16)
+        && per_tensor_scale(p, x)? != per_tensor_scale(p, out)?
+    {
+        return Err(bad(
+            "the output must have the input's scale and zero point (SLICE copies quantized \
+             values unchanged)",
+        ));
+    }
+    let rank = p.tensors[x].rank as usize;
+    let dims = &p.tensors[x].dims[..rank];
+    let (mut b, mut s) = ([0i64; MAX_RANK], [0i64; MAX_RANK]);
+    let (Some((nb, begin64)), Some((ns, _))) = (
+        constant_indices(p, begin, &mut b),
+        constant_indices(p, size, &mut s),
+    ) else {
+        return Err(bad(
+            "begin and size (inputs 1 and 2) must be constant int32 or int64 vectors",
+        ));
+    };
+    if nb != rank || ns != rank {
+        return Err(bad(
+            "begin and size must hold one value for each of the input's dimensions",
+        ));
+    }
+    let out_rank = p.tensors[out].rank as usize;
+    let out_dims = &p.tensors[out].dims[..out_rank];
+    if out_rank != rank {
+        return Err(bad("the output's rank is not the input's"));
+    }
+    for d in 0..rank {
+        let dim = i64::from(dims[d]);
+        let length = if s[d] == -1 { dim - b[d] } else { s[d] };
+        if b[d] < 0 || length < 0 || b[d] + length > dim {
+            return Err(bad("the box (begin, size) runs outside the input"));
+        }
+        if length != i64::from(out_dims[d]) {
+            return Err(bad("the output's shape is not the box's size"));
+        }
+    }
+    Ok(Kernel::Slice {
+        input: x as u16,
+        output: out as u16,
+        begin: begin as u16,
+        begin64,
+        width,
+    })
+}
+
+/// The kernel of a MEAN, SUM, REDUCE_MAX or REDUCE_MIN: a float32 or int8 input and a constant int32 axis list naming its
+/// innermost axes (each once; negative counts from the end; axes of length 1 anywhere may be
+/// named or left out), the output (of the input's type)
 /// holding one value per row of those (`keep_dims` either way: the output's element count
 /// decides).
 #[cfg(feature = "elementwise")]
@@ -3172,16 +3369,71 @@ fn select_mean(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelErr
         }
         reduced |= 1 << a;
     }
-    let count = reduced.count_ones() as usize;
-    if count == 0 || reduced != ((1u32 << rank) - 1) & !((1u32 << (rank - count)) - 1) {
+    // The kernel averages runs of `depth` consecutive elements, which is this MEAN when no
+    // kept axis longer than 1 comes after a reduced axis longer than 1 (an axis of length 1
+    // may be named or not: litert-torch writes a LayerNormalization on [1, 1, n] as a MEAN
+    // over axes [0, 2]).
+    let long = |a: usize| dims[a] > 1;
+    let first_reduced = (0..rank).find(|&a| reduced & (1 << a) != 0 && long(a));
+    let last_kept = (0..rank)
+        .rev()
+        .find(|&a| reduced & (1 << a) == 0 && long(a));
+    let innermost = match (first_reduced, last_kept) {
+        (Some(r), Some(k)) => k < r,
+        _ => true,
+    };
+    if reduced == 0 || !innermost {
         return Err(bad(
-            "only a MEAN over the innermost axes is supported (a layer's units)",
+            "only a reduction over the innermost axes is supported (a layer's units)",
         ));
     }
-    let depth: u64 = dims[rank - count..].iter().map(|&d| u64::from(d)).product();
+    let depth: u64 = (0..rank)
+        .filter(|&a| reduced & (1 << a) != 0)
+        .map(|a| u64::from(dims[a]))
+        .product();
     let elements = u64::from(p.tensors[x].elements);
     if depth == 0 || elements / depth != u64::from(p.tensors[out].elements) {
         return Err(bad("the output's element count is not one per reduced row"));
+    }
+    let reduce = match op.code {
+        op::SUM => Some(ReduceOp::Sum),
+        op::REDUCE_MAX => Some(ReduceOp::Max),
+        op::REDUCE_MIN => Some(ReduceOp::Min),
+        _ => None,
+    };
+    if let Some(reduce) = reduce {
+        let (input, output, depth) = (x as u16, out as u16, depth as u32);
+        if !int8 {
+            return Ok(Kernel::ReduceF32 {
+                input,
+                output,
+                depth,
+                op: reduce,
+            });
+        }
+        // TFLite reduces stored values unless an int8 SUM's output has another quantization.
+        let same = per_tensor_scale(p, x)? == per_tensor_scale(p, out)?;
+        if same {
+            return Ok(Kernel::ReduceI8 {
+                input,
+                output,
+                depth,
+                op: reduce,
+            });
+        }
+        if reduce != ReduceOp::Sum {
+            return Err(bad(
+                "an int8 REDUCE_MAX or REDUCE_MIN needs its output of the input's scale and zero \
+                 point (TFLite compares stored values)",
+            ));
+        }
+        let ((s_in, zp_in), (s_out, zp_out)) = (per_tensor_scale(p, x)?, per_tensor_scale(p, out)?);
+        return Ok(Kernel::SumI8 {
+            input,
+            output,
+            depth,
+            params: SumI8::new(s_in, zp_in, s_out, zp_out, depth),
+        });
     }
     if int8 {
         // The requantization comes after, from `select_kernels` ([`mean_i8_params`]).

@@ -1,9 +1,12 @@
 //! MEAN over a tensor's innermost axes (Keras' `LayerNormalization` becomes MEAN,
 //! SQUARED_DIFFERENCE, MEAN, ADD, RSQRT, MUL, SUB, MUL), float32 as TFLite's reference kernel:
 //! each row summed in order from +0.0, then divided once by its length; int8 as its reference
-//! `QuantizedMeanOrSum`, in integers.
+//! `QuantizedMeanOrSum`, in integers. SUM, REDUCE_MAX and REDUCE_MIN over the same rows
+//! (litert-torch writes them for `torch.sum`, `amax`, `norm`): float32 and int8 as TFLite's
+//! generic reduction, an int8 SUM between two quantizations as `QuantizedMeanOrSum`.
 
 use crate::micro::fixed_point::multiply_by_quantized_multiplier_double_rounding as mbqm;
+use crate::micro::fixed_point::round_half_away_f32;
 
 /// float32 MEAN of each row of `depth` values of `x` (little-endian f32 bytes) into one output
 /// value each (`y`, f32 bytes).
@@ -69,6 +72,99 @@ pub fn mean_i8(x: &[i8], y: &mut [i8], depth: usize, p: &MeanI8) {
     }
 }
 
+/// A reduction TFLite computes with its generic reducer: the running value starts at the
+/// reducer's initial value and takes each element of the row in order.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ReduceOp {
+    /// SUM: from 0, `current + x` (in the element type: int8 wraps, as TFLite's `T` sum does).
+    Sum,
+    /// REDUCE_MAX: from the type's lowest value, `x > current ? x : current` (a NaN never
+    /// replaces the running value, and a row of −∞ gives −FLT_MAX, as in TFLite).
+    Max,
+    /// REDUCE_MIN: from the type's highest value, `x < current ? x : current`.
+    Min,
+}
+
+/// float32 SUM, REDUCE_MAX or REDUCE_MIN of each row of `depth` values of `x` (f32 bytes) into
+/// one output value each (`y`).
+#[inline(never)]
+pub fn reduce_f32(x: &[u8], y: &mut [u8], depth: usize, op: ReduceOp) {
+    if depth == 0 {
+        return;
+    }
+    let init = match op {
+        ReduceOp::Sum => 0.0,
+        ReduceOp::Max => f32::MIN,
+        ReduceOp::Min => f32::MAX,
+    };
+    for (row, out) in x.chunks_exact(4 * depth).zip(y.chunks_exact_mut(4)) {
+        let mut acc = init;
+        for v in row.chunks_exact(4) {
+            let v = f32::from_le_bytes([v[0], v[1], v[2], v[3]]);
+            acc = match op {
+                ReduceOp::Sum => acc + v,
+                ReduceOp::Max if v > acc => v,
+                ReduceOp::Min if v < acc => v,
+                _ => acc,
+            };
+        }
+        out.copy_from_slice(&acc.to_le_bytes());
+    }
+}
+
+/// An int8 SUM into another quantization, as TFLite's `QuantizedMeanOrSum` computes it (in
+/// float): `scale = s_in / s_out`, `bias = (−zp_in · scale) · n`, and each row's stored sum `S`
+/// gives `round(S · scale + bias) + zp_out` (half away from zero), clamped to int8. (LiteRT's
+/// builtin SUM clamps; the reference formula's plain cast would wrap, and LiteRT 2.3's
+/// reference SUM kernel answers −1 whatever the input, so the builtin one is the truth here.)
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SumI8 {
+    pub scale: f32,
+    pub bias: f32,
+    pub output_zero_point: i32,
+}
+
+impl SumI8 {
+    /// The parameters for rows of `n` values between the two quantizations.
+    pub fn new(s_in: f32, zp_in: i32, s_out: f32, zp_out: i32, n: u32) -> SumI8 {
+        let scale = s_in / s_out;
+        SumI8 {
+            scale,
+            bias: (-zp_in) as f32 * scale * n as f32,
+            output_zero_point: zp_out,
+        }
+    }
+}
+
+/// int8 SUM of each row of `depth` values of `x` into another quantization ([`SumI8`]).
+#[inline(never)]
+pub fn sum_i8(x: &[i8], y: &mut [i8], depth: usize, p: &SumI8) {
+    if depth == 0 {
+        return;
+    }
+    for (row, out) in x.chunks_exact(depth).zip(y.iter_mut()) {
+        let sum = row.iter().fold(0i32, |s, &v| s.wrapping_add(i32::from(v)));
+        let v = round_half_away_f32(sum as f32 * p.scale + p.bias) as i32;
+        *out = v.saturating_add(p.output_zero_point).clamp(-128, 127) as i8;
+    }
+}
+
+/// int8 SUM (wrapping), REDUCE_MAX or REDUCE_MIN of each row of `depth` stored values, the
+/// output holding its input's quantization (TFLite reduces the stored values).
+#[inline(never)]
+pub fn reduce_i8(x: &[i8], y: &mut [i8], depth: usize, op: ReduceOp) {
+    if depth == 0 {
+        return;
+    }
+    for (row, out) in x.chunks_exact(depth).zip(y.iter_mut()) {
+        *out = match op {
+            ReduceOp::Sum => row.iter().fold(0i8, |s, &v| s.wrapping_add(v)),
+            ReduceOp::Max => row.iter().fold(i8::MIN, |m, &v| m.max(v)),
+            ReduceOp::Min => row.iter().fold(i8::MAX, |m, &v| m.min(v)),
+        };
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -105,5 +201,78 @@ mod tests {
         // A shift of −31 leaves no room for k: the multiplier stays, n divides it.
         let tiny = MeanI8::new(1 << 30, -31, 8, (0, 0));
         assert_eq!((tiny.multiplier, tiny.shift), ((1 << 30) / 8, -31));
+    }
+
+    fn f32_bytes(v: &[f32]) -> Vec<u8> {
+        v.iter().flat_map(|v| v.to_le_bytes()).collect()
+    }
+
+    fn f32_values(b: &[u8]) -> Vec<f32> {
+        b.chunks_exact(4)
+            .map(|v| f32::from_le_bytes([v[0], v[1], v[2], v[3]]))
+            .collect()
+    }
+
+    #[test]
+    fn float_reductions_follow_tflites_reducers() {
+        let x = f32_bytes(&[
+            1.0,
+            f32::NAN,
+            -3.0,
+            f32::NEG_INFINITY,
+            f32::NEG_INFINITY,
+            f32::NEG_INFINITY,
+            1e8,
+            1.0,
+            -1e8,
+        ]);
+        let mut y = [0u8; 12];
+        reduce_f32(&x, &mut y, 3, ReduceOp::Max);
+        // The NaN never wins a `>`; a row of −∞ keeps the start, −FLT_MAX.
+        assert_eq!(f32_values(&y), [1.0, f32::MIN, 1e8]);
+        reduce_f32(&x, &mut y, 3, ReduceOp::Min);
+        assert_eq!(f32_values(&y), [-3.0, f32::NEG_INFINITY, -1e8]);
+        reduce_f32(&x, &mut y, 3, ReduceOp::Sum);
+        let sums = f32_values(&y);
+        assert!(sums[0].is_nan());
+        assert_eq!(sums[1..], [f32::NEG_INFINITY, 0.0]);
+    }
+
+    #[test]
+    fn int8_reductions_work_on_stored_values() {
+        let x = [100i8, 100, -1, -128, 5, 127];
+        let mut y = [0i8; 2];
+        reduce_i8(&x, &mut y, 3, ReduceOp::Sum);
+        // 199 wraps to −57, as TFLite's int8 sum does; −128 + 5 + 127 = 4.
+        assert_eq!(y, [-57, 4]);
+        reduce_i8(&x, &mut y, 3, ReduceOp::Max);
+        assert_eq!(y, [100, 127]);
+        reduce_i8(&x, &mut y, 3, ReduceOp::Min);
+        assert_eq!(y, [-1, -128]);
+    }
+
+    /// TFLite's float rescale, worked by hand: s_in / s_out = 0.25, zp_in = −128 (bias
+    /// 32 · 0.25 · 3 = 96 for rows of 3), zp_out = −100.
+    #[test]
+    fn int8_sum_into_another_quantization_rounds_in_float_and_clamps() {
+        let p = SumI8::new(0.5, -128, 2.0, -100, 3);
+        assert_eq!((p.scale, p.bias), (0.25, 96.0));
+        let mut y = [0i8; 3];
+        // Sums −384 (→ 0), −382 (0.5 rounds away: 1), 381 (95.25 + 96 = 191.25 → 191).
+        sum_i8(
+            &[-128, -128, -128, -127, -127, -128, 127, 127, 127],
+            &mut y,
+            3,
+            &p,
+        );
+        assert_eq!(y, [-100, -99, 91]);
+        // Past int8 both ways: 191 + 100 → 127, and −191 − 100 → −128.
+        let mut y = [0i8; 2];
+        let high = SumI8::new(0.5, -128, 2.0, 100, 3);
+        sum_i8(&[127, 127, 127, 127, 127, 127], &mut y, 3, &high);
+        assert_eq!(y, [127, 127]);
+        let low = SumI8::new(0.5, 128, 2.0, -100, 3);
+        sum_i8(&[-127, -127, -127, -128, -128, -128], &mut y, 3, &low);
+        assert_eq!(y, [-128, -128]);
     }
 }
