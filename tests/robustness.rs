@@ -655,13 +655,18 @@ fn load_and_run(bytes: &[u8]) -> bool {
 }
 
 /// One small official file per kernel family: float32, hybrid int8 weights, float16 weights,
-/// full int8 (per-tensor) and full int8 with int8 I/O.
-const SMALL_FIXTURES: [&str; 5] = [
+/// full int8 (per-tensor) and full int8 with int8 I/O; and three litert-torch files (SLICE,
+/// SUM, REDUCE_MAX, SELECT, a MEAN over [0, 2], symmetric hybrid and static int8 layers).
+const SMALL_FIXTURES: [&str; 8] = [
     "fixtures/models/official/mlp_a_float32.tflite",
     "fixtures/models/official/mlp_a_int8_weights.tflite",
     "fixtures/models/official/mlp_a_float16.tflite",
     "fixtures/models/official/kinematics_int8_per_tensor.tflite",
     "fixtures/models/official/kinematics_int8_io.tflite",
+    // litert-torch: SLICE's begin and size, SUM and REDUCE_MAX, SELECT, a MEAN over [0, 2].
+    "fixtures/models/litert_torch/torch_slice_sum_float32.tflite",
+    "fixtures/models/litert_torch/torch_chunk_gate_int8_weights.tflite",
+    "fixtures/models/litert_torch/torch_elu_layer_norm_int8.tflite",
 ];
 
 #[test]

@@ -3302,8 +3302,14 @@ fn select_slice(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelEr
     }
     for d in 0..rank {
         let dim = i64::from(dims[d]);
-        let length = if s[d] == -1 { dim - b[d] } else { s[d] };
-        if b[d] < 0 || length < 0 || b[d] + length > dim {
+        // Checked in this order, nothing overflows whatever the file holds.
+        let inside = (0..=dim).contains(&b[d]);
+        let length = if s[d] == -1 && inside {
+            dim - b[d]
+        } else {
+            s[d]
+        };
+        if !inside || length < 0 || length > dim - b[d] {
             return Err(bad("the box (begin, size) runs outside the input"));
         }
         if length != i64::from(out_dims[d]) {

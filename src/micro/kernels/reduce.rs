@@ -130,7 +130,7 @@ impl SumI8 {
         let scale = s_in / s_out;
         SumI8 {
             scale,
-            bias: (-zp_in) as f32 * scale * n as f32,
+            bias: -(zp_in as f32) * scale * n as f32,
             output_zero_point: zp_out,
         }
     }
