@@ -228,7 +228,8 @@ fn onnx2tf_files_run_like_litert() {
 
 /// A fourth converter's files: litert-torch (PyTorch → TFLite through torch.export; Linear +
 /// ReLU in the paper's shape, ELU as SELECT, nn.LayerNorm as a MEAN over axes [0, 2], SLICE,
-/// SUM and REDUCE_MAX, `torch.chunk`), in up to five modes (fixtures/make_litert_torch.py).
+/// SUM and REDUCE_MAX, `torch.chunk`, a MEAN over a sequence's middle axis), in up to five
+/// modes (fixtures/make_litert_torch.py).
 /// All exact against LiteRT's reference kernels (float32 within the float tolerance above).
 #[test]
 fn litert_torch_files_run_like_litert() {

@@ -140,13 +140,19 @@ fn mean_matches_litert() {
     let mut rng = Rng::new(0x3ea0_0040);
     let mut cases = Vec::new();
     // (input shape, axes, output shape)
-    let shapes: [(&[i32], &[i32], &[i32]); 6] = [
+    // The last four: a middle axis (a pooling over a sequence), the outermost one, and
+    // litert-torch's LayerNormalization over [0, 2] of [1, 1, n] and [1, 4, 16] over [0, 1].
+    let shapes: [(&[i32], &[i32], &[i32]); 10] = [
         (&[1, 16], &[-1], &[1, 1]),
         (&[1, 64], &[1], &[1, 1]),
         (&[4, 16], &[1], &[4]),
         (&[2, 3, 8], &[-1], &[2, 3, 1]),
         (&[2, 3, 8], &[1, 2], &[2, 1, 1]),
         (&[2, 3, 8], &[2, -2], &[2]),
+        (&[2, 3, 8], &[1], &[2, 8]),
+        (&[2, 3, 8], &[0], &[1, 3, 8]),
+        (&[1, 1, 64], &[0, 2], &[1]),
+        (&[1, 4, 16], &[0, 1], &[16]),
     ];
     for (input, ax, output) in shapes {
         let n: i32 = input.iter().product();
@@ -231,9 +237,10 @@ fn what_the_kernels_do_not_take_is_named() {
             "t",
         ))
     };
-    let e = mean(&[2, 3, 8], &[1], &[2, 8]);
+    // Two reduced axes with a kept one between them.
+    let e = mean(&[2, 3, 8], &[0, 2], &[3]);
     assert!(
-        e.contains("op 0 (MEAN = 40)") && e.contains("innermost"),
+        e.contains("op 0 (MEAN = 40)") && e.contains("adjacent axes"),
         "{e}"
     );
     let e = mean(&[1, 16], &[1, -1], &[1, 1]);
@@ -300,20 +307,18 @@ fn int8_mean_matches_litert() {
             quants[(k + 1) % quants.len()],
             (q_in.0 * 0.37, -q_in.1 / 2),
         ] {
-            let (input, output): (&[i32], &[i32]) = if k % 2 == 0 {
-                (&[1, 64], &[1, 1])
-            } else {
-                (&[4, 16], &[4, 1])
+            // Rows of the innermost axis, or (every third pair) of the middle axis of
+            // [1, 16, 4], a pooling over 16 steps of 4 channels.
+            let (input, ax, output): (&[i32], &[i32], &[i32]) = match k % 3 {
+                0 => (&[1, 64], &[-1], &[1, 1]),
+                1 => (&[4, 16], &[-1], &[4, 1]),
+                _ => (&[1, 16, 4], &[1], &[1, 4]),
             };
             let bytes = op_model(
                 MEAN,
                 2,
                 None,
-                vec![
-                    i8s(input, Some(q_in)),
-                    axes(&[-1]),
-                    i8s(output, Some(q_out)),
-                ],
+                vec![i8s(input, Some(q_in)), axes(ax), i8s(output, Some(q_out))],
                 &[0, 1],
                 "t",
             );

@@ -437,45 +437,41 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
             Kernel::MeanF32 {
                 input,
                 output,
-                depth,
+                rows,
             } => self
                 .read_write(input, output)
-                .map(|(x, y)| kernels::mean_f32(x, y, depth as usize))
+                .map(|(x, y)| kernels::mean_f32(x, y, rows))
                 .ok_or(InterpreterError::Internal { op: i }),
             Kernel::MeanI8 {
                 input,
                 output,
-                depth,
+                rows,
                 ref params,
             } => self.map_i8(i, input, output, |x, y| {
-                kernels::mean_i8(x, y, depth as usize, params)
+                kernels::mean_i8(x, y, rows, params)
             }),
             Kernel::Slice { .. } => self.slice(i, kernel),
             Kernel::ReduceF32 {
                 input,
                 output,
-                depth,
+                rows,
                 op,
             } => self
                 .read_write(input, output)
-                .map(|(x, y)| kernels::reduce_f32(x, y, depth as usize, op))
+                .map(|(x, y)| kernels::reduce_f32(x, y, rows, op))
                 .ok_or(InterpreterError::Internal { op: i }),
             Kernel::SumI8 {
                 input,
                 output,
-                depth,
+                rows,
                 ref params,
-            } => self.map_i8(i, input, output, |x, y| {
-                kernels::sum_i8(x, y, depth as usize, params)
-            }),
+            } => self.map_i8(i, input, output, |x, y| kernels::sum_i8(x, y, rows, params)),
             Kernel::ReduceI8 {
                 input,
                 output,
-                depth,
+                rows,
                 op,
-            } => self.map_i8(i, input, output, |x, y| {
-                kernels::reduce_i8(x, y, depth as usize, op)
-            }),
+            } => self.map_i8(i, input, output, |x, y| kernels::reduce_i8(x, y, rows, op)),
             Kernel::ZerosLike { output } => {
                 let r = self.range(output as usize);
                 let z = self.arena.get_mut(r);

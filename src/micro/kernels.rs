@@ -47,7 +47,9 @@ pub use binary::{binary_i16, binary_i16_pot};
 #[cfg(feature = "elementwise")]
 mod reduce;
 #[cfg(feature = "elementwise")]
-pub use reduce::{mean_f32, mean_i8, reduce_f32, reduce_i8, sum_i8, MeanI8, ReduceOp, SumI8};
+pub use reduce::{
+    mean_f32, mean_i8, reduce_f32, reduce_i8, sum_i8, MeanI8, ReduceOp, ReduceRows, SumI8,
+};
 #[cfg(feature = "elementwise")]
 mod slice;
 #[cfg(feature = "elementwise")]

@@ -16,7 +16,8 @@ use super::kernels::INT16_ADD_LEFT_SHIFT;
 use super::kernels::SOFTMAX_I16_MAX_DEPTH;
 #[cfg(feature = "elementwise")]
 use super::kernels::{
-    cast_supported, CompareI8Params, CompareOp, MeanI8, ReduceOp, RootI8, SelectShapes, SumI8,
+    cast_supported, CompareI8Params, CompareOp, MeanI8, ReduceOp, ReduceRows, RootI8, SelectShapes,
+    SumI8,
 };
 #[cfg(feature = "int16")]
 use super::kernels::{sigmoid_input_scaling, SigmoidFunction};
@@ -309,7 +310,7 @@ pub(crate) enum Kernel {
     MeanF32 {
         input: u16,
         output: u16,
-        depth: u32,
+        rows: ReduceRows,
     },
     /// int8 MEAN over each row's last `depth` elements: the row's sum of stored values, then
     /// TFLite's integer division or its float rescale ([`MeanI8`]).
@@ -317,7 +318,7 @@ pub(crate) enum Kernel {
     MeanI8 {
         input: u16,
         output: u16,
-        depth: u32,
+        rows: ReduceRows,
         params: MeanI8,
     },
     /// SLICE: the box at the constant `begin` (int32, or int64 when `begin64`) of the
@@ -336,7 +337,7 @@ pub(crate) enum Kernel {
     ReduceF32 {
         input: u16,
         output: u16,
-        depth: u32,
+        rows: ReduceRows,
         op: ReduceOp,
     },
     /// int8 SUM into another quantization: TFLite's float rescale of each row's sum
@@ -345,7 +346,7 @@ pub(crate) enum Kernel {
     SumI8 {
         input: u16,
         output: u16,
-        depth: u32,
+        rows: ReduceRows,
         params: SumI8,
     },
     /// int8 SUM, REDUCE_MAX or REDUCE_MIN of stored values, the output of the input's
@@ -354,7 +355,7 @@ pub(crate) enum Kernel {
     ReduceI8 {
         input: u16,
         output: u16,
-        depth: u32,
+        rows: ReduceRows,
         op: ReduceOp,
     },
     /// int8 RSQRT or SQRT ([`RootI8`]); an input below its zero point fails the invoke.
@@ -3089,7 +3090,7 @@ fn mean_i8_params(
     let Kernel::MeanI8 {
         input,
         output,
-        depth,
+        rows,
         ref mut params,
     } = *kernel
     else {
@@ -3106,7 +3107,7 @@ fn mean_i8_params(
             reason: "the scale ratio s_in / s_out is below 2^-32",
         });
     }
-    *params = MeanI8::new(multiplier, shift, depth, (zp_in, zp_out));
+    *params = MeanI8::new(multiplier, shift, rows.depth, (zp_in, zp_out));
     Ok(())
 }
 
@@ -3375,32 +3376,43 @@ fn select_mean(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelErr
         }
         reduced |= 1 << a;
     }
-    // The kernel averages runs of `depth` consecutive elements, which is this MEAN when no
-    // kept axis longer than 1 comes after a reduced axis longer than 1 (an axis of length 1
-    // may be named or not: litert-torch writes a LayerNormalization on [1, 1, n] as a MEAN
-    // over axes [0, 2]).
+    // The kernels reduce x[o, 0..depth, i] of the input viewed as [outer, depth, inner]
+    // ([`ReduceRows`]): the reduced axes longer than 1 must be adjacent, no kept axis longer than 1
+    // between them. An axis of length 1 may be named or not (litert-torch writes a
+    // LayerNormalization on [1, 1, n] as a MEAN over axes [0, 2]); inner is 1 when no kept
+    // axis longer than 1 follows them, more for a pooling over a middle axis.
     let long = |a: usize| dims[a] > 1;
-    let first_reduced = (0..rank).find(|&a| reduced & (1 << a) != 0 && long(a));
-    let last_kept = (0..rank)
-        .rev()
-        .find(|&a| reduced & (1 << a) == 0 && long(a));
-    let innermost = match (first_reduced, last_kept) {
-        (Some(r), Some(k)) => k < r,
+    let is_reduced = |a: usize| reduced & (1 << a) != 0;
+    let first = (0..rank).find(|&a| is_reduced(a) && long(a));
+    let last = (0..rank).rev().find(|&a| is_reduced(a) && long(a));
+    let adjacent = match (first, last) {
+        (Some(f), Some(l)) => (f..=l).all(|a| is_reduced(a) || !long(a)),
         _ => true,
     };
-    if reduced == 0 || !innermost {
+    if reduced == 0 || !adjacent {
         return Err(bad(
-            "only a reduction over the innermost axes is supported (a layer's units)",
+            "only a reduction over adjacent axes is supported (a layer's units, or one \
+             middle axis)",
         ));
     }
     let depth: u64 = (0..rank)
-        .filter(|&a| reduced & (1 << a) != 0)
+        .filter(|&a| is_reduced(a))
         .map(|a| u64::from(dims[a]))
         .product();
+    let inner: u64 = last.map_or(1, |l| {
+        (l + 1..rank)
+            .filter(|&a| !is_reduced(a))
+            .map(|a| u64::from(dims[a]))
+            .product()
+    });
     let elements = u64::from(p.tensors[x].elements);
     if depth == 0 || elements / depth != u64::from(p.tensors[out].elements) {
         return Err(bad("the output's element count is not one per reduced row"));
     }
+    let rows = ReduceRows {
+        depth: depth as u32,
+        inner: inner as u32,
+    };
     let reduce = match op.code {
         op::SUM => Some(ReduceOp::Sum),
         op::REDUCE_MAX => Some(ReduceOp::Max),
@@ -3408,12 +3420,12 @@ fn select_mean(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelErr
         _ => None,
     };
     if let Some(reduce) = reduce {
-        let (input, output, depth) = (x as u16, out as u16, depth as u32);
+        let (input, output) = (x as u16, out as u16);
         if !int8 {
             return Ok(Kernel::ReduceF32 {
                 input,
                 output,
-                depth,
+                rows,
                 op: reduce,
             });
         }
@@ -3423,7 +3435,7 @@ fn select_mean(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelErr
             return Ok(Kernel::ReduceI8 {
                 input,
                 output,
-                depth,
+                rows,
                 op: reduce,
             });
         }
@@ -3437,8 +3449,8 @@ fn select_mean(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelErr
         return Ok(Kernel::SumI8 {
             input,
             output,
-            depth,
-            params: SumI8::new(s_in, zp_in, s_out, zp_out, depth),
+            rows,
+            params: SumI8::new(s_in, zp_in, s_out, zp_out, rows.depth),
         });
     }
     if int8 {
@@ -3447,14 +3459,14 @@ fn select_mean(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelErr
         return Ok(Kernel::MeanI8 {
             input: x as u16,
             output: out as u16,
-            depth: depth as u32,
+            rows,
             params,
         });
     }
     Ok(Kernel::MeanF32 {
         input: x as u16,
         output: out as u16,
-        depth: depth as u32,
+        rows,
     })
 }
 

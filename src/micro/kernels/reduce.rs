@@ -8,18 +8,54 @@
 use crate::micro::fixed_point::multiply_by_quantized_multiplier_double_rounding as mbqm;
 use crate::micro::fixed_point::round_half_away_f32;
 
-/// float32 MEAN of each row of `depth` values of `x` (little-endian f32 bytes) into one output
-/// value each (`y`, f32 bytes).
+/// How a reduction's input meets its output: the input viewed as `[outer, depth, inner]`,
+/// output `o · inner + i` reduces `x[o, 0..depth, i]` in order of the middle index, which is
+/// the order TFLite's reducer meets them (it walks the input in memory order). `inner` is 1
+/// when the reduced axes are the innermost; more for a pooling over a middle axis
+/// (`x.mean(dim=1)` on `[1, T, C]`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ReduceRows {
+    pub depth: u32,
+    pub inner: u32,
+}
+
+impl ReduceRows {
+    /// ReduceRows of the `depth` innermost values.
+    pub const fn innermost(depth: u32) -> ReduceRows {
+        ReduceRows { depth, inner: 1 }
+    }
+
+    /// The input indices output `k` reduces, in order.
+    fn of(self, k: usize) -> impl Iterator<Item = usize> {
+        let (depth, inner) = (self.depth as usize, (self.inner as usize).max(1));
+        let start = (k / inner) * depth * inner + k % inner;
+        (0..depth).map(move |d| start + d * inner)
+    }
+}
+
+/// Element `e` of little-endian f32 bytes (0 past the end: the shapes were checked at load).
+fn f32_at(x: &[u8], e: usize) -> f32 {
+    x.get(4 * e..4 * e + 4)
+        .map_or(0.0, |b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+}
+
+/// The int8 values output `k` reduces.
+fn i8_row(x: &[i8], rows: ReduceRows, k: usize) -> impl Iterator<Item = i8> + '_ {
+    rows.of(k).map(|e| x.get(e).copied().unwrap_or(0))
+}
+
+/// float32 MEAN of each row ([`ReduceRows`]) of `x` (little-endian f32 bytes) into one output value
+/// each (`y`, f32 bytes).
 #[inline(never)]
-pub fn mean_f32(x: &[u8], y: &mut [u8], depth: usize) {
-    if depth == 0 {
+pub fn mean_f32(x: &[u8], y: &mut [u8], rows: ReduceRows) {
+    if rows.depth == 0 {
         return;
     }
-    let n = depth as f32;
-    for (row, out) in x.chunks_exact(4 * depth).zip(y.chunks_exact_mut(4)) {
+    let n = rows.depth as f32;
+    for (k, out) in y.chunks_exact_mut(4).enumerate() {
         let mut sum = 0.0f32;
-        for v in row.chunks_exact(4) {
-            sum += f32::from_le_bytes([v[0], v[1], v[2], v[3]]);
+        for e in rows.of(k) {
+            sum += f32_at(x, e);
         }
         out.copy_from_slice(&(sum / n).to_le_bytes());
     }
@@ -57,15 +93,15 @@ impl MeanI8 {
     }
 }
 
-/// int8 MEAN of each row of `depth` values of `x` into one output value each.
+/// int8 MEAN of each row ([`ReduceRows`]) of `x` into one output value each.
 #[inline(never)]
-pub fn mean_i8(x: &[i8], y: &mut [i8], depth: usize, p: &MeanI8) {
-    if depth == 0 {
+pub fn mean_i8(x: &[i8], y: &mut [i8], rows: ReduceRows, p: &MeanI8) {
+    if rows.depth == 0 {
         return;
     }
-    let offset = i64::from(p.input_zero_point) * depth as i64;
-    for (row, out) in x.chunks_exact(depth).zip(y.iter_mut()) {
-        let sum = row.iter().fold(0i32, |s, &v| s.wrapping_add(i32::from(v)));
+    let offset = i64::from(p.input_zero_point) * i64::from(rows.depth);
+    for (k, out) in y.iter_mut().enumerate() {
+        let sum = i8_row(x, rows, k).fold(0i32, |s, v| s.wrapping_add(i32::from(v)));
         let shifted = (i64::from(sum) - offset) as i32;
         let v = mbqm(shifted, p.multiplier, p.shift).saturating_add(p.output_zero_point);
         *out = v.clamp(-128, 127) as i8;
@@ -85,11 +121,11 @@ pub enum ReduceOp {
     Min,
 }
 
-/// float32 SUM, REDUCE_MAX or REDUCE_MIN of each row of `depth` values of `x` (f32 bytes) into
-/// one output value each (`y`).
+/// float32 SUM, REDUCE_MAX or REDUCE_MIN of each row ([`ReduceRows`]) of `x` (f32 bytes) into one
+/// output value each (`y`).
 #[inline(never)]
-pub fn reduce_f32(x: &[u8], y: &mut [u8], depth: usize, op: ReduceOp) {
-    if depth == 0 {
+pub fn reduce_f32(x: &[u8], y: &mut [u8], rows: ReduceRows, op: ReduceOp) {
+    if rows.depth == 0 {
         return;
     }
     let init = match op {
@@ -97,10 +133,10 @@ pub fn reduce_f32(x: &[u8], y: &mut [u8], depth: usize, op: ReduceOp) {
         ReduceOp::Max => f32::MIN,
         ReduceOp::Min => f32::MAX,
     };
-    for (row, out) in x.chunks_exact(4 * depth).zip(y.chunks_exact_mut(4)) {
+    for (k, out) in y.chunks_exact_mut(4).enumerate() {
         let mut acc = init;
-        for v in row.chunks_exact(4) {
-            let v = f32::from_le_bytes([v[0], v[1], v[2], v[3]]);
+        for e in rows.of(k) {
+            let v = f32_at(x, e);
             acc = match op {
                 ReduceOp::Sum => acc + v,
                 ReduceOp::Max if v > acc => v,
@@ -136,31 +172,32 @@ impl SumI8 {
     }
 }
 
-/// int8 SUM of each row of `depth` values of `x` into another quantization ([`SumI8`]).
+/// int8 SUM of each row ([`ReduceRows`]) of `x` into another quantization ([`SumI8`]).
 #[inline(never)]
-pub fn sum_i8(x: &[i8], y: &mut [i8], depth: usize, p: &SumI8) {
-    if depth == 0 {
+pub fn sum_i8(x: &[i8], y: &mut [i8], rows: ReduceRows, p: &SumI8) {
+    if rows.depth == 0 {
         return;
     }
-    for (row, out) in x.chunks_exact(depth).zip(y.iter_mut()) {
-        let sum = row.iter().fold(0i32, |s, &v| s.wrapping_add(i32::from(v)));
+    for (k, out) in y.iter_mut().enumerate() {
+        let sum = i8_row(x, rows, k).fold(0i32, |s, v| s.wrapping_add(i32::from(v)));
         let v = round_half_away_f32(sum as f32 * p.scale + p.bias) as i32;
         *out = v.saturating_add(p.output_zero_point).clamp(-128, 127) as i8;
     }
 }
 
-/// int8 SUM (wrapping), REDUCE_MAX or REDUCE_MIN of each row of `depth` stored values, the
+/// int8 SUM (wrapping), REDUCE_MAX or REDUCE_MIN of each row ([`ReduceRows`]) of stored values, the
 /// output holding its input's quantization (TFLite reduces the stored values).
 #[inline(never)]
-pub fn reduce_i8(x: &[i8], y: &mut [i8], depth: usize, op: ReduceOp) {
-    if depth == 0 {
+pub fn reduce_i8(x: &[i8], y: &mut [i8], rows: ReduceRows, op: ReduceOp) {
+    if rows.depth == 0 {
         return;
     }
-    for (row, out) in x.chunks_exact(depth).zip(y.iter_mut()) {
+    for (k, out) in y.iter_mut().enumerate() {
+        let row = i8_row(x, rows, k);
         *out = match op {
-            ReduceOp::Sum => row.iter().fold(0i8, |s, &v| s.wrapping_add(v)),
-            ReduceOp::Max => row.iter().fold(i8::MIN, |m, &v| m.max(v)),
-            ReduceOp::Min => row.iter().fold(i8::MAX, |m, &v| m.min(v)),
+            ReduceOp::Sum => row.fold(0i8, |s, v| s.wrapping_add(v)),
+            ReduceOp::Max => row.fold(i8::MIN, |m, v| m.max(v)),
+            ReduceOp::Min => row.fold(i8::MAX, |m, v| m.min(v)),
         };
     }
 }
@@ -176,7 +213,7 @@ mod tests {
             .flat_map(|v| v.to_le_bytes())
             .collect();
         let mut y = [0u8; 8];
-        mean_f32(&x, &mut y, 3);
+        mean_f32(&x, &mut y, ReduceRows::innermost(3));
         assert_eq!(f32::from_le_bytes(y[..4].try_into().unwrap()), 7.0 / 3.0);
         // (1e8 + 1) rounds to 1e8 in f32 before the −1e8: the mean is 0, as in order.
         assert_eq!(f32::from_le_bytes(y[4..].try_into().unwrap()), 0.0);
@@ -192,11 +229,11 @@ mod tests {
         let p3 = MeanI8::new(1 << 30, 1, 3, (5, 5));
         assert_eq!((p3.multiplier, p3.shift), (((1i64 << 31) / 3) as i32, 0));
         let mut y = [0i8; 2];
-        mean_i8(&[7i8; 128], &mut y, 64, &p);
+        mean_i8(&[7i8; 128], &mut y, ReduceRows::innermost(64), &p);
         assert_eq!(y, [7, 7]);
-        // Rows 1, 2, 4 (mean 7/3) and −1, −2, −4 around the zero point 5.
+        // ReduceRows 1, 2, 4 (mean 7/3) and −1, −2, −4 around the zero point 5.
         let mut y = [0i8; 2];
-        mean_i8(&[6, 7, 9, 4, 3, 1], &mut y, 3, &p3);
+        mean_i8(&[6, 7, 9, 4, 3, 1], &mut y, ReduceRows::innermost(3), &p3);
         assert_eq!(y, [5 + 2, 5 - 2]);
         // A shift of −31 leaves no room for k: the multiplier stays, n divides it.
         let tiny = MeanI8::new(1 << 30, -31, 8, (0, 0));
@@ -227,12 +264,12 @@ mod tests {
             -1e8,
         ]);
         let mut y = [0u8; 12];
-        reduce_f32(&x, &mut y, 3, ReduceOp::Max);
+        reduce_f32(&x, &mut y, ReduceRows::innermost(3), ReduceOp::Max);
         // The NaN never wins a `>`; a row of −∞ keeps the start, −FLT_MAX.
         assert_eq!(f32_values(&y), [1.0, f32::MIN, 1e8]);
-        reduce_f32(&x, &mut y, 3, ReduceOp::Min);
+        reduce_f32(&x, &mut y, ReduceRows::innermost(3), ReduceOp::Min);
         assert_eq!(f32_values(&y), [-3.0, f32::NEG_INFINITY, -1e8]);
-        reduce_f32(&x, &mut y, 3, ReduceOp::Sum);
+        reduce_f32(&x, &mut y, ReduceRows::innermost(3), ReduceOp::Sum);
         let sums = f32_values(&y);
         assert!(sums[0].is_nan());
         assert_eq!(sums[1..], [f32::NEG_INFINITY, 0.0]);
@@ -242,12 +279,12 @@ mod tests {
     fn int8_reductions_work_on_stored_values() {
         let x = [100i8, 100, -1, -128, 5, 127];
         let mut y = [0i8; 2];
-        reduce_i8(&x, &mut y, 3, ReduceOp::Sum);
+        reduce_i8(&x, &mut y, ReduceRows::innermost(3), ReduceOp::Sum);
         // 199 wraps to −57, as TFLite's int8 sum does; −128 + 5 + 127 = 4.
         assert_eq!(y, [-57, 4]);
-        reduce_i8(&x, &mut y, 3, ReduceOp::Max);
+        reduce_i8(&x, &mut y, ReduceRows::innermost(3), ReduceOp::Max);
         assert_eq!(y, [100, 127]);
-        reduce_i8(&x, &mut y, 3, ReduceOp::Min);
+        reduce_i8(&x, &mut y, ReduceRows::innermost(3), ReduceOp::Min);
         assert_eq!(y, [-1, -128]);
     }
 
@@ -262,17 +299,44 @@ mod tests {
         sum_i8(
             &[-128, -128, -128, -127, -127, -128, 127, 127, 127],
             &mut y,
-            3,
+            ReduceRows::innermost(3),
             &p,
         );
         assert_eq!(y, [-100, -99, 91]);
         // Past int8 both ways: 191 + 100 → 127, and −191 − 100 → −128.
         let mut y = [0i8; 2];
         let high = SumI8::new(0.5, -128, 2.0, 100, 3);
-        sum_i8(&[127, 127, 127, 127, 127, 127], &mut y, 3, &high);
+        sum_i8(&[127; 6], &mut y, ReduceRows::innermost(3), &high);
         assert_eq!(y, [127, 127]);
         let low = SumI8::new(0.5, 128, 2.0, -100, 3);
-        sum_i8(&[-127, -127, -127, -128, -128, -128], &mut y, 3, &low);
+        sum_i8(
+            &[-127, -127, -127, -128, -128, -128],
+            &mut y,
+            ReduceRows::innermost(3),
+            &low,
+        );
         assert_eq!(y, [-128, -128]);
+    }
+
+    /// A pooling over the middle axis of [2, 3, 2]: output (o, i) reduces x[o, 0..3, i] in
+    /// order.
+    #[test]
+    fn a_middle_axis_reduces_strided_rows_in_order() {
+        let rows = ReduceRows { depth: 3, inner: 2 };
+        // x[o][d][i] = 100 o + 10 d + i.
+        let x: Vec<i8> = (0..2)
+            .flat_map(|o| {
+                (0..3).flat_map(move |d| (0..2).map(move |i| (100 * o + 10 * d + i) as i8))
+            })
+            .collect();
+        let mut y = [0i8; 4];
+        reduce_i8(&x, &mut y, rows, ReduceOp::Max);
+        assert_eq!(y, [20, 21, 120, 121]);
+        let xf = f32_bytes(&x.iter().map(|&v| f32::from(v)).collect::<Vec<_>>());
+        let mut yf = [0u8; 16];
+        mean_f32(&xf, &mut yf, rows);
+        assert_eq!(f32_values(&yf), [10.0, 11.0, 110.0, 111.0]);
+        reduce_f32(&xf, &mut yf, rows, ReduceOp::Sum);
+        assert_eq!(f32_values(&yf), [30.0, 33.0, 330.0, 333.0]);
     }
 }
