@@ -254,6 +254,31 @@ fn qemu_firmware_serves_onnx2tf_files_like_the_host() {
     }
 }
 
+/// A fourth converter's files: litert-torch's (PyTorch → TFLite; fixtures/make_litert_torch.py)
+/// `nn.Linear` + ReLU network of the paper's shape in int8-weights mode (symmetric hybrid
+/// inputs, which no other converter here writes) on the generic and compiled firmware, in
+/// static int8 (int8 I/O) compiled, and its ELU + `nn.LayerNorm` network in static int8 (SELECT,
+/// a MEAN over axes [0, 2]) on the `elementwise` firmware: every answer, refusal and `bench`
+/// line the host interpreter's, within the stack target.
+#[test]
+fn qemu_firmware_serves_litert_torch_files_like_the_host() {
+    let mut cases = target_lines(20, 20);
+    cases.push("1.5,0.2,-0.4,2,2,2".into());
+    for (name, features) in [
+        ("torch_linear_relu_int8_weights", &[][..]),
+        ("torch_linear_relu_int8_weights", &["compiled"][..]),
+        ("torch_linear_relu_int8", &["compiled"][..]),
+        ("torch_elu_layer_norm_int8", &["elementwise"][..]),
+    ] {
+        let path = root().join(format!("fixtures/models/litert_torch/{name}.tflite"));
+        let what = format!("{name} {features:?}");
+        let mut qemu = serve_like_the_host(&path, features, &cases, &what);
+        let info = qemu.ask("info", "\n");
+        let peak: u64 = field(&info, "stack_peak").unwrap().parse().unwrap();
+        assert!(peak <= STACK_PEAK_TARGET, "{what}: {info}");
+    }
+}
+
 /// The official mlp_p_int8 (pruned units: TF gives them weight scales near 4·10^-9, so their
 /// requantization multipliers have shifts near −25) on the generic board and, compiled, where
 /// such a layer cannot take the stream layout and falls back to the plain int8 kernel.
