@@ -1913,6 +1913,8 @@ fn select_kernel(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelE
         #[cfg(feature = "elementwise")]
         op::SLICE => select_slice(p, i, op),
         #[cfg(feature = "elementwise")]
+        op::SQUEEZE | op::EXPAND_DIMS => select_squeeze_expand(p, i, op),
+        #[cfg(feature = "elementwise")]
         op::ZEROS_LIKE | op::CAST => select_zeros_like_cast(p, i, op),
         #[cfg(feature = "elementwise")]
         op::MEAN | op::SUM | op::REDUCE_MAX | op::REDUCE_MIN => select_mean(p, i, op),
@@ -1937,11 +1939,11 @@ fn select_kernel(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelE
 /// SOFTMAX, MEAN, LOG_SOFTMAX, DIV, EXP, CAST, PRELU, MAXIMUM, MINIMUM, LESS, NEG, GREATER,
 /// GREATER_EQUAL, LESS_EQUAL, EQUAL, NOT_EQUAL, LOG, SQRT, RSQRT, SQUARE, ZEROS_LIKE,
 /// LEAKY_RELU, SQUARED_DIFFERENCE, ABS, ELU, HARD_SWISH, SELECT, SELECT_V2, GELU, SUM,
-/// REDUCE_MAX, REDUCE_MIN, SLICE.
+/// REDUCE_MAX, REDUCE_MIN, SLICE, SQUEEZE, EXPAND_DIMS.
 #[cfg(not(feature = "elementwise"))]
-const ELEMENTWISE_OPERATORS: [i32; 34] = [
-    2, 25, 40, 42, 47, 50, 53, 54, 55, 57, 58, 59, 61, 62, 63, 64, 65, 71, 72, 73, 74, 75, 76, 82,
-    89, 92, 93, 98, 99, 101, 111, 117, 123, 150,
+const ELEMENTWISE_OPERATORS: [i32; 36] = [
+    2, 25, 40, 42, 43, 47, 50, 53, 54, 55, 57, 58, 59, 61, 62, 63, 64, 65, 70, 71, 72, 73, 74, 75,
+    76, 82, 89, 92, 93, 98, 99, 101, 111, 117, 123, 150,
 ];
 
 /// A one-input operator's (input, output): exactly one input, not a constant, with the
@@ -3323,6 +3325,90 @@ fn select_slice(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelEr
         begin: begin as u16,
         begin64,
         width,
+    })
+}
+
+/// The kernel of a SQUEEZE or an EXPAND_DIMS: a RESHAPE whose output shape must be the one
+/// TFLite computes, its input's with lengths of 1 removed (SQUEEZE: any of them, as
+/// `squeeze_dims` names them or all) or with one inserted at the constant `axis` (EXPAND_DIMS;
+/// negative counts from the end of the output), of the input's type and quantization.
+#[cfg(feature = "elementwise")]
+#[inline(never)]
+fn select_squeeze_expand(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelError> {
+    let bad = |reason: &'static str| ModelError::BadOperator {
+        op: i,
+        code: op.code,
+        reason,
+    };
+    let expand = op.code == op::EXPAND_DIMS;
+    let x = match (op.inputs(), expand) {
+        (&[x], false) | (&[x, _], true) if x >= 0 => x as usize,
+        (_, false) => return Err(bad("needs exactly one input")),
+        (_, true) => return Err(bad("needs exactly two inputs (the tensor and its axis)")),
+    };
+    let out = op.output as usize;
+    if p.is_constant(x) {
+        return Err(bad(
+            "input 0 is a constant tensor; constant folding is not supported",
+        ));
+    }
+    if let Location::FoldedHalf { .. } = p.tensors[x].location {
+        return Err(bad("input 0 is folded"));
+    }
+    let (tx, to) = (&p.tensors[x], &p.tensors[out]);
+    if tx.ty != to.ty {
+        return Err(unsupported_types(p, i, op));
+    }
+    if matches!(tx.ty, ElementType::I8 | ElementType::U8 | ElementType::I16)
+        && per_tensor_scale(p, x)? != per_tensor_scale(p, out)?
+    {
+        return Err(bad("the output must have the input's scale and zero point"));
+    }
+    let dims_in = &tx.dims[..tx.rank as usize];
+    let dims_out = &to.dims[..to.rank as usize];
+    let shape_ok = if expand {
+        let axis_t = op.inputs()[1];
+        let mut axis = [0i64; MAX_RANK];
+        let Some((1, _)) = (axis_t >= 0)
+            .then(|| constant_indices(p, axis_t as usize, &mut axis))
+            .flatten()
+        else {
+            return Err(bad(
+                "the axis (input 1) must be one constant int32 or int64",
+            ));
+        };
+        let rank = dims_out.len() as i64;
+        let at = if axis[0] < 0 { axis[0] + rank } else { axis[0] };
+        (0..rank).contains(&at) && {
+            let at = at as usize;
+            dims_out[at] == 1
+                && dims_in.len() + 1 == dims_out.len()
+                && dims_out[..at] == dims_in[..at]
+                && dims_out[at + 1..] == dims_in[at..]
+        }
+    } else {
+        // The output is the input with some lengths of 1 left out, in order.
+        let mut rest = dims_out.iter().peekable();
+        let kept = dims_in.iter().all(|&d| {
+            if rest.peek() == Some(&&d) {
+                rest.next();
+                true
+            } else {
+                d == 1
+            }
+        });
+        kept && rest.next().is_none()
+    };
+    if !shape_ok {
+        return Err(bad(if expand {
+            "the output's shape is not the input's with a 1 inserted at the axis"
+        } else {
+            "the output's shape is not the input's with lengths of 1 removed"
+        }));
+    }
+    Ok(Kernel::Reshape {
+        input: x as u16,
+        output: out as u16,
     })
 }
 

@@ -267,6 +267,10 @@ pub(crate) mod op {
     #[cfg(feature = "elementwise")]
     pub const ZEROS_LIKE: i32 = 93;
     #[cfg(feature = "elementwise")]
+    pub const SQUEEZE: i32 = 43;
+    #[cfg(feature = "elementwise")]
+    pub const EXPAND_DIMS: i32 = 70;
+    #[cfg(feature = "elementwise")]
     pub const SELECT: i32 = 64;
     #[cfg(feature = "elementwise")]
     pub const SLICE: i32 = 65;
