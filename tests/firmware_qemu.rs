@@ -230,6 +230,22 @@ fn qemu_firmware_serves_the_quantizers_weight_only_file_like_the_host() {
     check(&path, true, QUANTIZATION_ALLOWANCE_SIGMA, None);
 }
 
+/// Each `(name, features)` of another converter's files (`fixtures/models/<dir>/<name>.tflite`)
+/// on the firmware built with `features`: 40 target lines (on and off the grid) and one below
+/// the floor (a refusal) answered like the host, and the stack peak within its target.
+fn serve_converter_files(dir: &str, files: &[(&str, &[&str])]) {
+    let mut cases = target_lines(20, 20);
+    cases.push("1.5,0.2,-0.4,2,2,2".into());
+    for &(name, features) in files {
+        let path = root().join(format!("fixtures/models/{dir}/{name}.tflite"));
+        let what = format!("{name} {features:?}");
+        let mut qemu = serve_like_the_host(&path, features, &cases, &what);
+        let info = qemu.ask("info", "\n");
+        let peak: u64 = field(&info, "stack_peak").unwrap().parse().unwrap();
+        assert!(peak <= STACK_PEAK_TARGET, "{what}: {info}");
+    }
+}
+
 /// Another converter's files: onnx2tf's (ONNX → TFLite; fixtures/make_onnx2tf.py) Gemm MLP of
 /// the paper's shape in int8-weights and int8-I/O modes on the generic firmware, the int8-I/O
 /// one on the compiled firmware too (its stream layout built from onnx2tf's int8 weights), and
@@ -237,21 +253,15 @@ fn qemu_firmware_serves_the_quantizers_weight_only_file_like_the_host() {
 /// `bench` line the host interpreter's, within the stack target.
 #[test]
 fn qemu_firmware_serves_onnx2tf_files_like_the_host() {
-    let mut cases = target_lines(20, 20);
-    cases.push("1.5,0.2,-0.4,2,2,2".into());
-    for (name, features) in [
-        ("onnx_gemm_relu_int8_weights", &[][..]),
-        ("onnx_gemm_relu_int8_io", &[][..]),
-        ("onnx_gemm_relu_int8_io", &["compiled"][..]),
-        ("onnx_layer_norm_int8_io", &["elementwise"][..]),
-    ] {
-        let path = root().join(format!("fixtures/models/onnx2tf/{name}.tflite"));
-        let what = format!("{name} {features:?}");
-        let mut qemu = serve_like_the_host(&path, features, &cases, &what);
-        let info = qemu.ask("info", "\n");
-        let peak: u64 = field(&info, "stack_peak").unwrap().parse().unwrap();
-        assert!(peak <= STACK_PEAK_TARGET, "{what}: {info}");
-    }
+    serve_converter_files(
+        "onnx2tf",
+        &[
+            ("onnx_gemm_relu_int8_weights", &[]),
+            ("onnx_gemm_relu_int8_io", &[]),
+            ("onnx_gemm_relu_int8_io", &["compiled"]),
+            ("onnx_layer_norm_int8_io", &["elementwise"]),
+        ],
+    );
 }
 
 /// A fourth converter's files: litert-torch's (PyTorch → TFLite; fixtures/make_litert_torch.py)
@@ -262,21 +272,15 @@ fn qemu_firmware_serves_onnx2tf_files_like_the_host() {
 /// line the host interpreter's, within the stack target.
 #[test]
 fn qemu_firmware_serves_litert_torch_files_like_the_host() {
-    let mut cases = target_lines(20, 20);
-    cases.push("1.5,0.2,-0.4,2,2,2".into());
-    for (name, features) in [
-        ("torch_linear_relu_int8_weights", &[][..]),
-        ("torch_linear_relu_int8_weights", &["compiled"][..]),
-        ("torch_linear_relu_int8", &["compiled"][..]),
-        ("torch_elu_layer_norm_int8", &["elementwise"][..]),
-    ] {
-        let path = root().join(format!("fixtures/models/litert_torch/{name}.tflite"));
-        let what = format!("{name} {features:?}");
-        let mut qemu = serve_like_the_host(&path, features, &cases, &what);
-        let info = qemu.ask("info", "\n");
-        let peak: u64 = field(&info, "stack_peak").unwrap().parse().unwrap();
-        assert!(peak <= STACK_PEAK_TARGET, "{what}: {info}");
-    }
+    serve_converter_files(
+        "litert_torch",
+        &[
+            ("torch_linear_relu_int8_weights", &[]),
+            ("torch_linear_relu_int8_weights", &["compiled"]),
+            ("torch_linear_relu_int8", &["compiled"]),
+            ("torch_elu_layer_norm_int8", &["elementwise"]),
+        ],
+    );
 }
 
 /// The official mlp_p_int8 (pruned units: TF gives them weight scales near 4·10^-9, so their

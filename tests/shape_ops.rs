@@ -5,85 +5,57 @@
 
 mod convert_support;
 
-use convert_support::{litert_batch, micro_outputs, op_model, refused, Rng, Spec};
+use convert_support::{
+    f32_spec as f32s, i8_spec, litert_batch, micro_outputs, op_model, refused, Rng, Spec,
+};
 use tflite_rs::micro::Model;
 use tflite_rs::schema::TensorType;
 
 const SQUEEZE: i32 = 43;
 const EXPAND_DIMS: i32 = 70;
 
-fn t(shape: &[i32], ty: TensorType, quant: Option<(f32, i64)>, data: Option<Vec<u8>>) -> Spec {
+/// A constant int32 axis.
+fn axis(a: i32) -> Spec {
     Spec {
-        shape: shape.to_vec(),
-        ty,
-        quant,
-        data,
+        ty: TensorType::Int32,
+        data: Some(a.to_le_bytes().to_vec()),
+        ..f32s(&[1])
     }
 }
 
-fn axis(a: i32) -> Spec {
-    t(
-        &[1],
-        TensorType::Int32,
-        None,
-        Some(a.to_le_bytes().to_vec()),
-    )
+fn i8s(shape: &[i32]) -> Spec {
+    i8_spec(shape, 0.05, -3)
+}
+
+/// A SQUEEZE of `x` into `out`.
+fn squeeze(x: Spec, out: Spec) -> Vec<u8> {
+    op_model(SQUEEZE, 1, None, vec![x, out], &[0], "t")
+}
+
+/// An EXPAND_DIMS of `x` at `axis` into `out`.
+fn expand_dims(x: Spec, axis: Spec, out: Spec) -> Vec<u8> {
+    op_model(EXPAND_DIMS, 1, None, vec![x, axis, out], &[0, 1], "t")
 }
 
 /// (what, model) pairs: SQUEEZE of every length-1 axis (no options) and EXPAND_DIMS at a
 /// positive and a negative axis, float32 and int8.
 fn cases() -> Vec<(&'static str, Vec<u8>)> {
-    let q = Some((0.05f32, -3i64));
-    let f = TensorType::Float32;
-    let i8 = TensorType::Int8;
     vec![
         (
             "SQUEEZE float32 [1, 1, 6] -> [6]",
-            op_model(
-                SQUEEZE,
-                1,
-                None,
-                vec![t(&[1, 1, 6], f, None, None), t(&[6], f, None, None)],
-                &[0],
-                "t",
-            ),
+            squeeze(f32s(&[1, 1, 6]), f32s(&[6])),
         ),
         (
             "SQUEEZE int8 [1, 6, 1] -> [6]",
-            op_model(
-                SQUEEZE,
-                1,
-                None,
-                vec![t(&[1, 6, 1], i8, q, None), t(&[6], i8, q, None)],
-                &[0],
-                "t",
-            ),
+            squeeze(i8s(&[1, 6, 1]), i8s(&[6])),
         ),
         (
             "EXPAND_DIMS float32 [6] axis 0 -> [1, 6]",
-            op_model(
-                EXPAND_DIMS,
-                1,
-                None,
-                vec![t(&[6], f, None, None), axis(0), t(&[1, 6], f, None, None)],
-                &[0, 1],
-                "t",
-            ),
+            expand_dims(f32s(&[6]), axis(0), f32s(&[1, 6])),
         ),
         (
             "EXPAND_DIMS int8 [1, 6] axis -1 -> [1, 6, 1]",
-            op_model(
-                EXPAND_DIMS,
-                1,
-                None,
-                vec![
-                    t(&[1, 6], i8, q, None),
-                    axis(-1),
-                    t(&[1, 6, 1], i8, q, None),
-                ],
-                &[0, 1],
-                "t",
-            ),
+            expand_dims(i8s(&[1, 6]), axis(-1), i8s(&[1, 6, 1])),
         ),
     ]
 }
@@ -130,44 +102,26 @@ fn squeeze_and_expand_dims_match_litert() {
 
 #[test]
 fn a_shape_tflite_would_not_compute_is_refused() {
-    let f = TensorType::Float32;
-    let e = refused(&op_model(
-        SQUEEZE,
-        1,
-        None,
-        vec![t(&[1, 6], f, None, None), t(&[2, 3], f, None, None)],
-        &[0],
-        "t",
-    ));
+    let e = refused(&squeeze(f32s(&[1, 6]), f32s(&[2, 3])));
     assert!(
         e.contains("op 0 (SQUEEZE = 43)") && e.contains("lengths of 1 removed"),
         "{e}"
     );
     // The 1 at the wrong place for the axis.
-    let e = refused(&op_model(
-        EXPAND_DIMS,
-        1,
-        None,
-        vec![t(&[6], f, None, None), axis(0), t(&[6, 1], f, None, None)],
-        &[0, 1],
-        "t",
-    ));
+    let e = refused(&expand_dims(f32s(&[6]), axis(0), f32s(&[6, 1])));
     assert!(
         e.contains("op 0 (EXPAND_DIMS = 70)") && e.contains("inserted at the axis"),
         "{e}"
     );
     // The axis as a graph input: not a constant.
-    let e = refused(&op_model(
-        EXPAND_DIMS,
-        1,
-        None,
-        vec![
-            t(&[6], f, None, Some(vec![0; 24])),
-            t(&[1], TensorType::Int32, None, None),
-            t(&[1, 6], f, None, None),
-        ],
-        &[0, 1],
-        "t",
-    ));
+    let x = Spec {
+        data: Some(vec![0; 24]),
+        ..f32s(&[6])
+    };
+    let graph_axis = Spec {
+        ty: TensorType::Int32,
+        ..f32s(&[1])
+    };
+    let e = refused(&expand_dims(x, graph_axis, f32s(&[1, 6])));
     assert!(e.contains("op 0 (EXPAND_DIMS = 70)"), "{e}");
 }

@@ -1466,8 +1466,7 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
         Ok(())
     }
 
-    /// SLICE, out of line: the box's start read from its constant `begin` vector (checked
-    /// against the shapes when the model was loaded).
+    /// SLICE, out of line (the box checked against the shapes when the model was loaded).
     #[cfg(feature = "elementwise")]
     #[inline(never)]
     fn slice(&mut self, i: usize, kernel: &Kernel) -> Result<(), InterpreterError> {
@@ -1475,25 +1474,16 @@ impl<'m, 'a, const T: usize, const O: usize> Interpreter<'m, 'a, T, O> {
         let Kernel::Slice {
             input,
             output,
-            begin,
-            begin64,
+            ref begin,
             width,
         } = *kernel
         else {
             return Err(internal);
         };
         let (in_dims, out_dims) = (self.shape(input), self.shape(output));
-        let size = if begin64 { 8 } else { 4 };
-        let mut start = [0u32; crate::micro::MAX_RANK];
-        for (s, b) in start
-            .iter_mut()
-            .zip(self.constant(usize::from(begin)).chunks_exact(size))
-        {
-            *s = u32::from_le_bytes([b[0], b[1], b[2], b[3]]);
-        }
-        let rank = in_dims.len();
+        let begin = &begin[..in_dims.len()];
         let (x, y) = self.read_write(input, output).ok_or(internal)?;
-        kernels::slice(x, y, in_dims, out_dims, &start[..rank], usize::from(width));
+        kernels::slice(x, y, in_dims, out_dims, begin, usize::from(width));
         Ok(())
     }
 

@@ -321,14 +321,13 @@ pub(crate) enum Kernel {
         rows: ReduceRows,
         params: MeanI8,
     },
-    /// SLICE: the box at the constant `begin` (int32, or int64 when `begin64`) of the
-    /// output's shape, values copied as stored (`width` bytes each).
+    /// SLICE: the box starting at `begin` (one index a dimension, read from the constant at
+    /// load) of the output's shape, values copied as stored (`width` bytes each).
     #[cfg(feature = "elementwise")]
     Slice {
         input: u16,
         output: u16,
-        begin: u16,
-        begin64: bool,
+        begin: [u32; MAX_RANK],
         width: u8,
     },
     /// float32 SUM, REDUCE_MAX or REDUCE_MIN over each row's last `depth` elements, as
@@ -3205,10 +3204,10 @@ fn select_squared_difference(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Ke
     }
 }
 
-/// The values of a constant int32 or int64 vector of `n` elements (`None` if it is not one),
-/// each converted to i64, into `out`.
+/// The values of a constant int32 or int64 vector (`None` if it is not one, or longer than
+/// [`MAX_RANK`]), each converted to i64, into `out`; its length.
 #[cfg(feature = "elementwise")]
-fn constant_indices(p: &Parsed<'_>, t: usize, out: &mut [i64; MAX_RANK]) -> Option<(usize, bool)> {
+fn constant_indices(p: &Parsed<'_>, t: usize, out: &mut [i64; MAX_RANK]) -> Option<usize> {
     let Location::Constant { start, len } = p.tensors[t].location else {
         return None;
     };
@@ -3232,7 +3231,46 @@ fn constant_indices(p: &Parsed<'_>, t: usize, out: &mut [i64; MAX_RANK]) -> Opti
             i64::from(i32::from_le_bytes([w[0], w[1], w[2], w[3]]))
         };
     }
-    Some((n, wide))
+    Some(n)
+}
+
+/// The element type of an operator that copies its input `x` into `out` as stored (SLICE,
+/// SQUEEZE, EXPAND_DIMS): `x` neither constant nor folded, `out` of its type and, for int8,
+/// uint8 and int16, of its scale and zero point.
+#[cfg(feature = "elementwise")]
+fn copied_as_stored(
+    p: &Parsed<'_>,
+    i: usize,
+    op: &OpPlan,
+    x: usize,
+    out: usize,
+) -> Result<ElementType, ModelError> {
+    let bad = |reason: &'static str| ModelError::BadOperator {
+        op: i,
+        code: op.code,
+        reason,
+    };
+    if p.is_constant(x) {
+        return Err(bad(
+            "input 0 is a constant tensor; constant folding is not supported",
+        ));
+    }
+    if let Location::FoldedHalf { .. } = p.tensors[x].location {
+        return Err(bad("input 0 is folded"));
+    }
+    let ty = p.tensors[x].ty;
+    if p.tensors[out].ty != ty {
+        return Err(unsupported_types(p, i, op));
+    }
+    if matches!(ty, ElementType::I8 | ElementType::U8 | ElementType::I16)
+        && per_tensor_scale(p, x)? != per_tensor_scale(p, out)?
+    {
+        return Err(bad(
+            "the output must have the input's scale and zero point (the values are copied \
+             as stored)",
+        ));
+    }
+    Ok(ty)
 }
 
 /// The kernel of a SLICE, as TFLite's `Prepare` takes it: an input (not constant) of bool,
@@ -3256,36 +3294,16 @@ fn select_slice(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelEr
         }
     };
     let out = op.output as usize;
-    if p.is_constant(x) {
-        return Err(bad(
-            "input 0 is a constant tensor; constant folding is not supported",
-        ));
-    }
-    if let Location::FoldedHalf { .. } = p.tensors[x].location {
-        return Err(bad("an input is folded"));
-    }
-    let ty = p.tensors[x].ty;
-    if p.tensors[out].ty != ty {
-        return Err(unsupported_types(p, i, op));
-    }
-    let width = match ty {
+    let width = match copied_as_stored(p, i, op, x, out)? {
         ElementType::F32 | ElementType::I32 => 4,
         ElementType::I16 => 2,
         ElementType::I8 | ElementType::U8 | ElementType::Bool => 1,
         _ => return Err(unsupported_types(p, i, op)),
     };
-    if matches!(ty, ElementType::I8 | ElementType::U8 | ElementType::I16)
-        && per_tensor_scale(p, x)? != per_tensor_scale(p, out)?
-    {
-        return Err(bad(
-            "the output must have the input's scale and zero point (SLICE copies quantized \
-             values unchanged)",
-        ));
-    }
     let rank = p.tensors[x].rank as usize;
     let dims = &p.tensors[x].dims[..rank];
     let (mut b, mut s) = ([0i64; MAX_RANK], [0i64; MAX_RANK]);
-    let (Some((nb, begin64)), Some((ns, _))) = (
+    let (Some(nb), Some(ns)) = (
         constant_indices(p, begin, &mut b),
         constant_indices(p, size, &mut s),
     ) else {
@@ -3319,11 +3337,15 @@ fn select_slice(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelEr
             return Err(bad("the output's shape is not the box's size"));
         }
     }
+    let mut start = [0u32; MAX_RANK];
+    for (s, &b) in start.iter_mut().zip(&b[..rank]) {
+        // Inside the input, checked above.
+        *s = b as u32;
+    }
     Ok(Kernel::Slice {
         input: x as u16,
         output: out as u16,
-        begin: begin as u16,
-        begin64,
+        begin: start,
         width,
     })
 }
@@ -3347,29 +3369,14 @@ fn select_squeeze_expand(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel
         (_, true) => return Err(bad("needs exactly two inputs (the tensor and its axis)")),
     };
     let out = op.output as usize;
-    if p.is_constant(x) {
-        return Err(bad(
-            "input 0 is a constant tensor; constant folding is not supported",
-        ));
-    }
-    if let Location::FoldedHalf { .. } = p.tensors[x].location {
-        return Err(bad("input 0 is folded"));
-    }
+    copied_as_stored(p, i, op, x, out)?;
     let (tx, to) = (&p.tensors[x], &p.tensors[out]);
-    if tx.ty != to.ty {
-        return Err(unsupported_types(p, i, op));
-    }
-    if matches!(tx.ty, ElementType::I8 | ElementType::U8 | ElementType::I16)
-        && per_tensor_scale(p, x)? != per_tensor_scale(p, out)?
-    {
-        return Err(bad("the output must have the input's scale and zero point"));
-    }
     let dims_in = &tx.dims[..tx.rank as usize];
     let dims_out = &to.dims[..to.rank as usize];
     let shape_ok = if expand {
         let axis_t = op.inputs()[1];
         let mut axis = [0i64; MAX_RANK];
-        let Some((1, _)) = (axis_t >= 0)
+        let Some(1) = (axis_t >= 0)
             .then(|| constant_indices(p, axis_t as usize, &mut axis))
             .flatten()
         else {
@@ -3516,8 +3523,8 @@ fn select_mean(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelErr
             });
         }
         // TFLite reduces stored values unless an int8 SUM's output has another quantization.
-        let same = per_tensor_scale(p, x)? == per_tensor_scale(p, out)?;
-        if same {
+        let (q_in, q_out) = (per_tensor_scale(p, x)?, per_tensor_scale(p, out)?);
+        if q_in == q_out {
             return Ok(Kernel::ReduceI8 {
                 input,
                 output,
@@ -3531,7 +3538,7 @@ fn select_mean(p: &Parsed<'_>, i: usize, op: &OpPlan) -> Result<Kernel, ModelErr
                  point (TFLite compares stored values)",
             ));
         }
-        let ((s_in, zp_in), (s_out, zp_out)) = (per_tensor_scale(p, x)?, per_tensor_scale(p, out)?);
+        let ((s_in, zp_in), (s_out, zp_out)) = (q_in, q_out);
         return Ok(Kernel::SumI8 {
             input,
             output,
