@@ -560,7 +560,7 @@ fn quotient(x: i32, y: i32, output_multiplier: i32, output_shift: i32) -> i32 {
     // with x86's masked shift counts (64-bit for the mask, 32-bit for the shift).
     let exponent = (recip_shift + headroom - output_shift) as u32;
     let v = srdhm(unscaled, output_multiplier);
-    let mask = (1i64.wrapping_shl(exponent) - 1) as i32;
+    let mask = 1i64.wrapping_shl(exponent).wrapping_sub(1) as i32;
     let remainder = v & mask;
     let threshold = (mask >> 1) + i32::from(v < 0);
     v.wrapping_shr(exponent) + i32::from(remainder > threshold)
@@ -569,6 +569,17 @@ fn quotient(x: i32, y: i32, output_multiplier: i32, output_shift: i32) -> i32 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Every total shift, 63 (2^63 − 1 wraps, as x86 computes it) included, gives a value and
+    /// no overflow (the `model` fuzzer found the 63).
+    #[test]
+    fn quotient_is_total_over_every_shift() {
+        for shift in -80..=40 {
+            for (x, y) in [(1, 1), (-255, 3), (255, -1), (0, 7), (i32::MIN, 1)] {
+                let _ = quotient(x, y, 1 << 30, shift);
+            }
+        }
+    }
 
     fn pairs(a: &[u32], b: &[u32], out: &[u32]) -> Vec<(usize, usize)> {
         let bc = Broadcast::new(a, b, out).unwrap();
